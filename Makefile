@@ -1,0 +1,43 @@
+# q2p: the two commands a newcomer needs are `make demo` and `make test`. Both set themselves up.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.q2p-installed
+PACKAGES := $(sort $(wildcard src/q2p_*))
+
+# DDS discovery never leaves this host; each run picks its own ROS_DOMAIN_ID (tests and launcher).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
+export PYTHONDONTWRITEBYTECODE := 1
+
+.PHONY: setup test test-fast demo bench lint clean
+
+# Re-installs only when the requirements or a package's metadata changed.
+$(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
+		$(foreach p,$(PACKAGES),-e $(p))
+	@touch $@
+
+setup: $(STAMP)
+
+test: setup
+	$(PY) -m pytest
+
+# Unit tests only (no ROS processes): the quick inner loop.
+test-fast: setup
+	$(PY) -m pytest -m "not ros"
+
+demo: setup
+	$(PY) -m q2p_bringup.demo
+
+bench: setup
+	$(PY) scripts/bench_mpc.py
+
+lint: setup
+	$(PY) -m ruff check src tests scripts
+
+clean:
+	rm -rf build install log runs .pytest_cache

@@ -1,0 +1,285 @@
+"""Messages <-> numeric arrays, the only place where q2p messages are built or read.
+
+Conventions on the wire (DESIGN.md, "State, frames, units"):
+- Odometry: pose in `map` (ENU), twist in the child frame (body FLU), as REP-105 says.
+- A state trajectory (MultiDOFJointTrajectory) has one joint, the body; per point
+  transforms[0] = ENU position and ENU<-FLU attitude, velocities[0] = body FLU linear velocity and
+  body FLU rates (the same split as Odometry), time_from_start relative to header.stamp.
+- A control trajectory (JointTrajectory) has the named joints of contract.py; per point
+  positions = the control values, time_from_start relative to header.stamp.
+Numeric states are the cores' NED/FRD 12-states (frames.py). Times are integer nanoseconds
+(`stamp_ns`) so lock-step stamps compare exactly, and float seconds for offsets within a horizon.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Transform, Twist
+from nav_msgs.msg import Odometry
+from trajectory_msgs.msg import (
+    JointTrajectory,
+    JointTrajectoryPoint,
+    MultiDOFJointTrajectory,
+    MultiDOFJointTrajectoryPoint,
+)
+
+from . import contract, frames
+from .validation import (
+    EMPTY,
+    FRAME_ID,
+    JOINT_NAMES,
+    LENGTH,
+    TIME_ORDER,
+    MessageRejected,
+    require_finite,
+)
+
+NS_PER_S = 1_000_000_000
+
+
+# --- time ------------------------------------------------------------------------------------
+def stamp_to_ns(stamp) -> int:
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_stamp(t_ns: int) -> Time:
+    t_ns = int(t_ns)
+    return Time(sec=t_ns // NS_PER_S, nanosec=t_ns % NS_PER_S)
+
+
+def s_to_ns(t_s: float) -> int:
+    return int(round(float(t_s) * NS_PER_S))
+
+
+def duration_to_s(d) -> float:
+    return int(d.sec) + int(d.nanosec) * 1e-9
+
+
+def s_to_duration(t_s: float) -> Duration:
+    t_ns = s_to_ns(t_s)
+    return Duration(sec=t_ns // NS_PER_S, nanosec=t_ns % NS_PER_S)
+
+
+# --- single states: Odometry ----------------------------------------------------------------
+def _fill_pose_twist(pose, twist: Twist, x_ned: np.ndarray) -> None:
+    """Writes one NED/FRD 12-state into a Pose (or Transform) and a Twist, ENU/FLU."""
+    x_enu = frames.state_ned_to_enu(x_ned)
+    q = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat_wxyz(x_ned[6], x_ned[7], x_ned[8]))
+    position = pose.position if hasattr(pose, "position") else pose.translation
+    orientation = pose.orientation if hasattr(pose, "orientation") else pose.rotation
+    position.x, position.y, position.z = (float(v) for v in x_enu[frames.POS])
+    orientation.w, orientation.x, orientation.y, orientation.z = (float(v) for v in q)
+    twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in x_enu[frames.VEL_BODY])
+    twist.angular.x, twist.angular.y, twist.angular.z = (float(v) for v in x_enu[frames.RATES_BODY])
+
+
+def _read_pose_twist(pose, twist: Twist, field: str) -> np.ndarray:
+    position = pose.position if hasattr(pose, "position") else pose.translation
+    orientation = pose.orientation if hasattr(pose, "orientation") else pose.rotation
+    pos_field = f"{field}.position" if hasattr(pose, "position") else f"{field}.translation"
+    rot_field = f"{field}.orientation" if hasattr(pose, "orientation") else f"{field}.rotation"
+    p_enu = require_finite([position.x, position.y, position.z], pos_field)
+    q_enu = require_finite([orientation.w, orientation.x, orientation.y, orientation.z], rot_field)
+    norm = float(np.linalg.norm(q_enu))
+    if not 0.5 < norm < 1.5:
+        raise MessageRejected("out_of_range", rot_field, f"quaternion norm {norm:.3g} is not ~1")
+    v_flu = require_finite([twist.linear.x, twist.linear.y, twist.linear.z], "twist.linear")
+    w_flu = require_finite([twist.angular.x, twist.angular.y, twist.angular.z], "twist.angular")
+    roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(q_enu / norm))
+    x = np.empty(frames.STATE_SIZE)
+    x[frames.POS] = frames.enu_to_ned_position(p_enu)
+    x[frames.VEL_BODY] = frames.flu_to_frd_vector(v_flu)
+    x[6:9] = roll, pitch, yaw
+    x[frames.RATES_BODY] = frames.flu_to_frd_vector(w_flu)
+    return x
+
+
+def odometry_from_state_ned(
+    x_ned: Sequence[float], stamp_ns: int, child_frame_id: str = contract.PLATFORM_BODY_FRAME
+) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.child_frame_id = child_frame_id
+    _fill_pose_twist(msg.pose.pose, msg.twist.twist, np.asarray(x_ned, dtype=float))
+    return msg
+
+
+def state_ned_from_odometry(msg: Odometry) -> tuple[np.ndarray, int]:
+    """(12-state NED/FRD, stamp_ns), or MessageRejected naming the field."""
+    if msg.header.frame_id not in ("", contract.WORLD_FRAME):
+        raise MessageRejected(
+            FRAME_ID, "header.frame_id", f"{msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}"
+        )
+    pose = msg.pose.pose
+    x = _read_pose_twist(pose, msg.twist.twist, "pose.pose")
+    return x, stamp_to_ns(msg.header.stamp)
+
+
+# --- sequences: shared checks ----------------------------------------------------------------
+def _check_times(times_s: np.ndarray, field: str = "points") -> None:
+    if times_s.size and np.any(np.diff(times_s) <= 0.0):
+        i = int(np.argmax(np.diff(times_s) <= 0.0)) + 1
+        raise MessageRejected(
+            TIME_ORDER,
+            f"{field}[{i}].time_from_start",
+            f"{times_s[i]:.6f} s does not increase after {times_s[i - 1]:.6f} s",
+        )
+    if times_s.size and times_s[0] < 0.0:
+        raise MessageRejected(TIME_ORDER, f"{field}[0].time_from_start", "negative")
+
+
+# --- control trajectories: JointTrajectory --------------------------------------------------
+def controls_to_joint_trajectory(
+    times_s: Sequence[float],
+    values: np.ndarray,
+    joint_names: Sequence[str],
+    stamp_ns: int,
+    frame_id: str = "",
+) -> JointTrajectory:
+    """values (N, m) at offsets times_s (N,) after stamp_ns, for the m named joints."""
+    values = np.asarray(values, dtype=float)
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    msg.joint_names = list(joint_names)
+    for t, row in zip(times_s, values):
+        point = JointTrajectoryPoint()
+        point.positions = [float(v) for v in row]
+        point.time_from_start = s_to_duration(t)
+        msg.points.append(point)
+    return msg
+
+
+def joint_trajectory_to_controls(
+    msg: JointTrajectory, joint_names: Sequence[str]
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp_ns, times_s (N,), values (N, m)) in the order of `joint_names`, or MessageRejected.
+
+    Joints may arrive in any order but must be exactly the expected set."""
+    names = list(msg.joint_names)
+    if sorted(names) != sorted(joint_names) or len(set(names)) != len(names):
+        raise MessageRejected(JOINT_NAMES, "joint_names", f"{names}, expected {list(joint_names)}")
+    if not msg.points:
+        raise MessageRejected(EMPTY, "points", "no points")
+    order = [names.index(n) for n in joint_names]
+    values = np.empty((len(msg.points), len(joint_names)))
+    times = np.empty(len(msg.points))
+    for i, point in enumerate(msg.points):
+        if len(point.positions) != len(names):
+            raise MessageRejected(
+                LENGTH, f"points[{i}].positions", f"{len(point.positions)} values for {len(names)} joints"
+            )
+        row = require_finite(point.positions, f"points[{i}].positions")
+        values[i] = row[order]
+        times[i] = duration_to_s(point.time_from_start)
+    _check_times(times)
+    return stamp_to_ns(msg.header.stamp), times, values
+
+
+# --- state trajectories: MultiDOFJointTrajectory --------------------------------------------
+def states_to_multidof_trajectory(
+    times_s: Sequence[float], states_ned: np.ndarray, stamp_ns: int, joint_name: str
+) -> MultiDOFJointTrajectory:
+    """states_ned (N, 12) at offsets times_s (N,) after stamp_ns, for one body."""
+    states_ned = np.asarray(states_ned, dtype=float)
+    msg = MultiDOFJointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = contract.WORLD_FRAME
+    msg.joint_names = [joint_name]
+    for t, x in zip(times_s, states_ned):
+        point = MultiDOFJointTrajectoryPoint()
+        transform, twist = Transform(), Twist()
+        _fill_pose_twist(transform, twist, x)
+        point.transforms = [transform]
+        point.velocities = [twist]
+        point.time_from_start = s_to_duration(t)
+        msg.points.append(point)
+    return msg
+
+
+def multidof_trajectory_to_states(
+    msg: MultiDOFJointTrajectory, joint_name: str | None = None
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp_ns, times_s (N,), states_ned (N, 12)), or MessageRejected naming the field."""
+    if msg.header.frame_id not in ("", contract.WORLD_FRAME):
+        raise MessageRejected(
+            FRAME_ID, "header.frame_id", f"{msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}"
+        )
+    if len(msg.joint_names) != 1 or (joint_name is not None and msg.joint_names[0] != joint_name):
+        raise MessageRejected(
+            JOINT_NAMES, "joint_names", f"{list(msg.joint_names)}, expected [{joint_name!r}]"
+        )
+    if not msg.points:
+        raise MessageRejected(EMPTY, "points", "no points")
+    states = np.empty((len(msg.points), frames.STATE_SIZE))
+    times = np.empty(len(msg.points))
+    for i, point in enumerate(msg.points):
+        if len(point.transforms) != 1 or len(point.velocities) != 1:
+            raise MessageRejected(
+                LENGTH,
+                f"points[{i}].transforms",
+                f"{len(point.transforms)} transforms and {len(point.velocities)} velocities for 1 joint",
+            )
+        states[i] = _read_pose_twist(point.transforms[0], point.velocities[0], f"points[{i}].transforms[0]")
+        times[i] = duration_to_s(point.time_from_start)
+    _check_times(times)
+    return stamp_to_ns(msg.header.stamp), times, states
+
+
+# --- status ---------------------------------------------------------------------------------
+LEVEL_OK = DiagnosticStatus.OK
+LEVEL_WARN = DiagnosticStatus.WARN
+LEVEL_ERROR = DiagnosticStatus.ERROR
+
+
+def _format_value(v) -> str:
+    if isinstance(v, float):
+        return repr(v) if np.isfinite(v) else str(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_format_value(e) for e in v) + "]"
+    return str(v)
+
+
+def status_message(
+    name: str, values: dict, stamp_ns: int, level: int = LEVEL_OK, message: str = "", hardware_id: str = ""
+) -> DiagnosticArray:
+    """A DiagnosticArray with one status whose key-values are `values` (str() of each)."""
+    msg = DiagnosticArray()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    status = DiagnosticStatus()
+    status.level = bytes([level]) if isinstance(level, int) else level
+    status.name = name
+    status.message = message
+    status.hardware_id = hardware_id
+    status.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()]
+    msg.status = [status]
+    return msg
+
+
+def _parse_value(text: str):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    if text in ("True", "False"):
+        return text == "True"
+    return text
+
+
+def status_values(msg: DiagnosticArray) -> dict:
+    """{key: int | float | bool | str} of the first status, plus 'level', 'name' and 'message'."""
+    if not msg.status:
+        return {}
+    status = msg.status[0]
+    out = {kv.key: _parse_value(kv.value) for kv in status.values}
+    level = status.level
+    out["level"] = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+    out["name"] = status.name
+    out["message"] = status.message
+    return out

@@ -1,0 +1,184 @@
+"""Frames: NED/FRD (JSBSim, MAVLink, PX4, the dynamics cores) <-> ENU/FLU (ROS topics, REP-103/105).
+
+No ROS import: numpy only. Every function takes arrays of shape (..., n) so it converts a single
+state or a whole trajectory alike.
+
+The numeric 12-state of every core is the paper's, in NED/FRD:
+    x = [north_m, east_m, down_m, u_mps, v_mps, w_mps, roll_rad, pitch_rad, yaw_rad, p, q, r]
+with (u, v, w) and (p, q, r) in the body FRD frame and Euler angles ZYX (yaw, pitch, roll) from
+NED to FRD. Its ENU/FLU image, as carried on topics, is
+    [east_m, north_m, up_m, u_f, v_l, w_u, roll_flu, pitch_flu, yaw_enu, p_f, q_l, r_u].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+STATE_SIZE = 12
+# Slices into the 12-state, named once.
+POS = slice(0, 3)
+VEL_BODY = slice(3, 6)
+EULER = slice(6, 9)
+RATES_BODY = slice(9, 12)
+
+_SQRT_HALF = np.sqrt(0.5)
+# Rotation taking NED coordinates to ENU coordinates (swap x/y, negate z): a pi turn about (1,1,0)/sqrt2.
+Q_ENU_FROM_NED_WXYZ = np.array([0.0, _SQRT_HALF, _SQRT_HALF, 0.0])
+# Rotation taking FLU body coordinates to FRD (a pi turn about body x).
+Q_FRD_FROM_FLU_WXYZ = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+def wrap_angle_rad(angle):
+    """Wraps to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+# --- positions and vectors --------------------------------------------------------------------
+def ned_to_enu_position(p_ned):
+    """(north, east, down) -> (east, north, up). The map is its own inverse."""
+    p = np.asarray(p_ned, dtype=float)
+    return np.stack([p[..., 1], p[..., 0], -p[..., 2]], axis=-1)
+
+
+enu_to_ned_position = ned_to_enu_position
+
+
+def frd_to_flu_vector(v_frd):
+    """A body vector (velocity, rate, force) from FRD to FLU: (x, -y, -z). Its own inverse."""
+    v = np.asarray(v_frd, dtype=float)
+    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
+
+
+flu_to_frd_vector = frd_to_flu_vector
+
+
+# --- rotations -------------------------------------------------------------------------------
+def euler_to_rotation(roll, pitch, yaw):
+    """R (..., 3, 3) taking body coordinates to world coordinates, ZYX Euler angles."""
+    cr, sr = np.cos(roll), np.sin(roll)
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    rot = np.empty(np.broadcast(cr, cp, cy).shape + (3, 3))
+    rot[..., 0, 0] = cp * cy
+    rot[..., 0, 1] = sr * sp * cy - cr * sy
+    rot[..., 0, 2] = cr * sp * cy + sr * sy
+    rot[..., 1, 0] = cp * sy
+    rot[..., 1, 1] = sr * sp * sy + cr * cy
+    rot[..., 1, 2] = cr * sp * sy - sr * cy
+    rot[..., 2, 0] = -sp
+    rot[..., 2, 1] = sr * cp
+    rot[..., 2, 2] = cr * cp
+    return rot
+
+
+def rotation_to_euler(rot):
+    """ZYX Euler angles (roll, pitch, yaw) of R (..., 3, 3); pitch is clipped into [-pi/2, pi/2]."""
+    rot = np.asarray(rot, dtype=float)
+    roll = np.arctan2(rot[..., 2, 1], rot[..., 2, 2])
+    pitch = np.arcsin(np.clip(-rot[..., 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(rot[..., 1, 0], rot[..., 0, 0])
+    return roll, pitch, yaw
+
+
+def euler_to_quat_wxyz(roll, pitch, yaw):
+    """Unit quaternion (w, x, y, z) of ZYX Euler angles."""
+    cr, sr = np.cos(0.5 * np.asarray(roll)), np.sin(0.5 * np.asarray(roll))
+    cp, sp = np.cos(0.5 * np.asarray(pitch)), np.sin(0.5 * np.asarray(pitch))
+    cy, sy = np.cos(0.5 * np.asarray(yaw)), np.sin(0.5 * np.asarray(yaw))
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def quat_to_rotation(q_wxyz):
+    q = np.asarray(q_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    rot = np.empty(q.shape[:-1] + (3, 3))
+    rot[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    rot[..., 0, 1] = 2 * (x * y - w * z)
+    rot[..., 0, 2] = 2 * (x * z + w * y)
+    rot[..., 1, 0] = 2 * (x * y + w * z)
+    rot[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    rot[..., 1, 2] = 2 * (y * z - w * x)
+    rot[..., 2, 0] = 2 * (x * z - w * y)
+    rot[..., 2, 1] = 2 * (y * z + w * x)
+    rot[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return rot
+
+
+def quat_to_euler(q_wxyz):
+    return rotation_to_euler(quat_to_rotation(q_wxyz))
+
+
+def quat_multiply(a_wxyz, b_wxyz):
+    a = np.asarray(a_wxyz, dtype=float)
+    b = np.asarray(b_wxyz, dtype=float)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_ned_frd_to_enu_flu(q_ned_frd_wxyz):
+    """Attitude quaternion (body FRD -> world NED) to (body FLU -> world ENU): q_en * q * q_fl."""
+    q = quat_multiply(quat_multiply(Q_ENU_FROM_NED_WXYZ, q_ned_frd_wxyz), Q_FRD_FROM_FLU_WXYZ)
+    # Keep w >= 0 so equal attitudes give equal quaternions.
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def quat_enu_flu_to_ned_frd(q_enu_flu_wxyz):
+    # Both fixed rotations are pi turns, so each is its own inverse and the same formula applies.
+    return quat_ned_frd_to_enu_flu(q_enu_flu_wxyz)
+
+
+def euler_ned_frd_to_enu_flu(roll, pitch, yaw):
+    """ZYX Euler angles NED/FRD -> ENU/FLU: (roll, -pitch, pi/2 - yaw), yaw wrapped."""
+    return np.asarray(roll, dtype=float), -np.asarray(pitch, dtype=float), wrap_angle_rad(
+        0.5 * np.pi - np.asarray(yaw, dtype=float)
+    )
+
+
+def euler_enu_flu_to_ned_frd(roll, pitch, yaw):
+    # The same map: roll -> roll, pitch -> -pitch, yaw -> pi/2 - yaw is an involution.
+    return euler_ned_frd_to_enu_flu(roll, pitch, yaw)
+
+
+# --- whole states ----------------------------------------------------------------------------
+def state_ned_to_enu(x_ned):
+    """12-state NED/FRD -> its ENU/FLU image (see the module doc)."""
+    x = np.asarray(x_ned, dtype=float)
+    if x.shape[-1] != STATE_SIZE:
+        raise ValueError(f"state must have {STATE_SIZE} entries, got shape {x.shape}")
+    out = np.empty_like(x)
+    out[..., POS] = ned_to_enu_position(x[..., POS])
+    out[..., VEL_BODY] = frd_to_flu_vector(x[..., VEL_BODY])
+    roll, pitch, yaw = euler_ned_frd_to_enu_flu(x[..., 6], x[..., 7], x[..., 8])
+    out[..., 6], out[..., 7], out[..., 8] = roll, pitch, yaw
+    out[..., RATES_BODY] = frd_to_flu_vector(x[..., RATES_BODY])
+    return out
+
+
+def state_enu_to_ned(x_enu):
+    """Inverse of state_ned_to_enu (every part of the map is an involution)."""
+    return state_ned_to_enu(x_enu)
+
+
+def velocity_world_from_state_ned(x_ned):
+    """World NED velocity (..., 3) of a 12-state: R(euler) @ v_body."""
+    x = np.asarray(x_ned, dtype=float)
+    rot = euler_to_rotation(x[..., 6], x[..., 7], x[..., 8])
+    return np.einsum("...ij,...j->...i", rot, x[..., VEL_BODY])

@@ -1,0 +1,97 @@
+"""Small rclpy helpers every q2p node uses: parameters with descriptors, steady timers, entry points.
+
+Nodes stay thin: they declare their parameters with `declare_parameters`, check them at start-up
+(a bad value raises ParameterError naming the parameter), and run under `run_node`.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+
+class ParameterError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Param:
+    """One declared parameter: name, default (its type is the parameter's), description, range."""
+
+    name: str
+    default: Any
+    description: str
+    min: float | None = None
+    max: float | None = None
+    choices: Sequence[str] | None = None
+
+
+def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
+    """Declares each parameter with a descriptor and returns {name: value}, checked against its
+    range and choices (ROS checks ranges on set; we check the start-up values too)."""
+    values = {}
+    for p in params:
+        descriptor = ParameterDescriptor(description=p.description)
+        if p.choices:
+            descriptor.additional_constraints = "one of: " + ", ".join(p.choices)
+        if p.min is not None and p.max is not None and not isinstance(p.default, bool):
+            if isinstance(p.default, int):
+                descriptor.integer_range = [IntegerRange(from_value=int(p.min), to_value=int(p.max), step=0)]
+            elif isinstance(p.default, float):
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=float(p.min), to_value=float(p.max), step=0.0)
+                ]
+        try:
+            value = node.declare_parameter(p.name, p.default, descriptor).value
+        except Exception as exc:  # rclpy raises several types for bad overrides
+            raise ParameterError(f"parameter {p.name!r}: {exc}") from exc
+        if isinstance(p.default, float) and isinstance(value, int):
+            value = float(value)
+        if p.min is not None and isinstance(value, (int, float)) and value < p.min:
+            raise ParameterError(f"parameter {p.name!r} = {value} is below its minimum {p.min}")
+        if p.max is not None and isinstance(value, (int, float)) and value > p.max:
+            raise ParameterError(f"parameter {p.name!r} = {value} is above its maximum {p.max}")
+        if p.choices and value not in p.choices:
+            raise ParameterError(f"parameter {p.name!r} = {value!r} is not one of {list(p.choices)}")
+        values[p.name] = value
+    return values
+
+
+def steady_clock() -> Clock:
+    """A wall clock unaffected by sim time, for bounded waits and watchdogs in lock-step mode."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def uses_sim_time(node: Node) -> bool:
+    return bool(node.get_parameter("use_sim_time").value)
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """Entry point body: init, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+
+    A ParameterError exits with code 2 and a one-line message naming the parameter."""
+    rclpy.init(args=args if args is not None else sys.argv)
+    # SIGTERM (the launcher's stop) is handled like SIGINT: leave spin, destroy, exit 0.
+    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+    node = None
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ParameterError as exc:
+        print(f"[error] {exc}", file=sys.stderr, flush=True)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,47 @@
+"""Every test run gets its own ROS_DOMAIN_ID and localhost-only discovery, for the test process and
+every process it starts (they inherit os.environ, or take `ros_env` explicitly)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from q2p_msgs_py.ros_env import DomainLease, localhost_ros_env
+
+SHARED = Path(__file__).resolve().parents[2] / "shared"
+DATA_DIR = SHARED / "data"
+ALFA_DIR = DATA_DIR / "alfa-carbonz-2018-07-18-15-53-31"
+
+# Set before any test imports rclpy: the whole session is on loopback in a domain of its own.
+_SESSION_LEASE = DomainLease()
+os.environ.update(localhost_ros_env(_SESSION_LEASE.domain_id))
+
+
+@pytest.fixture(scope="session")
+def ros_domain_id() -> int:
+    return _SESSION_LEASE.domain_id
+
+
+@pytest.fixture
+def ros_env():
+    """A fresh domain for one test that starts processes, so a straggler of an earlier test can
+    never talk to it. Yields the environment to pass to subprocesses; os.environ follows it."""
+    lease = DomainLease()
+    saved = dict(os.environ)
+    env = lease.env()
+    os.environ.update(env)
+    try:
+        yield env
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+        lease.release()
+
+
+@pytest.fixture(scope="session")
+def alfa_dir() -> Path:
+    if not ALFA_DIR.is_dir():
+        raise FileNotFoundError(f"the ALFA flight is expected in {ALFA_DIR} (../shared/data beside the repo)")
+    return ALFA_DIR
