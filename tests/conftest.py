@@ -7,7 +7,6 @@ import os
 from pathlib import Path
 
 import pytest
-
 from q2p_msgs_py.ros_env import DomainLease, localhost_ros_env
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"

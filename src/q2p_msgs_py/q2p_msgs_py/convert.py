@@ -13,7 +13,7 @@ Numeric states are the cores' NED/FRD 12-states (frames.py). Times are integer n
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -147,7 +147,7 @@ def controls_to_joint_trajectory(
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = frame_id
     msg.joint_names = list(joint_names)
-    for t, row in zip(times_s, values):
+    for t, row in zip(times_s, values, strict=True):
         point = JointTrajectoryPoint()
         point.positions = [float(v) for v in row]
         point.time_from_start = s_to_duration(t)
@@ -191,7 +191,7 @@ def states_to_multidof_trajectory(
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = contract.WORLD_FRAME
     msg.joint_names = [joint_name]
-    for t, x in zip(times_s, states_ned):
+    for t, x in zip(times_s, states_ned, strict=True):
         point = MultiDOFJointTrajectoryPoint()
         transform, twist = Transform(), Twist()
         _fill_pose_twist(transform, twist, x)
@@ -232,9 +232,10 @@ def multidof_trajectory_to_states(
 
 
 # --- status ---------------------------------------------------------------------------------
-LEVEL_OK = DiagnosticStatus.OK
-LEVEL_WARN = DiagnosticStatus.WARN
-LEVEL_ERROR = DiagnosticStatus.ERROR
+# DiagnosticStatus levels as ints (the message field is a byte).
+LEVEL_OK = 0
+LEVEL_WARN = 1
+LEVEL_ERROR = 2
 
 
 def _format_value(v) -> str:

@@ -8,7 +8,7 @@ its last good input and goes on.
 from __future__ import annotations
 
 from collections import Counter
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
