@@ -1,0 +1,97 @@
+"""QuadParams: the platform's constants, with units, loadable from a YAML mapping or ROS parameters.
+
+No ROS import. The defaults size the quad to the X8's flight envelope (paper, "Simulation"):
+
+* thrust-to-weight 2.0: max_thrust_per_motor_n = 2 m g / 4 = 9.81 N for m = 2.0 kg, so hover is
+  at u_i = 0.5 and there is as much authority above hover as below it.
+* 18 m/s level flight (the X8's cruise). Drag is linear in the air-relative body velocity,
+  F = -k * v_air_body, with k = (0.40, 0.40, 0.60) N/(m/s). In steady level flight at V the body-x
+  balance m g sin(tilt) = k_x V cos(tilt) gives tan(tilt) = k_x V / (m g) = 0.40 * 18 / 19.62, so a
+  tilt of 20.1 deg, and the body-z balance T = m g cos(tilt) + k_z V sin(tilt) = 22.1 N = 1.13 m g,
+  that is u_i = 0.56: it leaves 0.44 of each motor for climbing and manoeuvring. At the MPC's
+  larger excursions (the X8 at 25 m/s) the tilt is 27 deg and u_i = 0.61, still unsaturated.
+* arm 0.25 m (centre to motor) and inertia (0.03, 0.03, 0.05) kg m^2: a typical 2 kg, 500 mm quad.
+* yaw_moment_per_thrust_m = 0.016: reaction torque of a prop per newton of its thrust.
+* angular_drag_nm_per_radps = 0.01 each axis: a small rate damping (props' in-plane drag).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+_VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps")
+_DEFAULT_MASS_KG = 2.0
+_DEFAULT_GRAVITY_MPS2 = 9.81
+_DEFAULT_THRUST_TO_WEIGHT = 2.0
+
+
+@dataclass(frozen=True)
+class QuadParams:
+    """The vehicle's constants. Vectors are body FRD (x, y, z) tuples."""
+
+    mass_kg: float = _DEFAULT_MASS_KG
+    arm_length_m: float = 0.25  # centre to each motor (an X: motors at +-45 deg from body x)
+    inertia_kg_m2: tuple[float, float, float] = (0.03, 0.03, 0.05)  # Ixx, Iyy, Izz (principal)
+    max_thrust_per_motor_n: float = (
+        _DEFAULT_THRUST_TO_WEIGHT * _DEFAULT_MASS_KG * _DEFAULT_GRAVITY_MPS2 / 4.0
+    )
+    yaw_moment_per_thrust_m: float = 0.016  # reaction torque [N m] per newton of thrust
+    linear_drag_n_per_mps: tuple[float, float, float] = (0.40, 0.40, 0.60)
+    angular_drag_nm_per_radps: tuple[float, float, float] = (0.01, 0.01, 0.01)
+    gravity_mps2: float = _DEFAULT_GRAVITY_MPS2
+
+    def __post_init__(self):
+        # Normalise vectors to float tuples (YAML and ROS give lists) and check ranges once here.
+        for name in _VECTOR_FIELDS:
+            value = tuple(float(v) for v in getattr(self, name))
+            if len(value) != 3:
+                raise ValueError(f"{name} needs 3 entries (body x, y, z), got {len(value)}")
+            object.__setattr__(self, name, value)
+        for field in dataclasses.fields(self):
+            if field.name not in _VECTOR_FIELDS:
+                object.__setattr__(self, field.name, float(getattr(self, field.name)))
+        positive = ("mass_kg", "arm_length_m", "max_thrust_per_motor_n", "gravity_mps2")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if not math.isfinite(self.yaw_moment_per_thrust_m) or self.yaw_moment_per_thrust_m < 0.0:
+            raise ValueError(f"yaw_moment_per_thrust_m must be >= 0, got {self.yaw_moment_per_thrust_m}")
+        if not all(math.isfinite(v) and v > 0.0 for v in self.inertia_kg_m2):
+            raise ValueError(f"inertia_kg_m2 entries must be > 0, got {self.inertia_kg_m2}")
+        for name in ("linear_drag_n_per_mps", "angular_drag_nm_per_radps"):
+            if not all(math.isfinite(v) and v >= 0.0 for v in getattr(self, name)):
+                raise ValueError(f"{name} entries must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def weight_n(self) -> float:
+        return self.mass_kg * self.gravity_mps2
+
+    @property
+    def hover_fraction(self) -> float:
+        """u_i that holds hover with all four motors equal: m g / (4 T_max)."""
+        return self.weight_n / (4.0 * self.max_thrust_per_motor_n)
+
+    @property
+    def thrust_to_weight(self) -> float:
+        return 4.0 * self.max_thrust_per_motor_n / self.weight_n
+
+    @classmethod
+    def from_mapping(cls, values: Mapping) -> QuadParams:
+        """Builds from a dict (YAML, ROS params); missing keys keep defaults, unknown keys raise."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        for key in values:
+            if key not in known:
+                raise ValueError(f"unknown QuadParams key {key!r} (known: {', '.join(sorted(known))})")
+        return cls(**dict(values))
+
+    def to_dict(self) -> dict:
+        """Plain floats and lists (YAML / ROS-parameter friendly); from_mapping round-trips it."""
+        out = {}
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            out[field.name] = list(value) if isinstance(value, tuple) else value
+        return out
