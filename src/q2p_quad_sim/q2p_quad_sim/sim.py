@@ -1,0 +1,165 @@
+"""QuadSim: the platform simulator's state and step. No ROS import.
+
+What the simulator has and the MPC's model does not (the paper, "Experiments"): a first-order motor
+lag, seeded sensor noise on what is published, and a constant wind. The equations themselves are
+dynamics.state_derivative, the same ones the MPC optimises.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import dynamics
+from .params import QuadParams
+
+DEFAULT_MOTOR_LAG_S = 1.0 / 30.0  # the paper's T_lag
+
+
+def lag_coefficient(dt_s: float, lag_s: float) -> float:
+    """a = dt / (dt + T_lag) of y_t = (1 - a) y_{t-1} + a u_t (the paper's filter)."""
+    return dt_s / (dt_s + lag_s)
+
+
+@dataclass(frozen=True)
+class OdomNoise:
+    """Standard deviations of the white Gaussian noise added to the published state (not the true
+    one). Attitude noise is added to the Euler angles."""
+
+    position_m: float = 0.0
+    velocity_mps: float = 0.0
+    attitude_rad: float = 0.0
+    rate_radps: float = 0.0
+
+    def __post_init__(self):
+        for name in ("position_m", "velocity_mps", "attitude_rad", "rate_radps"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"noise {name} must be >= 0, got {getattr(self, name)}")
+
+    @property
+    def enabled(self) -> bool:
+        return any(v > 0.0 for v in (self.position_m, self.velocity_mps, self.attitude_rad, self.rate_radps))
+
+    def std_vector(self) -> np.ndarray:
+        return np.repeat([self.position_m, self.velocity_mps, self.attitude_rad, self.rate_radps], 3)
+
+
+class QuadSim:
+    """The simulated platform: true 12-state (NED/FRD), motor outputs, integrator, lag, wind, noise.
+
+    step(u, dt_s) holds the commanded thrust fractions u over dt_s, integrated in `substeps` equal
+    steps; the motor lag (when on) filters u once per substep with that substep's a.
+    """
+
+    def __init__(
+        self,
+        params: QuadParams | None = None,
+        integrator: str = "rk4",
+        substeps: int = 1,
+        motor_lag: bool = False,
+        motor_lag_s: float = DEFAULT_MOTOR_LAG_S,
+        wind_ned_mps: Sequence[float] = (0.0, 0.0, 0.0),
+        noise: OdomNoise | None = None,
+        seed: int = 0,
+        x0_ned: Sequence[float] | None = None,
+    ):
+        if integrator not in dynamics.INTEGRATORS:
+            raise ValueError(f"integrator {integrator!r} is not one of {sorted(dynamics.INTEGRATORS)}")
+        if int(substeps) < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        if not motor_lag_s > 0.0:
+            raise ValueError(f"motor_lag_s must be > 0, got {motor_lag_s}")
+        self.params = params if params is not None else QuadParams()
+        self.integrator = integrator
+        self._step_fn = dynamics.INTEGRATORS[integrator]
+        self.substeps = int(substeps)
+        self.motor_lag = bool(motor_lag)
+        self.motor_lag_s = float(motor_lag_s)
+        wind = np.asarray(wind_ned_mps, dtype=float)
+        if wind.shape != (3,) or not np.all(np.isfinite(wind)):
+            raise ValueError(f"wind_ned_mps must be 3 finite values, got {wind_ned_mps}")
+        # None keeps the still-air fast path (no R^T wind terms).
+        self.wind_ned_mps = wind if np.any(wind != 0.0) else None
+        self.noise = noise if noise is not None else OdomNoise()
+        self._rng = np.random.default_rng(seed)
+        self._noise_std = self.noise.std_vector()
+        self.reset(x0_ned)
+
+    def reset(self, x0_ned: Sequence[float] | None = None, motor_output: Sequence[float] | None = None):
+        """Sets the state (default: at rest at the origin) and the motors' outputs (default: hover,
+        so a spawn in flight starts without a lag transient)."""
+        x = np.zeros(dynamics.STATE_SIZE) if x0_ned is None else np.array(x0_ned, dtype=float)
+        if x.shape != (dynamics.STATE_SIZE,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x0_ned must be {dynamics.STATE_SIZE} finite values")
+        self._x = x
+        self._y = (
+            dynamics.hover_command(self.params)
+            if motor_output is None
+            else np.array(motor_output, dtype=float)
+        )
+        self.time_s = 0.0
+
+    @property
+    def state(self) -> np.ndarray:
+        """The true 12-state NED/FRD (a copy)."""
+        return self._x.copy()
+
+    @property
+    def motor_output(self) -> np.ndarray:
+        """What the motors produce now: the lagged command (= the last command with the lag off)."""
+        return self._y.copy()
+
+    def _f(self, x, u):
+        return dynamics.numeric_dynamics(x, u, self.params, self.wind_ned_mps)
+
+    def step(self, u: Sequence[float], dt_s: float) -> np.ndarray:
+        """Advances by dt_s holding command u (4 thrust fractions, clipped to [0, 1]); returns the state."""
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        h = dt_s / self.substeps
+        a = lag_coefficient(h, self.motor_lag_s) if self.motor_lag else 1.0
+        x = self._x
+        for _ in range(self.substeps):
+            self._y = (1.0 - a) * self._y + a * u
+            x = self._step_fn(self._f, x, self._y, h)
+        if not np.all(np.isfinite(x)):
+            raise FloatingPointError(f"state diverged at t = {self.time_s:.3f} s: {x}")
+        self._x = x
+        self.time_s += dt_s
+        return self.state
+
+    def measured_state(self) -> np.ndarray:
+        """The state as published: the true state plus the seeded noise (if any); yaw wrapped."""
+        x = self._x.copy()
+        if self.noise.enabled:
+            x += self._rng.normal(0.0, 1.0, dynamics.STATE_SIZE) * self._noise_std
+        x[8] = (x[8] + np.pi) % (2.0 * np.pi) - np.pi
+        return x
+
+
+def level_state_from_world_velocity(
+    position_ned_m: Sequence[float], yaw_rad: float, velocity_ned_mps: Sequence[float]
+) -> np.ndarray:
+    """A level (roll = pitch = 0), non-rotating 12-state at a position, heading and world velocity:
+    the engagement spawn."""
+    x = np.zeros(dynamics.STATE_SIZE)
+    x[0:3] = position_ned_m
+    x[8] = yaw_rad
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    vn, ve, vd = (float(v) for v in velocity_ned_mps)
+    # Body FRD velocity of a level body: R_z(yaw)^T v_ned.
+    x[3:6] = (c * vn + s * ve, -s * vn + c * ve, vd)
+    return x
+
+
+def integrate_plan(sim: QuadSim, command_at, t_from_ns: int, t_to_ns: int, dt_ns: int) -> int:
+    """Integrates sim from t_from_ns to t_to_ns in steps of dt_ns (the last one shorter if needed),
+    applying command_at(t_ns) (the zero-order hold of the plan) at the start of each step.
+    Returns t_to_ns."""
+    t_ns = int(t_from_ns)
+    while t_ns < t_to_ns:
+        h_ns = min(int(dt_ns), int(t_to_ns) - t_ns)
+        sim.step(command_at(t_ns), h_ns * 1e-9)
+        t_ns += h_ns
+    return t_ns

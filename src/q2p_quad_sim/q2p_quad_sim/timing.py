@@ -1,0 +1,109 @@
+"""When quad_sim steps: the lock-step tick protocol (docs/lockstep.md) and the real-time late-command
+count, as plain state machines with the wall time passed in. No ROS import.
+
+Lock-step, as the clock owner: tick k is t_k = k * tick_ns. The node publishes /clock t_k and odom
+t_k, then waits for the motor command stamped t_k; when it arrives (or the bounded wait runs out: a
+deadline miss, and the sim follows the plan it holds) it integrates to t_{k+1}. Before the first
+command it re-publishes t_0 every `republish_period_s` of wall time, bounded by startup_timeout_s.
+"""
+
+from __future__ import annotations
+
+STARTUP = "startup"  # publishing t_0, waiting for the first command
+RUNNING = "running"
+FAILED = "failed"  # startup timed out
+
+REPUBLISH = "republish"
+STEP = "step"
+STARTUP_TIMEOUT = "startup_timeout"
+
+
+class LockstepLoop:
+    def __init__(
+        self,
+        tick_ns: int,
+        timeout_s: float,
+        startup_timeout_s: float,
+        republish_period_s: float = 0.5,
+    ):
+        if tick_ns <= 0:
+            raise ValueError("tick_ns must be > 0")
+        self.tick_ns = int(tick_ns)
+        self.timeout_s = float(timeout_s)
+        self.startup_timeout_s = float(startup_timeout_s)
+        self.republish_period_s = float(republish_period_s)
+        self.tick_index = 0
+        self.phase = STARTUP
+        self.deadline_misses = 0
+        self._started_wall_s: float | None = None
+        self._last_publish_wall_s = 0.0
+        self._waiting_since_wall_s = 0.0
+        self._step_pending = False
+
+    @property
+    def t_ns(self) -> int:
+        """The current tick's time t_k."""
+        return self.tick_index * self.tick_ns
+
+    def start(self, now_wall_s: float) -> None:
+        """Call right after publishing t_0 the first time."""
+        self._started_wall_s = now_wall_s
+        self._last_publish_wall_s = now_wall_s
+        self._waiting_since_wall_s = now_wall_s
+
+    def on_command(self, stamp_ns: int) -> bool:
+        """A good motor command arrived; True when it is the input of the current tick (step now)."""
+        if self.phase == FAILED or stamp_ns < self.t_ns:
+            return False
+        self.phase = RUNNING
+        return True
+
+    def poll(self, now_wall_s: float) -> str | None:
+        """Called on the steady timer: REPUBLISH t_0, STEP on a deadline miss, STARTUP_TIMEOUT, or None."""
+        if self._started_wall_s is None or self.phase == FAILED:
+            return None
+        if self.phase == STARTUP:
+            if now_wall_s - self._started_wall_s > self.startup_timeout_s:
+                self.phase = FAILED
+                return STARTUP_TIMEOUT
+            if now_wall_s - self._last_publish_wall_s >= self.republish_period_s:
+                self._last_publish_wall_s = now_wall_s
+                return REPUBLISH
+            return None
+        if now_wall_s - self._waiting_since_wall_s > self.timeout_s:
+            self.deadline_misses += 1
+            return STEP
+        return None
+
+    def advance(self, now_wall_s: float) -> int:
+        """The step to t_{k+1} is done and t_{k+1} published: now wait for its command."""
+        self.tick_index += 1
+        self._waiting_since_wall_s = now_wall_s
+        self._last_publish_wall_s = now_wall_s
+        return self.t_ns
+
+
+class LateCommandCounter:
+    """Real time: a control period (tick) that ends without a new command counts one late command.
+    Nothing is counted before the first command."""
+
+    def __init__(self, tick_ns: int):
+        self.tick_ns = int(tick_ns)
+        self.late_commands = 0
+        self._next_boundary_ns: int | None = None
+        self._fresh = False
+
+    def on_command(self, now_ns: int) -> None:
+        if self._next_boundary_ns is None:
+            self._next_boundary_ns = now_ns + self.tick_ns
+        self._fresh = True
+
+    def on_time(self, now_ns: int) -> None:
+        """Advance the bookkeeping to now_ns (call as the sim integrates)."""
+        if self._next_boundary_ns is None:
+            return
+        while now_ns >= self._next_boundary_ns:
+            if not self._fresh:
+                self.late_commands += 1
+            self._fresh = False
+            self._next_boundary_ns += self.tick_ns
