@@ -1,0 +1,345 @@
+"""quad_sim_node: the simulated platform on topics (thin: parameters, conversions, timers).
+
+Takes /q2p/platform/motor_command, publishes /q2p/platform/odom and /q2p/platform/status, and in
+lock-step (lockstep: true) owns /clock and follows docs/lockstep.md: publish /clock t_k and odom
+t_k, wait (bounded) for the motor command stamped t_k, integrate to t_{k+1}. In real time it
+integrates up to the node clock's now on a timer at odom_rate_hz. The physics is QuadSim (sim.py),
+the plan logic PlanFollower (plan.py), the tick bookkeeping timing.py.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import rclpy
+from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, steady_clock
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from rclpy.node import Node
+
+from q2p_msgs_py import contract, convert, frames
+
+from . import dynamics, timing
+from .params import QuadParams
+from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
+from .sim import DEFAULT_MOTOR_LAG_S, OdomNoise, QuadSim, integrate_plan, level_state_from_world_velocity
+
+NODE_NAME = "quad_sim"
+EXIT_STARTUP_TIMEOUT = 3
+_LOCKSTEP_POLL_S = 0.002  # steady-timer period of the lock-step watchdog (deadline, t_0 re-send)
+_STATUS_PERIOD_S = 0.5  # wall time between latched status messages
+_DEFAULTS = QuadParams()
+
+VEHICLE_PARAMS = [
+    Param("mass_kg", _DEFAULTS.mass_kg, "vehicle mass [kg]", 0.05, 100.0),
+    Param("arm_length_m", _DEFAULTS.arm_length_m, "centre-to-motor distance, quad X [m]", 0.01, 5.0),
+    Param("inertia_kg_m2", list(_DEFAULTS.inertia_kg_m2), "principal inertia Ixx, Iyy, Izz, body FRD [kg m^2]"),
+    Param(
+        "max_thrust_per_motor_n",
+        _DEFAULTS.max_thrust_per_motor_n,
+        "thrust of one motor at u = 1 [N] (default: thrust-to-weight 2)",
+        0.01,
+        1000.0,
+    ),
+    Param("yaw_moment_per_thrust_m", _DEFAULTS.yaw_moment_per_thrust_m, "rotor reaction torque per newton [m]", 0.0, 1.0),
+    Param(
+        "linear_drag_n_per_mps",
+        list(_DEFAULTS.linear_drag_n_per_mps),
+        "linear drag on the air-relative body FRD velocity, x y z [N/(m/s)]",
+    ),
+    Param(
+        "angular_drag_nm_per_radps",
+        list(_DEFAULTS.angular_drag_nm_per_radps),
+        "rate damping, body p q r [N m/(rad/s)]",
+    ),
+    Param("gravity_mps2", _DEFAULTS.gravity_mps2, "gravity [m/s^2]", 0.1, 100.0),
+]
+
+SIM_PARAMS = [
+    Param("integrator", "rk4", "integration scheme", choices=("rk4", "euler2")),
+    Param("sim_dt_s", 0.005, "integration step [s]; tick_period_s must be a multiple of it", 1e-4, 0.1),
+    Param("substeps", 1, "integrator substeps per sim_dt_s step", 1, 100),
+    Param("motor_lag", False, "first-order motor lag y = (1-a) y + a u, a = dt/(dt+T_lag) (not in the MPC model)"),
+    Param("motor_lag_s", DEFAULT_MOTOR_LAG_S, "T_lag of the motor lag [s]", 1e-4, 5.0),
+    Param("noise_position_std_m", 0.0, "std of the noise on the published position [m]", 0.0, 100.0),
+    Param("noise_velocity_std_mps", 0.0, "std of the noise on the published body velocity [m/s]", 0.0, 100.0),
+    Param("noise_attitude_std_rad", 0.0, "std of the noise on the published Euler angles [rad]", 0.0, 3.0),
+    Param("noise_rate_std_radps", 0.0, "std of the noise on the published body rates [rad/s]", 0.0, 100.0),
+    Param("noise_seed", 0, "seed of the odometry noise", 0, 2**31 - 1),
+    Param("wind_enu_mps", [0.0, 0.0, 0.0], "constant wind (air velocity) in map ENU: east, north, up [m/s]"),
+    Param("initial_position_enu_m", [0.0, 0.0, 0.0], "spawn position in map ENU [m]"),
+    Param("initial_yaw_enu_rad", 0.0, "spawn heading, ENU yaw (0 = facing east, CCW positive) [rad]", -7.0, 7.0),
+    Param("initial_velocity_enu_mps", [0.0, 0.0, 0.0], "spawn velocity in map ENU (level attitude) [m/s]"),
+    Param(
+        "engage_from_target",
+        False,
+        "spawn at the target's first /q2p/target/odom: same position, heading, world velocity, level",
+    ),
+    Param("lockstep", False, "own /clock and step only when the tick's motor command arrived (docs/lockstep.md)"),
+    Param("lockstep_timeout_s", 1.0, "bounded wait for a tick's motor command (wall) [s]", 0.001, 600.0),
+    Param("startup_timeout_s", 60.0, "wall time allowed for the first command / target odometry [s]", 0.1, 3600.0),
+    Param("tick_period_s", 0.02, "lock-step tick = the MPC control period [s]", 0.001, 1.0),
+    Param("odom_rate_hz", 50.0, "odometry rate in real time [Hz]", 1.0, 1000.0),
+    Param(
+        "command_clip_tolerance",
+        DEFAULT_CLIP_TOLERANCE,
+        "motor values outside [0,1] by at most this are clipped (counted); further out rejects the command",
+        0.0,
+        1.0,
+    ),
+]
+
+
+def _vector3(values: dict, name: str) -> np.ndarray:
+    v = np.asarray(values[name], dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ParameterError(f"parameter {name!r} needs 3 finite values, got {values[name]!r}")
+    return v
+
+
+class QuadSimNode(Node):
+    def __init__(self, node_name: str = NODE_NAME):
+        super().__init__(node_name)
+        p = declare_parameters(self, VEHICLE_PARAMS + SIM_PARAMS)
+        self.cfg = p
+        try:
+            self.params = QuadParams.from_mapping({q.name: p[q.name] for q in VEHICLE_PARAMS})
+        except ValueError as exc:
+            raise ParameterError(f"vehicle parameters: {exc}") from exc
+        self.dt_ns = convert.s_to_ns(p["sim_dt_s"])
+        self.tick_ns = convert.s_to_ns(p["tick_period_s"])
+        if self.tick_ns % self.dt_ns:
+            raise ParameterError(
+                f"parameter 'tick_period_s' = {p['tick_period_s']} is not a multiple of sim_dt_s = {p['sim_dt_s']}"
+            )
+        noise = OdomNoise(
+            p["noise_position_std_m"], p["noise_velocity_std_mps"], p["noise_attitude_std_rad"], p["noise_rate_std_radps"]
+        )
+        self.sim = QuadSim(
+            self.params,
+            integrator=p["integrator"],
+            substeps=p["substeps"],
+            motor_lag=p["motor_lag"],
+            motor_lag_s=p["motor_lag_s"],
+            wind_ned_mps=frames.enu_to_ned_position(_vector3(p, "wind_enu_mps")),
+            noise=noise,
+            seed=p["noise_seed"],
+            x0_ned=self._initial_state_from_params(p),
+        )
+        self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        self.lockstep = bool(p["lockstep"])
+        self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"])
+        self.late = timing.LateCommandCounter(self.tick_ns)
+        self.exit_code = 0
+        self.sim_time_ns: int | None = None  # None until the clock starts (after engagement)
+        self.commands_received = 0
+        self._last_odom = None
+        self._last_clock = None
+        self._steady = steady_clock()
+        self._startup_wall_s = self._wall_s()
+        self._engaged = not p["engage_from_target"]
+
+        self.odom_pub = self.create_publisher(
+            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
+        )
+        self.status_pub = self.create_publisher(
+            contract.PLATFORM_STATUS.msg_type, contract.PLATFORM_STATUS.name, contract.PLATFORM_STATUS.qos.to_ros()
+        )
+        self.clock_pub = None
+        if self.lockstep:
+            self.clock_pub = self.create_publisher(
+                contract.CLOCK.msg_type, contract.CLOCK.name, contract.CLOCK.qos.to_ros()
+            )
+        self.create_subscription(
+            contract.MOTOR_COMMAND.msg_type,
+            contract.MOTOR_COMMAND.name,
+            self._on_motor_command,
+            contract.MOTOR_COMMAND.qos.to_ros(),
+        )
+        if not self._engaged:
+            self._target_sub = self.create_subscription(
+                contract.TARGET_ODOM.msg_type,
+                contract.TARGET_ODOM.name,
+                self._on_target_odom,
+                contract.TARGET_ODOM.qos.to_ros(),
+            )
+        # Lock-step runs on the steady clock (sim time is what this node makes); real time on the
+        # node clock, so odometry stamps are the node's now.
+        if self.lockstep:
+            self.create_timer(_LOCKSTEP_POLL_S, self._on_lockstep_timer, clock=self._steady)
+        else:
+            self.create_timer(1.0 / p["odom_rate_hz"], self._on_realtime_timer)
+        self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
+        self.get_logger().info(
+            f"quad_sim: {'lock-step clock owner' if self.lockstep else 'real time'}, integrator "
+            f"{p['integrator']}, dt {p['sim_dt_s']} s, motor lag {'on' if p['motor_lag'] else 'off'}, "
+            f"thrust-to-weight {self.params.thrust_to_weight:.2f}, hover u {self.params.hover_fraction:.3f}"
+        )
+        if self._engaged and self.lockstep:
+            self._start_lockstep()
+
+    # --- set-up -----------------------------------------------------------------------------
+    @staticmethod
+    def _initial_state_from_params(p: dict) -> np.ndarray:
+        position_ned = frames.enu_to_ned_position(_vector3(p, "initial_position_enu_m"))
+        velocity_ned = frames.enu_to_ned_position(_vector3(p, "initial_velocity_enu_mps"))
+        yaw_ned = float(frames.wrap_angle_rad(0.5 * np.pi - p["initial_yaw_enu_rad"]))
+        return level_state_from_world_velocity(position_ned, yaw_ned, velocity_ned)
+
+    def _wall_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _on_target_odom(self, msg) -> None:
+        if self._engaged:
+            return
+        try:
+            x_target, _stamp = convert.state_ned_from_odometry(msg)
+        except MessageRejected as exc:
+            self.rejections.reject("target odometry", exc)
+            return
+        v_world_ned = frames.velocity_world_from_state_ned(x_target)
+        self.sim.reset(level_state_from_world_velocity(x_target[0:3], x_target[8], v_world_ned))
+        self._engaged = True
+        self.destroy_subscription(self._target_sub)
+        self.get_logger().info(
+            f"engaged at the target: NED position {np.round(x_target[0:3], 2).tolist()} m, "
+            f"yaw {np.degrees(x_target[8]):.1f} deg, world velocity {np.round(v_world_ned, 2).tolist()} m/s"
+        )
+        if self.lockstep:
+            self._start_lockstep()
+
+    def _check_startup_timeout(self) -> bool:
+        if self._wall_s() - self._startup_wall_s <= self.cfg["startup_timeout_s"]:
+            return False
+        self._fail(f"no target odometry within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
+        return True
+
+    def _fail(self, reason: str) -> None:
+        self.get_logger().error(f"quad_sim stops: {reason}")
+        self.exit_code = EXIT_STARTUP_TIMEOUT
+        self._publish_status(level=convert.LEVEL_ERROR, message=reason)
+        rclpy.try_shutdown(context=self.context)
+
+    # --- commands ---------------------------------------------------------------------------
+    def _on_motor_command(self, msg) -> None:
+        try:
+            stamp_ns, times_s, values = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
+            self.follower.accept(stamp_ns, times_s, values)
+        except MessageRejected as exc:
+            self.rejections.reject("motor command", exc)
+            return
+        self.commands_received += 1
+        if self.sim_time_ns is None:
+            return
+        if self.lockstep:
+            if self._engaged and self.loop.on_command(stamp_ns):
+                self._step_tick()
+        else:
+            self.late.on_command(self.sim_time_ns)
+
+    # --- lock-step ----------------------------------------------------------------------------
+    def _start_lockstep(self) -> None:
+        self.sim_time_ns = self.loop.t_ns
+        self._publish_tick()
+        self.loop.start(self._wall_s())
+
+    def _publish_tick(self) -> None:
+        clock = contract.CLOCK.msg_type()
+        clock.clock = convert.ns_to_stamp(self.sim_time_ns)
+        self._last_clock = clock
+        self.clock_pub.publish(clock)
+        self._publish_odom()
+
+    def _step_tick(self) -> None:
+        t_next = self.loop.t_ns + self.tick_ns
+        integrate_plan(self.sim, self.follower.command_at, self.sim_time_ns, t_next, self.dt_ns)
+        self.sim_time_ns = t_next
+        self.loop.advance(self._wall_s())
+        self._publish_tick()
+
+    def _on_lockstep_timer(self) -> None:
+        if not self._engaged:
+            self._check_startup_timeout()
+            return
+        action = self.loop.poll(self._wall_s())
+        if action == timing.REPUBLISH:
+            # Re-send exactly what was sent for t_0: a late subscriber gets the same tick.
+            self.clock_pub.publish(self._last_clock)
+            self.odom_pub.publish(self._last_odom)
+        elif action == timing.STEP:
+            self._step_tick()  # a deadline miss: follow the plan held
+        elif action == timing.STARTUP_TIMEOUT:
+            self._fail(f"no motor command within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
+
+    # --- real time ------------------------------------------------------------------------------
+    def _on_realtime_timer(self) -> None:
+        if not self._engaged:
+            self._check_startup_timeout()
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        if self.sim_time_ns is None:
+            self.sim_time_ns = now_ns
+        # Integrate in sim_dt steps up to now; a stall longer than 0.5 s is skipped, not replayed.
+        if now_ns - self.sim_time_ns > 500_000_000:
+            self.sim_time_ns = now_ns - self.dt_ns
+        target_ns = self.sim_time_ns + ((now_ns - self.sim_time_ns) // self.dt_ns) * self.dt_ns
+        t_ns = self.sim_time_ns
+        while t_ns < target_ns:
+            self.sim.step(self.follower.command_at(t_ns), self.dt_ns * 1e-9)
+            t_ns += self.dt_ns
+            self.late.on_time(t_ns)
+        self.sim_time_ns = t_ns
+        self._publish_odom()
+
+    # --- outputs -----------------------------------------------------------------------------
+    def _publish_odom(self) -> None:
+        self._last_odom = convert.odometry_from_state_ned(self.sim.measured_state(), self.sim_time_ns)
+        self.odom_pub.publish(self._last_odom)
+
+    def status_values(self) -> dict:
+        t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
+        values = {
+            "phase": (self.loop.phase if self.lockstep else "running") if self._engaged else "engaging",
+            "sim_time_s": t_ns * 1e-9,
+            "tick": self.loop.tick_index if self.lockstep else t_ns // self.tick_ns,
+            "lockstep": self.lockstep,
+            "integrator": self.sim.integrator,
+            "motor_lag": self.sim.motor_lag,
+            "motor_lag_s": self.sim.motor_lag_s,
+            "commands_received": self.commands_received,
+            "commands_accepted": self.follower.commands_accepted,
+            "late_commands": self.loop.deadline_misses if self.lockstep else self.late.late_commands,
+            "deadline_misses": self.loop.deadline_misses,
+            "clipped_commands": self.follower.clipped_commands,
+            "holding_last_point": self.follower.holding_last_point(t_ns),
+            "past_plan_end_steps": self.follower.past_end_steps,
+            "plan_stamp_ns": -1 if self.follower.stamp_ns is None else self.follower.stamp_ns,
+        }
+        values.update(self.rejections.as_dict())
+        return values
+
+    def _publish_status(self, level: int = convert.LEVEL_OK, message: str = "") -> None:
+        t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
+        values = self.status_values()
+        if level == convert.LEVEL_OK and (values["late_commands"] or self.rejections.total):
+            level = convert.LEVEL_WARN
+        self.status_pub.publish(convert.status_message(NODE_NAME, values, t_ns, level, message))
+
+
+def main(args=None) -> int:
+    built = []
+
+    def factory():
+        node = QuadSimNode()
+        built.append(node)
+        return node
+
+    code = run_node(factory, args)
+    if code == 0 and built and built[0].exit_code:
+        code = built[0].exit_code
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())
