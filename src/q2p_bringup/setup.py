@@ -14,6 +14,7 @@ setup(
         # The profiles and scenarios live in the workspace's top-level config/; installed here so
         # an installed launcher finds them without the source tree.
         ("share/" + package_name + "/config", glob("../../config/*.yaml")),
+        ("share/" + package_name + "/config/scenarios", glob("../../config/scenarios/*.yaml")),
     ],
     include_package_data=True,
     zip_safe=False,

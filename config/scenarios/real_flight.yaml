@@ -1,0 +1,20 @@
+# The real-flight comparison: the target replays the ALFA Carbon-Z flight of 2018-07-18 15:53:31
+# (its powered part, 0-116 s) instead of simulating the X8; the quad mimics it through the MPC.
+# Paper (60 s climbing turn): per-axis position MSE [0.00182, 0.00357, 0.310] m^2.
+# The data stay outside the repo: ${data_dir} is $Q2P_DATA_DIR or ../shared/data beside it.
+q2p_launch:
+  ros__parameters:
+    duration_s: 116.0
+    description: "ALFA carbonZ 2018-07-18-15-53-31 flight replay, powered 0-116 s"
+
+target_model:
+  ros__parameters:
+    source: flight_log
+    flight_log_path: ${data_dir}/alfa-carbonz-2018-07-18-15-53-31
+    flight_log_format: alfa
+    flight_log_start_s: 0.0
+    flight_log_end_s: 116.0
+
+scenario_player:
+  ros__parameters:
+    scenario: trim_hold                  # a flight log needs no policy; the player keeps ticking

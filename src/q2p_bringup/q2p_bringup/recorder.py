@@ -1,0 +1,117 @@
+"""The recorder: every q2p topic into the run's bag, bytes as they came, plus a live view of the run.
+
+Raw subscriptions hand over the serialized CDR bytes, which go to the bag unchanged (no
+deserialization on the hot path). The recorder also keeps what the launcher's progress line and
+end-of-run check need: the latest /clock, the latest platform odometry and recent target odometry.
+It spins its own executor in a background thread, in its own rclpy context.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import rclpy
+from q2p_msgs_py.validation import MessageRejected
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import deserialize_message
+
+from q2p_msgs_py import contract, convert
+
+from .bag import BagWriter
+
+# Deep queues: the recorder is not in the loop and must not drop what a fast lock-step run sends.
+RECORDER_DEPTH = 2000
+FLUSH_PERIOD_S = 1.0
+
+
+class Recorder:
+    def __init__(self, bag: BagWriter, topics=contract.ALL_TOPICS, node_name: str = "q2p_recorder"):
+        self.bag = bag
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context)
+        self.node = rclpy.create_node(node_name, context=self._context)
+        self._lock = threading.Lock()
+        self.clock_ns: int | None = None  # latest /clock value
+        self.first_step_wall_s: float | None = None  # when /clock first moved past its start
+        self._first_clock_ns: int | None = None
+        self.last_message_wall_s: float | None = None
+        self.first_seen_wall_s: dict[str, float] = {}  # topic -> when its first message came
+        self._platform_raw: bytes | None = None
+        self._target_raw: deque = deque(maxlen=256)
+        for topic in topics:
+            qos = topic.qos.to_ros()
+            qos.depth = RECORDER_DEPTH
+            self.node.create_subscription(
+                topic.msg_type, topic.name, self._callback(topic), qos, raw=True
+            )
+        self.node.create_timer(FLUSH_PERIOD_S, self._flush)  # the node's clock is the wall clock
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="q2p-recorder", daemon=True)
+        self._thread.start()
+
+    def _callback(self, topic):
+        name = topic.name
+        clock_type = contract.CLOCK.msg_type
+
+        def on_message(data: bytes):
+            now_ns = time.time_ns()
+            with self._lock:
+                self.bag.write(name, now_ns, data)
+                self.last_message_wall_s = time.monotonic()
+                self.first_seen_wall_s.setdefault(name, self.last_message_wall_s)
+                if name == contract.CLOCK.name:
+                    t_ns = convert.stamp_to_ns(deserialize_message(data, clock_type).clock)
+                    if self._first_clock_ns is None:
+                        self._first_clock_ns = t_ns
+                    elif self.first_step_wall_s is None and t_ns > self._first_clock_ns:
+                        self.first_step_wall_s = time.monotonic()
+                    self.clock_ns = t_ns if self.clock_ns is None else max(self.clock_ns, t_ns)
+                elif name == contract.PLATFORM_ODOM.name:
+                    self._platform_raw = data
+                elif name == contract.TARGET_ODOM.name:
+                    self._target_raw.append(data)
+
+        return on_message
+
+    def _spin(self):
+        while not self._stop.is_set() and self._context.ok():
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def _flush(self):
+        with self._lock:
+            self.bag.flush()
+
+    def counts(self) -> dict[str, int]:
+        with self._lock:
+            return dict(self.bag.counts)
+
+    def tracking_error_m(self) -> tuple[int, float] | None:
+        """(stamp_ns, |platform - target|) at the newest platform stamp the target has, or None."""
+        with self._lock:
+            platform_raw = self._platform_raw
+            targets = list(self._target_raw)
+        if platform_raw is None or not targets:
+            return None
+        odom_type = contract.PLATFORM_ODOM.msg_type
+        try:
+            x_p, t_p = convert.state_ned_from_odometry(deserialize_message(platform_raw, odom_type))
+            for raw in reversed(targets):
+                x_t, t_t = convert.state_ned_from_odometry(deserialize_message(raw, odom_type))
+                if t_t == t_p:
+                    return t_p, float(((x_p[0:3] - x_t[0:3]) ** 2).sum() ** 0.5)
+        except MessageRejected:
+            return None
+        return None
+
+    def close(self) -> None:
+        """Stops spinning, writes the bag's summary and metadata."""
+        self._stop.set()
+        self._thread.join(5.0)
+        with self._lock:
+            self.bag.close()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self._context)

@@ -1,0 +1,290 @@
+"""The run's report, from the bag alone: what crossed the topics, not what the nodes think.
+
+`load_run(bag_dir)` reads the bag into arrays (messages read with q2p_msgs_py.convert, which reads
+rosbags' dataclasses as it reads ROS messages), `compute_report(run, ...)` gives the metrics dict,
+`write_report(out_dir, ...)` writes report.json, report.md and the plots. No rclpy.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from q2p_msgs_py.validation import MessageRejected
+
+from q2p_msgs_py import contract, convert
+
+from . import bag, metrics
+
+# The status topic of each node, and the node it is counted under in the report.
+STATUS_TOPICS = {
+    contract.TARGET_STATUS.name: "target_model",
+    contract.MPC_STATUS.name: "mpc",
+    contract.PLATFORM_STATUS.name: "quad_sim",
+    contract.BRIDGE_STATUS.name: "mavlink_bridge",
+    contract.SCENARIO_STATUS.name: "scenario_player",
+}
+# Keys the nodes publish in their status (first one present wins).
+SOLVE_TIME_KEYS = ("solve_time_ms", "solve_ms", "last_solve_ms")
+DEADLINE_KEYS = ("deadline_misses", "deadline_miss_count")
+REJECTED_KEYS = ("rejected_total",)
+REPORT_TOPICS = (
+    contract.PLATFORM_ODOM.name,
+    contract.TARGET_ODOM.name,
+    contract.MOTOR_COMMAND.name,
+    contract.CLOCK.name,
+    *STATUS_TOPICS,
+)
+
+
+@dataclass
+class RunData:
+    """The bag as arrays (NED states, stamps in ns, receive times in ns)."""
+
+    platform: metrics.Track
+    target: metrics.Track
+    motor_t_ns: np.ndarray
+    motor_values: np.ndarray  # (K, 4): points[0] of each command, the one applied now
+    clock_ns: np.ndarray  # /clock values as received
+    clock_recv_ns: np.ndarray
+    statuses: dict[str, list[dict]] = field(default_factory=dict)  # node -> status values
+    topic_counts: dict[str, int] = field(default_factory=dict)
+    unreadable: dict[str, int] = field(default_factory=dict)  # topic -> messages convert rejected
+
+
+def _track(messages, unreadable: dict, topic: str, until_ns: int | None) -> metrics.Track:
+    t, x = [], []
+    for m in messages:
+        try:
+            state, stamp = convert.state_ned_from_odometry(m.msg)
+        except MessageRejected:
+            unreadable[topic] = unreadable.get(topic, 0) + 1
+            continue
+        if until_ns is not None and stamp > until_ns:
+            continue
+        t.append(stamp)
+        x.append(state)
+    return metrics.Track.from_samples(np.array(t, dtype=np.int64), np.array(x).reshape(-1, 12))
+
+
+def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
+    """The bag as arrays; with until_ns, only what is stamped at or before it (a lock-step run is
+    cut at its duration, so the ticks taken while the graph was stopping do not count)."""
+    msgs = bag.read_bag(bag_dir, REPORT_TOPICS)
+    unreadable: dict[str, int] = {}
+    platform = _track(
+        msgs.get(contract.PLATFORM_ODOM.name, []), unreadable, contract.PLATFORM_ODOM.name, until_ns
+    )
+    target = _track(msgs.get(contract.TARGET_ODOM.name, []), unreadable, contract.TARGET_ODOM.name, until_ns)
+    mt, mv = [], []
+    for m in msgs.get(contract.MOTOR_COMMAND.name, []):
+        try:
+            stamp, _, values = convert.joint_trajectory_to_controls(m.msg, contract.MOTOR_JOINTS)
+        except MessageRejected:
+            unreadable[contract.MOTOR_COMMAND.name] = unreadable.get(contract.MOTOR_COMMAND.name, 0) + 1
+            continue
+        if until_ns is not None and stamp > until_ns:
+            continue
+        mt.append(stamp)
+        mv.append(values[0])
+    motor_t, motor_v = metrics.unique_by_stamp(np.array(mt, dtype=np.int64), np.array(mv).reshape(-1, 4))
+    clock = [
+        m for m in msgs.get(contract.CLOCK.name, [])
+        if until_ns is None or convert.stamp_to_ns(m.msg.clock) <= until_ns
+    ]
+    statuses = {}
+    for topic, node in STATUS_TOPICS.items():
+        values = [
+            convert.status_values(m.msg)
+            for m in msgs.get(topic, [])
+            if until_ns is None or convert.stamp_to_ns(m.msg.header.stamp) <= until_ns
+        ]
+        if values:
+            statuses[node] = values
+    return RunData(
+        platform=platform,
+        target=target,
+        motor_t_ns=motor_t,
+        motor_values=motor_v.reshape(-1, 4),
+        clock_ns=np.array([convert.stamp_to_ns(m.msg.clock) for m in clock], dtype=np.int64),
+        clock_recv_ns=np.array([m.log_time_ns for m in clock], dtype=np.int64),
+        statuses=statuses,
+        topic_counts=bag.bag_topic_counts(bag_dir),
+        unreadable=unreadable,
+    )
+
+
+def _first_key(values: dict, keys) -> object | None:
+    for k in keys:
+        if k in values:
+            return values[k]
+    return None
+
+
+def _last_counter(values: list[dict], keys) -> int | None:
+    for v in reversed(values):
+        found = _first_key(v, keys)
+        if isinstance(found, (int, float)):
+            return int(found)
+    return None
+
+
+def _timing(run: RunData, mode: str, wall_time_s: float | None) -> dict:
+    """sim_time_s: the span the platform flew (the last tick in lock-step). realtime_factor: sim time
+    over the wall time between the first and last stepping tick, as received by the recorder."""
+    t = run.platform.t_ns
+    sim_time_s = float((t[-1] - t[0]) / metrics.NS_PER_S) if t.size else 0.0
+    rtf = float("nan")
+    if run.clock_ns.size >= 2:
+        stepping = run.clock_ns > run.clock_ns.min()
+        if stepping.sum() >= 2:
+            first = int(np.argmax(stepping))
+            dt_sim = (run.clock_ns[-1] - run.clock_ns[first]) / metrics.NS_PER_S
+            dt_wall = (run.clock_recv_ns[-1] - run.clock_recv_ns[first]) / metrics.NS_PER_S
+            if dt_wall > 0:
+                rtf = float(dt_sim / dt_wall)
+    elif mode == "realtime":
+        rtf = 1.0
+    return {
+        "sim_time_s": sim_time_s,
+        "wall_time_s": float(wall_time_s) if wall_time_s is not None else float("nan"),
+        "realtime_factor": rtf,
+    }
+
+
+def compute_report(
+    run: RunData,
+    scenario: str = "",
+    profile: str = "",
+    mode: str = "",
+    wall_time_s: float | None = None,
+    complete: bool = True,
+    failure: str | None = None,
+    extra: dict | None = None,
+) -> dict:
+    t0 = int(run.platform.t_ns[0]) if len(run.platform) else 0
+    err_t, err = metrics.tracking_error(run.platform, run.target)
+    report = {
+        "scenario": scenario,
+        "profile": profile,
+        "mode": mode,
+        "complete": bool(complete),
+        "failure": failure,
+        **_timing(run, mode, wall_time_s),
+        **metrics.position_metrics(err),
+        "error_frame": "NED (x north, y east, z down), platform minus target at the same stamp",
+    }
+    report.update(
+        metrics.saturation(
+            run.motor_t_ns, run.motor_values, contract.MOTOR_LOWER, contract.MOTOR_UPPER, t0_ns=t0
+        )
+    )
+    solve_ms = [_first_key(v, SOLVE_TIME_KEYS) for v in run.statuses.get("mpc", [])]
+    report["mpc_solve_ms"] = metrics.percentile_stats(
+        [float(v) for v in solve_ms if isinstance(v, (int, float))]
+    )
+    misses = {node: _last_counter(values, DEADLINE_KEYS) for node, values in run.statuses.items()}
+    misses = {node: n for node, n in misses.items() if n is not None}
+    report["deadline_misses"] = int(sum(misses.values()))
+    report["deadline_misses_per_node"] = misses
+    steps = int(run.motor_t_ns.size)
+    report["control_steps"] = steps
+    # The share of control steps whose solve missed its period (the MPC's count; else all nodes').
+    report["deadline_miss_fraction"] = (
+        float(misses.get("mpc", report["deadline_misses"]) / steps) if steps else float("nan")
+    )
+    rejected = {node: _last_counter(values, REJECTED_KEYS) for node, values in run.statuses.items()}
+    report["rejected_messages"] = {node: n for node, n in rejected.items() if n is not None}
+    report["topic_counts"] = dict(run.topic_counts)
+    report["unreadable_messages"] = dict(run.unreadable)
+    if len(err_t):
+        report["tracking_span_s"] = [
+            float((err_t[0] - t0) / metrics.NS_PER_S),
+            float((err_t[-1] - t0) / metrics.NS_PER_S),
+        ]
+    if extra:
+        report.update(extra)
+    return report
+
+
+# --- output ---------------------------------------------------------------------------------
+def _clean(value):
+    """JSON has no NaN: write null."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    return value
+
+
+def _fmt(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "-"
+        return f"{value:.4g}"
+    if isinstance(value, dict):
+        return ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) or "-"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]" if value else "none"
+    return str(value)
+
+
+MD_KEYS = (
+    "scenario", "profile", "mode", "complete", "failure", "sim_time_s", "wall_time_s",
+    "realtime_factor", "position_mse_m2", "position_rmse_m", "max_position_error_m",
+    "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
+    "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
+    "rejected_messages", "unknown_parameters",
+)
+
+
+def report_markdown(report: dict) -> str:
+    lines = [f"# q2p run: {report.get('scenario', '')}", "", "| metric | value |", "| --- | --- |"]
+    for key in MD_KEYS:
+        if key in report:
+            lines.append(f"| {key} | {_fmt(report[key])} |")
+    lines += ["", f"Tracking error frame: {report.get('error_frame', '')}.", ""]
+    counts = report.get("topic_counts", {})
+    if counts:
+        lines += ["| topic | messages |", "| --- | --- |"]
+        lines += [f"| {t} | {n} |" for t, n in counts.items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_report(
+    out_dir: str | Path, report: dict, run: RunData | None = None, plots: bool = True, events_s=()
+) -> dict:
+    """Writes report.json, report.md and (given the run) the PNG plots under out_dir/plots."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if plots and run is not None:
+        from . import plots as plotting
+
+        try:
+            report["plots"] = [
+                str(p.relative_to(out_dir)) for p in plotting.plot_run(run, out_dir / "plots", events_s)
+            ]
+        except Exception as exc:  # a plot must never cost the report
+            report["plots_error"] = f"{type(exc).__name__}: {exc}"
+    clean = _clean(report)
+    (out_dir / "report.json").write_text(json.dumps(clean, indent=2) + "\n")
+    (out_dir / "report.md").write_text(report_markdown(clean))
+    return clean
+
+
+def report_from_bag(out_dir: str | Path, bag_dir: str | Path | None = None, plots: bool = True, **info) -> dict:
+    """The whole path: bag -> metrics -> files. `info` goes to compute_report (scenario, mode, ...)."""
+    out_dir = Path(out_dir)
+    events = info.pop("events_s", ())
+    run = load_run(bag_dir or out_dir / "bag", until_ns=info.pop("until_ns", None))
+    report = compute_report(run, **info)
+    return write_report(out_dir, report, run, plots=plots, events_s=events)

@@ -1,0 +1,132 @@
+"""Profiles and scenarios as data: found from the source tree and from an installed share/,
+resolved into the run's parameter files, turned into the nodes' command lines. No processes."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from q2p_bringup import config as cfg
+from q2p_bringup import launch
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = ("pitch_disturbance", "roll_disturbance", "motor_lag_pitch", "motor_lag_roll", "climbing_turn", "real_flight")
+
+
+def test_source_tree_config_is_found():
+    assert cfg.config_dir() == REPO / "config"
+    assert "sim" in cfg.list_profiles()
+    assert set(SCENARIOS) <= set(cfg.list_scenarios())
+
+
+def test_installed_share_is_found_without_the_source_tree(tmp_path, monkeypatch):
+    # An install as pip/colcon lays it out: <prefix>/share/q2p_bringup/config, found by ament_index.
+    prefix = tmp_path / "prefix"
+    share = prefix / "share" / "q2p_bringup"
+    shutil.copytree(REPO / "config", share / "config")
+    index = prefix / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    (index / "q2p_bringup").write_text("")
+    monkeypatch.setattr(cfg, "source_repo", lambda: None)
+    monkeypatch.delenv(cfg.CONFIG_DIR_ENV, raising=False)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    assert cfg.config_dir() == share / "config"
+    assert cfg.load_profile("sim").path == (share / "config" / "sim.yaml").resolve()
+    monkeypatch.setenv(cfg.CONFIG_DIR_ENV, str(REPO / "config"))
+    assert cfg.config_dir() == REPO / "config"
+
+
+def test_setup_py_installs_profiles_and_scenarios():
+    text = (REPO / "src" / "q2p_bringup" / "setup.py").read_text()
+    assert '"../../config/*.yaml"' in text and '"../../config/scenarios/*.yaml"' in text
+
+
+def test_sim_profile_is_data():
+    profile = cfg.load_profile("sim")
+    assert [p.node_name for p in profile.processes] == ["quad_sim", "mpc", "target_model", "scenario_player"]
+    assert profile.modes[0] == "lockstep" and profile.clock_owner == "quad_sim"
+    # The vehicle is written once and reaches both the simulator and the MPC's model.
+    vehicle_keys = ("mass_kg", "max_thrust_per_motor_n", "inertia_kg_m2", "linear_drag_n_per_mps")
+    for key in vehicle_keys:
+        assert profile.node_params["quad_sim"][key] == profile.node_params["mpc"][key]
+    # Thrust-to-weight 2, as in the paper.
+    p = profile.node_params["quad_sim"]
+    assert 4 * p["max_thrust_per_motor_n"] / (p["mass_kg"] * p["gravity_mps2"]) == pytest.approx(2.0)
+    # The horizon the target predicts is the one the MPC plans over, on the same nodes.
+    assert profile.node_params["target_model"]["horizon_s"] == profile.node_params["mpc"]["horizon_s"]
+    assert profile.node_params["target_model"]["reference_nodes"] == profile.node_params["mpc"]["nodes"]
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_every_scenario_loads_and_resolves(name, tmp_path, monkeypatch):
+    monkeypatch.setenv(cfg.DATA_DIR_ENV, str(tmp_path / "data"))
+    scenario = cfg.load_scenario(name)
+    assert scenario.duration_s > 0 and scenario.description
+    out = cfg.resolve_params_file(scenario.path, tmp_path / "s.yaml", cfg.substitutions(cfg.config_dir()))
+    text = out.read_text()
+    assert "${" not in text and "&" not in text and "*" not in text  # rcl takes no anchors
+    data = yaml.safe_load(text)
+    for node, section in data.items():
+        assert set(section) == {"ros__parameters"}, node
+
+
+def test_scenarios_say_what_the_issue_asks():
+    lag = {n: cfg.load_scenario(f"motor_lag_{n}") for n in ("pitch", "roll")}
+    for axis, scenario in lag.items():
+        base = cfg.load_scenario(f"{axis}_disturbance")
+        assert scenario.node_params["scenario_player"] == base.node_params["scenario_player"]
+        assert scenario.node_params["quad_sim"]["motor_lag"] is True
+        assert scenario.node_params["quad_sim"]["motor_lag_s"] == pytest.approx(1 / 30)
+        assert "mpc" not in scenario.node_params  # the lag is in the simulator only
+    assert cfg.load_scenario("climbing_turn").duration_s == 60.0
+    real = cfg.load_scenario("real_flight")
+    assert real.duration_s == 116.0
+    tm = real.node_params["target_model"]
+    assert tm["source"] == "flight_log" and tm["flight_log_path"].startswith("${data_dir}/")
+    assert (tm["flight_log_start_s"], tm["flight_log_end_s"]) == (0.0, 116.0)
+
+
+def test_data_dir_is_beside_the_repo_unless_overridden(monkeypatch):
+    monkeypatch.delenv(cfg.DATA_DIR_ENV, raising=False)
+    assert cfg.data_dir() == (REPO.parent / "shared" / "data").resolve()
+    monkeypatch.setenv(cfg.DATA_DIR_ENV, "/elsewhere/data")
+    assert cfg.data_dir() == Path("/elsewhere/data")
+
+
+def test_command_lines_follow_the_mode(tmp_path):
+    profile = cfg.load_profile("sim")
+    files = {p.node_name: [tmp_path / "profile.yaml", tmp_path / "scenario.yaml"] for p in profile.processes}
+    for mode, flag in (("lockstep", "true"), ("realtime", "false")):
+        commands = dict((spec.node_name, args) for spec, args in launch.plan_commands(profile, mode, files))
+        for node, args in commands.items():
+            assert args[:4] == ["--ros-args", "-r", f"__node:={node}", "--params-file"]
+            assert args.index(str(tmp_path / "profile.yaml")) < args.index(str(tmp_path / "scenario.yaml"))
+            assert f"use_sim_time:={flag}" in args
+        assert f"lockstep:={flag}" in commands["quad_sim"]
+        assert f"lockstep_wait_for_policy:={flag}" in commands["target_model"]
+        assert not any(a.startswith("lockstep") for a in commands["mpc"])
+
+
+def test_set_overrides_parse_yaml_values():
+    assert launch.parse_set(["mpc.solver=ipopt", "quad_sim.motor_lag=true", "mpc.nodes=10"]) == {
+        "mpc": {"solver": "ipopt", "nodes": 10},
+        "quad_sim": {"motor_lag": True},
+    }
+    with pytest.raises(cfg.ConfigError):
+        launch.parse_set(["solver=ipopt"])
+
+
+def test_bad_profiles_are_refused_with_the_reason(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("q2p_launch:\n  ros__parameters:\n    processes:\n      mpc: {executable: mpc_node}\n    clock_owner: quad_sim\n")
+    with pytest.raises(cfg.ConfigError, match="clock_owner"):
+        cfg.load_profile(bad)
+    with pytest.raises(cfg.ConfigError, match="no scenario"):
+        cfg.load_scenario("no_such_scenario")
+    with pytest.raises(cfg.ConfigError, match="not 'lockstep'"):
+        field = tmp_path / "rt.yaml"
+        field.write_text("q2p_launch:\n  ros__parameters:\n    modes: [realtime]\n    default_scenario: pitch_disturbance\n    processes:\n      mpc: {executable: mpc_node}\n")
+        launch.run(launch.RunOptions(profile=str(field), mode="lockstep", out_dir=tmp_path / "run"))

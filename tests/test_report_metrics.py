@@ -1,0 +1,117 @@
+"""The report's metrics on a synthetic bag with known answers (no ROS graph)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from q2p_bringup.synthetic import SyntheticRun
+
+from q2p_bringup import metrics, report
+
+
+@pytest.fixture(scope="module")
+def synthetic(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synthetic")
+    run = SyntheticRun()
+    run.write(out / "bag").close()
+    return run, out
+
+
+def test_tracking_error_matches_the_offset_we_put_in(synthetic):
+    run, out = synthetic
+    data = report.load_run(out / "bag")
+    ticks = run.ticks_ns()
+    # Re-sent first ticks are copies: one sample per stamp.
+    assert len(data.platform) == len(ticks)
+    rep = report.compute_report(data, scenario="synthetic")
+    t_s = ticks / 1e9
+    expected_z = np.mean((run.z_amplitude_m * np.sin(2 * np.pi * t_s / run.z_period_s)) ** 2)
+    assert rep["position_mse_m2"]["x"] == pytest.approx(run.offset_north_m**2, rel=1e-9)
+    assert rep["position_mse_m2"]["y"] == pytest.approx(0.0, abs=1e-12)
+    assert rep["position_mse_m2"]["z"] == pytest.approx(expected_z, rel=1e-6)
+    assert rep["max_position_error_m"] == pytest.approx(np.hypot(run.offset_north_m, run.z_amplitude_m), rel=1e-6)
+    assert rep["altitude_departure_m"] == pytest.approx(run.z_amplitude_m, rel=1e-6)
+    assert rep["samples"] == len(ticks)
+
+
+def test_saturation_interval_and_time(synthetic):
+    run, out = synthetic
+    rep = report.compute_report(report.load_run(out / "bag"))
+    a, b = run.saturated_s
+    assert rep["saturation_intervals_s"] == [[pytest.approx(a), pytest.approx(b)]]
+    assert rep["saturated_time_s"] == pytest.approx(b - a)
+    assert rep["saturation_fraction"] == pytest.approx((b - a) / (run.duration_s + run.tick_s))
+
+
+def test_status_counters_solve_times_and_timing(synthetic):
+    run, out = synthetic
+    rep = report.compute_report(report.load_run(out / "bag"), mode="lockstep", wall_time_s=1.0)
+    assert rep["mpc_solve_ms"]["median"] == pytest.approx(run.solve_ms)
+    assert rep["mpc_solve_ms"]["max"] == pytest.approx(run.solve_ms)
+    assert rep["deadline_misses"] == run.deadline_misses
+    assert rep["deadline_misses_per_node"] == {"mpc": run.deadline_misses, "quad_sim": 0}
+    assert rep["rejected_messages"] == {"mpc": 0, "quad_sim": run.rejected_total}
+    assert rep["sim_time_s"] == pytest.approx(run.duration_s)
+    # Receive times advance 1 ms per tick in the synthetic bag: 12 s of sim in 0.6 s.
+    assert rep["realtime_factor"] == pytest.approx(run.duration_s / (len(run.ticks_ns()) - 1) / 1e-3)
+
+
+def test_until_cuts_the_ticks_taken_while_stopping(synthetic):
+    run, out = synthetic
+    cut = report.compute_report(report.load_run(out / "bag", until_ns=6 * 10**9))
+    assert cut["sim_time_s"] == pytest.approx(6.0)
+    assert cut["saturated_time_s"] == pytest.approx(0.5 + 0.02)  # 5.5 .. 6.0 inclusive
+
+
+def test_report_files_have_every_key(synthetic, tmp_path):
+    _, out = synthetic
+    written = report.report_from_bag(tmp_path, bag_dir=out / "bag", scenario="synthetic", profile="sim", mode="lockstep", wall_time_s=2.0)
+    on_disk = json.loads((tmp_path / "report.json").read_text())
+    assert on_disk == written
+    for key in (
+        "scenario", "profile", "mode", "sim_time_s", "wall_time_s", "realtime_factor", "position_mse_m2",
+        "position_rmse_m", "max_position_error_m", "saturation_fraction", "saturated_time_s",
+        "saturation_intervals_s", "altitude_departure_m", "mpc_solve_ms", "deadline_misses",
+        "rejected_messages",
+    ):
+        assert key in on_disk, key
+    assert set(on_disk["mpc_solve_ms"]) >= {"median", "p99", "max"}
+    md = (tmp_path / "report.md").read_text()
+    assert "| max_position_error_m |" in md and "/q2p/platform/odom" in md
+    for name in ("positions", "velocities", "motors", "tracks_3d", "tracking_error"):
+        png = tmp_path / "plots" / f"{name}.png"
+        assert png.stat().st_size > 10_000 and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_interpolated_target_is_exact_for_straight_flight():
+    t = np.array([0, 10, 20], dtype=np.int64) * 10**6
+    x = np.zeros((3, 12))
+    x[:, 0] = [0.0, 1.0, 2.0]
+    track = metrics.Track.from_samples(t, x)
+    pos, valid = metrics.positions_at(track, np.array([5, 20, 25], dtype=np.int64) * 10**6)
+    assert valid.tolist() == [True, True, False]
+    assert pos[0, 0] == pytest.approx(0.5) and pos[1, 0] == 2.0 and np.isnan(pos[2, 0])
+
+
+def test_saturation_merges_short_gaps_and_counts_lower_bound():
+    t = np.arange(10, dtype=np.int64) * 20 * 10**6
+    u = np.full((10, 4), 0.5)
+    u[2:4, 0] = 1.0
+    u[5:7, 1] = 0.0  # one unsaturated tick between: merged into one interval
+    sat = metrics.saturation(t, u, merge_gap_s=0.05)
+    assert sat["saturation_intervals_s"] == [[pytest.approx(0.04), pytest.approx(0.14)]]
+    assert sat["saturated_time_s"] == pytest.approx(0.08)
+    assert sat["saturation_upper_fraction"] == pytest.approx(0.04 / 0.2)
+    apart = metrics.saturation(t, u, merge_gap_s=0.0)
+    assert len(apart["saturation_intervals_s"]) == 2
+
+
+def test_empty_run_gives_nan_not_a_crash(tmp_path):
+    from q2p_bringup.bag import BagWriter
+
+    BagWriter(tmp_path / "bag").close()
+    rep = report.report_from_bag(tmp_path, complete=False, failure="node 'mpc' died")
+    assert rep["complete"] is False and rep["max_position_error_m"] is None
+    assert json.loads((tmp_path / "report.json").read_text())["failure"] == "node 'mpc' died"
