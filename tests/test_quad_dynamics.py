@@ -262,3 +262,38 @@ def test_integrators_build_casadi_steps_that_match_numpy(step):
             u0 = rng.uniform(0.0, 1.0, 4)
             expected = step(_f(), x0, u0, 0.02)
             assert np.max(np.abs(np.array(step_fn(x0, u0)).ravel() - expected)) < 1e-11
+
+
+def test_wrench_matrix_matches_the_equations_and_inverts():
+    a = dyn.wrench_matrix(PARAMS)
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        u = rng.uniform(0.0, 1.0, 4)
+        wrench = a @ u
+        assert np.allclose(wrench, dyn.body_wrench(u, PARAMS), atol=1e-12)
+        assert np.allclose(dyn.motor_fractions_for_wrench(PARAMS, wrench[0], wrench[1:]), u)
+    assert np.allclose(dyn.motor_fractions_for_wrench(PARAMS, PARAMS.weight_n, [0, 0, 0]), dyn.hover_command(PARAMS))
+
+
+def test_casadi_step_is_the_integrator_over_dt():
+    step = dyn.casadi_step(PARAMS, 0.02, "rk4", substeps=4)
+    rng = np.random.default_rng(5)
+    x0, u0 = _random_state(rng), rng.uniform(0.0, 1.0, 4)
+    expected = _integrate(dyn.rk4_step, _f(), x0, u0, 0.005, 0.02)
+    assert np.max(np.abs(np.array(step(x0, u0)).ravel() - expected)) < 1e-11
+
+
+def test_field_info_covers_every_field_and_yaml_loads(tmp_path):
+    import dataclasses
+
+    from q2p_quad_sim.params import FIELD_INFO
+
+    assert set(FIELD_INFO) == {f.name for f in dataclasses.fields(QuadParams)}
+    flat = tmp_path / "flat.yaml"
+    flat.write_text("mass_kg: 1.5\nlinear_drag_n_per_mps: [0.3, 0.3, 0.5]\n")
+    assert QuadParams.from_yaml(flat) == QuadParams(mass_kg=1.5, linear_drag_n_per_mps=(0.3, 0.3, 0.5))
+    ros = tmp_path / "ros.yaml"
+    ros.write_text("quad_sim:\n  ros__parameters:\n    mass_kg: 2.5\n    lockstep: true\n")
+    assert QuadParams.from_yaml(ros, node_name="quad_sim").mass_kg == 2.5
+    with pytest.raises(ValueError, match="mpc"):
+        QuadParams.from_yaml(ros, node_name="mpc")

@@ -74,6 +74,20 @@ def hover_command(params: QuadParams) -> np.ndarray:
     return np.full(CONTROL_SIZE, params.hover_fraction)
 
 
+def wrench_matrix(params: QuadParams) -> np.ndarray:
+    """A (4, 4) with [thrust_n, roll_nm, pitch_nm, yaw_nm] = A @ u (the quad X allocation)."""
+    positions_frd, spins = motor_layout(params)
+    t_max = params.max_thrust_per_motor_n
+    return t_max * np.vstack(
+        [np.ones(CONTROL_SIZE), -positions_frd[:, 1], positions_frd[:, 0], spins * params.yaw_moment_per_thrust_m]
+    )
+
+
+def motor_fractions_for_wrench(params: QuadParams, thrust_n: float, moments_nm) -> np.ndarray:
+    """The u (4,) producing a total thrust and body FRD moments (unclipped: check [0, 1] yourself)."""
+    return np.linalg.solve(wrench_matrix(params), np.array([thrust_n, *moments_nm], dtype=float))
+
+
 def body_wrench(u, params: QuadParams):
     """(total thrust [N] along body -z, roll, pitch, yaw moments [N m] in FRD) of thrust fractions u.
 
@@ -175,6 +189,21 @@ def casadi_dynamics(params: QuadParams, with_wind: bool = False):
     return casadi.Function(
         "quad_dynamics", [x, u, wind_ned], [xdot], ["x", "u", "wind_ned"], ["xdot"]
     )
+
+
+def casadi_step(params: QuadParams, dt_s: float, integrator: str = "rk4", substeps: int = 1):
+    """casadi.Function("quad_step", [x (12), u (4)], [x_next (12)]): the discrete model over dt_s
+    with u held (zero-order hold), `substeps` steps of the chosen integrator."""
+    import casadi
+
+    f = casadi_dynamics(params)
+    step = INTEGRATORS[integrator]
+    x = casadi.SX.sym("x", STATE_SIZE)
+    u = casadi.SX.sym("u", CONTROL_SIZE)
+    x_next = x
+    for _ in range(int(substeps)):
+        x_next = step(f, x_next, u, dt_s / substeps)
+    return casadi.Function("quad_step", [x, u], [x_next], ["x", "u"], ["x_next"])
 
 
 # --- integrators: generic in f(x, u) -> xdot, numpy arrays or CasADi SX/MX alike ---------------

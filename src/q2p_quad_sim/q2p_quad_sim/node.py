@@ -20,7 +20,7 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert, frames
 
 from . import dynamics, timing
-from .params import QuadParams
+from .params import FIELD_INFO, QuadParams
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
 from .sim import DEFAULT_MOTOR_LAG_S, OdomNoise, QuadSim, integrate_plan, level_state_from_world_velocity
 
@@ -28,32 +28,16 @@ NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
 _LOCKSTEP_POLL_S = 0.002  # steady-timer period of the lock-step watchdog (deadline, t_0 re-send)
 _STATUS_PERIOD_S = 0.5  # wall time between latched status messages
-_DEFAULTS = QuadParams()
 
-VEHICLE_PARAMS = [
-    Param("mass_kg", _DEFAULTS.mass_kg, "vehicle mass [kg]", 0.05, 100.0),
-    Param("arm_length_m", _DEFAULTS.arm_length_m, "centre-to-motor distance, quad X [m]", 0.01, 5.0),
-    Param("inertia_kg_m2", list(_DEFAULTS.inertia_kg_m2), "principal inertia Ixx, Iyy, Izz, body FRD [kg m^2]"),
-    Param(
-        "max_thrust_per_motor_n",
-        _DEFAULTS.max_thrust_per_motor_n,
-        "thrust of one motor at u = 1 [N] (default: thrust-to-weight 2)",
-        0.01,
-        1000.0,
-    ),
-    Param("yaw_moment_per_thrust_m", _DEFAULTS.yaw_moment_per_thrust_m, "rotor reaction torque per newton [m]", 0.0, 1.0),
-    Param(
-        "linear_drag_n_per_mps",
-        list(_DEFAULTS.linear_drag_n_per_mps),
-        "linear drag on the air-relative body FRD velocity, x y z [N/(m/s)]",
-    ),
-    Param(
-        "angular_drag_nm_per_radps",
-        list(_DEFAULTS.angular_drag_nm_per_radps),
-        "rate damping, body p q r [N m/(rad/s)]",
-    ),
-    Param("gravity_mps2", _DEFAULTS.gravity_mps2, "gravity [m/s^2]", 0.1, 100.0),
-]
+
+
+def vehicle_param_list(defaults: QuadParams | None = None) -> list[Param]:
+    """The vehicle constants as declared ROS parameters (shared with any node that needs them)."""
+    values = (defaults or QuadParams()).to_dict()
+    return [Param(name, values[name], info[0], info[1], info[2]) for name, info in FIELD_INFO.items()]
+
+
+VEHICLE_PARAMS = vehicle_param_list()
 
 SIM_PARAMS = [
     Param("integrator", "rk4", "integration scheme", choices=("rk4", "euler2")),

@@ -22,6 +22,19 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+# Description, min, max of each field: one source for every node that declares the vehicle as ROS
+# parameters (quad_sim_node, mpc_node), so the same constants reach the simulator and the model.
+FIELD_INFO = {
+    "mass_kg": ("vehicle mass [kg]", 0.05, 100.0),
+    "arm_length_m": ("centre-to-motor distance, quad X [m]", 0.01, 5.0),
+    "inertia_kg_m2": ("principal inertia Ixx, Iyy, Izz, body FRD [kg m^2]", None, None),
+    "max_thrust_per_motor_n": ("thrust of one motor at u = 1 [N] (default: thrust-to-weight 2)", 0.01, 1000.0),
+    "yaw_moment_per_thrust_m": ("rotor reaction torque per newton of thrust [m]", 0.0, 1.0),
+    "linear_drag_n_per_mps": ("linear drag on the air-relative body FRD velocity, x y z [N/(m/s)]", None, None),
+    "angular_drag_nm_per_radps": ("rate damping, body p q r [N m/(rad/s)]", None, None),
+    "gravity_mps2": ("gravity [m/s^2]", 0.1, 100.0),
+}
+
 _VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps")
 _DEFAULT_MASS_KG = 2.0
 _DEFAULT_GRAVITY_MPS2 = 9.81
@@ -87,6 +100,25 @@ class QuadParams:
             if key not in known:
                 raise ValueError(f"unknown QuadParams key {key!r} (known: {', '.join(sorted(known))})")
         return cls(**dict(values))
+
+    @classmethod
+    def from_yaml(cls, path, node_name: str | None = None) -> QuadParams:
+        """From a YAML file: a flat mapping of QuadParams keys, or a ROS parameter file
+        (`node: ros__parameters: ...`), from which the section of `node_name` (else `/**`) is read
+        and only QuadParams keys are taken (a node's other parameters are not vehicle constants)."""
+        import yaml
+
+        with open(path, encoding="utf-8") as handle:
+            data = yaml.safe_load(handle) or {}
+        sections = {k: v for k, v in data.items() if isinstance(v, dict) and "ros__parameters" in v}
+        if not sections:
+            return cls.from_mapping(data)
+        for key in ([node_name, "/" + node_name] if node_name else []) + ["/**"]:
+            if key in sections:
+                section = sections[key]["ros__parameters"]
+                known = {f.name for f in dataclasses.fields(cls)}
+                return cls.from_mapping({k: v for k, v in section.items() if k in known})
+        raise ValueError(f"{path}: no ros__parameters section for {node_name!r} or '/**'")
 
     def to_dict(self) -> dict:
         """Plain floats and lists (YAML / ROS-parameter friendly); from_mapping round-trips it."""
