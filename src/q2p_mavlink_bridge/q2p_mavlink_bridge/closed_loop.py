@@ -1,0 +1,144 @@
+"""Bridge core + PX4-like vehicle in one process on a simulated clock, every message through real
+MAVLink 2 bytes (encoder -> bytes -> parser). No ROS, no sockets, deterministic: the tests and the
+benchmark use it to check the handshake, the failsafe and the flight itself.
+
+`mpc` is any callable (now_s, x_ned or None) -> (motor fractions (4,), plan body rates FRD (3,)) or
+None (the MPC is stalled); the rig turns it into the motor command / plan the bridge takes.
+`link_filter` may rewrite the bytes going either way (to inject garbage or drop the link).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from q2p_quad_sim.params import QuadParams
+
+from .bridge import BridgeConfig, BridgeCore
+from .mavlink_io import Encoder, FrameParser
+from .px4_like import Px4LikeConfig, Px4LikeVehicle
+
+NS_PER_S = 1_000_000_000
+
+
+@dataclass
+class Trace:
+    t_s: list = field(default_factory=list)
+    state: list = field(default_factory=list)
+    x_true_ned: list = field(default_factory=list)
+    mode: list = field(default_factory=list)
+    armed: list = field(default_factory=list)
+    to_vehicle: list = field(default_factory=list)  # (t_s, message) the bridge sent
+
+
+class ClosedLoop:
+    def __init__(
+        self,
+        bridge_config: BridgeConfig,
+        vehicle_config: Px4LikeConfig | None = None,
+        quad: QuadParams | None = None,
+        setpoint_rate_hz: float = 50.0,
+        mpc_rate_hz: float = 50.0,
+        horizon_points: int = 10,
+    ):
+        self.quad = quad or QuadParams()
+        self.bridge = BridgeCore(bridge_config)
+        self.vehicle = Px4LikeVehicle(vehicle_config or Px4LikeConfig(), self.quad)
+        self._bridge_encoder = Encoder(bridge_config.system_id, bridge_config.component_id)
+        vc = self.vehicle.config
+        self._vehicle_encoder = Encoder(vc.system_id, vc.component_id)
+        self.bridge_parser = FrameParser()
+        self.vehicle_parser = FrameParser()
+        self.setpoint_period_s = 1.0 / setpoint_rate_hz
+        self.mpc_period_s = 1.0 / mpc_rate_hz
+        self.horizon_points = horizon_points
+        self.trace = Trace()
+        self.rejections = 0
+        self.t_s = 0.0
+
+    def _to_bridge(self, data: bytes, link_filter) -> None:
+        if link_filter is not None:
+            data = link_filter("to_bridge", data, self.t_s)
+        for msg in self.bridge_parser.feed(data):
+            try:
+                self.bridge.on_message(msg, self.t_s)
+            except ValueError:  # MessageRejected: counted, the last good state stays
+                self.rejections += 1
+
+    def _to_vehicle(self, msgs: list, link_filter) -> None:
+        data = b"".join(self._bridge_encoder.encode(m) for m in msgs)
+        for m in msgs:
+            self.trace.to_vehicle.append((self.t_s, m))
+        if link_filter is not None:
+            data = link_filter("to_vehicle", data, self.t_s)
+        replies = []
+        for msg in self.vehicle_parser.feed(data):
+            replies += self.vehicle.handle(msg, self.t_s)
+        if replies:
+            self._to_bridge(b"".join(self._vehicle_encoder.encode(m) for m in replies), link_filter)
+
+    def run(self, duration_s: float, mpc: Callable | None = None, link_filter=None, dt_s: float = 0.002) -> Trace:
+        end_s = self.t_s + duration_s
+        next_setpoint_s = self.t_s
+        next_mpc_s = self.t_s
+        next_heartbeat_s = self.t_s
+        while self.t_s < end_s - 1e-9:
+            self.t_s = round(self.t_s + dt_s, 9)
+            out = self.vehicle.advance(self.t_s)
+            if out:
+                self._to_bridge(b"".join(self._vehicle_encoder.encode(m) for m in out), link_filter)
+            if mpc is not None and self.t_s >= next_mpc_s:
+                next_mpc_s += self.mpc_period_s
+                self._feed_mpc(mpc)
+            if self.t_s >= next_heartbeat_s:
+                next_heartbeat_s += 1.0
+                self._to_vehicle([self.bridge.heartbeat()], link_filter)
+            if self.t_s >= next_setpoint_s:
+                next_setpoint_s += self.setpoint_period_s
+                self._to_vehicle(self.bridge.tick(self.t_s, int(round(self.t_s * NS_PER_S))), link_filter)
+                self._record()
+        return self.trace
+
+    def _feed_mpc(self, mpc: Callable) -> None:
+        result = mpc(self.t_s, self.bridge.last_state_ned)
+        if result is None:
+            return
+        motors, rates_frd = result
+        stamp_ns = int(round(self.t_s * NS_PER_S))
+        times = np.arange(self.horizon_points) * self.mpc_period_s
+        values = np.tile(np.asarray(motors, dtype=float), (self.horizon_points, 1))
+        states = np.zeros((self.horizon_points, 12))
+        states[:, 9:12] = rates_frd
+        self.bridge.set_motor_command(stamp_ns, times, values, self.t_s)
+        self.bridge.set_plan(stamp_ns, times, states, self.t_s)
+
+    def _record(self) -> None:
+        t = self.trace
+        t.t_s.append(self.t_s)
+        t.state.append(self.bridge.handshake.state)
+        t.x_true_ned.append(self.vehicle.x_ned.copy())
+        t.mode.append(self.vehicle.mode_name)
+        t.armed.append(self.vehicle.armed)
+
+
+def hover_mpc(quad: QuadParams, hold_down_m: float | None = None, gain_per_s: float = 2.0):
+    """A stand-in for the MPC that holds hover: hover thrust with a PD on height, rates that level
+    the vehicle. Enough to check that the bridge passes commands through; the real MPC does more."""
+    state = {"down_m": hold_down_m}
+
+    def mpc(now_s: float, x_ned):
+        if x_ned is None:
+            return np.full(4, quad.hover_fraction), np.zeros(3)
+        if state["down_m"] is None:
+            state["down_m"] = float(x_ned[2])
+        rot_z_down = np.cos(x_ned[6]) * np.cos(x_ned[7])
+        v_down = float(
+            -np.sin(x_ned[7]) * x_ned[3] + np.sin(x_ned[6]) * np.cos(x_ned[7]) * x_ned[4] + rot_z_down * x_ned[5]
+        )
+        accel_down = 1.5 * (x_ned[2] - state["down_m"]) + 2.0 * v_down  # push back up when low
+        fraction = quad.hover_fraction * (1.0 + accel_down / quad.gravity_mps2) / max(rot_z_down, 0.5)
+        rates = -gain_per_s * np.array([x_ned[6], x_ned[7], 0.0])
+        return np.full(4, float(np.clip(fraction, 0.0, 1.0))), rates
+
+    return mpc

@@ -1,0 +1,307 @@
+"""A PX4-like vehicle: what the bridge talks to in rehearsal and tests, with no PX4 build needed.
+
+No ROS import, no sockets (px4_like_node.py puts it on 127.0.0.1 UDP). It behaves as PX4 (v1.14+)
+does for what the bridge uses, and no more:
+- HEARTBEAT at 1 Hz as MAV_TYPE_QUADROTOR / MAV_AUTOPILOT_PX4, PX4 custom modes in custom_mode,
+  MAV_MODE_FLAG_SAFETY_ARMED in base_mode when armed;
+- COMMAND_LONG: MAV_CMD_DO_SET_MODE (OFFBOARD refused, TEMPORARILY_REJECTED, until setpoints have
+  streamed for `offboard_stream_required_s` with no gap over `setpoint_gap_s`; POSCTL, AUTO.LOITER,
+  AUTO.LAND accepted), MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_SET_MESSAGE_INTERVAL; COMMAND_ACK for
+  each, MAV_RESULT_UNSUPPORTED for anything else;
+- OFFBOARD left for `offboard_loss_mode` when setpoints stop for COM_OF_LOSS_T;
+- SET_ATTITUDE_TARGET: body rates + collective thrust (attitude ignored) or attitude + thrust
+  (rates ignored); normalized thrust t in [0, 1] gives total thrust t * 4 * T_max (PX4 with
+  THR_MDL_FAC = 0 and a linear motor: hover thrust = QuadParams.hover_fraction);
+- rate loop, mixer and position hold of px4_control.py on the q2p_quad_sim dynamics (RK4);
+- ODOMETRY (LOCAL_NED / BODY_FRD, as PX4 sends it), ATTITUDE_QUATERNION, LOCAL_POSITION_NED streamed.
+Disarmed, the vehicle stands still where it is (as on a stand or on the ground): the rehearsal
+starts it at `initial_position_ned` and the bridge arms it there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from q2p_quad_sim.dynamics import numeric_dynamics, rk4_step
+from q2p_quad_sim.params import QuadParams
+
+from q2p_msgs_py import frames
+
+from . import px4_modes as modes
+from .mavlink_io import mavlink
+from .px4_control import Mixer, PositionHold, RateController, attitude_rate_setpoint
+
+TYPE_MASK_RATES_IGNORE = 0b111
+TYPE_MASK_ATTITUDE_IGNORE = 128
+STREAMED_IDS = (
+    mavlink.MAVLINK_MSG_ID_ODOMETRY,
+    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+)
+LAND_SINK_RATE_MPS = 0.7  # PX4's MPC_LAND_SPEED default
+
+
+@dataclass
+class Px4LikeConfig:
+    system_id: int = 1
+    component_id: int = 1
+    sim_dt_s: float = 0.004  # 250 Hz, PX4's default rate-loop rate on most boards
+    telemetry_rate_hz: float = 50.0
+    stream_odometry: bool = True  # False rehearses the LOCAL_POSITION_NED + attitude path
+    offboard_stream_required_s: float = 1.0
+    setpoint_gap_s: float = 0.5  # PX4 counts the offboard signal lost under 2 Hz
+    offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
+    offboard_loss_mode: str = "position"  # COM_OBL_RC_ACT default: position mode
+    rate_gain_per_s: float = 30.0
+    rate_integral_per_s2: float = 10.0
+    attitude_gain_per_s: float = 6.5  # MC_ROLL_P / MC_PITCH_P default
+    max_rate_radps: float = 3.8  # about MC_ROLLRATE_MAX 220 deg/s
+    motor_time_constant_s: float = 0.02  # first-order motor lag; 0 = none
+    initial_position_ned: tuple = (0.0, 0.0, -30.0)
+    initial_yaw_rad: float = 0.0
+    start_armed: bool = False
+    initial_mode: str = "hold"  # a key of px4_modes.FAILSAFE_MODES
+    ground_down_m: float = 0.0  # the ground, NED down; below it the vehicle cannot go
+
+    def __post_init__(self):
+        if self.initial_mode not in modes.FAILSAFE_MODES or self.offboard_loss_mode not in modes.FAILSAFE_MODES:
+            raise ValueError(f"modes must be one of {sorted(modes.FAILSAFE_MODES)}")
+
+
+@dataclass
+class VehicleStats:
+    setpoints: int = 0
+    rejected_setpoints: int = 0
+    commands: dict = field(default_factory=dict)
+    offboard_refusals: int = 0
+    offboard_losses: int = 0
+
+
+class Px4LikeVehicle:
+    def __init__(self, config: Px4LikeConfig, quad: QuadParams, now_s: float = 0.0):
+        self.config = config
+        self.quad = quad
+        self.stats = VehicleStats()
+        self.x_ned = np.zeros(frames.STATE_SIZE)
+        self.x_ned[frames.POS] = config.initial_position_ned
+        self.x_ned[8] = config.initial_yaw_rad
+        self.motors = np.zeros(4)
+        self.armed = bool(config.start_armed)
+        self.main_mode, self.sub_mode = modes.FAILSAFE_MODES[config.initial_mode]
+        self._boot_s = now_s
+        self._sim_s = now_s
+        self._mixer = Mixer(quad)
+        self._rates = RateController(quad, config.rate_gain_per_s, config.rate_integral_per_s2)
+        self._hold = PositionHold(quad)
+        self._hold_p_ned = np.array(config.initial_position_ned, dtype=float)
+        self._hold_yaw = float(config.initial_yaw_rad)
+        self._setpoint = None  # (type_mask, q_wxyz, rates_frd, thrust_norm)
+        self._stream_start_s: float | None = None
+        self._last_setpoint_s: float | None = None
+        self._next_heartbeat_s = now_s
+        interval = 1.0 / config.telemetry_rate_hz
+        self._intervals = {i: interval for i in STREAMED_IDS}
+        if not config.stream_odometry:
+            self._intervals[mavlink.MAVLINK_MSG_ID_ODOMETRY] = None
+        self._next_send = {i: now_s for i in STREAMED_IDS}
+
+    # --- state the tests look at ----------------------------------------------------------------
+    @property
+    def mode_name(self) -> str:
+        return modes.mode_name(self.main_mode, self.sub_mode)
+
+    @property
+    def in_offboard(self) -> bool:
+        return self.main_mode == modes.MAIN_OFFBOARD
+
+    def _time_boot_ms(self, now_s: float) -> int:
+        return int(max(0.0, now_s - self._boot_s) * 1000.0) & 0xFFFFFFFF
+
+    def _stream_ok(self, now_s: float) -> bool:
+        return self._last_setpoint_s is not None and now_s - self._last_setpoint_s <= self.config.setpoint_gap_s
+
+    # --- inputs ---------------------------------------------------------------------------------
+    def handle(self, msg, now_s: float) -> list:
+        """One received message; returns the replies (COMMAND_ACKs)."""
+        kind = msg.get_type()
+        if kind == "SET_ATTITUDE_TARGET" and self._addressed(msg):
+            self._on_setpoint(msg, now_s)
+        elif kind == "COMMAND_LONG" and self._addressed(msg):
+            result = self._on_command(msg, now_s)
+            name = str(msg.command)
+            self.stats.commands[name] = self.stats.commands.get(name, 0) + 1
+            return [
+                mavlink.MAVLink_command_ack_message(
+                    msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+            ]
+        return []
+
+    def _addressed(self, msg) -> bool:
+        return msg.target_system in (0, self.config.system_id) and msg.target_component in (
+            0,
+            self.config.component_id,
+        )
+
+    def _on_setpoint(self, msg, now_s: float) -> None:
+        values = [*msg.q, msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust]
+        uses_attitude = not msg.type_mask & TYPE_MASK_ATTITUDE_IGNORE
+        if not np.all(np.isfinite(values)) or not 0.0 <= msg.thrust <= 1.0 or (
+            uses_attitude and not 0.5 < np.linalg.norm(msg.q) < 1.5
+        ):
+            self.stats.rejected_setpoints += 1
+            return
+        self.stats.setpoints += 1
+        if not self._stream_ok(now_s):
+            self._stream_start_s = now_s
+        self._last_setpoint_s = now_s
+        q = np.array(msg.q, dtype=float)
+        self._setpoint = (msg.type_mask, q / np.linalg.norm(q) if uses_attitude else q,
+                          np.array([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate]), msg.thrust)
+
+    def _on_command(self, msg, now_s: float) -> int:
+        if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
+            if not int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                return mavlink.MAV_RESULT_DENIED
+            main, sub = int(msg.param2), int(msg.param3)
+            if main == modes.MAIN_OFFBOARD:
+                streamed = (
+                    self._stream_ok(now_s)
+                    and now_s - self._stream_start_s >= self.config.offboard_stream_required_s
+                )
+                if not streamed:
+                    self.stats.offboard_refusals += 1
+                    return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+                self._enter_mode(main, 0)
+                return mavlink.MAV_RESULT_ACCEPTED
+            if (main, sub) in modes.FAILSAFE_MODES.values():
+                self._enter_mode(main, sub)
+                return mavlink.MAV_RESULT_ACCEPTED
+            return mavlink.MAV_RESULT_DENIED
+        if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            arm = msg.param1 > 0.5
+            if arm and self.in_offboard and not self._stream_ok(now_s):
+                return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+            if arm and not self.armed:
+                self._rates.reset()
+                self._hold_p_ned = self.x_ned[frames.POS].copy()
+                self._hold_yaw = float(self.x_ned[8])
+            self.armed = arm
+            return mavlink.MAV_RESULT_ACCEPTED
+        if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval_us = int(msg.param1), float(msg.param2)
+            if msg_id not in self._intervals:
+                return mavlink.MAV_RESULT_DENIED
+            if interval_us < 0:
+                self._intervals[msg_id] = None
+            elif interval_us > 0:
+                self._intervals[msg_id] = interval_us * 1e-6
+            return mavlink.MAV_RESULT_ACCEPTED
+        return mavlink.MAV_RESULT_UNSUPPORTED
+
+    def _enter_mode(self, main: int, sub: int) -> None:
+        if main != modes.MAIN_OFFBOARD and (main, sub) != (self.main_mode, self.sub_mode):
+            # Hold where the mode was entered, as PX4's hold/position modes do.
+            self._hold_p_ned = self.x_ned[frames.POS].copy()
+            self._hold_yaw = float(self.x_ned[8])
+        self.main_mode, self.sub_mode = main, sub
+
+    # --- time -----------------------------------------------------------------------------------
+    def advance(self, now_s: float) -> list:
+        """Integrates up to now_s and returns the messages due (heartbeat, telemetry)."""
+        dt = self.config.sim_dt_s
+        while self._sim_s + dt <= now_s + 1e-12:
+            self._step(dt)
+            self._sim_s += dt
+        self._check_offboard_loss(now_s)
+        return self._due_messages(now_s)
+
+    def _check_offboard_loss(self, now_s: float) -> None:
+        if self.in_offboard and (
+            self._last_setpoint_s is None or now_s - self._last_setpoint_s > self.config.offboard_loss_timeout_s
+        ):
+            self.stats.offboard_losses += 1
+            self._enter_mode(*modes.FAILSAFE_MODES[self.config.offboard_loss_mode])
+
+    def _step(self, dt: float) -> None:
+        if not self.armed:
+            self.motors[:] = 0.0
+            return
+        x = self.x_ned
+        rot = frames.euler_to_rotation(*x[frames.EULER])
+        thrust_n, rate_sp = self._control(x, rot)
+        torque = self._rates.torque(rate_sp, x[frames.RATES_BODY], dt)
+        u_cmd = self._mixer.motors(thrust_n, torque)
+        tau = self.config.motor_time_constant_s
+        self.motors += (u_cmd - self.motors) * (1.0 if tau <= 0 else dt / (dt + tau))
+        x = rk4_step(lambda s, u: numeric_dynamics(s, u, self.quad), x, self.motors, dt)
+        if x[2] > self.config.ground_down_m:
+            # On the ground: stop there, level, no motion (a crude contact, enough for a land).
+            x[2] = self.config.ground_down_m
+            x[3:8] = 0.0
+            x[9:] = 0.0
+            if self.main_mode == modes.MAIN_AUTO and self.sub_mode == modes.SUB_AUTO_LAND:
+                self.armed = False
+        x[8] = frames.wrap_angle_rad(x[8])
+        self.x_ned = x
+
+    def _control(self, x: np.ndarray, rot: np.ndarray) -> tuple[float, np.ndarray]:
+        """(collective thrust N, body-rate setpoint FRD) for the current mode."""
+        c = self.config
+        if self.in_offboard and self._setpoint is not None:
+            type_mask, q_wxyz, rates_frd, thrust_norm = self._setpoint
+            thrust_n = thrust_norm * 4.0 * self.quad.max_thrust_per_motor_n
+            if type_mask & TYPE_MASK_ATTITUDE_IGNORE:
+                return thrust_n, np.clip(rates_frd, -c.max_rate_radps, c.max_rate_radps)
+            rot_desired = frames.quat_to_rotation(q_wxyz)
+            return thrust_n, attitude_rate_setpoint(rot, rot_desired, c.attitude_gain_per_s, c.max_rate_radps)
+        sink = LAND_SINK_RATE_MPS if (self.main_mode, self.sub_mode) == modes.FAILSAFE_MODES["land"] else 0.0
+        v_ned = rot @ x[frames.VEL_BODY]
+        rot_desired, thrust_n = self._hold.command(
+            x[frames.POS], v_ned, rot, self._hold_p_ned, self._hold_yaw, sink
+        )
+        return thrust_n, attitude_rate_setpoint(rot, rot_desired, c.attitude_gain_per_s, c.max_rate_radps)
+
+    # --- outputs --------------------------------------------------------------------------------
+    def heartbeat(self):
+        base_mode = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base_mode |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        status = mavlink.MAV_STATE_ACTIVE if self.armed else mavlink.MAV_STATE_STANDBY
+        return mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_QUADROTOR,
+            mavlink.MAV_AUTOPILOT_PX4,
+            base_mode,
+            modes.encode_custom_mode(self.main_mode, self.sub_mode),
+            status,
+            3,
+        )
+
+    def _due_messages(self, now_s: float) -> list:
+        out = []
+        if now_s >= self._next_heartbeat_s:
+            out.append(self.heartbeat())
+            self._next_heartbeat_s = max(self._next_heartbeat_s + 1.0, now_s - 0.5)
+        for msg_id, interval in self._intervals.items():
+            if interval is None or now_s < self._next_send[msg_id]:
+                continue
+            self._next_send[msg_id] = max(self._next_send[msg_id] + interval, now_s - interval)
+            out.append(self._telemetry(msg_id, now_s))
+        return out
+
+    def _telemetry(self, msg_id: int, now_s: float):
+        x = self.x_ned
+        q = frames.euler_to_quat_wxyz(*x[frames.EULER])
+        p, v_body, rates = x[frames.POS], x[frames.VEL_BODY], x[frames.RATES_BODY]
+        t_ms = self._time_boot_ms(now_s)
+        if msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY:
+            nan21 = [float("nan")] * 21  # PX4 sends NaN covariances when unknown
+            return mavlink.MAVLink_odometry_message(
+                t_ms * 1000, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                *p, list(q), *v_body, *rates, nan21, nan21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100,
+            )
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return mavlink.MAVLink_attitude_quaternion_message(t_ms, *q, *rates)
+        v_ned = frames.euler_to_rotation(*x[frames.EULER]) @ v_body
+        return mavlink.MAVLink_local_position_ned_message(t_ms, *p, *v_ned)

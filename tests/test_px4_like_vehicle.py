@@ -1,0 +1,185 @@
+"""The PX4-like vehicle: PX4's offboard rules, its modes, and its flight physics checked against the
+equations (thrust balance, rate response), plus its telemetry read back through the bridge."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser, mavlink
+from q2p_mavlink_bridge.px4_control import Mixer, allocation_matrix
+from q2p_mavlink_bridge.px4_like import Px4LikeConfig, Px4LikeVehicle
+from q2p_mavlink_bridge.telemetry import TelemetryAssembler
+from q2p_quad_sim.params import QuadParams
+
+from q2p_mavlink_bridge import px4_modes as modes
+
+QUAD = QuadParams()
+RATES_MASK = 128
+
+
+def setpoint(rates=(0.0, 0.0, 0.0), thrust=0.5, mask=RATES_MASK, q=(1.0, 0.0, 0.0, 0.0)):
+    msg = mavlink.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust)
+    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=191)
+    return msg
+
+
+def command(cmd, *params):
+    p = list(params) + [0.0] * (7 - len(params))
+    msg = mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p)
+    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=191)
+    return msg
+
+
+def set_mode(main, sub=0):
+    return command(mavlink.MAV_CMD_DO_SET_MODE, float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), main, sub)
+
+
+def ack_result(replies):
+    assert len(replies) == 1 and replies[0].get_type() == "COMMAND_ACK"
+    return replies[0].result
+
+
+def stream(vehicle, t0, t1, period=0.02, **kw):
+    t = t0
+    while t < t1 - 1e-9:
+        vehicle.handle(setpoint(**kw), t)
+        vehicle.advance(t)
+        t = round(t + period, 9)
+    return t
+
+
+def offboard_armed_vehicle(**config):
+    v = Px4LikeVehicle(Px4LikeConfig(**config), QUAD)
+    t = stream(v, 0.0, 1.2, thrust=QUAD.hover_fraction)
+    assert ack_result(v.handle(set_mode(modes.MAIN_OFFBOARD), t)) == mavlink.MAV_RESULT_ACCEPTED
+    assert ack_result(v.handle(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), t)) == mavlink.MAV_RESULT_ACCEPTED
+    return v, t
+
+
+# --- PX4's rules ----------------------------------------------------------------------------------
+def test_offboard_refused_until_one_second_of_setpoints():
+    v = Px4LikeVehicle(Px4LikeConfig(), QUAD)
+    assert ack_result(v.handle(set_mode(modes.MAIN_OFFBOARD), 0.0)) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    t = stream(v, 0.0, 0.9)
+    assert ack_result(v.handle(set_mode(modes.MAIN_OFFBOARD), t)) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    # A gap longer than 0.5 s restarts the count.
+    t = stream(v, t + 0.6, t + 0.6 + 0.9)
+    assert ack_result(v.handle(set_mode(modes.MAIN_OFFBOARD), t)) == mavlink.MAV_RESULT_TEMPORARILY_REJECTED
+    t = stream(v, t, t + 0.2)
+    assert ack_result(v.handle(set_mode(modes.MAIN_OFFBOARD), t)) == mavlink.MAV_RESULT_ACCEPTED
+    assert v.in_offboard and v.stats.offboard_refusals == 3
+
+
+def test_offboard_left_after_com_of_loss_t():
+    v, t = offboard_armed_vehicle(offboard_loss_timeout_s=1.0, offboard_loss_mode="position")
+    last = t
+    v.advance(last + 0.95)
+    assert v.in_offboard
+    v.advance(last + 1.05)
+    assert v.mode_name == "POSCTL" and v.stats.offboard_losses == 1
+
+
+def test_heartbeat_carries_px4_custom_mode_and_armed_flag():
+    v, t = offboard_armed_vehicle()
+    hb = v.heartbeat()
+    assert hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 and hb.type == mavlink.MAV_TYPE_QUADROTOR
+    assert modes.decode_custom_mode(hb.custom_mode) == (modes.MAIN_OFFBOARD, 0)
+    assert hb.custom_mode == 6 << 16
+    assert hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert ack_result(v.handle(set_mode(modes.MAIN_AUTO, modes.SUB_AUTO_LOITER), t)) == mavlink.MAV_RESULT_ACCEPTED
+    assert modes.decode_custom_mode(v.heartbeat().custom_mode) == (4, 3)
+
+
+def test_unknown_command_unsupported_and_message_interval_applies():
+    v = Px4LikeVehicle(Px4LikeConfig(telemetry_rate_hz=50.0), QUAD)
+    assert ack_result(v.handle(command(mavlink.MAV_CMD_NAV_TAKEOFF), 0.0)) == mavlink.MAV_RESULT_UNSUPPORTED
+    assert ack_result(
+        v.handle(command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, float(mavlink.MAVLINK_MSG_ID_ODOMETRY), 1e5), 0.0)
+    ) == mavlink.MAV_RESULT_ACCEPTED
+    counts = {}
+    for i in range(1, 1000):
+        for m in v.advance(i * 0.001):
+            counts[m.get_type()] = counts.get(m.get_type(), 0) + 1
+    assert counts["ODOMETRY"] == pytest.approx(10, abs=1)
+    assert counts["LOCAL_POSITION_NED"] == pytest.approx(50, abs=1)
+    assert counts["HEARTBEAT"] == 1
+
+
+# --- physics --------------------------------------------------------------------------------------
+def test_mixer_inverts_the_allocation():
+    mixer = Mixer(QUAD)
+    u = np.array([0.4, 0.6, 0.55, 0.45])
+    wrench = allocation_matrix(QUAD) @ u
+    assert np.allclose(mixer.motors(wrench[0], wrench[1:]), u)
+
+
+def test_collective_thrust_accelerates_as_newton_says():
+    """Offboard thrust t gives T = 4 t T_max; with linear drag, w(t) follows the 1-D ODE exactly."""
+    v, t = offboard_armed_vehicle(motor_time_constant_s=0.0)
+    thrust = 0.6
+    v.x_ned[3:6] = 0.0
+    w0 = 0.0
+    sim_start_s = v._sim_s  # the new thrust applies from the last integrated step on
+    t_end = stream(v, t, t + 1.0, thrust=thrust)
+    m, g, kz = QUAD.mass_kg, QUAD.gravity_mps2, QUAD.linear_drag_n_per_mps[2]
+    a0 = g - thrust * 4.0 * QUAD.max_thrust_per_motor_n / m  # NED down acceleration at w = 0
+    w_inf = a0 * m / kz
+    elapsed = v._sim_s - sim_start_s
+    w_expected = w_inf + (w0 - w_inf) * np.exp(-kz * elapsed / m)
+    print(f"climb: w = {v.x_ned[5]:.4f} m/s after {elapsed:.3f} s, analytic {w_expected:.4f}")
+    assert v.x_ned[5] == pytest.approx(w_expected, rel=0.01)
+    assert abs(v.x_ned[6]) < 1e-6 and abs(v.x_ned[7]) < 1e-6
+    assert t_end > t
+
+
+def test_rate_step_is_tracked_by_the_rate_loop():
+    v, t = offboard_armed_vehicle()
+    roll_rate = 1.0
+    t_step = t
+    rates_seen, times = [], []
+    while t < t_step + 0.4:
+        v.handle(setpoint(rates=(roll_rate, 0.0, 0.0), thrust=QUAD.hover_fraction), t)
+        v.advance(t)
+        rates_seen.append(v.x_ned[9])
+        times.append(t - t_step)
+        t = round(t + 0.004, 9)
+    rates_seen, times = np.array(rates_seen), np.array(times)
+    rise_s = times[np.argmax(rates_seen > 0.63 * roll_rate)]
+    print(f"roll-rate step: 63 % after {rise_s * 1000:.0f} ms, final {rates_seen[-1]:.3f} rad/s")
+    assert 0.02 < rise_s < 0.12  # the rate loop's time constant, 1/30 s, plus the motors' 20 ms
+    assert rates_seen[-1] == pytest.approx(roll_rate, abs=0.03)
+    # The attitude is the integral of the rate (roll only, small pitch/yaw coupling).
+    assert v.x_ned[6] == pytest.approx(np.trapezoid(rates_seen, times), abs=0.02)
+
+
+def test_hold_mode_keeps_position():
+    v = Px4LikeVehicle(Px4LikeConfig(start_armed=True, initial_mode="hold"), QUAD)
+    start = v.x_ned[:3].copy()
+    v.x_ned[3] = 2.0  # a push forward
+    for i in range(1, 2001):
+        v.advance(i * 0.004)
+    assert np.linalg.norm(v.x_ned[:3] - start) < 0.3
+    assert np.linalg.norm(v.x_ned[3:6]) < 0.1
+
+
+def test_disarmed_vehicle_stands_still():
+    v = Px4LikeVehicle(Px4LikeConfig(), QUAD)
+    start = v.x_ned.copy()
+    v.advance(2.0)
+    assert np.array_equal(v.x_ned, start)
+
+
+# --- telemetry through bytes ------------------------------------------------------------------------
+@pytest.mark.parametrize("odometry", [True, False])
+def test_telemetry_decodes_to_the_vehicle_state(odometry):
+    v, t = offboard_armed_vehicle(stream_odometry=odometry)
+    t = stream(v, t, t + 0.5, rates=(0.3, -0.2, 0.4), thrust=0.55)
+    encoder, parser, telemetry = Encoder(1, 1), FrameParser(), TelemetryAssembler()
+    state = None
+    for m in v.advance(t + 0.1):
+        for decoded in parser.feed(encoder.encode(m)):
+            x = telemetry.update(decoded, t)
+            state = x if x is not None else state
+    assert telemetry.source == ("odometry" if odometry else "local_position")
+    assert state is not None
+    assert np.allclose(state, v.x_ned, atol=1e-5)  # float32 on the wire
