@@ -111,8 +111,10 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
         assert {convert.stamp_to_ns(m.clock) for m in probe.received(contract.CLOCK)} == {0}
         responder = _Responder(probe, lambda t_ns: _command(t_ns, [0.0, 0.5, 1.0], [HOVER] * 3), ticks)
         # The responder answers from now on; nudge it with the t_0 already received.
+        started = time.monotonic()
         responder._on_odom(probe.received(contract.PLATFORM_ODOM)[-1])
         assert responder.done.wait(60.0), node.output()[-2000:]
+        print(f"lock-step: {ticks} ticks in {time.monotonic() - started:.2f} s wall (figure, not asserted)")
         status = _wait_status(probe, lambda v: v["tick"] >= ticks)
         assert node.alive(), node.output()[-2000:]
 
