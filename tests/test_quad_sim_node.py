@@ -103,7 +103,8 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
     """Lock-step as clock owner: /clock t_0 re-sent every 0.5 s until the first command, then one
     tick per command, odom stamped with the clock; 10 s of hover commands hold position to 1 mm."""
     ticks = 500  # 10 s
-    with _node(ros_env, lockstep=True, lockstep_timeout_s=5.0) as node, Probe("quad_probe_hover") as probe:
+    # use_sim_time as the launcher sets it on every node (the clock owner then hears its own /clock).
+    with _node(ros_env, lockstep=True, lockstep_timeout_s=5.0, use_sim_time=True) as node, Probe("quad_probe_hover") as probe:
         for topic in (contract.CLOCK, contract.PLATFORM_ODOM, contract.PLATFORM_STATUS):
             probe.listen(topic)
         # Before any command: t_0 repeated (start-up/discovery), time does not advance.

@@ -120,6 +120,7 @@ class QuadSimNode(Node):
         self.commands_received = 0
         self._last_odom = None
         self._last_clock = None
+        self._last_counts = None
         self._steady = steady_clock()
         self._startup_wall_s = self._wall_s()
         self._engaged = not p["engage_from_target"]
@@ -212,6 +213,7 @@ class QuadSimNode(Node):
             self.follower.accept(stamp_ns, times_s, values)
         except MessageRejected as exc:
             self.rejections.reject("motor command", exc)
+            self._publish_status_if_counts_changed()
             return
         self.commands_received += 1
         if self.sim_time_ns is None:
@@ -241,6 +243,7 @@ class QuadSimNode(Node):
         self.sim_time_ns = t_next
         self.loop.advance(self._wall_s())
         self._publish_tick()
+        self._publish_status_if_counts_changed()
 
     def _on_lockstep_timer(self) -> None:
         if not self._engaged:
@@ -303,8 +306,18 @@ class QuadSimNode(Node):
         values.update(self.rejections.as_dict())
         return values
 
+    def _counts(self) -> tuple:
+        return (self.loop.deadline_misses, self.late.late_commands, self.rejections.total, self.follower.clipped_commands)
+
+    def _publish_status_if_counts_changed(self) -> None:
+        # A fault counter's change goes out at once (not only on the 0.5 s timer), so the last
+        # status recorded before a stop has every count.
+        if self._counts() != self._last_counts:
+            self._publish_status()
+
     def _publish_status(self, level: int = convert.LEVEL_OK, message: str = "") -> None:
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
+        self._last_counts = self._counts()
         values = self.status_values()
         if level == convert.LEVEL_OK and (values["late_commands"] or self.rejections.total):
             level = convert.LEVEL_WARN
