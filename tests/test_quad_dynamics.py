@@ -297,3 +297,37 @@ def test_field_info_covers_every_field_and_yaml_loads(tmp_path):
     assert QuadParams.from_yaml(ros, node_name="quad_sim").mass_kg == 2.5
     with pytest.raises(ValueError, match="mpc"):
         QuadParams.from_yaml(ros, node_name="mpc")
+
+
+def test_kinematics_use_the_contract_rotation():
+    # Position rates are the world velocity of q2p_msgs_py.frames (the convention the topics use).
+    from q2p_msgs_py import frames
+
+    rng = np.random.default_rng(21)
+    for _ in range(50):
+        x = _random_state(rng)
+        xdot = dyn.numeric_dynamics(x, rng.uniform(0, 1, 4), PARAMS)
+        assert np.allclose(xdot[0:3], frames.velocity_world_from_state_ned(x), atol=1e-12)
+
+
+def test_torque_free_rotation_conserves_world_angular_momentum():
+    # No thrust, no damping: L_world = R(euler) I w is constant. This checks the gyroscopic term
+    # and the Euler-rate map together (an error in either turns L).
+    from q2p_msgs_py import frames
+
+    params = QuadParams(inertia_kg_m2=(0.02, 0.035, 0.05), angular_drag_nm_per_radps=(0, 0, 0))
+    x = np.zeros(12)
+    x[6:9] = [0.2, -0.3, 0.4]
+    x[9:12] = [1.0, 1.5, -0.7]  # mostly about the intermediate axis: a tumbling motion
+
+    def momentum(state):
+        rot = frames.euler_to_rotation(*state[6:9])
+        return rot @ (np.array(params.inertia_kg_m2) * state[9:12])
+
+    l0 = momentum(x)
+    worst = 0.0
+    for _ in range(400):  # 2 s
+        x = dyn.rk4_step(lambda s, u: dyn.numeric_dynamics(s, u, params), x, np.zeros(4), 0.005)
+        worst = max(worst, np.linalg.norm(momentum(x) - l0) / np.linalg.norm(l0))
+    assert worst < 1e-6
+    assert np.linalg.norm(x[9:12] - [1.0, 1.5, -0.7]) > 0.1  # the body rates did change

@@ -135,10 +135,10 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
     assert status["rejected_total"] == 0 and status["lockstep"] is True and status["motor_lag"] is False
 
 
-def _expected_states(x0, plans_by_stamp, ticks):
+def _expected_states(x0, plans_by_stamp, ticks, motor_lag=False):
     """The core's states at ticks 0..ticks when the plan stamped s is taken at tick s (the same
     core as the node: QuadSim + PlanFollower + integrate_plan)."""
-    sim = QuadSim(PARAMS, x0_ned=x0)
+    sim = QuadSim(PARAMS, x0_ned=x0, motor_lag=motor_lag)
     follower = PlanFollower(HOVER)
     states = {0: sim.state}
     for k in range(ticks):
@@ -166,7 +166,7 @@ PLAN_VALUES = np.array(
 def test_nan_rejected_late_command_follows_plan_then_holds(ros_env):
     """Tick 0 gets a good plan; tick 1 a NaN command (rejected, the plan kept); from then on no
     command arrives in time: each tick is a deadline miss and the sim follows the plan, then holds
-    its last point. The odometry equals the core's integration of exactly that."""
+    its last point. The odometry equals the core's integration of exactly that, motor lag on."""
     ticks = 12
     nan_values = PLAN_VALUES.copy()
     nan_values[2, 1] = float("nan")
@@ -178,7 +178,7 @@ def test_nan_rejected_late_command_follows_plan_then_holds(ros_env):
             return _command(TICK_NS, PLAN_TIMES_S, nan_values)
         return None
 
-    with _node(ros_env, lockstep=True, lockstep_timeout_s=0.05) as node, Probe("quad_probe_late") as probe:
+    with _node(ros_env, lockstep=True, lockstep_timeout_s=0.05, motor_lag=True) as node, Probe("quad_probe_late") as probe:
         for topic in (contract.CLOCK, contract.PLATFORM_ODOM, contract.PLATFORM_STATUS):
             probe.listen(topic)
         responder = _Responder(probe, plan_for, ticks)
@@ -187,13 +187,16 @@ def test_nan_rejected_late_command_follows_plan_then_holds(ros_env):
         assert node.alive(), node.output()[-2000:]
 
     assert status["rejected_non_finite"] == 1 and status["rejected_total"] == 1
+    assert status["motor_lag"] is True and status["motor_lag_s"] == pytest.approx(1 / 30)
     assert status["plan_stamp_ns"] == 0  # the good plan of tick 0 is the one held
     assert status["deadline_misses"] >= ticks - 1 and status["late_commands"] == status["deadline_misses"]
     assert status["holding_last_point"] is True and status["past_plan_end_steps"] > 0
     assert "rejected motor command" in node.output()  # logged once, naming the field
     assert "points[2].positions[1]" in node.output()
     states = _odom_by_stamp(probe)
-    expected = _expected_states(_spawn_ned(), {0: (PLAN_TIMES_S, PLAN_VALUES)}, ticks)
+    expected = _expected_states(_spawn_ned(), {0: (PLAN_TIMES_S, PLAN_VALUES)}, ticks, motor_lag=True)
+    no_lag = _expected_states(_spawn_ned(), {0: (PLAN_TIMES_S, PLAN_VALUES)}, ticks)
+    assert not np.allclose(no_lag[ticks * TICK_NS], expected[ticks * TICK_NS], atol=1e-6)  # lag visible
     for k in range(ticks + 1):
         assert np.allclose(states[k * TICK_NS], expected[k * TICK_NS], atol=1e-9), k
     # Following the plan changed attitude; holding the last (CCW-heavy) point yaws right.
