@@ -242,7 +242,7 @@ def substitutions(cfg_dir: Path) -> dict[str, str]:
     return subs
 
 
-def _substitute(value, subs: dict[str, str], where: str):
+def substitute(value, subs: dict[str, str], where: str):
     if isinstance(value, str):
         for key, repl in subs.items():
             value = value.replace(key, repl)
@@ -250,15 +250,15 @@ def _substitute(value, subs: dict[str, str], where: str):
             raise ConfigError(f"{where}: unresolved substitution in {value!r} (set {DATA_DIR_ENV}?)")
         return value
     if isinstance(value, list):
-        return [_substitute(v, subs, where) for v in value]
+        return [substitute(v, subs, where) for v in value]
     if isinstance(value, dict):
-        return {k: _substitute(v, subs, f"{where}.{k}") for k, v in value.items()}
+        return {k: substitute(v, subs, f"{where}.{k}") for k, v in value.items()}
     return value
 
 
 def resolve_params_file(src: Path, dst: Path, subs: dict[str, str]) -> Path:
     """Writes src with substitutions applied to dst (the run's copy, kept for provenance)."""
-    data = _substitute(_load_yaml(src), subs, src.name)
+    data = substitute(_load_yaml(src), subs, src.name)
     dst.parent.mkdir(parents=True, exist_ok=True)
     with open(dst, "w") as handle:
         yaml.dump(data, handle, Dumper=_PlainDumper, sort_keys=False)
@@ -270,6 +270,17 @@ class _PlainDumper(yaml.SafeDumper):
 
     def ignore_aliases(self, data):
         return True
+
+
+def flatten_params(params: dict, prefix: str = "") -> list[str]:
+    """Nested parameter dicts as ROS names: {"a": {"b": 1}} -> ["a.b"]."""
+    keys = []
+    for k, v in params.items():
+        if isinstance(v, dict):
+            keys += flatten_params(v, f"{prefix}{k}.")
+        else:
+            keys.append(f"{prefix}{k}")
+    return keys
 
 
 def merged_node_params(profile: Profile, scenario: Scenario | None) -> dict[str, dict]:

@@ -50,7 +50,7 @@ class RunOptions:
     overrides: dict[str, dict] = field(default_factory=dict)  # node -> {param: value}
     startup_timeout_s: float = 90.0  # nodes import JSBSim/CasADi and build solvers first
     stop_timeout_s: float = 5.0
-    failure_stop_timeout_s: float = 1.0  # a failed run must end within ~2 s of the failure
+    failure_stop_timeout_s: float = 0.5  # a failed run must end within ~2 s of the failure
     progress: bool | None = None  # None: when stdout is a terminal
     plots: bool = True
     check_parameters: bool = True
@@ -112,16 +112,6 @@ def plan_commands(
     return out
 
 
-def _flatten(params: dict, prefix: str = "") -> list[str]:
-    keys = []
-    for k, v in params.items():
-        if isinstance(v, dict):
-            keys += _flatten(v, f"{prefix}{k}.")
-        else:
-            keys.append(f"{prefix}{k}")
-    return keys
-
-
 def _events_s(scenario: cfg.Scenario) -> list[float]:
     """Times to mark on the plots: the scenario player's disturbance, if it has one."""
     player = scenario.node_params.get("scenario_player", {})
@@ -160,7 +150,7 @@ def _check_parameters(recorder_node, merged: dict[str, dict], node_names, timeou
 
     unknown: dict[str, list[str]] = {}
     for name in node_names:
-        keys = _flatten(merged.get(name, {}))
+        keys = cfg.flatten_params(merged.get(name, {}))
         if not keys:
             continue
         client = recorder_node.create_client(ListParameters, f"/{name}/list_parameters")
@@ -283,6 +273,7 @@ def run(opts: RunOptions) -> RunResult:
             if death is not None:
                 failure = death.describe()
                 exit_code = EXIT_NODE_DIED
+                print(f"\nq2p-launch: {failure}", file=sys.stderr, flush=True)  # say it first
                 break
             if stop_signal:
                 failure = f"stopped by {signal.Signals(stop_signal[0]).name}"
@@ -330,6 +321,7 @@ def run(opts: RunOptions) -> RunResult:
         t_end = time.monotonic()
         stop_timeout = opts.stop_timeout_s if failure is None else opts.failure_stop_timeout_s
         exit_codes = supervisor.stop(stop_timeout)
+        t_nodes_stopped = time.monotonic()
         if recorder is not None:
             recorder.close()
         lease.release()
@@ -337,8 +329,12 @@ def run(opts: RunOptions) -> RunResult:
         os.environ.update(saved_env)
         for sig, handler in previous_handlers.items():
             signal.signal(sig, handler)
-    if failure:
+    if failure and death is None:
         print(f"q2p-launch: {failure}", file=sys.stderr, flush=True)
+    timings = {
+        "nodes_s": round(t_nodes_stopped - t_end, 3),
+        "recorder_s": round(time.monotonic() - t_nodes_stopped, 3),
+    }
 
     report = None
     try:
@@ -364,6 +360,7 @@ def run(opts: RunOptions) -> RunResult:
                 "exit_codes": exit_codes,
                 "ros_domain_id": run_info["ros_domain_id"],
                 "dead_node": death.node_name if death else None,
+                "shutdown": timings,
             },
         )
     except Exception as exc:

@@ -232,7 +232,7 @@ def _fmt(value) -> str:
             return "-"
         return f"{value:.4g}"
     if isinstance(value, dict):
-        return ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) or "-"
+        return ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) or "none"
     if isinstance(value, list):
         return "[" + ", ".join(_fmt(v) for v in value) + "]" if value else "none"
     return str(value)

@@ -1,0 +1,131 @@
+"""`make demo`: the paper's experiments through the ROS graph, in lock-step, one table at the end.
+
+Runs pitch_disturbance, roll_disturbance and real_flight with the sim profile (each its own run
+directory with bag, report and plots under runs/demo-<time>/) and prints each metric beside the
+paper's figure. The paper's figures (Experiments section):
+- pitch disturbance: tracked well (no figure; our bar: max position error < 1 m);
+- roll disturbance: motors saturated from 5.5 s to 10.0 s, a 10 m altitude departure;
+- real flight: per-axis position MSE [0.00182, 0.00357, 0.310] m^2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from datetime import UTC, datetime
+from pathlib import Path
+
+from . import config as cfg
+from . import launch
+
+DEFAULT_SCENARIOS = ("pitch_disturbance", "roll_disturbance", "real_flight")
+PAPER_ROLL_SATURATION_S = (5.5, 10.0)
+PAPER_ROLL_ALTITUDE_DEPARTURE_M = 10.0
+PAPER_REAL_FLIGHT_MSE_M2 = {"x": 0.00182, "y": 0.00357, "z": 0.310}
+PITCH_MAX_ERROR_BAR_M = 1.0
+
+
+def _num(v, fmt="{:.4g}") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return fmt.format(v)
+
+
+def _span(intervals) -> list[float] | None:
+    """First start and last end of the saturation intervals (the paper gives one span)."""
+    if not intervals:
+        return None
+    return [intervals[0][0], intervals[-1][1]]
+
+
+def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
+    """(metric, q2p, paper, verdict) rows of one run's report."""
+    rows = []
+    mse = r.get("position_mse_m2") or {}
+    if name.endswith("pitch_disturbance") or name == "motor_lag_pitch":
+        err = r.get("max_position_error_m")
+        ok = err is not None and err < PITCH_MAX_ERROR_BAR_M
+        rows.append(("max position error [m]", _num(err), "tracks well (bar: < 1)", "yes" if ok else "NO"))
+    if name.endswith("roll_disturbance") or name == "motor_lag_roll":
+        span = _span(r.get("saturation_intervals_s"))
+        paper = PAPER_ROLL_SATURATION_S
+        rows.append((
+            "saturated span [s]",
+            f"{_num(span[0], '{:.2f}')}-{_num(span[1], '{:.2f}')}" if span else "none",
+            f"{paper[0]}-{paper[1]}",
+            "yes" if (span is None or span[1] - span[0] <= paper[1] - paper[0]) else "NO",
+        ))
+        sat = r.get("saturated_time_s")
+        rows.append((
+            "saturated time [s]", _num(sat), f"{paper[1] - paper[0]:.1f}",
+            "yes" if sat is not None and sat <= paper[1] - paper[0] else "NO",
+        ))
+        dep = r.get("altitude_departure_m")
+        rows.append((
+            "altitude departure [m]", _num(dep), f"{PAPER_ROLL_ALTITUDE_DEPARTURE_M:g}",
+            "yes" if dep is not None and dep <= PAPER_ROLL_ALTITUDE_DEPARTURE_M else "NO",
+        ))
+    if name == "real_flight":
+        for axis, paper in PAPER_REAL_FLIGHT_MSE_M2.items():
+            v = mse.get(axis)
+            rows.append((
+                f"position MSE {axis} [m^2]", _num(v), f"{paper:g}",
+                "yes" if v is not None and v <= paper else "NO",
+            ))
+    rows.append(("position RMSE [m]", _num(r.get("position_rmse_m")), "-", ""))
+    if not any(row[0] == "max position error [m]" for row in rows):
+        rows.append(("max position error [m]", _num(r.get("max_position_error_m")), "-", ""))
+    solve = r.get("mpc_solve_ms") or {}
+    rows.append((
+        "MPC solve median / p99 [ms]", f"{_num(solve.get('median'), '{:.2f}')} / {_num(solve.get('p99'), '{:.2f}')}",
+        "10-100x too slow for online", "",
+    ))
+    rows.append(("real-time factor (lock-step)", _num(r.get("realtime_factor"), "{:.2f}"), "-", ""))
+    rows.append(("deadline misses", _num(r.get("deadline_misses"), "{:d}"), "-", ""))
+    return rows
+
+
+def table(results: dict[str, dict]) -> str:
+    lines = ["| scenario | metric | q2p | paper | holds |", "| --- | --- | --- | --- | --- |"]
+    for name, r in results.items():
+        if not r.get("complete", False):
+            lines.append(f"| {name} | run failed | {r.get('failure') or 'no report'} | | NO |")
+            continue
+        for metric, ours, paper, verdict in comparison_rows(name, r):
+            lines.append(f"| {name} | {metric} | {ours} | {paper} | {verdict} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="q2p-demo", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenarios", nargs="+", default=list(DEFAULT_SCENARIOS))
+    parser.add_argument("--out", type=Path, help="default runs/demo-<time>")
+    parser.add_argument("--duration", type=float, help="cap every run at this many seconds")
+    parser.add_argument("--no-plots", action="store_true")
+    args = parser.parse_args(argv)
+    repo = cfg.source_repo()
+    stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+    out = args.out or ((repo / "runs") if repo else Path.cwd() / "runs") / f"demo-{stamp}"
+    results: dict[str, dict] = {}
+    failed = False
+    for name in args.scenarios:
+        scenario = cfg.load_scenario(name)
+        duration = min(scenario.duration_s, args.duration) if args.duration else None
+        print(f"\n=== {name}: {scenario.description}", flush=True)
+        res = launch.run(
+            launch.RunOptions(
+                scenario=name, mode="lockstep", out_dir=out / name, duration_s=duration, plots=not args.no_plots
+            )
+        )
+        results[name] = res.report or {"complete": False, "failure": res.failure}
+        failed |= res.exit_code != 0
+    text = table(results)
+    (out / "demo.md").parent.mkdir(parents=True, exist_ok=True)
+    (out / "demo.md").write_text("# q2p demo: the paper's experiments through the ROS graph\n\n" + text)
+    print("\n" + text + f"\n(reports and plots under {out})", flush=True)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

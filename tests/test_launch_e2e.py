@@ -1,0 +1,170 @@
+"""The launcher with the real nodes: lock-step determinism, the bag's contents, a node that dies,
+and every key of config/*.yaml declared by the node it is meant for."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from ros_harness import NodeProcess, Probe
+
+from q2p_bringup import bag, launch
+from q2p_bringup import config as cfg
+from q2p_msgs_py import contract, convert
+
+pytestmark = pytest.mark.ros
+
+DURATION_S = 3.0
+TICK_NS = 20_000_000
+# A short pitch disturbance: the step at 1 s so that 3 s of sim time hold the response.
+SHORT_PITCH = {"scenario_player": {"disturbance_time_s": 1.0}}
+# Metrics that depend on the physics only (not on the machine's speed).
+DETERMINISTIC_KEYS = (
+    "sim_time_s", "position_mse_m2", "position_rmse_m", "max_position_error_m", "altitude_departure_m",
+    "saturation_fraction", "saturated_time_s", "saturation_intervals_s", "control_steps", "samples",
+    "rejected_messages",
+)
+
+
+def _run(out_dir: Path, **kw):
+    opts = launch.RunOptions(
+        scenario="pitch_disturbance", mode="lockstep", out_dir=out_dir, duration_s=DURATION_S,
+        overrides=SHORT_PITCH, plots=False, quiet=True, **kw,
+    )
+    return launch.run(opts)
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    res = _run(tmp_path_factory.mktemp("lockstep") / "run")
+    assert res.exit_code == 0, res.failure
+    return res
+
+
+def test_lockstep_runs_are_deterministic(first_run, tmp_path):
+    second = _run(tmp_path / "run")
+    assert second.exit_code == 0, second.failure
+    for key in DETERMINISTIC_KEYS:
+        assert second.report[key] == first_run.report[key], key
+    assert first_run.report["control_steps"] == int(DURATION_S * 1e9 / TICK_NS) + 1
+    assert first_run.report["unknown_parameters"] == {}
+
+
+def _distinct_stamps(messages, until_ns: int) -> set[int]:
+    out = set()
+    for m in messages:
+        stamp = m.msg.clock if hasattr(m.msg, "clock") else m.msg.header.stamp
+        t = convert.stamp_to_ns(stamp)
+        if t <= until_ns:
+            out.add(t)
+    return out
+
+
+def test_the_bag_holds_every_topic_with_the_expected_counts(first_run):
+    bag_dir = first_run.out_dir / "bag"
+    counts = bag.bag_topic_counts(bag_dir)
+    assert set(counts) == {t.name for t in contract.ALL_TOPICS}
+    assert bag.bag_topic_types(bag_dir) == {t.name: t.type_name for t in contract.ALL_TOPICS}
+    msgs = bag.read_bag(bag_dir)
+    until = int(DURATION_S * 1e9)
+    ticks = set(range(0, until + 1, TICK_NS))
+    # One message per lock-step tick on every stream of the loop (re-sent ticks are copies).
+    for topic in (contract.CLOCK, contract.PLATFORM_ODOM, contract.MOTOR_COMMAND, contract.MPC_PLAN,
+                  contract.TARGET_REFERENCE, contract.POLICY_COMMAND):
+        assert _distinct_stamps(msgs[topic.name], until) == ticks, topic.name
+        assert counts[topic.name] == len(msgs[topic.name]) >= len(ticks)
+    # The target steps JSBSim at 120 Hz between ticks and publishes every step.
+    target = _distinct_stamps(msgs[contract.TARGET_ODOM.name], until)
+    assert abs(len(target) - (120 * DURATION_S + 1)) <= 2
+    for topic in (contract.TARGET_STATUS, contract.PLATFORM_STATUS, contract.MPC_STATUS, contract.SCENARIO_STATUS):
+        assert counts[topic.name] >= 1, topic.name
+    assert counts[contract.BRIDGE_STATUS.name] == 0  # no bridge in the sim profile
+    # The report counted what the bag holds.
+    assert first_run.report["topic_counts"] == counts
+
+
+def _clock_count(bag_dir: Path) -> int:
+    try:
+        info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    except (OSError, TypeError, KeyError, yaml.YAMLError):
+        return 0
+    return next(
+        (t["message_count"] for t in info["topics_with_message_count"] if t["topic_metadata"]["name"] == "/clock"), 0
+    )
+
+
+def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
+    out = tmp_path / "run"
+    exe = str(Path(sys.executable).parent / "q2p-launch")
+    proc = subprocess.Popen(
+        [exe, "--scenario", "pitch_disturbance", "--duration", "600", "--out", str(out), "--no-plots"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while _clock_count(out / "bag") < 100:  # the loop has run 2 s of sim time
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the graph did not start stepping"
+            time.sleep(0.2)
+        pid = next(p["pid"] for p in json.loads((out / "run.json").read_text())["processes"] if p["node"] == "mpc")
+        os.killpg(pid, signal.SIGKILL)
+        t_kill = time.monotonic()
+        proc.wait(10)
+        elapsed = time.monotonic() - t_kill
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    _, stderr = proc.communicate()
+    assert proc.returncode == launch.EXIT_NODE_DIED
+    assert elapsed < 2.0, elapsed
+    assert "node 'mpc' (mpc_node) killed by signal SIGKILL" in stderr
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["complete"] is False and rep["dead_node"] == "mpc" and "mpc" in rep["failure"]
+    assert rep["sim_time_s"] >= 2.0 and rep["max_position_error_m"] is not None
+    assert (out / "report.md").read_text().startswith("# q2p run")
+    assert bag.bag_topic_counts(out / "bag")["/clock"] >= 100
+
+
+def _union_of_config_keys() -> dict[str, dict]:
+    """Every (node, key) any profile or scenario sets, the profile's value first."""
+    cfg_dir = cfg.config_dir()
+    profile = cfg.load_profile("sim")
+    merged = {n: dict(p) for n, p in profile.node_params.items()}
+    for name in cfg.list_scenarios(cfg_dir):
+        for node, params in cfg.load_scenario(name).node_params.items():
+            for key, value in params.items():
+                merged.setdefault(node, {}).setdefault(key, value)
+    return merged
+
+
+def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
+    from rcl_interfaces.srv import ListParameters
+
+    profile = cfg.load_profile("sim")
+    merged = _union_of_config_keys()
+    params_file = tmp_path / "all.yaml"
+    data = cfg.substitute({n: {"ros__parameters": p} for n, p in merged.items()}, cfg.substitutions(cfg.config_dir()), "all")
+    params_file.write_text(yaml.safe_dump(data))
+    procs = [NodeProcess(p.executable, ros_env, params_file=params_file, node_name=p.node_name) for p in profile.processes]
+    try:
+        with Probe() as probe:
+            for spec, proc in zip(profile.processes, procs, strict=True):
+                client = probe.node.create_client(ListParameters, f"/{spec.node_name}/list_parameters")
+                assert client.wait_for_service(timeout_sec=60.0), proc.output()[-2000:]
+                future = client.call_async(ListParameters.Request())
+                deadline = time.monotonic() + 10
+                while not future.done() and time.monotonic() < deadline:
+                    time.sleep(0.02)
+                declared = set(future.result().result.names)
+                keys = cfg.flatten_params(merged.get(spec.node_name, {}))
+                assert [k for k in keys if k not in declared] == [], spec.node_name
+    finally:
+        for p in procs:
+            p.stop()
