@@ -72,13 +72,17 @@ def parse_connection(text: str, allow_remote: bool = False) -> Endpoint:
 
 
 class Transport:
-    """Non-blocking byte pipe. `read()` returns b"" when nothing is waiting."""
+    """Non-blocking byte pipe. `read()` returns what is waiting as (bytes, sender) chunks, [] if
+    nothing; sender is an address for UDP, None otherwise."""
 
-    def read(self) -> bytes:
+    def read(self) -> list[tuple[bytes, object]]:
         raise NotImplementedError
 
     def write(self, data: bytes) -> None:
         raise NotImplementedError
+
+    def confirm_peer(self, sender) -> None:
+        """The sender of valid MAVLink: where replies go (only UDP in listen mode uses it)."""
 
     def fileno(self) -> int | None:
         return None
@@ -88,12 +92,16 @@ class Transport:
 
 
 class UdpTransport(Transport):
+    """udpin replies to the last sender whose datagram held valid MAVLink, so stray datagrams
+    (garbage, a port scan) cannot steal the link; udpout talks to its fixed peer."""
+
     def __init__(self, endpoint: Endpoint):
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        if endpoint.kind == "udpin":
+        self._listening = endpoint.kind == "udpin"
+        if self._listening:
             self._sock.bind((endpoint.host, endpoint.port))
-            self._peer = None  # learnt from the first datagram
+            self._peer = None  # learnt from the first valid datagram
         else:
             # An ephemeral port on the same interface as the peer, so loopback stays loopback.
             self._sock.bind((endpoint.host if _is_loopback(endpoint.host) else "", 0))
@@ -105,7 +113,11 @@ class UdpTransport(Transport):
     def local_address(self) -> tuple[str, int]:
         return self._sock.getsockname()
 
-    def read(self) -> bytes:
+    @property
+    def peer(self):
+        return self._peer
+
+    def read(self) -> list[tuple[bytes, object]]:
         chunks = []
         while True:
             try:
@@ -114,10 +126,12 @@ class UdpTransport(Transport):
                 break
             except OSError:  # ICMP port unreachable from a peer that is not up yet
                 break
-            if self._peer is None or self._peer != address:
-                self._peer = address
-            chunks.append(data)
-        return b"".join(chunks)
+            chunks.append((data, address))
+        return chunks
+
+    def confirm_peer(self, sender) -> None:
+        if self._listening and sender is not None:
+            self._peer = sender
 
     def write(self, data: bytes) -> None:
         if self._peer is None:
@@ -150,14 +164,14 @@ class MavutilTransport(Transport):
             self._conn = mavutil.mavlink_connection(endpoint.device, baud=endpoint.baud)
         self.write_errors = 0
 
-    def read(self) -> bytes:
+    def read(self) -> list[tuple[bytes, object]]:
         chunks = []
         for _ in range(64):
             data = self._conn.recv(4096)
             if not data:
                 break
-            chunks.append(data if isinstance(data, bytes) else bytes(data, "latin-1"))
-        return b"".join(chunks)
+            chunks.append((data if isinstance(data, bytes) else bytes(data, "latin-1"), None))
+        return chunks
 
     def write(self, data: bytes) -> None:
         try:
@@ -243,9 +257,16 @@ class MavlinkLink:
         self.encoder = Encoder(system_id, component_id)
         self.sent = 0
 
-    def receive(self) -> list:
-        data = self.transport.read()
-        return self.parser.feed(data) if data else []
+    def receive(self, peer_system: int | None = None) -> list:
+        """Decoded messages waiting on the link. A sender whose bytes decode (from `peer_system`,
+        if given) becomes the peer replies go to."""
+        out = []
+        for data, sender in self.transport.read():
+            msgs = self.parser.feed(data)
+            if msgs and any(peer_system is None or m.get_srcSystem() == peer_system for m in msgs):
+                self.transport.confirm_peer(sender)
+            out.extend(msgs)
+        return out
 
     def send(self, msg) -> None:
         self.transport.write(self.encoder.encode(msg))

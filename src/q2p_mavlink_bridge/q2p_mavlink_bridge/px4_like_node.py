@@ -1,0 +1,128 @@
+"""px4_like_vehicle: the PX4-like vehicle (px4_like.py) as a process on 127.0.0.1 UDP, for rehearsal.
+
+A ROS node only for its parameters (so the launcher configures it from the same profile file as
+every other node); it publishes no topic. The vehicle runs in its own thread on the wall clock:
+read the socket, answer commands, integrate to now, send what is due, sleep until the next step.
+By default it plays PX4 SITL's side of the offboard link: it sends to udp 127.0.0.1:14540, where
+the bridge listens (`udpin:127.0.0.1:14540`), and answers whoever replies.
+"""
+
+from __future__ import annotations
+
+import select
+import threading
+import time
+
+from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node
+from rclpy.node import Node
+
+from q2p_msgs_py import frames
+
+from .mavlink_io import ConnectionStringError, MavlinkLink, open_transport
+from .px4_like import Px4LikeConfig, Px4LikeVehicle
+from .px4_modes import FAILSAFE_MODES
+from .vehicle_params import quad_from_values, vehicle_params
+
+PARAMS = [
+    Param("connection", "udpout:127.0.0.1:14540", "MAVLink link (loopback only): udpout/udpin:127.0.0.1:PORT"),
+    Param("system_id", 1, "the vehicle's MAVLink system id", 1, 255),
+    Param("component_id", 1, "the vehicle's MAVLink component id (1 = autopilot)", 1, 255),
+    Param("sim_dt_s", 0.004, "physics and rate-loop step [s]", 0.0005, 0.05),
+    Param("telemetry_rate_hz", 50.0, "default ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED rate [Hz]",
+          1.0, 500.0),
+    Param("stream_odometry", True, "send ODOMETRY (false: only LOCAL_POSITION_NED + ATTITUDE_QUATERNION)"),
+    Param("offboard_stream_required_s", 1.0, "setpoints needed before OFFBOARD is accepted [s]", 0.0, 60.0),
+    Param("setpoint_gap_s", 0.5, "a longer gap restarts the setpoint stream count [s]", 0.01, 10.0),
+    Param("offboard_loss_timeout_s", 1.0, "COM_OF_LOSS_T: setpoints stopped this long -> leave OFFBOARD [s]",
+          0.05, 60.0),
+    Param("offboard_loss_mode", "position", "mode after an offboard loss (COM_OBL_RC_ACT)",
+          choices=tuple(FAILSAFE_MODES)),
+    Param("rate_gain_per_s", 30.0, "rate-loop proportional gain [1/s]", 1.0, 500.0),
+    Param("rate_integral_per_s2", 10.0, "rate-loop integral gain [1/s^2]", 0.0, 1000.0),
+    Param("attitude_gain_per_s", 6.5, "attitude-loop gain [1/s] (MC_ROLL_P)", 0.1, 50.0),
+    Param("max_rate_radps", 3.8, "body-rate limit [rad/s]", 0.1, 20.0),
+    Param("motor_time_constant_s", 0.02, "first-order motor lag [s], 0 = none", 0.0, 1.0),
+    Param("initial_position_enu_m", [0.0, 0.0, 30.0], "start position in map ENU [m]"),
+    Param("initial_yaw_enu_rad", 1.5707963267948966, "start heading, ENU yaw [rad] (pi/2 = north)", -7.0, 7.0),
+    Param("start_armed", False, "start armed (else disarmed, standing still where it is)"),
+    Param("initial_mode", "hold", "mode at start", choices=tuple(FAILSAFE_MODES)),
+    Param("ground_altitude_m", 0.0, "ENU height of the ground [m]", -1000.0, 10000.0),
+] + vehicle_params()
+
+
+def config_from_values(v: dict) -> Px4LikeConfig:
+    if len(v["initial_position_enu_m"]) != 3:
+        raise ParameterError("parameter 'initial_position_enu_m' needs 3 values (east, north, up)")
+    p_ned = frames.enu_to_ned_position(v["initial_position_enu_m"])
+    _, _, yaw_ned = frames.euler_enu_flu_to_ned_frd(0.0, 0.0, v["initial_yaw_enu_rad"])
+    try:
+        return Px4LikeConfig(
+            system_id=v["system_id"], component_id=v["component_id"], sim_dt_s=v["sim_dt_s"],
+            telemetry_rate_hz=v["telemetry_rate_hz"], stream_odometry=v["stream_odometry"],
+            offboard_stream_required_s=v["offboard_stream_required_s"], setpoint_gap_s=v["setpoint_gap_s"],
+            offboard_loss_timeout_s=v["offboard_loss_timeout_s"], offboard_loss_mode=v["offboard_loss_mode"],
+            rate_gain_per_s=v["rate_gain_per_s"], rate_integral_per_s2=v["rate_integral_per_s2"],
+            attitude_gain_per_s=v["attitude_gain_per_s"], max_rate_radps=v["max_rate_radps"],
+            motor_time_constant_s=v["motor_time_constant_s"],
+            initial_position_ned=tuple(float(c) for c in p_ned), initial_yaw_rad=float(yaw_ned),
+            start_armed=v["start_armed"], initial_mode=v["initial_mode"],
+            ground_down_m=-float(v["ground_altitude_m"]),
+        )
+    except ValueError as exc:
+        raise ParameterError(f"px4_like_vehicle parameters: {exc}") from exc
+
+
+class Px4LikeNode(Node):
+    def __init__(self):
+        super().__init__("px4_like_vehicle")
+        v = declare_parameters(self, PARAMS)
+        self.vehicle = Px4LikeVehicle(config_from_values(v), quad_from_values(v))
+        try:
+            transport = open_transport(v["connection"], allow_remote=False)
+        except (ConnectionStringError, OSError) as exc:
+            raise ParameterError(f"parameter 'connection' = {v['connection']!r}: {exc}") from exc
+        self.link = MavlinkLink(transport, v["system_id"], v["component_id"])
+        self._running = True
+        self._thread = threading.Thread(target=self._loop, name="px4_like", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"PX4-like vehicle on {v['connection']} at ENU {v['initial_position_enu_m']}, mode {self.vehicle.mode_name}"
+        )
+
+    def _loop(self) -> None:
+        t0 = time.monotonic()
+        dt = self.vehicle.config.sim_dt_s
+        fileno = self.link.transport.fileno()
+        seen = (None, None)
+        errors = 0
+        while self._running:
+            now_s = time.monotonic() - t0
+            try:
+                for msg in self.link.receive():
+                    for reply in self.vehicle.handle(msg, now_s):
+                        self.link.send(reply)
+                for msg in self.vehicle.advance(now_s):
+                    self.link.send(msg)
+            except Exception as exc:  # noqa: BLE001 - the vehicle keeps flying whatever it is sent
+                errors += 1
+                if errors == 1 or errors % 1000 == 0:
+                    self.get_logger().warning(f"vehicle loop error ({errors} so far): {exc!r}")
+            now_seen = (self.vehicle.mode_name, self.vehicle.armed)
+            if now_seen != seen:
+                self.get_logger().info(f"mode {now_seen[0]}, armed {now_seen[1]}")
+                seen = now_seen
+            wait_s = max(0.0, dt - (time.monotonic() - t0 - now_s))
+            if fileno is not None:
+                select.select([fileno], [], [], wait_s)
+            else:
+                time.sleep(wait_s)
+
+    def destroy_node(self):
+        self._running = False
+        self._thread.join(1.0)
+        self.link.close()
+        return super().destroy_node()
+
+
+def main(args=None) -> int:
+    return run_node(Px4LikeNode, args)
