@@ -288,3 +288,29 @@ def report_from_bag(out_dir: str | Path, bag_dir: str | Path | None = None, plot
     run = load_run(bag_dir or out_dir / "bag", until_ns=info.pop("until_ns", None))
     report = compute_report(run, **info)
     return write_report(out_dir, report, run, plots=plots, events_s=events)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """python -m q2p_bringup.report RUN_DIR: rewrites RUN_DIR's report from RUN_DIR/bag."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="q2p-report", description=main.__doc__)
+    parser.add_argument("run_dir", type=Path)
+    parser.add_argument("--until", type=float, help="only the first UNTIL seconds of stamps")
+    parser.add_argument("--no-plots", action="store_true")
+    args = parser.parse_args(argv)
+    previous = {}
+    if (args.run_dir / "report.json").is_file():
+        previous = json.loads((args.run_dir / "report.json").read_text())
+    info = {k: previous[k] for k in ("scenario", "profile", "mode", "wall_time_s", "complete", "failure") if k in previous}
+    run = load_run(args.run_dir / "bag", until_ns=int(args.until * metrics.NS_PER_S) if args.until else None)
+    rep = compute_report(run, **info)
+    for key, value in previous.items():  # what only the launcher knew (exit codes, domain, ...)
+        rep.setdefault(key, value)
+    rep = write_report(args.run_dir, rep, run, plots=not args.no_plots)
+    print(report_markdown(rep))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
