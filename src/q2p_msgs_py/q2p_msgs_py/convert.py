@@ -64,6 +64,12 @@ def s_to_duration(t_s: float) -> Duration:
     return Duration(sec=t_ns // NS_PER_S, nanosec=t_ns % NS_PER_S)
 
 
+def clock_message(t_ns: int):
+    from rosgraph_msgs.msg import Clock
+
+    return Clock(clock=ns_to_stamp(t_ns))
+
+
 # --- single states: Odometry ----------------------------------------------------------------
 def _fill_pose_twist(pose, twist: Twist, x_ned: np.ndarray) -> None:
     """Writes one NED/FRD 12-state into a Pose (or Transform) and a Twist, ENU/FLU."""

@@ -41,6 +41,9 @@ def ned_to_enu_position(p_ned):
 
 
 enu_to_ned_position = ned_to_enu_position
+# A world vector (velocity, wind, force) maps like a position: swap x/y, negate z.
+ned_to_enu_vector = ned_to_enu_position
+enu_to_ned_vector = ned_to_enu_position
 
 
 def frd_to_flu_vector(v_frd):
