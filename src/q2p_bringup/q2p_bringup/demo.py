@@ -86,6 +86,17 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
+MOTOR_LAG_TOLERANCE = 0.20  # the issue: tracking within 20 % of the lag-free run
+
+
+def motor_lag_ratio(lagged: dict, lag_free: dict) -> float | None:
+    """RMSE with the lag over RMSE without it (the same disturbance)."""
+    a, b = lagged.get("position_rmse_m"), lag_free.get("position_rmse_m")
+    if a is None or b is None or not b > 0:
+        return None
+    return a / b
+
+
 def table(results: dict[str, dict]) -> str:
     lines = ["| scenario | metric | q2p | paper | holds |", "| --- | --- | --- | --- | --- |"]
     for name, r in results.items():
@@ -94,6 +105,14 @@ def table(results: dict[str, dict]) -> str:
             continue
         for metric, ours, paper, verdict in comparison_rows(name, r):
             lines.append(f"| {name} | {metric} | {ours} | {paper} | {verdict} |")
+        base = name.replace("motor_lag_", "") + "_disturbance" if name.startswith("motor_lag_") else None
+        if base and results.get(base, {}).get("complete"):
+            ratio = motor_lag_ratio(r, results[base])
+            ok = ratio is not None and ratio <= 1.0 + MOTOR_LAG_TOLERANCE
+            lines.append(
+                f"| {name} | RMSE / lag-free RMSE | {_num(ratio, '{:.3f}')} | tracking unchanged "
+                f"(bar: <= {1 + MOTOR_LAG_TOLERANCE:.2f}) | {'yes' if ok else 'NO'} |"
+            )
     return "\n".join(lines) + "\n"
 
 
@@ -103,7 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="default runs/demo-<time>")
     parser.add_argument("--duration", type=float, help="cap every run at this many seconds")
     parser.add_argument("--no-plots", action="store_true")
+    parser.add_argument("--with-motor-lag", action="store_true", help="also motor_lag_pitch and motor_lag_roll")
     args = parser.parse_args(argv)
+    if args.with_motor_lag:
+        args.scenarios += [s for s in ("motor_lag_pitch", "motor_lag_roll") if s not in args.scenarios]
     repo = cfg.source_repo()
     stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
     out = args.out or ((repo / "runs") if repo else Path.cwd() / "runs") / f"demo-{stamp}"

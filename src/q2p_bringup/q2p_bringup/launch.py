@@ -308,10 +308,8 @@ def run(opts: RunOptions) -> RunResult:
                 break
             elapsed = max(1e-9, now - t_stepping)
             err = recorder.tracking_error_m()
-            progress.update(
-                f"sim {sim_ns / NS_PER_S:7.2f}/{duration_s:g} s | RTF {sim_ns / NS_PER_S / elapsed:5.2f} | "
-                f"error {err[1]:7.3f} m" if err else f"sim {sim_ns / NS_PER_S:7.2f}/{duration_s:g} s"
-            )
+            line = f"sim {sim_ns / NS_PER_S:7.2f}/{duration_s:g} s | RTF {sim_ns / NS_PER_S / elapsed:5.2f}"
+            progress.update(line + (f" | tracking error {err[1]:7.3f} m" if err else ""))
             time.sleep(0.05)
         progress.done()
     except Exception as exc:  # the bag and a report are written whatever went wrong
