@@ -69,7 +69,7 @@ class SyntheticRun:
             copies = self.repeat_first_tick if k == 0 else 1
             for _ in range(copies):
                 wall += 1_000_000
-                bag.write(contract.CLOCK.name, wall, serialize_message(_clock(t_ns)))
+                bag.write(contract.CLOCK.name, wall, serialize_message(convert.clock_message(int(t_ns))))
                 x_p = self.target_state(t_s)
                 x_p[0:3] += self.error_ned(t_s)
                 bag.write(
@@ -102,10 +102,3 @@ class SyntheticRun:
                 bag.write(contract.PLATFORM_STATUS.name, wall, serialize_message(status))
         return bag
 
-
-def _clock(t_ns: int):
-    from rosgraph_msgs.msg import Clock
-
-    msg = Clock()
-    msg.clock = convert.ns_to_stamp(int(t_ns))
-    return msg
