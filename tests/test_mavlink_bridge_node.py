@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from q2p_mavlink_bridge.closed_loop import hover_mpc
 from q2p_quad_sim.params import QuadParams
-from ros_harness import NodeProcess, Probe
+from ros_harness import CONFIG_DIR, NodeProcess, Probe
 
 from q2p_msgs_py import contract, convert
 
@@ -81,10 +81,17 @@ def wait_status(probe, predicate, timeout_s, procs):
 def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
     port = free_udp_port()
     quad = QuadParams()
-    vehicle = NodeProcess("px4_like_vehicle", ros_env, {"connection": f"udpout:127.0.0.1:{port}"})
+    # The rehearsal profile's parameters, on a port of this test's own and with no target to follow.
+    profile = CONFIG_DIR / "rehearsal.yaml"
+    vehicle = NodeProcess(
+        "px4_like_vehicle", ros_env,
+        {"connection": f"udpout:127.0.0.1:{port}", "follow_target_until_offboard": False},
+        params_file=profile,
+    )
     bridge = NodeProcess(
         "mavlink_bridge_node", ros_env,
-        {"connection": f"udpin:127.0.0.1:{port}", "allow_arm": True, "startup_heartbeat_timeout_s": 20.0},
+        {"connection": f"udpin:127.0.0.1:{port}", "startup_heartbeat_timeout_s": 20.0},
+        params_file=profile,
     )
     with Probe() as probe, vehicle, bridge:
         probe.listen(contract.BRIDGE_STATUS)
@@ -111,9 +118,9 @@ def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
             print(f"hover: {len(odoms)} odometry, position spread {spread_m.round(3)} m")
             assert np.all(spread_m < 0.5)
             assert np.all(np.abs(xs[:, 6:8]) < np.radians(3.0))
-            # ENU on the topic: the vehicle starts at ENU (0, 0, 30).
+            # ENU on the topic: the profile starts the vehicle at ENU (0, 0, 100).
             pos = odoms[-1].pose.pose.position
-            assert pos.z == pytest.approx(30.0, abs=0.5)
+            assert pos.z == pytest.approx(100.0, abs=0.5)
             status = last_status(probe)
             assert status["state"] == "engaged" and status["failsafe_action"] == "mimic"
             assert status["setpoint_source"] == "mpc"
@@ -137,10 +144,12 @@ def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
 
 
 def test_no_autopilot_exits_nonzero_and_says_so(ros_env):
+    """The field profile with nobody on the other end."""
     port = free_udp_port()
     bridge = NodeProcess(
         "mavlink_bridge_node", ros_env,
         {"connection": f"udpin:127.0.0.1:{port}", "startup_heartbeat_timeout_s": 1.0},
+        params_file=CONFIG_DIR / "field.yaml",
     )
     try:
         bridge.proc.wait(30.0)

@@ -183,3 +183,23 @@ def test_telemetry_decodes_to_the_vehicle_state(odometry):
     assert telemetry.source == ("odometry" if odometry else "local_position")
     assert state is not None
     assert np.allclose(state, v.x_ned, atol=1e-5)  # float32 on the wire
+
+
+def test_carried_until_armed_in_offboard_then_own_physics():
+    v = Px4LikeVehicle(Px4LikeConfig(), QUAD)
+    v_ned = np.array([18.0, 0.0, 0.0])
+    assert v.carry([0.0, 0.0, -100.0], v_ned, 0.0)
+    t = stream(v, 0.0, 1.2, thrust=QUAD.hover_fraction)
+    # Carried at constant velocity between updates, even though disarmed.
+    assert v.x_ned[0] == pytest.approx(18.0 * v._sim_s, abs=1e-6)
+    v.handle(set_mode(modes.MAIN_OFFBOARD), t)
+    v.handle(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), t)
+    north_at_release, sim_at_release = v.x_ned[0], v._sim_s
+    t = stream(v, t, t + 0.5, thrust=QUAD.hover_fraction)
+    assert v.released and not v.carry([0.0, 0.0, -100.0], v_ned, 0.0)
+    # Level at hover thrust, only drag acts along north: u(t) = u0 exp(-k t / m).
+    k_per_s = QUAD.linear_drag_n_per_mps[0] / QUAD.mass_kg
+    elapsed = v._sim_s - sim_at_release
+    expected_m = 18.0 / k_per_s * (1.0 - np.exp(-k_per_s * elapsed))
+    assert v.x_ned[0] - north_at_release == pytest.approx(expected_m, rel=0.01)
+    assert v.x_ned[3] == pytest.approx(18.0 * np.exp(-k_per_s * elapsed), rel=0.01)

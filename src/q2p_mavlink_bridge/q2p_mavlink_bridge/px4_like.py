@@ -16,6 +16,12 @@ does for what the bridge uses, and no more:
 - ODOMETRY (LOCAL_NED / BODY_FRD, as PX4 sends it), ATTITUDE_QUATERNION, LOCAL_POSITION_NED streamed.
 Disarmed, the vehicle stands still where it is (as on a stand or on the ground): the rehearsal
 starts it at `initial_position_ned` and the bridge arms it there.
+
+Carried (`carry`): until it is first armed in OFFBOARD, the vehicle may be slaved to an outside state
+(the rehearsal gives it the X8 target's position, heading and world velocity, level attitude): the
+stand-in for a pilot who has flown the quad alongside the X8 before handing over to the MPC, so
+mimicry engages with both together, as the simulator's engage_from_target does. Between two carry
+updates it moves on at constant velocity; once released it flies its own physics from that state.
 """
 
 from __future__ import annotations
@@ -105,6 +111,8 @@ class Px4LikeVehicle:
         if not config.stream_odometry:
             self._intervals[mavlink.MAVLINK_MSG_ID_ODOMETRY] = None
         self._next_send = {i: now_s for i in STREAMED_IDS}
+        self.carried = False  # becomes True with the first carry(), False for good once released
+        self.released = False
 
     # --- state the tests look at ----------------------------------------------------------------
     @property
@@ -122,6 +130,18 @@ class Px4LikeVehicle:
         return self._last_setpoint_s is not None and now_s - self._last_setpoint_s <= self.config.setpoint_gap_s
 
     # --- inputs ---------------------------------------------------------------------------------
+    def carry(self, p_ned, v_ned, yaw_rad: float) -> bool:
+        """Places the vehicle (level, at rest in rotation) until it is released; False once released."""
+        if self.released:
+            return False
+        self.carried = True
+        x = np.zeros(frames.STATE_SIZE)
+        x[frames.POS] = p_ned
+        x[8] = yaw_rad
+        x[frames.VEL_BODY] = frames.euler_to_rotation(0.0, 0.0, yaw_rad).T @ np.asarray(v_ned, dtype=float)
+        self.x_ned = x
+        return True
+
     def handle(self, msg, now_s: float) -> list:
         """One received message; returns the replies (COMMAND_ACKs)."""
         kind = msg.get_type()
@@ -225,6 +245,16 @@ class Px4LikeVehicle:
             self._enter_mode(*modes.FAILSAFE_MODES[self.config.offboard_loss_mode])
 
     def _step(self, dt: float) -> None:
+        if self.carried and not self.released:
+            if self.armed and self.in_offboard:
+                # Handed over: the motors are already at hover, as a flying vehicle's would be.
+                self.released = True
+                self.motors[:] = self.quad.hover_fraction
+                self._rates.reset()
+            else:
+                rot = frames.euler_to_rotation(*self.x_ned[frames.EULER])
+                self.x_ned[frames.POS] += rot @ self.x_ned[frames.VEL_BODY] * dt
+                return
         if not self.armed:
             self.motors[:] = 0.0
             return

@@ -1,7 +1,9 @@
 """px4_like_vehicle: the PX4-like vehicle (px4_like.py) as a process on 127.0.0.1 UDP, for rehearsal.
 
-A ROS node only for its parameters (so the launcher configures it from the same profile file as
-every other node); it publishes no topic. The vehicle runs in its own thread on the wall clock:
+A ROS node for its parameters (so the launcher configures it from the same profile file as every
+other node) and, with `follow_target_until_offboard`, for /q2p/target/odom: the vehicle is carried
+along with the X8 until the bridge has it armed in OFFBOARD (px4_like.py, "Carried"). It publishes
+no topic: the bridge publishes the platform's odometry from this vehicle's MAVLink telemetry. The vehicle runs in its own thread on the wall clock:
 read the socket, answer commands, integrate to now, send what is due, sleep until the next step.
 By default it plays PX4 SITL's side of the offboard link: it sends to udp 127.0.0.1:14540, where
 the bridge listens (`udpin:127.0.0.1:14540`), and answers whoever replies.
@@ -14,9 +16,10 @@ import threading
 import time
 
 from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
 
-from q2p_msgs_py import frames
+from q2p_msgs_py import contract, convert, frames
 
 from .mavlink_io import ConnectionStringError, MavlinkLink, open_transport
 from .px4_like import Px4LikeConfig, Px4LikeVehicle
@@ -47,6 +50,8 @@ PARAMS = [
     Param("start_armed", False, "start armed (else disarmed, standing still where it is)"),
     Param("initial_mode", "hold", "mode at start", choices=tuple(FAILSAFE_MODES)),
     Param("ground_altitude_m", 0.0, "ENU height of the ground [m]", -1000.0, 10000.0),
+    Param("follow_target_until_offboard", False,
+          "carry the vehicle with /q2p/target/odom (position, heading, velocity) until armed in OFFBOARD"),
 ] + vehicle_params()
 
 
@@ -82,12 +87,32 @@ class Px4LikeNode(Node):
         except (ConnectionStringError, OSError) as exc:
             raise ParameterError(f"parameter 'connection' = {v['connection']!r}: {exc}") from exc
         self.link = MavlinkLink(transport, v["system_id"], v["component_id"])
+        self._lock = threading.Lock()  # the vehicle is shared by the loop thread and ROS callbacks
+        self.rejections = RejectionCounter(self.get_logger().warning)
+        if v["follow_target_until_offboard"]:
+            self._target_sub = self.create_subscription(
+                contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_target_odom,
+                contract.TARGET_ODOM.qos.to_ros(),
+            )
         self._running = True
         self._thread = threading.Thread(target=self._loop, name="px4_like", daemon=True)
         self._thread.start()
         self.get_logger().info(
             f"PX4-like vehicle on {v['connection']} at ENU {v['initial_position_enu_m']}, mode {self.vehicle.mode_name}"
         )
+
+    def _on_target_odom(self, msg) -> None:
+        try:
+            x_ned, _ = convert.state_ned_from_odometry(msg)
+        except MessageRejected as exc:
+            self.rejections.reject("target odometry", exc)
+            return
+        v_ned = frames.velocity_world_from_state_ned(x_ned)
+        with self._lock:
+            still_carried = self.vehicle.carry(x_ned[frames.POS], v_ned, float(x_ned[8]))
+        if not still_carried:
+            self.destroy_subscription(self._target_sub)
+            self.get_logger().info("released from the target: flying on its own")
 
     def _loop(self) -> None:
         t0 = time.monotonic()
@@ -98,11 +123,12 @@ class Px4LikeNode(Node):
         while self._running:
             now_s = time.monotonic() - t0
             try:
-                for msg in self.link.receive():
-                    for reply in self.vehicle.handle(msg, now_s):
-                        self.link.send(reply)
-                for msg in self.vehicle.advance(now_s):
-                    self.link.send(msg)
+                with self._lock:
+                    for msg in self.link.receive():
+                        for reply in self.vehicle.handle(msg, now_s):
+                            self.link.send(reply)
+                    for msg in self.vehicle.advance(now_s):
+                        self.link.send(msg)
             except Exception as exc:  # noqa: BLE001 - the vehicle keeps flying whatever it is sent
                 errors += 1
                 if errors == 1 or errors % 1000 == 0:

@@ -1,0 +1,64 @@
+# Profile "rehearsal" (issue 7): the field profile against a PX4-like vehicle on 127.0.0.1, started
+# by the launcher: JSBSim X8 target -> t2p-MPC -> mavlink_bridge -> MAVLink UDP -> px4_like_vehicle.
+#
+# This file holds the parameters of the two q2p_mavlink_bridge nodes only. The launcher's q2p_launch
+# section (owned by the launcher, issue 6) should say:
+#   modes: [realtime]                     # no clock owner: every node on the wall clock
+#   processes, in this order: px4_like_vehicle (px4_like_vehicle), mavlink_bridge (mavlink_bridge_node),
+#              mpc (mpc_node), target_model (target_model_node), scenario_player (scenario_player)
+#   the shared `vehicle` block merged into px4_like_vehicle, mavlink_bridge and mpc (one quad)
+#   target_model: engage_from_platform: false: the vehicle is carried with the X8 instead
+#     (follow_target_until_offboard below), as quad_sim's engage_from_target does in the sim
+#   mpc and target_model: the sim profile's values
+# Parallel rehearsals need a UDP port each: the launcher may substitute a free one for 24540 in both
+# connection strings (the same number in both).
+mavlink_bridge:
+  ros__parameters:
+    connection: "udpin:127.0.0.1:24540"   # not PX4 SITL's 14540, so a SITL on this machine is untouched
+    allow_remote_host: false
+    system_id: 1
+    component_id: 191
+    target_system: 1
+    target_component: 1
+    setpoint_rate_hz: 50.0
+    telemetry_rate_hz: 50.0
+    startup_heartbeat_timeout_s: 15.0
+    stream_before_offboard_s: 1.5
+    allow_arm: true                       # rehearsal: the bridge arms the PX4-like vehicle
+    require_mpc_for_offboard: true
+    command_timeout_s: 0.1
+    mode_timeout_s: 1.0
+    heartbeat_timeout_s: 1.5
+    failsafe_mode: hold
+    geofence_half_width_m: 200.0          # the X8 flies 18 m/s: a 15 s scenario covers 270 m
+    geofence_half_height_m: 50.0
+    thrust_map: linear                    # the PX4-like vehicle is linear, hover thrust = hover_fraction
+    px4_hover_thrust: 0.5                 # = QuadParams().hover_fraction (thrust-to-weight 2)
+    thrust_min: 0.05
+    thrust_max: 0.95
+    rate_lookahead_s: 0.02
+    max_rate_radps: 3.5
+
+px4_like_vehicle:
+  ros__parameters:
+    connection: "udpout:127.0.0.1:24540"  # PX4 SITL's side: sends to the bridge's port
+    system_id: 1
+    component_id: 1
+    sim_dt_s: 0.004                       # 250 Hz physics and rate loop
+    telemetry_rate_hz: 50.0
+    stream_odometry: true
+    offboard_stream_required_s: 1.0       # PX4's rule
+    setpoint_gap_s: 0.5
+    offboard_loss_timeout_s: 1.0          # COM_OF_LOSS_T
+    offboard_loss_mode: position          # COM_OBL_RC_ACT default
+    rate_gain_per_s: 30.0
+    rate_integral_per_s2: 10.0
+    attitude_gain_per_s: 6.5
+    max_rate_radps: 3.8
+    motor_time_constant_s: 0.02
+    initial_position_enu_m: [0.0, 0.0, 100.0]
+    initial_yaw_enu_rad: 1.5707963267948966
+    start_armed: false
+    initial_mode: hold
+    ground_altitude_m: 0.0
+    follow_target_until_offboard: true    # flies with the X8 until armed in OFFBOARD
