@@ -1,0 +1,70 @@
+"""One closed loop without ROS: a SafeController flying a platform core (q2p_quad_sim.QuadSim)
+along a reference, one control step at a time (what the node graph does in lock-step)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .guard import SafeController
+from .references import SampledTrajectory
+
+SATURATION_MARGIN = 1e-3  # a motor within this of 0 or 1 counts as saturated
+
+
+@dataclass
+class ClosedLoopResult:
+    times_s: np.ndarray  # (K+1,) state times
+    states_ned: np.ndarray  # (K+1, 12) platform states
+    reference_ned: np.ndarray  # (K+1, 12) reference at the same times
+    commands: np.ndarray  # (K, 4) applied thrust fractions
+    solve_times_s: np.ndarray  # (K,)
+    iterations: np.ndarray  # (K,)
+    fallbacks: list[str] = field(default_factory=list)  # (K,) "" when the solver's plan was used
+
+    @property
+    def position_error_m(self) -> np.ndarray:
+        return self.states_ned[:, :3] - self.reference_ned[:, :3]
+
+    def rmse_m(self, start_s: float = 0.0) -> np.ndarray:
+        """Per-axis (north, east, down) RMSE over times >= start_s."""
+        mask = self.times_s >= start_s
+        return np.sqrt(np.mean(self.position_error_m[mask] ** 2, axis=0))
+
+    @property
+    def saturated_fraction(self) -> float:
+        sat = (self.commands <= SATURATION_MARGIN) | (self.commands >= 1.0 - SATURATION_MARGIN)
+        return float(np.mean(sat)) if sat.size else 0.0
+
+    @property
+    def failures(self) -> int:
+        return sum(1 for f in self.fallbacks if f)
+
+
+def run_closed_loop(
+    controller: SafeController, sim, reference: SampledTrajectory, duration_s: float, t0_s: float = 0.0
+) -> ClosedLoopResult:
+    ocp = controller.ocp
+    dt_s = ocp.dt_s
+    steps = int(round(duration_s / dt_s))
+    times = t0_s + dt_s * np.arange(steps + 1)
+    states = [sim.state]
+    commands, solve_times, iterations, fallbacks = [], [], [], []
+    for k in range(steps):
+        solution = controller.step(states[-1], reference.horizon(times[k], ocp.N, dt_s))
+        u = solution.u_plan[0]
+        states.append(sim.step(u, dt_s))
+        commands.append(u)
+        solve_times.append(solution.solve_time_s)
+        iterations.append(solution.iterations)
+        fallbacks.append(solution.fallback)
+    return ClosedLoopResult(
+        times_s=times,
+        states_ned=np.array(states),
+        reference_ned=reference.at(times),
+        commands=np.array(commands),
+        solve_times_s=np.array(solve_times),
+        iterations=np.array(iterations),
+        fallbacks=fallbacks,
+    )

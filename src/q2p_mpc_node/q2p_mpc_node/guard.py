@@ -1,0 +1,101 @@
+"""Fault handling around any Solver: the command is always finite and within [0, 1].
+
+Order of fallbacks (DESIGN.md, "Bad input and faults"): the solver's plan; if the solve failed,
+raised, or returned something non-finite, the last good plan shifted by the control steps elapsed
+since it was computed (while it still has points left); then hover thrust.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+
+import numpy as np
+
+from .ocp import U_MAX, U_MIN
+from .solution import MpcSolution, Solver
+
+SOLVER = ""
+SHIFTED_PLAN = "shifted_plan"
+HOVER = "hover"
+
+
+class SafeController:
+    def __init__(self, solver: Solver):
+        self.solver = solver
+        self.ocp = solver.ocp
+        self.fallbacks: Counter[str] = Counter()
+        self.failures = 0
+        self.last_error = ""
+        self._good: MpcSolution | None = None
+        self._steps_since_good = 0
+
+    def reset(self) -> None:
+        self.solver.reset()
+        self._good = None
+        self._steps_since_good = 0
+
+    def step(self, x0_ned, reference_ned) -> MpcSolution:
+        """One control step: a plan whose u_plan is finite and bounded, whatever happens."""
+        start = time.perf_counter()
+        solution = None
+        x0 = np.asarray(x0_ned, dtype=float)
+        reference = np.asarray(reference_ned, dtype=float)
+        if np.all(np.isfinite(x0)) and np.all(np.isfinite(reference)):
+            try:
+                solution = self.solver.solve(x0, reference)
+            except Exception as exc:  # a solver bug must not take the controller down
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                solution = None
+        else:
+            self.last_error = "non-finite state or reference given to the solver"
+        if solution is not None and self._usable(solution):
+            self._good = solution
+            self._steps_since_good = 0
+            return self._checked(solution)
+        self.failures += 1
+        if solution is not None:
+            self.last_error = f"solver status {solution.status!r}"
+            self.solver.reset()
+        return self._checked(self._fallback(x0, solution, time.perf_counter() - start))
+
+    def _usable(self, solution: MpcSolution) -> bool:
+        return (
+            solution.success
+            and solution.u_plan.shape == (self.ocp.N, self.ocp.nu)
+            and bool(np.all(np.isfinite(solution.u_plan)))
+            and bool(np.all(np.isfinite(solution.x_plan)))
+            and bool(np.all(solution.u_plan >= U_MIN - 1e-6))
+            and bool(np.all(solution.u_plan <= U_MAX + 1e-6))
+        )
+
+    def _fallback(self, x0, failed: MpcSolution | None, elapsed_s: float) -> MpcSolution:
+        ocp = self.ocp
+        self._steps_since_good += 1
+        shift = self._steps_since_good
+        base = dict(
+            solve_time_s=elapsed_s,
+            iterations=failed.iterations if failed is not None else 0,
+            status=failed.status if failed is not None else self.last_error,
+            cost=float("nan"),
+            success=False,
+        )
+        if self._good is not None and shift < ocp.N:
+            # Hold the last point of the old plan past its end (the consumer does the same).
+            idx = np.minimum(np.arange(ocp.N) + shift, ocp.N - 1)
+            u_plan = self._good.u_plan[idx]
+            x_plan = self._good.x_plan[np.minimum(np.arange(ocp.N + 1) + shift, ocp.N)]
+            self.fallbacks[SHIFTED_PLAN] += 1
+            return MpcSolution(u_plan=u_plan, x_plan=x_plan, fallback=SHIFTED_PLAN, **base)
+        self.fallbacks[HOVER] += 1
+        x_hold = x0 if np.all(np.isfinite(x0)) else np.zeros(ocp.nx)
+        return MpcSolution(
+            u_plan=ocp.hover_controls(), x_plan=np.tile(x_hold, (ocp.N + 1, 1)), fallback=HOVER, **base
+        )
+
+    @staticmethod
+    def _checked(solution: MpcSolution) -> MpcSolution:
+        u = np.clip(np.nan_to_num(solution.u_plan, nan=U_MIN), U_MIN, U_MAX)
+        assert np.all(np.isfinite(u)) and np.all((u >= U_MIN) & (u <= U_MAX))
+        solution.u_plan = u
+        return solution

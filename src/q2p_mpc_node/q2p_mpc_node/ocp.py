@@ -1,0 +1,180 @@
+"""The optimal control problem of the t2p-MPC, described once; the solvers only consume it.
+
+Multiple shooting over N intervals of dt = T/N with RK4 on the platform dynamics of q2p_quad_sim
+(NED/FRD 12-state, u = 4 motor thrust fractions). Decision vector w interleaves the stages the way
+a structure-exploiting QP solver (HPIPM) expects: w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N].
+Parameter vector p = [x0 (12), reference x_ref_0..x_ref_N ((N+1)*12, row-major)].
+
+The cost is a sum of squares ||r(w, p)||^2 (so Gauss-Newton is exact up to curvature of r):
+  - state:  sqrt(w_x) * (x_k - x_ref_k), k = 1..N (x_0 is fixed), angle errors wrapped;
+  - thrust: sqrt(w_T) * (u_k - u_ref), u_ref = T_hover ("hover") or 0 (the paper's literal cost);
+  - rates:  sqrt(w_rate) * (p, q, r)_k: a small regularization of the free tail attitude;
+  - tilt:   sqrt(w_tilt) * deadzone(roll_k, pitch_k; max_tilt): the soft Euler-singularity bound.
+Constraints: the shooting gaps F(x_k, u_k) - x_{k+1} = 0, x_0 = x0 (as bounds), 0 <= u <= 1.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .config import CONTROL_SIZE, STATE_SIZE, MpcConfig
+
+ANGLE_INDICES = (6, 7, 8)
+ROLL, PITCH = 6, 7
+U_MIN, U_MAX = 0.0, 1.0
+
+
+def _load_platform(params, dynamics):
+    """The platform model: casadi_dynamics from q2p_quad_sim unless one is injected (tests of the
+    solver plumbing), and the generic RK4 step."""
+    from q2p_quad_sim.dynamics import rk4_step
+
+    if dynamics is None:
+        from q2p_quad_sim.dynamics import casadi_dynamics
+
+        dynamics = casadi_dynamics(params)
+    return dynamics, rk4_step
+
+
+def _wrap(angle):
+    return ca.atan2(ca.sin(angle), ca.cos(angle))
+
+
+def _deadzone(value, bound):
+    return ca.fmax(value - bound, 0.0) + ca.fmin(value + bound, 0.0)
+
+
+class Ocp:
+    """Symbolic pieces and index maps of one problem (one config + one vehicle)."""
+
+    def __init__(self, config: MpcConfig, params, dynamics: ca.Function | None = None):
+        self.config = config
+        self.params = params
+        self.nx, self.nu, self.N = STATE_SIZE, CONTROL_SIZE, int(config.nodes)
+        self.dt_s = config.dt_s
+        self.dynamics, rk4_step = _load_platform(params, dynamics)
+        self.u_hover = float(params.hover_fraction)
+        self.u_ref = self.u_hover if config.thrust_cost == "hover" else 0.0
+
+        nx, nu, N = self.nx, self.nu, self.N
+        stride = nx + nu
+        self.nw = (N + 1) * nx + N * nu
+        self.np = nx + (N + 1) * nx
+        self.ng = N * nx
+        self.x_index = np.array([[k * stride + i for i in range(nx)] for k in range(N + 1)])
+        self.u_index = np.array([[k * stride + nx + i for i in range(nu)] for k in range(N)])
+
+        # One shooting interval: rk4_substeps RK4 steps under a zero-order-hold control.
+        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        h = self.dt_s / config.rk4_substeps
+        x_next = x
+        for _ in range(config.rk4_substeps):
+            x_next = rk4_step(self.dynamics, x_next, u, h)
+        self.interval = ca.Function("rk4_interval", [x, u], [x_next], ["x", "u"], ["x_next"])
+
+        w, p = ca.SX.sym("w", self.nw), ca.SX.sym("p", self.np)
+        xs = [w[self.x_index[k]] for k in range(N + 1)]
+        us = [w[self.u_index[k]] for k in range(N)]
+        x0 = p[:nx]
+        refs = [p[nx + k * nx : nx + (k + 1) * nx] for k in range(N + 1)]
+        residual = self._residual(xs, us, refs)
+        gaps = ca.vertcat(*[self.interval(xs[k], us[k]) - xs[k + 1] for k in range(N)])
+        self.w_sym, self.p_sym = w, p
+        self.residual_sym, self.gaps_sym = residual, gaps
+        self.cost_sym = ca.sumsqr(residual)
+        self.x0_sym = x0
+
+        # Single shooting (the paper's formulation): states are a function of the controls.
+        u_flat = ca.SX.sym("u_flat", N * nu)
+        us_ss = [u_flat[k * nu : (k + 1) * nu] for k in range(N)]
+        xs_ss = [x0]
+        for k in range(N):
+            xs_ss.append(self.interval(xs_ss[-1], us_ss[k]))
+        cost_ss = ca.sumsqr(self._residual(xs_ss, us_ss, refs))
+        self.rollout = ca.Function("rollout", [x0, u_flat], [ca.horzcat(*xs_ss).T], ["x0", "u"], ["x"])
+        self.single_shooting_cost = ca.Function(
+            "ss_cost", [u_flat, p], [cost_ss, ca.gradient(cost_ss, u_flat)], ["u", "p"], ["cost", "grad"]
+        )
+        self.cost_fn = ca.Function("cost", [w, p], [self.cost_sym], ["w", "p"], ["cost"])
+
+    # --- the cost, once ---------------------------------------------------------------------
+    def _residual(self, xs, us, refs):
+        cfg = self.config
+        parts = []
+        weights = np.asarray(cfg.state_weights)
+        active = [i for i in range(self.nx) if weights[i] > 0.0]
+        sqrt_w = np.sqrt(weights)
+        for k in range(1, self.N + 1):
+            err = xs[k] - refs[k]
+            for i in active:
+                e = _wrap(err[i]) if i in ANGLE_INDICES else err[i]
+                parts.append(sqrt_w[i] * e)
+        if cfg.thrust_weight > 0.0:
+            for k in range(self.N):
+                parts.append(np.sqrt(cfg.thrust_weight) * (us[k] - self.u_ref))
+        if cfg.rate_weight > 0.0:
+            for k in range(1, self.N + 1):
+                parts.append(np.sqrt(cfg.rate_weight) * xs[k][9:12])
+        if cfg.tilt_weight > 0.0:
+            for k in range(1, self.N + 1):
+                for i in (ROLL, PITCH):
+                    parts.append(np.sqrt(cfg.tilt_weight) * _deadzone(xs[k][i], cfg.max_tilt_rad))
+        return ca.vertcat(*parts)
+
+    # --- numeric helpers ------------------------------------------------------------------------
+    def parameters(self, x0_ned: np.ndarray, reference_ned: np.ndarray) -> np.ndarray:
+        x0 = np.asarray(x0_ned, dtype=float).reshape(self.nx)
+        ref = np.asarray(reference_ned, dtype=float)
+        if ref.shape != (self.N + 1, self.nx):
+            raise ValueError(f"reference must be ({self.N + 1}, {self.nx}), got {ref.shape}")
+        return np.concatenate([x0, ref.ravel()])
+
+    def pack(self, x_plan: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        w = np.empty(self.nw)
+        w[self.x_index] = x_plan
+        w[self.u_index] = u_plan
+        return w
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = np.asarray(w, dtype=float).ravel()
+        return w[self.x_index], w[self.u_index]
+
+    def hover_controls(self) -> np.ndarray:
+        return np.full((self.N, self.nu), self.u_hover)
+
+    def simulate(self, x0_ned: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+        """(N+1, 12) states of the model under u_plan from x0."""
+        return np.asarray(self.rollout(x0_ned, np.asarray(u_plan, dtype=float).ravel()))
+
+    def cold_guess(self, x0_ned: np.ndarray) -> np.ndarray:
+        """w from hover thrust rolled out from x0: gap-free, so the first QP only has to steer."""
+        u = self.hover_controls()
+        return self.pack(self.simulate(x0_ned, u), u)
+
+    def shift(self, w: np.ndarray) -> np.ndarray:
+        """The previous solution moved one interval ahead (the last control held, the last state
+        extended by the model) as the warm start of the next control step."""
+        x_plan, u_plan = self.unpack(w)
+        u_new = np.vstack([u_plan[1:], u_plan[-1:]])
+        x_last = np.asarray(self.interval(x_plan[-1], u_plan[-1])).ravel()
+        x_new = np.vstack([x_plan[1:], x_last])
+        return self.pack(x_new, u_new)
+
+    def shift_stagewise(self, values: np.ndarray, stage_size: int) -> np.ndarray:
+        """Shifts a per-stage vector (e.g. gap multipliers, N blocks of stage_size) by one block."""
+        v = np.asarray(values, dtype=float).reshape(-1, stage_size)
+        return np.vstack([v[1:], v[-1:]]).ravel()
+
+    def bounds(self, x0_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on w: x_0 fixed to x0, controls in [0, 1], other states free."""
+        lbw = np.full(self.nw, -np.inf)
+        ubw = np.full(self.nw, np.inf)
+        lbw[self.x_index[0]] = ubw[self.x_index[0]] = np.asarray(x0_ned, dtype=float)
+        lbw[self.u_index] = U_MIN
+        ubw[self.u_index] = U_MAX
+        return lbw, ubw
+
+    def position_rmse_m(self, x_plan: np.ndarray, reference_ned: np.ndarray) -> float:
+        err = np.asarray(x_plan)[:, :3] - np.asarray(reference_ned)[:, :3]
+        return float(np.sqrt(np.mean(np.sum(err**2, axis=1))))

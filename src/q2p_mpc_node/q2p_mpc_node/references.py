@@ -1,0 +1,101 @@
+"""Reference trajectories for the MPC as NED/FRD 12-states over time (no ROS).
+
+`SampledTrajectory` holds states at increasing times and interpolates them (the node uses it to
+resample a received reference to the solve time; the benchmark to slice a recorded X8 flight).
+`straight_line` and `climbing_turn` are kinematic references (constant speed, level body or a
+coordinated turn) used before / besides the X8 model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+G_MPS2 = 9.81
+YAW = 8
+
+
+@dataclass
+class SampledTrajectory:
+    times_s: np.ndarray  # (M,), strictly increasing
+    states_ned: np.ndarray  # (M, 12)
+
+    def __post_init__(self):
+        self.times_s = np.asarray(self.times_s, dtype=float)
+        self.states_ned = np.asarray(self.states_ned, dtype=float)
+        if self.times_s.ndim != 1 or self.states_ned.shape != (self.times_s.size, 12):
+            raise ValueError(f"need times (M,) and states (M, 12), got {self.times_s.shape}, {self.states_ned.shape}")
+        if self.times_s.size > 1 and np.any(np.diff(self.times_s) <= 0.0):
+            raise ValueError("times must increase strictly")
+        # Yaw is interpolated on its unwrapped track so a crossing of +-pi is not a full turn.
+        self._unwrapped = self.states_ned.copy()
+        self._unwrapped[:, YAW] = np.unwrap(self.states_ned[:, YAW])
+
+    def at(self, t_s) -> np.ndarray:
+        """States (..., 12) at times t_s, linear in between, held constant outside the samples."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        out = np.empty((t.size, 12))
+        for i in range(12):
+            out[:, i] = np.interp(t, self.times_s, self._unwrapped[:, i])
+        out[:, YAW] = (out[:, YAW] + np.pi) % (2.0 * np.pi) - np.pi
+        return out if np.ndim(t_s) else out[0]
+
+    def horizon(self, t0_s: float, nodes: int, dt_s: float) -> np.ndarray:
+        """The (nodes+1, 12) reference at t0, t0 + dt, ..., t0 + nodes*dt."""
+        return self.at(t0_s + dt_s * np.arange(nodes + 1))
+
+    @property
+    def end_s(self) -> float:
+        return float(self.times_s[-1])
+
+
+def straight_line(
+    speed_mps: float = 18.0,
+    altitude_m: float = 100.0,
+    heading_rad: float = 0.0,
+    duration_s: float = 60.0,
+    dt_s: float = 0.05,
+    start_ned_m=(0.0, 0.0, None),
+) -> SampledTrajectory:
+    """Level flight at constant speed and heading (a wings-level X8 cruise)."""
+    t = np.arange(0.0, duration_s + 1e-9, dt_s)
+    x = np.zeros((t.size, 12))
+    n0, e0 = float(start_ned_m[0]), float(start_ned_m[1])
+    x[:, 0] = n0 + speed_mps * np.cos(heading_rad) * t
+    x[:, 1] = e0 + speed_mps * np.sin(heading_rad) * t
+    x[:, 2] = -altitude_m
+    x[:, 3] = speed_mps
+    x[:, YAW] = heading_rad
+    return SampledTrajectory(t, x)
+
+
+def climbing_turn(
+    speed_mps: float = 18.0,
+    turn_rate_radps: float = 0.2,
+    climb_rate_mps: float = 2.0,
+    altitude_m: float = 100.0,
+    duration_s: float = 60.0,
+    dt_s: float = 0.05,
+    straight_s: float = 2.0,
+) -> SampledTrajectory:
+    """Level straight flight for `straight_s`, then a coordinated (bank = atan(V w / g)) constant-rate
+    turn with a constant climb rate: a kinematic stand-in for the paper's climbing turn."""
+    t = np.arange(0.0, duration_s + 1e-9, dt_s)
+    x = np.zeros((t.size, 12))
+    tau = np.maximum(t - straight_s, 0.0)
+    heading = turn_rate_radps * tau
+    horizontal = np.sqrt(max(speed_mps**2 - climb_rate_mps**2, 1.0))
+    # Heading integral of the horizontal velocity: straight part, then an arc.
+    radius = horizontal / turn_rate_radps
+    in_turn = t > straight_s
+    x[:, 0] = np.where(in_turn, horizontal * straight_s + radius * np.sin(heading), horizontal * t)
+    x[:, 1] = np.where(in_turn, radius * (1.0 - np.cos(heading)), 0.0)
+    x[:, 2] = -altitude_m - np.where(in_turn, climb_rate_mps * tau, 0.0)
+    gamma = np.where(in_turn, np.arcsin(climb_rate_mps / speed_mps), 0.0)
+    bank = np.where(in_turn, np.arctan(horizontal * turn_rate_radps / G_MPS2), 0.0)
+    x[:, 3] = speed_mps
+    x[:, 6] = bank
+    x[:, 7] = gamma
+    x[:, YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
+    return SampledTrajectory(t, x)

@@ -1,0 +1,37 @@
+"""The one interface every solver implements (RTI, IPOPT, SLSQP) and the result it returns."""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class MpcSolution:
+    u_plan: np.ndarray  # (N, 4) motor thrust fractions, zero-order hold over each interval
+    x_plan: np.ndarray  # (N+1, 12) predicted NED/FRD states at the node times 0, T/N, ..., T
+    solve_time_s: float  # wall time of this solve (process CPU is not what the deadline sees)
+    iterations: int  # solver iterations (QP iterations for RTI, NLP iterations otherwise)
+    status: str  # the solver's own status string
+    cost: float  # the OCP cost of the returned plan
+    success: bool
+    fallback: str = ""  # "" when the plan is the solver's; else which fallback produced it
+
+
+class Solver(abc.ABC):
+    """solve(x0, reference) -> MpcSolution; warm-started from its previous solution."""
+
+    name: str = "solver"
+
+    def __init__(self, ocp):
+        self.ocp = ocp
+
+    @abc.abstractmethod
+    def solve(self, x0_ned: np.ndarray, reference_ned: np.ndarray) -> MpcSolution:
+        """x0_ned (12,), reference_ned (N+1, 12) at the node times: the plan from x0."""
+
+    @abc.abstractmethod
+    def reset(self) -> None:
+        """Forgets the warm start: the next solve is a cold start."""
