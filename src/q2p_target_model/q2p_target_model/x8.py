@@ -58,7 +58,8 @@ class X8Trim:
     aileron_rad: float
     throttle: float
     airspeed_mps: float
-    altitude_m: float
+    altitude_m: float  # above sea level
+    down_m: float  # the same altitude as the NED down of the X8 that trimmed (origin not at sea level)
     flight_path_rad: float
     turn_rate_rps: float  # yaw rate of the steady turn, positive clockwise seen from above
     rates_frd_rps: np.ndarray  # (3,) body p, q, r of the steady condition
@@ -66,9 +67,9 @@ class X8Trim:
     residual: float  # largest |acceleration| left, m/s^2 or rad/s^2
 
     def state_ned(self, position_ned_m=(0.0, 0.0, None), yaw_rad: float = 0.0) -> np.ndarray:
-        """The 12-state of this condition at a position (down defaults to -altitude) and heading."""
+        """The 12-state of this condition at a position (down defaults to the trim altitude) and heading."""
         north, east, down = position_ned_m
-        down = -self.altitude_m if down is None else down
+        down = self.down_m if down is None else down
         return np.array(
             [north, east, down, self.u_mps, self.v_mps, self.w_mps, self.roll_rad, self.pitch_rad, yaw_rad,
              *self.rates_frd_rps]
@@ -136,14 +137,20 @@ class X8:
 
         schedule: an object with `value_at(t_abs_s)` (absolute time; now = self.time_s), or a tuple
         (times_s, values (n, 4)) of offsets from now. Returns (times_s offsets (m,), states (m, 12))
-        at 0, out_dt, ..., horizon (m = round(horizon/out_dt) + 1). Output times that fall between
-        integration steps are interpolated linearly (yaw unwrapped)."""
+        at 0, out_dt, ..., horizon (m = round(horizon/out_dt) + 1)."""
         n_out = int(round(horizon_s / out_dt_s)) + 1
         times_out = np.arange(n_out) * out_dt_s
+        return times_out, self.predict_at(schedule, times_out, start)
+
+    def predict_at(self, schedule, times_s, start: FullState | None = None) -> np.ndarray:
+        """States (m, 12) at the offsets times_s (m,) >= 0 from now (see `predict`). Offsets that fall
+        between integration steps are interpolated linearly (Euler angles along the short way)."""
+        times_out = np.asarray(times_s, dtype=float)
+        n_out = len(times_out)
         steps_f = times_out / self.dt_s
         lower = np.floor(steps_f + 1e-9).astype(int)
-        upper = np.ceil(steps_f - 1e-9).astype(int)
-        needed = sorted(set(lower) | set(upper))
+        upper = np.maximum(np.ceil(steps_f - 1e-9).astype(int), lower)
+        needed = sorted(set(lower.tolist()) | set(upper.tolist()))
         n_steps = needed[-1]
         step_starts = np.arange(n_steps) * self.dt_s
         if isinstance(schedule, tuple):
@@ -171,7 +178,7 @@ class X8:
                 b[6:9] = a[6:9] + frames.wrap_angle_rad(b[6:9] - a[6:9])
                 states[i] = a + (sf - lo) * (b - a)
                 states[i, 6:9] = frames.wrap_angle_rad(states[i, 6:9])
-        return times_out, states
+        return states
 
     # --- trim --------------------------------------------------------------------------------
     def trim(
@@ -187,9 +194,11 @@ class X8:
         Solves for alpha, beta, pitch, elevator, aileron, throttle and turn rate so that the body
         accelerations udot, vdot, wdot, pdot, qdot, rdot (evaluated by JSBSim itself, run_ic on the
         private instance) vanish and the velocity climbs at the flight path angle. Raises
-        RuntimeError when no trim within the control bounds exists."""
+        RuntimeError when no trim within the control bounds exists. The trim's state_ned() puts
+        down at -(altitude - origin altitude), i.e. at that altitude in this X8's frame."""
         fdm = self._scratch
         phi = float(bank_rad)
+        down_m = -(float(altitude_m) - self.origin.alt_m)
 
         def state_of(z):
             alpha, beta, theta, elev, ail, thr, omega = z
@@ -198,7 +207,7 @@ class X8:
             w = airspeed_mps * np.sin(alpha) * np.cos(beta)
             # Steady turn: the body rates of a constant yaw rate omega at fixed bank and pitch.
             pqr = omega * np.array([-np.sin(theta), np.sin(phi) * np.cos(theta), np.cos(phi) * np.cos(theta)])
-            x = np.array([0.0, 0.0, -altitude_m, u, v, w, phi, theta, 0.0, *pqr])
+            x = np.array([0.0, 0.0, down_m, u, v, w, phi, theta, 0.0, *pqr])
             act = np.array([ail, elev, thr, 0.0])
             controls = np.array([ail / SURFACE_LIMIT_RAD, elev / SURFACE_LIMIT_RAD, thr, 0.0])
             return x, act, controls
@@ -236,6 +245,7 @@ class X8:
             throttle=float(thr),
             airspeed_mps=float(airspeed_mps),
             altitude_m=float(altitude_m),
+            down_m=down_m,
             flight_path_rad=float(flight_path_rad),
             turn_rate_rps=float(omega),
             rates_frd_rps=x[9:12].copy(),

@@ -1,0 +1,271 @@
+"""A recorded flight as the target (no ROS): the plain q2p CSV format, the ALFA converter, and a
+smooth 12-state trajectory built from positions and velocities.
+
+q2p flight-log CSV (``flight_log_format: q2p_csv``), one row per sample, header names exact, any
+column order, lines starting with ``#`` are comments:
+
+    time_s                        seconds, strictly increasing (any origin)
+    east_m, north_m, up_m         position in the ENU map frame
+    v_east_mps, v_north_mps, v_up_mps   world velocity, ENU
+    optional attitude, either
+      qw, qx, qy, qz              quaternion body FLU -> map ENU (REP-103, as in nav_msgs/Odometry)
+    or
+      roll_rad, pitch_rad, yaw_rad   ZYX Euler angles of body FLU in ENU (yaw 0 = east, CCW positive)
+
+Without attitude columns, attitude comes from the velocity: heading along the ground track, pitch =
+the flight path angle, roll = the coordinated-turn bank atan(V * turn rate / g).
+
+The smooth reference: a cubic Hermite spline through the positions with the velocities as slopes
+(C1, exact at every sample), velocities from its derivative, attitude by slerp of the logged
+attitude (or from the velocity as above), body velocities and body rates from those. States are the
+cores' NED/FRD 12-states.
+
+ALFA (``flight_log_format: alfa``, a directory of the CMU ALFA dataset's per-topic CSVs):
+mavros-local_position-odom.csv gives 4 Hz ENU positions and the ENU/FLU attitude quaternion (its
+twist is body FLU and is not used); mavros-nav_info-velocity.csv gives 19 Hz measured NED velocities,
+interpolated linearly to the position times. Time 0 is the first odometry stamp; the
+carbonZ 2018-07-18-15-53-31 flight is powered from 0 to 116 s (engine failure after that).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+from scipy.spatial.transform import Rotation, Slerp
+
+from q2p_msgs_py import frames
+
+G_MPS2 = 9.81
+POSITION_COLUMNS = ("east_m", "north_m", "up_m")
+VELOCITY_COLUMNS = ("v_east_mps", "v_north_mps", "v_up_mps")
+QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
+EULER_COLUMNS = ("roll_rad", "pitch_rad", "yaw_rad")
+ALFA_POWERED_END_S = 116.0
+
+
+@dataclass
+class FlightLog:
+    """Samples of a flight in ENU: time_s (n,), position_enu_m (n, 3), velocity_enu_mps (n, 3),
+    and optionally q_enu_flu_wxyz (n, 4), body FLU -> ENU."""
+
+    time_s: np.ndarray
+    position_enu_m: np.ndarray
+    velocity_enu_mps: np.ndarray
+    q_enu_flu_wxyz: np.ndarray | None = None
+
+    def __post_init__(self):
+        self.time_s = np.asarray(self.time_s, dtype=float)
+        self.position_enu_m = np.asarray(self.position_enu_m, dtype=float).reshape(-1, 3)
+        self.velocity_enu_mps = np.asarray(self.velocity_enu_mps, dtype=float).reshape(-1, 3)
+        n = len(self.time_s)
+        if n < 2:
+            raise ValueError("a flight log needs at least 2 samples")
+        if len(self.position_enu_m) != n or len(self.velocity_enu_mps) != n:
+            raise ValueError("time, position and velocity must have the same number of samples")
+        if np.any(np.diff(self.time_s) <= 0.0):
+            i = int(np.argmax(np.diff(self.time_s) <= 0.0)) + 1
+            raise ValueError(f"time_s must increase strictly (sample {i}: {self.time_s[i]})")
+        arrays = [self.time_s, self.position_enu_m, self.velocity_enu_mps]
+        if self.q_enu_flu_wxyz is not None:
+            self.q_enu_flu_wxyz = np.asarray(self.q_enu_flu_wxyz, dtype=float).reshape(n, 4)
+            norms = np.linalg.norm(self.q_enu_flu_wxyz, axis=1)
+            if np.any(np.abs(norms - 1.0) > 0.1):
+                raise ValueError("attitude quaternions must be unit quaternions")
+            self.q_enu_flu_wxyz = self.q_enu_flu_wxyz / norms[:, None]
+            arrays.append(self.q_enu_flu_wxyz)
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise ValueError("flight log values must be finite")
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1] - self.time_s[0])
+
+
+# --- q2p CSV --------------------------------------------------------------------------------
+def read_q2p_csv(path) -> FlightLog:
+    path = Path(path)
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    reader = csv.reader(lines)
+    header = [h.strip() for h in next(reader)]
+    rows = np.array([[float(v) for v in row] for row in reader])
+    if rows.ndim != 2 or rows.shape[1] != len(header):
+        raise ValueError(f"{path}: every row needs {len(header)} values")
+    col = {name: i for i, name in enumerate(header)}
+    missing = {"time_s", *POSITION_COLUMNS, *VELOCITY_COLUMNS} - set(col)
+    if missing:
+        raise ValueError(f"{path}: missing columns {sorted(missing)}")
+    pick = lambda names: rows[:, [col[n] for n in names]]  # noqa: E731
+    q = None
+    if set(QUAT_COLUMNS) <= set(col):
+        q = pick(QUAT_COLUMNS)
+    elif set(EULER_COLUMNS) <= set(col):
+        e = pick(EULER_COLUMNS)
+        # Euler in ENU/FLU -> quaternion body FLU -> ENU via the NED/FRD form of the contract.
+        roll, pitch, yaw = frames.euler_enu_flu_to_ned_frd(e[:, 0], e[:, 1], e[:, 2])
+        q = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat_wxyz(roll, pitch, yaw))
+    return FlightLog(rows[:, col["time_s"]], pick(POSITION_COLUMNS), pick(VELOCITY_COLUMNS), q)
+
+
+def write_q2p_csv(log: FlightLog, path, comment: str = "") -> None:
+    header = ["time_s", *POSITION_COLUMNS, *VELOCITY_COLUMNS]
+    columns = [log.time_s[:, None], log.position_enu_m, log.velocity_enu_mps]
+    if log.q_enu_flu_wxyz is not None:
+        header += list(QUAT_COLUMNS)
+        columns.append(log.q_enu_flu_wxyz)
+    data = np.hstack(columns)
+    with open(path, "w", newline="") as handle:
+        handle.write("# q2p flight log: ENU map frame, SI units (q2p_target_model.flight_log)\n")
+        for line in comment.splitlines():
+            handle.write(f"# {line}\n")
+        writer = csv.writer(handle)
+        writer.writerow(header)
+        for row in data:
+            writer.writerow([f"{v:.9g}" for v in row])
+
+
+# --- ALFA -----------------------------------------------------------------------------------
+def _read_columns(path: Path, names) -> np.ndarray:
+    with open(path, newline="") as handle:
+        reader = csv.reader(handle)
+        header = next(reader)
+        index = [header.index(n) for n in names]
+        return np.array([[float(row[i]) for i in index] for row in reader])
+
+
+def read_alfa(directory) -> FlightLog:
+    """The ALFA sequence in `directory` through the q2p format (see the module doc)."""
+    directory = Path(directory)
+    odom = _read_columns(
+        directory / "mavros-local_position-odom.csv",
+        [
+            "field.header.stamp",
+            "field.pose.pose.position.x",
+            "field.pose.pose.position.y",
+            "field.pose.pose.position.z",
+            "field.pose.pose.orientation.w",
+            "field.pose.pose.orientation.x",
+            "field.pose.pose.orientation.y",
+            "field.pose.pose.orientation.z",
+        ],
+    )
+    vel = _read_columns(
+        directory / "mavros-nav_info-velocity.csv",
+        ["field.header.stamp", "field.meas_x", "field.meas_y", "field.meas_z"],
+    )
+    odom = odom[np.argsort(odom[:, 0], kind="stable")]
+    vel = vel[np.argsort(vel[:, 0], kind="stable")]
+    # Drop repeated stamps (a log can hold the same message twice).
+    odom = odom[np.concatenate([[True], np.diff(odom[:, 0]) > 0])]
+    t0_ns = odom[0, 0]
+    t_s = (odom[:, 0] - t0_ns) * 1e-9
+    t_vel_s = (vel[:, 0] - t0_ns) * 1e-9
+    v_ned = np.stack([np.interp(t_s, t_vel_s, vel[:, i]) for i in (1, 2, 3)], axis=1)
+    q = odom[:, 4:8]
+    q = np.where(q[:, :1] < 0.0, -q, q)
+    return FlightLog(t_s, odom[:, 1:4], frames.ned_to_enu_position(v_ned), q)
+
+
+def load_flight_log(path, log_format: str = "q2p_csv") -> FlightLog:
+    if log_format == "q2p_csv":
+        return read_q2p_csv(path)
+    if log_format == "alfa":
+        return read_alfa(path)
+    raise ValueError(f"unknown flight log format {log_format!r} (q2p_csv or alfa)")
+
+
+# --- the smooth trajectory ------------------------------------------------------------------
+@dataclass(frozen=True)
+class Placement:
+    """Where the log is flown: the log's position at `anchor_time_s` goes to `position_ned_m`, and
+    the whole flight is turned about the vertical by `yaw_offset_rad` (the mimicry frame)."""
+
+    anchor_time_s: float = 0.0
+    position_ned_m: np.ndarray | None = None  # None: the log's own positions
+    yaw_offset_rad: float = 0.0
+
+
+class FlightLogTrajectory:
+    """12-states NED/FRD of a logged flight at any time within [start_s, end_s] of the log's clock."""
+
+    def __init__(self, log: FlightLog, start_s: float | None = None, end_s: float | None = None,
+                 attitude: str = "data", rate_step_s: float = 0.01):
+        if attitude not in ("data", "velocity"):
+            raise ValueError("attitude must be 'data' or 'velocity'")
+        if attitude == "data" and log.q_enu_flu_wxyz is None:
+            attitude = "velocity"
+        self.log = log
+        self.attitude = attitude
+        self.start_s = float(log.time_s[0] if start_s is None else max(start_s, log.time_s[0]))
+        self.end_s = float(log.time_s[-1] if end_s is None else min(end_s, log.time_s[-1]))
+        if self.end_s <= self.start_s:
+            raise ValueError(f"empty flight-log window [{self.start_s}, {self.end_s}] s")
+        p_ned = frames.enu_to_ned_position(log.position_enu_m)
+        v_ned = frames.enu_to_ned_position(log.velocity_enu_mps)
+        self._spline = CubicHermiteSpline(log.time_s, p_ned, v_ned, axis=0)
+        self._velocity = self._spline.derivative(1)
+        self._acceleration = self._spline.derivative(2)
+        if attitude == "data":
+            q_ned_frd = frames.quat_enu_flu_to_ned_frd(log.q_enu_flu_wxyz)
+            rotations = Rotation.from_quat(q_ned_frd[:, [1, 2, 3, 0]])  # scipy wants x, y, z, w
+            self._slerp = Slerp(log.time_s, rotations)
+        self._h = float(rate_step_s)
+        self.placement = Placement(self.start_s)
+        self._r_place = np.eye(3)
+        self._offset = np.zeros(3)
+
+    def place(self, placement: Placement) -> None:
+        self.placement = placement
+        c, s = np.cos(placement.yaw_offset_rad), np.sin(placement.yaw_offset_rad)
+        self._r_place = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        anchor = self._spline(placement.anchor_time_s)
+        target = anchor if placement.position_ned_m is None else np.asarray(placement.position_ned_m, float)
+        self._offset = target - self._r_place @ anchor
+
+    def _rotation(self, t: np.ndarray) -> np.ndarray:
+        """R (m, 3, 3) body FRD -> NED of the log (before placement)."""
+        if self.attitude == "data":
+            return self._slerp(np.clip(t, self.log.time_s[0], self.log.time_s[-1])).as_matrix()
+        v = self._velocity(t)
+        a = self._acceleration(t)
+        horizontal = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-6)
+        yaw = np.arctan2(v[:, 1], v[:, 0])
+        pitch = np.arctan2(-v[:, 2], horizontal)
+        yaw_rate = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / horizontal**2
+        roll = np.arctan(horizontal * yaw_rate / G_MPS2)
+        return frames.euler_to_rotation(roll, pitch, yaw)
+
+    def states_ned(self, t_s) -> np.ndarray:
+        """12-states (m, 12) at log times t_s (clamped into [start_s, end_s]; past the end the last
+        state moves on at constant velocity, so a horizon reaching beyond the log stays smooth)."""
+        t_in = np.atleast_1d(np.asarray(t_s, dtype=float))
+        t = np.clip(t_in, self.start_s, self.end_s)
+        beyond = t_in - t  # > 0 past the end, < 0 before the start
+        p = self._spline(t)
+        v = self._velocity(t)
+        p = p + beyond[:, None] * v
+        rot = self._rotation(t)
+        # Body rates from the attitude's time derivative: R(t-h)^T R(t+h) = exp([w] 2h).
+        h = self._h
+        t_lo = np.clip(t - h, self.log.time_s[0], self.log.time_s[-1])
+        t_hi = np.clip(t + h, self.log.time_s[0], self.log.time_s[-1])
+        rel = np.einsum("mji,mjk->mik", self._rotation(t_lo), self._rotation(t_hi))
+        rates = Rotation.from_matrix(rel).as_rotvec() / np.maximum(t_hi - t_lo, 1e-9)[:, None]
+        rot_placed = self._r_place @ rot
+        x = np.empty((len(t), frames.STATE_SIZE))
+        x[:, 0:3] = (self._r_place @ p.T).T + self._offset
+        x[:, 3:6] = np.einsum("mji,mj->mi", rot, v)  # body velocity: R^T v (placement-invariant)
+        roll, pitch, yaw = frames.rotation_to_euler(rot_placed)
+        x[:, 6], x[:, 7], x[:, 8] = roll, pitch, yaw
+        x[:, 9:12] = rates
+        return x
+
+    def state_ned(self, t_s: float) -> np.ndarray:
+        return self.states_ned([t_s])[0]
+
+    def velocity_ned(self, t_s) -> np.ndarray:
+        t = np.clip(np.atleast_1d(np.asarray(t_s, dtype=float)), self.start_s, self.end_s)
+        return (self._r_place @ self._velocity(t).T).T

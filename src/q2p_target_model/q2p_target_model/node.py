@@ -1,0 +1,311 @@
+"""target_model_node: the X8 (or a recorded flight) on topics. Thin: parameters, conversions, timers.
+
+Takes /q2p/policy/command (X8 controls over the horizon), steps the target at rate_hz, publishes
+/q2p/target/odom for every step, /q2p/target/reference (reference_nodes + 1 predicted states at
+spacing horizon_s / reference_nodes) at the control rate, and /q2p/target/status.
+
+Time (docs/lockstep.md): with use_sim_time the node reacts to /clock ticks: step up to t_k, publish
+the odometry, wait (lockstep_wait_for_policy, bounded by lockstep_timeout_s, a deadline miss when
+exceeded) for the policy command stamped t_k, publish the reference stamped t_k; a repeated tick
+re-sends; until the first tick the initial odometry (stamp 0) goes out every 0.2 s of wall time.
+Without sim time it runs on wall-clock timers. Bad commands (NaN/inf, wrong joints, bad times) are
+rejected and counted, out-of-bounds values clipped and counted, a command older than
+command_timeout_s makes the X8 fly its trim controls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from q2p_msgs_py.node_utils import (
+    Param,
+    ParameterError,
+    declare_parameters,
+    run_node,
+    steady_clock,
+    uses_sim_time,
+)
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from rclpy.node import Node
+
+from q2p_msgs_py import contract, convert, frames
+
+from .flight_log import FlightLogTrajectory, load_flight_log
+from .sources import FlightLogTarget, JsbsimTarget
+
+NODE_NAME = "target_model"
+_WATCHDOG_S = 0.002  # steady-timer period of the lock-step wait
+_ENGAGE_REPUBLISH_S = 0.2  # initial odometry until the first tick (docs/lockstep.md)
+_STATUS_PERIOD_S = 0.5
+MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
+
+PARAMS = [
+    Param("source", "jsbsim", "target source: the JSBSim X8 or a recorded flight", choices=("jsbsim", "flight_log")),
+    Param("flight_log_path", "", "q2p CSV file, or the ALFA sequence directory"),
+    Param("flight_log_format", "q2p_csv", "format of flight_log_path", choices=("q2p_csv", "alfa")),
+    Param("flight_log_start_s", 0.0, "log time replayed at engagement [s]", 0.0, 1e6),
+    Param("flight_log_end_s", -1.0, "last log time replayed, -1 = end of the log [s] (ALFA powered part: 116)", -1.0, 1e6),
+    Param("flight_log_attitude", "data", "attitude of the replay: logged, or from the velocity", choices=("data", "velocity")),
+    Param("rate_hz", 120.0, "target step and odometry rate [Hz] (JSBSim dt = 1/rate)", 1.0, 1000.0),
+    Param("horizon_s", 1.0, "prediction horizon T [s]", 0.01, 30.0),
+    Param("reference_nodes", 20, "N: the reference has N+1 states at spacing T/N", 1, 1000),
+    Param("control_rate_hz", 50.0, "reference rate in real time [Hz] (lock-step: every /clock tick)", 0.1, 1000.0),
+    Param("initial_airspeed_mps", 18.0, "X8 trim airspeed at engagement [m/s]", 10.0, 40.0),
+    Param("initial_altitude_m", 200.0, "altitude above sea level of the spawn (atmosphere, trim) [m]", 0.0, 10000.0),
+    Param("initial_heading_deg", 0.0, "spawn heading, compass (0 north, 90 east) [deg]", -360.0, 360.0),
+    Param("initial_position_enu_m", [0.0, 0.0, 200.0], "spawn position in map ENU [m] (flight log: where its start goes)"),
+    Param("flight_log_keep_position", False, "flight log only: replay at the logged positions, ignore initial_position_enu_m"),
+    Param("engage_from_platform", False, "spawn at the first /q2p/platform/odom: position, heading, velocity"),
+    Param("command_timeout_s", 0.5, "a policy command older than this: fly the trim controls [s]", 0.0, 3600.0),
+    Param("lockstep_wait_for_policy", True, "lock-step: wait for the tick's policy command before the reference"),
+    Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the policy command (wall) [s]", 0.0, 600.0),
+    Param("map_origin_lat_deg", 0.0, "geodetic latitude where JSBSim flies the map origin [deg]", -89.0, 89.0),
+    Param("map_origin_lon_deg", 0.0, "geodetic longitude of the map origin [deg]", -180.0, 180.0),
+]
+
+
+class TargetModelNode(Node):
+    def __init__(self, node_name: str = NODE_NAME):
+        super().__init__(node_name)
+        p = declare_parameters(self, PARAMS)
+        self.cfg = p
+        self.lockstep = uses_sim_time(self)
+        self.dt_s = 1.0 / p["rate_hz"]
+        n = int(p["reference_nodes"])
+        self.offsets_s = np.arange(n + 1) * (p["horizon_s"] / n)
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        self.source = self._make_source(p)
+        self.deadline_misses = 0
+        self.references_sent = 0
+        self.engage_ns: int | None = None  # node time (ns) of target time 0
+        self.last_tick_ns: int | None = None
+        self.pending_tick_ns: int | None = None
+        self._pending_since_s = 0.0
+        self._last_reference = None
+        self._last_odom = None
+        self._command_stamp_ns: int | None = None
+        self._steady = steady_clock()
+        self._status_dirty = True
+
+        qos = lambda t: t.qos.to_ros()  # noqa: E731
+        self.odom_pub = self.create_publisher(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, qos(contract.TARGET_ODOM))
+        self.ref_pub = self.create_publisher(
+            contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, qos(contract.TARGET_REFERENCE)
+        )
+        self.status_pub = self.create_publisher(
+            contract.TARGET_STATUS.msg_type, contract.TARGET_STATUS.name, qos(contract.TARGET_STATUS)
+        )
+        self.create_subscription(
+            contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name, self._on_command, qos(contract.POLICY_COMMAND)
+        )
+        self._platform_sub = None
+        if p["engage_from_platform"]:
+            self._platform_sub = self.create_subscription(
+                contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_platform_odom,
+                qos(contract.PLATFORM_ODOM),
+            )
+        else:
+            self._engage_from_params(p)
+        if self.lockstep:
+            self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
+            self.create_timer(_WATCHDOG_S, self._on_watchdog, clock=self._steady)
+            self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
+        else:
+            self.create_timer(self.dt_s, self._on_step_timer)
+            self.create_timer(1.0 / p["control_rate_hz"], self._on_reference_timer)
+        self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
+        self.get_logger().info(
+            f"target_model: source {self.source.name}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
+            f"{p['rate_hz']} Hz, reference {n + 1} states over {p['horizon_s']} s"
+        )
+
+    # --- set-up -------------------------------------------------------------------------------
+    def _make_source(self, p):
+        if p["source"] == "jsbsim":
+            return JsbsimTarget(
+                self.dt_s, p["initial_airspeed_mps"], p["initial_altitude_m"], p["command_timeout_s"],
+                p["map_origin_lat_deg"], p["map_origin_lon_deg"],
+            )
+        if not p["flight_log_path"]:
+            raise ParameterError("parameter 'flight_log_path' is required with source 'flight_log'")
+        try:
+            log = load_flight_log(p["flight_log_path"], p["flight_log_format"])
+            end = None if p["flight_log_end_s"] < 0 else p["flight_log_end_s"]
+            trajectory = FlightLogTrajectory(log, p["flight_log_start_s"], end, p["flight_log_attitude"])
+        except (OSError, ValueError) as exc:
+            raise ParameterError(f"parameter 'flight_log_path' = {p['flight_log_path']!r}: {exc}") from exc
+        return FlightLogTarget(trajectory, self.dt_s)
+
+    def _engage_from_params(self, p) -> None:
+        position = np.asarray(p["initial_position_enu_m"], dtype=float)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ParameterError(f"parameter 'initial_position_enu_m' needs 3 finite values, got {p['initial_position_enu_m']!r}")
+        if self.source.name == "flight_log":
+            if p["flight_log_keep_position"]:
+                self._engage(None, None, None)
+            else:
+                self._engage(frames.enu_to_ned_position(position), None, None)
+        else:
+            self._engage(frames.enu_to_ned_position(position), np.radians(p["initial_heading_deg"]), None)
+
+    def _engage(self, position_ned, yaw_rad, speed_mps) -> None:
+        try:
+            x = self.source.engage(position_ned, yaw_rad, speed_mps)
+        except RuntimeError as exc:  # no trim at that airspeed
+            raise ParameterError(f"engagement: {exc}") from exc
+        self.engage_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        self._last_odom = self._odom(x, self.engage_ns)
+        self.odom_pub.publish(self._last_odom)
+        self.get_logger().info(
+            f"engaged: NED {np.round(x[0:3], 2).tolist()} m, yaw {np.degrees(x[8]):.1f} deg, "
+            f"body velocity {np.round(x[3:6], 2).tolist()} m/s"
+        )
+
+    def _on_platform_odom(self, msg) -> None:
+        if self.source.engaged:
+            return
+        try:
+            x_platform, stamp_ns = convert.state_ned_from_odometry(msg)
+        except MessageRejected as exc:
+            self.rejections.reject("platform odometry", exc)
+            return
+        v_ned = frames.velocity_world_from_state_ned(x_platform)
+        speed = float(np.hypot(v_ned[0], v_ned[1]))
+        # Heading and speed of the platform's horizontal motion when it is fast enough to be an X8
+        # airspeed, else its yaw and the configured airspeed.
+        moving = speed >= MIN_ENGAGE_SPEED_MPS
+        yaw = float(np.arctan2(v_ned[1], v_ned[0])) if moving else float(x_platform[8])
+        self._engage(x_platform[0:3], yaw, speed if moving else None)
+        if self.lockstep:
+            self.engage_ns = stamp_ns
+        self.destroy_subscription(self._platform_sub)
+        self._platform_sub = None
+
+    # --- messages -----------------------------------------------------------------------------
+    def _odom(self, x_ned, stamp_ns: int):
+        return convert.odometry_from_state_ned(x_ned, stamp_ns, contract.TARGET_BODY_FRAME)
+
+    def _target_time_s(self, t_ns: int) -> float:
+        return (t_ns - self.engage_ns) * 1e-9
+
+    def _on_command(self, msg) -> None:
+        try:
+            stamp_ns, offsets, values = convert.joint_trajectory_to_controls(msg, contract.X8_CONTROL_JOINTS)
+        except MessageRejected as exc:
+            self.rejections.reject("policy command", exc)
+            self._status_dirty = True
+            return
+        if self._command_stamp_ns is not None and stamp_ns < self._command_stamp_ns:
+            self.rejections.reject(
+                "policy command", MessageRejected("stale", "header.stamp", f"{stamp_ns} ns is older than the held {self._command_stamp_ns} ns")
+            )
+            return
+        if not self.source.engaged:
+            return
+        n_clipped = self.source.set_command(self._target_time_s(stamp_ns), offsets, values)
+        if n_clipped:
+            self._status_dirty = True
+        self._command_stamp_ns = stamp_ns
+        if self.pending_tick_ns is not None and stamp_ns == self.pending_tick_ns:
+            self._publish_reference(self.pending_tick_ns)
+
+    def _advance(self, t_ns: int) -> None:
+        for t_step_s, x in self.source.advance_to(self._target_time_s(t_ns)):
+            self._last_odom = self._odom(x, self.engage_ns + convert.s_to_ns(t_step_s))
+            self.odom_pub.publish(self._last_odom)
+
+    def _publish_reference(self, t_ns: int) -> None:
+        states = self.source.reference(self._target_time_s(t_ns), self.offsets_s)
+        self._last_reference = convert.states_to_multidof_trajectory(
+            self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT
+        )
+        self.ref_pub.publish(self._last_reference)
+        self.references_sent += 1
+        if self.pending_tick_ns == t_ns:
+            self.pending_tick_ns = None
+
+    # --- lock-step ----------------------------------------------------------------------------
+    def _on_clock(self, msg) -> None:
+        t_ns = convert.stamp_to_ns(msg.clock)
+        if not self.source.engaged or t_ns < self.engage_ns:
+            return
+        if self._engage_timer is not None:
+            self.destroy_timer(self._engage_timer)
+            self._engage_timer = None
+        if self.last_tick_ns is not None and t_ns <= self.last_tick_ns:
+            if t_ns == self.last_tick_ns:  # a repeated tick asks for what was sent for it
+                if self._last_odom is not None:
+                    self.odom_pub.publish(self._last_odom)
+                if self._last_reference is not None and self.pending_tick_ns is None:
+                    self.ref_pub.publish(self._last_reference)
+            return
+        self.last_tick_ns = t_ns
+        self._advance(t_ns)
+        waiting = self.cfg["lockstep_wait_for_policy"] and self._command_stamp_ns != t_ns
+        if waiting:
+            self.pending_tick_ns = t_ns
+            self._pending_since_s = self._steady.now().nanoseconds * 1e-9
+        else:
+            self._publish_reference(t_ns)
+
+    def _on_watchdog(self) -> None:
+        if self.pending_tick_ns is None:
+            return
+        if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
+            self.deadline_misses += 1
+            self._status_dirty = True
+            self._publish_reference(self.pending_tick_ns)
+
+    def _republish_initial(self) -> None:
+        if self._last_odom is not None and self.last_tick_ns is None:
+            self.odom_pub.publish(self._last_odom)
+
+    # --- real time ----------------------------------------------------------------------------
+    def _on_step_timer(self) -> None:
+        if self.source.engaged:
+            self._advance(self.get_clock().now().nanoseconds)
+
+    def _on_reference_timer(self) -> None:
+        if not self.source.engaged:
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        self._advance(now_ns)
+        self._publish_reference(now_ns)
+
+    # --- status -------------------------------------------------------------------------------
+    def _publish_status(self) -> None:
+        counters = self.source.counters
+        values = {
+            "source": self.source.name,
+            "mode": "lockstep" if self.lockstep else "realtime",
+            "engaged": self.source.engaged,
+            "target_time_s": self.source.time_s if self.source.engaged else 0.0,
+            "commands": counters.commands,
+            "clipped_commands": counters.clipped_commands,
+            "clipped_values": counters.clipped_values,
+            "stale_command_holds": counters.stale_holds,
+            "holding_trim": self.source.holding_trim,
+            "deadline_misses": self.deadline_misses,
+            "references": self.references_sent,
+            **self.rejections.as_dict(),
+        }
+        trim = getattr(self.source, "trim", None)
+        if trim is not None:
+            values.update(
+                trim_elevator=float(trim.controls[1]), trim_throttle=float(trim.controls[2]), trim_pitch_rad=trim.pitch_rad
+            )
+        if self.source.name == "flight_log":
+            values["log_ended"] = self.source.ended if self.source.engaged else False
+        level = convert.LEVEL_OK
+        if self.rejections.total or self.deadline_misses or counters.stale_holds:
+            level = convert.LEVEL_WARN
+        stamp_ns = self.get_clock().now().nanoseconds
+        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level))
+        self._status_dirty = False
+
+
+def main(args=None) -> int:
+    return run_node(TargetModelNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

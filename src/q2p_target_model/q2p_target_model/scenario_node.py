@@ -1,0 +1,198 @@
+"""scenario_player: a scripted policy on /q2p/policy/command (thin: parameters, timers, conversions).
+
+At every control step it publishes the next horizon_s of X8 commands, as an RL policy would, from a
+scenario (scenarios.py): trim_hold, pitch_disturbance, roll_disturbance (fraction of full nose-up /
+left deflection for disturbance_duration_s at disturbance_time_s, then trim), climbing_turn (turn
+trim as feed-forward, aileron feedback on the target's roll from /q2p/target/odom), or file (a YAML
+or CSV schedule, scenarios.load_schedule). The trim comes from the X8 core at initial_airspeed_mps
+and initial_altitude_m, the same parameters the target uses.
+
+Time: with use_sim_time, on each /clock tick t_k it publishes the command stamped t_k (the
+climbing turn first waits, bounded, for the target's odometry of that tick); a repeated tick
+re-sends. Otherwise a wall timer at control_rate_hz. Scenario time 0 is the first tick (lock-step)
+or the node's start (real time).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from q2p_msgs_py.node_utils import (
+    Param,
+    ParameterError,
+    declare_parameters,
+    run_node,
+    steady_clock,
+    uses_sim_time,
+)
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from rclpy.node import Node
+
+from q2p_msgs_py import contract, convert
+
+from . import scenarios
+from .x8 import X8
+
+NODE_NAME = "scenario_player"
+_WATCHDOG_S = 0.002
+_STATUS_PERIOD_S = 0.5
+
+PARAMS = [
+    Param(
+        "scenario",
+        "trim_hold",
+        "the scripted policy",
+        choices=("trim_hold", "pitch_disturbance", "roll_disturbance", "climbing_turn", "file"),
+    ),
+    Param("command_file", "", "YAML or CSV command schedule for scenario 'file' (format: scenarios.py)"),
+    Param("disturbance_time_s", 5.0, "start of the disturbance pulse [s]", 0.0, 1e6),
+    Param("disturbance_duration_s", 0.2, "length of the disturbance pulse [s]", 0.001, 1e3),
+    Param("disturbance_fraction", 0.5, "pulse size as a fraction of full nose-up elevator / left aileron", 0.0, 1.0),
+    Param("horizon_s", 1.0, "length of each published command window [s]", 0.01, 30.0),
+    Param("control_rate_hz", 50.0, "publishing rate in real time [Hz] (lock-step: every /clock tick)", 0.1, 1000.0),
+    Param("initial_airspeed_mps", 18.0, "trim airspeed [m/s] (as the target's)", 10.0, 40.0),
+    Param("initial_altitude_m", 200.0, "trim altitude above sea level [m] (as the target's)", 0.0, 10000.0),
+    Param("climbing_turn_bank_deg", 20.0, "bank of the climbing turn, positive right [deg]", -45.0, 45.0),
+    Param("climbing_turn_flight_path_deg", 3.0, "flight path angle of the climbing turn [deg]", -10.0, 15.0),
+    Param("climbing_turn_start_s", 0.0, "start of the climbing turn [s]", 0.0, 1e6),
+    Param("climbing_turn_duration_s", 60.0, "length of the climbing turn [s]", 0.1, 1e6),
+    Param("climbing_turn_k_roll", 1.0, "aileron per rad of roll error (normalized)", 0.0, 20.0),
+    Param("climbing_turn_k_roll_rate", 0.2, "aileron per rad/s of roll-rate error (normalized)", 0.0, 20.0),
+    Param("state_rate_hz", 120.0, "target odometry rate: an odometry within 1/rate of the tick is current [Hz]", 1.0, 1000.0),
+    Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the target's odometry (climbing turn) [s]", 0.0, 600.0),
+]
+
+
+def build_policy(p: dict, x8: X8):
+    """The scenario object (an object with window(t0, horizon, x_ned) and needs_state)."""
+    trim = x8.trim(p["initial_airspeed_mps"], p["initial_altitude_m"])
+    name = p["scenario"]
+    if name == "trim_hold":
+        return scenarios.trim_hold(trim), trim
+    if name == "pitch_disturbance":
+        return scenarios.pitch_disturbance(
+            trim, p["disturbance_time_s"], p["disturbance_duration_s"], p["disturbance_fraction"]
+        ), trim
+    if name == "roll_disturbance":
+        return scenarios.roll_disturbance(
+            trim, p["disturbance_time_s"], p["disturbance_duration_s"], p["disturbance_fraction"]
+        ), trim
+    if name == "climbing_turn":
+        turn = x8.trim(
+            p["initial_airspeed_mps"], p["initial_altitude_m"],
+            np.radians(p["climbing_turn_bank_deg"]), np.radians(p["climbing_turn_flight_path_deg"]),
+        )
+        return scenarios.ClimbingTurnPolicy(
+            turn, trim, p["climbing_turn_start_s"], p["climbing_turn_duration_s"],
+            p["climbing_turn_k_roll"], p["climbing_turn_k_roll_rate"],
+        ), trim
+    if not p["command_file"]:
+        raise ParameterError("parameter 'command_file' is required with scenario 'file'")
+    try:
+        return scenarios.load_schedule(p["command_file"], trim), trim
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f"parameter 'command_file' = {p['command_file']!r}: {exc}") from exc
+
+
+class ScenarioPlayerNode(Node):
+    def __init__(self, node_name: str = NODE_NAME):
+        super().__init__(node_name)
+        p = declare_parameters(self, PARAMS)
+        self.cfg = p
+        try:
+            self.policy, self.trim = build_policy(p, X8.load())
+        except RuntimeError as exc:
+            raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
+        self.lockstep = uses_sim_time(self)
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        self.start_ns: int | None = None
+        self.last_tick_ns: int | None = None
+        self.pending_tick_ns: int | None = None
+        self._pending_since_s = 0.0
+        self._last_msg = None
+        self._x_ned = None
+        self._x_stamp_ns = None
+        self.sent = 0
+        self.deadline_misses = 0
+        self._steady = steady_clock()
+
+        qos = lambda t: t.qos.to_ros()  # noqa: E731
+        self.pub = self.create_publisher(contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name, qos(contract.POLICY_COMMAND))
+        self.status_pub = self.create_publisher(
+            contract.SCENARIO_STATUS.msg_type, contract.SCENARIO_STATUS.name, qos(contract.SCENARIO_STATUS)
+        )
+        if self.policy.needs_state:
+            self.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_odom, qos(contract.TARGET_ODOM))
+        if self.lockstep:
+            self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
+            self.create_timer(_WATCHDOG_S, self._on_watchdog, clock=self._steady)
+        else:
+            self.create_timer(1.0 / p["control_rate_hz"], self._on_timer)
+        self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
+        self.get_logger().info(
+            f"scenario_player: {p['scenario']}, {'lock-step' if self.lockstep else 'real time'}, trim "
+            f"elevator {self.trim.controls[1]:.4f} throttle {self.trim.controls[2]:.4f}"
+        )
+
+    def _send(self, t_ns: int) -> None:
+        if self.start_ns is None:
+            self.start_ns = t_ns
+        t_s = (t_ns - self.start_ns) * 1e-9
+        offsets, values = self.policy.window(t_s, self.cfg["horizon_s"], self._x_ned)
+        self._last_msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
+        self.pub.publish(self._last_msg)
+        self.sent += 1
+        self.pending_tick_ns = None
+
+    def _on_odom(self, msg) -> None:
+        try:
+            self._x_ned, self._x_stamp_ns = convert.state_ned_from_odometry(msg)
+        except MessageRejected as exc:
+            self.rejections.reject("target odometry", exc)
+            return
+        if self.pending_tick_ns is not None and self._state_current(self.pending_tick_ns):
+            self._send(self.pending_tick_ns)
+
+    def _state_current(self, t_ns: int) -> bool:
+        return self._x_stamp_ns is not None and t_ns - self._x_stamp_ns < 1e9 / self.cfg["state_rate_hz"]
+
+    def _on_clock(self, msg) -> None:
+        t_ns = convert.stamp_to_ns(msg.clock)
+        if self.last_tick_ns is not None and t_ns <= self.last_tick_ns:
+            if t_ns == self.last_tick_ns and self._last_msg is not None and self.pending_tick_ns is None:
+                self.pub.publish(self._last_msg)
+            return
+        self.last_tick_ns = t_ns
+        if self.policy.needs_state and not self._state_current(t_ns):
+            self.pending_tick_ns = t_ns
+            self._pending_since_s = self._steady.now().nanoseconds * 1e-9
+        else:
+            self._send(t_ns)
+
+    def _on_watchdog(self) -> None:
+        if self.pending_tick_ns is None:
+            return
+        if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
+            self.deadline_misses += 1
+            self._send(self.pending_tick_ns)
+
+    def _on_timer(self) -> None:
+        self._send(self.get_clock().now().nanoseconds)
+
+    def _publish_status(self) -> None:
+        values = {
+            "scenario": self.cfg["scenario"],
+            "commands_sent": self.sent,
+            "deadline_misses": self.deadline_misses,
+            "trim_elevator": float(self.trim.controls[1]),
+            "trim_throttle": float(self.trim.controls[2]),
+            **self.rejections.as_dict(),
+        }
+        self.status_pub.publish(convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds))
+
+
+def main(args=None) -> int:
+    return run_node(ScenarioPlayerNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

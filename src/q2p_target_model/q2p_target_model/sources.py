@@ -1,0 +1,197 @@
+"""Target sources (no ROS): what the target_model node steps, publishes and predicts.
+
+One small interface, two implementations:
+    engage(position_ned_m, yaw_rad, speed_mps | None)   put the target there at time 0
+    advance_to(t_s) -> list of (t_step_s, x_ned)        step to the last step time <= t_s
+    reference(t_s, offsets_s) -> states (m, 12)         predicted states at t_s + offsets
+    state_ned(), time_s
+- JsbsimTarget: the X8 core, flown with the policy's held command (zero-order hold over absolute
+  time), the trim controls when that command is older than command_timeout_s.
+- FlightLogTarget: a recorded flight replayed (commands are ignored).
+Times are seconds since engagement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .flight_log import FlightLogTrajectory, Placement
+from .geodesy import GeodeticOrigin
+from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER
+from .x8 import X8, X8Trim
+from .zoh import TIME_EPS_S, zoh_values
+
+
+@dataclass
+class HeldCommand:
+    """A policy command: points at absolute times stamp_s + offsets_s, zero-order hold."""
+
+    stamp_s: float
+    offsets_s: np.ndarray
+    values: np.ndarray
+
+    def value_at(self, t_s: float) -> np.ndarray:
+        return zoh_values(self.stamp_s + self.offsets_s, self.values, t_s)
+
+
+def clip_controls(values: np.ndarray) -> tuple[np.ndarray, int]:
+    """Values clipped to the contract bounds, and how many were outside."""
+    clipped = np.clip(values, CONTROL_LOWER, CONTROL_UPPER)
+    return clipped, int(np.count_nonzero(clipped != values))
+
+
+@dataclass
+class CommandCounters:
+    commands: int = 0
+    clipped_commands: int = 0
+    clipped_values: int = 0
+    stale_holds: int = 0  # steps flown on trim because the command was older than the timeout
+    extra: dict = field(default_factory=dict)
+
+
+class _TrimSchedule:
+    """The controls the aircraft flies at time t: the held command while fresh, else trim."""
+
+    def __init__(self, target: JsbsimTarget, command: HeldCommand | None, t_ref_s: float):
+        self._target, self._command, self._t_ref_s = target, command, t_ref_s
+
+    def value_at(self, t_s: float) -> np.ndarray:
+        return self._target.controls_at(t_s, self._command, self._t_ref_s, count=False)
+
+
+class JsbsimTarget:
+    name = "jsbsim"
+
+    def __init__(self, dt_s: float, airspeed_mps: float, altitude_asl_m: float,
+                 command_timeout_s: float = 0.5, origin_lat_deg: float = 0.0, origin_lon_deg: float = 0.0,
+                 actuator: dict | None = None):
+        self.dt_s = float(dt_s)
+        self.airspeed_mps = float(airspeed_mps)
+        self.altitude_asl_m = float(altitude_asl_m)
+        self.command_timeout_s = float(command_timeout_s)
+        self._lat, self._lon, self._actuator = origin_lat_deg, origin_lon_deg, actuator
+        self.x8: X8 | None = None
+        self.trim: X8Trim | None = None
+        self.command: HeldCommand | None = None
+        self.counters = CommandCounters()
+        self.holding_trim = False
+
+    @property
+    def engaged(self) -> bool:
+        return self.x8 is not None
+
+    def engage(self, position_ned_m, yaw_rad: float, speed_mps: float | None = None) -> np.ndarray:
+        """Trimmed level flight at `position_ned_m`, heading yaw_rad, airspeed speed_mps (default the
+        configured airspeed). The map origin is placed so that the spawn is altitude_asl_m above sea
+        level: the atmosphere is that of the configured altitude wherever the map is."""
+        position = np.asarray(position_ned_m, dtype=float)
+        origin = GeodeticOrigin(self._lat, self._lon, self.altitude_asl_m + position[2])
+        self.x8 = X8.load(self.dt_s, origin, self._actuator)
+        self.trim = self.x8.trim(self.airspeed_mps if speed_mps is None else speed_mps, self.altitude_asl_m)
+        self.x8.set_state_ned(self.trim.state_ned(position, yaw_rad), self.trim.controls)
+        self.command = None
+        return self.x8.state_ned()
+
+    @property
+    def time_s(self) -> float:
+        return self.x8.time_s
+
+    def state_ned(self) -> np.ndarray:
+        return self.x8.state_ned()
+
+    def set_command(self, stamp_s: float, offsets_s: np.ndarray, values: np.ndarray) -> int:
+        """Holds a (validated, finite) command; returns how many values were clipped."""
+        clipped, n_clipped = clip_controls(np.asarray(values, dtype=float))
+        self.command = HeldCommand(float(stamp_s), np.asarray(offsets_s, dtype=float), clipped)
+        self.counters.commands += 1
+        if n_clipped:
+            self.counters.clipped_commands += 1
+            self.counters.clipped_values += n_clipped
+        return n_clipped
+
+    def controls_at(self, t_s: float, command: HeldCommand | None = None, t_ref_s: float | None = None,
+                    count: bool = True) -> np.ndarray:
+        """The held command at t_s, or trim when it is older than the timeout at t_ref_s (default
+        t_s: the age is judged at the instant flown)."""
+        command = self.command if command is None else command
+        age_at = t_s if t_ref_s is None else t_ref_s
+        if command is None or age_at - command.stamp_s > self.command_timeout_s + TIME_EPS_S:
+            if count and command is not None:
+                self.counters.stale_holds += 1
+            if count:
+                self.holding_trim = command is not None
+            return self.trim.controls.copy()
+        if count:
+            self.holding_trim = False
+        return command.value_at(t_s)
+
+    def advance_to(self, t_s: float) -> list[tuple[float, np.ndarray]]:
+        out = []
+        while (self.x8.steps + 1) * self.dt_s <= t_s + TIME_EPS_S:
+            u = self.controls_at(self.x8.time_s)
+            out.append((self.x8.time_s + self.dt_s, self.x8.step(u)))
+        return out
+
+    def reference(self, t_s: float, offsets_s) -> np.ndarray:
+        """Predicted states at t_s + offsets, from the aircraft's state at its last step <= t_s,
+        flying the held command (its last value held past its end), or trim when that command is
+        already stale at t_s."""
+        lead_s = t_s - self.x8.time_s
+        schedule = _TrimSchedule(self, self.command, t_s)
+        return self.x8.predict_at(schedule, lead_s + np.asarray(offsets_s, dtype=float))
+
+
+class FlightLogTarget:
+    name = "flight_log"
+
+    def __init__(self, trajectory: FlightLogTrajectory, dt_s: float):
+        self.trajectory = trajectory
+        self.dt_s = float(dt_s)
+        self.steps = 0
+        self._engaged = False
+        self.counters = CommandCounters()
+        self.holding_trim = False
+
+    @property
+    def engaged(self) -> bool:
+        return self._engaged
+
+    def engage(self, position_ned_m=None, yaw_rad: float | None = None, speed_mps: float | None = None) -> np.ndarray:
+        """Places the log's start at position_ned_m (None: where it was flown), turned to yaw_rad
+        (None: its own heading). The speed is the log's."""
+        traj = self.trajectory
+        yaw_log = traj.state_ned(traj.start_s)[8]
+        yaw_offset = 0.0 if yaw_rad is None else float(yaw_rad - yaw_log)
+        traj.place(Placement(traj.start_s, None if position_ned_m is None else np.asarray(position_ned_m, float), yaw_offset))
+        self.steps = 0
+        self._engaged = True
+        return self.state_ned()
+
+    @property
+    def time_s(self) -> float:
+        return self.steps * self.dt_s
+
+    @property
+    def ended(self) -> bool:
+        return self.trajectory.start_s + self.time_s >= self.trajectory.end_s
+
+    def state_ned(self) -> np.ndarray:
+        return self.trajectory.state_ned(self.trajectory.start_s + self.time_s)
+
+    def set_command(self, stamp_s, offsets_s, values) -> int:
+        self.counters.commands += 1  # counted, not flown: a recorded flight cannot be steered
+        return 0
+
+    def advance_to(self, t_s: float) -> list[tuple[float, np.ndarray]]:
+        n_new = int(np.floor(t_s / self.dt_s + 1e-9)) - self.steps
+        if n_new <= 0:
+            return []
+        times = (self.steps + 1 + np.arange(n_new)) * self.dt_s
+        states = self.trajectory.states_ned(self.trajectory.start_s + times)
+        self.steps += n_new
+        return list(zip(times.tolist(), states, strict=True))
+
+    def reference(self, t_s: float, offsets_s) -> np.ndarray:
+        return self.trajectory.states_ned(self.trajectory.start_s + t_s + np.asarray(offsets_s, dtype=float))
