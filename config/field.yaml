@@ -40,5 +40,5 @@ mavlink_bridge:
     px4_hover_thrust: 0.5                 # set to the vehicle's MPC_THR_HOVER
     thrust_min: 0.05
     thrust_max: 0.95
-    rate_lookahead_s: 0.02                # one control period: the rate loop's lag
+    rate_lookahead_s: 0.05                # one MPC node T/N: rates the first command aims at
     max_rate_radps: 3.5

@@ -36,7 +36,7 @@ mavlink_bridge:
     px4_hover_thrust: 0.5                 # = QuadParams().hover_fraction (thrust-to-weight 2)
     thrust_min: 0.05
     thrust_max: 0.95
-    rate_lookahead_s: 0.02
+    rate_lookahead_s: 0.05                # one MPC node T/N (bridge.py: 0 would not fly)
     max_rate_radps: 3.5
 
 px4_like_vehicle:

@@ -14,8 +14,12 @@ loop is much faster than what the MPC plans (the X8 mimicry asks for rate change
 second), the vehicle flies the planned rates and thrust, which is what the MPC predicted its motors
 would do; model errors in inertia or motor constants are even corrected by the rate loop.
 What it costs:
-- a lag: the rate loop's response (~1/bandwidth, 30-50 ms) sits between the plan and the vehicle;
-  the setpoint is taken `rate_lookahead_s` ahead in the plan to compensate for part of it;
+- a lag: the rate loop's response (~1/bandwidth, 30-50 ms) sits between the plan and the vehicle.
+  The rate setpoint is taken `rate_lookahead_s` ahead in the plan: the plan's first point is the
+  measured state, so its rates are today's rates and a zero lookahead commands no change at all
+  (measured: the rehearsal loop diverges); the rates at the end of the first control interval
+  (T/N = 50 ms) are what the MPC's first motor command was meant to produce (closed_loop.py with the
+  t2p-MPC: climbing turn max error 0.19 / 0.13 / 0.17 m at 20 / 50 / 100 ms lookahead);
 - the MPC no longer sees single-motor saturation: PX4's mixer decides what gives way (collective
   thrust before roll/pitch), so the MPC's motor bounds are only an approximation of PX4's limits;
 - the thrust depends on the thrust map's hover calibration (PX4 hover thrust, THR_MDL_FAC): a
@@ -58,7 +62,7 @@ class BridgeConfig:
     target_system: int = 1
     target_component: int = 1  # MAV_COMP_ID_AUTOPILOT1
     telemetry_rate_hz: float = 50.0
-    rate_lookahead_s: float = 0.02
+    rate_lookahead_s: float = 0.05  # one MPC node (T/N); must be > 0, see the module doc
     max_rate_radps: float = 3.5
     thrust_map: ThrustMap = field(default_factory=ThrustMap)
     handshake: hs.HandshakeConfig = field(default_factory=hs.HandshakeConfig)

@@ -2,8 +2,12 @@
 MAVLink 2 bytes (encoder -> bytes -> parser). No ROS, no sockets, deterministic: the tests and the
 benchmark use it to check the handshake, the failsafe and the flight itself.
 
-`mpc` is any callable (now_s, x_ned or None) -> (motor fractions (4,), plan body rates FRD (3,)) or
-None (the MPC is stalled); the rig turns it into the motor command / plan the bridge takes.
+`mpc` is any callable (now_s, x_ned or None) -> one of
+    (motor fractions (4,), plan body rates FRD (3,))   held over the horizon, or
+    (times_s (N,), motor fractions (N, 4), plan states NED (N, 12))   a real MPC's plan, or
+    None   (the MPC is stalled);
+the rig turns it into the motor command / plan the bridge takes.
+`carry` (optional, t_s -> (p_ned, v_ned, yaw)) carries the vehicle until it is released (px4_like).
 `link_filter` may rewrite the bytes going either way (to inject garbage or drop the link).
 """
 
@@ -78,13 +82,17 @@ class ClosedLoop:
         if replies:
             self._to_bridge(b"".join(self._vehicle_encoder.encode(m) for m in replies), link_filter)
 
-    def run(self, duration_s: float, mpc: Callable | None = None, link_filter=None, dt_s: float = 0.002) -> Trace:
+    def run(
+        self, duration_s: float, mpc: Callable | None = None, link_filter=None, dt_s: float = 0.002, carry=None
+    ) -> Trace:
         end_s = self.t_s + duration_s
         next_setpoint_s = self.t_s
         next_mpc_s = self.t_s
         next_heartbeat_s = self.t_s
         while self.t_s < end_s - 1e-9:
             self.t_s = round(self.t_s + dt_s, 9)
+            if carry is not None and not self.vehicle.released:
+                self.vehicle.carry(*carry(self.t_s))
             out = self.vehicle.advance(self.t_s)
             if out:
                 self._to_bridge(b"".join(self._vehicle_encoder.encode(m) for m in out), link_filter)
@@ -104,14 +112,18 @@ class ClosedLoop:
         result = mpc(self.t_s, self.bridge.last_state_ned)
         if result is None:
             return
-        motors, rates_frd = result
         stamp_ns = int(round(self.t_s * NS_PER_S))
-        times = np.arange(self.horizon_points) * self.mpc_period_s
-        values = np.tile(np.asarray(motors, dtype=float), (self.horizon_points, 1))
-        states = np.zeros((self.horizon_points, 12))
-        states[:, 9:12] = rates_frd
+        if len(result) == 3:
+            times, values, states = result
+            plan_times = np.arange(len(states)) * (times[1] - times[0])
+        else:
+            motors, rates_frd = result
+            times = plan_times = np.arange(self.horizon_points) * self.mpc_period_s
+            values = np.tile(np.asarray(motors, dtype=float), (self.horizon_points, 1))
+            states = np.zeros((self.horizon_points, 12))
+            states[:, 9:12] = rates_frd
         self.bridge.set_motor_command(stamp_ns, times, values, self.t_s)
-        self.bridge.set_plan(stamp_ns, times, states, self.t_s)
+        self.bridge.set_plan(stamp_ns, plan_times, states, self.t_s)
 
     def _record(self) -> None:
         t = self.trace

@@ -65,7 +65,8 @@ PARAMS = [
     Param("px4_hover_thrust", 0.5, "PX4's normalized hover thrust (MPC_THR_HOVER)", 0.05, 0.95),
     Param("thrust_min", 0.05, "lowest normalized thrust sent", 0.0, 1.0),
     Param("thrust_max", 0.95, "highest normalized thrust sent", 0.0, 1.0),
-    Param("rate_lookahead_s", 0.02, "body rates are taken this far ahead in the MPC plan [s]", 0.0, 0.5),
+    Param("rate_lookahead_s", 0.05, "body rates are taken this far ahead in the MPC plan [s]; > 0, since "
+          "the plan starts at the measured state (bridge.py)", 0.005, 0.5),
     Param("max_rate_radps", 3.5, "body-rate setpoints are clipped to +- this [rad/s]", 0.1, 20.0),
 ] + vehicle_params()  # the MPC's model: its hover fraction anchors the thrust map
 

@@ -17,7 +17,9 @@ does for what the bridge uses, and no more:
 Disarmed, the vehicle stands still where it is (as on a stand or on the ground): the rehearsal
 starts it at `initial_position_ned` and the bridge arms it there.
 
-Carried (`carry`): until it is first armed in OFFBOARD, the vehicle may be slaved to an outside state
+Carried (`carry`): until it is armed in OFFBOARD and gets body-rate setpoints (the bridge's mimicry
+setpoints; before it confirms engagement it sends level-hover attitude setpoints), the vehicle may be
+slaved to an outside state
 (the rehearsal gives it the X8 target's position, heading and world velocity, level attitude): the
 stand-in for a pilot who has flown the quad alongside the X8 before handing over to the MPC, so
 mimicry engages with both together, as the simulator's engage_from_target does. Between two carry
@@ -246,7 +248,7 @@ class Px4LikeVehicle:
 
     def _step(self, dt: float) -> None:
         if self.carried and not self.released:
-            if self.armed and self.in_offboard:
+            if self.armed and self.in_offboard and self._mimicry_setpoint():
                 # Handed over: the motors are already at hover, as a flying vehicle's would be.
                 self.released = True
                 self.motors[:] = self.quad.hover_fraction
@@ -275,6 +277,9 @@ class Px4LikeVehicle:
                 self.armed = False
         x[8] = frames.wrap_angle_rad(x[8])
         self.x_ned = x
+
+    def _mimicry_setpoint(self) -> bool:
+        return self._setpoint is not None and bool(self._setpoint[0] & TYPE_MASK_ATTITUDE_IGNORE)
 
     def _control(self, x: np.ndarray, rot: np.ndarray) -> tuple[float, np.ndarray]:
         """(collective thrust N, body-rate setpoint FRD) for the current mode."""
