@@ -1,0 +1,95 @@
+"""The MPC node's inputs as plain data: the newest good reference and odometry, and the decision
+docs/lockstep.md asks for (solve tick t_k once both inputs stamped t_k are held; re-send on a
+repeated tick). No ROS import: stamps are integer nanoseconds."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from q2p_msgs_py.validation import LENGTH, STALE, MessageRejected
+
+from .references import SampledTrajectory
+
+NS_PER_S = 1_000_000_000
+SOLVE = "solve"
+RESEND = "resend"
+
+
+@dataclass
+class Held:
+    stamp_ns: int
+    received_ns: int  # node clock at arrival (for the real-time input timeouts)
+
+
+class InputLatch:
+    def __init__(self):
+        self.reference: SampledTrajectory | None = None
+        self.reference_held: Held | None = None
+        self.state_ned: np.ndarray | None = None
+        self.odometry_held: Held | None = None
+        self.last_solved_ns: int | None = None
+
+    # --- inputs (raise MessageRejected; the held input is then unchanged) ----------------------
+    def set_reference(self, stamp_ns: int, times_s, states_ned, received_ns: int = 0) -> None:
+        if len(times_s) < 2:
+            raise MessageRejected(LENGTH, "points", f"{len(times_s)} point(s); a horizon needs >= 2")
+        self._check_order(self.reference_held, stamp_ns, "reference")
+        self.reference = SampledTrajectory(times_s, states_ned)
+        self.reference_held = Held(int(stamp_ns), int(received_ns))
+
+    def set_odometry(self, stamp_ns: int, state_ned, received_ns: int = 0) -> None:
+        self._check_order(self.odometry_held, stamp_ns, "odometry")
+        self.state_ned = np.asarray(state_ned, dtype=float)
+        self.odometry_held = Held(int(stamp_ns), int(received_ns))
+
+    @staticmethod
+    def _check_order(held: Held | None, stamp_ns: int, what: str) -> None:
+        if held is not None and stamp_ns < held.stamp_ns:
+            raise MessageRejected(
+                STALE, "header.stamp", f"{what} stamp {stamp_ns} ns is older than the held {held.stamp_ns} ns"
+            )
+
+    # --- decisions --------------------------------------------------------------------------
+    def waiting_reason(self, now_ns: int | None = None, timeout_ns: int | None = None) -> str:
+        """"" when a solve can proceed; else why not (published in the status)."""
+        if self.reference_held is None and self.odometry_held is None:
+            return "waiting for reference and odometry"
+        if self.reference_held is None:
+            return "waiting for a reference"
+        if self.odometry_held is None:
+            return "waiting for odometry"
+        if now_ns is not None and timeout_ns is not None:
+            for name, held in (("reference", self.reference_held), ("odometry", self.odometry_held)):
+                age_ns = now_ns - held.received_ns
+                if age_ns > timeout_ns:
+                    return f"{name} timed out ({age_ns / NS_PER_S:.3f} s since the last one)"
+        return ""
+
+    def lockstep_action(self) -> tuple[str, int] | None:
+        """(SOLVE, t_k) once both inputs are stamped t_k and t_k is new; (RESEND, t_k) when t_k was
+        already solved (a repeated tick); None while the stamps differ."""
+        if self.reference_held is None or self.odometry_held is None:
+            return None
+        t_ref, t_odom = self.reference_held.stamp_ns, self.odometry_held.stamp_ns
+        if t_ref != t_odom:
+            return None
+        if self.last_solved_ns == t_odom:
+            return RESEND, t_odom
+        return SOLVE, t_odom
+
+    def lockstep_wait_reason(self) -> str:
+        reason = self.waiting_reason()
+        if reason:
+            return reason
+        t_ref, t_odom = self.reference_held.stamp_ns, self.odometry_held.stamp_ns
+        if t_ref != t_odom:
+            newer = "reference" if t_odom > t_ref else "odometry"
+            return f"waiting for the {newer} of tick {max(t_ref, t_odom)} ns (held: reference {t_ref}, odometry {t_odom})"
+        return ""
+
+    def horizon_at(self, t_ns: int, nodes: int, dt_s: float) -> np.ndarray:
+        """The held reference resampled at t, t + dt, ..., t + nodes*dt (t on the node clock): the
+        identity in lock-step, an interpolation to the solve time in real time."""
+        offset_s = (int(t_ns) - self.reference_held.stamp_ns) / NS_PER_S
+        return self.reference.horizon(offset_s, nodes, dt_s)

@@ -1,0 +1,263 @@
+"""mpc_node: the t2p-MPC on topics (thin: parameters, conversions, timers; the core does the rest).
+
+Takes /q2p/target/reference and /q2p/platform/odom; publishes /q2p/platform/motor_command (N points
+at 0, T/N, ... after the stamp), /q2p/mpc/plan (N+1 predicted states) and the latched
+/q2p/mpc/status. Lock-step (use_sim_time: true, docs/lockstep.md): solve tick t_k as soon as the
+reference and the odometry stamped t_k are both held, re-send on a repeated tick. Real time: a
+control_rate_hz wall timer solves with the newest inputs, the reference interpolated to the solve time.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from q2p_msgs_py.node_utils import (
+    Param,
+    ParameterError,
+    declare_parameters,
+    run_node,
+    steady_clock,
+    uses_sim_time,
+)
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_quad_sim.params import FIELD_INFO, QuadParams
+from rclpy.node import Node
+
+from q2p_msgs_py import contract, convert
+
+from . import codegen
+from .closed_loop import SATURATION_MARGIN
+from .config import QP_SOLVERS, SLSQP_BACKENDS, SOLVERS, THRUST_COSTS, MpcConfig
+from .guard import HOVER, SHIFTED_PLAN, SafeController
+from .inputs import RESEND, SOLVE, InputLatch
+from .solvers import make_solver
+
+NODE_NAME = "mpc"
+_STATUS_PERIOD_S = 1.0  # steady-clock status while nothing is solved (says why)
+
+# (description, min, max, choices) of every MpcConfig field, declared as a ROS parameter.
+CONFIG_INFO = {
+    "horizon_s": ("prediction horizon T [s]", 0.05, 10.0, None),
+    "nodes": ("shooting intervals N over the horizon (command and plan have N and N+1 points)", 2, 200, None),
+    "rk4_substeps": ("RK4 steps per shooting interval", 1, 20, None),
+    "state_weights": ("w_x of the 12-state error, NED/FRD order [n e d u v w roll pitch yaw p q r]", None, None, None),
+    "thrust_weight": ("weight of the thrust cost", 0.0, 1e3, None),
+    "thrust_cost": ("hover: 0.5*sum (T_i - T_hover)^2 (no bias); paper: 0.5*sum T_i^2", None, None, THRUST_COSTS),
+    "max_tilt_rad": ("soft bound on |roll| and |pitch| [rad]", 0.01, 1.57, None),
+    "tilt_weight": ("weight of the squared tilt beyond max_tilt_rad", 0.0, 1e6, None),
+    "rate_weight": ("weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3, None),
+    "solver": ("rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", None, None, SOLVERS),
+    "qp_solver": ("QP solver of the RTI", None, None, QP_SOLVERS),
+    "rti_iterations": ("Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000, None),
+    "rti_cold_iterations": ("SQP iterations on a cold start", 1, 1000, None),
+    "rti_damping": ("Levenberg-Marquardt term on the Gauss-Newton Hessian", 1e-12, 1e3, None),
+    "rti_step_tol": ("SQP stops when max |dw| is below this", 1e-14, 1.0, None),
+    "ipopt_max_iter": ("IPOPT iteration cap", 1, 10000, None),
+    "ipopt_max_time_s": ("IPOPT wall-time cap [s]", 1e-3, 600.0, None),
+    "ipopt_tol": ("IPOPT tolerance", 1e-14, 1.0, None),
+    "slsqp_max_iter": ("SLSQP iteration cap", 1, 10000, None),
+    "slsqp_ftol": ("SLSQP tolerance", 1e-14, 1.0, None),
+    "slsqp_backend": ("numpy_fd (as the paper) or casadi_exact", None, None, SLSQP_BACKENDS),
+    "codegen": ("compile the problem with the system C compiler (cached); false: interpreted", None, None, None),
+    "cache_dir": ("cache of compiled problems ('' = $Q2P_CACHE_DIR or ~/.cache/q2p)", None, None, None),
+}
+
+NODE_PARAMS = [
+    Param("control_rate_hz", 50.0, "control rate in real time (lock-step: one solve per tick) [Hz]", 1.0, 1000.0),
+    Param("input_timeout_s", 0.5, "real time: no solve when an input is older than this [s]", 0.001, 60.0),
+]
+
+
+def config_params(defaults: MpcConfig | None = None) -> list[Param]:
+    values = (defaults or MpcConfig()).to_dict()
+    return [
+        Param(name, values[name], desc, lo, hi, choices) for name, (desc, lo, hi, choices) in CONFIG_INFO.items()
+    ]
+
+
+def vehicle_params(defaults: QuadParams | None = None) -> list[Param]:
+    """The MPC's model of the vehicle: the same names as quad_sim's, so one YAML block feeds both."""
+    values = (defaults or QuadParams()).to_dict()
+    return [Param(name, values[name], f"MPC model: {desc}", lo, hi) for name, (desc, lo, hi) in FIELD_INFO.items()]
+
+
+class MpcNode(Node):
+    def __init__(self, node_name: str = NODE_NAME):
+        super().__init__(node_name)
+        config_list, vehicle_list = config_params(), vehicle_params()
+        values = declare_parameters(self, config_list + vehicle_list + NODE_PARAMS)
+        try:
+            self.config = MpcConfig.from_mapping({p.name: values[p.name] for p in config_list})
+        except ValueError as exc:
+            raise ParameterError(f"MPC parameters: {exc}") from exc
+        try:
+            self.params = QuadParams.from_mapping({p.name: values[p.name] for p in vehicle_list})
+        except ValueError as exc:
+            raise ParameterError(f"vehicle parameters: {exc}") from exc
+        if len(self.config.state_weights) != 12:
+            raise ParameterError("parameter 'state_weights' needs 12 entries")
+        self.period_s = 1.0 / values["control_rate_hz"]
+        self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
+        self.lockstep = uses_sim_time(self)
+
+        started = time.perf_counter()
+        self.controller = SafeController(make_solver(self.config, self.params))
+        self.build_s = time.perf_counter() - started
+        self.codegen_outcome = codegen.last_outcome if self.config.codegen else "off"
+        self.inputs = InputLatch()
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        self.solves = 0
+        self.resends = 0
+        self.deadline_misses = 0
+        self.last_solution = None
+        self._last_msgs = None  # (command, plan) of the last solve, re-sent on a repeated tick
+        self._last_stamp_ns = 0
+
+        def pub(topic):
+            return self.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
+
+        self.command_pub = pub(contract.MOTOR_COMMAND)
+        self.plan_pub = pub(contract.MPC_PLAN)
+        self.status_pub = pub(contract.MPC_STATUS)
+        self.create_subscription(
+            contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, self._on_reference,
+            contract.TARGET_REFERENCE.qos.to_ros(),
+        )
+        self.create_subscription(
+            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_odometry,
+            contract.PLATFORM_ODOM.qos.to_ros(),
+        )
+        self._steady = steady_clock()
+        self.create_timer(_STATUS_PERIOD_S, self._on_status_timer, clock=self._steady)
+        if not self.lockstep:
+            self.create_timer(self.period_s, self._on_control_timer)
+        self.get_logger().info(
+            f"mpc ready: solver {self.config.solver} ({self.config.qp_solver}), N={self.config.nodes}, "
+            f"T={self.config.horizon_s} s, {'lock-step' if self.lockstep else f'{1 / self.period_s:.0f} Hz'}, "
+            f"codegen {self.codegen_outcome}, built in {self.build_s:.1f} s"
+        )
+        self._publish_status(self._now_ns())
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _now_ns(self) -> int:
+        return self.get_clock().now().nanoseconds
+
+    def _on_reference(self, msg) -> None:
+        try:
+            stamp_ns, times_s, states = convert.multidof_trajectory_to_states(msg, contract.TARGET_STATE_JOINT)
+            self.inputs.set_reference(stamp_ns, times_s, states, self._now_ns())
+        except MessageRejected as exc:
+            self.rejections.reject("reference", exc)
+            return
+        if self.lockstep:
+            self._lockstep_step()
+
+    def _on_odometry(self, msg) -> None:
+        try:
+            state_ned, stamp_ns = convert.state_ned_from_odometry(msg)
+            self.inputs.set_odometry(stamp_ns, state_ned, self._now_ns())
+        except MessageRejected as exc:
+            self.rejections.reject("odometry", exc)
+            return
+        if self.lockstep:
+            self._lockstep_step()
+
+    # --- control --------------------------------------------------------------------------------
+    def _lockstep_step(self) -> None:
+        action = self.inputs.lockstep_action()
+        if action is None:
+            return
+        kind, t_ns = action
+        if kind == RESEND and self._last_msgs is not None:
+            self.resends += 1
+            for publisher, message in zip((self.command_pub, self.plan_pub), self._last_msgs, strict=True):
+                publisher.publish(message)
+            return
+        if kind == SOLVE:
+            self._solve_and_publish(t_ns)
+            self.inputs.last_solved_ns = t_ns
+
+    def _on_control_timer(self) -> None:
+        now_ns = self._now_ns()
+        if self.inputs.waiting_reason(now_ns, self.timeout_ns):
+            return  # the status timer says why
+        self._solve_and_publish(now_ns)
+
+    def _solve_and_publish(self, t_ns: int) -> None:
+        cfg = self.config
+        reference = self.inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
+        solution = self.controller.step(self.inputs.state_ned, reference)
+        self.solves += 1
+        if solution.solve_time_s > self.period_s:
+            self.deadline_misses += 1
+        times_s = cfg.dt_s * np.arange(cfg.nodes + 1)
+        command = convert.controls_to_joint_trajectory(
+            times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns
+        )
+        plan = convert.states_to_multidof_trajectory(
+            times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
+        )
+        self.command_pub.publish(command)
+        self.plan_pub.publish(plan)
+        self._last_msgs = (command, plan)
+        self.last_solution = solution
+        self._publish_status(t_ns)
+
+    # --- status ---------------------------------------------------------------------------------
+    def _waiting(self) -> str:
+        if self.lockstep:
+            return self.inputs.lockstep_wait_reason() if self.solves == 0 else ""
+        return self.inputs.waiting_reason(self._now_ns(), self.timeout_ns)
+
+    def _on_status_timer(self) -> None:
+        if self.solves == 0 or self._waiting():
+            self._publish_status(self._now_ns())
+
+    def _publish_status(self, stamp_ns: int) -> None:
+        solution = self.last_solution
+        waiting = self._waiting()
+        values = {
+            "solver": self.config.solver,
+            "qp_solver": self.config.qp_solver,
+            "mode": "lockstep" if self.lockstep else "realtime",
+            "codegen": self.codegen_outcome,
+            "solves": self.solves,
+            "resends": self.resends,
+            "deadline_misses": self.deadline_misses,
+            "failures": self.controller.failures,
+            f"fallbacks_{SHIFTED_PLAN}": self.controller.fallbacks[SHIFTED_PLAN],
+            f"fallbacks_{HOVER}": self.controller.fallbacks[HOVER],
+            "waiting_for": waiting,
+        }
+        if solution is not None:
+            u = solution.u_plan
+            values.update(
+                solve_time_ms=1e3 * solution.solve_time_s,
+                iterations=solution.iterations,
+                solver_status=solution.status,
+                cost=float(solution.cost),
+                success=solution.success,
+                fallback=solution.fallback,
+                saturated_fraction=float(np.mean((u <= SATURATION_MARGIN) | (u >= 1.0 - SATURATION_MARGIN))),
+            )
+        values.update(self.rejections.as_dict())
+        if self.controller.last_error:
+            values["last_error"] = self.controller.last_error
+        if solution is None:
+            level, message = convert.LEVEL_WARN, waiting or "no solve yet"
+        elif solution.fallback:
+            level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.controller.last_error}"
+        else:
+            level, message = convert.LEVEL_OK, waiting or "ok"
+        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level, message))
+
+
+def main(args=None) -> int:
+    return run_node(MpcNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+

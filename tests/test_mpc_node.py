@@ -1,0 +1,143 @@
+"""mpc_node as its own process, fed a reference and odometry by the test over topics."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from q2p_mpc_node.references import straight_line
+from ros_harness import NodeProcess, Probe
+
+from q2p_msgs_py import contract, convert
+
+pytestmark = pytest.mark.ros
+
+N = 20
+T_S = 1.0
+TICK_NS = 20_000_000  # 50 Hz
+LINE = straight_line(speed_mps=18.0, duration_s=30.0)
+PARAMS = {"nodes": N, "horizon_s": T_S, "codegen": False}
+
+
+def _reference_msg(t_ns: int, corrupt: bool = False, origin_ns: int = 0):
+    """The line's horizon from t_ns, with the line's time 0 at origin_ns."""
+    times = np.arange(N + 1) * (T_S / N)
+    states = LINE.at((t_ns - origin_ns) * 1e-9 + times)
+    msg = convert.states_to_multidof_trajectory(times, states, t_ns, contract.TARGET_STATE_JOINT)
+    if corrupt:
+        msg.points[3].transforms[0].translation.z = float("nan")
+    return msg
+
+
+def _odom_msg(t_ns: int, x_ned):
+    return convert.odometry_from_state_ned(x_ned, t_ns)
+
+
+def _status(probe, predicate, timeout_s=20.0):
+    msgs = probe.wait_for(contract.MPC_STATUS, 1, timeout_s, lambda m: predicate(convert.status_values(m)))
+    return convert.status_values(msgs[-1])
+
+
+def _check_command(msg, stamp_ns):
+    stamp, times, values = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
+    assert stamp == stamp_ns
+    assert values.shape == (N, 4)
+    np.testing.assert_allclose(times, np.arange(N) * T_S / N, atol=1e-9)
+    assert np.all(np.isfinite(values)) and np.all((values >= 0.0) & (values <= 1.0))
+    return values
+
+
+def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
+    with NodeProcess("mpc_node", ros_env, params={**PARAMS, "use_sim_time": True}) as node, Probe() as probe:
+        for topic in (contract.MOTOR_COMMAND, contract.MPC_PLAN, contract.MPC_STATUS):
+            probe.listen(topic)
+        ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
+        # Before any input: no command, and the status says why.
+        status = _status(probe, lambda v: "waiting for reference and odometry" in str(v.get("waiting_for")))
+        assert status["solves"] == 0
+        assert not probe.received(contract.MOTOR_COMMAND)
+
+        # Discovery: repeat tick 0 (as quad_sim does) until the first command comes back.
+        x = LINE.at(0.0)
+        deadline = time.monotonic() + 30.0
+        while not probe.received(contract.MOTOR_COMMAND) and time.monotonic() < deadline:
+            odom_pub.publish(_odom_msg(0, x))
+            ref_pub.publish(_reference_msg(0))
+            time.sleep(0.3)
+        assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
+
+        # Ticks 1..K: the odometry first, the reference later: no command until both are held.
+        ticks = 25
+        for k in range(1, ticks + 1):
+            t_ns = k * TICK_NS
+            odom_pub.publish(_odom_msg(t_ns, LINE.at(t_ns * 1e-9)))
+            time.sleep(0.02)
+            assert not [m for m in probe.received(contract.MOTOR_COMMAND) if convert.stamp_to_ns(m.header.stamp) == t_ns]
+            ref_pub.publish(_reference_msg(t_ns))
+            probe.wait_for(
+                contract.MOTOR_COMMAND, 1, 10.0, lambda m, t=t_ns: convert.stamp_to_ns(m.header.stamp) == t
+            )
+        commands = probe.received(contract.MOTOR_COMMAND)
+        stamps = sorted({convert.stamp_to_ns(m.header.stamp) for m in commands})
+        assert stamps == [k * TICK_NS for k in range(ticks + 1)]  # every tick, once solved
+        last = [m for m in commands if convert.stamp_to_ns(m.header.stamp) == ticks * TICK_NS][-1]
+        values = _check_command(last, ticks * TICK_NS)
+        # On the line from engagement the quad trims near the drag balance (0.56), not at hover.
+        assert 0.5 < float(np.mean(values[0])) < 0.65
+
+        plans = probe.wait_for(contract.MPC_PLAN, 1, 5.0, lambda m: convert.stamp_to_ns(m.header.stamp) == ticks * TICK_NS)
+        _, plan_times, plan_states = convert.multidof_trajectory_to_states(plans[-1], contract.PLATFORM_STATE_JOINT)
+        assert plan_states.shape == (N + 1, 12)
+        np.testing.assert_allclose(plan_times, np.arange(N + 1) * T_S / N, atol=1e-9)
+        status = _status(probe, lambda v: v.get("solves", 0) >= ticks + 1)
+        assert status["mode"] == "lockstep" and status["failures"] == 0 and status["waiting_for"] == ""
+        for key in ("solve_time_ms", "iterations", "solver_status", "cost", "saturated_fraction",
+                    "fallbacks_hover", "fallbacks_shifted_plan", "rejected_total", "deadline_misses"):
+            assert key in status
+
+        # A repeated tick is a request to re-send: the same command comes again, no new solve.
+        before = len(probe.received(contract.MOTOR_COMMAND))
+        odom_pub.publish(_odom_msg(ticks * TICK_NS, LINE.at(ticks * TICK_NS * 1e-9)))
+        probe.wait_for(contract.MOTOR_COMMAND, before + 1, 10.0)
+        assert node.alive()
+
+
+def test_realtime_commands_at_the_control_rate_and_bad_input_rejected(ros_env):
+    params = {**PARAMS, "use_sim_time": False, "control_rate_hz": 50.0}
+    with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
+        for topic in (contract.MOTOR_COMMAND, contract.MPC_STATUS):
+            probe.listen(topic)
+        ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
+        _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
+        clock = probe.node.get_clock()
+        origin_ns = clock.now().nanoseconds
+
+        def feed(duration_s, corrupt_every=0):
+            end = time.monotonic() + duration_s
+            i = 0
+            while time.monotonic() < end:
+                t_ns = clock.now().nanoseconds
+                # The platform on the line (open loop: the test is about the node, not the physics).
+                odom_pub.publish(_odom_msg(t_ns, LINE.at((t_ns - origin_ns) * 1e-9)))
+                corrupt = bool(corrupt_every) and i % corrupt_every == 1
+                ref_pub.publish(_reference_msg(t_ns, corrupt, origin_ns))
+                i += 1
+                time.sleep(0.03)
+
+        feed(2.0)  # warm-up: discovery, first solve
+        assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
+        start = len(probe.received(contract.MOTOR_COMMAND))
+        window_start = time.monotonic()
+        feed(3.0, corrupt_every=5)
+        window_s = time.monotonic() - window_start
+        commands = probe.received(contract.MOTOR_COMMAND)[start:]
+        rate_hz = len(commands) / window_s
+        # The wall timer runs at 50 Hz; allow for a loaded shared machine, not for a wrong rate.
+        assert 35.0 < rate_hz < 60.0, rate_hz
+        for msg in commands:
+            _check_command(msg, convert.stamp_to_ns(msg.header.stamp))
+        status = _status(probe, lambda v: v.get("rejected_non_finite", 0) >= 1)
+        assert status["mode"] == "realtime"
+        assert status["rejected_total"] >= status["rejected_non_finite"] >= 1
+        assert node.alive()
