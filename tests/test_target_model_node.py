@@ -1,0 +1,249 @@
+"""target_model_node and scenario_player on topics, as separate processes (tests/ros_harness.py)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from ros_harness import NodeProcess, Probe
+
+from q2p_msgs_py import contract, convert, frames
+
+pytestmark = pytest.mark.ros
+
+RATE_HZ = 120.0
+NODES = 20
+HORIZON_S = 1.0
+
+
+def _latest_status(probe, topic):
+    msgs = probe.received(topic)
+    return convert.status_values(msgs[-1]) if msgs else {}
+
+
+def _wait_status(probe, topic, predicate, timeout_s=10.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        status = _latest_status(probe, topic)
+        if status and predicate(status):
+            return status
+        time.sleep(0.05)
+    raise AssertionError(f"status never satisfied the condition; last: {_latest_status(probe, topic)}")
+
+
+def _tick(probe, clock_pub, t_ns, timeout_s=10.0):
+    """Publishes /clock = t_ns (again every 0.5 s, as a clock owner does until answered: the first
+    ones may go out before discovery) until the reference stamped t_ns arrives; returns it."""
+    from rosgraph_msgs.msg import Clock
+
+    msg = Clock()
+    msg.clock = convert.ns_to_stamp(t_ns)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        clock_pub.publish(msg)
+        resend = time.monotonic() + 0.5
+        while time.monotonic() < resend:
+            for ref in probe.received(contract.TARGET_REFERENCE)[-3:]:
+                if convert.stamp_to_ns(ref.header.stamp) == t_ns:
+                    return ref
+            time.sleep(0.002)
+    raise AssertionError(f"no reference for the tick at {t_ns} ns")
+
+
+def _command(stamp_ns, offsets, values, joints=contract.X8_CONTROL_JOINTS):
+    return convert.controls_to_joint_trajectory(offsets, np.asarray(values, float), joints, stamp_ns)
+
+
+def test_real_time_odom_rate_and_reference_shape(ros_env):
+    params = {"rate_hz": RATE_HZ, "reference_nodes": NODES, "horizon_s": HORIZON_S}
+    with Probe() as probe:
+        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+            probe.listen(topic)
+        with NodeProcess("target_model_node", ros_env, params) as target, NodeProcess(
+            "scenario_player", ros_env, {"scenario": "pitch_disturbance", "disturbance_time_s": 1.0}
+        ) as player:
+            try:
+                probe.wait_for(contract.TARGET_REFERENCE, 25, timeout_s=30.0)
+                n0 = len(probe.received(contract.TARGET_ODOM))
+                t0 = time.monotonic()
+                time.sleep(3.0)
+                n1 = len(probe.received(contract.TARGET_ODOM))
+                t1 = time.monotonic()
+                status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["commands"] > 50)
+            finally:
+                print(target.output()[-3000:], player.output()[-2000:])
+            assert target.alive() and player.alive()
+    rate_hz = (n1 - n0) / (t1 - t0)
+    assert abs(rate_hz - RATE_HZ) < 0.1 * RATE_HZ, rate_hz
+    odoms = probe.received(contract.TARGET_ODOM)
+    stamps = np.array([convert.stamp_to_ns(m.header.stamp) for m in odoms[-300:]])
+    assert np.median(np.diff(stamps)) == pytest.approx(1e9 / RATE_HZ, rel=0.01)
+    assert odoms[-1].child_frame_id == contract.TARGET_BODY_FRAME and odoms[-1].header.frame_id == contract.WORLD_FRAME
+    refs = probe.received(contract.TARGET_REFERENCE)
+    for ref in refs[-10:]:
+        _, times, states = convert.multidof_trajectory_to_states(ref, contract.TARGET_STATE_JOINT)
+        assert len(times) == NODES + 1
+        np.testing.assert_allclose(np.diff(times), HORIZON_S / NODES, atol=1e-9)
+        assert times[0] == 0.0 and times[-1] == pytest.approx(HORIZON_S)
+        assert np.all(np.linalg.norm(states[:, 3:6], axis=1) > 10.0)  # flying
+    assert status["rejected_total"] == 0 and status["source"] == "jsbsim" and status["stale_command_holds"] == 0
+
+
+def test_lockstep_ticks_initial_odometry_and_prediction_equals_flight(ros_env):
+    """The probe owns /clock. Before the first tick the target re-publishes its initial odometry
+    (stamp 0); per tick it steps, then publishes the reference stamped t_k once the policy command
+    stamped t_k is in; a repeated tick re-sends. The reference published at t_k is the odometry the
+    target then flies (the scenario player's windows are one schedule), within 0.05 m."""
+    common = {"use_sim_time": True}
+    with Probe() as probe:
+        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+            probe.listen(topic)
+        clock_pub = probe.publisher(contract.CLOCK)
+        with NodeProcess("target_model_node", ros_env, {**common, "lockstep_timeout_s": 5.0}) as target, NodeProcess(
+            "scenario_player", ros_env, {**common, "scenario": "roll_disturbance", "disturbance_time_s": 0.3}
+        ) as player:
+            try:
+                initial = probe.wait_for(contract.TARGET_ODOM, 2, timeout_s=30.0)
+                assert all(convert.stamp_to_ns(m.header.stamp) == 0 for m in initial)
+                x0, _ = convert.state_ned_from_odometry(initial[0])
+                np.testing.assert_allclose(x0[0:3], [0.0, 0.0, -200.0], atol=1e-6)
+                from rosgraph_msgs.msg import Clock
+
+                references = {}
+                for k in range(0, 76):
+                    t_ns = k * 20_000_000
+                    references[t_ns] = _tick(probe, clock_pub, t_ns)
+                # A repeated tick re-sends the reference of that tick.
+                n_before = len(probe.received(contract.TARGET_REFERENCE))
+                msg = Clock()
+                msg.clock = convert.ns_to_stamp(t_ns)
+                clock_pub.publish(msg)
+                probe.wait_for(contract.TARGET_REFERENCE, n_before + 1, timeout_s=5.0)
+                assert convert.stamp_to_ns(probe.received(contract.TARGET_REFERENCE)[-1].header.stamp) == t_ns
+                status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["references"] >= 76)
+            finally:
+                print(target.output()[-3000:], player.output()[-2000:])
+            assert target.alive() and player.alive()
+    assert status["deadline_misses"] == 0 and status["rejected_total"] == 0
+    odom = {convert.stamp_to_ns(m.header.stamp): convert.state_ned_from_odometry(m)[0] for m in probe.received(contract.TARGET_ODOM)}
+    step_ns = np.array(sorted(odom))
+    assert np.all(np.abs(step_ns / (1e9 / 120.0) - np.round(step_ns / (1e9 / 120.0))) < 1e-3)  # the 120 Hz grid
+    compared = 0
+    for t_ns, ref in references.items():
+        if t_ns % 50_000_000:  # ticks on the 120 Hz grid: t_k multiple of 50 ms
+            continue
+        _, times, states = convert.multidof_trajectory_to_states(ref)
+        for off, x_ref in zip(times, states, strict=True):
+            stamp = t_ns + convert.s_to_ns(off)
+            near = step_ns[np.argmin(np.abs(step_ns - stamp))]
+            if abs(near - stamp) < 1000 and near in odom:
+                assert np.linalg.norm(x_ref[:3] - odom[near][:3]) < 0.05
+                compared += 1
+    assert compared > 30
+    # The disturbance happened: the aircraft rolled left.
+    assert min(x[6] for x in odom.values()) < -0.1
+
+
+def test_bad_commands_are_rejected_clipped_or_timed_out_and_the_node_stays_up(ros_env):
+    with Probe() as probe:
+        probe.listen(contract.TARGET_STATUS)
+        probe.listen(contract.TARGET_ODOM)
+        pub = probe.publisher(contract.POLICY_COMMAND)
+        with NodeProcess("target_model_node", ros_env, {"command_timeout_s": 0.5}) as target:
+            try:
+                probe.wait_for(contract.TARGET_ODOM, 5, timeout_s=30.0)
+                now = lambda: probe.node.get_clock().now().nanoseconds  # noqa: E731
+                good = [[0.0, 0.07, 0.12, 0.0], [0.0, 0.07, 0.12, 0.0]]
+                # Keep a good command flowing so the counters are seen against it.
+                for _ in range(5):
+                    pub.publish(_command(now(), [0.0, 0.5], good))
+                    time.sleep(0.02)
+                for _ in range(3):  # a flood of one kind is counted, logged once
+                    pub.publish(_command(now(), [0.0, 0.5], [[np.nan, 0.07, 0.12, 0.0], good[1]]))
+                pub.publish(_command(now(), [0.0, 0.5], [[0.0, np.inf, 0.12, 0.0], good[1]]))
+                pub.publish(_command(now(), [0.0, 0.5], good, joints=("aileron", "elevator", "throttle", "flaps")))
+                pub.publish(_command(now(), [0.5, 0.2], good))  # times not increasing
+                pub.publish(_command(now(), [0.0, 0.5], [[0.0, 1.7, 0.12, 0.0], [0.0, 0.07, -0.3, 0.0]]))
+                status = _wait_status(
+                    probe,
+                    contract.TARGET_STATUS,
+                    lambda s: s.get("rejected_non_finite", 0) == 4 and s.get("clipped_commands", 0) == 1
+                    and s.get("rejected_joint_names", 0) == 1 and s.get("rejected_time_order", 0) == 1,
+                )
+                assert status["clipped_values"] == 2 and status["level"] == convert.LEVEL_WARN
+                assert not status["holding_trim"]
+                # No more commands: after command_timeout_s the X8 flies its trim controls.
+                status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["holding_trim"] and s["stale_command_holds"] > 30)
+                n = len(probe.received(contract.TARGET_ODOM))
+                time.sleep(0.5)
+                assert len(probe.received(contract.TARGET_ODOM)) > n + 30  # still stepping
+                assert target.alive()
+            finally:
+                output = target.output()
+                print(output[-3000:])
+    assert output.count("kind non_finite") == 1  # logged once for four rejections
+
+
+def test_flight_log_replay_on_the_same_topics(ros_env, alfa_dir):
+    """The ALFA flight, in lock-step: its start placed at initial_position_enu_m (initial odometry
+    before the first tick), then odometry and references per tick like the JSBSim source."""
+    params = {
+        "use_sim_time": True,
+        "source": "flight_log",
+        "flight_log_path": str(alfa_dir),
+        "flight_log_format": "alfa",
+        "flight_log_start_s": 5.0,
+        "flight_log_end_s": 116.0,
+        "initial_position_enu_m": [10.0, 20.0, 30.0],
+        "lockstep_wait_for_policy": False,
+    }
+
+    with Probe() as probe:
+        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+            probe.listen(topic)
+        clock_pub = probe.publisher(contract.CLOCK)
+        with NodeProcess("target_model_node", ros_env, params) as target:
+            try:
+                first = probe.wait_for(contract.TARGET_ODOM, 1, timeout_s=30.0)[0]
+                for k in range(1, 51):
+                    _tick(probe, clock_pub, k * 20_000_000)
+                status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["references"] >= 50)
+            finally:
+                print(target.output()[-3000:])
+            assert target.alive()
+    assert convert.stamp_to_ns(first.header.stamp) == 0
+    x0, _ = convert.state_ned_from_odometry(first)
+    np.testing.assert_allclose(frames.ned_to_enu_position(x0[0:3]), [10.0, 20.0, 30.0], atol=1e-6)
+    assert status["source"] == "flight_log" and status["deadline_misses"] == 0
+    odoms = [m for m in probe.received(contract.TARGET_ODOM) if convert.stamp_to_ns(m.header.stamp) > 0]
+    assert len(odoms) == 120  # 1 s of ticks at 120 Hz
+    _, times, states = convert.multidof_trajectory_to_states(probe.received(contract.TARGET_REFERENCE)[-1])
+    assert len(times) == 21
+    ground_speed = np.linalg.norm(frames.velocity_world_from_state_ned(states)[:, :2], axis=1)
+    assert np.all((ground_speed > 10.0) & (ground_speed < 30.0))
+    # The reference at 1 s starts where the replay is at 1 s (the tick falls on a 120 Hz step).
+    x_1s, _ = convert.state_ned_from_odometry(odoms[-1])
+    np.testing.assert_allclose(states[0], x_1s, atol=1e-6)
+
+
+def test_engagement_from_the_platform_odometry(ros_env):
+    with Probe() as probe:
+        probe.listen(contract.TARGET_ODOM)
+        pub = probe.publisher(contract.PLATFORM_ODOM)
+        with NodeProcess("target_model_node", ros_env, {"engage_from_platform": True}) as target:
+            try:
+                yaw_ned = np.radians(60.0)
+                x_platform = np.array([5.0, -3.0, -12.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_ned, 0.0, 0.0, 0.0])
+                deadline = time.monotonic() + 30.0
+                while not probe.received(contract.TARGET_ODOM) and time.monotonic() < deadline:
+                    pub.publish(convert.odometry_from_state_ned(x_platform, 0))
+                    time.sleep(0.1)
+                first = probe.wait_for(contract.TARGET_ODOM, 1, timeout_s=1.0)[0]
+            finally:
+                print(target.output()[-3000:])
+            assert target.alive()
+    x, _ = convert.state_ned_from_odometry(first)
+    np.testing.assert_allclose(x[0:3], x_platform[0:3], atol=0.2)  # at most one step of flight away
+    assert x[8] == pytest.approx(yaw_ned, abs=1e-3)
+    assert np.linalg.norm(x[3:6]) == pytest.approx(18.0, abs=0.1)  # a hovering platform: the X8 trim speed
