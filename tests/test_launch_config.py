@@ -34,7 +34,9 @@ def test_installed_share_is_found_without_the_source_tree(tmp_path, monkeypatch)
     monkeypatch.delenv(cfg.CONFIG_DIR_ENV, raising=False)
     monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
     assert cfg.config_dir() == share / "config"
-    assert cfg.load_profile("sim").path == (share / "config" / "sim.yaml").resolve()
+    profile = cfg.load_profile("sim")
+    assert profile.path == (share / "config" / "profiles.yaml").resolve()
+    assert profile.params_files == [(share / "config" / "sim.yaml").resolve()]
     monkeypatch.setenv(cfg.CONFIG_DIR_ENV, str(REPO / "config"))
     assert cfg.config_dir() == REPO / "config"
 
@@ -119,14 +121,51 @@ def test_set_overrides_parse_yaml_values():
         launch.parse_set(["solver=ipopt"])
 
 
+def _profile_file(tmp_path, spec: dict) -> Path:
+    path = tmp_path / "profiles_test.yaml"
+    path.write_text(yaml.safe_dump({"profiles": {"test": spec}}))
+    return path
+
+
 def test_bad_profiles_are_refused_with_the_reason(tmp_path):
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("q2p_launch:\n  ros__parameters:\n    processes:\n      mpc: {executable: mpc_node}\n    clock_owner: quad_sim\n")
+    procs = {"mpc": {"executable": "mpc_node"}}
     with pytest.raises(cfg.ConfigError, match="clock_owner"):
-        cfg.load_profile(bad)
+        cfg.load_profile(_profile_file(tmp_path, {"processes": procs, "clock_owner": "quad_sim"}))
+    with pytest.raises(cfg.ConfigError, match="lock-step needs a clock_owner"):
+        cfg.load_profile(_profile_file(tmp_path, {"processes": procs, "modes": ["lockstep"]}))
+    with pytest.raises(cfg.ConfigError, match="does not exist"):
+        cfg.load_profile(_profile_file(tmp_path, {"processes": procs, "params_files": ["nope.yaml"]}))
+    with pytest.raises(cfg.ConfigError, match="no profile"):
+        cfg.load_profile("no_such_profile")
     with pytest.raises(cfg.ConfigError, match="no scenario"):
         cfg.load_scenario("no_such_scenario")
+    realtime_only = _profile_file(tmp_path, {"processes": procs, "modes": ["realtime"], "default_scenario": "pitch_disturbance"})
     with pytest.raises(cfg.ConfigError, match="not 'lockstep'"):
-        field = tmp_path / "rt.yaml"
-        field.write_text("q2p_launch:\n  ros__parameters:\n    modes: [realtime]\n    default_scenario: pitch_disturbance\n    processes:\n      mpc: {executable: mpc_node}\n")
-        launch.run(launch.RunOptions(profile=str(field), mode="lockstep", out_dir=tmp_path / "run"))
+        launch.run(launch.RunOptions(profile=str(realtime_only), mode="lockstep", out_dir=tmp_path / "run"))
+
+
+def test_field_and_rehearsal_are_config_only():
+    field = cfg.load_profile("field")
+    assert field.modes == ["realtime"] and field.clock_owner is None
+    assert "mavlink_bridge" in [p.node_name for p in field.processes]
+    assert "quad_sim" not in [p.node_name for p in field.processes]
+    assert field.node_params["target_model"]["engage_from_platform"] is True
+    rehearsal = cfg.load_profile("rehearsal")
+    names = [p.node_name for p in rehearsal.processes]
+    assert names[0] == "px4_like_vehicle" and "mavlink_bridge" in names
+    # The same vehicle for the MPC's model and the vehicles that fly.
+    for node in ("mavlink_bridge", "px4_like_vehicle"):
+        assert rehearsal.node_params[node]["mass_kg"] == rehearsal.node_params["mpc"]["mass_kg"]
+
+
+def test_rehearsal_gets_one_free_udp_port_for_both_ends(tmp_path):
+    rehearsal = cfg.load_profile("rehearsal")
+    subs = cfg.substitutions(cfg.config_dir())
+    out = cfg.write_params_file(
+        {n: {"ros__parameters": p} for n, p in rehearsal.inline_params.items()}, tmp_path / "r.yaml", subs
+    )
+    data = yaml.safe_load(out.read_text())
+    bridge = data["mavlink_bridge"]["ros__parameters"]["connection"]
+    vehicle = data["px4_like_vehicle"]["ros__parameters"]["connection"]
+    port = subs["${free_udp_port}"]
+    assert bridge == f"udpin:127.0.0.1:{port}" and vehicle == f"udpout:127.0.0.1:{port}"

@@ -1,29 +1,30 @@
 """Profiles and scenarios as data: where config/ is, what a profile starts, what a scenario sets.
 
-No ROS import. A profile (config/<profile>.yaml) and a scenario (config/scenarios/<name>.yaml) are
-ROS 2 parameter files (`node_name: ros__parameters: ...`) that every process of the run is given.
-Both may hold a section for the pseudo-node `q2p_launch` that only the launcher reads (ROS nodes
-ignore sections of other node names):
+No ROS import. `config/profiles.yaml` (read by the launcher only) says for each profile which
+processes it starts and which ROS parameter files (`node_name: ros__parameters: ...`, e.g.
+config/sim.yaml, config/field.yaml) every process gets, in order, plus parameters of its own that
+go after those files (one vehicle block for the simulator and the MPC, say):
 
-profile:
-    q2p_launch:
-      ros__parameters:
-        modes: [lockstep, realtime]      # the first is the default
-        clock_owner: quad_sim            # node that publishes /clock in lock-step (omit: none)
+    profiles:
+      sim:
+        modes: [lockstep, realtime]        # the first is the default
+        clock_owner: quad_sim              # publishes /clock in lock-step (omit: none)
         default_scenario: pitch_disturbance
-        lockstep_params: [quad_sim.lockstep, target_model.lockstep_wait_for_policy]
-        processes:                       # started in this order, one process each
-          mpc: {executable: mpc_node}                  # node name: executable
+        lockstep_params: [quad_sim.lockstep]   # booleans set to (mode == lockstep) with -p
+        params_files: [sim.yaml]
+        node_params: {quad_sim: {...}, mpc: {...}}
+        processes:                         # node name: executable, started in this order
           quad_sim: {executable: quad_sim_node, params_files: [extra.yaml]}
-scenario:
-    q2p_launch:
-      ros__parameters:
-        duration_s: 15.0
-        description: "..."
 
-`lockstep_params` are booleans the launcher sets to (mode == lockstep) with `-p`, as it sets
-use_sim_time. String parameter values may contain `${data_dir}` (Q2P_DATA_DIR, or ../shared/data
-beside the repo) and `${config_dir}`; the launcher writes the resolved files into the run directory.
+A scenario (config/scenarios/<name>.yaml) is a parameter file that comes after the profile's, with a
+section for the pseudo-node `q2p_launch` that only the launcher reads (nodes ignore other names):
+
+    q2p_launch:
+      ros__parameters: {duration_s: 15.0, description: "..."}
+
+String values may contain `${data_dir}` (Q2P_DATA_DIR, or ../shared/data beside the repo),
+`${config_dir}` and `${free_udp_port}` (one free loopback UDP port per run); the launcher writes
+the resolved files, YAML anchors expanded, into the run directory.
 """
 
 from __future__ import annotations
@@ -94,9 +95,13 @@ def data_dir() -> Path:
     raise ConfigError(f"set {DATA_DIR_ENV} to the directory holding the flight logs")
 
 
+PROFILES_FILE = "profiles.yaml"
+
+
 def list_profiles(cfg_dir: Path | None = None) -> list[str]:
     cfg_dir = cfg_dir or config_dir()
-    return sorted(p.stem for p in cfg_dir.glob("*.yaml") if LAUNCH_SECTION in _load_yaml(p))
+    path = cfg_dir / PROFILES_FILE
+    return sorted((_load_yaml(path).get("profiles") or {}).keys()) if path.is_file() else []
 
 
 def list_scenarios(cfg_dir: Path | None = None) -> list[str]:
@@ -115,13 +120,15 @@ class ProcessSpec:
 @dataclass
 class Profile:
     name: str
-    path: Path
+    path: Path  # the profiles file it comes from
     processes: list[ProcessSpec]
     modes: list[str]
     clock_owner: str | None
     lockstep_params: list[str]
     default_scenario: str | None
-    node_params: dict[str, dict] = field(default_factory=dict)  # node -> parameters
+    params_files: list[Path] = field(default_factory=list)  # every process gets these, in order
+    inline_params: dict[str, dict] = field(default_factory=dict)  # node -> params after the files
+    node_params: dict[str, dict] = field(default_factory=dict)  # what the nodes get, merged
 
     def process(self, node_name: str) -> ProcessSpec:
         for p in self.processes:
@@ -168,44 +175,68 @@ def _launch_params(data: dict, path: Path) -> dict:
 
 
 def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profile:
+    """A profile of config/profiles.yaml by name, or the only profile of another profiles file."""
     cfg_dir = cfg_dir or config_dir()
-    path = Path(name_or_path)
-    if path.suffix != ".yaml":
-        path = cfg_dir / f"{name_or_path}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"no profile {name_or_path!r}: {path} does not exist (have: {list_profiles(cfg_dir)})")
-    data = _load_yaml(path)
-    launch = _launch_params(data, path)
-    if not launch.get("processes"):
-        raise ConfigError(f"{path}: {LAUNCH_SECTION}.processes lists no process, so it is not a profile")
+    given = Path(name_or_path)
+    if given.suffix == ".yaml":
+        path = given.resolve()
+        profiles = (_load_yaml(path).get("profiles") or {}) if path.is_file() else {}
+        if len(profiles) != 1:
+            raise ConfigError(f"{path}: expected one profile under 'profiles', found {list(profiles)}")
+        name, spec = next(iter(profiles.items()))
+    else:
+        path = cfg_dir / PROFILES_FILE
+        profiles = (_load_yaml(path).get("profiles") or {}) if path.is_file() else {}
+        if str(name_or_path) not in profiles:
+            raise ConfigError(f"no profile {name_or_path!r} in {path} (have: {sorted(profiles)})")
+        name, spec = str(name_or_path), profiles[str(name_or_path)]
+    where = f"{path}: profile {name!r}"
+    if not isinstance(spec, dict) or not spec.get("processes"):
+        raise ConfigError(f"{where} lists no processes")
     processes = []
-    for node_name, spec in launch["processes"].items():
-        if not isinstance(spec, dict) or "executable" not in spec:
-            raise ConfigError(f"{path}: process {node_name!r} needs an executable")
-        extra = tuple((path.parent / f).resolve() for f in spec.get("params_files", []) or [])
-        processes.append(ProcessSpec(str(node_name), str(spec["executable"]), extra))
-    modes = list(launch.get("modes", ["realtime"]))
+    for node_name, proc in spec["processes"].items():
+        if not isinstance(proc, dict) or "executable" not in proc:
+            raise ConfigError(f"{where}: process {node_name!r} needs an executable")
+        extra = tuple((path.parent / f).resolve() for f in proc.get("params_files", []) or [])
+        processes.append(ProcessSpec(str(node_name), str(proc["executable"]), extra))
+    modes = list(spec.get("modes", ["realtime"]))
     bad = [m for m in modes if m not in MODES]
-    if bad:
-        raise ConfigError(f"{path}: unknown modes {bad}, expected some of {list(MODES)}")
-    clock_owner = launch.get("clock_owner") or None
+    if bad or not modes:
+        raise ConfigError(f"{where}: modes {modes}, expected some of {list(MODES)}")
     names = [p.node_name for p in processes]
+    clock_owner = spec.get("clock_owner") or None
     if clock_owner is not None and clock_owner not in names:
-        raise ConfigError(f"{path}: clock_owner {clock_owner!r} is not one of the processes {names}")
-    lockstep_params = list(launch.get("lockstep_params", []) or [])
+        raise ConfigError(f"{where}: clock_owner {clock_owner!r} is not one of the processes {names}")
+    if "lockstep" in modes and clock_owner is None:
+        raise ConfigError(f"{where}: lock-step needs a clock_owner")
+    lockstep_params = [str(x) for x in spec.get("lockstep_params", []) or []]
     for item in lockstep_params:
-        node, _, param = str(item).partition(".")
+        node, _, param = item.partition(".")
         if node not in names or not param:
-            raise ConfigError(f"{path}: lockstep_params entry {item!r} is not <process node>.<parameter>")
+            raise ConfigError(f"{where}: lockstep_params entry {item!r} is not <process node>.<parameter>")
+    params_files = []
+    node_params: dict[str, dict] = {}
+    for f in spec.get("params_files", []) or []:
+        file_path = (path.parent / f).resolve()
+        if not file_path.is_file():
+            raise ConfigError(f"{where}: params file {file_path} does not exist")
+        params_files.append(file_path)
+        for node, params in _node_params(_load_yaml(file_path), file_path).items():
+            node_params.setdefault(node, {}).update(params)
+    inline = {str(n): dict(p or {}) for n, p in (spec.get("node_params") or {}).items()}
+    for node, params in inline.items():
+        node_params.setdefault(node, {}).update(params)
     return Profile(
-        name=path.stem,
-        path=path.resolve(),
+        name=name,
+        path=path,
         processes=processes,
         modes=modes,
         clock_owner=clock_owner,
         lockstep_params=lockstep_params,
-        default_scenario=launch.get("default_scenario"),
-        node_params=_node_params(data, path),
+        default_scenario=spec.get("default_scenario"),
+        params_files=params_files,
+        inline_params=inline,
+        node_params=node_params,
     )
 
 
@@ -233,8 +264,18 @@ def load_scenario(name_or_path: str | Path, cfg_dir: Path | None = None) -> Scen
 
 
 # --- resolved files for one run ---------------------------------------------------------------
+def free_udp_port() -> int:
+    """A UDP port nothing on 127.0.0.1 uses now (parallel rehearsals each get their own)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
 def substitutions(cfg_dir: Path) -> dict[str, str]:
-    subs = {"${config_dir}": str(cfg_dir)}
+    """The values of ${...} for one run (one free UDP port for the whole run)."""
+    subs = {"${config_dir}": str(cfg_dir), "${free_udp_port}": str(free_udp_port())}
     try:
         subs["${data_dir}"] = str(data_dir())
     except ConfigError:
@@ -258,7 +299,11 @@ def substitute(value, subs: dict[str, str], where: str):
 
 def resolve_params_file(src: Path, dst: Path, subs: dict[str, str]) -> Path:
     """Writes src with substitutions applied to dst (the run's copy, kept for provenance)."""
-    data = substitute(_load_yaml(src), subs, src.name)
+    return write_params_file(_load_yaml(src), dst, subs, src.name)
+
+
+def write_params_file(data: dict, dst: Path, subs: dict[str, str], where: str = "") -> Path:
+    data = substitute(data, subs, where or dst.name)
     dst.parent.mkdir(parents=True, exist_ok=True)
     with open(dst, "w") as handle:
         yaml.dump(data, handle, Dumper=_PlainDumper, sort_keys=False)

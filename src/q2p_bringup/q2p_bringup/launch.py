@@ -190,19 +190,28 @@ def run(opts: RunOptions) -> RunResult:
     out_dir.mkdir(parents=True, exist_ok=True)
 
     # The run's own copies of its parameter files, substitutions resolved (provenance).
-    cfg_dir = profile.path.parent
-    subs = cfg.substitutions(cfg_dir)
+    subs = cfg.substitutions(profile.path.parent)
     pdir = out_dir / "params"
-    profile_file = cfg.resolve_params_file(profile.path, pdir / f"profile_{profile.name}.yaml", subs)
+    profile_files = [
+        cfg.resolve_params_file(f, pdir / f"profile_{i}_{f.name}", subs) for i, f in enumerate(profile.params_files)
+    ]
+    if profile.inline_params:
+        profile_files.append(
+            cfg.write_params_file(
+                {n: {"ros__parameters": p} for n, p in profile.inline_params.items()},
+                pdir / f"profile_{profile.name}_nodes.yaml",
+                subs,
+            )
+        )
     scenario_file = cfg.resolve_params_file(scenario.path, pdir / f"scenario_{scenario.name}.yaml", subs)
     overrides_file = None
     if opts.overrides:
-        overrides_file = pdir / "overrides.yaml"
-        with open(overrides_file, "w") as handle:
-            yaml.safe_dump({n: {"ros__parameters": p} for n, p in opts.overrides.items()}, handle)
+        overrides_file = cfg.write_params_file(
+            {n: {"ros__parameters": p} for n, p in opts.overrides.items()}, pdir / "overrides.yaml", subs
+        )
     params_files: dict[str, list[Path]] = {}
     for proc in profile.processes:
-        files = [profile_file]
+        files = list(profile_files)
         for i, extra in enumerate(proc.params_files):
             files.append(cfg.resolve_params_file(extra, pdir / f"{proc.node_name}_{i}_{extra.name}", subs))
         files.append(scenario_file)
@@ -378,7 +387,7 @@ def run(opts: RunOptions) -> RunResult:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="q2p-launch", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--profile", default="sim", help="config/<profile>.yaml (default sim)")
+    parser.add_argument("--profile", default="sim", help="a profile of config/profiles.yaml (default sim)")
     parser.add_argument("--scenario", help="config/scenarios/<name>.yaml (default: the profile's)")
     parser.add_argument("--mode", choices=cfg.MODES, help="default: the profile's first mode")
     parser.add_argument("--out", type=Path, help="run directory (default runs/<time>_<scenario>_<mode>)")
