@@ -22,7 +22,7 @@ def _latest_status(probe, topic):
     return convert.status_values(msgs[-1]) if msgs else {}
 
 
-def _wait_status(probe, topic, predicate, timeout_s=10.0):
+def _wait_status(probe, topic, predicate, timeout_s=20.0):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         status = _latest_status(probe, topic)
@@ -155,10 +155,12 @@ def test_bad_commands_are_rejected_clipped_or_timed_out_and_the_node_stays_up(ro
                 probe.wait_for(contract.TARGET_ODOM, 5, timeout_s=30.0)
                 now = lambda: probe.node.get_clock().now().nanoseconds  # noqa: E731
                 good = [[0.0, 0.07, 0.12, 0.0], [0.0, 0.07, 0.12, 0.0]]
-                # Keep a good command flowing so the counters are seen against it.
-                for _ in range(5):
+                # Good commands until the node has one (the publisher is matched by then).
+                deadline = time.monotonic() + 20.0
+                while _latest_status(probe, contract.TARGET_STATUS).get("commands", 0) < 1:
+                    assert time.monotonic() < deadline, "the node never counted a command"
                     pub.publish(_command(now(), [0.0, 0.5], good))
-                    time.sleep(0.02)
+                    time.sleep(0.1)
                 for _ in range(3):  # a flood of one kind is counted, logged once
                     pub.publish(_command(now(), [0.0, 0.5], [[np.nan, 0.07, 0.12, 0.0], good[1]]))
                 pub.publish(_command(now(), [0.0, 0.5], [[0.0, np.inf, 0.12, 0.0], good[1]]))

@@ -73,3 +73,25 @@ def test_reference_starts_at_the_tick_between_steps_and_matches_the_flight(targe
     for off, x_ref in zip(offsets_ref[1:], reference[1:], strict=True):
         x_flown = np.array([np.interp(t_k + off, times, states[:, i]) for i in range(3)])
         assert np.linalg.norm(x_ref[:3] - x_flown) < 0.05
+
+
+def test_a_command_arriving_before_its_tick_does_not_act_before_its_stamp(target):
+    """Lock-step: the policy's command stamped t_k may reach the target before the tick t_k does.
+    The steps between t_(k-1) and t_k still fly the command stamped t_(k-1)."""
+    trim_u = target.trim.controls
+    pulse = trim_u.copy()
+    pulse[1] = -0.5
+    target.set_command(0.0, np.array([0.0]), trim_u[None, :])
+    target.advance_to(0.02)
+    target.set_command(0.04, np.array([0.0]), pulse[None, :])  # early
+    assert target.controls_at(0.03, count=False) == pytest.approx(trim_u)
+    assert target.controls_at(0.04, count=False) == pytest.approx(pulse)
+    before = target.advance_to(0.04)
+    assert target.x8.fdm.controls()[1] == pytest.approx(trim_u[1])  # last step started at 0.0333 s
+    assert len(before) == 2
+    target.advance_to(0.05)
+    assert target.x8.fdm.controls()[1] == pytest.approx(-0.5)
+    # No command yet at all: trim.
+    fresh = JsbsimTarget(1.0 / 120.0, 18.0, 200.0)
+    fresh.engage(np.zeros(3), 0.0)
+    assert fresh.controls_at(0.0, count=False) == pytest.approx(fresh.trim.controls)

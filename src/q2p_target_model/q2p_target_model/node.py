@@ -84,7 +84,6 @@ class TargetModelNode(Node):
         self._last_odom = None
         self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
-        self._status_dirty = True
 
         qos = lambda t: t.qos.to_ros()  # noqa: E731
         self.odom_pub = self.create_publisher(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, qos(contract.TARGET_ODOM))
@@ -192,7 +191,6 @@ class TargetModelNode(Node):
             stamp_ns, offsets, values = convert.joint_trajectory_to_controls(msg, contract.X8_CONTROL_JOINTS)
         except MessageRejected as exc:
             self.rejections.reject("policy command", exc)
-            self._status_dirty = True
             return
         if self._command_stamp_ns is not None and stamp_ns < self._command_stamp_ns:
             self.rejections.reject(
@@ -201,9 +199,7 @@ class TargetModelNode(Node):
             return
         if not self.source.engaged:
             return
-        n_clipped = self.source.set_command(self._target_time_s(stamp_ns), offsets, values)
-        if n_clipped:
-            self._status_dirty = True
+        self.source.set_command(self._target_time_s(stamp_ns), offsets, values)
         self._command_stamp_ns = stamp_ns
         if self.pending_tick_ns is not None and stamp_ns == self.pending_tick_ns:
             self._publish_reference(self.pending_tick_ns)
@@ -252,7 +248,6 @@ class TargetModelNode(Node):
             return
         if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
             self.deadline_misses += 1
-            self._status_dirty = True
             self._publish_reference(self.pending_tick_ns)
 
     def _republish_initial(self) -> None:
@@ -300,7 +295,6 @@ class TargetModelNode(Node):
             level = convert.LEVEL_WARN
         stamp_ns = self.get_clock().now().nanoseconds
         self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level))
-        self._status_dirty = False
 
 
 def main(args=None) -> int:

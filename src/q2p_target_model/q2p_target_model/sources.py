@@ -51,14 +51,15 @@ class CommandCounters:
     extra: dict = field(default_factory=dict)
 
 
-class _TrimSchedule:
-    """The controls the aircraft flies at time t: the held command while fresh, else trim."""
+class _FlownSchedule:
+    """The controls the live aircraft will fly at t (JsbsimTarget.controls_at), staleness judged at
+    t_ref_s: what the predictor follows."""
 
-    def __init__(self, target: JsbsimTarget, command: HeldCommand | None, t_ref_s: float):
-        self._target, self._command, self._t_ref_s = target, command, t_ref_s
+    def __init__(self, target: JsbsimTarget, t_ref_s: float):
+        self._target, self._t_ref_s = target, t_ref_s
 
     def value_at(self, t_s: float) -> np.ndarray:
-        return self._target.controls_at(t_s, self._command, self._t_ref_s, count=False)
+        return self._target.controls_at(t_s, self._t_ref_s, count=False)
 
 
 class JsbsimTarget:
@@ -74,7 +75,8 @@ class JsbsimTarget:
         self._lat, self._lon, self._actuator = origin_lat_deg, origin_lon_deg, actuator
         self.x8: X8 | None = None
         self.trim: X8Trim | None = None
-        self.command: HeldCommand | None = None
+        self.command: HeldCommand | None = None  # the newest
+        self.previous: HeldCommand | None = None  # the one before: it still rules before command.stamp_s
         self.counters = CommandCounters()
         self.holding_trim = False
 
@@ -91,7 +93,7 @@ class JsbsimTarget:
         self.x8 = X8.load(self.dt_s, origin, self._actuator)
         self.trim = self.x8.trim(self.airspeed_mps if speed_mps is None else speed_mps, self.altitude_asl_m)
         self.x8.set_state_ned(self.trim.state_ned(position, yaw_rad), self.trim.controls)
-        self.command = None
+        self.command = self.previous = None
         return self.x8.state_ned()
 
     @property
@@ -104,6 +106,8 @@ class JsbsimTarget:
     def set_command(self, stamp_s: float, offsets_s: np.ndarray, values: np.ndarray) -> int:
         """Holds a (validated, finite) command; returns how many values were clipped."""
         clipped, n_clipped = clip_controls(np.asarray(values, dtype=float))
+        if self.command is not None and stamp_s > self.command.stamp_s + TIME_EPS_S:
+            self.previous = self.command
         self.command = HeldCommand(float(stamp_s), np.asarray(offsets_s, dtype=float), clipped)
         self.counters.commands += 1
         if n_clipped:
@@ -111,11 +115,14 @@ class JsbsimTarget:
             self.counters.clipped_values += n_clipped
         return n_clipped
 
-    def controls_at(self, t_s: float, command: HeldCommand | None = None, t_ref_s: float | None = None,
-                    count: bool = True) -> np.ndarray:
-        """The held command at t_s, or trim when it is older than the timeout at t_ref_s (default
-        t_s: the age is judged at the instant flown)."""
-        command = self.command if command is None else command
+    def controls_at(self, t_s: float, t_ref_s: float | None = None, count: bool = True) -> np.ndarray:
+        """The controls at t_s: zero-order hold over the commands held, i.e. the newest command from
+        its stamp on and the previous one before it (a command arriving early does not act before
+        its stamp); trim before any command and when the ruling command is older than
+        command_timeout_s at t_ref_s (default t_s: the age is judged at the instant flown)."""
+        command = self.command
+        if command is not None and t_s < command.stamp_s - TIME_EPS_S:
+            command = self.previous
         age_at = t_s if t_ref_s is None else t_ref_s
         if command is None or age_at - command.stamp_s > self.command_timeout_s + TIME_EPS_S:
             if count and command is not None:
@@ -139,7 +146,7 @@ class JsbsimTarget:
         flying the held command (its last value held past its end), or trim when that command is
         already stale at t_s."""
         lead_s = t_s - self.x8.time_s
-        schedule = _TrimSchedule(self, self.command, t_s)
+        schedule = _FlownSchedule(self, t_s)
         return self.x8.predict_at(schedule, lead_s + np.asarray(offsets_s, dtype=float))
 
 
