@@ -7,8 +7,10 @@
 #   processes, in this order: px4_like_vehicle (px4_like_vehicle), mavlink_bridge (mavlink_bridge_node),
 #              mpc (mpc_node), target_model (target_model_node), scenario_player (scenario_player)
 #   the shared `vehicle` block merged into px4_like_vehicle, mavlink_bridge and mpc (one quad)
-#   target_model: engage_from_platform: false: the vehicle is carried with the X8 instead
-#     (follow_target_until_offboard below), as quad_sim's engage_from_target does in the sim
+#   target_model: engage_from_platform: true: the vehicle starts carried at 18 m/s north
+#     (initial_velocity_enu_mps below), the X8 spawns at its first odometry (position, heading,
+#     velocity), then the vehicle is carried with the X8 (follow_target_until_offboard) until the
+#     bridge engages: both start together, as quad_sim's engage_from_target does in the sim
 #   mpc and target_model: the sim profile's values
 # Parallel rehearsals need a UDP port each: the launcher may substitute a free one for 24540 in both
 # connection strings (the same number in both).
@@ -57,7 +59,8 @@ px4_like_vehicle:
     max_rate_radps: 3.8
     motor_time_constant_s: 0.02
     initial_position_enu_m: [0.0, 0.0, 100.0]
-    initial_yaw_enu_rad: 1.5707963267948966
+    initial_yaw_enu_rad: 1.5707963267948966   # facing north
+    initial_velocity_enu_mps: [0.0, 18.0, 0.0]  # the X8's cruise, north: the target engages from it
     start_armed: false
     initial_mode: hold
     ground_altitude_m: 0.0

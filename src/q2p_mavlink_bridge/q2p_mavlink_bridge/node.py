@@ -9,7 +9,9 @@ from the node clock. Exits with code 3 when no autopilot heartbeat arrives withi
 
 from __future__ import annotations
 
+import select
 import sys
+import threading
 import time
 
 from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, steady_clock
@@ -39,7 +41,8 @@ PARAMS = [
     Param("setpoint_rate_hz", 50.0, "SET_ATTITUDE_TARGET rate [Hz] (PX4 needs > 2 Hz; >= 50 here)", 50.0, 500.0),
     Param("telemetry_rate_hz", 50.0, "rate asked of the autopilot for ODOMETRY/ATTITUDE_QUATERNION/"
           "LOCAL_POSITION_NED [Hz]", 1.0, 500.0),
-    Param("poll_rate_hz", 200.0, "how often the socket is read [Hz]", 10.0, 2000.0),
+    Param("poll_rate_hz", 200.0, "how often a tcp/serial link is read [Hz] (UDP is read as datagrams arrive)",
+          10.0, 2000.0),
     Param("heartbeat_rate_hz", 1.0, "this bridge's HEARTBEAT rate [Hz]", 0.2, 10.0),
     Param("status_rate_hz", 2.0, "/q2p/bridge/status rate [Hz] (also sent on every state change)", 0.1, 50.0),
     Param("startup_heartbeat_timeout_s", 15.0,
@@ -121,7 +124,16 @@ class MavlinkBridgeNode(Node):
             contract.MPC_PLAN.msg_type, contract.MPC_PLAN.name, self._on_plan, contract.MPC_PLAN.qos.to_ros()
         )
         clock = steady_clock()
-        self.create_timer(1.0 / v["poll_rate_hz"], self._poll, clock=clock)
+        # UDP: a reader thread wakes on each datagram (an rclpy timer at 200 Hz costs ~10 % of a core);
+        # the core is shared with the timers below, hence the lock.
+        self._lock = threading.Lock()
+        self._running = True
+        self._reader = None
+        if transport.fileno() is not None:
+            self._reader = threading.Thread(target=self._read_loop, name="mavlink_reader", daemon=True)
+            self._reader.start()
+        else:
+            self.create_timer(1.0 / v["poll_rate_hz"], self._poll, clock=clock)
         self.create_timer(1.0 / v["setpoint_rate_hz"], self._tick, clock=clock)
         self.create_timer(1.0 / v["heartbeat_rate_hz"], self._heartbeat, clock=clock)
         self.create_timer(1.0 / v["status_rate_hz"], self._publish_status, clock=clock)
@@ -132,35 +144,49 @@ class MavlinkBridgeNode(Node):
     def _on_motor_command(self, msg) -> None:
         try:
             stamp_ns, times_s, values = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
-            self.core.set_motor_command(stamp_ns, times_s, values, time.monotonic())
+            with self._lock:
+                self.core.set_motor_command(stamp_ns, times_s, values, time.monotonic())
         except MessageRejected as exc:
             self.rejections.reject("motor_command", exc)
 
     def _on_plan(self, msg) -> None:
         try:
             stamp_ns, times_s, states = convert.multidof_trajectory_to_states(msg, contract.PLATFORM_STATE_JOINT)
-            self.core.set_plan(stamp_ns, times_s, states, time.monotonic())
+            with self._lock:
+                self.core.set_plan(stamp_ns, times_s, states, time.monotonic())
         except MessageRejected as exc:
             self.rejections.reject("mpc_plan", exc)
 
     # --- MAVLink ------------------------------------------------------------------------------
+    def _read_loop(self) -> None:
+        fileno = self.link.transport.fileno()
+        while self._running:
+            try:
+                select.select([fileno], [], [], 0.1)
+            except (OSError, ValueError):
+                return  # the socket was closed: the node is going down
+            if self._running:
+                self._poll()
+
     def _poll(self) -> None:
         now_s = time.monotonic()
-        try:
-            msgs = self.link.receive(self._values["target_system"])
-        except Exception as exc:  # noqa: BLE001 - a link error must not stop the bridge
-            self.rejections.reject("mavlink", MessageRejected("link", "transport", str(exc)))
-            return
-        for m in msgs:
+        states = []
+        with self._lock:
             try:
-                x = self.core.on_message(m, now_s)
-            except MessageRejected as exc:
-                self.rejections.reject(f"MAVLink {m.get_type()}", exc)
-                continue
-            if x is not None:
-                stamp_ns = self.get_clock().now().nanoseconds
-                self.odom_pub.publish(convert.odometry_from_state_ned(x, stamp_ns))
-        self._check_startup(now_s)
+                msgs = self.link.receive(self._values["target_system"])
+            except Exception as exc:  # noqa: BLE001 - a link error must not stop the bridge
+                self.rejections.reject("mavlink", MessageRejected("link", "transport", str(exc)))
+                return
+            for m in msgs:
+                try:
+                    x = self.core.on_message(m, now_s)
+                except MessageRejected as exc:
+                    self.rejections.reject(f"MAVLink {m.get_type()}", exc)
+                    continue
+                if x is not None:
+                    states.append(x)
+        for x in states:
+            self.odom_pub.publish(convert.odometry_from_state_ned(x, self.get_clock().now().nanoseconds))
 
     def _check_startup(self, now_s: float) -> None:
         timeout_s = self._values["startup_heartbeat_timeout_s"]
@@ -176,19 +202,23 @@ class MavlinkBridgeNode(Node):
 
     def _tick(self) -> None:
         now_s = time.monotonic()
-        for m in self.core.tick(now_s, self.get_clock().now().nanoseconds):
-            self.link.send(m)
+        with self._lock:
+            for m in self.core.tick(now_s, self.get_clock().now().nanoseconds):
+                self.link.send(m)
+        self._check_startup(now_s)
         if self.core.handshake.state != self._last_state:
             self.get_logger().info(f"offboard state: {self.core.handshake.state}")
             self._last_state = self.core.handshake.state
             self._publish_status()
 
     def _heartbeat(self) -> None:
-        self.link.send(self.core.heartbeat())
+        with self._lock:
+            self.link.send(self.core.heartbeat())
 
     def _publish_status(self) -> None:
         now_s = time.monotonic()
-        values = self.core.status(now_s)
+        with self._lock:
+            values = self.core.status(now_s)
         stats = self.link.parser.stats
         values.update(
             mavlink_frames=stats.frames, mavlink_bad_frames=stats.bad_frames, mavlink_parser_resets=stats.errors,
@@ -206,6 +236,9 @@ class MavlinkBridgeNode(Node):
         )
 
     def destroy_node(self):
+        self._running = False
+        if self._reader is not None:
+            self._reader.join(1.0)
         self.link.close()
         return super().destroy_node()
 

@@ -68,6 +68,9 @@ class Px4LikeConfig:
     motor_time_constant_s: float = 0.02  # first-order motor lag; 0 = none
     initial_position_ned: tuple = (0.0, 0.0, -30.0)
     initial_yaw_rad: float = 0.0
+    # Non-zero: the vehicle starts carried at this world velocity (constant, level) until released,
+    # so a target that engages from the platform's first odometry starts flying alongside it.
+    initial_velocity_ned: tuple = (0.0, 0.0, 0.0)
     start_armed: bool = False
     initial_mode: str = "hold"  # a key of px4_modes.FAILSAFE_MODES
     ground_down_m: float = 0.0  # the ground, NED down; below it the vehicle cannot go
@@ -115,6 +118,8 @@ class Px4LikeVehicle:
         self._next_send = {i: now_s for i in STREAMED_IDS}
         self.carried = False  # becomes True with the first carry(), False for good once released
         self.released = False
+        if np.any(np.asarray(config.initial_velocity_ned, dtype=float) != 0.0):
+            self.carry(config.initial_position_ned, config.initial_velocity_ned, config.initial_yaw_rad)
 
     # --- state the tests look at ----------------------------------------------------------------
     @property

@@ -47,6 +47,8 @@ PARAMS = [
     Param("motor_time_constant_s", 0.02, "first-order motor lag [s], 0 = none", 0.0, 1.0),
     Param("initial_position_enu_m", [0.0, 0.0, 30.0], "start position in map ENU [m]"),
     Param("initial_yaw_enu_rad", 1.5707963267948966, "start heading, ENU yaw [rad] (pi/2 = north)", -7.0, 7.0),
+    Param("initial_velocity_enu_mps", [0.0, 0.0, 0.0],
+          "start velocity in map ENU [m/s]; non-zero: carried at it (level) until released"),
     Param("start_armed", False, "start armed (else disarmed, standing still where it is)"),
     Param("initial_mode", "hold", "mode at start", choices=tuple(FAILSAFE_MODES)),
     Param("ground_altitude_m", 0.0, "ENU height of the ground [m]", -1000.0, 10000.0),
@@ -58,7 +60,10 @@ PARAMS = [
 def config_from_values(v: dict) -> Px4LikeConfig:
     if len(v["initial_position_enu_m"]) != 3:
         raise ParameterError("parameter 'initial_position_enu_m' needs 3 values (east, north, up)")
+    if len(v["initial_velocity_enu_mps"]) != 3:
+        raise ParameterError("parameter 'initial_velocity_enu_mps' needs 3 values (east, north, up)")
     p_ned = frames.enu_to_ned_position(v["initial_position_enu_m"])
+    v_ned = frames.enu_to_ned_position(v["initial_velocity_enu_mps"])
     _, _, yaw_ned = frames.euler_enu_flu_to_ned_frd(0.0, 0.0, v["initial_yaw_enu_rad"])
     try:
         return Px4LikeConfig(
@@ -70,6 +75,7 @@ def config_from_values(v: dict) -> Px4LikeConfig:
             attitude_gain_per_s=v["attitude_gain_per_s"], max_rate_radps=v["max_rate_radps"],
             motor_time_constant_s=v["motor_time_constant_s"],
             initial_position_ned=tuple(float(c) for c in p_ned), initial_yaw_rad=float(yaw_ned),
+            initial_velocity_ned=tuple(float(c) for c in v_ned),
             start_armed=v["start_armed"], initial_mode=v["initial_mode"],
             ground_down_m=-float(v["ground_altitude_m"]),
         )
