@@ -249,3 +249,61 @@ def test_engagement_from_the_platform_odometry(ros_env):
     np.testing.assert_allclose(x[0:3], x_platform[0:3], atol=0.2)  # at most one step of flight away
     assert x[8] == pytest.approx(yaw_ned, abs=1e-3)
     assert np.linalg.norm(x[3:6]) == pytest.approx(18.0, abs=0.1)  # a hovering platform: the X8 trim speed
+
+
+def test_lockstep_without_a_policy_counts_deadline_misses_and_goes_on(ros_env):
+    params = {"use_sim_time": True, "lockstep_timeout_s": 0.2}
+    with Probe() as probe:
+        probe.listen(contract.TARGET_REFERENCE)
+        probe.listen(contract.TARGET_STATUS)
+        clock_pub = probe.publisher(contract.CLOCK)
+        with NodeProcess("target_model_node", ros_env, params) as target:
+            try:
+                for k in range(3):
+                    _tick(probe, clock_pub, k * 20_000_000)
+                status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["references"] >= 3)
+            finally:
+                print(target.output()[-3000:])
+            assert target.alive()
+    assert status["deadline_misses"] == 3 and status["holding_trim"] is False and status["commands"] == 0
+
+
+def test_scenario_player_publishes_its_schedule_window_per_tick(ros_env, tmp_path):
+    from rosgraph_msgs.msg import Clock
+
+    from q2p_target_model import scenarios
+
+    path = tmp_path / "steps.yaml"
+    path.write_text("points:\n  - {t: 0.0, elevator: trim, throttle: trim}\n  - {t: 0.5, elevator: -0.3}\n  - {t: 0.9, aileron: 0.2}\n")
+    params = {"use_sim_time": True, "scenario": "file", "command_file": str(path), "horizon_s": 1.0}
+    with Probe() as probe:
+        probe.listen(contract.POLICY_COMMAND)
+        clock_pub = probe.publisher(contract.CLOCK)
+        with NodeProcess("scenario_player", ros_env, params) as player:
+            try:
+                got = {}
+                for t_ns in (0, 20_000_000, 600_000_000):
+                    msg = Clock()
+                    msg.clock = convert.ns_to_stamp(t_ns)
+                    deadline = time.monotonic() + 20.0
+                    while t_ns not in got and time.monotonic() < deadline:
+                        clock_pub.publish(msg)
+                        time.sleep(0.3)
+                        for m in probe.received(contract.POLICY_COMMAND):
+                            got.setdefault(convert.stamp_to_ns(m.header.stamp), m)
+                    assert t_ns in got, t_ns
+                n = len(probe.received(contract.POLICY_COMMAND))
+                clock_pub.publish(msg)  # repeated tick: re-sent
+                probe.wait_for(contract.POLICY_COMMAND, n + 1, timeout_s=5.0)
+            finally:
+                print(player.output()[-2000:])
+            assert player.alive()
+    from q2p_target_model.x8 import X8
+
+    schedule = scenarios.load_schedule(path, X8.load().trim(18.0, 200.0))
+    for t_ns, msg in got.items():
+        _, offsets, values = convert.joint_trajectory_to_controls(msg, contract.X8_CONTROL_JOINTS)
+        expected_offsets, expected_values = schedule.window(t_ns * 1e-9, 1.0)
+        np.testing.assert_allclose(offsets, expected_offsets, atol=1e-9)
+        np.testing.assert_allclose(values, expected_values, atol=1e-12)
+    assert len(convert.joint_trajectory_to_controls(got[20_000_000], contract.X8_CONTROL_JOINTS)[1]) == 4  # 0, 0.48, 0.88, 1.0
