@@ -12,9 +12,6 @@ setup(
     ],
     # The JSBSim aircraft files ship inside the package and load through importlib.resources.
     package_data={package_name: ["jsbsim_root/aircraft/x8/*.xml", "jsbsim_root/engine/.keep", "jsbsim_root/systems/.keep"]},
-    # The JSBSim root (aircraft/x8/x8.xml and the engine/systems dirs JSBSim expects) ships inside
-    # the Python package, so every install (pip, colcon) loads it from the package, not a path.
-    package_data={package_name: ["jsbsim_root/**/*", "jsbsim_root/**/.keep"]},
     include_package_data=True,
     zip_safe=False,
     maintainer="q2p developers",
