@@ -174,6 +174,24 @@ def _check_parameters(recorder_node, merged: dict[str, dict], node_names, timeou
     return unknown
 
 
+def _wait_until_recorded(recorder, supervisor, node_names, timeout_s: float, settle_s: float = 0.3) -> dict:
+    """Waits until the recorder is matched with every publisher of the named nodes and that has
+    held for settle_s (a node creates its publishers one after another). Returns what is pending."""
+    deadline = time.monotonic() + timeout_s
+    ok_since = None
+    pending: dict = {}
+    while time.monotonic() < deadline and supervisor.first_death() is None:
+        pending = recorder.unmatched_publishers(node_names)
+        if pending:
+            ok_since = None
+        elif ok_since is None:
+            ok_since = time.monotonic()
+        elif time.monotonic() - ok_since >= settle_s:
+            return {}
+        time.sleep(0.05)
+    return pending
+
+
 def run(opts: RunOptions) -> RunResult:
     profile = cfg.load_profile(opts.profile)
     scenario_name = opts.scenario or profile.default_scenario
@@ -267,12 +285,26 @@ def run(opts: RunOptions) -> RunResult:
     }
     try:
         recorder = Recorder(BagWriter(out_dir / "bag"))
-        for proc, args in commands:
+
+        def start(proc, args):
             managed = supervisor.start(proc.node_name, proc.executable, args, out_dir / "logs" / f"{proc.node_name}.log")
             run_info["processes"].append(
                 {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
             )
-        (out_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
+            (out_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
+
+        # In lock-step the clock owner starts last, once the recorder is matched with every other
+        # node's publishers: nothing steps before the bag can see it, so two runs record the same.
+        owner = profile.clock_owner if mode == "lockstep" else None
+        for proc, args in commands:
+            if proc.node_name != owner:
+                start(proc, args)
+        if owner is not None:
+            others = [p.node_name for p, _ in commands if p.node_name != owner]
+            pending = _wait_until_recorded(recorder, supervisor, others, opts.startup_timeout_s)
+            if pending:
+                say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
+            start(*next((p, a) for p, a in commands if p.node_name == owner))
 
         progress = _Progress(sys.stdout.isatty() if opts.progress is None else opts.progress, opts.quiet)
         duration_ns = int(round(duration_s * NS_PER_S))

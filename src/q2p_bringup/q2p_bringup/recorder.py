@@ -40,10 +40,11 @@ class Recorder:
         self.first_seen_wall_s: dict[str, float] = {}  # topic -> when its first message came
         self._platform_raw: bytes | None = None
         self._target_raw: deque = deque(maxlen=256)
+        self._subscriptions = {}
         for topic in topics:
             qos = topic.qos.to_ros()
             qos.depth = RECORDER_DEPTH
-            self.node.create_subscription(
+            self._subscriptions[topic.name] = self.node.create_subscription(
                 topic.msg_type, topic.name, self._callback(topic), qos, raw=True
             )
         self.node.create_timer(FLUSH_PERIOD_S, self._flush)  # the node's clock is the wall clock
@@ -106,6 +107,29 @@ class Recorder:
         except MessageRejected:
             return None
         return None
+
+    def unmatched_publishers(self, node_names) -> dict[str, list[str]]:
+        """{node: [recorded topics it publishes that the recorder is not matched with yet]}, and
+        {node: ["(not discovered)"]} for a node the graph does not show yet."""
+        out: dict[str, list[str]] = {}
+        for name in node_names:
+            try:
+                pubs = self.node.get_publisher_names_and_types_by_node(name, "/")
+            except Exception:  # rclpy raises NodeNameNonExistentError until it is discovered
+                out[name] = ["(not discovered)"]
+                continue
+            topics = [t for t, _ in pubs if t in self._subscriptions]
+            if not topics:
+                out[name] = ["(no publishers yet)"]
+                continue
+            missing = [
+                t
+                for t in topics
+                if self._subscriptions[t].get_publisher_count() < len(self.node.get_publishers_info_by_topic(t))
+            ]
+            if missing:
+                out[name] = missing
+        return out
 
     def close(self) -> None:
         """Stops spinning, writes the bag's summary and metadata."""
