@@ -177,3 +177,19 @@ def test_flight_log_target_is_placed_and_replayed_at_its_rate(alfa):
     v_end = far.trajectory.velocity_ned(101.0)[0]
     np.testing.assert_allclose(ref[2, 0:3] - ref[1, 0:3], 0.5 * v_end, atol=1e-9)
     assert Placement().anchor_time_s == 0.0
+
+
+def test_alfa_converts_through_the_q2p_csv_format(alfa_dir, tmp_path):
+    from q2p_target_model.flight_log import main
+
+    out = tmp_path / "alfa.csv"
+    assert main([str(alfa_dir), str(out), "--end-s", "116"]) == 0
+    via_csv = read_q2p_csv(out)
+    direct = read_alfa(alfa_dir)
+    keep = direct.time_s <= 116.0
+    np.testing.assert_allclose(via_csv.time_s, direct.time_s[keep], atol=1e-6)
+    t = np.linspace(1.0, 115.0, 50)
+    a = FlightLogTrajectory(via_csv).states_ned(t)
+    b = FlightLogTrajectory(direct, end_s=116.0).states_ned(t)
+    np.testing.assert_allclose(a[:, 0:3], b[:, 0:3], atol=1e-4)
+    np.testing.assert_allclose(a[:, 3:9], b[:, 3:9], atol=1e-4)

@@ -269,3 +269,27 @@ class FlightLogTrajectory:
     def velocity_ned(self, t_s) -> np.ndarray:
         t = np.clip(np.atleast_1d(np.asarray(t_s, dtype=float)), self.start_s, self.end_s)
         return (self._r_place @ self._velocity(t).T).T
+
+
+def main(argv=None) -> int:
+    """Converts an ALFA sequence to the q2p CSV format:
+    python -m q2p_target_model.flight_log ALFA_DIR OUT.csv [--end-s 116]"""
+    import argparse
+
+    parser = argparse.ArgumentParser(description=main.__doc__)
+    parser.add_argument("alfa_dir")
+    parser.add_argument("out_csv")
+    parser.add_argument("--end-s", type=float, default=None, help="drop samples after this log time [s]")
+    args = parser.parse_args(argv)
+    log = read_alfa(args.alfa_dir)
+    if args.end_s is not None:
+        keep = log.time_s <= args.end_s
+        log = FlightLog(log.time_s[keep], log.position_enu_m[keep], log.velocity_enu_mps[keep],
+                        None if log.q_enu_flu_wxyz is None else log.q_enu_flu_wxyz[keep])
+    write_q2p_csv(log, args.out_csv, comment=f"converted from the ALFA sequence {Path(args.alfa_dir).name}")
+    print(f"{len(log.time_s)} samples, {log.duration_s:.1f} s -> {args.out_csv}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
