@@ -132,9 +132,11 @@ def test_realtime_commands_at_the_control_rate_and_bad_input_rejected(ros_env):
         feed(3.0, corrupt_every=5)
         window_s = time.monotonic() - window_start
         commands = probe.received(contract.MOTOR_COMMAND)[start:]
-        rate_hz = len(commands) / window_s
-        # The wall timer runs at 50 Hz; allow for a loaded shared machine, not for a wrong rate.
-        assert 35.0 < rate_hz < 60.0, rate_hz
+        # The solve times (the stamps) follow the 50 Hz wall timer; the count allows for a loaded
+        # shared machine (a late timer callback), not for a wrong rate.
+        periods_s = np.diff(sorted(convert.stamp_to_ns(m.header.stamp) for m in commands)) * 1e-9
+        assert np.median(periods_s) == pytest.approx(0.02, abs=0.004)
+        assert 25.0 < len(commands) / window_s < 60.0
         for msg in commands:
             _check_command(msg, convert.stamp_to_ns(msg.header.stamp))
         status = _status(probe, lambda v: v.get("rejected_non_finite", 0) >= 1)

@@ -4,7 +4,12 @@ The cost is a sum of squares ||r(w)||^2, so H = J_r^T J_r is positive semi-defin
 (an exact-Hessian SQP is not, and diverges from off-reference starts with active bounds). Each step:
 shift the previous solution (states, controls, multipliers) one interval, linearize the gaps and the
 residual there, solve the QP in the step dw, take the full step. `rti_iterations > 1` repeats the
-linearization until max|dw| < rti_step_tol (a Gauss-Newton SQP, used to measure convergence).
+linearization until max|dw| < rti_step_tol (a Gauss-Newton SQP, used to measure convergence); a cold
+start runs `rti_cold_iterations` of them.
+
+Speed: everything between two solves stays in CasADi DMs (a NumPy <-> DM conversion of a vector of
+this size costs ~50 us in Python, more than the whole linearization); the shift, the linearization
+and the QP bounds are CasADi functions, compiled together when codegen is on.
 """
 
 from __future__ import annotations
@@ -15,11 +20,14 @@ import casadi as ca
 import numpy as np
 
 from . import codegen
+from .ocp import U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
 _QP_OPTIONS = {
-    # HPIPM stalls on infinite bounds (free states); a large finite stand-in is exact here.
-    "hpipm": {"inf": 1e6, "hpipm": {"iter_max": 100, "mode": "balance"}},
+    # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
+    # speed_abs: absolute tolerances, fewest iterations; measured as accurate as "balance" on
+    # this problem (scripts/bench_mpc.py, QP comparison).
+    "hpipm": {"inf": 1e6, "hpipm": {"iter_max": 100, "mode": "speed_abs"}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "max_iter": 200},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000}, "warm_start_primal": True},
     "piqp": {"piqp": {"verbose": False}},
@@ -28,8 +36,26 @@ _QP_OPTIONS = {
     "proxqp": {"proxqp": {"eps_abs": 1e-7}},
     "highs": {"highs": {"output_flag": False}},
 }
-# Status strings each QP solver uses for success.
-_QP_OK = {"Solve_Succeeded", "SUCCESS", "solved", "PIQP_SOLVED", "Optimal", "Success", "EXIT_OPTIMAL", "0"}
+
+
+def _shift_function(ocp) -> ca.Function:
+    """(w, lam_x, lam_a) one interval ahead: stage k takes stage k+1's values, the last control and
+    state are held (the last gap then opens; multiple shooting closes it in the next QP), the
+    multipliers of the new last stage start at 0."""
+    nx, nu, N = ocp.nx, ocp.nu, ocp.N
+    w, lam_x, lam_a = ca.SX.sym("w", ocp.nw), ca.SX.sym("lam_x", ocp.nw), ca.SX.sym("lam_a", ocp.ng)
+    src = np.empty(ocp.nw, dtype=int)
+    src[ocp.x_index[:N].ravel()] = ocp.x_index[1:].ravel()
+    src[ocp.x_index[N]] = ocp.x_index[N]
+    src[ocp.u_index[: N - 1].ravel()] = ocp.u_index[1:].ravel()
+    src[ocp.u_index[N - 1]] = ocp.u_index[N - 1]
+    stride = nx + nu
+    lam_x_new = ca.vertcat(lam_x[stride:], ca.SX.zeros(stride))
+    lam_a_new = ca.vertcat(lam_a[nx:], ca.SX.zeros(nx))
+    return ca.Function(
+        "t2p_rti_shift", [w, lam_x, lam_a], [w[src.tolist()], lam_x_new, lam_a_new],
+        ["w", "lam_x", "lam_a"], ["w_shifted", "lam_x_shifted", "lam_a_shifted"],
+    )
 
 
 class RtiSolver(Solver):
@@ -40,80 +66,81 @@ class RtiSolver(Solver):
         cfg = ocp.config
         residual, gaps, w, p = ocp.residual_sym, ocp.gaps_sym, ocp.w_sym, ocp.p_sym
         j_r = ca.jacobian(residual, w)
-        # Levenberg-Marquardt damping: the position-only cost leaves attitude and rates free, so an
-        # undamped Gauss-Newton step trusts the linearization over large attitude changes and a
-        # real-time iteration (one step per sample) can run away. The damping only shapes the
-        # steps: a fixed point (dw = 0) is the same optimum as without it.
+        # Levenberg-Marquardt damping: the position-only cost leaves attitude and rates nearly
+        # free, so an undamped Gauss-Newton step trusts the linearization over large attitude
+        # changes. The damping only shapes the steps: a fixed point (dw = 0) is the same optimum.
         hessian = ca.mtimes(j_r.T, j_r) + cfg.rti_damping * ca.SX.eye(ocp.nw)
         gradient = ca.mtimes(j_r.T, residual)
         j_g = ca.jacobian(gaps, w)
+        # Bounds of the step dw: x_0 + dx_0 = x0, 0 <= u + du <= 1, states free.
+        lbw = [-ca.inf] * ocp.nw
+        ubw = [ca.inf] * ocp.nw
+        for i, j in enumerate(ocp.x_index[0]):
+            lbw[j] = ubw[j] = p[i]
+        for j in ocp.u_index.ravel():
+            lbw[j], ubw[j] = U_MIN, U_MAX
         lin = ca.Function(
             "t2p_rti_linearization",
             [w, p],
-            [hessian, gradient, j_g, gaps, ca.sumsqr(residual)],
+            [hessian, gradient, j_g, -gaps, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w, ca.sumsqr(residual)],
             ["w", "p"],
-            ["h", "g", "a", "gaps", "cost"],
+            ["h", "g", "a", "lba", "lbx", "ubx", "cost"],
             {"cse": True},
         )
         self._lin = codegen.maybe_compile(lin, cfg) if cfg.codegen else lin
+        self._shift = _shift_function(ocp)
         self._h_sp, self._a_sp = hessian.sparsity(), j_g.sparsity()
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
         opts.setdefault("error_on_fail", False)
         self._qp = ca.conic("t2p_rti_qp", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, opts)
+        self._zero_w = ca.DM.zeros(ocp.nw)
         self.reset()
 
     def reset(self) -> None:
-        self._w = None
-        self._lam_x = np.zeros(self.ocp.nw)
-        self._lam_a = np.zeros(self.ocp.ng)
+        self._w = None  # DM: the last accepted solution
+        self._lam_x = ca.DM.zeros(self.ocp.nw)
+        self._lam_a = ca.DM.zeros(self.ocp.ng)
 
     @property
     def warm(self) -> bool:
         return self._w is not None
 
     def solve(self, x0_ned, reference_ned) -> MpcSolution:
-        ocp = self.ocp
+        ocp, cfg = self.ocp, self.ocp.config
         start = time.perf_counter()
         x0 = np.asarray(x0_ned, dtype=float).ravel()
-        p = ocp.parameters(x0, reference_ned)
-        iterations = ocp.config.rti_iterations
+        p = ca.DM(ocp.parameters(x0, reference_ned))
+        iterations = cfg.rti_iterations
         if self._w is None:
             # A cold start has no previous solution to stay close to: converge it (SQP) once, so
             # the real-time iterations that follow start from an optimum, not from hover.
-            iterations = max(iterations, ocp.config.rti_cold_iterations)
-            w = ocp.cold_guess(x0)
-            lam_x, lam_a = np.zeros(ocp.nw), np.zeros(ocp.ng)
+            iterations = max(iterations, cfg.rti_cold_iterations)
+            w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
         else:
-            w = ocp.shift(self._w)
-            lam_x = ocp.shift_stagewise(
-                np.concatenate([self._lam_x, np.zeros(ocp.nu)]), ocp.nx + ocp.nu
-            )[: ocp.nw]
-            lam_a = ocp.shift_stagewise(self._lam_a, ocp.nx)
-        lbw, ubw = ocp.bounds(x0)
-        qp_iterations, status, success = 0, "", True
+            w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
+        qp_iterations, status, success, cost = 0, "", True, float("nan")
         for _ in range(iterations):
-            h, g, a, gaps, _ = self._lin(w, p)
-            gaps = np.asarray(gaps).ravel()
+            h, g, a, lba, lbx, ubx, cost_dm = self._lin(w, p)
             sol = self._qp(
-                h=h, g=g, a=a, lba=-gaps, uba=-gaps, lbx=lbw - w, ubx=ubw - w,
-                x0=np.zeros(ocp.nw), lam_x0=lam_x, lam_a0=lam_a,
+                h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a
             )
             stats = self._qp.stats()
-            status = str(stats.get("return_status", stats.get("success", "")))
-            qp_iterations += int(stats.get("iter_count", stats.get("n_iter", 0)) or 0)
-            dw = np.asarray(sol["x"]).ravel()
-            success = bool(stats.get("success", status in _QP_OK)) and bool(np.all(np.isfinite(dw)))
+            status = str(stats.get("return_status", ""))
+            qp_iterations += int(stats.get("iter_count", 0) or 0)
+            success = bool(stats.get("success", False))
             if not success:
                 break
+            dw = sol["x"]
             w = w + dw
-            lam_x = np.asarray(sol["lam_x"]).ravel()
-            lam_a = np.asarray(sol["lam_a"]).ravel()
-            if np.max(np.abs(dw)) < ocp.config.rti_step_tol:
+            lam_x, lam_a = sol["lam_x"], sol["lam_a"]
+            cost = float(cost_dm)  # at the linearization point (acados reports the same)
+            if iterations > 1 and float(ca.mmax(ca.fabs(dw))) < cfg.rti_step_tol:
                 break
+        w_np = np.asarray(w).ravel()
+        success = success and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).
-        w[ocp.u_index] = np.clip(w[ocp.u_index], 0.0, 1.0)
-        cost = float(ocp.cost_fn(w, p)) if success else float("nan")
-        x_plan, u_plan = ocp.unpack(w)
+        w_np[ocp.u_index] = np.clip(w_np[ocp.u_index], U_MIN, U_MAX)
+        x_plan, u_plan = ocp.unpack(w_np)
         if success:
             self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
         else:

@@ -1,0 +1,216 @@
+"""`make bench`: the t2p-MPC closed loop (MPC core + platform core, no ROS) for each solver on the
+X8 pitch disturbance, the X8 climbing turn and a start 5 m off the reference. Prints a table and
+writes runs/bench/mpc.json:
+
+  solvers.<name>.solve_ms.{median,p99,max}  steady-state solve times (each run's first, cold
+                                            solve is excluded and reported as cold_start_ms)
+  solvers.<name>.rmse_m                     3-D position RMSE over all scenarios
+  solvers.<name>.failures                   solves that fell back (shifted plan or hover)
+  slsqp_over_rti_time_ratio                 median SLSQP / median RTI solve time, identical problems
+  (and per scenario: RMSE per axis, saturation, divergence; the QP solver comparison; machine load)
+
+SLSQP (the paper's method) takes about a second per step, so it runs on a window of each scenario
+(from the RTI's state at the window start); RTI then solves exactly the same sequence of problems
+(same states, same references), which is what the time ratio compares.
+
+Usage: .venv/bin/python scripts/bench_mpc.py [--duration 20] [--slsqp-steps 12] [--no-qp-compare]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_mpc_scenarios import x8_scenarios  # noqa: E402
+from q2p_mpc_node.closed_loop import run_closed_loop  # noqa: E402
+from q2p_mpc_node.config import MpcConfig  # noqa: E402
+from q2p_mpc_node.guard import SafeController  # noqa: E402
+from q2p_mpc_node.solvers import make_solver  # noqa: E402
+from q2p_quad_sim.params import QuadParams  # noqa: E402
+from q2p_quad_sim.sim import QuadSim  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+OUT = REPO / "runs" / "bench" / "mpc.json"
+DIVERGED_M = 20.0  # a position error beyond this is a divergence, not a tracking error
+QP_SOLVERS_COMPARED = ("hpipm", "qrqp", "osqp", "piqp", "daqp")
+
+
+def _ms_stats(times_s) -> dict:
+    ms = 1e3 * np.asarray(times_s)
+    if ms.size == 0:
+        return {"median": None, "p99": None, "max": None}
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(np.max(ms))}
+
+
+def _controller(params, **config):
+    return SafeController(make_solver(MpcConfig(**config), params))
+
+
+def _run(params, scenario, duration_s, x0=None, t0_s=0.0, **config):
+    controller = _controller(params, **config)
+    sim = QuadSim(params, x0_ned=scenario.x0_ned if x0 is None else x0)
+    return run_closed_loop(controller, sim, scenario.reference, duration_s, t0_s=t0_s)
+
+
+def _replay(params, scenario, states, t0_s, **config):
+    """Solves the problems a closed loop saw (state k, reference at t0 + k dt) in order."""
+    controller = _controller(params, **config)
+    dt = controller.ocp.dt_s
+    times = []
+    for k, x in enumerate(states):
+        solution = controller.step(x, scenario.reference.horizon(t0_s + k * dt, controller.ocp.N, dt))
+        times.append(solution.solve_time_s)
+    return np.array(times)
+
+
+def _summary(results: dict) -> dict:
+    """Pools one solver's runs (name -> ClosedLoopResult) into the JSON entry."""
+    errors = np.vstack([r.position_error_m for r in results.values()])
+    steady = np.concatenate([r.solve_times_s[1:] for r in results.values()])
+    entry = {
+        "solve_ms": _ms_stats(steady),
+        "cold_start_ms": _ms_stats([r.solve_times_s[0] for r in results.values()]),
+        "rmse_m": float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))),
+        "failures": int(sum(r.failures for r in results.values())),
+        "solves": int(sum(len(r.solve_times_s) for r in results.values())),
+        "scenarios": {},
+    }
+    for name, r in results.items():
+        err = np.linalg.norm(r.position_error_m, axis=1)
+        entry["scenarios"][name] = {
+            "duration_s": float(r.times_s[-1] - r.times_s[0]),
+            "rmse_m": float(np.sqrt(np.mean(err**2))),
+            "rmse_m_per_axis_ned": [float(v) for v in r.rmse_m()],
+            "max_error_m": float(err.max()),
+            "final_error_m": float(err[-1]),
+            "diverged": bool(err.max() > DIVERGED_M or not np.all(np.isfinite(err))),
+            "saturated_fraction": r.saturated_fraction,
+            "failures": r.failures,
+            "solve_ms": _ms_stats(r.solve_times_s[1:]),
+            "iterations_median": float(np.median(r.iterations)),
+        }
+    return entry
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=20.0, help="closed loop per scenario [s]")
+    parser.add_argument("--slsqp-steps", type=int, default=12, help="SLSQP window per scenario [control steps]")
+    parser.add_argument("--no-qp-compare", action="store_true", help="skip the QP solver comparison")
+    parser.add_argument("--out", type=Path, default=OUT)
+    args = parser.parse_args(argv)
+
+    params = QuadParams()
+    base = MpcConfig()
+    load_before = os.getloadavg()
+    started = time.perf_counter()
+    scenarios = x8_scenarios(args.duration)
+    print(f"t2p-MPC bench: N={base.nodes}, T={base.horizon_s} s, {len(scenarios)} scenarios of {args.duration} s, "
+          f"load average {load_before[0]:.2f} on {os.cpu_count()} cores", flush=True)
+
+    # Build (and compile, on a cold cache) once before timing anything.
+    t_build = time.perf_counter()
+    make_solver(base, params)
+    build_s = time.perf_counter() - t_build
+
+    solvers = {}
+    runs = {}
+    for name in ("rti", "ipopt"):
+        runs[name] = {s.name: _run(params, s, args.duration, solver=name) for s in scenarios}
+        solvers[name] = _summary(runs[name])
+        print(f"  {name}: done", flush=True)
+
+    # SLSQP (the paper's method) on a window, then RTI on exactly the same problems.
+    window_s = args.slsqp_steps * base.dt_s
+    slsqp_runs, rti_same = {}, {}
+    replay_rti, replay_fast = [], []
+    for s in scenarios:
+        k0 = int(round(s.window_start_s / base.dt_s))
+        x_start = runs["rti"][s.name].states_ned[k0]
+        slsqp_runs[s.name] = _run(params, s, window_s, x0=x_start, t0_s=s.window_start_s, solver="slsqp")
+        states = slsqp_runs[s.name].states_ned[:-1]
+        replay_rti.append(_replay(params, s, states, s.window_start_s, solver="rti")[1:])
+        replay_fast.append(
+            _replay(params, s, states, s.window_start_s, solver="slsqp", slsqp_backend="casadi_exact")[1:]
+        )
+        rti_same[s.name] = _run(params, s, window_s, x0=x_start, t0_s=s.window_start_s, solver="rti")
+        print(f"  slsqp {s.name}: done", flush=True)
+    solvers["slsqp"] = _summary(slsqp_runs)
+    solvers["slsqp"]["window_steps_per_scenario"] = args.slsqp_steps
+    solvers["slsqp"]["backend"] = "numpy_fd (the paper: NumPy model, finite-difference gradient)"
+    solvers["rti"]["same_window_as_slsqp"] = _summary(rti_same)
+    slsqp_steady = np.concatenate([r.solve_times_s[1:] for r in slsqp_runs.values()])
+    rti_replay = np.concatenate(replay_rti)
+    ratio = float(np.median(slsqp_steady) / np.median(rti_replay))
+    ratio_fast = float(np.median(np.concatenate(replay_fast)) / np.median(rti_replay))
+
+    qp_compare = {}
+    if not args.no_qp_compare:
+        turn = next(s for s in scenarios if s.name == "climbing_turn")
+        for qp in QP_SOLVERS_COMPARED:
+            r = _run(params, turn, min(args.duration, 5.0), solver="rti", qp_solver=qp)
+            qp_compare[qp] = {"solve_ms": _ms_stats(r.solve_times_s[1:]), "failures": r.failures,
+                              "rmse_m": float(np.sqrt(np.mean(np.sum(r.position_error_m**2, axis=1))))}
+            print(f"  qp {qp}: done", flush=True)
+
+    rti, ipopt = solvers["rti"], solvers["ipopt"]
+    checks = {
+        "rti_median_le_2ms": rti["solve_ms"]["median"] <= 2.0,
+        "rti_p99_le_4ms": rti["solve_ms"]["p99"] <= 4.0,
+        "rti_no_failures": rti["failures"] == 0,
+        "rti_no_divergence": not any(v["diverged"] for v in rti["scenarios"].values()),
+        "slsqp_over_rti_ge_300": ratio >= 300.0,
+        "rti_rmse_within_10pct_of_ipopt": rti["rmse_m"] <= 1.1 * ipopt["rmse_m"],
+    }
+    load_after = os.getloadavg()
+    report = {
+        "config": {**base.to_dict(), "duration_s": args.duration},
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
+                    "load_average_before": list(load_before), "load_average_after": list(load_after)},
+        "build_s": build_s,
+        "solvers": solvers,
+        "slsqp_over_rti_time_ratio": ratio,
+        "slsqp_casadi_exact_over_rti_time_ratio": ratio_fast,
+        "qp_solvers": qp_compare,
+        "checks": checks,
+        "wall_s": time.perf_counter() - started,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(report, indent=2))
+
+    print()
+    print(f"{'solver':<8} {'scenario':<18} {'median':>8} {'p99':>8} {'max':>8} {'rmse_m':>8} "
+          f"{'n/e/d rmse_m':>22} {'sat':>6} {'fail':>5}")
+    for name, entry in solvers.items():
+        for sc, v in entry["scenarios"].items():
+            ms = v["solve_ms"]
+            axes = "/".join(f"{a:.3f}" for a in v["rmse_m_per_axis_ned"])
+            print(f"{name:<8} {sc:<18} {ms['median']:8.2f} {ms['p99']:8.2f} {ms['max']:8.2f} {v['rmse_m']:8.3f} "
+                  f"{axes:>22} {v['saturated_fraction']:6.3f} {v['failures']:5d}")
+        ms = entry["solve_ms"]
+        print(f"{name:<8} {'ALL':<18} {ms['median']:8.2f} {ms['p99']:8.2f} {ms['max']:8.2f} {entry['rmse_m']:8.3f} "
+              f"{'':>22} {'':>6} {entry['failures']:5d}   (cold start max {entry['cold_start_ms']['max']:.1f} ms)")
+    same = solvers["rti"]["same_window_as_slsqp"]
+    print(f"rti on the SLSQP windows: rmse {same['rmse_m']:.3f} m vs slsqp {solvers['slsqp']['rmse_m']:.3f} m")
+    print(f"SLSQP (paper, numpy_fd) / RTI time on identical problems: {ratio:.0f}x; "
+          f"SLSQP with CasADi exact gradients / RTI: {ratio_fast:.1f}x")
+    if qp_compare:
+        print("QP solvers (RTI, climbing turn): " + ", ".join(
+            f"{qp} {v['solve_ms']['median']:.2f}/{v['solve_ms']['p99']:.2f} ms fail {v['failures']}"
+            for qp, v in qp_compare.items()))
+    print("checks: " + ", ".join(f"{k}={'PASS' if v else 'FAIL'}" for k, v in checks.items()))
+    print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f}; wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
