@@ -38,6 +38,7 @@ EXIT_OK = 0
 EXIT_NODE_DIED = 1
 EXIT_STARTUP = 3
 EXIT_CONFIG = 2
+END_GRACE_S = 0.5  # recording goes on this long after the end of a run
 
 
 @dataclass
@@ -309,6 +310,7 @@ def run(opts: RunOptions) -> RunResult:
         progress = _Progress(sys.stdout.isatty() if opts.progress is None else opts.progress, opts.quiet)
         duration_ns = int(round(duration_s * NS_PER_S))
         checked = not opts.check_parameters
+        t_reached = None
         while True:
             death = supervisor.first_death()
             if death is not None:
@@ -346,7 +348,12 @@ def run(opts: RunOptions) -> RunResult:
                 for node, keys in unknown_params.items():
                     say(f"\nq2p-launch: warning: {node} does not declare {keys} (set in the config files)")
             if sim_ns >= duration_ns:
-                break
+                if t_reached is None:
+                    t_reached = now
+                # Messages stamped at the last tick may still be on their way to the recorder
+                # (the MPC's command for it, its status): keep recording a little.
+                if now - t_reached >= END_GRACE_S:
+                    break
             elapsed = max(1e-9, now - t_stepping)
             err = recorder.tracking_error_m()
             line = f"sim {sim_ns / NS_PER_S:7.2f}/{duration_s:g} s | RTF {sim_ns / NS_PER_S / elapsed:5.2f}"
