@@ -15,6 +15,9 @@ from q2p_quad_sim.sim import level_state_from_world_velocity
 from q2p_msgs_py import frames
 
 AIRSPEED_MPS = 18.0
+# The X8 is flown this much longer than the closed loop, so the last horizons see a real
+# trajectory and not the recording's held last sample.
+REFERENCE_MARGIN_S = 2.0
 ALTITUDE_M = 200.0
 
 
@@ -54,13 +57,14 @@ def x8_scenarios(duration_s: float = 20.0) -> list[Scenario]:
     out = []
 
     x8.set_state_ned(level.state_ned(), level.controls)
-    pitch = _fly(x8, scenarios.pitch_disturbance(level, at_s=5.0), duration_s)
+    flown_s = duration_s + REFERENCE_MARGIN_S
+    pitch = _fly(x8, scenarios.pitch_disturbance(level, at_s=5.0), flown_s)
     out.append(Scenario("pitch_disturbance", pitch, engagement_state(pitch.at(0.0)), duration_s, 5.0))
 
     turn_trim = x8.trim(AIRSPEED_MPS, ALTITUDE_M, bank_rad=math.radians(20.0), flight_path_rad=math.radians(3.0))
-    policy = scenarios.ClimbingTurnPolicy(turn_trim, level, start_s=2.0, duration_s=duration_s)
+    policy = scenarios.ClimbingTurnPolicy(turn_trim, level, start_s=2.0, duration_s=flown_s)
     x8.set_state_ned(level.state_ned(), level.controls)
-    turn = _fly(x8, policy, duration_s)
+    turn = _fly(x8, policy, flown_s)
     out.append(Scenario("climbing_turn", turn, engagement_state(turn.at(0.0)), duration_s, 2.0))
 
     # 5 m off at engagement (3 m to the side, 4 m below) on the pitch-disturbance flight.

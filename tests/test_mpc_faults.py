@@ -79,7 +79,8 @@ def test_fault_after_a_good_plan_uses_the_shifted_plan(scripted, fault):
     np.testing.assert_array_equal(fallback.u_plan[:-1], good.u_plan[1:])  # one step later
     np.testing.assert_array_equal(fallback.u_plan[-1], good.u_plan[-1])  # last point held
     assert controller.fallbacks[SHIFTED_PLAN] == 1 and controller.failures == 1
-    assert solver.resets >= 1 or fault == "raise"  # a bad warm start is dropped
+    # A plan the solver called good but is not: its warm start is dropped.
+    assert solver.resets == (1 if fault in ("nan", "inf_state", "out_of_range") else 0)
 
 
 @pytest.mark.parametrize("fault", ["fail", "nan", "raise"])

@@ -56,7 +56,10 @@ class SafeController:
         self.failures += 1
         if solution is not None:
             self.last_error = f"solver status {solution.status!r}"
-            self.solver.reset()
+            if solution.success:
+                # The solver believes a plan it returned non-finite or out of bounds: its warm
+                # start is not to be trusted. (A failure it reports itself, it handles itself.)
+                self.solver.reset()
         return self._checked(self._fallback(x0, solution, time.perf_counter() - start))
 
     def _usable(self, solution: MpcSolution) -> bool:

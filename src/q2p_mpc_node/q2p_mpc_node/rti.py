@@ -25,9 +25,9 @@ from .solution import MpcSolution, Solver
 
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
-    # speed_abs: absolute tolerances, fewest iterations; measured as accurate as "balance" on
-    # this problem (scripts/bench_mpc.py, QP comparison).
-    "hpipm": {"inf": 1e6, "hpipm": {"iter_max": 100, "mode": "speed_abs"}},
+    # Mode "balance": "speed" and "speed_abs" save ~0.2 ms but their QPs failed from the 5 m
+    # offset start of scripts/bench_mpc.py, and the failures cascaded.
+    "hpipm": {"inf": 1e6, "hpipm": {"iter_max": 100, "mode": "balance"}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "max_iter": 200},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000}, "warm_start_primal": True},
     "piqp": {"piqp": {"verbose": False}},
@@ -97,6 +97,7 @@ class RtiSolver(Solver):
         self.reset()
 
     def reset(self) -> None:
+        self._failures_in_row = 0
         self._w = None  # DM: the last accepted solution
         self._lam_x = ca.DM.zeros(self.ocp.nw)
         self._lam_a = ca.DM.zeros(self.ocp.ng)
@@ -118,6 +119,7 @@ class RtiSolver(Solver):
             w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
         else:
             w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
+        start_point = (w, lam_x, lam_a)
         qp_iterations, status, success, cost = 0, "", True, float("nan")
         for _ in range(iterations):
             h, g, a, lba, lbx, ubx, cost_dm = self._lin(w, p)
@@ -143,6 +145,12 @@ class RtiSolver(Solver):
         x_plan, u_plan = ocp.unpack(w_np)
         if success:
             self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
+            self._failures_in_row = 0
+        elif self._w is not None and self._failures_in_row == 0:
+            # One failed QP: keep the shifted previous solution (so the next shift stays aligned
+            # with time) and retry from it; a second failure in a row starts cold.
+            self._w, self._lam_x, self._lam_a = start_point
+            self._failures_in_row = 1
         else:
             self.reset()
         return MpcSolution(
