@@ -203,3 +203,17 @@ def test_carried_until_armed_in_offboard_then_own_physics():
     expected_m = 18.0 / k_per_s * (1.0 - np.exp(-k_per_s * elapsed))
     assert v.x_ned[0] - north_at_release == pytest.approx(expected_m, rel=0.01)
     assert v.x_ned[3] == pytest.approx(18.0 * np.exp(-k_per_s * elapsed), rel=0.01)
+
+
+def test_hold_from_cruise_speed_brakes_without_losing_height():
+    """The failsafe hold entered at the X8's 18 m/s: the vehicle stops and keeps its height."""
+    v = Px4LikeVehicle(Px4LikeConfig(start_armed=True, initial_mode="hold"), QUAD)
+    v.x_ned[3] = 18.0
+    v._enter_mode(modes.MAIN_POSCTL, 0)  # hold where the mode is entered
+    start = v.x_ned[:3].copy()
+    heights = []
+    for i in range(1, 2501):
+        v.advance(i * 0.004)
+        heights.append(v.x_ned[2])
+    assert np.max(np.abs(np.array(heights) - start[2])) < 2.0
+    assert np.linalg.norm(v.x_ned[3:6]) < 0.5

@@ -45,6 +45,7 @@ class ClosedLoop:
         setpoint_rate_hz: float = 50.0,
         mpc_rate_hz: float = 50.0,
         horizon_points: int = 10,
+        mpc_latency_s: float = 0.0,
     ):
         self.quad = quad or QuadParams()
         self.bridge = BridgeCore(bridge_config)
@@ -57,6 +58,10 @@ class ClosedLoop:
         self.setpoint_period_s = 1.0 / setpoint_rate_hz
         self.mpc_period_s = 1.0 / mpc_rate_hz
         self.horizon_points = horizon_points
+        # A real MPC answers late: its command reaches the bridge this long after the state it was
+        # solved from, stamped with that state's time (what mpc_node does in real time).
+        self.mpc_latency_s = mpc_latency_s
+        self._in_flight: list = []
         self.trace = Trace()
         self.rejections = 0
         self.t_s = 0.0
@@ -66,7 +71,7 @@ class ClosedLoop:
             data = link_filter("to_bridge", data, self.t_s)
         for msg in self.bridge_parser.feed(data):
             try:
-                self.bridge.on_message(msg, self.t_s)
+                self.bridge.on_message(msg, self.t_s, int(round(self.t_s * NS_PER_S)))
             except ValueError:  # MessageRejected: counted, the last good state stays
                 self.rejections += 1
 
@@ -99,6 +104,10 @@ class ClosedLoop:
             if mpc is not None and self.t_s >= next_mpc_s:
                 next_mpc_s += self.mpc_period_s
                 self._feed_mpc(mpc)
+            while self._in_flight and self._in_flight[0][0] <= self.t_s + 1e-9:
+                _, stamp_ns, times, values, plan_times, states = self._in_flight.pop(0)
+                self.bridge.set_motor_command(stamp_ns, times, values, self.t_s)
+                self.bridge.set_plan(stamp_ns, plan_times, states, self.t_s)
             if self.t_s >= next_heartbeat_s:
                 next_heartbeat_s += 1.0
                 self._to_vehicle([self.bridge.heartbeat()], link_filter)
@@ -122,8 +131,7 @@ class ClosedLoop:
             values = np.tile(np.asarray(motors, dtype=float), (self.horizon_points, 1))
             states = np.zeros((self.horizon_points, 12))
             states[:, 9:12] = rates_frd
-        self.bridge.set_motor_command(stamp_ns, times, values, self.t_s)
-        self.bridge.set_plan(stamp_ns, plan_times, states, self.t_s)
+        self._in_flight.append((self.t_s + self.mpc_latency_s, stamp_ns, times, values, plan_times, states))
 
     def _record(self) -> None:
         t = self.trace

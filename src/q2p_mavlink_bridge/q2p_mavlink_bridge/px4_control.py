@@ -117,9 +117,12 @@ class PositionHold:
         if descent_rate_mps:
             error[2] = 0.0  # land: follow a sink rate, not a height
         accel = self.pos_gain * error + self.vel_gain * (v_ref - v_ned)
-        norm = float(np.linalg.norm(accel))
-        if norm > self.max_accel:
-            accel *= self.max_accel / norm
+        # Height first, as PX4 does: the vertical demand is limited on its own, the horizontal one
+        # shares what is left, so braking from speed never costs altitude.
+        accel[2] = np.clip(accel[2], -self.max_accel, self.max_accel)
+        horizontal_norm = float(np.linalg.norm(accel[:2]))
+        if horizontal_norm > self.max_accel:
+            accel[:2] *= self.max_accel / horizontal_norm
         g = self._params.gravity_mps2
         force_dir = accel - g * GRAVITY_DIRECTION_NED  # specific force the thrust must give
         # Limit the tilt of the thrust direction from straight up.
