@@ -85,7 +85,8 @@ def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
     profile = CONFIG_DIR / "rehearsal.yaml"
     vehicle = NodeProcess(
         "px4_like_vehicle", ros_env,
-        {"connection": f"udpout:127.0.0.1:{port}", "follow_target_until_offboard": False},
+        {"connection": f"udpout:127.0.0.1:{port}", "follow_target_until_offboard": False,
+         "initial_velocity_enu_mps": [0.0, 0.0, 0.0]},
         params_file=profile,
     )
     bridge = NodeProcess(
