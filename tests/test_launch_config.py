@@ -169,3 +169,23 @@ def test_rehearsal_gets_one_free_udp_port_for_both_ends(tmp_path):
     vehicle = data["px4_like_vehicle"]["ros__parameters"]["connection"]
     port = subs["${free_udp_port}"]
     assert bridge == f"udpin:127.0.0.1:{port}" and vehicle == f"udpout:127.0.0.1:{port}"
+
+
+class _FakeRecorder:
+    def __init__(self, first_stamp_ns, clock_ns):
+        self.first_stamp_ns = first_stamp_ns
+        self.clock_ns = clock_ns
+
+
+class _AliveSupervisor:
+    def first_death(self):
+        return None
+
+
+def test_a_recording_that_missed_the_first_tick_is_detected():
+    ok = _FakeRecorder({t: 0 for t in launch._START_TOPICS}, clock_ns=200_000_000)
+    assert launch._missed_start(ok, _AliveSupervisor(), lambda: False, timeout_s=1.0) == []
+    late_odom = _FakeRecorder({**ok.first_stamp_ns, "/q2p/platform/odom": 620_000_000}, clock_ns=800_000_000)
+    assert launch._missed_start(late_odom, _AliveSupervisor(), lambda: False, 1.0) == ["/q2p/platform/odom"]
+    late_clock = _FakeRecorder({"/clock": 620_000_000}, clock_ns=800_000_000)
+    assert launch._missed_start(late_clock, _AliveSupervisor(), lambda: False, 1.0) == ["/clock"]

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -39,6 +40,7 @@ EXIT_NODE_DIED = 1
 EXIT_STARTUP = 3
 EXIT_CONFIG = 2
 END_GRACE_S = 0.5  # recording goes on this long after the end of a run
+MAX_START_ATTEMPTS = 3
 
 
 @dataclass
@@ -193,6 +195,49 @@ def _wait_until_recorded(recorder, supervisor, node_names, timeout_s: float, set
     return pending
 
 
+# The streams of the lock-step loop whose first message is stamped at the first tick.
+_START_TOPICS = (
+    "/clock", "/q2p/platform/odom", "/q2p/platform/motor_command", "/q2p/target/reference",
+    "/q2p/target/odom", "/q2p/policy/command", "/q2p/mpc/plan",
+)
+
+
+def _start_graph(supervisor, recorder, commands, owner, out_dir, run_info, timeout_s, say) -> None:
+    """Starts every process; in lock-step the clock owner last, once the recorder is matched with
+    every other node's publishers (nothing steps before then)."""
+
+    def start(proc, args):
+        managed = supervisor.start(proc.node_name, proc.executable, args, out_dir / "logs" / f"{proc.node_name}.log")
+        run_info["processes"].append(
+            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
+        )
+        (out_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
+
+    for proc, args in commands:
+        if proc.node_name != owner:
+            start(proc, args)
+    if owner is not None:
+        others = [p.node_name for p, _ in commands if p.node_name != owner]
+        pending = _wait_until_recorded(recorder, supervisor, others, timeout_s)
+        if pending:
+            say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
+        start(*next((p, a) for p, a in commands if p.node_name == owner))
+
+
+def _missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_ns: int = 100_000_000) -> list[str]:
+    """Lock-step: once the clock has run settle_ticks_ns, the loop streams the bag got whose first
+    message is later than the first tick (the recorder matched their publisher late)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and supervisor.first_death() is None and not stopped():
+        first_clock = recorder.first_stamp_ns.get("/clock")
+        if first_clock is not None and (recorder.clock_ns or 0) >= first_clock + settle_ticks_ns:
+            if first_clock != 0:
+                return ["/clock"]
+            return [t for t in _START_TOPICS if recorder.first_stamp_ns.get(t, 0) > first_clock]
+        time.sleep(0.02)
+    return []  # the main loop reports the death, signal or start-up timeout
+
+
 def run(opts: RunOptions) -> RunResult:
     profile = cfg.load_profile(opts.profile)
     scenario_name = opts.scenario or profile.default_scenario
@@ -282,30 +327,35 @@ def run(opts: RunOptions) -> RunResult:
         "duration_s": duration_s,
         "ros_domain_id": lease.domain_id,
         "started_utc": datetime.now(UTC).isoformat(),
+        "attempts": 0,
         "processes": [],
     }
     try:
-        recorder = Recorder(BagWriter(out_dir / "bag"))
-
-        def start(proc, args):
-            managed = supervisor.start(proc.node_name, proc.executable, args, out_dir / "logs" / f"{proc.node_name}.log")
-            run_info["processes"].append(
-                {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
-            )
-            (out_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
-
-        # In lock-step the clock owner starts last, once the recorder is matched with every other
-        # node's publishers: nothing steps before the bag can see it, so two runs record the same.
         owner = profile.clock_owner if mode == "lockstep" else None
-        for proc, args in commands:
-            if proc.node_name != owner:
-                start(proc, args)
-        if owner is not None:
-            others = [p.node_name for p, _ in commands if p.node_name != owner]
-            pending = _wait_until_recorded(recorder, supervisor, others, opts.startup_timeout_s)
-            if pending:
-                say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
-            start(*next((p, a) for p, a in commands if p.node_name == owner))
+        for attempt in range(1, MAX_START_ATTEMPTS + 1):
+            run_info["attempts"] = attempt
+            run_info["processes"] = []
+            recorder = Recorder(BagWriter(out_dir / "bag"))
+            supervisor = Supervisor(env)
+            _start_graph(supervisor, recorder, commands, owner, out_dir, run_info, opts.startup_timeout_s, say)
+            if owner is None:
+                break
+            missed = _missed_start(recorder, supervisor, lambda: bool(stop_signal), opts.startup_timeout_s)
+            if not missed:
+                break
+            if attempt == MAX_START_ATTEMPTS:
+                say(f"q2p-launch: warning: the bag misses the start of {missed}; going on")
+                break
+            # DDS discovery of the recorder was late (rare): the bag would miss the first ticks and
+            # the run would not be reproducible, so the graph starts again.
+            say(f"q2p-launch: the recorder missed the start of {missed}; restarting the graph")
+            supervisor.stop(opts.failure_stop_timeout_s)
+            recorder.close()
+            recorder = None
+            shutil.rmtree(out_dir / "bag")
+            if (out_dir / "logs").is_dir():
+                shutil.move(out_dir / "logs", out_dir / f"logs_attempt{attempt}")
+            t_start = time.monotonic()
 
         progress = _Progress(sys.stdout.isatty() if opts.progress is None else opts.progress, opts.quiet)
         duration_ns = int(round(duration_s * NS_PER_S))

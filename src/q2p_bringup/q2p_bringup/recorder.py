@@ -38,6 +38,7 @@ class Recorder:
         self._first_clock_ns: int | None = None
         self.last_message_wall_s: float | None = None
         self.first_seen_wall_s: dict[str, float] = {}  # topic -> when its first message came
+        self.first_stamp_ns: dict[str, int] = {}  # topic -> stamp of its first message
         self._platform_raw: bytes | None = None
         self._target_raw: deque = deque(maxlen=256)
         self._subscriptions = {}
@@ -57,13 +58,18 @@ class Recorder:
     def _callback(self, topic):
         name = topic.name
         clock_type = contract.CLOCK.msg_type
+        msg_type = topic.msg_type
 
         def on_message(data: bytes):
             now_ns = time.time_ns()
             with self._lock:
                 self.bag.write(name, now_ns, data)
                 self.last_message_wall_s = time.monotonic()
-                self.first_seen_wall_s.setdefault(name, self.last_message_wall_s)
+                if name not in self.first_stamp_ns:  # one deserialization per topic
+                    self.first_seen_wall_s[name] = self.last_message_wall_s
+                    first = deserialize_message(data, msg_type)
+                    stamp = first.clock if name == contract.CLOCK.name else first.header.stamp
+                    self.first_stamp_ns[name] = convert.stamp_to_ns(stamp)
                 if name == contract.CLOCK.name:
                     t_ns = convert.stamp_to_ns(deserialize_message(data, clock_type).clock)
                     if self._first_clock_ns is None:
