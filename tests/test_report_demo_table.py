@@ -26,7 +26,7 @@ def test_table_compares_with_the_paper():
     results = {
         "pitch_disturbance": _rep(max_position_error_m=0.4),
         "roll_disturbance": _rep(saturation_intervals_s=[[5.6, 7.0], [7.1, 8.0]], saturated_time_s=2.3, altitude_departure_m=3.0),
-        "real_flight": _rep(position_mse_m2={"x": 0.001, "y": 0.004, "z": 0.1}),
+        "real_flight": _rep(position_mse_m2={"x": 0.001, "y": 0.004, "z": 0.1}, duration_s=60.0),
         "motor_lag_pitch": _rep(position_rmse_m=0.115),
         "motor_lag_roll": {"complete": False, "failure": "node 'mpc' died"},
     }
@@ -37,7 +37,7 @@ def test_table_compares_with_the_paper():
     assert roll["saturated span [s]"] == ["5.60-8.00", "5.5-10.0", "yes"]
     assert roll["altitude departure [m]"] == ["3", "10", "yes"]
     real = _rows(text, "real_flight")
-    assert real["position MSE x [m^2]"][-1] == "yes" and real["position MSE y [m^2]"][-1] == "NO"
+    assert real["position MSE x [m^2], 0-60 s"][-1] == "yes" and real["position MSE y [m^2], 0-60 s"][-1] == "NO"
     assert _rows(text, "motor_lag_pitch")["RMSE / lag-free RMSE"][0] == "1.150"
     assert _rows(text, "motor_lag_roll")["run failed"][0] == "node 'mpc' died"
 

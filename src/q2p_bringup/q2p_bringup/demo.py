@@ -20,6 +20,10 @@ from . import config as cfg
 from . import launch
 
 DEFAULT_SCENARIOS = ("pitch_disturbance", "roll_disturbance", "real_flight")
+# The lock-step graph runs at about 0.6-0.7x real time on this 2-core machine, so the whole 116 s
+# of the ALFA flight would take ~3 min alone: the demo flies its first 60 s (the length of the
+# paper's real-flight section) unless --full is given.
+DEMO_WINDOW_S = {"real_flight": 60.0}
 PAPER_ROLL_SATURATION_S = (5.5, 10.0)
 PAPER_ROLL_ALTITUDE_DEPARTURE_M = 10.0
 PAPER_REAL_FLIGHT_MSE_M2 = {"x": 0.00182, "y": 0.00357, "z": 0.310}
@@ -67,10 +71,11 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
             "yes" if dep is not None and dep <= PAPER_ROLL_ALTITUDE_DEPARTURE_M else "NO",
         ))
     if name == "real_flight":
+        window = f", 0-{r['duration_s']:g} s" if isinstance(r.get("duration_s"), (int, float)) else ""
         for axis, paper in PAPER_REAL_FLIGHT_MSE_M2.items():
             v = mse.get(axis)
             rows.append((
-                f"position MSE {axis} [m^2]", _num(v), f"{paper:g}",
+                f"position MSE {axis} [m^2]{window}", _num(v), f"{paper:g} (60 s climbing turn)",
                 "yes" if v is not None and v <= paper else "NO",
             ))
     rows.append(("position RMSE [m]", _num(r.get("position_rmse_m")), "-", ""))
@@ -123,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, help="cap every run at this many seconds")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--with-motor-lag", action="store_true", help="also motor_lag_pitch and motor_lag_roll")
+    parser.add_argument("--full", action="store_true", help="every scenario its whole duration (real_flight 116 s)")
     args = parser.parse_args(argv)
     if args.with_motor_lag:
         args.scenarios += [s for s in ("motor_lag_pitch", "motor_lag_roll") if s not in args.scenarios]
@@ -133,8 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     failed = False
     for name in args.scenarios:
         scenario = cfg.load_scenario(name)
-        duration = min(scenario.duration_s, args.duration) if args.duration else None
-        print(f"\n=== {name}: {scenario.description}", flush=True)
+        duration = scenario.duration_s if args.full else DEMO_WINDOW_S.get(name, scenario.duration_s)
+        if args.duration:
+            duration = min(duration, args.duration)
+        print(f"\n=== {name}: {scenario.description} ({duration:g} s)", flush=True)
         res = launch.run(
             launch.RunOptions(
                 scenario=name, mode="lockstep", out_dir=out / name, duration_s=duration, plots=not args.no_plots
