@@ -132,39 +132,49 @@ def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
     assert bag.bag_topic_counts(out / "bag")["/clock"] >= 100
 
 
-def _union_of_config_keys() -> dict[str, dict]:
-    """Every (node, key) any profile or scenario sets, the profile's value first."""
-    cfg_dir = cfg.config_dir()
-    profile = cfg.load_profile("sim")
-    merged = {n: dict(p) for n, p in profile.node_params.items()}
-    for name in cfg.list_scenarios(cfg_dir):
+def _union_of_config_keys() -> tuple[dict[str, dict], dict[str, str]]:
+    """Every (node, key) any profile or scenario sets (the first value seen), and each node's
+    executable."""
+    merged: dict[str, dict] = {}
+    executables: dict[str, str] = {}
+    for name in cfg.list_profiles():
+        profile = cfg.load_profile(name)
+        for proc in profile.processes:
+            executables.setdefault(proc.node_name, proc.executable)
+        for node, params in profile.node_params.items():
+            for key, value in params.items():
+                merged.setdefault(node, {}).setdefault(key, value)
+    for name in cfg.list_scenarios():
         for node, params in cfg.load_scenario(name).node_params.items():
             for key, value in params.items():
                 merged.setdefault(node, {}).setdefault(key, value)
-    return merged
+    return merged, executables
 
 
 def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
+    """ROS accepts a parameter a node never declares without a word: every key of every profile
+    and scenario must be one the node declares (asked over list_parameters)."""
     from rcl_interfaces.srv import ListParameters
 
-    profile = cfg.load_profile("sim")
-    merged = _union_of_config_keys()
+    merged, executables = _union_of_config_keys()
+    assert set(merged) <= set(executables), "a config section names a node no profile starts"
     params_file = tmp_path / "all.yaml"
     data = cfg.substitute({n: {"ros__parameters": p} for n, p in merged.items()}, cfg.substitutions(cfg.config_dir()), "all")
+    data.setdefault("mavlink_bridge", {"ros__parameters": {}})["ros__parameters"]["startup_heartbeat_timeout_s"] = 120.0
     params_file.write_text(yaml.safe_dump(data))
-    procs = [NodeProcess(p.executable, ros_env, params_file=params_file, node_name=p.node_name) for p in profile.processes]
+    procs = {n: NodeProcess(exe, ros_env, params_file=params_file, node_name=n) for n, exe in executables.items()}
     try:
         with Probe() as probe:
-            for spec, proc in zip(profile.processes, procs, strict=True):
-                client = probe.node.create_client(ListParameters, f"/{spec.node_name}/list_parameters")
+            for name, proc in procs.items():
+                client = probe.node.create_client(ListParameters, f"/{name}/list_parameters")
                 assert client.wait_for_service(timeout_sec=60.0), proc.output()[-2000:]
                 future = client.call_async(ListParameters.Request())
                 deadline = time.monotonic() + 10
                 while not future.done() and time.monotonic() < deadline:
                     time.sleep(0.02)
                 declared = set(future.result().result.names)
-                keys = cfg.flatten_params(merged.get(spec.node_name, {}))
-                assert [k for k in keys if k not in declared] == [], spec.node_name
+                keys = cfg.flatten_params(merged.get(name, {}))
+                assert [k for k in keys if k not in declared] == [], name
     finally:
-        for p in procs:
+        for p in procs.values():
             p.stop()
