@@ -361,6 +361,7 @@ def run(opts: RunOptions) -> RunResult:
         duration_ns = int(round(duration_s * NS_PER_S))
         checked = not opts.check_parameters
         t_reached = None
+        t_err, err = 0.0, None
         while True:
             death = supervisor.first_death()
             if death is not None:
@@ -405,7 +406,8 @@ def run(opts: RunOptions) -> RunResult:
                 if now - t_reached >= END_GRACE_S:
                     break
             elapsed = max(1e-9, now - t_stepping)
-            err = recorder.tracking_error_m()
+            if now - t_err >= 0.5:  # deserializing odometry costs CPU the graph could use
+                t_err, err = now, recorder.tracking_error_m()
             line = f"sim {sim_ns / NS_PER_S:7.2f}/{duration_s:g} s | RTF {sim_ns / NS_PER_S / elapsed:5.2f}"
             progress.update(line + (f" | tracking error {err[1]:7.3f} m" if err else ""))
             time.sleep(0.05)
@@ -457,6 +459,7 @@ def run(opts: RunOptions) -> RunResult:
                 "ros_domain_id": run_info["ros_domain_id"],
                 "dead_node": death.node_name if death else None,
                 "shutdown": timings,
+                "start_attempts": run_info["attempts"],
             },
         )
     except Exception as exc:
