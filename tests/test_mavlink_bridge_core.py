@@ -251,3 +251,16 @@ def test_parser_survives_pure_noise_and_resyncs():
     decoded = parser.feed(good)
     assert parser.stats.errors == 0 or parser.stats.frames >= 0  # never raised
     assert len(decoded) >= 18
+
+
+def test_a_datagram_ending_in_a_frame_start_does_not_eat_the_next():
+    """UDP never splits frames: garbage ending in a v2 start marker with a long length must not
+    swallow the next datagram's frames (it would, read as one byte stream)."""
+    enc = Encoder(1, 1)
+    good = b"".join(enc.encode(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)) for _ in range(3))
+    junk = bytes([0x11, 0x22, 0xFD, 0xFF, 0, 0])
+    as_datagrams, as_stream = FrameParser(), FrameParser()
+    as_datagrams.feed(junk, whole_frames=True)
+    as_stream.feed(junk)
+    assert len(as_datagrams.feed(good, whole_frames=True)) == 3
+    assert len(as_stream.feed(good)) < 3

@@ -20,13 +20,14 @@ from q2p_mpc_node.guard import SafeController  # noqa: E402
 from q2p_mpc_node.references import climbing_turn, straight_line  # noqa: E402
 
 
-def fly(reference, duration_s=10.0):
+def fly(reference, duration_s=10.0, **rig):
     quad = QuadParams()
     config = MpcConfig()
     controller = SafeController(mpc_solvers.make_solver(config, quad))
     loop = ClosedLoop(
         BridgeConfig(handshake=HandshakeConfig(allow_arm=True), failsafe=FailsafeConfig(geofence_half_width_m=500.0)),
         quad=quad,
+        **rig,
     )
 
     def carry(t_s):
@@ -57,3 +58,18 @@ def test_mpc_through_the_bridge_tracks_the_reference(name):
     assert error_m.max() < 1.0
     assert loop.bridge.handshake.engaged and loop.bridge.decision.action == "mimic"
     assert loop.vehicle.mode_name == "OFFBOARD"
+
+
+def test_slow_late_mpc_needs_plans_stamped_at_their_state_time():
+    """A 12 Hz MPC whose state is 40 ms old and whose answer takes 40 ms more (what a loaded
+    machine gives), flown through the bridge: with its output stamped at the time of the state it
+    solved from (reference read there too) it tracks; stamped at the solve time, as mpc_node does in
+    real time today, the error is several times larger (docs: bridge.py, "Plan timing")."""
+    reference = climbing_turn(duration_s=30.0)
+    late = {"mpc_rate_hz": 12.0, "mpc_latency_s": 0.04, "state_age_s": 0.04}
+    _, _, stamped = fly(reference, duration_s=8.0, stamp_at_state_time=True, **late)
+    _, _, unstamped = fly(reference, duration_s=8.0, stamp_at_state_time=False, **late)
+    print(f"12 Hz MPC, 40 ms old state, 40 ms late: max error {stamped.max():.2f} m stamped at the "
+          f"state's time, {unstamped.max():.2f} m stamped at the solve time")
+    assert stamped.max() < 0.6
+    assert unstamped.max() > 2.5 * stamped.max()

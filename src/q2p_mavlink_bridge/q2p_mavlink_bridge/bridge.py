@@ -32,8 +32,10 @@ the state it starts from. In real time mpc_node stamps its output with the solve
 first state is the newest odometry it held, older by up to a period plus transport. Measured with
 closed_loop.py (t2p-MPC, climbing turn, MPC 50 Hz, 20 ms command latency): max error 0.09 m with a
 fresh state, 0.46 m at 20 ms and 0.84 m at 40 ms staleness, pitch swings to -53 deg; when the MPC
-also reads its reference at the state's time the error is back to 0.09 m. So the fix is the MPC's
-(reference and initial state at one time, or the state predicted to the solve time). With
+also reads its reference at the state's time the error is back to 0.09 m; a 12 Hz MPC with a 40 ms
+old state and 40 ms late answers tracks to 0.44 m stamped at the state's time, 1.9 m stamped at the
+solve time (tests/test_mavlink_rehearsal_loop.py). So the fix is the MPC's: solve for the time of
+its odometry (reference read there, output stamped with it) or predict the state to the solve time. With
 `retime_plans` the bridge finds the published state equal to the plan's first state and reads the
 plan from that state's stamp: it halves the pitch swings at 20-40 ms but not the error, and makes
 the loop diverge at 60 ms staleness with an 18 Hz MPC, so it is off by default.

@@ -46,6 +46,8 @@ class ClosedLoop:
         mpc_rate_hz: float = 50.0,
         horizon_points: int = 10,
         mpc_latency_s: float = 0.0,
+        state_age_s: float = 0.0,
+        stamp_at_state_time: bool = False,
     ):
         self.quad = quad or QuadParams()
         self.bridge = BridgeCore(bridge_config)
@@ -62,6 +64,13 @@ class ClosedLoop:
         # solved from, stamped with that state's time (what mpc_node does in real time).
         self.mpc_latency_s = mpc_latency_s
         self._in_flight: list = []
+        # The state a real MPC solves from is its newest odometry, older than the solve: it gets the
+        # newest state at least `state_age_s` old. `stamp_at_state_time`: the MPC solves for that
+        # state's time (reference read there) and stamps its output with it; otherwise it solves
+        # for now and stamps now (mpc_node's real-time behaviour today).
+        self.state_age_s = state_age_s
+        self.stamp_at_state_time = stamp_at_state_time
+        self._states: list = []
         self.trace = Trace()
         self.rejections = 0
         self.t_s = 0.0
@@ -118,10 +127,16 @@ class ClosedLoop:
         return self.trace
 
     def _feed_mpc(self, mpc: Callable) -> None:
-        result = mpc(self.t_s, self.bridge.last_state_ned)
+        if self.bridge.last_state_ned is not None:
+            self._states.append((self.t_s, self.bridge.last_state_ned.copy()))
+            self._states = self._states[-200:]
+        old = [s for s in self._states if s[0] <= self.t_s - self.state_age_s + 1e-9]
+        t_state, x = old[-1] if old else (self.t_s, self.bridge.last_state_ned)
+        t_solve = t_state if self.stamp_at_state_time else self.t_s
+        result = mpc(t_solve, x)
         if result is None:
             return
-        stamp_ns = int(round(self.t_s * NS_PER_S))
+        stamp_ns = int(round(t_solve * NS_PER_S))
         if len(result) == 3:
             times, values, states = result
             plan_times = np.arange(len(states)) * (times[1] - times[0])

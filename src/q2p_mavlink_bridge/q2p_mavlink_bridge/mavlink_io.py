@@ -212,8 +212,26 @@ class FrameParser:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = True
 
-    def feed(self, data: bytes) -> list:
+    def discard_partial(self) -> None:
+        """Forgets a frame begun but not finished (a datagram's end: UDP never splits a frame)."""
+        mav = self._mav
+        if mav.buf_len():
+            self.stats.bad_frames += 1
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+
+    def feed(self, data: bytes, whole_frames: bool = False) -> list:
+        """Decoded messages in `data`. whole_frames: data is one datagram, so a frame left
+        unfinished at its end is garbage, not the start of the next datagram's frame."""
         self.stats.bytes_in += len(data)
+        out = self._feed(data)
+        if whole_frames:
+            self.discard_partial()
+        return out
+
+    def _feed(self, data: bytes) -> list:
         out = []
         try:
             msgs = self._mav.parse_buffer(data) or []
@@ -262,7 +280,7 @@ class MavlinkLink:
         if given) becomes the peer replies go to."""
         out = []
         for data, sender in self.transport.read():
-            msgs = self.parser.feed(data)
+            msgs = self.parser.feed(data, whole_frames=sender is not None)
             if msgs and any(peer_system is None or m.get_srcSystem() == peer_system for m in msgs):
                 self.transport.confirm_peer(sender)
             out.extend(msgs)
