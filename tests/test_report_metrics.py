@@ -115,3 +115,17 @@ def test_empty_run_gives_nan_not_a_crash(tmp_path):
     rep = report.report_from_bag(tmp_path, complete=False, failure="node 'mpc' died")
     assert rep["complete"] is False and rep["max_position_error_m"] is None
     assert json.loads((tmp_path / "report.json").read_text())["failure"] == "node 'mpc' died"
+
+
+def test_loop_latency_splits_a_tick_into_its_hops():
+    tick = 20_000_000
+    stamps = {"/clock": [], "/a": [], "/b": []}
+    for k in range(10):
+        t0 = k * 10_000_000_000 // 1000  # each tick takes 10 ms of wall time
+        stamps["/clock"].append((k * tick, t0))
+        stamps["/a"].append((k * tick, t0 + 2_000_000))
+        stamps["/b"].append((k * tick, t0 + 7_000_000))
+    lat = metrics.loop_latency_ms(stamps, ["/clock", "/a", "/b"], "/clock")
+    assert lat["clock->a"]["median"] == pytest.approx(2.0)
+    assert lat["a->b"]["median"] == pytest.approx(5.0)
+    assert lat["b->next_clock"]["median"] == pytest.approx(3.0)

@@ -215,6 +215,24 @@ def deserialize(raw: bytes | memoryview, msgtype: str, store=None):
         return message
 
 
+def read_stamps(path: str | Path, topics: Iterable[str]) -> dict[str, list[tuple[int, int]]]:
+    """{topic: [(stamp_ns, log_time_ns), ...]} without deserializing: every q2p message starts with
+    its time (std_msgs/Header.stamp, or Clock.clock), so the stamp is the first 8 CDR bytes after
+    the 4-byte encapsulation header (little endian, as Fast DDS writes it)."""
+    import struct
+
+    out: dict[str, list[tuple[int, int]]] = defaultdict(list)
+    with Reader(Path(path)) as reader:
+        wanted = set(topics)
+        conns = [c for c in reader.connections if c.topic in wanted]
+        for conn, t_ns, raw in reader.messages(connections=conns):
+            if len(raw) < 12 or raw[1] != 1:
+                continue
+            sec, nanosec = struct.unpack_from("<iI", raw, 4)
+            out[conn.topic].append((sec * 1_000_000_000 + nanosec, t_ns))
+    return dict(out)
+
+
 def bag_topic_counts(path: str | Path) -> dict[str, int]:
     """{topic: message count} from the bag's index (every recorded topic, zeros included)."""
     with Reader(Path(path)) as reader:

@@ -167,3 +167,34 @@ def velocities_ned(track: Track) -> np.ndarray:
     if len(track) == 0:
         return np.zeros((0, 3))
     return velocity_world_from_state_ned(track.x_ned)
+
+
+def loop_latency_ms(stamps: dict[str, list[tuple[int, int]]], chain: list[str], clock_topic: str) -> dict:
+    """Where a lock-step tick's wall time goes: for each hop of `chain` (topics in the order the
+    loop runs them, the clock first), the median and p90 of the receive-time difference between
+    the first message of a tick on one topic and on the next, and from the last topic to the next
+    tick's clock. From the recorder's receive times (the bag's log times)."""
+    first: dict[str, dict[int, int]] = {}
+    for topic in chain:
+        d: dict[int, int] = {}
+        for stamp, recv in stamps.get(topic, []):
+            d.setdefault(stamp, recv)
+        first[topic] = d
+    clock = first.get(clock_topic, {})
+    ticks = sorted(clock)
+    if len(ticks) < 3:
+        return {}
+    step = int(np.median(np.diff(ticks)))
+    hops = list(zip(chain[:-1], chain[1:], strict=True)) + [(chain[-1], clock_topic)]
+    out = {}
+    for a, b in hops:
+        shift = step if b == clock_topic else 0
+        values = [
+            (first[b][t + shift] - first[a][t]) / 1e6
+            for t in ticks[1:-1]
+            if t in first[a] and (t + shift) in first[b]
+        ]
+        if values:
+            key = f"{a.rsplit('/', 1)[-1] if a != clock_topic else 'clock'}->{b.rsplit('/', 1)[-1] if b != clock_topic else 'next_clock'}"
+            out[key] = {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
+    return out

@@ -31,6 +31,13 @@ STATUS_TOPICS = {
 SOLVE_TIME_KEYS = ("solve_time_ms", "solve_ms", "last_solve_ms")
 DEADLINE_KEYS = ("deadline_misses", "deadline_miss_count")
 REJECTED_KEYS = ("rejected_total",)
+# One lock-step tick, in the order docs/lockstep.md runs it.
+LOOP_CHAIN = (
+    contract.CLOCK.name,
+    contract.POLICY_COMMAND.name,
+    contract.TARGET_REFERENCE.name,
+    contract.MOTOR_COMMAND.name,
+)
 REPORT_TOPICS = (
     contract.PLATFORM_ODOM.name,
     contract.TARGET_ODOM.name,
@@ -53,6 +60,7 @@ class RunData:
     statuses: dict[str, list[dict]] = field(default_factory=dict)  # node -> status values
     topic_counts: dict[str, int] = field(default_factory=dict)
     unreadable: dict[str, int] = field(default_factory=dict)  # topic -> messages convert rejected
+    loop_latency_ms: dict = field(default_factory=dict)  # lock-step: wall time per hop of a tick
 
 
 def _track(messages, unreadable: dict, topic: str, until_ns: int | None) -> metrics.Track:
@@ -114,6 +122,9 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
         statuses=statuses,
         topic_counts=bag.bag_topic_counts(bag_dir),
         unreadable=unreadable,
+        loop_latency_ms=metrics.loop_latency_ms(
+            bag.read_stamps(bag_dir, LOOP_CHAIN), list(LOOP_CHAIN), contract.CLOCK.name
+        ),
     )
 
 
@@ -198,6 +209,7 @@ def compute_report(
     )
     rejected = {node: _last_counter(values, REJECTED_KEYS) for node, values in run.statuses.items()}
     report["rejected_messages"] = {node: n for node, n in rejected.items() if n is not None}
+    report["loop_latency_ms"] = dict(run.loop_latency_ms)
     report["topic_counts"] = dict(run.topic_counts)
     report["unreadable_messages"] = dict(run.unreadable)
     if len(err_t):
@@ -243,7 +255,7 @@ MD_KEYS = (
     "realtime_factor", "position_mse_m2", "position_rmse_m", "max_position_error_m",
     "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
-    "rejected_messages", "unknown_parameters",
+    "rejected_messages", "unknown_parameters", "loop_latency_ms",
 )
 
 
