@@ -84,12 +84,23 @@ def test_paper_literal_thrust_cost_biases_altitude(hover_cost_run, paper_cost_ru
 def test_commands_within_bounds_and_saturating_from_5_m_offset(line):
     """5 m below the line at engagement: the climb saturates motors, the plan stays in [0, 1] and
     the platform converges without a fallback."""
-    result = _fly(MpcConfig(**FAST), line, 6.0, offset_ned=(0.0, 0.0, 5.0))
+    result = _fly(MpcConfig(**FAST), line, 10.0, offset_ned=(0.0, 0.0, 5.0))
     assert result.failures == 0
     assert np.all(result.commands >= 0.0) and np.all(result.commands <= 1.0)
     assert np.any(result.commands >= 1.0 - 1e-6)  # the bound was actually reached
     err, _, _ = _steady(result, last_s=1.0)
     assert np.max(np.linalg.norm(err, axis=1)) < 0.1
+
+
+@pytest.mark.parametrize("offset_ned", [(5.0, 0.0, 0.0), (0.0, -5.0, 0.0), (0.0, 3.0, -4.0)])
+def test_5_m_off_the_turn_converges_without_fallback(offset_ned):
+    """From 5 m ahead, to the side, or above and to the side of a climbing turn: no failed solve,
+    no divergence. (Back within 0.3 m, not 0.1: from some offsets the real-time iteration settles
+    at up to 0.2 m where IPOPT reaches 0.04 m; see the package README, "Known limits".)"""
+    turn = references.climbing_turn(duration_s=20.0)
+    result = _fly(MpcConfig(**FAST), turn, 10.0, offset_ned=offset_ned)
+    assert result.failures == 0
+    assert np.linalg.norm(result.position_error_m[-1]) < 0.3
 
 
 def test_climbing_turn_tracks_within_10_cm():

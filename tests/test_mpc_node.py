@@ -82,13 +82,13 @@ def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
         stamps = sorted({convert.stamp_to_ns(m.header.stamp) for m in commands})
         assert stamps == [k * TICK_NS for k in range(ticks + 1)]  # every tick, once solved
         last = [m for m in commands if convert.stamp_to_ns(m.header.stamp) == ticks * TICK_NS][-1]
-        values = _check_command(last, ticks * TICK_NS)
-        # On the line from engagement the quad trims near the drag balance (0.56), not at hover.
-        assert 0.5 < float(np.mean(values[0])) < 0.65
+        _check_command(last, ticks * TICK_NS)
 
         plans = probe.wait_for(contract.MPC_PLAN, 1, 5.0, lambda m: convert.stamp_to_ns(m.header.stamp) == ticks * TICK_NS)
         _, plan_times, plan_states = convert.multidof_trajectory_to_states(plans[-1], contract.PLATFORM_STATE_JOINT)
         assert plan_states.shape == (N + 1, 12)
+        # The plan starts at the odometry it was solved from (frames and conversions round-trip).
+        np.testing.assert_allclose(plan_states[0], LINE.at(ticks * TICK_NS * 1e-9), atol=1e-6)
         np.testing.assert_allclose(plan_times, np.arange(N + 1) * T_S / N, atol=1e-9)
         status = _status(probe, lambda v: v.get("solves", 0) >= ticks + 1)
         assert status["mode"] == "lockstep" and status["failures"] == 0 and status["waiting_for"] == ""

@@ -43,16 +43,21 @@ class MpcConfig:
     max_tilt_rad: float = 0.8
     tilt_weight: float = 1000.0
     # Regularization: rate_weight * |(p, q, r)|^2 per node. The paper's position-only cost leaves the
-    # attitude in the tail of the horizon almost free, and an iterative solver that does one step
-    # per sample (RTI) then chatters there; a small pull of the body rates towards zero removes
-    # the flat directions and is negligible where tracking needs rates (0.01 * 0.2^2 in a turn).
-    rate_weight: float = 1e-2
+    # attitude nearly free (most of all in the tail of the horizon), and a solver that takes one
+    # step per sample (RTI) then plans roll rates of 5 rad/s from a lateral offset, its QPs get
+    # ill-conditioned and fail. Measured (RTI, 5 kinematic 5 m offsets of a climbing turn): 143
+    # failed solves at 0.01, 80 at 0.03, none at 0.1; the X8 tracking RMSE moves from 0.051 to
+    # 0.062 m (pitch disturbance). Every solver optimises the same cost.
+    rate_weight: float = 0.1
     solver: str = "rti"
     qp_solver: str = "hpipm"
     # RTI: 1 = one QP per control step (real-time iteration); more = SQP (Gauss-Newton) to tolerance.
     rti_iterations: int = 1
     rti_cold_iterations: int = 30  # SQP iterations on a cold start (first solve, after a failure)
-    rti_damping: float = 1e-4  # Levenberg-Marquardt term added to the Gauss-Newton Hessian
+    # Levenberg-Marquardt term added to the Gauss-Newton Hessian. Measured on five 5 m offsets of a
+    # climbing turn and one of a straight line: 1e-4 left the line's RTI at a spurious steady
+    # error of 0.12 m, 1e-5 and 1e-8 had failed solves, 3e-5 neither.
+    rti_damping: float = 3e-5
     rti_step_tol: float = 1e-6  # stop iterating when max |dw| falls below it
     ipopt_max_iter: int = 200
     ipopt_max_time_s: float = 5.0

@@ -120,7 +120,7 @@ class RtiSolver(Solver):
         else:
             w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
         start_point = (w, lam_x, lam_a)
-        qp_iterations, status, success, cost = 0, "", True, float("nan")
+        qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for _ in range(iterations):
             h, g, a, lba, lbx, ubx, cost_dm = self._lin(w, p)
             sol = self._qp(
@@ -129,9 +129,12 @@ class RtiSolver(Solver):
             stats = self._qp.stats()
             status = str(stats.get("return_status", ""))
             qp_iterations += int(stats.get("iter_count", 0) or 0)
-            success = bool(stats.get("success", False))
-            if not success:
+            if not stats.get("success", False):
+                if accepted:
+                    # An SQP (cold start) keeps the iterate of its last good QP: a valid plan.
+                    status = f"{accepted} of {iterations} SQP iterations, then QP status {status}"
                 break
+            accepted += 1
             dw = sol["x"]
             w = w + dw
             lam_x, lam_a = sol["lam_x"], sol["lam_a"]
@@ -139,7 +142,7 @@ class RtiSolver(Solver):
             if iterations > 1 and float(ca.mmax(ca.fabs(dw))) < cfg.rti_step_tol:
                 break
         w_np = np.asarray(w).ravel()
-        success = success and bool(np.all(np.isfinite(w_np)))
+        success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).
         w_np[ocp.u_index] = np.clip(w_np[ocp.u_index], U_MIN, U_MAX)
         x_plan, u_plan = ocp.unpack(w_np)

@@ -1,0 +1,30 @@
+"""The node declares every core setting: one ROS parameter per MpcConfig field and per vehicle
+field of QuadParams (the same names quad_sim uses), each default inside its declared range."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from q2p_mpc_node.config import MpcConfig
+from q2p_mpc_node.node import NODE_PARAMS, config_params, vehicle_params
+from q2p_quad_sim.params import QuadParams
+
+
+def test_every_config_and_vehicle_field_is_a_parameter():
+    assert [p.name for p in config_params()] == [f.name for f in dataclasses.fields(MpcConfig)]
+    assert {p.name for p in vehicle_params()} == {f.name for f in dataclasses.fields(QuadParams)}
+
+
+def test_defaults_are_inside_their_ranges_and_choices():
+    for p in config_params() + vehicle_params() + NODE_PARAMS:
+        assert p.description
+        if p.min is not None and not isinstance(p.default, (list, tuple, bool)):
+            assert p.min <= p.default <= p.max, p.name
+        if p.choices:
+            assert p.default in p.choices, p.name
+
+
+def test_parameters_round_trip_into_the_core():
+    values = {p.name: p.default for p in config_params()}
+    assert MpcConfig.from_mapping(values) == MpcConfig()
+    assert QuadParams.from_mapping({p.name: p.default for p in vehicle_params()}) == QuadParams()
