@@ -32,7 +32,8 @@ mavlink_bridge:
     mode_timeout_s: 1.0                   # still stale -> request failsafe_mode
     heartbeat_timeout_s: 1.5              # PX4 heartbeats at 1 Hz: one missed by half a period
     failsafe_mode: hold                   # hold (AUTO.LOITER), position (POSCTL) or land
-    geofence_half_width_m: 100.0          # box around the engagement point, north/east
+    geofence_half_width_m: 300.0          # box around the engagement point, north/east: the X8
+                                          # flies 18 m/s (270 m in a 15 s scenario); size it to the site
     geofence_half_height_m: 30.0          # and down
     # Thrust map (thrust_map.py): mean motor fraction -> PX4 normalized thrust, anchored at hover.
     # linear if PX4's THR_MDL_FAC matches the motors, sqrt for THR_MDL_FAC = 0 on real props.

@@ -32,7 +32,7 @@ mavlink_bridge:
     mode_timeout_s: 1.0
     heartbeat_timeout_s: 1.5
     failsafe_mode: hold
-    geofence_half_width_m: 200.0          # the X8 flies 18 m/s: a 15 s scenario covers 270 m
+    geofence_half_width_m: 600.0          # the X8 flies 18 m/s: a 30 s scenario covers 540 m
     geofence_half_height_m: 50.0
     thrust_map: linear                    # the PX4-like vehicle is linear, hover thrust = hover_fraction
     px4_hover_thrust: 0.5                 # = QuadParams().hover_fraction (thrust-to-weight 2)
