@@ -9,7 +9,7 @@ quad_sim:
     motor_lag: false                     # the paper's T_lag = 1/30 s: scenarios motor_lag_*
     motor_lag_s: 0.0333333333
     engage_from_target: true             # spawn at the X8's position, heading and velocity
-    lockstep_timeout_s: 2.0
+    lockstep_timeout_s: 10.0                # a miss breaks determinism: generous on a loaded machine
     startup_timeout_s: 120.0
     tick_period_s: 0.02                  # = 1 / mpc.control_rate_hz
 
@@ -35,7 +35,7 @@ target_model:
     control_rate_hz: 50.0
     initial_airspeed_mps: &trim_airspeed 18.0
     initial_altitude_m: &trim_altitude 200.0
-    lockstep_timeout_s: 2.0
+    lockstep_timeout_s: 10.0                # a miss breaks determinism: generous on a loaded machine
 
 scenario_player:
   ros__parameters:
@@ -44,4 +44,4 @@ scenario_player:
     control_rate_hz: 50.0
     initial_airspeed_mps: *trim_airspeed # the player trims the X8 as the target does
     initial_altitude_m: *trim_altitude
-    lockstep_timeout_s: 2.0
+    lockstep_timeout_s: 10.0                # a miss breaks determinism: generous on a loaded machine

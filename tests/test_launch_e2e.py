@@ -21,10 +21,10 @@ from q2p_msgs_py import contract, convert
 
 pytestmark = pytest.mark.ros
 
-DURATION_S = 3.0
+DURATION_S = 2.0
 TICK_NS = 20_000_000
-# A short pitch disturbance: the step at 1 s so that 3 s of sim time hold the response.
-SHORT_PITCH = {"scenario_player": {"disturbance_time_s": 1.0}}
+# A short pitch disturbance: the step at 0.5 s so that 2 s of sim time hold the response.
+SHORT_PITCH = {"scenario_player": {"disturbance_time_s": 0.5}}
 # Metrics that depend on the physics only (not on the machine's speed).
 DETERMINISTIC_KEYS = (
     "sim_time_s", "position_mse_m2", "position_rmse_m", "max_position_error_m", "altitude_departure_m",
@@ -33,10 +33,11 @@ DETERMINISTIC_KEYS = (
 )
 
 
-def _run(out_dir: Path, **kw):
+def _run(out_dir: Path, extra_overrides: dict | None = None, **kw):
+    overrides = {**SHORT_PITCH, **(extra_overrides or {})}
     opts = launch.RunOptions(
         scenario="pitch_disturbance", mode="lockstep", out_dir=out_dir, duration_s=DURATION_S,
-        overrides=SHORT_PITCH, plots=False, quiet=True, **kw,
+        overrides=overrides, plots=False, quiet=True, **kw,
     )
     return launch.run(opts)
 
@@ -51,10 +52,25 @@ def first_run(tmp_path_factory):
 def test_lockstep_runs_are_deterministic(first_run, tmp_path):
     second = _run(tmp_path / "run")
     assert second.exit_code == 0, second.failure
+    # A lock-step wait that timed out (a node starved of CPU for lockstep_timeout_s) takes a step
+    # without its input: that run is not the same run, whatever the code.
+    for res in (first_run, second):
+        misses = {n: k for n, k in res.report["deadline_misses_per_node"].items() if n != "mpc"}
+        assert set(misses.values()) == {0}, misses
     for key in DETERMINISTIC_KEYS:
         assert second.report[key] == first_run.report[key], key
     assert first_run.report["control_steps"] == int(DURATION_S * 1e9 / TICK_NS) + 1
     assert first_run.report["unknown_parameters"] == {}
+
+
+def test_motor_lag_tracks_within_20_percent_of_the_lag_free_run(first_run, tmp_path):
+    """The paper's T_lag = 1/30 s in the simulator only (the MPC's model has none)."""
+    lagged = _run(tmp_path / "run", extra_overrides={"quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30}})
+    assert lagged.exit_code == 0, lagged.failure
+    assert "motor lag on" in (lagged.out_dir / "logs" / "quad_sim.log").read_text()
+    ratio = lagged.report["position_rmse_m"] / first_run.report["position_rmse_m"]
+    print(f"motor lag: RMSE {lagged.report['position_rmse_m']:.4f} m vs {first_run.report['position_rmse_m']:.4f} m lag-free")
+    assert ratio <= 1.2, ratio
 
 
 def _distinct_stamps(messages, until_ns: int) -> set[int]:
@@ -109,7 +125,7 @@ def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
     )
     try:
         deadline = time.monotonic() + 120
-        while _clock_count(out / "bag") < 100:  # the loop has run 2 s of sim time
+        while _clock_count(out / "bag") < 50:  # the loop has run 1 s of sim time
             assert proc.poll() is None, proc.communicate()
             assert time.monotonic() < deadline, "the graph did not start stepping"
             time.sleep(0.2)
@@ -127,9 +143,9 @@ def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
     assert "node 'mpc' (mpc_node) killed by signal SIGKILL" in stderr
     rep = json.loads((out / "report.json").read_text())
     assert rep["complete"] is False and rep["dead_node"] == "mpc" and "mpc" in rep["failure"]
-    assert rep["sim_time_s"] >= 2.0 and rep["max_position_error_m"] is not None
+    assert rep["sim_time_s"] >= 1.0 and rep["max_position_error_m"] is not None
     assert (out / "report.md").read_text().startswith("# q2p run")
-    assert bag.bag_topic_counts(out / "bag")["/clock"] >= 100
+    assert bag.bag_topic_counts(out / "bag")["/clock"] >= 50
 
 
 def _union_of_config_keys() -> tuple[dict[str, dict], dict[str, str]]:

@@ -26,6 +26,18 @@ RECORDER_DEPTH = 2000
 FLUSH_PERIOD_S = 1.0
 
 
+def _fast_executor(context):
+    """rclpy's C++ events executor: about 4x less CPU per message than the Python
+    SingleThreadedExecutor, CPU the graph's nodes need on a small machine (the recorder sits beside
+    them). Falls back to the Python executor where it is missing."""
+    try:
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+
+
 class Recorder:
     def __init__(self, bag: BagWriter, topics=contract.ALL_TOPICS, node_name: str = "q2p_recorder"):
         self.bag = bag
@@ -49,7 +61,7 @@ class Recorder:
                 topic.msg_type, topic.name, self._callback(topic), qos, raw=True
             )
         self.node.create_timer(FLUSH_PERIOD_S, self._flush)  # the node's clock is the wall clock
-        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor = _fast_executor(self._context)
         self._executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="q2p-recorder", daemon=True)
