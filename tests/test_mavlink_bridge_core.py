@@ -264,3 +264,19 @@ def test_a_datagram_ending_in_a_frame_start_does_not_eat_the_next():
     as_stream.feed(junk)
     assert len(as_datagrams.feed(good, whole_frames=True)) == 3
     assert len(as_stream.feed(good)) < 3
+
+
+def test_px4_leaving_offboard_by_itself_stops_mimicry():
+    """An RC override (PX4 switches to POSCTL on its own): the heartbeat shows it, mimicry stops
+    and the bridge does not take the vehicle back."""
+    loop = make_loop()
+    mpc = engage(loop)
+    loop.vehicle._enter_mode(modes.MAIN_POSCTL, 0)
+    switched_s = loop.t_s
+    loop.run(2.0, mpc=mpc)
+    assert loop.bridge.handshake.state == hs.LEFT_OFFBOARD
+    assert loop.bridge.status(loop.t_s)["engaged"] is False
+    late = [m for t, m in sent(loop, "SET_ATTITUDE_TARGET") if t > switched_s + 1.1]
+    assert late and all(m.type_mask == 0b111 for m in late)  # level hover only, ignored by PX4
+    assert not [m for t, m in sent(loop, "COMMAND_LONG", is_offboard_request) if t > switched_s]
+    assert loop.vehicle.mode_name == "POSCTL"
