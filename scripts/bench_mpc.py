@@ -2,8 +2,10 @@
 X8 pitch disturbance, the X8 climbing turn and a start 5 m off the reference. Prints a table and
 writes runs/bench/mpc.json:
 
-  solvers.<name>.solve_ms.{median,p99,max}  steady-state solve times (each run's first, cold
-                                            solve is excluded and reported as cold_start_ms)
+  solvers.<name>.solve_ms.{median,p99,max}  steady-state wall solve times (each run's first, cold
+                                            solve is excluded and reported as cold_start_ms);
+                                            solve_cpu_ms: the same in thread CPU time (the machine
+                                            is shared: wall time includes waiting for a core)
   solvers.<name>.rmse_m                     3-D position RMSE over all scenarios
   solvers.<name>.failures                   solves that fell back (shifted plan or hover)
   slsqp_over_rti_time_ratio                 median SLSQP / median RTI solve time, identical problems
@@ -78,6 +80,7 @@ def _summary(results: dict) -> dict:
     steady = np.concatenate([r.solve_times_s[1:] for r in results.values()])
     entry = {
         "solve_ms": _ms_stats(steady),
+        "solve_cpu_ms": _ms_stats(np.concatenate([r.cpu_times_s[1:] for r in results.values()])),
         "cold_start_ms": _ms_stats([r.solve_times_s[0] for r in results.values()]),
         "rmse_m": float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))),
         "failures": int(sum(r.failures for r in results.values())),
@@ -96,6 +99,7 @@ def _summary(results: dict) -> dict:
             "saturated_fraction": r.saturated_fraction,
             "failures": r.failures,
             "solve_ms": _ms_stats(r.solve_times_s[1:]),
+            "solve_cpu_ms": _ms_stats(r.cpu_times_s[1:]),
             "iterations_median": float(np.median(r.iterations)),
         }
     return entry
@@ -197,8 +201,10 @@ def main(argv=None) -> int:
             print(f"{name:<8} {sc:<18} {ms['median']:8.2f} {ms['p99']:8.2f} {ms['max']:8.2f} {v['rmse_m']:8.3f} "
                   f"{axes:>22} {v['saturated_fraction']:6.3f} {v['failures']:5d}")
         ms = entry["solve_ms"]
+        cpu = entry["solve_cpu_ms"]
         print(f"{name:<8} {'ALL':<18} {ms['median']:8.2f} {ms['p99']:8.2f} {ms['max']:8.2f} {entry['rmse_m']:8.3f} "
               f"{'':>22} {'':>6} {entry['failures']:5d}   (cold start max {entry['cold_start_ms']['max']:.1f} ms)")
+        print(f"{name:<8} {'ALL, CPU time':<18} {cpu['median']:8.2f} {cpu['p99']:8.2f} {cpu['max']:8.2f}")
     same = solvers["rti"]["same_window_as_slsqp"]
     print(f"rti on the SLSQP windows: rmse {same['rmse_m']:.3f} m vs slsqp {solvers['slsqp']['rmse_m']:.3f} m")
     print(f"SLSQP (paper, numpy_fd) / RTI time on identical problems: {ratio:.0f}x; "

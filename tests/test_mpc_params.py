@@ -28,3 +28,12 @@ def test_parameters_round_trip_into_the_core():
     values = {p.name: p.default for p in config_params()}
     assert MpcConfig.from_mapping(values) == MpcConfig()
     assert QuadParams.from_mapping({p.name: p.default for p in vehicle_params()}) == QuadParams()
+
+
+def test_prebuild_reads_the_node_parameter_file(tmp_path, capsys):
+    from q2p_mpc_node import prebuild
+
+    path = tmp_path / "mpc.yaml"
+    path.write_text("mpc:\n  ros__parameters:\n    nodes: 10\n    codegen: false\n    mass_kg: 2.5\n    control_rate_hz: 50.0\n")
+    assert prebuild.main([str(path)]) == 0
+    assert "N=10" in capsys.readouterr().out

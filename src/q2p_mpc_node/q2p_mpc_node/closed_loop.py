@@ -3,6 +3,7 @@ along a reference, one control step at a time (what the node graph does in lock-
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -19,9 +20,12 @@ class ClosedLoopResult:
     states_ned: np.ndarray  # (K+1, 12) platform states
     reference_ned: np.ndarray  # (K+1, 12) reference at the same times
     commands: np.ndarray  # (K, 4) applied thrust fractions
-    solve_times_s: np.ndarray  # (K,)
+    solve_times_s: np.ndarray  # (K,) wall time of each solve (what a deadline sees)
     iterations: np.ndarray  # (K,)
     fallbacks: list[str] = field(default_factory=list)  # (K,) "" when the solver's plan was used
+    # (K,) CPU time of this thread per control step (solve + guard): the cost without the waits a
+    # shared, loaded machine adds to the wall time.
+    cpu_times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def position_error_m(self) -> np.ndarray:
@@ -50,9 +54,12 @@ def run_closed_loop(
     steps = int(round(duration_s / dt_s))
     times = t0_s + dt_s * np.arange(steps + 1)
     states = [sim.state]
-    commands, solve_times, iterations, fallbacks = [], [], [], []
+    commands, solve_times, iterations, fallbacks, cpu_times = [], [], [], [], []
     for k in range(steps):
-        solution = controller.step(states[-1], reference.horizon(times[k], ocp.N, dt_s))
+        horizon = reference.horizon(times[k], ocp.N, dt_s)
+        cpu_start = time.thread_time()
+        solution = controller.step(states[-1], horizon)
+        cpu_times.append(time.thread_time() - cpu_start)
         u = solution.u_plan[0]
         states.append(sim.step(u, dt_s))
         commands.append(u)
@@ -67,4 +74,5 @@ def run_closed_loop(
         solve_times_s=np.array(solve_times),
         iterations=np.array(iterations),
         fallbacks=fallbacks,
+        cpu_times_s=np.array(cpu_times),
     )

@@ -1,0 +1,49 @@
+"""RTI timing alone (the must-hold figures), quick enough to repeat on a shared machine:
+`.venv/bin/python scripts/bench_mpc_rti.py [--duration 20] [--repeat 1]`. Prints wall and CPU
+solve-time statistics with the load average of each repeat; writes runs/bench/mpc_rti.json."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_mpc import _ms_stats, _run  # noqa: E402
+from bench_mpc_scenarios import x8_scenarios  # noqa: E402
+from q2p_quad_sim.params import QuadParams  # noqa: E402
+
+OUT = Path(__file__).resolve().parents[1] / "runs" / "bench" / "mpc_rti.json"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--qp-solver", default="hpipm")
+    args = parser.parse_args(argv)
+    params = QuadParams()
+    scenarios = x8_scenarios(args.duration)
+    repeats = []
+    for i in range(args.repeat):
+        load = os.getloadavg()[0]
+        runs = [_run(params, s, args.duration, solver="rti", qp_solver=args.qp_solver) for s in scenarios]
+        wall = _ms_stats(np.concatenate([r.solve_times_s[1:] for r in runs]))
+        cpu = _ms_stats(np.concatenate([r.cpu_times_s[1:] for r in runs]))
+        failures = sum(r.failures for r in runs)
+        repeats.append({"load_average_1min": load, "solve_ms": wall, "solve_cpu_ms": cpu, "failures": failures})
+        print(f"repeat {i}: load {load:.2f}  wall median {wall['median']:.2f} p99 {wall['p99']:.2f} "
+              f"max {wall['max']:.2f} ms | cpu median {cpu['median']:.2f} p99 {cpu['p99']:.2f} "
+              f"max {cpu['max']:.2f} ms | failures {failures}", flush=True)
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text(json.dumps({"qp_solver": args.qp_solver, "duration_s": args.duration, "repeats": repeats}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

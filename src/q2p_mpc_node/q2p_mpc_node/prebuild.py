@@ -1,0 +1,45 @@
+"""Warm the compiled-problem cache before a run: `python -m q2p_mpc_node.prebuild [mpc.yaml]`.
+
+Builds the solver of the given mpc_node parameters (a ROS parameter file with an `mpc:` or `/**:`
+block, or none for the defaults) so the node's first start does not spend ~20 s in the C compiler.
+No ROS import."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import yaml
+from q2p_quad_sim.params import QuadParams
+
+from . import codegen
+from .config import MpcConfig
+from .solvers import make_solver
+
+
+def _ros_parameters(path: str) -> dict:
+    with open(path) as handle:
+        data = yaml.safe_load(handle) or {}
+    for key in ("mpc", "/mpc", "/**"):
+        block = data.get(key)
+        if isinstance(block, dict) and "ros__parameters" in block:
+            return block["ros__parameters"]
+    return {}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    values = _ros_parameters(argv[0]) if argv else {}
+    config_keys = set(MpcConfig().to_dict())
+    vehicle_keys = set(QuadParams().to_dict())
+    config = MpcConfig.from_mapping({k: v for k, v in values.items() if k in config_keys})
+    params = QuadParams.from_mapping({k: v for k, v in values.items() if k in vehicle_keys})
+    started = time.perf_counter()
+    make_solver(config, params)
+    print(f"mpc problem ({config.solver}, N={config.nodes}): {codegen.last_outcome or 'no codegen'} "
+          f"in {time.perf_counter() - started:.1f} s, cache {codegen.cache_dir(config.cache_dir)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
