@@ -194,3 +194,37 @@ def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
     finally:
         for p in procs.values():
             p.stop()
+
+
+def test_sigterm_stops_the_graph_cleanly_and_keeps_the_recording(tmp_path):
+    # One real node is enough to see the stop: quad_sim alone in real time.
+    profile = tmp_path / "profiles_one.yaml"
+    profile.write_text(yaml.safe_dump({"profiles": {"one": {
+        "modes": ["realtime"], "default_scenario": "pitch_disturbance",
+        "node_params": {"quad_sim": {"engage_from_target": False, "initial_position_enu_m": [0.0, 0.0, 50.0]}},
+        "processes": {"quad_sim": {"executable": "quad_sim_node"}},
+    }}}))
+    out = tmp_path / "run"
+    exe = str(Path(sys.executable).parent / "q2p-launch")
+    proc = subprocess.Popen(
+        [exe, "--profile", str(profile), "--duration", "600", "--out", str(out), "--no-plots"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "run.json").is_file() or bag.bag_topic_counts(out / "bag").get("/q2p/platform/odom", 0) < 20:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+        node_pid = json.loads((out / "run.json").read_text())["processes"][0]["pid"]
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signal.SIGTERM
+    with pytest.raises(ProcessLookupError):
+        os.kill(node_pid, 0)  # the node is gone too
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["failure"] == "stopped by SIGTERM" and rep["exit_codes"] == {"quad_sim": 0}
+    assert bag.bag_topic_counts(out / "bag")["/q2p/platform/odom"] >= 20
