@@ -59,7 +59,7 @@ profiles:
         <<: *quad_2kg_tw2
         connection: "udpin:127.0.0.1:${free_udp_port}"
       mpc: *quad_2kg_tw2
-      target_model: {engage_from_platform: false}  # the vehicle is carried with the X8 instead
+      target_model: {engage_from_platform: true}   # the X8 spawns at the vehicle's first odometry
     processes:
       px4_like_vehicle: {executable: px4_like_vehicle}
       mavlink_bridge: {executable: mavlink_bridge_node}
