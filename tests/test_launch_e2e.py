@@ -138,6 +138,7 @@ def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     _, stderr = proc.communicate()
+    print(f"launcher exited {elapsed:.2f} s after the kill")
     assert proc.returncode == launch.EXIT_NODE_DIED
     assert elapsed < 2.0, elapsed
     assert "node 'mpc' (mpc_node) killed by signal SIGKILL" in stderr
