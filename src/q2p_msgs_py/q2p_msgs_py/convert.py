@@ -71,37 +71,62 @@ def clock_message(t_ns: int):
 
 
 # --- single states: Odometry ----------------------------------------------------------------
-def _fill_pose_twist(pose, twist: Twist, x_ned: np.ndarray) -> None:
-    """Writes one NED/FRD 12-state into a Pose (or Transform) and a Twist, ENU/FLU."""
+# On the wire a state is 13 numbers: ENU position (3), ENU<-FLU quaternion w, x, y, z (4), body FLU
+# linear velocity (3), body FLU rates (3). Both directions are vectorised over N states: a
+# 21-point reference is converted with one set of numpy calls, not 21 (this runs at 50 Hz).
+def _wire_from_states(x_ned: np.ndarray) -> np.ndarray:
+    x_ned = np.atleast_2d(np.asarray(x_ned, dtype=float))
     x_enu = frames.state_ned_to_enu(x_ned)
-    q = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat_wxyz(x_ned[6], x_ned[7], x_ned[8]))
-    position = pose.position if hasattr(pose, "position") else pose.translation
-    orientation = pose.orientation if hasattr(pose, "orientation") else pose.rotation
-    position.x, position.y, position.z = (float(v) for v in x_enu[frames.POS])
-    orientation.w, orientation.x, orientation.y, orientation.z = (float(v) for v in q)
-    twist.linear.x, twist.linear.y, twist.linear.z = (float(v) for v in x_enu[frames.VEL_BODY])
-    twist.angular.x, twist.angular.y, twist.angular.z = (float(v) for v in x_enu[frames.RATES_BODY])
+    wire = np.empty((x_ned.shape[0], 13))
+    wire[:, 0:3] = x_enu[:, frames.POS]
+    wire[:, 3:7] = frames.quat_ned_frd_to_enu_flu(
+        frames.euler_to_quat_wxyz(x_ned[:, 6], x_ned[:, 7], x_ned[:, 8])
+    )
+    wire[:, 7:10] = x_enu[:, frames.VEL_BODY]
+    wire[:, 10:13] = x_enu[:, frames.RATES_BODY]
+    return wire
 
 
-def _read_pose_twist(pose, twist: Twist, field: str) -> np.ndarray:
-    position = pose.position if hasattr(pose, "position") else pose.translation
-    orientation = pose.orientation if hasattr(pose, "orientation") else pose.rotation
-    pos_field = f"{field}.position" if hasattr(pose, "position") else f"{field}.translation"
-    rot_field = f"{field}.orientation" if hasattr(pose, "orientation") else f"{field}.rotation"
-    p_enu = require_finite([position.x, position.y, position.z], pos_field)
-    q_enu = require_finite([orientation.w, orientation.x, orientation.y, orientation.z], rot_field)
-    norm = float(np.linalg.norm(q_enu))
-    if not 0.5 < norm < 1.5:
-        raise MessageRejected("out_of_range", rot_field, f"quaternion norm {norm:.3g} is not ~1")
-    v_flu = require_finite([twist.linear.x, twist.linear.y, twist.linear.z], "twist.linear")
-    w_flu = require_finite([twist.angular.x, twist.angular.y, twist.angular.z], "twist.angular")
-    roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(q_enu / norm))
-    x = np.empty(frames.STATE_SIZE)
-    x[frames.POS] = frames.enu_to_ned_position(p_enu)
-    x[frames.VEL_BODY] = frames.flu_to_frd_vector(v_flu)
-    x[6:9] = roll, pitch, yaw
-    x[frames.RATES_BODY] = frames.flu_to_frd_vector(w_flu)
+_WIRE_FIELDS = ((0, "position"), (3, "orientation"), (7, "linear"), (10, "angular"))
+
+
+def _states_from_wire(wire: np.ndarray, field_of) -> np.ndarray:
+    """(N, 13) wire values -> (N, 12) NED/FRD states; `field_of(i, part)` names a field for errors."""
+    bad = ~np.isfinite(wire)
+    if bad.any():
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        start, part = max((s, p) for s, p in _WIRE_FIELDS if s <= j)
+        raise MessageRejected("non_finite", f"{field_of(i, part)}[{j - start}]", f"value {wire[i, j]!r}")
+    norm = np.linalg.norm(wire[:, 3:7], axis=1)
+    off = (norm <= 0.5) | (norm >= 1.5)
+    if off.any():
+        i = int(np.argmax(off))
+        raise MessageRejected(
+            "out_of_range", field_of(i, "orientation"), f"quaternion norm {norm[i]:.3g} is not ~1"
+        )
+    roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(wire[:, 3:7] / norm[:, None]))
+    x = np.empty((wire.shape[0], frames.STATE_SIZE))
+    x[:, frames.POS] = frames.enu_to_ned_position(wire[:, 0:3])
+    x[:, frames.VEL_BODY] = frames.flu_to_frd_vector(wire[:, 7:10])
+    x[:, 6], x[:, 7], x[:, 8] = roll, pitch, yaw
+    x[:, frames.RATES_BODY] = frames.flu_to_frd_vector(wire[:, 10:13])
     return x
+
+
+def _pose_twist_values(position, orientation, twist: Twist) -> list[float]:
+    lin, ang = twist.linear, twist.angular
+    return [
+        position.x, position.y, position.z,
+        orientation.w, orientation.x, orientation.y, orientation.z,
+        lin.x, lin.y, lin.z, ang.x, ang.y, ang.z,
+    ]  # fmt: skip
+
+
+def _set_pose_twist(position, orientation, twist: Twist, w: list[float]) -> None:
+    position.x, position.y, position.z = w[0], w[1], w[2]
+    orientation.w, orientation.x, orientation.y, orientation.z = w[3], w[4], w[5], w[6]
+    twist.linear.x, twist.linear.y, twist.linear.z = w[7], w[8], w[9]
+    twist.angular.x, twist.angular.y, twist.angular.z = w[10], w[11], w[12]
 
 
 def odometry_from_state_ned(
@@ -111,7 +136,8 @@ def odometry_from_state_ned(
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = contract.WORLD_FRAME
     msg.child_frame_id = child_frame_id
-    _fill_pose_twist(msg.pose.pose, msg.twist.twist, np.asarray(x_ned, dtype=float))
+    pose = msg.pose.pose
+    _set_pose_twist(pose.position, pose.orientation, msg.twist.twist, _wire_from_states(x_ned)[0].tolist())
     return msg
 
 
@@ -122,8 +148,9 @@ def state_ned_from_odometry(msg: Odometry) -> tuple[np.ndarray, int]:
             FRAME_ID, "header.frame_id", f"{msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}"
         )
     pose = msg.pose.pose
-    x = _read_pose_twist(pose, msg.twist.twist, "pose.pose")
-    return x, stamp_to_ns(msg.header.stamp)
+    wire = np.array([_pose_twist_values(pose.position, pose.orientation, msg.twist.twist)])
+    x = _states_from_wire(wire, lambda i, part: f"pose.pose.{part}" if part in ("position", "orientation") else f"twist.{part}")
+    return x[0], stamp_to_ns(msg.header.stamp)
 
 
 # --- sequences: shared checks ----------------------------------------------------------------
@@ -197,10 +224,11 @@ def states_to_multidof_trajectory(
     msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.header.frame_id = contract.WORLD_FRAME
     msg.joint_names = [joint_name]
-    for t, x in zip(times_s, states_ned, strict=True):
+    wires = _wire_from_states(states_ned).tolist() if len(states_ned) else []
+    for t, w in zip(times_s, wires, strict=True):
         point = MultiDOFJointTrajectoryPoint()
         transform, twist = Transform(), Twist()
-        _fill_pose_twist(transform, twist, x)
+        _set_pose_twist(transform.translation, transform.rotation, twist, w)
         point.transforms = [transform]
         point.velocities = [twist]
         point.time_from_start = s_to_duration(t)
@@ -222,7 +250,7 @@ def multidof_trajectory_to_states(
         )
     if not msg.points:
         raise MessageRejected(EMPTY, "points", "no points")
-    states = np.empty((len(msg.points), frames.STATE_SIZE))
+    wire = np.empty((len(msg.points), 13))
     times = np.empty(len(msg.points))
     for i, point in enumerate(msg.points):
         if len(point.transforms) != 1 or len(point.velocities) != 1:
@@ -231,8 +259,15 @@ def multidof_trajectory_to_states(
                 f"points[{i}].transforms",
                 f"{len(point.transforms)} transforms and {len(point.velocities)} velocities for 1 joint",
             )
-        states[i] = _read_pose_twist(point.transforms[0], point.velocities[0], f"points[{i}].transforms[0]")
+        transform = point.transforms[0]
+        wire[i] = _pose_twist_values(transform.translation, transform.rotation, point.velocities[0])
         times[i] = duration_to_s(point.time_from_start)
+
+    def field_of(i, part):
+        name = {"position": "translation", "orientation": "rotation"}.get(part)
+        return f"points[{i}].transforms[0].{name}" if name else f"points[{i}].velocities[0].{part}"
+
+    states = _states_from_wire(wire, field_of)
     _check_times(times)
     return stamp_to_ns(msg.header.stamp), times, states
 
