@@ -20,9 +20,9 @@ LINE = straight_line(speed_mps=18.0, duration_s=30.0)
 PARAMS = {"nodes": N, "horizon_s": T_S, "codegen": False}
 
 
-def _reference_msg(t_ns: int, corrupt: bool = False, origin_ns: int = 0):
-    """The line's horizon from t_ns, with the line's time 0 at origin_ns."""
-    times = np.arange(N + 1) * (T_S / N)
+def _reference_msg(t_ns: int, corrupt: bool = False, origin_ns: int = 0, extra_nodes: int = 0):
+    """The line's horizon from t_ns (and extra_nodes beyond it), with the line's time 0 at origin_ns."""
+    times = np.arange(N + 1 + extra_nodes) * (T_S / N)
     states = LINE.at((t_ns - origin_ns) * 1e-9 + times)
     msg = convert.states_to_multidof_trajectory(times, states, t_ns, contract.TARGET_STATE_JOINT)
     if corrupt:
@@ -103,43 +103,80 @@ def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
         assert node.alive()
 
 
-def test_realtime_commands_at_the_control_rate_and_bad_input_rejected(ros_env):
-    params = {**PARAMS, "use_sim_time": False, "control_rate_hz": 50.0}
+def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate(ros_env):
+    """Real time: odometry at ~100 Hz, 60 ms older than the node's clock (a slow telemetry path),
+    references stamped 60 ms newer than the odometry, then 60 ms older. Each command and plan must
+    carry the stamp of an odometry it was solved from, start at that odometry's state, follow the
+    reference read at the odometry's time, and come at most at control_rate_hz."""
+    rate_hz, lag_ns = 50.0, 60_000_000
+    # Without drag a level quad on the 18 m/s line is in equilibrium: the plan from an odometry on
+    # the line is the line, so a reference read at the wrong time shows as a plan off the line.
+    params = {**PARAMS, "use_sim_time": False, "control_rate_hz": rate_hz, "linear_drag_n_per_mps": [0.0, 0.0, 0.0]}
     with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
-        for topic in (contract.MOTOR_COMMAND, contract.MPC_STATUS):
+        for topic in (contract.MOTOR_COMMAND, contract.MPC_PLAN, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
         _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
         clock = probe.node.get_clock()
         origin_ns = clock.now().nanoseconds
+        odom_stamps: set[int] = set()
 
-        def feed(duration_s, corrupt_every=0):
+        def feed(duration_s, ref_offset_ns, corrupt_every=0):
             end = time.monotonic() + duration_s
             i = 0
             while time.monotonic() < end:
-                t_ns = clock.now().nanoseconds
+                odom_ns = clock.now().nanoseconds - lag_ns
                 # The platform on the line (open loop: the test is about the node, not the physics).
-                odom_pub.publish(_odom_msg(t_ns, LINE.at((t_ns - origin_ns) * 1e-9)))
-                corrupt = bool(corrupt_every) and i % corrupt_every == 1
-                ref_pub.publish(_reference_msg(t_ns, corrupt, origin_ns))
+                odom_pub.publish(_odom_msg(odom_ns, LINE.at((odom_ns - origin_ns) * 1e-9)))
+                odom_stamps.add(odom_ns)
+                if i % 2 == 0:  # the reference at 50 Hz
+                    corrupt = bool(corrupt_every) and i % corrupt_every == 2
+                    # Two nodes (100 ms) more than the horizon: an older reference still covers it.
+                    ref_pub.publish(_reference_msg(odom_ns + ref_offset_ns, corrupt, origin_ns, extra_nodes=2))
                 i += 1
-                time.sleep(0.03)
+                time.sleep(0.01)
 
-        feed(2.0)  # warm-up: discovery, first solve
+        feed(2.0, lag_ns)  # warm-up: discovery, first solves
         assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
         start = len(probe.received(contract.MOTOR_COMMAND))
-        window_start = time.monotonic()
-        feed(3.0, corrupt_every=5)
-        window_s = time.monotonic() - window_start
+        feed(1.5, +lag_ns, corrupt_every=10)  # the reference newer than the odometry
+        feed(1.5, -lag_ns, corrupt_every=10)  # and older
+        time.sleep(0.3)
         commands = probe.received(contract.MOTOR_COMMAND)[start:]
-        # The solve times (the stamps) follow the 50 Hz wall timer; the count allows for a loaded
-        # shared machine (a late timer callback), not for a wrong rate.
-        periods_s = np.diff(sorted(convert.stamp_to_ns(m.header.stamp) for m in commands)) * 1e-9
-        assert np.median(periods_s) == pytest.approx(0.02, abs=0.004)
-        assert 25.0 < len(commands) / window_s < 60.0
+        plans = {convert.stamp_to_ns(m.header.stamp): m for m in probe.received(contract.MPC_PLAN)}
+        stamps = sorted(convert.stamp_to_ns(m.header.stamp) for m in commands)
+        assert len(stamps) > 20, node.output()[-3000:]
+        # Stamped with the odometry solved for, once each.
+        assert set(stamps) <= odom_stamps
+        assert len(set(stamps)) == len(stamps)
         for msg in commands:
             _check_command(msg, convert.stamp_to_ns(msg.header.stamp))
+        # At most control_rate_hz in odometry time (RealtimeSchedule: span / period + 1.4), and at
+        # that rate when odometry comes faster; the median allows for a loaded machine.
+        period_ns = int(1e9 / rate_hz)
+        span_ns = stamps[-1] - stamps[0]
+        assert len(stamps) <= span_ns / period_ns + 1.4
+        assert np.median(np.diff(stamps)) * 1e-9 == pytest.approx(1.0 / rate_hz, abs=0.006)
+        # The plan starts at that odometry's state and follows the line read at the odometry's
+        # time, not 60 ms (1.1 m at 18 m/s) earlier or later, as a reference read at its own
+        # stamp would be.
+        checked = 0
+        for stamp in stamps:
+            if stamp not in plans:
+                continue
+            _, times_s, states = convert.multidof_trajectory_to_states(plans[stamp], contract.PLATFORM_STATE_JOINT)
+            t_s = (stamp - origin_ns) * 1e-9 + times_s
+            np.testing.assert_allclose(states[0], LINE.at(t_s)[0], atol=1e-6)
+            north_error_m = {
+                shift_ns: np.mean(np.abs(states[1:, 0] - LINE.at(t_s + shift_ns * 1e-9)[1:, 0]))
+                for shift_ns in (0, -lag_ns, lag_ns)
+            }
+            assert north_error_m[0] < 0.1 and min(north_error_m[-lag_ns], north_error_m[lag_ns]) > 0.6, north_error_m
+            checked += 1
+        assert checked > 20
         status = _status(probe, lambda v: v.get("rejected_non_finite", 0) >= 1)
-        assert status["mode"] == "realtime"
+        assert status["mode"] == "realtime" and status["failures"] == 0
         assert status["rejected_total"] >= status["rejected_non_finite"] >= 1
+        # The command's age when published: at least the telemetry lag it was solved for.
+        assert status["command_age_ms"] >= 1e-6 * lag_ns
         assert node.alive()

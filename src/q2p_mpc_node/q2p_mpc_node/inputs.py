@@ -1,6 +1,7 @@
-"""The MPC node's inputs as plain data: the newest good reference and odometry, and the decision
+"""The MPC node's inputs as plain data: the newest good reference and odometry, the decision
 docs/lockstep.md asks for (solve tick t_k once both inputs stamped t_k are held; re-send on a
-repeated tick). No ROS import: stamps are integer nanoseconds."""
+repeated tick), and the real-time schedule (solve each new odometry, at most at the control rate).
+No ROS import: stamps are integer nanoseconds."""
 
 from __future__ import annotations
 
@@ -89,7 +90,38 @@ class InputLatch:
         return ""
 
     def horizon_at(self, t_ns: int, nodes: int, dt_s: float) -> np.ndarray:
-        """The held reference resampled at t, t + dt, ..., t + nodes*dt (t on the node clock): the
-        identity in lock-step, an interpolation to the solve time in real time."""
+        """The held reference resampled at t, t + dt, ..., t + nodes*dt: the identity in lock-step; in
+        real time t is the odometry's stamp and the reference (older or newer) is interpolated there.
+        Outside its samples the reference is held; a newer reference thus holds only node 0, which
+        the cost does not weigh (x_0 is the measured state)."""
         offset_s = (int(t_ns) - self.reference_held.stamp_ns) / NS_PER_S
         return self.reference.horizon(offset_s, nodes, dt_s)
+
+
+class RealtimeSchedule:
+    """Real time: which odometry stamps to solve for. Each new odometry is a solve, at most one per
+    control period: the periods form a grid in odometry time, and an odometry up to `slack` of a
+    period early takes its slot (telemetry at the control rate jitters around the grid; without the
+    slack every other sample would be skipped: jitter within +-slack/2 skips none). So solves over
+    a span W of odometry time are at most W / period + 1 + slack, whatever the odometry rate. A
+    solve that lands past the next slot restarts the grid at its own stamp, so a stalled source
+    never causes a burst of catch-up solves."""
+
+    def __init__(self, period_ns: int, slack: float = 0.4):
+        if period_ns <= 0 or not 0.0 <= slack < 1.0:
+            raise ValueError(f"need period_ns > 0 and 0 <= slack < 1, got {period_ns}, {slack}")
+        self.period_ns = int(period_ns)
+        self.slack_ns = int(slack * period_ns)
+        self.next_due_ns: int | None = None
+        self.last_solved_ns: int | None = None
+
+    def due(self, odom_stamp_ns: int) -> bool:
+        if self.last_solved_ns is not None and odom_stamp_ns <= self.last_solved_ns:
+            return False  # solved already (or older): one solve per odometry
+        return self.next_due_ns is None or odom_stamp_ns >= self.next_due_ns - self.slack_ns
+
+    def solved(self, odom_stamp_ns: int) -> None:
+        stamp = int(odom_stamp_ns)
+        self.last_solved_ns = stamp
+        next_due = stamp + self.period_ns if self.next_due_ns is None else self.next_due_ns + self.period_ns
+        self.next_due_ns = next_due if next_due > stamp else stamp + self.period_ns

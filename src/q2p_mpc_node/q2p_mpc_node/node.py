@@ -3,8 +3,15 @@
 Takes /q2p/target/reference and /q2p/platform/odom; publishes /q2p/platform/motor_command (N points
 at 0, T/N, ... after the stamp), /q2p/mpc/plan (N+1 predicted states) and the latched
 /q2p/mpc/status. Lock-step (use_sim_time: true, docs/lockstep.md): solve tick t_k as soon as the
-reference and the odometry stamped t_k are both held, re-send on a repeated tick. Real time: a
-control_rate_hz wall timer solves with the newest inputs, the reference interpolated to the solve time.
+reference and the odometry stamped t_k are both held, re-send on a repeated tick. Real time: each new
+odometry (at most control_rate_hz) is solved for its own stamp: the reference is interpolated to the
+odometry's time and the command and plan carry the odometry's stamp, so a consumer reading the plan
+by time (zero-order hold) starts it at the state it was solved from. Stamped with the solve time
+instead, a plan that starts from older odometry makes the loop lag: 2.17 m vs 0.50 m tracking error
+for a 12 Hz MPC with 40 ms old state and 40 ms late answers (q2p_mavlink_bridge/bridge.py, "Plan
+timing"). The state is not predicted forward by the solve latency: the consumer already indexes
+the plan by time since its stamp, so the plan itself is that prediction; predicting the state too
+would count the latency twice (and need the motor state, which odometry does not carry).
 """
 
 from __future__ import annotations
@@ -30,7 +37,7 @@ from . import codegen
 from .closed_loop import SATURATION_MARGIN
 from .config import QP_SOLVERS, SLSQP_BACKENDS, SOLVERS, THRUST_COSTS, MpcConfig
 from .guard import HOVER, SHIFTED_PLAN, SafeController
-from .inputs import RESEND, SOLVE, InputLatch
+from .inputs import RESEND, SOLVE, InputLatch, RealtimeSchedule
 from .solvers import make_solver
 
 NODE_NAME = "mpc"
@@ -64,7 +71,8 @@ CONFIG_INFO = {
 }
 
 NODE_PARAMS = [
-    Param("control_rate_hz", 50.0, "control rate in real time (lock-step: one solve per tick) [Hz]", 1.0, 1000.0),
+    Param("control_rate_hz", 50.0, "real time: the most solves per second, one per new odometry (lock-step: one solve "
+          "per tick) [Hz]", 1.0, 1000.0),
     Param("input_timeout_s", 0.5, "real time: no solve when an input is older than this [s]", 0.001, 60.0),
 ]
 
@@ -112,7 +120,9 @@ class MpcNode(Node):
         self.deadline_misses = 0
         self.last_solution = None
         self._last_msgs = None  # (command, plan) of the last solve, re-sent on a repeated tick
-        self._last_stamp_ns = 0
+        self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
+        self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
+        self.command_age_ms = float("nan")  # real time: ... at publication
 
         def pub(topic):
             return self.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
@@ -130,8 +140,6 @@ class MpcNode(Node):
         )
         self._steady = steady_clock()
         self.create_timer(_STATUS_PERIOD_S, self._on_status_timer, clock=self._steady)
-        if not self.lockstep:
-            self.create_timer(self.period_s, self._on_control_timer)
         self.get_logger().info(
             f"mpc ready: solver {self.config.solver} ({self.config.qp_solver}), N={self.config.nodes}, "
             f"T={self.config.horizon_s} s, {'lock-step' if self.lockstep else f'{1 / self.period_s:.0f} Hz'}, "
@@ -162,6 +170,8 @@ class MpcNode(Node):
             return
         if self.lockstep:
             self._lockstep_step()
+        else:
+            self._realtime_step()
 
     # --- control --------------------------------------------------------------------------------
     def _lockstep_step(self) -> None:
@@ -178,11 +188,16 @@ class MpcNode(Node):
             self._solve_and_publish(t_ns)
             self.inputs.last_solved_ns = t_ns
 
-    def _on_control_timer(self) -> None:
+    def _realtime_step(self) -> None:
         now_ns = self._now_ns()
         if self.inputs.waiting_reason(now_ns, self.timeout_ns):
             return  # the status timer says why
-        self._solve_and_publish(now_ns)
+        odom_ns = self.inputs.odometry_held.stamp_ns
+        if not self.schedule.due(odom_ns):
+            return
+        self.schedule.solved(odom_ns)
+        self.state_age_ms = 1e-6 * (now_ns - odom_ns)
+        self._solve_and_publish(odom_ns)
 
     def _solve_and_publish(self, t_ns: int) -> None:
         cfg = self.config
@@ -199,6 +214,8 @@ class MpcNode(Node):
             times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
         )
         self.command_pub.publish(command)
+        if not self.lockstep:
+            self.command_age_ms = 1e-6 * (self._now_ns() - t_ns)
         self.plan_pub.publish(plan)
         self._last_msgs = (command, plan)
         self.last_solution = solution
@@ -230,6 +247,8 @@ class MpcNode(Node):
             f"fallbacks_{HOVER}": self.controller.fallbacks[HOVER],
             "waiting_for": waiting,
         }
+        if not self.lockstep:
+            values.update(state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms)
         if solution is not None:
             u = solution.u_plan
             values.update(
