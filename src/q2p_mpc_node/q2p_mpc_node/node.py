@@ -134,10 +134,12 @@ class MpcNode(Node):
             contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, self._on_reference,
             contract.TARGET_REFERENCE.qos.to_ros(),
         )
-        self.create_subscription(
+        self._odom_sub = self.create_subscription(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_odometry,
             contract.PLATFORM_ODOM.qos.to_ros(),
         )
+        self._drain_odometry = not self.lockstep
+        self.odometry_skipped = 0  # real time: queued odometry passed over for a newer one
         self._steady = steady_clock()
         self.create_timer(_STATUS_PERIOD_S, self._on_status_timer, clock=self._steady)
         self.get_logger().info(
@@ -162,16 +164,42 @@ class MpcNode(Node):
             self._lockstep_step()
 
     def _on_odometry(self, msg) -> None:
+        good = self._latch_odometry(msg)
+        if self.lockstep:
+            if good:
+                self._lockstep_step()
+            return
+        # Real time: a solve that overran its period leaves odometry queued (the contract's QoS
+        # keeps 10, i.e. 200 ms at 50 Hz); solving each in turn would fly on 200 ms old states.
+        while self._drain_odometry:
+            taken = self._take_queued_odometry()
+            if taken is None:
+                break
+            self.odometry_skipped += 1
+            good = self._latch_odometry(taken) or good
+        if good:
+            self._realtime_step()
+
+    def _latch_odometry(self, msg) -> bool:
         try:
             state_ned, stamp_ns = convert.state_ned_from_odometry(msg)
             self.inputs.set_odometry(stamp_ns, state_ned, self._now_ns())
         except MessageRejected as exc:
             self.rejections.reject("odometry", exc)
-            return
-        if self.lockstep:
-            self._lockstep_step()
-        else:
-            self._realtime_step()
+            return False
+        return True
+
+    def _take_queued_odometry(self):
+        """The next queued odometry message, or None (rclpy's executor takes messages this way)."""
+        sub = self._odom_sub
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        except (AttributeError, TypeError) as exc:  # an rclpy without this API: solve each in turn
+            self.get_logger().warning(f"cannot drain the odometry queue ({exc}); solving each message")
+            self._drain_odometry = False
+            return None
+        return None if taken is None else taken[0]
 
     # --- control --------------------------------------------------------------------------------
     def _lockstep_step(self) -> None:
@@ -248,7 +276,10 @@ class MpcNode(Node):
             "waiting_for": waiting,
         }
         if not self.lockstep:
-            values.update(state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms)
+            values.update(
+                state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
+                odometry_skipped=self.odometry_skipped,
+            )
         if solution is not None:
             u = solution.u_plan
             values.update(
