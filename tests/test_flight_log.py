@@ -35,7 +35,7 @@ def _circle_log(n=41, radius=100.0, speed=20.0, with_attitude=True):
 
 def test_hermite_spline_passes_the_samples_with_their_velocities():
     log = _circle_log()
-    traj = FlightLogTrajectory(log)
+    traj = FlightLogTrajectory(log, fit="hermite")
     x = traj.states_ned(log.time_s)
     np.testing.assert_allclose(x[:, 0:3], frames.enu_to_ned_position(log.position_enu_m), atol=1e-9)
     v_world = frames.velocity_world_from_state_ned(x)
@@ -185,11 +185,13 @@ def test_alfa_converts_through_the_q2p_csv_format(alfa_dir, tmp_path):
     out = tmp_path / "alfa.csv"
     assert main([str(alfa_dir), str(out), "--end-s", "116"]) == 0
     via_csv = read_q2p_csv(out)
-    direct = read_alfa(alfa_dir)
-    keep = direct.time_s <= 116.0
-    np.testing.assert_allclose(via_csv.time_s, direct.time_s[keep], atol=1e-6)
+    direct = read_alfa(alfa_dir).until(116.0)
+    np.testing.assert_allclose(via_csv.time_s, direct.time_s, atol=1e-6)
+    # The 19 Hz velocity stream travels as velocity-only rows.
+    np.testing.assert_allclose(via_csv.stream_time_s, direct.stream_time_s, atol=1e-6)
+    np.testing.assert_allclose(via_csv.stream_velocity_enu_mps, direct.stream_velocity_enu_mps, atol=1e-6)
     t = np.linspace(1.0, 115.0, 50)
     a = FlightLogTrajectory(via_csv).states_ned(t)
-    b = FlightLogTrajectory(direct, end_s=116.0).states_ned(t)
+    b = FlightLogTrajectory(direct).states_ned(t)
     np.testing.assert_allclose(a[:, 0:3], b[:, 0:3], atol=1e-4)
     np.testing.assert_allclose(a[:, 3:9], b[:, 3:9], atol=1e-4)

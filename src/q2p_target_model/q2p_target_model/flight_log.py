@@ -7,6 +7,9 @@ column order, lines starting with ``#`` are comments:
     time_s                        seconds, strictly increasing (any origin)
     east_m, north_m, up_m         position in the ENU map frame
     v_east_mps, v_north_mps, v_up_mps   world velocity, ENU
+    optional velocity-only rows: position (and attitude) cells empty, e.g. a GPS velocity faster
+      than the positions; they form a velocity stream of their own (times strictly increasing
+      among them) that the smoothing fit uses in place of the full rows' velocities
     optional attitude, either
       qw, qx, qy, qz              quaternion body FLU -> map ENU (REP-103, as in nav_msgs/Odometry)
     or
@@ -15,15 +18,21 @@ column order, lines starting with ``#`` are comments:
 Without attitude columns, attitude comes from the velocity: heading along the ground track, pitch =
 the flight path angle, roll = the coordinated-turn bank atan(V * turn rate / g).
 
-The smooth reference: a cubic Hermite spline through the positions with the velocities as slopes
-(C1, exact at every sample), velocities from its derivative, attitude by slerp of the logged
-attitude (or from the velocity as above), body velocities and body rates from those. States are the
-cores' NED/FRD 12-states.
+The smooth reference (``fit="smooth"``, the default): a weighted least-squares quintic B-spline
+through BOTH the positions and the velocities (q2p_target_model.log_fit: noise levels and the
+velocity stream's time offset estimated from the data, a slow velocity bias fitted alongside), so
+samples that disagree are averaged instead of being joined by wiggles. ``fit="hermite"`` is the
+former reference: a cubic Hermite spline through the positions with the velocities as slopes (C1,
+exact at every sample; on ALFA ~1.8 g RMS horizontal acceleration, the airplane's own g tan(bank) is
+0.43 g RMS). Velocities come from the spline's derivative, attitude by slerp of the logged attitude
+(or from the velocity as above), body velocities and body rates from those. States are the cores'
+NED/FRD 12-states.
 
 ALFA (``flight_log_format: alfa``, a directory of the CMU ALFA dataset's per-topic CSVs):
 mavros-local_position-odom.csv gives 4 Hz ENU positions and the ENU/FLU attitude quaternion (its
 twist is body FLU and is not used); mavros-nav_info-velocity.csv gives 19 Hz measured NED velocities,
-interpolated linearly to the position times. Time 0 is the first odometry stamp; the
+interpolated linearly to the position times for the per-row velocity, and kept whole as the velocity
+stream the smoothing fit uses. Time 0 is the first odometry stamp; the
 carbonZ 2018-07-18-15-53-31 flight is powered from 0 to 116 s (engine failure after that).
 """
 
@@ -39,6 +48,8 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from q2p_msgs_py import frames
 
+from . import log_fit
+
 G_MPS2 = 9.81
 POSITION_COLUMNS = ("east_m", "north_m", "up_m")
 VELOCITY_COLUMNS = ("v_east_mps", "v_north_mps", "v_up_mps")
@@ -50,12 +61,16 @@ ALFA_POWERED_END_S = 116.0
 @dataclass
 class FlightLog:
     """Samples of a flight in ENU: time_s (n,), position_enu_m (n, 3), velocity_enu_mps (n, 3),
-    and optionally q_enu_flu_wxyz (n, 4), body FLU -> ENU."""
+    and optionally q_enu_flu_wxyz (n, 4), body FLU -> ENU; optionally a denser velocity stream of
+    its own clock, stream_time_s (m,) and stream_velocity_enu_mps (m, 3), that the smoothing fit
+    uses in place of the per-row velocities (ALFA: 19 Hz against 4 Hz positions)."""
 
     time_s: np.ndarray
     position_enu_m: np.ndarray
     velocity_enu_mps: np.ndarray
     q_enu_flu_wxyz: np.ndarray | None = None
+    stream_time_s: np.ndarray | None = None
+    stream_velocity_enu_mps: np.ndarray | None = None
 
     def __post_init__(self):
         self.time_s = np.asarray(self.time_s, dtype=float)
@@ -77,12 +92,32 @@ class FlightLog:
                 raise ValueError("attitude quaternions must be unit quaternions")
             self.q_enu_flu_wxyz = self.q_enu_flu_wxyz / norms[:, None]
             arrays.append(self.q_enu_flu_wxyz)
+        if (self.stream_time_s is None) != (self.stream_velocity_enu_mps is None):
+            raise ValueError("a velocity stream needs both its times and its velocities")
+        if self.stream_time_s is not None:
+            self.stream_time_s = np.asarray(self.stream_time_s, dtype=float)
+            self.stream_velocity_enu_mps = np.asarray(self.stream_velocity_enu_mps, dtype=float).reshape(-1, 3)
+            if len(self.stream_time_s) != len(self.stream_velocity_enu_mps) or len(self.stream_time_s) < 3:
+                raise ValueError("the velocity stream needs >= 3 samples, as many times as velocities")
+            if np.any(np.diff(self.stream_time_s) <= 0.0):
+                raise ValueError("the velocity stream's times must increase strictly")
+            arrays += [self.stream_time_s, self.stream_velocity_enu_mps]
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise ValueError("flight log values must be finite")
 
     @property
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0])
+
+    def until(self, end_s: float) -> FlightLog:
+        """The samples (of both streams) at or before end_s."""
+        keep = self.time_s <= end_s
+        stream_t = stream_v = None
+        if self.stream_time_s is not None:
+            keep_v = self.stream_time_s <= end_s
+            stream_t, stream_v = self.stream_time_s[keep_v], self.stream_velocity_enu_mps[keep_v]
+        return FlightLog(self.time_s[keep], self.position_enu_m[keep], self.velocity_enu_mps[keep],
+                         None if self.q_enu_flu_wxyz is None else self.q_enu_flu_wxyz[keep], stream_t, stream_v)
 
 
 # --- q2p CSV --------------------------------------------------------------------------------
@@ -91,32 +126,45 @@ def read_q2p_csv(path) -> FlightLog:
     lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     reader = csv.reader(lines)
     header = [h.strip() for h in next(reader)]
-    rows = np.array([[float(v) for v in row] for row in reader])
+    # An empty cell is NaN here: only velocity-only rows may have them (checked below).
+    rows = np.array([[float(v) if v.strip() else np.nan for v in row] for row in reader])
     if rows.ndim != 2 or rows.shape[1] != len(header):
         raise ValueError(f"{path}: every row needs {len(header)} values")
     col = {name: i for i, name in enumerate(header)}
     missing = {"time_s", *POSITION_COLUMNS, *VELOCITY_COLUMNS} - set(col)
     if missing:
         raise ValueError(f"{path}: missing columns {sorted(missing)}")
-    pick = lambda names: rows[:, [col[n] for n in names]]  # noqa: E731
+    pick = lambda names, where: rows[where][:, [col[n] for n in names]]  # noqa: E731
+    velocity_only = np.all(np.isnan(pick(POSITION_COLUMNS, slice(None))), axis=1)
+    full = ~velocity_only
     q = None
     if set(QUAT_COLUMNS) <= set(col):
-        q = pick(QUAT_COLUMNS)
+        q = pick(QUAT_COLUMNS, full)
     elif set(EULER_COLUMNS) <= set(col):
-        e = pick(EULER_COLUMNS)
+        e = pick(EULER_COLUMNS, full)
         # Euler in ENU/FLU -> quaternion body FLU -> ENU via the NED/FRD form of the contract.
         roll, pitch, yaw = frames.euler_enu_flu_to_ned_frd(e[:, 0], e[:, 1], e[:, 2])
         q = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat_wxyz(roll, pitch, yaw))
-    return FlightLog(rows[:, col["time_s"]], pick(POSITION_COLUMNS), pick(VELOCITY_COLUMNS), q)
+    stream_t = stream_v = None
+    if np.any(velocity_only):
+        stream_t, stream_v = rows[velocity_only, col["time_s"]], pick(VELOCITY_COLUMNS, velocity_only)
+    return FlightLog(rows[full, col["time_s"]], pick(POSITION_COLUMNS, full), pick(VELOCITY_COLUMNS, full), q,
+                     stream_t, stream_v)
 
 
 def write_q2p_csv(log: FlightLog, path, comment: str = "") -> None:
+    """Writes the log; its velocity stream (if any) as velocity-only rows, merged in time order."""
     header = ["time_s", *POSITION_COLUMNS, *VELOCITY_COLUMNS]
     columns = [log.time_s[:, None], log.position_enu_m, log.velocity_enu_mps]
     if log.q_enu_flu_wxyz is not None:
         header += list(QUAT_COLUMNS)
         columns.append(log.q_enu_flu_wxyz)
     data = np.hstack(columns)
+    if log.stream_time_s is not None:
+        stream = np.full((len(log.stream_time_s), data.shape[1]), np.nan)
+        stream[:, 0], stream[:, 4:7] = log.stream_time_s, log.stream_velocity_enu_mps
+        data = np.vstack([data, stream])
+        data = data[np.argsort(data[:, 0], kind="stable")]
     with open(path, "w", newline="") as handle:
         handle.write("# q2p flight log: ENU map frame, SI units (q2p_target_model.flight_log)\n")
         for line in comment.splitlines():
@@ -124,7 +172,7 @@ def write_q2p_csv(log: FlightLog, path, comment: str = "") -> None:
         writer = csv.writer(handle)
         writer.writerow(header)
         for row in data:
-            writer.writerow([f"{v:.9g}" for v in row])
+            writer.writerow(["" if np.isnan(v) else f"{v:.9g}" for v in row])
 
 
 # --- ALFA -----------------------------------------------------------------------------------
@@ -160,13 +208,15 @@ def read_alfa(directory) -> FlightLog:
     vel = vel[np.argsort(vel[:, 0], kind="stable")]
     # Drop repeated stamps (a log can hold the same message twice).
     odom = odom[np.concatenate([[True], np.diff(odom[:, 0]) > 0])]
+    vel = vel[np.concatenate([[True], np.diff(vel[:, 0]) > 0])]
     t0_ns = odom[0, 0]
     t_s = (odom[:, 0] - t0_ns) * 1e-9
     t_vel_s = (vel[:, 0] - t0_ns) * 1e-9
     v_ned = np.stack([np.interp(t_s, t_vel_s, vel[:, i]) for i in (1, 2, 3)], axis=1)
     q = odom[:, 4:8]
     q = np.where(q[:, :1] < 0.0, -q, q)
-    return FlightLog(t_s, odom[:, 1:4], frames.ned_to_enu_position(v_ned), q)
+    return FlightLog(t_s, odom[:, 1:4], frames.ned_to_enu_position(v_ned), q,
+                     t_vel_s, frames.ned_to_enu_position(vel[:, 1:4]))
 
 
 def load_flight_log(path, log_format: str = "q2p_csv") -> FlightLog:
@@ -191,10 +241,14 @@ class Placement:
 class FlightLogTrajectory:
     """12-states NED/FRD of a logged flight at any time within [start_s, end_s] of the log's clock."""
 
+    FITS = ("smooth", "hermite")
+
     def __init__(self, log: FlightLog, start_s: float | None = None, end_s: float | None = None,
-                 attitude: str = "data", rate_step_s: float = 0.01):
+                 attitude: str = "data", rate_step_s: float = 0.01, fit: str = "smooth"):
         if attitude not in ("data", "velocity"):
             raise ValueError("attitude must be 'data' or 'velocity'")
+        if fit not in self.FITS:
+            raise ValueError(f"fit must be one of {self.FITS}")
         if attitude == "data" and log.q_enu_flu_wxyz is None:
             attitude = "velocity"
         self.log = log
@@ -205,7 +259,17 @@ class FlightLogTrajectory:
             raise ValueError(f"empty flight-log window [{self.start_s}, {self.end_s}] s")
         p_ned = frames.enu_to_ned_position(log.position_enu_m)
         v_ned = frames.enu_to_ned_position(log.velocity_enu_mps)
-        self._spline = CubicHermiteSpline(log.time_s, p_ned, v_ned, axis=0)
+        self.fit = fit if len(log.time_s) >= log_fit.MIN_SAMPLES else "hermite"
+        self.noise: log_fit.NoiseEstimate | None = None
+        if self.fit == "smooth":
+            if log.stream_time_s is not None:
+                t_v, v_fit = log.stream_time_s, frames.enu_to_ned_position(log.stream_velocity_enu_mps)
+            else:
+                t_v, v_fit = log.time_s, v_ned
+            self.noise = log_fit.estimate_noise(log.time_s, p_ned, t_v, v_fit)
+            self._spline = log_fit.fit_smoothing_spline(log.time_s, p_ned, t_v, v_fit, self.noise)
+        else:
+            self._spline = CubicHermiteSpline(log.time_s, p_ned, v_ned, axis=0)
         self._velocity = self._spline.derivative(1)
         self._acceleration = self._spline.derivative(2)
         if attitude == "data":
@@ -283,9 +347,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     log = read_alfa(args.alfa_dir)
     if args.end_s is not None:
-        keep = log.time_s <= args.end_s
-        log = FlightLog(log.time_s[keep], log.position_enu_m[keep], log.velocity_enu_mps[keep],
-                        None if log.q_enu_flu_wxyz is None else log.q_enu_flu_wxyz[keep])
+        log = log.until(args.end_s)
     write_q2p_csv(log, args.out_csv, comment=f"converted from the ALFA sequence {Path(args.alfa_dir).name}")
     print(f"{len(log.time_s)} samples, {log.duration_s:.1f} s -> {args.out_csv}")
     return 0
