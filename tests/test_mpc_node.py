@@ -180,3 +180,38 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
         # The command's age when published: at least the telemetry lag it was solved for.
         assert status["command_age_ms"] >= 1e-6 * lag_ns
         assert node.alive()
+
+
+def test_realtime_solves_the_newest_odometry_after_a_long_solve(ros_env):
+    """A solve much longer than the odometry period (the paper's SLSQP, ~0.3-1 s here) leaves a
+    queue of odometry behind it (the contract keeps the newest 10): the next solve must be for the
+    newest one, not the oldest queued (180 ms old at 50 Hz)."""
+    params = {**PARAMS, "use_sim_time": False, "solver": "slsqp", "slsqp_max_iter": 15, "input_timeout_s": 5.0}
+    with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
+        for topic in (contract.MOTOR_COMMAND, contract.MPC_STATUS):
+            probe.listen(topic)
+        ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
+        _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
+        clock = probe.node.get_clock()
+        origin_ns = clock.now().nanoseconds
+        end = time.monotonic() + 25.0
+        while time.monotonic() < end and len(probe.received(contract.MOTOR_COMMAND)) < 5:
+            t_ns = clock.now().nanoseconds
+            odom_pub.publish(_odom_msg(t_ns, LINE.at((t_ns - origin_ns) * 1e-9)))
+            ref_pub.publish(_reference_msg(t_ns, origin_ns=origin_ns))
+            time.sleep(0.02)
+        commands = probe.received(contract.MOTOR_COMMAND)
+        assert len(commands) >= 5, node.output()[-3000:]
+        stamps = np.array([convert.stamp_to_ns(m.header.stamp) for m in commands])
+        status = _status(probe, lambda v: v.get("solves", 0) >= 5)
+        assert status["solve_time_ms"] > 250.0  # the premise: solves far longer than 20 ms
+        assert len(set(stamps.tolist())) == len(stamps)
+        # Each solve after the first is for the newest odometry: its age at the solve's start is
+        # the transport's, not the ~180 ms of the oldest of 10 queued at 50 Hz.
+        ages_ms = [
+            convert.status_values(m)["state_age_ms"] for m in probe.received(contract.MPC_STATUS)
+            if convert.status_values(m).get("solves", 0) >= 2
+        ]
+        assert ages_ms and np.median(ages_ms) < 90.0, ages_ms
+        assert status["odometry_skipped"] > 0
+        assert node.alive()
