@@ -95,3 +95,32 @@ def test_a_command_arriving_before_its_tick_does_not_act_before_its_stamp(target
     fresh = JsbsimTarget(1.0 / 120.0, 18.0, 200.0)
     fresh.engage(np.zeros(3), 0.0)
     assert fresh.controls_at(0.0, count=False) == pytest.approx(fresh.trim.controls)
+
+
+def test_vectorised_schedule_gives_the_controls_of_the_per_step_lookup(target):
+    """The predictor's controls for all steps at once (values_at) equal controls_at step by step:
+    newest command from its stamp on, the previous before it, trim when stale at the reference
+    time, and the same predicted states."""
+    from q2p_target_model.sources import _FlownSchedule
+
+    rng = np.random.default_rng(6)
+    offsets = np.arange(50) * 0.02
+    target.set_command(0.0, offsets, rng.uniform(0.0, 0.5, (50, 4)))
+    target.set_command(0.1, offsets, rng.uniform(0.0, 0.5, (50, 4)))  # early: rules from 0.1 on
+    target.advance_to(0.05)
+    times = target.time_s + np.arange(240) / 120.0
+    for t_ref in (0.05, 0.55, 0.7):  # fresh, previous stale only, both stale
+        schedule = _FlownSchedule(target, t_ref)
+        per_step = np.array([schedule.value_at(t) for t in times])
+        assert np.array_equal(schedule.values_at(times), per_step), t_ref
+
+    class PerStep:  # the same schedule without values_at: the per-step path of predict_at
+        value_at = _FlownSchedule(target, 0.05).value_at
+
+    # Two predictions from one state differ by ~1e-14 whatever the schedule's path (JSBSim keeps a
+    # trace of the previous run through reset): compare at that level.
+    lead = np.arange(21) * 0.05
+    assert np.allclose(
+        target.x8.predict_at(_FlownSchedule(target, 0.05), lead), target.x8.predict_at(PerStep(), lead),
+        rtol=0.0, atol=1e-10,
+    )

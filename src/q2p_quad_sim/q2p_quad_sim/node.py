@@ -13,7 +13,7 @@ import sys
 
 import numpy as np
 import rclpy
-from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, steady_clock
+from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, steady_clock
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
 
@@ -22,11 +22,11 @@ from q2p_msgs_py import contract, convert, frames
 from . import dynamics, timing
 from .params import FIELD_INFO, QuadParams
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
+from .runtime import run_node, watchdog_period_s
 from .sim import DEFAULT_MOTOR_LAG_S, OdomNoise, QuadSim, integrate_plan, level_state_from_world_velocity
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
-_LOCKSTEP_POLL_S = 0.002  # steady-timer period of the lock-step watchdog (deadline, t_0 re-send)
 _STATUS_PERIOD_S = 0.5  # wall time between latched status messages
 
 
@@ -152,7 +152,10 @@ class QuadSimNode(Node):
         # Lock-step runs on the steady clock (sim time is what this node makes); real time on the
         # node clock, so odometry stamps are the node's now.
         if self.lockstep:
-            self.create_timer(_LOCKSTEP_POLL_S, self._on_lockstep_timer, clock=self._steady)
+            # The watchdog only notices a missed deadline or a t_0 re-send: the step itself is
+            # taken in the motor command's callback, not on this timer.
+            period_s = watchdog_period_s(min(p["lockstep_timeout_s"], self.loop.republish_period_s))
+            self.create_timer(period_s, self._on_lockstep_timer, clock=self._steady)
         else:
             self.create_timer(1.0 / p["odom_rate_hz"], self._on_realtime_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)

@@ -20,7 +20,6 @@ from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
     declare_parameters,
-    run_node,
     steady_clock,
     uses_sim_time,
 )
@@ -30,10 +29,10 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert, frames
 
 from .flight_log import FlightLogTrajectory, load_flight_log
+from .runtime import run_node, watchdog_period_s
 from .sources import FlightLogTarget, JsbsimTarget
 
 NODE_NAME = "target_model"
-_WATCHDOG_S = 0.002  # steady-timer period of the lock-step wait
 _ENGAGE_REPUBLISH_S = 0.2  # initial odometry until the first tick (docs/lockstep.md)
 _STATUS_PERIOD_S = 0.5
 MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
@@ -106,7 +105,7 @@ class TargetModelNode(Node):
             self._engage_from_params(p)
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(_WATCHDOG_S, self._on_watchdog, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
         else:
             self.create_timer(self.dt_s, self._on_step_timer)

@@ -20,7 +20,6 @@ from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
     declare_parameters,
-    run_node,
     steady_clock,
     uses_sim_time,
 )
@@ -30,10 +29,10 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert
 
 from . import scenarios
+from .runtime import run_node, watchdog_period_s
 from .x8 import X8
 
 NODE_NAME = "scenario_player"
-_WATCHDOG_S = 0.002
 _STATUS_PERIOD_S = 0.5
 
 PARAMS = [
@@ -124,7 +123,7 @@ class ScenarioPlayerNode(Node):
             self.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_odom, qos(contract.TARGET_ODOM))
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(_WATCHDOG_S, self._on_watchdog, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
         else:
             self.create_timer(1.0 / p["control_rate_hz"], self._on_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)

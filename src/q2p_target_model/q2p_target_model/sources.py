@@ -61,6 +61,11 @@ class _FlownSchedule:
     def value_at(self, t_s: float) -> np.ndarray:
         return self._target.controls_at(t_s, self._t_ref_s, count=False)
 
+    def values_at(self, times_s: np.ndarray) -> np.ndarray:
+        """value_at over an array of times, (n, 4), in one set of numpy calls (the predictor asks
+        for every JSBSim step of the horizon: 120 Python calls per reference otherwise)."""
+        return self._target.controls_over(np.asarray(times_s, dtype=float), self._t_ref_s)
+
 
 class JsbsimTarget:
     name = "jsbsim"
@@ -133,6 +138,22 @@ class JsbsimTarget:
         if count:
             self.holding_trim = False
         return command.value_at(t_s)
+
+    def controls_over(self, times_s: np.ndarray, t_ref_s: float) -> np.ndarray:
+        """controls_at(t, t_ref_s, count=False) for each t of times_s (n,), as (n, 4): the same
+        choice of command, staleness and zero-order hold, vectorised."""
+        out = np.empty((times_s.size, len(CONTROL_LOWER)))
+        newest = np.ones(times_s.size, dtype=bool)
+        if self.command is not None:
+            newest = times_s >= self.command.stamp_s - TIME_EPS_S
+        for command, rows in ((self.command, newest), (self.previous, ~newest)):
+            if not rows.any():
+                continue
+            if command is None or t_ref_s - command.stamp_s > self.command_timeout_s + TIME_EPS_S:
+                out[rows] = self.trim.controls
+            else:
+                out[rows] = command.value_at(times_s[rows])
+        return out
 
     def advance_to(self, t_s: float) -> list[tuple[float, np.ndarray]]:
         out = []

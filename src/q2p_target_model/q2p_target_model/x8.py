@@ -135,7 +135,8 @@ class X8:
         """Rolls the X8 forward from its current full state (or `start`) over horizon_s under a
         zero-order-hold control schedule, without touching the live aircraft.
 
-        schedule: an object with `value_at(t_abs_s)` (absolute time; now = self.time_s), or a tuple
+        schedule: an object with `value_at(t_abs_s)` (absolute time; now = self.time_s; optionally
+        `values_at(times_abs_s)`, the same over an array), or a tuple
         (times_s, values (n, 4)) of offsets from now. Returns (times_s offsets (m,), states (m, 12))
         at 0, out_dt, ..., horizon (m = round(horizon/out_dt) + 1)."""
         n_out = int(round(horizon_s / out_dt_s)) + 1
@@ -156,6 +157,8 @@ class X8:
         if isinstance(schedule, tuple):
             offsets, values = schedule
             u_steps = zoh_values(np.asarray(offsets, float), np.asarray(values, float), step_starts)
+        elif hasattr(schedule, "values_at"):  # vectorised over the steps: the same values
+            u_steps = np.asarray(schedule.values_at(self.time_s + step_starts), float).reshape(n_steps, N_CONTROLS)
         else:
             t0 = self.time_s
             u_steps = np.array([schedule.value_at(t0 + t) for t in step_starts]).reshape(n_steps, N_CONTROLS)
