@@ -238,12 +238,14 @@ class MpcNode(Node):
         command = convert.controls_to_joint_trajectory(
             times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns
         )
-        plan = convert.states_to_multidof_trajectory(
-            times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
-        )
         self.command_pub.publish(command)
         if not self.lockstep:
             self.command_age_ms = 1e-6 * (self._now_ns() - t_ns)
+        # The plan is built after the command is out: the platform's next step waits for the
+        # command only (lock-step), not for this ~0.3 ms message build.
+        plan = convert.states_to_multidof_trajectory(
+            times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
+        )
         self.plan_pub.publish(plan)
         self._last_msgs = (command, plan)
         self.last_solution = solution

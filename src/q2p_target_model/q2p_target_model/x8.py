@@ -167,8 +167,13 @@ class X8:
         fdm.set_full_state(self._live.full_state() if start is None else start)
         recorded = {0: fdm.x_ned()}
         wanted = set(needed)
+        # The commands change every few steps (zero-order hold): setting JSBSim's four command
+        # properties again with the same values does nothing, so only changes are set.
+        changed = np.ones(n_steps, dtype=bool)
+        changed[1:] = np.any(u_steps[1:] != u_steps[:-1], axis=1)
         for k in range(n_steps):
-            fdm.set_controls(u_steps[k])
+            if changed[k]:
+                fdm.set_controls(u_steps[k])
             fdm.run(1)
             if k + 1 in wanted:
                 recorded[k + 1] = fdm.x_ned()
