@@ -21,8 +21,13 @@ mpc:
     # Position weight 10 (the paper: 1, i.e. w_x = [1, 1, 1, 0, ...]): tracking on the ALFA flight
     # 0-116 s goes from MSE [0.0100, 0.0132, 0.0106] (0-20 s, weight 1) to [0.0034, 0.0050, 0.0002]
     # m^2, the pitch step's max error from 0.31 to 0.14 m; weight 100 makes the one-iteration RTI
-    # diverge on the ALFA reference, 30 is no better than 10.
+    # diverge on the ALFA reference, 30 is no better than 10. (Those ALFA figures are with the
+    # former Hermite reference; with the smoothing fit, 0-60 s: [0.00015, 0.00011, 0.00012] m^2.)
     state_weights: [10.0, 10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # Rate weight 0.1 (= the node's default; explicit because it was measured with weight 10): real_flight
+    # 0-60 s MSE [0.00015, 0.00011, 0.00012] m^2, 0 failed solves; 1.0 gave [0.0020, 0.0018, 0.0010]
+    # (x above the paper's 0.00182). The MPC README's failed solves with 0.1 are from 5 m offset starts.
+    rate_weight: 0.1
     solver: rti
     control_rate_hz: 50.0
 
