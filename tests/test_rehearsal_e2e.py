@@ -25,9 +25,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-# The disturbance is at 5 s of scenario time and the bridge engages ~4-5 s after the start: 14 s
-# hold the disturbance and ~8 s of its response while engaged.
-DURATION_S = 14.0
+# The scenario's disturbance is at 5 s and the bridge engages ~4-5 s after the start, but up to ~8 s
+# on a loaded machine (the MPC starts late, OFFBOARD waits for fresh MPC commands): at 8 s it is
+# flown engaged, and 16 s hold ~7 s of its response.
+DISTURBANCE_TIME_S = 8.0
+DURATION_S = 16.0
 MAX_ERROR_M = 2.0
 OFFBOARD_STREAM_S = 1.0  # PX4's rule: setpoints for more than 1 s before OFFBOARD
 NS = 1_000_000_000
@@ -71,6 +73,7 @@ def test_rehearsal_pitch_disturbance_arms_offboard_after_the_stream_and_tracks(r
     cmd = [
         str(BIN / "q2p-launch"), "--profile", "rehearsal", "--scenario", "pitch_disturbance",
         "--duration", str(DURATION_S), "--no-plots", "--out", str(out),
+        "--set", f"scenario_player.disturbance_time_s={DISTURBANCE_TIME_S}",
     ]
     done = subprocess.run(cmd, env=ros_env, capture_output=True, text=True, timeout=240)
     assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
