@@ -23,12 +23,12 @@ from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
     declare_parameters,
-    run_node,
     steady_clock,
     uses_sim_time,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import FIELD_INFO, QuadParams
+from q2p_quad_sim.runtime import run_node
 from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert
@@ -306,7 +306,10 @@ class MpcNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(MpcNode, args)
+    # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
+    # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
+    # subscription itself, which the events executor does not expect.
+    return run_node(MpcNode, args, use_events=uses_sim_time)
 
 
 if __name__ == "__main__":

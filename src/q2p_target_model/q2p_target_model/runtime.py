@@ -49,15 +49,23 @@ def _spin(node: Node) -> None:
         executor.shutdown()
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def run_node(
+    factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    use_events: Callable[[Node], bool] = lambda node: True,
+) -> int:
     """Entry point body: init, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
-    A ParameterError exits with code 2 and a one-line message naming the parameter."""
+    A ParameterError exits with code 2 and a one-line message naming the parameter. The events
+    executor spins the node when use_events(node) is true, rclpy.spin otherwise."""
     rclpy.init(args=args if args is not None else sys.argv)
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None
     try:
         node = factory()
-        _spin(node)
+        if use_events(node):
+            _spin(node)
+        else:
+            rclpy.spin(node)
     except ParameterError as exc:
         print(f"[error] {exc}", file=sys.stderr, flush=True)
         return 2
