@@ -129,3 +129,40 @@ def test_loop_latency_splits_a_tick_into_its_hops():
     assert lat["clock->a"]["median"] == pytest.approx(2.0)
     assert lat["a->b"]["median"] == pytest.approx(5.0)
     assert lat["b->next_clock"]["median"] == pytest.approx(3.0)
+
+
+def _run_with_bridge(engaged_flags):
+    """A platform 5 m off the target for the first second (the hand-over), 0.1 m off after."""
+    t_ns = np.arange(0, 3_000_000_000, 20_000_000, dtype=np.int64)
+    target = np.zeros((t_ns.size, 12))
+    platform = target.copy()
+    platform[:, 0] = np.where(t_ns < 1_000_000_000, 5.0, 0.1)
+    status_t = list(range(0, 3_000_000_000, 500_000_000))
+    return report.RunData(
+        platform=metrics.Track.from_samples(t_ns, platform),
+        target=metrics.Track.from_samples(t_ns, target),
+        motor_t_ns=t_ns,
+        motor_values=np.full((t_ns.size, 4), 0.5),
+        clock_ns=np.array([], dtype=np.int64),
+        clock_recv_ns=np.array([], dtype=np.int64),
+        statuses={"mavlink_bridge": [{"engaged": e} for e in engaged_flags(status_t)]},
+        status_stamps_ns={"mavlink_bridge": status_t},
+    )
+
+
+def test_field_metrics_count_only_the_engaged_window():
+    run = _run_with_bridge(lambda ts: [t >= 1_000_000_000 for t in ts])
+    rep = report.compute_report(run, profile="rehearsal", mode="realtime")
+    assert rep["tracking_window"].startswith("bridge engaged")
+    assert rep["max_position_error_m"] == pytest.approx(0.1)
+    assert rep["max_position_error_whole_run_m"] == pytest.approx(5.0)
+    never = report.compute_report(_run_with_bridge(lambda ts: [False for _ in ts]))
+    assert never["samples"] == 0  # nothing was mimicked, nothing is claimed
+
+
+def test_sim_metrics_count_the_whole_run():
+    run = _run_with_bridge(lambda ts: [True for _ in ts])
+    run.statuses, run.status_stamps_ns = {}, {}
+    rep = report.compute_report(run, profile="sim")
+    assert rep["tracking_window"] == "whole run"
+    assert rep["max_position_error_m"] == pytest.approx(5.0)

@@ -58,6 +58,7 @@ class RunData:
     clock_ns: np.ndarray  # /clock values as received
     clock_recv_ns: np.ndarray
     statuses: dict[str, list[dict]] = field(default_factory=dict)  # node -> status values
+    status_stamps_ns: dict[str, list[int]] = field(default_factory=dict)  # node -> their stamps
     topic_counts: dict[str, int] = field(default_factory=dict)
     unreadable: dict[str, int] = field(default_factory=dict)  # topic -> messages convert rejected
     loop_latency_ms: dict = field(default_factory=dict)  # lock-step: wall time per hop of a tick
@@ -103,15 +104,15 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
         m for m in msgs.get(contract.CLOCK.name, [])
         if until_ns is None or convert.stamp_to_ns(m.msg.clock) <= until_ns
     ]
-    statuses = {}
+    statuses, status_stamps = {}, {}
     for topic, node in STATUS_TOPICS.items():
-        values = [
-            convert.status_values(m.msg)
-            for m in msgs.get(topic, [])
+        kept = [
+            m.msg for m in msgs.get(topic, [])
             if until_ns is None or convert.stamp_to_ns(m.msg.header.stamp) <= until_ns
         ]
-        if values:
-            statuses[node] = values
+        if kept:
+            statuses[node] = [convert.status_values(m) for m in kept]
+            status_stamps[node] = [convert.stamp_to_ns(m.header.stamp) for m in kept]
     return RunData(
         platform=platform,
         target=target,
@@ -120,6 +121,7 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
         clock_ns=np.array([convert.stamp_to_ns(m.msg.clock) for m in clock], dtype=np.int64),
         clock_recv_ns=np.array([m.log_time_ns for m in clock], dtype=np.int64),
         statuses=statuses,
+        status_stamps_ns=status_stamps,
         topic_counts=bag.bag_topic_counts(bag_dir),
         unreadable=unreadable,
         loop_latency_ms=metrics.loop_latency_ms(
@@ -166,6 +168,20 @@ def _timing(run: RunData, mode: str, wall_time_s: float | None) -> dict:
     }
 
 
+def mimicry_window_ns(run: RunData) -> tuple[int, int] | None:
+    """In the field and rehearsal profiles the platform mimics the target only while the bridge is
+    engaged (OFFBOARD confirmed); before that the vehicle is handed over, not tracking. The window
+    runs from the first engaged bridge status to the last one still engaged. None: no bridge."""
+    values = run.statuses.get("mavlink_bridge", [])
+    stamps = run.status_stamps_ns.get("mavlink_bridge", [])
+    engaged = [t for v, t in zip(values, stamps, strict=True) if v.get("engaged") is True]
+    if not values:
+        return None
+    if not engaged:
+        return (0, -1)  # a bridge that never engaged: nothing was mimicked
+    return (min(engaged), max(engaged))
+
+
 def compute_report(
     run: RunData,
     scenario: str = "",
@@ -178,6 +194,11 @@ def compute_report(
 ) -> dict:
     t0 = int(run.platform.t_ns[0]) if len(run.platform) else 0
     err_t, err = metrics.tracking_error(run.platform, run.target)
+    window = mimicry_window_ns(run)
+    whole_run_max_m = float(np.max(np.linalg.norm(err, axis=1))) if len(err) else float("nan")
+    if window is not None:
+        inside = (err_t >= window[0]) & (err_t <= window[1])
+        err_t, err = err_t[inside], err[inside]
     report = {
         "scenario": scenario,
         "profile": profile,
@@ -187,6 +208,8 @@ def compute_report(
         **_timing(run, mode, wall_time_s),
         **metrics.position_metrics(err),
         "error_frame": "NED (x north, y east, z down), platform minus target at the same stamp",
+        "tracking_window": "whole run" if window is None else "bridge engaged (OFFBOARD mimicry)",
+        "max_position_error_whole_run_m": whole_run_max_m,
     }
     report.update(
         metrics.saturation(
@@ -252,7 +275,8 @@ def _fmt(value) -> str:
 
 MD_KEYS = (
     "scenario", "profile", "mode", "complete", "failure", "sim_time_s", "wall_time_s",
-    "realtime_factor", "position_mse_m2", "position_rmse_m", "max_position_error_m",
+    "realtime_factor", "tracking_window", "position_mse_m2", "position_rmse_m", "max_position_error_m",
+    "max_position_error_whole_run_m",
     "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
