@@ -205,10 +205,8 @@ def test_late_command_counter():
 
 def test_watchdog_period_is_a_tenth_of_the_timeout_within_1_to_50_ms():
     """The lock-step watchdogs poll at the resolution of the wait they bound, not every 2 ms."""
-    from q2p_quad_sim import runtime
-    from q2p_target_model import runtime as target_runtime
+    from q2p_msgs_py.node_utils import watchdog_period_s
 
-    for module in (runtime, target_runtime):
-        assert module.watchdog_period_s(10.0) == pytest.approx(0.05)
-        assert module.watchdog_period_s(0.2) == pytest.approx(0.02)
-        assert module.watchdog_period_s(0.0) == pytest.approx(0.001)
+    assert watchdog_period_s(10.0) == pytest.approx(0.05)
+    assert watchdog_period_s(0.2) == pytest.approx(0.02)
+    assert watchdog_period_s(0.0) == pytest.approx(0.001)

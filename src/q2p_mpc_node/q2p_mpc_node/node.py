@@ -23,12 +23,12 @@ from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
     declare_parameters,
+    run_node,
     steady_clock,
     uses_sim_time,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import FIELD_INFO, QuadParams
-from q2p_quad_sim.runtime import run_node
 from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert

@@ -75,17 +75,55 @@ def uses_sim_time(node: Node) -> bool:
     return bool(node.get_parameter("use_sim_time").value)
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+MAX_WATCHDOG_PERIOD_S = 0.05
+MIN_WATCHDOG_PERIOD_S = 0.001
+
+
+def watchdog_period_s(timeout_s: float) -> float:
+    """Steady-timer period that checks a bounded wait of timeout_s: a tenth of it, 1..50 ms. A
+    deadline is noticed at most that late; a 2 ms poll instead woke each node 500 times a second
+    at ~0.4 ms of executor CPU per wake-up, on a machine shared by five processes."""
+    return min(MAX_WATCHDOG_PERIOD_S, max(MIN_WATCHDOG_PERIOD_S, 0.1 * float(timeout_s)))
+
+
+def _spin_events(node: Node, spin_timeout_s: float = 0.1) -> None:
+    """rclpy's C++ events executor: dispatch without rebuilding a wait set in Python per wake-up
+    (the lock-step chain is one callback per hop). Falls back to rclpy.spin where it is missing."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        rclpy.spin(node)
+        return
+    executor = EventsExecutor(context=node.context)
+    executor.add_node(node)
+    # spin_once in a loop, not spin(): this rclpy's EventsExecutor.spin() busy-loops without firing
+    # timers (measured); spin_once serves timers and messages and wakes on shutdown.
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=spin_timeout_s)
+    finally:
+        executor.shutdown()
+
+
+def run_node(
+    factory: Callable[[], Node],
+    args: Sequence[str] | None = None,
+    use_events: bool | Callable[[Node], bool] = False,
+) -> int:
     """Entry point body: init, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
 
-    A ParameterError exits with code 2 and a one-line message naming the parameter."""
+    A ParameterError exits with code 2 and a one-line message naming the parameter. With
+    use_events (or use_events(node) true) the node spins on the events executor."""
     rclpy.init(args=args if args is not None else sys.argv)
     # SIGTERM (the launcher's stop) is handled like SIGINT: leave spin, destroy, exit 0.
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        if use_events(node) if callable(use_events) else use_events:
+            _spin_events(node)
+        else:
+            rclpy.spin(node)
     except ParameterError as exc:
         print(f"[error] {exc}", file=sys.stderr, flush=True)
         return 2

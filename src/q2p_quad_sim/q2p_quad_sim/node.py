@@ -13,7 +13,14 @@ import sys
 
 import numpy as np
 import rclpy
-from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, steady_clock
+from q2p_msgs_py.node_utils import (
+    Param,
+    ParameterError,
+    declare_parameters,
+    run_node,
+    steady_clock,
+    watchdog_period_s,
+)
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
 
@@ -22,7 +29,6 @@ from q2p_msgs_py import contract, convert, frames
 from . import dynamics, timing
 from .params import FIELD_INFO, QuadParams
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
-from .runtime import run_node, watchdog_period_s
 from .sim import DEFAULT_MOTOR_LAG_S, OdomNoise, QuadSim, integrate_plan, level_state_from_world_velocity
 
 NODE_NAME = "quad_sim"
@@ -335,7 +341,7 @@ def main(args=None) -> int:
         built.append(node)
         return node
 
-    code = run_node(factory, args)
+    code = run_node(factory, args, use_events=True)
     if code == 0 and built and built[0].exit_code:
         code = built[0].exit_code
     return code

@@ -20,8 +20,10 @@ from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
     declare_parameters,
+    run_node,
     steady_clock,
     uses_sim_time,
+    watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
@@ -29,7 +31,6 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert, frames
 
 from .flight_log import FlightLogTrajectory, load_flight_log
-from .runtime import run_node, watchdog_period_s
 from .sources import FlightLogTarget, JsbsimTarget
 
 NODE_NAME = "target_model"
@@ -297,7 +298,7 @@ class TargetModelNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(TargetModelNode, args)
+    return run_node(TargetModelNode, args, use_events=True)
 
 
 if __name__ == "__main__":

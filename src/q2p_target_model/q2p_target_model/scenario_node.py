@@ -20,8 +20,10 @@ from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
     declare_parameters,
+    run_node,
     steady_clock,
     uses_sim_time,
+    watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
@@ -29,7 +31,6 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert
 
 from . import scenarios
-from .runtime import run_node, watchdog_period_s
 from .x8 import X8
 
 NODE_NAME = "scenario_player"
@@ -190,7 +191,7 @@ class ScenarioPlayerNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(ScenarioPlayerNode, args)
+    return run_node(ScenarioPlayerNode, args, use_events=True)
 
 
 if __name__ == "__main__":
