@@ -268,6 +268,41 @@ def test_engage_from_target_spawns_at_its_position_heading_and_velocity(ros_env)
     )
 
 
+def test_realtime_platform_is_carried_with_the_target_until_the_first_command(ros_env):
+    """In real time nothing integrates before the controller is live: the platform follows the
+    target's odometry (engagement re-applied) and starts flying at the first motor command."""
+    first, second = np.zeros(12), np.zeros(12)
+    first[0:3], second[0:3] = [10.0, 0.0, -100.0], [40.0, 5.0, -102.0]
+    first[3] = second[3] = 18.0
+    with _node(ros_env, engage_from_target=True) as node, Probe("quad_probe_carry") as probe:
+        probe.listen(contract.PLATFORM_ODOM)
+        pub = probe.publisher(contract.TARGET_ODOM)
+
+        def carried_to(x_target):
+            msg = convert.odometry_from_state_ned(x_target, 0, contract.TARGET_BODY_FRAME)
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline:
+                pub.publish(msg)
+                time.sleep(0.1)
+                latest = probe.received(contract.PLATFORM_ODOM)[-1:]
+                if latest and np.allclose(convert.state_ned_from_odometry(latest[0])[0][0:3], x_target[0:3]):
+                    return True
+            return False
+
+        assert carried_to(first), node.output()[-2000:]
+        assert carried_to(second), node.output()[-2000:]
+        pub_cmd = probe.publisher(contract.MOTOR_COMMAND)
+        stamp_ns = probe.node.get_clock().now().nanoseconds
+        pub_cmd.publish(_command(stamp_ns, [0.0], [HOVER]))
+        time.sleep(1.0)
+        pub.publish(convert.odometry_from_state_ned(first, 0, contract.TARGET_BODY_FRAME))  # ignored now
+        time.sleep(0.5)
+        x, _ = convert.state_ned_from_odometry(probe.received(contract.PLATFORM_ODOM)[-1])
+        assert node.alive(), node.output()[-2000:]
+    # Flying from the second spawn at 18 m/s north for ~1.5 s, not back at the first.
+    assert x[0] > second[0] + 10.0, x[0:3]
+
+
 def test_bad_parameter_exits_naming_it(ros_env):
     node = _node(ros_env, integrator="euler")
     node.proc.wait(20.0)

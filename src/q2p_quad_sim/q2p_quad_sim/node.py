@@ -148,6 +148,7 @@ class QuadSimNode(Node):
             self._on_motor_command,
             contract.MOTOR_COMMAND.qos.to_ros(),
         )
+        self._target_sub = None
         if not self._engaged:
             self._target_sub = self.create_subscription(
                 contract.TARGET_ODOM.msg_type,
@@ -185,7 +186,10 @@ class QuadSimNode(Node):
         return self._steady.now().nanoseconds * 1e-9
 
     def _on_target_odom(self, msg) -> None:
-        if self._engaged:
+        # In real time the platform is carried with the target until the first motor command (the
+        # MPC may take seconds to start): engagement happens when the controller is live, not
+        # before, so the quad never flies uncontrolled (as the rehearsal vehicle is carried).
+        if self._engaged and (self.lockstep or self.commands_received > 0):
             return
         try:
             x_target, _stamp = convert.state_ned_from_odometry(msg)
@@ -194,8 +198,13 @@ class QuadSimNode(Node):
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
         self.sim.reset(level_state_from_world_velocity(x_target[0:3], x_target[8], v_world_ned))
+        first = not self._engaged
         self._engaged = True
-        self.destroy_subscription(self._target_sub)
+        if self.lockstep:
+            self.destroy_subscription(self._target_sub)
+            self._target_sub = None
+        if not first:
+            return
         self.get_logger().info(
             f"engaged at the target: NED position {np.round(x_target[0:3], 2).tolist()} m, "
             f"yaw {np.degrees(x_target[8]):.1f} deg, world velocity {np.round(v_world_ned, 2).tolist()} m/s"
@@ -225,6 +234,9 @@ class QuadSimNode(Node):
             self._publish_status_if_counts_changed()
             return
         self.commands_received += 1
+        if self._target_sub is not None and not self.lockstep:
+            self.destroy_subscription(self._target_sub)  # engaged for good: the controller is live
+            self._target_sub = None
         if self.sim_time_ns is None:
             return
         if self.lockstep:
@@ -274,8 +286,12 @@ class QuadSimNode(Node):
             self._check_startup_timeout()
             return
         now_ns = self.get_clock().now().nanoseconds
-        if self.sim_time_ns is None:
+        if self.sim_time_ns is None or self.commands_received == 0:
+            # Nothing integrates before the first command: the platform is held (or carried with
+            # the target, above) and its odometry goes out so the MPC can start.
             self.sim_time_ns = now_ns
+            self._publish_odom()
+            return
         # Integrate in sim_dt steps up to now; a stall longer than 0.5 s is skipped, not replayed.
         if now_ns - self.sim_time_ns > 500_000_000:
             self.sim_time_ns = now_ns - self.dt_ns
