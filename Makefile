@@ -4,6 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.q2p-installed
+PIP_VERSION := 26.3
 PACKAGES := $(sort $(wildcard src/q2p_*))
 
 # DDS discovery never leaves this host; each run picks its own ROS_DOMAIN_ID (tests and launcher).
@@ -16,6 +17,9 @@ export PYTHONDONTWRITEBYTECODE := 1
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@# A pip new enough for PEP 660 editable installs: an older one falls back to `setup.py develop`,
+	@# which honours setup.cfg's [develop] script_dir and puts the executables outside .venv/bin.
+	$(PY) -m pip install -q --disable-pip-version-check pip==$(PIP_VERSION)
 	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
 		$(foreach p,$(PACKAGES),-e $(p))
