@@ -45,6 +45,12 @@ PARAMS = [
     Param("flight_log_start_s", 0.0, "log time replayed at engagement [s]", 0.0, 1e6),
     Param("flight_log_end_s", -1.0, "last log time replayed, -1 = end of the log [s] (ALFA powered part: 116)", -1.0, 1e6),
     Param("flight_log_attitude", "data", "attitude of the replay: logged, or from the velocity", choices=("data", "velocity")),
+    Param(
+        "flight_log_fit",
+        "smooth",
+        "flight-log reference: least-squares fit of positions and velocities, or the interpolating Hermite spline",
+        choices=("smooth", "hermite"),
+    ),
     Param("rate_hz", 120.0, "target step and odometry rate [Hz] (JSBSim dt = 1/rate)", 1.0, 1000.0),
     Param("horizon_s", 1.0, "prediction horizon T [s]", 0.01, 30.0),
     Param("reference_nodes", 20, "N: the reference has N+1 states at spacing T/N", 1, 1000),
@@ -129,7 +135,9 @@ class TargetModelNode(Node):
         try:
             log = load_flight_log(p["flight_log_path"], p["flight_log_format"])
             end = None if p["flight_log_end_s"] < 0 else p["flight_log_end_s"]
-            trajectory = FlightLogTrajectory(log, p["flight_log_start_s"], end, p["flight_log_attitude"])
+            trajectory = FlightLogTrajectory(
+                log, p["flight_log_start_s"], end, p["flight_log_attitude"], fit=p["flight_log_fit"]
+            )
         except (OSError, ValueError) as exc:
             raise ParameterError(f"parameter 'flight_log_path' = {p['flight_log_path']!r}: {exc}") from exc
         return FlightLogTarget(trajectory, self.dt_s)
