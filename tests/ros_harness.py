@@ -10,10 +10,8 @@
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -21,20 +19,10 @@ from collections import defaultdict
 from pathlib import Path
 
 import yaml
+from q2p_bringup.supervisor import executable_path  # the launcher's lookup, so tests start what it starts
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO / "config"
-
-
-def executable_path(name: str) -> str:
-    """The venv's console script for an executable (the package's setup.py entry point)."""
-    candidate = Path(sys.executable).parent / name
-    if candidate.exists():
-        return str(candidate)
-    found = shutil.which(name)
-    if not found:
-        raise FileNotFoundError(f"executable {name!r} is not installed; run `make setup`")
-    return found
 
 
 class NodeProcess:
