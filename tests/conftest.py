@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from q2p_msgs_py.ros_env import DomainLease, localhost_ros_env
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
-DATA_DIR = SHARED / "data"
+REPO = Path(__file__).resolve().parents[1]
+DATA_DIR = REPO / "data"  # shipped with the repository (data/README.md)
 ALFA_DIR = DATA_DIR / "alfa-carbonz-2018-07-18-15-53-31"
 
 # Set before any test imports rclpy: the whole session is on loopback in a domain of its own.
@@ -42,5 +42,5 @@ def ros_env():
 @pytest.fixture(scope="session")
 def alfa_dir() -> Path:
     if not ALFA_DIR.is_dir():
-        raise FileNotFoundError(f"the ALFA flight is expected in {ALFA_DIR} (../shared/data beside the repo)")
+        raise FileNotFoundError(f"the ALFA flight is expected in {ALFA_DIR} (the repository's data/)")
     return ALFA_DIR

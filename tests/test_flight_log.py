@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import gzip
+import shutil
+
 import numpy as np
 import pytest
 from q2p_target_model.flight_log import (
@@ -9,6 +12,7 @@ from q2p_target_model.flight_log import (
     FlightLog,
     FlightLogTrajectory,
     Placement,
+    open_data_file,
     read_alfa,
     read_q2p_csv,
     write_q2p_csv,
@@ -95,6 +99,41 @@ def test_bad_csv_is_rejected(tmp_path, text):
     path.write_text(text)
     with pytest.raises(ValueError):
         read_q2p_csv(path)
+
+
+def test_a_gzip_data_file_reads_as_the_plain_one(tmp_path):
+    """X.csv and X.csv.gz give the same log; a directory holding only X.csv.gz serves X.csv."""
+    log = _circle_log()
+    plain = tmp_path / "plain" / "circle.csv"
+    plain.parent.mkdir()
+    write_q2p_csv(log, plain)
+    packed_dir = tmp_path / "packed"
+    packed_dir.mkdir()
+    with open(plain, "rb") as src, gzip.open(packed_dir / "circle.csv.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    for path in (packed_dir / "circle.csv.gz", packed_dir / "circle.csv"):
+        with open_data_file(path) as handle:
+            assert handle.read() == plain.read_bytes().decode()  # byte for byte (csv ends lines in \r\n)
+        back = read_q2p_csv(path)
+        np.testing.assert_array_equal(back.position_enu_m, read_q2p_csv(plain).position_enu_m)
+    # The plain file wins when both are there (a user's edited copy, say).
+    (packed_dir / "circle.csv").write_text("time_s\n")
+    with open_data_file(packed_dir / "circle.csv") as handle:
+        assert handle.read() == "time_s\n"
+    with pytest.raises(FileNotFoundError, match=r"missing\.csv\.gz"):
+        open_data_file(packed_dir / "missing.csv")
+
+
+def test_alfa_reads_the_same_from_plain_and_compressed_files(alfa_dir, tmp_path):
+    plain_dir = tmp_path / "alfa"
+    plain_dir.mkdir()
+    for name in ("mavros-local_position-odom.csv", "mavros-nav_info-velocity.csv"):
+        with open_data_file(alfa_dir / name) as src, open(plain_dir / name, "w", newline="") as dst:
+            shutil.copyfileobj(src, dst)
+    a, b = read_alfa(alfa_dir), read_alfa(plain_dir)
+    np.testing.assert_array_equal(a.time_s, b.time_s)
+    np.testing.assert_array_equal(a.position_enu_m, b.position_enu_m)
+    np.testing.assert_array_equal(a.stream_velocity_enu_mps, b.stream_velocity_enu_mps)
 
 
 @pytest.fixture(scope="module")

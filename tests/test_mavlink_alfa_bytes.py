@@ -15,6 +15,7 @@ from q2p_mavlink_bridge.telemetry import (
     attitude_from_attitude_msg,
     state_from_local_position,
 )
+from q2p_target_model.flight_log import open_data_file
 
 from q2p_msgs_py import convert
 
@@ -22,8 +23,8 @@ HEADER_FIELDS = 14  # columns before the payload64 words
 
 
 def rebuild_frames(path):
-    """(receive stamp ns, frame bytes) per row, as the data README says."""
-    with open(path, newline="") as handle:
+    """(receive stamp ns, frame bytes) per row, as the data README says (plain or .gz)."""
+    with open_data_file(path) as handle:
         reader = csv.reader(handle)
         header = next(reader)
         col = {name: i for i, name in enumerate(header[:HEADER_FIELDS])}
@@ -44,7 +45,7 @@ def rebuild_frames(path):
 
 
 def read_odometry(path):
-    with open(path, newline="") as handle:
+    with open_data_file(path) as handle:
         for row in csv.DictReader(handle):
             p = [float(row[f"field.pose.pose.position.{k}"]) for k in "xyz"]
             q = [float(row[f"field.pose.pose.orientation.{k}"]) for k in "wxyz"]

@@ -33,12 +33,17 @@ mavros-local_position-odom.csv gives 4 Hz ENU positions and the ENU/FLU attitude
 twist is body FLU and is not used); mavros-nav_info-velocity.csv gives 19 Hz measured NED velocities,
 interpolated linearly to the position times for the per-row velocity, and kept whole as the velocity
 stream the smoothing fit uses. Time 0 is the first odometry stamp; the
-carbonZ 2018-07-18-15-53-31 flight is powered from 0 to 116 s (engine failure after that).
+carbonZ 2018-07-18-15-53-31 flight is powered from 0 to 116 s (engine failure after that). It ships
+in the repository's data/ folder, each file gzip-compressed.
+
+Every data file here is read through `open_data_file`: `X.csv` is read from X.csv, or from
+X.csv.gz when only the compressed file is there, with the same result.
 """
 
 from __future__ import annotations
 
 import csv
+import gzip
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -120,10 +125,32 @@ class FlightLog:
                          None if self.q_enu_flu_wxyz is None else self.q_enu_flu_wxyz[keep], stream_t, stream_v)
 
 
+# --- data files ------------------------------------------------------------------------------
+GZIP_SUFFIX = ".gz"
+
+
+def open_data_file(path):
+    """A text handle (csv-ready: newline="") on the data file `path`, plain or gzip-compressed:
+    X.csv.gz is decompressed; X.csv is X.csv if it exists, else X.csv.gz (the repository ships
+    its logs compressed; a user's own may be either)."""
+    path = Path(path)
+    if path.suffix != GZIP_SUFFIX and not path.exists():
+        packed = path.with_name(path.name + GZIP_SUFFIX)
+        if packed.exists():
+            path = packed
+        else:
+            raise FileNotFoundError(f"no data file {path} (nor {packed.name})")
+    if path.suffix == GZIP_SUFFIX:
+        return gzip.open(path, "rt", newline="", encoding="utf-8")
+    return open(path, newline="", encoding="utf-8")
+
+
 # --- q2p CSV --------------------------------------------------------------------------------
 def read_q2p_csv(path) -> FlightLog:
     path = Path(path)
-    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    with open_data_file(path) as handle:
+        text = handle.read()
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     reader = csv.reader(lines)
     header = [h.strip() for h in next(reader)]
     # An empty cell is NaN here: only velocity-only rows may have them (checked below).
@@ -177,7 +204,8 @@ def write_q2p_csv(log: FlightLog, path, comment: str = "") -> None:
 
 # --- ALFA -----------------------------------------------------------------------------------
 def _read_columns(path: Path, names) -> np.ndarray:
-    with open(path, newline="") as handle:
+    """The named columns of a CSV data file (plain or .gz, see open_data_file) as floats."""
+    with open_data_file(path) as handle:
         reader = csv.reader(handle)
         header = next(reader)
         index = [header.index(n) for n in names]
