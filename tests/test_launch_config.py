@@ -46,6 +46,26 @@ def test_setup_py_installs_profiles_and_scenarios():
     assert '"../../config/*.yaml"' in text and '"../../config/scenarios/*.yaml"' in text
 
 
+def test_setup_py_installs_every_data_file(monkeypatch):
+    """Every file of data/ lands in share/q2p_bringup/data at the same relative place."""
+    import setuptools
+
+    captured = {}
+    monkeypatch.setattr(setuptools, "setup", lambda **kw: captured.update(kw))
+    monkeypatch.chdir(REPO / "src" / "q2p_bringup")
+    exec(compile(Path("setup.py").read_text(), "setup.py", "exec"), {"__name__": "__main__"})
+    installed = {
+        (Path(dst) / Path(src).name).as_posix()
+        for dst, sources in captured["data_files"]
+        for src in sources
+        if dst.startswith("share/q2p_bringup/data")
+    }
+    shipped = {
+        "share/q2p_bringup/" + p.relative_to(REPO).as_posix() for p in (REPO / "data").rglob("*") if p.is_file()
+    }
+    assert shipped and installed == shipped
+
+
 def test_sim_profile_is_data():
     profile = cfg.load_profile("sim")
     assert [p.node_name for p in profile.processes] == ["quad_sim", "mpc", "target_model", "scenario_player"]
@@ -91,11 +111,29 @@ def test_scenarios_say_what_the_issue_asks():
     assert (tm["flight_log_start_s"], tm["flight_log_end_s"]) == (0.0, 116.0)
 
 
-def test_data_dir_is_beside_the_repo_unless_overridden(monkeypatch):
+def test_data_dir_is_the_repos_data_unless_overridden(monkeypatch):
     monkeypatch.delenv(cfg.DATA_DIR_ENV, raising=False)
-    assert cfg.data_dir() == (REPO.parent / "shared" / "data").resolve()
+    assert cfg.data_dir() == REPO / "data"
     monkeypatch.setenv(cfg.DATA_DIR_ENV, "/elsewhere/data")
     assert cfg.data_dir() == Path("/elsewhere/data")
+
+
+def test_installed_data_is_found_without_the_source_tree(tmp_path, monkeypatch):
+    # setup.py installs data/ as <prefix>/share/q2p_bringup/data, beside the config.
+    prefix = tmp_path / "prefix"
+    share = prefix / "share" / "q2p_bringup"
+    (share / "data" / "some-flight").mkdir(parents=True)
+    index = prefix / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    (index / "q2p_bringup").write_text("")
+    monkeypatch.setattr(cfg, "source_repo", lambda: None)
+    monkeypatch.delenv(cfg.DATA_DIR_ENV, raising=False)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(prefix))
+    assert cfg.data_dir() == share / "data"
+    # Nothing installed and no source tree: an error that says what to set.
+    monkeypatch.setattr(cfg, "_share_dir", lambda: None)
+    with pytest.raises(cfg.ConfigError, match=cfg.DATA_DIR_ENV):
+        cfg.data_dir()
 
 
 def test_command_lines_follow_the_mode(tmp_path):

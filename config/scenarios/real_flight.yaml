@@ -5,7 +5,8 @@
 # (q2p_target_model.flight_log / log_fit); measured here, 0-60 s, MPC as in sim.yaml:
 # MSE [0.00015, 0.00011, 0.00012] m^2 (north, east, down), max error 0.11 m; with the former
 # Hermite-spline reference (~1.8 g RMS of spline wiggle) [0.0041, 0.0077, 0.0003].
-# The data stay outside the repo: ${data_dir} is $Q2P_DATA_DIR or ../shared/data beside it.
+# The log ships in data/ (data/alfa-carbonz-2018-07-18-15-53-31/README.md: licence, citation);
+# ${data_dir} is $Q2P_DATA_DIR if set, else the repository's data/ (q2p_bringup.config.data_dir).
 q2p_launch:
   ros__parameters:
     duration_s: 116.0

@@ -1,3 +1,4 @@
+import os
 from glob import glob
 
 from setuptools import find_packages, setup
@@ -15,6 +16,12 @@ setup(
         # an installed launcher finds them without the source tree.
         ("share/" + package_name + "/config", glob("../../config/*.yaml")),
         ("share/" + package_name + "/config/scenarios", glob("../../config/scenarios/*.yaml")),
+        # The flight logs the scenarios name as ${data_dir} (data/README.md), one entry per folder.
+        ("share/" + package_name + "/data", glob("../../data/*.md")),
+        *[
+            ("share/" + package_name + "/data/" + os.path.basename(d), sorted(glob(d + "/*")))
+            for d in sorted(glob("../../data/*")) if os.path.isdir(d)
+        ],
     ],
     include_package_data=True,
     zip_safe=False,

@@ -22,7 +22,7 @@ section for the pseudo-node `q2p_launch` that only the launcher reads (nodes ign
     q2p_launch:
       ros__parameters: {duration_s: 15.0, description: "..."}
 
-String values may contain `${data_dir}` (Q2P_DATA_DIR, or ../shared/data beside the repo),
+String values may contain `${data_dir}` (Q2P_DATA_DIR, else the repository's data/: data_dir()),
 `${config_dir}` and `${free_udp_port}` (one free loopback UDP port per run); the launcher writes
 the resolved files, YAML anchors expanded, into the run directory.
 """
@@ -86,13 +86,20 @@ def config_dir() -> Path:
 
 
 def data_dir() -> Path:
-    """Q2P_DATA_DIR, else ../shared/data beside the repository. Data is never copied into the repo."""
+    """Q2P_DATA_DIR (a user's own logs), else the source tree's data/ (the logs the repository
+    ships), else the installed share/q2p_bringup/data."""
     if os.environ.get(DATA_DIR_ENV):
         return Path(os.environ[DATA_DIR_ENV]).resolve()
     repo = source_repo()
-    if repo is not None:
-        return (repo.parent / "shared" / "data").resolve()
-    raise ConfigError(f"set {DATA_DIR_ENV} to the directory holding the flight logs")
+    if repo is not None and (repo / "data").is_dir():
+        return repo / "data"
+    share = _share_dir()
+    if share is not None and (share / "data").is_dir():
+        return share / "data"
+    raise ConfigError(
+        f"no data directory: set {DATA_DIR_ENV} to the directory holding the flight logs, run from "
+        f"the source tree, or install {PACKAGE}"
+    )
 
 
 PROFILES_FILE = "profiles.yaml"
