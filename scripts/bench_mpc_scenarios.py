@@ -42,7 +42,7 @@ def _fly(x8, policy, duration_s: float) -> SampledTrajectory:
 
 def engagement_state(x_target_ned: np.ndarray, offset_ned_m=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The platform spawned at the target's position (plus an offset), heading and world velocity,
-    level (DESIGN.md, the mimicry frame)."""
+    level (docs/architecture.md, "State, frames, units": the mimicry frame)."""
     v_ned = frames.velocity_world_from_state_ned(x_target_ned)
     return level_state_from_world_velocity(np.asarray(x_target_ned[:3]) + offset_ned_m, x_target_ned[8], v_ned)
 

@@ -15,7 +15,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
-# DESIGN.md, "Packages": what `ros2 run` must find.
+# docs/architecture.md, "Packages": what `ros2 run` must find.
 EXECUTABLES = {
     "q2p_target_model": ["target_model_node", "scenario_player"],
     "q2p_mpc_node": ["mpc_node"],

@@ -1,6 +1,6 @@
 """Fault handling around any Solver: the command is always finite and within [0, 1].
 
-Order of fallbacks (DESIGN.md, "Bad input and faults"): the solver's plan; if the solve failed,
+Order of fallbacks (docs/architecture.md, "Bad input and faults"): the solver's plan; if the solve failed,
 raised, or returned something non-finite, the last good plan shifted by the control steps elapsed
 since it was computed (while it still has points left); then hover thrust.
 """

@@ -1,4 +1,4 @@
-"""The q2p interface contract (DESIGN.md): topic names, message types, QoS, joint names, frame ids,
+"""The q2p interface contract (docs/architecture.md): topic names, message types, QoS, joint names, frame ids,
 and the conversions between messages and the cores' numeric NED/FRD vectors.
 
 - contract: names, types, QoS (no ROS import until a message class is asked for)

@@ -1,4 +1,4 @@
-"""The topic contract of DESIGN.md in one place: names, types, QoS, joint names, frame ids.
+"""The topic contract (docs/architecture.md) in one place: names, types, QoS, joint names, frame ids.
 
 No node spells a topic name or a joint name; they import them from here. Message classes are
 imported lazily by `Topic.msg_type` so this module loads without ROS (the launcher's report code and

@@ -1,6 +1,6 @@
 """Messages <-> numeric arrays, the only place where q2p messages are built or read.
 
-Conventions on the wire (DESIGN.md, "State, frames, units"):
+Conventions on the wire (docs/architecture.md, "State, frames, units"):
 - Odometry: pose in `map` (ENU), twist in the child frame (body FLU), as REP-105 says.
 - A state trajectory (MultiDOFJointTrajectory) has one joint, the body; per point
   transforms[0] = ENU position and ENU<-FLU attitude, velocities[0] = body FLU linear velocity and

@@ -1,6 +1,6 @@
 """Rejection of bad input at a node boundary: one exception type naming the field, and a counter.
 
-No ROS import. The DESIGN's policy: a bad message is rejected with one clear log line (once per
+No ROS import. The policy (docs/architecture.md, "Bad input and faults"): a bad message is rejected with one clear log line (once per
 kind, so a flood of NaNs does not flood the log) and a counter in the node's status; the node keeps
 its last good input and goes on.
 """
