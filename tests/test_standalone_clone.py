@@ -85,7 +85,7 @@ def clone(tmp_path_factory) -> Path:
     dest = alone / "q2p"
     env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
     subprocess.run(["git", "clone", "--quiet", str(REPO), str(dest)], check=True, env=env, timeout=120)
-    assert [p.name for p in alone.iterdir()] == ["q2p"]  # nothing beside it: no ../shared
+    assert [p.name for p in alone.iterdir()] == ["q2p"]  # nothing beside it
     return dest
 
 
@@ -137,12 +137,10 @@ def test_the_real_flight_log_is_found_and_loads_in_every_profile(clone, resolved
     assert resolved["real_flight_log"]["duration_s"] == pytest.approx(132.0, abs=2.0)
 
 
-def test_nothing_tracked_reads_outside_the_repository(clone):
-    """No product code, test, config or script names the old sibling folder."""
-    sibling = ".." + "/shared"  # split so this file does not match itself
-    proc = subprocess.run(
-        ["git", "grep", "-n", "-F", sibling, "--", "src", "tests", "config", "scripts", "Makefile", "README.md",
-         "docs"],
-        cwd=clone, capture_output=True, text=True,
-    )
+def test_nothing_tracked_names_the_old_sibling_folder(clone):
+    """No tracked text (code, tests, config, docs) names the sibling folder where the data and design
+    used to be: a user of the repository does not have it."""
+    patterns = [".." + "/shared", "/work" + "/shared"]  # split so this file does not match itself
+    args = [arg for p in patterns for arg in ("-e", p)]
+    proc = subprocess.run(["git", "grep", "-n", "-I", "-F", *args], cwd=clone, capture_output=True, text=True)
     assert proc.returncode == 1, proc.stdout  # git grep: 1 = no match

@@ -2,7 +2,8 @@
 <!--
   Skywalker X8 flying wing for JSBSim, written for q2p from the published model of
   Gryte et al., "Aerodynamic modeling of the Skywalker X8 fixed-wing UAV", ICUAS 2018
-  (numbers: /work/shared/reference/x8-skywalker-model.md). Not derived from the public JSBSim X8 file.
+  (numbers: the authors' repository krisgry/x8, x8_param.mat and forces.m). Not derived from the
+  public JSBSim X8 file.
 
   Conventions
   - Body axes FRD, the aerodynamic reference point and the CG both at the structural origin
