@@ -67,8 +67,11 @@ for profile_name in cfg.list_profiles(cfg_dir):
 from q2p_target_model.flight_log import load_flight_log
 real = cfg.merged_node_params(cfg.load_profile("sim", cfg_dir), cfg.load_scenario("real_flight", cfg_dir))
 tm = real["target_model"]
-log = load_flight_log(cfg.substitute(tm["flight_log_path"], subs, "flight_log_path"), tm["flight_log_format"])
-out["real_flight_log"] = {"samples": int(len(log.time_s)), "duration_s": float(log.duration_s)}
+try:
+    log = load_flight_log(cfg.substitute(tm["flight_log_path"], subs, "flight_log_path"), tm["flight_log_format"])
+    out["real_flight_log"] = {"samples": int(len(log.time_s)), "duration_s": float(log.duration_s)}
+except (OSError, ValueError) as exc:  # reported by the test that needs it, after the path checks
+    out["real_flight_log"] = {"error": f"{type(exc).__name__}: {exc}"}
 print(json.dumps(out))
 """
 
@@ -133,6 +136,7 @@ def test_the_real_flight_log_is_found_and_loads_in_every_profile(clone, resolved
         assert log_paths[0]["raw"].startswith("${data_dir}/")
         assert Path(log_paths[0]["resolved"]).resolve() == expected
     # The whole 132 s flight at 4 Hz odometry (544 samples), read from the shipped .csv.gz files.
+    assert "error" not in resolved["real_flight_log"], resolved["real_flight_log"]
     assert resolved["real_flight_log"]["samples"] == 544
     assert resolved["real_flight_log"]["duration_s"] == pytest.approx(132.0, abs=2.0)
 
