@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import pytest
 import yaml
+from q2p_mavlink_bridge.px4_like import Px4LikeConfig
 from q2p_mavlink_bridge.thrust_map import ThrustMap
+from q2p_quad_sim.params import QuadParams, vehicle_params
 from ros_harness import CONFIG_DIR
 
 from q2p_mavlink_bridge import node as bridge_node
@@ -27,6 +29,32 @@ def test_profile_names_only_declared_parameters(profile):
             assert type(value) is type(declared[key].default), f"{profile}: {node_name}.{key} type"
             values[key] = value
         module.config_from_values(values)  # raises ParameterError on a bad combination
+
+
+@pytest.mark.parametrize("node_name", sorted(NODES))
+def test_bridge_nodes_declare_exactly_the_vehicle_list(node_name):
+    vehicle = vehicle_params()
+    names = {p.name for p in vehicle}
+    assert [p for p in NODES[node_name].PARAMS if p.name in names] == vehicle
+    names_declared = [p.name for p in NODES[node_name].PARAMS]
+    assert len(names_declared) == len(set(names_declared)), "a parameter declared twice"
+
+
+def test_px4_like_parameters_are_the_config_with_its_defaults():
+    """px4_like_vehicle's parameters come from Px4LikeConfig: their defaults build the default config
+    (the ENU start state converted back to NED), and a changed value reaches the config."""
+    values = {p.name: p.default for p in px4_like_node.PARAMS}
+    assert px4_like_node.config_from_values(values) == Px4LikeConfig()
+    assert QuadParams.from_values(values) == QuadParams()
+    values.update(rate_gain_per_s=12.0, initial_position_enu_m=[1.0, 2.0, 3.0], initial_yaw_enu_rad=0.0,
+                  ground_altitude_m=5.0)
+    config = px4_like_node.config_from_values(values)
+    assert config.rate_gain_per_s == 12.0
+    assert config.initial_position_ned == (2.0, 1.0, -3.0)
+    assert config.initial_yaw_rad == pytest.approx(0.5 * 3.141592653589793)  # ENU east = NED yaw 90 deg
+    assert config.ground_down_m == -5.0
+    declared = {p.name: p for p in px4_like_node.PARAMS}
+    assert declared["sim_dt_s"].min == 0.0005 and declared["offboard_loss_mode"].choices
 
 
 def test_thrust_map_anchors_hover_and_scales():

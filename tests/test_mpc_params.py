@@ -8,11 +8,44 @@ import dataclasses
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.node import NODE_PARAMS, config_params, vehicle_params
 from q2p_quad_sim.params import QuadParams
+from q2p_quad_sim.params import vehicle_params as the_vehicle_params
 
 
 def test_every_config_and_vehicle_field_is_a_parameter():
     assert [p.name for p in config_params()] == [f.name for f in dataclasses.fields(MpcConfig)]
     assert {p.name for p in vehicle_params()} == {f.name for f in dataclasses.fields(QuadParams)}
+
+
+def test_the_mpc_and_quad_sim_declare_exactly_the_vehicle_list(monkeypatch):
+    """Both nodes declare the vehicle's own list (q2p_quad_sim.params.vehicle_params), not a copy:
+    the declared lists are recorded without starting ROS."""
+    from q2p_mpc_node import node as mpc_node
+    from q2p_quad_sim import node as sim_node
+
+    declared = {}
+
+    class Stop(Exception):
+        pass
+
+    def record(name):
+        def declare(node, params):
+            declared[name] = list(params)
+            raise Stop
+
+        return declare
+
+    monkeypatch.setattr(mpc_node, "declare_parameters", record("mpc"))
+    monkeypatch.setattr(sim_node, "declare_parameters", record("quad_sim"))
+    for cls in (mpc_node.MpcNode, sim_node.QuadSimNode):
+        monkeypatch.setattr(cls.__mro__[1], "__init__", lambda self, *a, **k: None)
+        try:
+            cls()
+        except Stop:
+            pass
+    vehicle = the_vehicle_params()
+    for name in ("mpc", "quad_sim"):
+        names = {p.name for p in vehicle}
+        assert [p for p in declared[name] if p.name in names] == vehicle, name
 
 
 def test_defaults_are_inside_their_ranges_and_choices():

@@ -283,12 +283,20 @@ def test_casadi_step_is_the_integrator_over_dt():
     assert np.max(np.abs(np.array(step(x0, u0)).ravel() - expected)) < 1e-11
 
 
-def test_field_info_covers_every_field_and_yaml_loads(tmp_path):
+def test_vehicle_params_cover_every_field_and_yaml_loads(tmp_path):
     import dataclasses
 
-    from q2p_quad_sim.params import FIELD_INFO
+    from q2p_quad_sim.params import vehicle_params
 
-    assert set(FIELD_INFO) == {f.name for f in dataclasses.fields(QuadParams)}
+    params = vehicle_params()
+    assert [p.name for p in params] == [f.name for f in dataclasses.fields(QuadParams)]
+    assert all(p.description for p in params)
+    assert QuadParams.from_values({p.name: p.default for p in params}) == QuadParams()
+    for p in params:
+        if p.min is not None:
+            assert p.min <= p.default <= p.max, p.name
+    heavy = QuadParams(mass_kg=3.0)
+    assert {p.name: p.default for p in vehicle_params(heavy)}["mass_kg"] == 3.0
     flat = tmp_path / "flat.yaml"
     flat.write_text("mass_kg: 1.5\nlinear_drag_n_per_mps: [0.3, 0.3, 0.5]\n")
     assert QuadParams.from_yaml(flat) == QuadParams(mass_kg=1.5, linear_drag_n_per_mps=(0.3, 0.3, 0.5))

@@ -16,6 +16,7 @@ import time
 
 from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, steady_clock
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_quad_sim.params import QuadParams, vehicle_params
 from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert
@@ -26,7 +27,6 @@ from .failsafe import FailsafeConfig
 from .mavlink_io import ConnectionStringError, MavlinkLink, open_transport
 from .px4_modes import FAILSAFE_MODES
 from .thrust_map import THRUST_MAP_KINDS, ThrustMap
-from .vehicle_params import quad_from_values, vehicle_params
 
 EXIT_NO_AUTOPILOT = 3
 
@@ -79,7 +79,7 @@ PARAMS = [
 
 
 def config_from_values(v: dict) -> BridgeConfig:
-    quad = quad_from_values(v)
+    quad = QuadParams.from_values(v)
     try:
         return BridgeConfig(
             system_id=v["system_id"], component_id=v["component_id"],

@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from q2p_msgs_py.params import param_field
 from q2p_quad_sim.dynamics import numeric_dynamics, rk4_step
 from q2p_quad_sim.params import QuadParams
 
@@ -52,27 +53,45 @@ LAND_SINK_RATE_MPS = 0.7  # PX4's MPC_LAND_SPEED default
 
 @dataclass
 class Px4LikeConfig:
-    system_id: int = 1
-    component_id: int = 1
-    sim_dt_s: float = 0.004  # 250 Hz, PX4's default rate-loop rate on most boards
-    telemetry_rate_hz: float = 50.0
-    stream_odometry: bool = True  # False rehearses the LOCAL_POSITION_NED + attitude path
-    offboard_stream_required_s: float = 1.0
-    setpoint_gap_s: float = 0.5  # PX4 counts the offboard signal lost under 2 Hz
-    offboard_loss_timeout_s: float = 1.0  # COM_OF_LOSS_T
-    offboard_loss_mode: str = "position"  # COM_OBL_RC_ACT default: position mode
-    rate_gain_per_s: float = 30.0
-    rate_integral_per_s2: float = 10.0
-    attitude_gain_per_s: float = 6.5  # MC_ROLL_P / MC_PITCH_P default
-    max_rate_radps: float = 3.8  # about MC_ROLLRATE_MAX 220 deg/s
-    motor_time_constant_s: float = 0.02  # first-order motor lag; 0 = none
+    # The fields with a param_field are px4_like_vehicle's ROS parameters as they are (the node adds
+    # the link and the start state in map ENU): name, default, description and range live here once.
+    system_id: int = param_field(1, "the vehicle's MAVLink system id", 1, 255)
+    component_id: int = param_field(1, "the vehicle's MAVLink component id (1 = autopilot)", 1, 255)
+    # 250 Hz, PX4's default rate-loop rate on most boards
+    sim_dt_s: float = param_field(0.004, "physics and rate-loop step [s]", 0.0005, 0.05)
+    telemetry_rate_hz: float = param_field(
+        50.0, "default ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED rate [Hz]", 1.0, 500.0
+    )
+    # False rehearses the LOCAL_POSITION_NED + attitude path
+    stream_odometry: bool = param_field(
+        True, "send ODOMETRY (false: only LOCAL_POSITION_NED + ATTITUDE_QUATERNION)"
+    )
+    offboard_stream_required_s: float = param_field(
+        1.0, "setpoints needed before OFFBOARD is accepted [s]", 0.0, 60.0
+    )
+    # PX4 counts the offboard signal lost under 2 Hz
+    setpoint_gap_s: float = param_field(0.5, "a longer gap restarts the setpoint stream count [s]", 0.01, 10.0)
+    offboard_loss_timeout_s: float = param_field(
+        1.0, "COM_OF_LOSS_T: setpoints stopped this long -> leave OFFBOARD [s]", 0.05, 60.0
+    )
+    # COM_OBL_RC_ACT default: position mode
+    offboard_loss_mode: str = param_field(
+        "position", "mode after an offboard loss (COM_OBL_RC_ACT)", choices=tuple(modes.FAILSAFE_MODES)
+    )
+    rate_gain_per_s: float = param_field(30.0, "rate-loop proportional gain [1/s]", 1.0, 500.0)
+    rate_integral_per_s2: float = param_field(10.0, "rate-loop integral gain [1/s^2]", 0.0, 1000.0)
+    # MC_ROLL_P / MC_PITCH_P default
+    attitude_gain_per_s: float = param_field(6.5, "attitude-loop gain [1/s] (MC_ROLL_P)", 0.1, 50.0)
+    # about MC_ROLLRATE_MAX 220 deg/s
+    max_rate_radps: float = param_field(3.8, "body-rate limit [rad/s]", 0.1, 20.0)
+    motor_time_constant_s: float = param_field(0.02, "first-order motor lag [s], 0 = none", 0.0, 1.0)
     initial_position_ned: tuple = (0.0, 0.0, -30.0)
     initial_yaw_rad: float = 0.0
     # Non-zero: the vehicle starts carried at this world velocity (constant, level) until released,
     # so a target that engages from the platform's first odometry starts flying alongside it.
     initial_velocity_ned: tuple = (0.0, 0.0, 0.0)
-    start_armed: bool = False
-    initial_mode: str = "hold"  # a key of px4_modes.FAILSAFE_MODES
+    start_armed: bool = param_field(False, "start armed (else disarmed, standing still where it is)")
+    initial_mode: str = param_field("hold", "mode at start", choices=tuple(modes.FAILSAFE_MODES))
     ground_down_m: float = 0.0  # the ground, NED down; below it the vehicle cannot go
 
     def __post_init__(self):

@@ -16,42 +16,34 @@ import threading
 import time
 
 from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node
+from q2p_msgs_py.params import dataclass_param_names, dataclass_params
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_quad_sim.params import QuadParams, vehicle_params
 from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert, frames
 
 from .mavlink_io import ConnectionStringError, MavlinkLink, open_transport
 from .px4_like import Px4LikeConfig, Px4LikeVehicle
-from .px4_modes import FAILSAFE_MODES
-from .vehicle_params import quad_from_values, vehicle_params
 
+_DEFAULTS = Px4LikeConfig()
+
+
+def _enu(vector_ned) -> list[float]:
+    return [float(c) + 0.0 for c in frames.ned_to_enu_vector(vector_ned)]  # + 0.0: no -0.0 default
+
+
+# Px4LikeConfig's own parameters (its defaults, descriptions and ranges), and the start state in
+# map ENU as every other node takes it (defaults: Px4LikeConfig's NED ones, converted).
 PARAMS = [
     Param("connection", "udpout:127.0.0.1:14540", "MAVLink link (loopback only): udpout/udpin:127.0.0.1:PORT"),
-    Param("system_id", 1, "the vehicle's MAVLink system id", 1, 255),
-    Param("component_id", 1, "the vehicle's MAVLink component id (1 = autopilot)", 1, 255),
-    Param("sim_dt_s", 0.004, "physics and rate-loop step [s]", 0.0005, 0.05),
-    Param("telemetry_rate_hz", 50.0, "default ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED rate [Hz]",
-          1.0, 500.0),
-    Param("stream_odometry", True, "send ODOMETRY (false: only LOCAL_POSITION_NED + ATTITUDE_QUATERNION)"),
-    Param("offboard_stream_required_s", 1.0, "setpoints needed before OFFBOARD is accepted [s]", 0.0, 60.0),
-    Param("setpoint_gap_s", 0.5, "a longer gap restarts the setpoint stream count [s]", 0.01, 10.0),
-    Param("offboard_loss_timeout_s", 1.0, "COM_OF_LOSS_T: setpoints stopped this long -> leave OFFBOARD [s]",
-          0.05, 60.0),
-    Param("offboard_loss_mode", "position", "mode after an offboard loss (COM_OBL_RC_ACT)",
-          choices=tuple(FAILSAFE_MODES)),
-    Param("rate_gain_per_s", 30.0, "rate-loop proportional gain [1/s]", 1.0, 500.0),
-    Param("rate_integral_per_s2", 10.0, "rate-loop integral gain [1/s^2]", 0.0, 1000.0),
-    Param("attitude_gain_per_s", 6.5, "attitude-loop gain [1/s] (MC_ROLL_P)", 0.1, 50.0),
-    Param("max_rate_radps", 3.8, "body-rate limit [rad/s]", 0.1, 20.0),
-    Param("motor_time_constant_s", 0.02, "first-order motor lag [s], 0 = none", 0.0, 1.0),
-    Param("initial_position_enu_m", [0.0, 0.0, 30.0], "start position in map ENU [m]"),
-    Param("initial_yaw_enu_rad", 1.5707963267948966, "start heading, ENU yaw [rad] (pi/2 = north)", -7.0, 7.0),
-    Param("initial_velocity_enu_mps", [0.0, 0.0, 0.0],
+    *dataclass_params(_DEFAULTS),
+    Param("initial_position_enu_m", _enu(_DEFAULTS.initial_position_ned), "start position in map ENU [m]"),
+    Param("initial_yaw_enu_rad", float(frames.euler_ned_frd_to_enu_flu(0.0, 0.0, _DEFAULTS.initial_yaw_rad)[2]),
+          "start heading, ENU yaw [rad] (pi/2 = north)", -7.0, 7.0),
+    Param("initial_velocity_enu_mps", _enu(_DEFAULTS.initial_velocity_ned),
           "start velocity in map ENU [m/s]; non-zero: carried at it (level) until released"),
-    Param("start_armed", False, "start armed (else disarmed, standing still where it is)"),
-    Param("initial_mode", "hold", "mode at start", choices=tuple(FAILSAFE_MODES)),
-    Param("ground_altitude_m", 0.0, "ENU height of the ground [m]", -1000.0, 10000.0),
+    Param("ground_altitude_m", -_DEFAULTS.ground_down_m + 0.0, "ENU height of the ground [m]", -1000.0, 10000.0),
     Param("follow_target_until_offboard", False,
           "carry the vehicle with /q2p/target/odom (position, heading, velocity) until armed in OFFBOARD"),
 ] + vehicle_params()
@@ -63,20 +55,13 @@ def config_from_values(v: dict) -> Px4LikeConfig:
     if len(v["initial_velocity_enu_mps"]) != 3:
         raise ParameterError("parameter 'initial_velocity_enu_mps' needs 3 values (east, north, up)")
     p_ned = frames.enu_to_ned_position(v["initial_position_enu_m"])
-    v_ned = frames.enu_to_ned_position(v["initial_velocity_enu_mps"])
+    v_ned = frames.enu_to_ned_vector(v["initial_velocity_enu_mps"])
     _, _, yaw_ned = frames.euler_enu_flu_to_ned_frd(0.0, 0.0, v["initial_yaw_enu_rad"])
     try:
         return Px4LikeConfig(
-            system_id=v["system_id"], component_id=v["component_id"], sim_dt_s=v["sim_dt_s"],
-            telemetry_rate_hz=v["telemetry_rate_hz"], stream_odometry=v["stream_odometry"],
-            offboard_stream_required_s=v["offboard_stream_required_s"], setpoint_gap_s=v["setpoint_gap_s"],
-            offboard_loss_timeout_s=v["offboard_loss_timeout_s"], offboard_loss_mode=v["offboard_loss_mode"],
-            rate_gain_per_s=v["rate_gain_per_s"], rate_integral_per_s2=v["rate_integral_per_s2"],
-            attitude_gain_per_s=v["attitude_gain_per_s"], max_rate_radps=v["max_rate_radps"],
-            motor_time_constant_s=v["motor_time_constant_s"],
+            **{name: v[name] for name in dataclass_param_names(Px4LikeConfig)},
             initial_position_ned=tuple(float(c) for c in p_ned), initial_yaw_rad=float(yaw_ned),
             initial_velocity_ned=tuple(float(c) for c in v_ned),
-            start_armed=v["start_armed"], initial_mode=v["initial_mode"],
             ground_down_m=-float(v["ground_altitude_m"]),
         )
     except ValueError as exc:
@@ -87,7 +72,7 @@ class Px4LikeNode(Node):
     def __init__(self):
         super().__init__("px4_like_vehicle")
         v = declare_parameters(self, PARAMS)
-        self.vehicle = Px4LikeVehicle(config_from_values(v), quad_from_values(v))
+        self.vehicle = Px4LikeVehicle(config_from_values(v), QuadParams.from_values(v))
         try:
             transport = open_transport(v["connection"], allow_remote=False)
         except (ConnectionStringError, OSError) as exc:

@@ -28,7 +28,7 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from q2p_quad_sim.params import FIELD_INFO, QuadParams
+from q2p_quad_sim.params import QuadParams, vehicle_params
 from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert
@@ -84,23 +84,19 @@ def config_params(defaults: MpcConfig | None = None) -> list[Param]:
     ]
 
 
-def vehicle_params(defaults: QuadParams | None = None) -> list[Param]:
-    """The MPC's model of the vehicle: the same names as quad_sim's, so one YAML block feeds both."""
-    values = (defaults or QuadParams()).to_dict()
-    return [Param(name, values[name], f"MPC model: {desc}", lo, hi) for name, (desc, lo, hi) in FIELD_INFO.items()]
-
-
 class MpcNode(Node):
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        config_list, vehicle_list = config_params(), vehicle_params()
-        values = declare_parameters(self, config_list + vehicle_list + NODE_PARAMS)
+        # The MPC's model of the vehicle: the vehicle's own list, the same names as quad_sim's, so one
+        # YAML block feeds both.
+        config_list = config_params()
+        values = declare_parameters(self, config_list + vehicle_params() + NODE_PARAMS)
         try:
             self.config = MpcConfig.from_mapping({p.name: values[p.name] for p in config_list})
         except ValueError as exc:
             raise ParameterError(f"MPC parameters: {exc}") from exc
         try:
-            self.params = QuadParams.from_mapping({p.name: values[p.name] for p in vehicle_list})
+            self.params = QuadParams.from_values(values)
         except ValueError as exc:
             raise ParameterError(f"vehicle parameters: {exc}") from exc
         if len(self.config.state_weights) != 12:

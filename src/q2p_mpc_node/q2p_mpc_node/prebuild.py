@@ -31,9 +31,8 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     values = _ros_parameters(argv[0]) if argv else {}
     config_keys = set(MpcConfig().to_dict())
-    vehicle_keys = set(QuadParams().to_dict())
     config = MpcConfig.from_mapping({k: v for k, v in values.items() if k in config_keys})
-    params = QuadParams.from_mapping({k: v for k, v in values.items() if k in vehicle_keys})
+    params = QuadParams.from_values(values)
     started = time.perf_counter()
     make_solver(config, params)
     print(f"mpc problem ({config.solver}, N={config.nodes}): {codegen.last_outcome or 'no codegen'} "

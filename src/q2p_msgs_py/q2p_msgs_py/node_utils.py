@@ -9,7 +9,6 @@ from __future__ import annotations
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -18,26 +17,14 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-
-class ParameterError(ValueError):
-    pass
-
-
-@dataclass(frozen=True)
-class Param:
-    """One declared parameter: name, default (its type is the parameter's), description, range."""
-
-    name: str
-    default: Any
-    description: str
-    min: float | None = None
-    max: float | None = None
-    choices: Sequence[str] | None = None
+# Param and ParameterError live in the ROS-free params module; re-exported for the nodes.
+from .params import Param, ParameterError, check_value  # noqa: F401
 
 
 def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
     """Declares each parameter with a descriptor and returns {name: value}, checked against its
-    range and choices (ROS checks ranges on set; we check the start-up values too)."""
+    range and choices by params.check_value (ROS checks ranges on set; we check the start-up
+    values too)."""
     values = {}
     for p in params:
         descriptor = ParameterDescriptor(description=p.description)
@@ -54,15 +41,7 @@ def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
             value = node.declare_parameter(p.name, p.default, descriptor).value
         except Exception as exc:  # rclpy raises several types for bad overrides
             raise ParameterError(f"parameter {p.name!r}: {exc}") from exc
-        if isinstance(p.default, float) and isinstance(value, int):
-            value = float(value)
-        if p.min is not None and isinstance(value, (int, float)) and value < p.min:
-            raise ParameterError(f"parameter {p.name!r} = {value} is below its minimum {p.min}")
-        if p.max is not None and isinstance(value, (int, float)) and value > p.max:
-            raise ParameterError(f"parameter {p.name!r} = {value} is above its maximum {p.max}")
-        if p.choices and value not in p.choices:
-            raise ParameterError(f"parameter {p.name!r} = {value!r} is not one of {list(p.choices)}")
-        values[p.name] = value
+        values[p.name] = check_value(p, value)
     return values
 
 

@@ -27,7 +27,7 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert, frames
 
 from . import dynamics, timing
-from .params import FIELD_INFO, QuadParams
+from .params import QuadParams, vehicle_params
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
 from .sim import DEFAULT_MOTOR_LAG_S, OdomNoise, QuadSim, integrate_plan, level_state_from_world_velocity
 
@@ -37,13 +37,8 @@ _STATUS_PERIOD_S = 0.5  # wall time between latched status messages
 
 
 
-def vehicle_param_list(defaults: QuadParams | None = None) -> list[Param]:
-    """The vehicle constants as declared ROS parameters (shared with any node that needs them)."""
-    values = (defaults or QuadParams()).to_dict()
-    return [Param(name, values[name], info[0], info[1], info[2]) for name, info in FIELD_INFO.items()]
-
-
-VEHICLE_PARAMS = vehicle_param_list()
+# The vehicle declares its own parameter list (q2p_quad_sim.params); the simulator adds its own.
+VEHICLE_PARAMS = vehicle_params()
 
 SIM_PARAMS = [
     Param("integrator", "rk4", "integration scheme", choices=("rk4", "euler2")),
@@ -93,7 +88,7 @@ class QuadSimNode(Node):
         p = declare_parameters(self, VEHICLE_PARAMS + SIM_PARAMS)
         self.cfg = p
         try:
-            self.params = QuadParams.from_mapping({q.name: p[q.name] for q in VEHICLE_PARAMS})
+            self.params = QuadParams.from_values(p)
         except ValueError as exc:
             raise ParameterError(f"vehicle parameters: {exc}") from exc
         self.dt_ns = convert.s_to_ns(p["sim_dt_s"])

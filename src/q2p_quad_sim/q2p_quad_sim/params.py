@@ -22,18 +22,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-# Description, min, max of each field: one source for every node that declares the vehicle as ROS
-# parameters (quad_sim_node, mpc_node), so the same constants reach the simulator and the model.
-FIELD_INFO = {
-    "mass_kg": ("vehicle mass [kg]", 0.05, 100.0),
-    "arm_length_m": ("centre-to-motor distance, quad X [m]", 0.01, 5.0),
-    "inertia_kg_m2": ("principal inertia Ixx, Iyy, Izz, body FRD [kg m^2]", None, None),
-    "max_thrust_per_motor_n": ("thrust of one motor at u = 1 [N] (default: thrust-to-weight 2)", 0.01, 1000.0),
-    "yaw_moment_per_thrust_m": ("rotor reaction torque per newton of thrust [m]", 0.0, 1.0),
-    "linear_drag_n_per_mps": ("linear drag on the air-relative body FRD velocity, x y z [N/(m/s)]", None, None),
-    "angular_drag_nm_per_radps": ("rate damping, body p q r [N m/(rad/s)]", None, None),
-    "gravity_mps2": ("gravity [m/s^2]", 0.1, 100.0),
-}
+from q2p_msgs_py.params import Param, dataclass_param_names, dataclass_params, param_field
 
 _VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps")
 _DEFAULT_MASS_KG = 2.0
@@ -45,16 +34,28 @@ _DEFAULT_THRUST_TO_WEIGHT = 2.0
 class QuadParams:
     """The vehicle's constants. Vectors are body FRD (x, y, z) tuples."""
 
-    mass_kg: float = _DEFAULT_MASS_KG
-    arm_length_m: float = 0.25  # centre to each motor (an X: motors at +-45 deg from body x)
-    inertia_kg_m2: tuple[float, float, float] = (0.03, 0.03, 0.05)  # Ixx, Iyy, Izz (principal)
-    max_thrust_per_motor_n: float = (
-        _DEFAULT_THRUST_TO_WEIGHT * _DEFAULT_MASS_KG * _DEFAULT_GRAVITY_MPS2 / 4.0
+    # Each field is also a ROS parameter (name, default, description, range): vehicle_params()
+    # is the one list quad_sim, mpc, mavlink_bridge and px4_like_vehicle declare.
+    mass_kg: float = param_field(_DEFAULT_MASS_KG, "vehicle mass [kg]", 0.05, 100.0)
+    # centre to each motor (an X: motors at +-45 deg from body x)
+    arm_length_m: float = param_field(0.25, "centre-to-motor distance, quad X [m]", 0.01, 5.0)
+    inertia_kg_m2: tuple[float, float, float] = param_field(
+        (0.03, 0.03, 0.05), "principal inertia Ixx, Iyy, Izz, body FRD [kg m^2]"
     )
-    yaw_moment_per_thrust_m: float = 0.016  # reaction torque [N m] per newton of thrust
-    linear_drag_n_per_mps: tuple[float, float, float] = (0.40, 0.40, 0.60)
-    angular_drag_nm_per_radps: tuple[float, float, float] = (0.01, 0.01, 0.01)
-    gravity_mps2: float = _DEFAULT_GRAVITY_MPS2
+    max_thrust_per_motor_n: float = param_field(
+        _DEFAULT_THRUST_TO_WEIGHT * _DEFAULT_MASS_KG * _DEFAULT_GRAVITY_MPS2 / 4.0,
+        "thrust of one motor at u = 1 [N] (default: thrust-to-weight 2)", 0.01, 1000.0,
+    )
+    yaw_moment_per_thrust_m: float = param_field(
+        0.016, "rotor reaction torque per newton of thrust [m]", 0.0, 1.0
+    )
+    linear_drag_n_per_mps: tuple[float, float, float] = param_field(
+        (0.40, 0.40, 0.60), "linear drag on the air-relative body FRD velocity, x y z [N/(m/s)]"
+    )
+    angular_drag_nm_per_radps: tuple[float, float, float] = param_field(
+        (0.01, 0.01, 0.01), "rate damping, body p q r [N m/(rad/s)]"
+    )
+    gravity_mps2: float = param_field(_DEFAULT_GRAVITY_MPS2, "gravity [m/s^2]", 0.1, 100.0)
 
     def __post_init__(self):
         # Normalise vectors to float tuples (YAML and ROS give lists) and check ranges once here.
@@ -102,6 +103,11 @@ class QuadParams:
         return cls(**dict(values))
 
     @classmethod
+    def from_values(cls, values: Mapping) -> QuadParams:
+        """From a node's declared values: the vehicle's keys only (a node has others too)."""
+        return cls.from_mapping({name: values[name] for name in VEHICLE_PARAM_NAMES if name in values})
+
+    @classmethod
     def from_yaml(cls, path, node_name: str | None = None) -> QuadParams:
         """From a YAML file: a flat mapping of QuadParams keys, or a ROS parameter file
         (`node: ros__parameters: ...`), from which the section of `node_name` (else `/**`) is read
@@ -127,3 +133,13 @@ class QuadParams:
             value = getattr(self, field.name)
             out[field.name] = list(value) if isinstance(value, tuple) else value
         return out
+
+
+VEHICLE_PARAM_NAMES = dataclass_param_names(QuadParams)
+
+
+def vehicle_params(defaults: QuadParams | None = None) -> list[Param]:
+    """The vehicle as ROS parameters, the same list in every node that carries it (so one
+    `vehicle` block of a profile reaches the simulator, the MPC's model, the bridge's thrust map
+    and the PX4-like vehicle alike); defaults are `defaults`' values (else QuadParams())."""
+    return dataclass_params(defaults or QuadParams)
