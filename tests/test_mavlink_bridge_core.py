@@ -142,7 +142,7 @@ def test_stalled_mpc_hover_then_mode_within_configured_times():
     assert failsafe.command_timeout_s < hover_delay <= failsafe.command_timeout_s + SETPOINT_PERIOD_S + 0.0021
     assert failsafe.mode_timeout_s < mode_delay <= failsafe.mode_timeout_s + SETPOINT_PERIOD_S + 0.0021
     assert int(mode_req[0][1].param3) == modes.SUB_AUTO_LOITER
-    assert loop.vehicle.mode_name == "AUTO.LOITER"
+    assert loop.vehicle.mode_name == "LOITER"
     assert loop.bridge.handshake.state == hs.HOLDING
     assert loop.bridge.status(loop.t_s)["failsafe_reason"] == "mpc_stalled"
     # PX4 holds the vehicle where it took over: it does not fall.
@@ -174,7 +174,7 @@ def test_leaving_the_geofence_requests_the_failsafe_mode():
     height = centre[2] - loop.trace.x_true_ned[i][2]
     assert 1.0 < height < 1.3
     assert loop.bridge.status(loop.t_s)["failsafe_reason"] == "geofence"
-    assert loop.vehicle.mode_name == "AUTO.LAND"
+    assert loop.vehicle.mode_name == "LAND"
 
 
 def test_lost_heartbeat_is_reported_after_the_timeout():

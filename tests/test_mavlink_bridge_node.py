@@ -141,7 +141,7 @@ def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
             mpc.stop()
         # Stop the MPC: the failsafe path runs in the real node too.
         status = wait_status(probe, lambda s: s["state"] == "holding", 10.0, [bridge, vehicle])
-        assert status["failsafe_reason"] == "mpc_stalled" and status["autopilot_mode"] == "AUTO.LOITER"
+        assert status["failsafe_reason"] == "mpc_stalled" and status["autopilot_mode"] == "LOITER"
 
 
 def test_no_autopilot_exits_nonzero_and_says_so(ros_env):

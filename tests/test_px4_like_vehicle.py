@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser, mavlink
-from q2p_mavlink_bridge.px4_control import Mixer, allocation_matrix
+from q2p_mavlink_bridge.px4_control import Mixer
 from q2p_mavlink_bridge.px4_like import Px4LikeConfig, Px4LikeVehicle
 from q2p_mavlink_bridge.telemetry import TelemetryAssembler
+from q2p_quad_sim.dynamics import body_wrench
 from q2p_quad_sim.params import QuadParams
 
 from q2p_mavlink_bridge import px4_modes as modes
@@ -105,11 +106,22 @@ def test_unknown_command_unsupported_and_message_interval_applies():
     assert counts["HEARTBEAT"] == 1
 
 
+def test_mode_numbers_and_names_are_pymavlinks():
+    from pymavlink import mavutil
+
+    for name, (_base, main, sub) in mavutil.px4_map.items():
+        custom_mode = modes.encode_custom_mode(main, sub)
+        assert modes.decode_custom_mode(custom_mode) == (main, sub)
+        assert modes.mode_name(main, sub) == mavutil.interpret_px4_mode(0, custom_mode) == name
+    assert modes.FAILSAFE_MODES == {"hold": (4, 3), "position": (3, 0), "land": (4, 6)}
+    assert modes.mode_name(4, 1) == "UNKNOWN(main4.sub1)"  # AUTO.READY: pymavlink has no name
+
+
 # --- physics --------------------------------------------------------------------------------------
 def test_mixer_inverts_the_allocation():
     mixer = Mixer(QUAD)
     u = np.array([0.4, 0.6, 0.55, 0.45])
-    wrench = allocation_matrix(QUAD) @ u
+    wrench = np.array(body_wrench(u, QUAD))  # the dynamics' equations, not the matrix the mixer inverts
     assert np.allclose(mixer.motors(wrench[0], wrench[1:]), u)
 
 

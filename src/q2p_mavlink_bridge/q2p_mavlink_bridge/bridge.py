@@ -58,8 +58,13 @@ from .mavlink_io import mavlink
 from .telemetry import TelemetryAssembler
 from .thrust_map import ThrustMap
 
-TYPE_MASK_RATES_AND_THRUST = 128  # ATTITUDE_IGNORE: body rates + thrust
-TYPE_MASK_ATTITUDE_AND_THRUST = 0b111  # body rates ignored: attitude + thrust
+# SET_ATTITUDE_TARGET type masks, from the dialect's ATTITUDE_TARGET_TYPEMASK_* bits.
+TYPE_MASK_RATES_AND_THRUST = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
+TYPE_MASK_ATTITUDE_AND_THRUST = (  # body rates ignored: attitude + thrust
+    mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+    | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+)
 REQUESTED_STREAMS = (
     mavlink.MAVLINK_MSG_ID_ODOMETRY,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
@@ -273,15 +278,14 @@ class BridgeCore:
         )
 
     def _attitude_correction(self, plan: _Trajectory, offset_s: float) -> np.ndarray:
-        """-K vee(R_d^T R - R^T R_d) / 2: turns the vehicle towards the plan's attitude, from the
+        """-K frames.attitude_error(R, R_d): turns the vehicle towards the plan's attitude, from the
         bridge's own telemetry (fresher than the state the MPC solved from)."""
         euler = plan.values[:, 6:9].copy()
         euler[:, 2] = np.unwrap(euler[:, 2])
         desired = [np.interp(offset_s, plan.times_s, euler[:, k]) for k in range(3)]
         rot_desired = frames.euler_to_rotation(*desired)
         rot = frames.euler_to_rotation(*self.last_state_ned[frames.EULER])
-        e = 0.5 * (rot_desired.T @ rot - rot.T @ rot_desired)
-        return -self.config.attitude_gain_per_s * np.array([e[2, 1], e[0, 2], e[1, 0]])
+        return -self.config.attitude_gain_per_s * frames.attitude_error(rot, rot_desired)
 
     def _hover_setpoint(self) -> Setpoint:
         """Level at the current heading, hover thrust: always finite."""

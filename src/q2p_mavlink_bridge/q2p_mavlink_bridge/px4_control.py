@@ -3,30 +3,27 @@
 No ROS import. Simplified after PX4's multicopter stack, enough to rehearse offboard against:
 - rate loop: P + I on the body-rate error with gyroscopic feed-forward, torque = J (Kp e + Ki int e)
   + w x J w (PX4's MC_*RATE_P/I scaled by inertia: gains here are in 1/s, not actuator units);
-- attitude loop: rate setpoint = -K_att * vee(R_d^T R - R^T R_d) / 2 (geometric, like PX4's MC_*_P);
+- attitude loop: rate setpoint = -K_att * frames.attitude_error(R, R_d) (geometric, like PX4's MC_*_P);
 - position hold: a PD on position and velocity to an acceleration, turned into a thrust vector and a
   desired attitude with the held yaw (PX4's POSCTL/AUTO.LOITER, minus the smooth trajectories);
-- mixer: the inverse of the quad-X allocation (q2p_quad_sim.dynamics.body_wrench), with PX4-style
+- mixer: the inverse of the quad-X allocation (q2p_quad_sim.dynamics.wrench_matrix), with PX4-style
   desaturation: collective thrust is given up before roll/pitch torque.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from q2p_quad_sim.dynamics import body_wrench
+from q2p_quad_sim.dynamics import wrench_matrix
 from q2p_quad_sim.params import QuadParams
+
+from q2p_msgs_py import frames
 
 GRAVITY_DIRECTION_NED = np.array([0.0, 0.0, 1.0])
 
 
-def allocation_matrix(params: QuadParams) -> np.ndarray:
-    """A (4, 4) with [thrust_n, roll_nm, pitch_nm, yaw_nm] = A @ u (body_wrench is linear in u)."""
-    return np.column_stack([np.array(body_wrench(np.eye(4)[i], params), dtype=float) for i in range(4)])
-
-
 class Mixer:
     def __init__(self, params: QuadParams):
-        self._inverse = np.linalg.inv(allocation_matrix(params))
+        self._inverse = np.linalg.inv(wrench_matrix(params))
         self._inverse_torque_only = self._inverse[:, 1:]
 
     def motors(self, thrust_n: float, torque_frd_nm: np.ndarray) -> np.ndarray:
@@ -71,9 +68,7 @@ def attitude_rate_setpoint(
     rot: np.ndarray, rot_desired: np.ndarray, gain_per_s: float, max_rate_radps: float
 ) -> np.ndarray:
     """Body rates (FRD) that turn R (body->NED) towards R_d."""
-    e = 0.5 * (rot_desired.T @ rot - rot.T @ rot_desired)
-    error = np.array([e[2, 1], e[0, 2], e[1, 0]])
-    return np.clip(-gain_per_s * error, -max_rate_radps, max_rate_radps)
+    return np.clip(-gain_per_s * frames.attitude_error(rot, rot_desired), -max_rate_radps, max_rate_radps)
 
 
 def attitude_from_thrust_direction(thrust_dir_ned: np.ndarray, yaw_rad: float) -> np.ndarray:

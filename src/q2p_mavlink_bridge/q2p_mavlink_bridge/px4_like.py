@@ -41,8 +41,8 @@ from . import px4_modes as modes
 from .mavlink_io import mavlink
 from .px4_control import Mixer, PositionHold, RateController, attitude_rate_setpoint
 
-TYPE_MASK_RATES_IGNORE = 0b111
-TYPE_MASK_ATTITUDE_IGNORE = 128
+# SET_ATTITUDE_TARGET: this bit set = body rates + thrust, clear = attitude + thrust (the dialect's).
+TYPE_MASK_ATTITUDE_IGNORE = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 STREAMED_IDS = (
     mavlink.MAVLINK_MSG_ID_ODOMETRY,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,

@@ -1,46 +1,43 @@
 """PX4's custom flight modes as they travel in HEARTBEAT.custom_mode and MAV_CMD_DO_SET_MODE.
 
-PX4 packs custom_mode as a little-endian union {uint16 reserved; uint8 main_mode; uint8 sub_mode},
-so main = bits 16..23 and sub = bits 24..31 (px4_custom_mode.h).
+The mode numbers, the name -> (main, sub) table and the names are pymavlink's (mavutil
+PX4_CUSTOM_*, px4_map, interpret_px4_mode: what MAVProxy shows); only the failsafe choices the
+bridge offers and the packing of custom_mode are ours. PX4 packs custom_mode as a little-endian
+union {uint16 reserved; uint8 main_mode; uint8 sub_mode}, so main = bits 16..23 and sub = bits
+24..31 (px4_custom_mode.h); mavutil decodes it only inside interpret_px4_mode.
 """
 
 from __future__ import annotations
 
-MAIN_MANUAL = 1
-MAIN_ALTCTL = 2
-MAIN_POSCTL = 3
-MAIN_AUTO = 4
-MAIN_ACRO = 5
-MAIN_OFFBOARD = 6
-MAIN_STABILIZED = 7
+from . import mavlink_io  # noqa: F401  (sets MAVLINK20 before mavutil picks its dialect)
+from pymavlink import mavutil  # noqa: E402, I001
 
-SUB_AUTO_READY = 1
-SUB_AUTO_TAKEOFF = 2
-SUB_AUTO_LOITER = 3
-SUB_AUTO_MISSION = 4
-SUB_AUTO_RTL = 5
-SUB_AUTO_LAND = 6
+MAIN_MANUAL = mavutil.PX4_CUSTOM_MAIN_MODE_MANUAL
+MAIN_ALTCTL = mavutil.PX4_CUSTOM_MAIN_MODE_ALTCTL
+MAIN_POSCTL = mavutil.PX4_CUSTOM_MAIN_MODE_POSCTL
+MAIN_AUTO = mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
+MAIN_ACRO = mavutil.PX4_CUSTOM_MAIN_MODE_ACRO
+MAIN_OFFBOARD = mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD
+MAIN_STABILIZED = mavutil.PX4_CUSTOM_MAIN_MODE_STABILIZED
+
+SUB_AUTO_READY = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_READY
+SUB_AUTO_TAKEOFF = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_TAKEOFF
+SUB_AUTO_LOITER = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER
+SUB_AUTO_MISSION = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_MISSION
+SUB_AUTO_RTL = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_RTL
+SUB_AUTO_LAND = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND
+
+
+def _main_sub(px4_map_name: str) -> tuple[int, int]:
+    _base_mode, main, sub = mavutil.px4_map[px4_map_name]
+    return main, sub
+
 
 # The failsafe modes the bridge may request, by their parameter name: (main, sub).
 FAILSAFE_MODES = {
-    "hold": (MAIN_AUTO, SUB_AUTO_LOITER),
-    "position": (MAIN_POSCTL, 0),
-    "land": (MAIN_AUTO, SUB_AUTO_LAND),
-}
-
-_NAMES = {
-    (MAIN_MANUAL, 0): "MANUAL",
-    (MAIN_ALTCTL, 0): "ALTCTL",
-    (MAIN_POSCTL, 0): "POSCTL",
-    (MAIN_ACRO, 0): "ACRO",
-    (MAIN_OFFBOARD, 0): "OFFBOARD",
-    (MAIN_STABILIZED, 0): "STABILIZED",
-    (MAIN_AUTO, SUB_AUTO_READY): "AUTO.READY",
-    (MAIN_AUTO, SUB_AUTO_TAKEOFF): "AUTO.TAKEOFF",
-    (MAIN_AUTO, SUB_AUTO_LOITER): "AUTO.LOITER",
-    (MAIN_AUTO, SUB_AUTO_MISSION): "AUTO.MISSION",
-    (MAIN_AUTO, SUB_AUTO_RTL): "AUTO.RTL",
-    (MAIN_AUTO, SUB_AUTO_LAND): "AUTO.LAND",
+    "hold": _main_sub("LOITER"),
+    "position": _main_sub("POSCTL"),
+    "land": _main_sub("LAND"),
 }
 
 
@@ -54,4 +51,7 @@ def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
 
 
 def mode_name(main: int, sub: int = 0) -> str:
-    return _NAMES.get((main, sub if main == MAIN_AUTO else 0), f"main{main}.sub{sub}")
+    """pymavlink's name of a PX4 mode (POSCTL, OFFBOARD, LOITER, LAND, ...); one it does not
+    know keeps its numbers, so a log still says which it was."""
+    name = mavutil.interpret_px4_mode(0, encode_custom_mode(main, sub))
+    return f"UNKNOWN(main{main}.sub{sub})" if name == "UNKNOWN" else name

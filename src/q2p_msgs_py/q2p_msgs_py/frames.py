@@ -116,6 +116,15 @@ def quat_to_rotation(q_wxyz):
     return rot
 
 
+def attitude_error(rot, rot_desired):
+    """The geometric attitude error vee(R_d^T R - R^T R_d) / 2 (body frame, (..., 3)) of R against
+    R_d, both body -> world: sin(angle) * axis of R_d^T R; -K times it is a rate that turns R to R_d."""
+    rot = np.asarray(rot, dtype=float)
+    rot_desired = np.asarray(rot_desired, dtype=float)
+    e = 0.5 * (np.swapaxes(rot_desired, -1, -2) @ rot - np.swapaxes(rot, -1, -2) @ rot_desired)
+    return np.stack([e[..., 2, 1], e[..., 0, 2], e[..., 1, 0]], axis=-1)
+
+
 def quat_to_euler(q_wxyz):
     return rotation_to_euler(quat_to_rotation(q_wxyz))
 
