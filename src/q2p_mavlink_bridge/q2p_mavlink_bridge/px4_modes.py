@@ -9,8 +9,10 @@ union {uint16 reserved; uint8 main_mode; uint8 sub_mode}, so main = bits 16..23 
 
 from __future__ import annotations
 
-from . import mavlink_io  # noqa: F401  (sets MAVLINK20 before mavutil picks its dialect)
-from pymavlink import mavutil  # noqa: E402, I001
+# isort: off
+from . import mavlink_io  # noqa: F401  (sets MAVLINK20 before mavutil picks its dialect at import)
+from pymavlink import mavutil
+# isort: on
 
 MAIN_MANUAL = mavutil.PX4_CUSTOM_MAIN_MODE_MANUAL
 MAIN_ALTCTL = mavutil.PX4_CUSTOM_MAIN_MODE_ALTCTL
