@@ -85,3 +85,104 @@ def test_world_velocity_of_pitched_aircraft_climbs():
     v_ned = frames.velocity_world_from_state_ned(x)
     assert v_ned[2] < 0.0  # climbing: down velocity negative
     assert np.linalg.norm(v_ned) == pytest.approx(18.0)
+
+
+# --- cross-check against scipy.spatial.transform.Rotation (an independent implementation) ------
+# T_ENU_NED maps NED coordinates to ENU, T_FRD_FLU maps FLU body coordinates to FRD.
+T_ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+T_FRD_FLU = np.diag([1.0, -1.0, -1.0])
+
+
+def scipy_random(n, seed):
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.random(n, random_state=seed)
+    # Drop the few within 1e-3 rad of the Euler singularity (pitch +-90 deg): there roll and yaw
+    # are not separate, and each implementation picks its own split.
+    ypr = rot.as_euler("ZYX")
+    return rot[np.abs(ypr[:, 1]) < 0.5 * np.pi - 1e-3]
+
+
+def same_quaternion(a, b, atol=1e-12):
+    """q and -q are the same attitude."""
+    a, b = np.asarray(a), np.asarray(b)
+    sign = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
+    return np.allclose(a, sign * b, atol=atol)
+
+
+def test_euler_matrix_and_quaternion_agree_with_scipy_both_ways():
+    from scipy.spatial.transform import Rotation
+
+    rot = scipy_random(2000, seed=11)
+    yaw, pitch, roll = rot.as_euler("ZYX").T  # scipy: intrinsic z-y'-x'' = our ZYX (yaw, pitch, roll)
+    # Euler -> matrix, quaternion
+    np.testing.assert_allclose(frames.euler_to_rotation(roll, pitch, yaw), rot.as_matrix(), atol=1e-12)
+    assert same_quaternion(frames.euler_to_quat_wxyz(roll, pitch, yaw), rot.as_quat(scalar_first=True))
+    # matrix, quaternion -> Euler
+    for got in (frames.rotation_to_euler(rot.as_matrix()), frames.quat_to_euler(rot.as_quat(scalar_first=True))):
+        np.testing.assert_allclose(np.stack(got, axis=-1), np.stack([roll, pitch, yaw], axis=-1), atol=1e-9)
+    # quaternion -> matrix, also unnormalized input
+    q = rot.as_quat(scalar_first=True) * 3.0
+    np.testing.assert_allclose(frames.quat_to_rotation(q), rot.as_matrix(), atol=1e-12)
+    # Euler -> matrix -> scipy -> Euler: the same angles back
+    back = Rotation.from_matrix(frames.euler_to_rotation(roll, pitch, yaw)).as_euler("ZYX")
+    np.testing.assert_allclose(back, np.stack([yaw, pitch, roll], axis=-1), atol=1e-9)
+
+
+def test_quaternion_product_is_scipys_composition():
+    a, b = scipy_random(500, seed=12), scipy_random(500, seed=13)
+    n = min(len(a), len(b))
+    a, b = a[:n], b[:n]
+    got = frames.quat_multiply(a.as_quat(scalar_first=True), b.as_quat(scalar_first=True))
+    assert same_quaternion(got, (a * b).as_quat(scalar_first=True))
+
+
+def test_ned_frd_to_enu_flu_agrees_with_scipy_both_ways():
+    from scipy.spatial.transform import Rotation
+
+    rot_ned_frd = scipy_random(2000, seed=14)
+    rot_enu_flu = Rotation.from_matrix(T_ENU_NED @ rot_ned_frd.as_matrix() @ T_FRD_FLU)
+    q_ned = rot_ned_frd.as_quat(scalar_first=True)
+    q_enu = rot_enu_flu.as_quat(scalar_first=True)
+    # quaternions, both directions; w >= 0 as the module promises
+    got_enu = frames.quat_ned_frd_to_enu_flu(q_ned)
+    assert same_quaternion(got_enu, q_enu) and np.all(got_enu[:, 0] >= 0.0)
+    assert same_quaternion(frames.quat_enu_flu_to_ned_frd(q_enu), q_ned)
+    # Euler angles, both directions
+    ned = rot_ned_frd.as_euler("ZYX")
+    enu = rot_enu_flu.as_euler("ZYX")
+    ok = np.abs(enu[:, 1]) < 0.5 * np.pi - 1e-3
+    roll, pitch, yaw = frames.euler_ned_frd_to_enu_flu(ned[ok, 2], ned[ok, 1], ned[ok, 0])
+    np.testing.assert_allclose(frames.wrap_angle_rad(np.stack([yaw, pitch, roll], axis=-1) - enu[ok]), 0.0, atol=1e-9)
+    roll, pitch, yaw = frames.euler_enu_flu_to_ned_frd(enu[ok, 2], enu[ok, 1], enu[ok, 0])
+    np.testing.assert_allclose(frames.wrap_angle_rad(np.stack([yaw, pitch, roll], axis=-1) - ned[ok]), 0.0, atol=1e-9)
+    # world vectors and body vectors map as the fixed rotations do
+    v = np.random.default_rng(15).normal(size=(100, 3))
+    np.testing.assert_allclose(frames.ned_to_enu_vector(v), v @ T_ENU_NED.T)
+    np.testing.assert_allclose(frames.frd_to_flu_vector(v), v @ T_FRD_FLU.T)
+
+
+def test_scipy_rotation_and_rotation_vector_keep_the_scalar_first_convention():
+    rot = scipy_random(300, seed=16)
+    q = rot.as_quat(scalar_first=True)
+    np.testing.assert_allclose(frames.scipy_rotation(q).as_matrix(), frames.quat_to_rotation(q), atol=1e-12)
+    assert same_quaternion(frames.scipy_rotation(rot=rot.as_matrix()).as_quat(scalar_first=True), q)
+    np.testing.assert_allclose(frames.rotation_vector(rot.as_matrix()), rot.as_rotvec(), atol=1e-9)
+    # 0.3 rad about body z
+    assert np.allclose(frames.rotation_vector(frames.euler_to_rotation(0.0, 0.0, 0.3)), [0.0, 0.0, 0.3])
+    with pytest.raises(ValueError):
+        frames.scipy_rotation()
+
+
+def test_attitude_error_is_sin_angle_times_axis_of_the_relative_rotation():
+    rot, rot_desired = scipy_random(400, seed=17), scipy_random(400, seed=18)
+    n = min(len(rot), len(rot_desired))
+    rot, rot_desired = rot[:n], rot_desired[:n]
+    rotvec = (rot_desired.inv() * rot).as_rotvec()  # R_d^T R: the body's rotation away from R_d
+    angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)
+    expected = np.sin(angle) * rotvec / angle
+    got = frames.attitude_error(rot.as_matrix(), rot_desired.as_matrix())
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+    # one pair at a time gives the same numbers as the batch
+    np.testing.assert_array_equal(frames.attitude_error(rot.as_matrix()[0], rot_desired.as_matrix()[0]), got[0])
+    assert np.allclose(frames.attitude_error(np.eye(3), np.eye(3)), 0.0)

@@ -1,7 +1,12 @@
 """Frames: NED/FRD (JSBSim, MAVLink, PX4, the dynamics cores) <-> ENU/FLU (ROS topics, REP-103/105).
 
-No ROS import: numpy only. Every function takes arrays of shape (..., n) so it converts a single
-state or a whole trajectory alike.
+No ROS import. Every function takes arrays of shape (..., n) so it converts a single state or a
+whole trajectory alike. This is the one home of the project's rotation conventions: quaternions
+(w, x, y, z), scalar first; ZYX Euler angles; R taking body to world coordinates. The closed forms
+are numpy (the per-message and per-MPC-step paths: a scipy Rotation object per call costs 2-5x
+more for one attitude) and are checked against scipy.spatial.transform.Rotation in
+tests/test_msgs_frames.py; what scipy has and these do not (slerp, rotation vectors) is reached
+through `scipy_rotation` and `rotation_vector`, so no caller writes scipy's scalar-last order.
 
 The numeric 12-state of every core is the paper's, in NED/FRD:
     x = [north_m, east_m, down_m, u_mps, v_mps, w_mps, roll_rad, pitch_rad, yaw_rad, p, q, r]
@@ -116,13 +121,33 @@ def quat_to_rotation(q_wxyz):
     return rot
 
 
+_VEE_ROWS, _VEE_COLS = np.array([2, 0, 1]), np.array([1, 2, 0])
+
+
 def attitude_error(rot, rot_desired):
     """The geometric attitude error vee(R_d^T R - R^T R_d) / 2 (body frame, (..., 3)) of R against
     R_d, both body -> world: sin(angle) * axis of R_d^T R; -K times it is a rate that turns R to R_d."""
     rot = np.asarray(rot, dtype=float)
     rot_desired = np.asarray(rot_desired, dtype=float)
     e = 0.5 * (np.swapaxes(rot_desired, -1, -2) @ rot - np.swapaxes(rot, -1, -2) @ rot_desired)
-    return np.stack([e[..., 2, 1], e[..., 0, 2], e[..., 1, 0]], axis=-1)
+    return e[..., _VEE_ROWS, _VEE_COLS]  # (e32, e13, e21): one indexing op, cheap per rate-loop step
+
+
+def scipy_rotation(q_wxyz=None, rot=None):
+    """scipy.spatial.transform.Rotation of quaternions (w, x, y, z) or of matrices R (..., 3, 3):
+    for what scipy adds (Slerp, composition), in this module's conventions."""
+    from scipy.spatial.transform import Rotation  # here: its import costs nodes that never use it
+
+    if (q_wxyz is None) == (rot is None):
+        raise ValueError("give q_wxyz or rot")
+    if q_wxyz is not None:
+        return Rotation.from_quat(np.asarray(q_wxyz, dtype=float), scalar_first=True)
+    return Rotation.from_matrix(np.asarray(rot, dtype=float))
+
+
+def rotation_vector(rot):
+    """Rotation vector (..., 3) [rad] of R (..., 3, 3): axis * angle, angle in [0, pi]."""
+    return scipy_rotation(rot=rot).as_rotvec()
 
 
 def quat_to_euler(q_wxyz):

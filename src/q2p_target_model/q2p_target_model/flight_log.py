@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Slerp
 
 from q2p_msgs_py import frames
 
@@ -274,8 +274,7 @@ class FlightLogTrajectory:
         self._acceleration = self._spline.derivative(2)
         if attitude == "data":
             q_ned_frd = frames.quat_enu_flu_to_ned_frd(log.q_enu_flu_wxyz)
-            rotations = Rotation.from_quat(q_ned_frd[:, [1, 2, 3, 0]])  # scipy wants x, y, z, w
-            self._slerp = Slerp(log.time_s, rotations)
+            self._slerp = Slerp(log.time_s, frames.scipy_rotation(q_ned_frd))
         self._h = float(rate_step_s)
         self.placement = Placement(self.start_s)
         self._r_place = np.eye(3)
@@ -317,7 +316,7 @@ class FlightLogTrajectory:
         t_lo = np.clip(t - h, self.log.time_s[0], self.log.time_s[-1])
         t_hi = np.clip(t + h, self.log.time_s[0], self.log.time_s[-1])
         rel = np.einsum("mji,mjk->mik", self._rotation(t_lo), self._rotation(t_hi))
-        rates = Rotation.from_matrix(rel).as_rotvec() / np.maximum(t_hi - t_lo, 1e-9)[:, None]
+        rates = frames.rotation_vector(rel) / np.maximum(t_hi - t_lo, 1e-9)[:, None]
         rot_placed = self._r_place @ rot
         x = np.empty((len(t), frames.STATE_SIZE))
         x[:, 0:3] = (self._r_place @ p.T).T + self._offset
