@@ -12,6 +12,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from q2p_msgs_py.params import param_field
+
 STATE_SIZE = 12
 CONTROL_SIZE = 4
 # The paper's w_x: position error only.
@@ -29,44 +31,54 @@ SLSQP_BACKENDS = ("numpy_fd", "casadi_exact")
 
 @dataclass(frozen=True)
 class MpcConfig:
-    horizon_s: float = 1.0
-    nodes: int = 20
-    rk4_substeps: int = 1  # RK4 steps per shooting interval (T/N = 50 ms is well inside RK4's range)
-    state_weights: tuple[float, ...] = PAPER_STATE_WEIGHTS
-    thrust_weight: float = 0.5
-    thrust_cost: str = "hover"
+    # Every field is also an mpc_node ROS parameter (param_field: its description, range, choices).
+    horizon_s: float = param_field(1.0, "prediction horizon T [s]", 0.05, 10.0)
+    nodes: int = param_field(
+        20, "shooting intervals N over the horizon (command and plan have N and N+1 points)", 2, 200
+    )
+    # RK4 steps per shooting interval (T/N = 50 ms is well inside RK4's range)
+    rk4_substeps: int = param_field(1, "RK4 steps per shooting interval", 1, 20)
+    state_weights: tuple[float, ...] = param_field(
+        PAPER_STATE_WEIGHTS, "w_x of the 12-state error, NED/FRD order [n e d u v w roll pitch yaw p q r]"
+    )
+    thrust_weight: float = param_field(0.5, "weight of the thrust cost", 0.0, 1e3)
+    thrust_cost: str = param_field(
+        "hover", "hover: 0.5*sum (T_i - T_hover)^2 (no bias); paper: 0.5*sum T_i^2", choices=THRUST_COSTS
+    )
     # Soft bound on |roll| and |pitch|: the ZYX Euler model is singular at 90 deg of pitch, so the
     # plan is pushed back (quadratic penalty beyond the bound) instead of being hard-constrained,
     # which could make the QP infeasible from an upset start. 0.8 rad (46 deg) stays inside what a
     # thrust-to-weight-2 quad can hold level (60 deg); at 1.0-1.2 rad the position-only cost lets
     # the tail of a real-time-iteration plan chatter on the bound (measured in the climbing turn).
-    max_tilt_rad: float = 0.8
-    tilt_weight: float = 1000.0
+    max_tilt_rad: float = param_field(0.8, "soft bound on |roll| and |pitch| [rad]", 0.01, 1.57)
+    tilt_weight: float = param_field(1000.0, "weight of the squared tilt beyond max_tilt_rad", 0.0, 1e6)
     # Regularization: rate_weight * |(p, q, r)|^2 per node. The paper's position-only cost leaves the
     # attitude nearly free (most of all in the tail of the horizon), and a solver that takes one
     # step per sample (RTI) then plans roll rates of 5 rad/s from a lateral offset, its QPs get
     # ill-conditioned and fail. Measured (RTI, 5 kinematic 5 m offsets of a climbing turn): 143
     # failed solves at 0.01, 80 at 0.03, none at 0.1; the X8 tracking RMSE moves from 0.051 to
     # 0.062 m (pitch disturbance). Every solver optimises the same cost.
-    rate_weight: float = 0.1
-    solver: str = "rti"
-    qp_solver: str = "hpipm"
+    rate_weight: float = param_field(0.1, "weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3)
+    solver: str = param_field(
+        "rti", "rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", choices=SOLVERS
+    )
+    qp_solver: str = param_field("hpipm", "QP solver of the RTI", choices=QP_SOLVERS)
     # RTI: 1 = one QP per control step (real-time iteration); more = SQP (Gauss-Newton) to tolerance.
-    rti_iterations: int = 1
-    rti_cold_iterations: int = 30  # SQP iterations on a cold start (first solve, after a failure)
+    rti_iterations: int = param_field(1, "Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000)
+    rti_cold_iterations: int = param_field(30, "SQP iterations on a cold start", 1, 1000)  # first solve, after a failure
     # Levenberg-Marquardt term added to the Gauss-Newton Hessian. Measured on five 5 m offsets of a
     # climbing turn and one of a straight line: 1e-4 left the line's RTI at a spurious steady
     # error of 0.12 m, 1e-5 and 1e-8 had failed solves, 3e-5 neither.
-    rti_damping: float = 3e-5
-    rti_step_tol: float = 1e-6  # stop iterating when max |dw| falls below it
-    ipopt_max_iter: int = 200
-    ipopt_max_time_s: float = 5.0
-    ipopt_tol: float = 1e-8
-    slsqp_max_iter: int = 100
-    slsqp_ftol: float = 1e-6
-    slsqp_backend: str = "numpy_fd"
-    codegen: bool = True  # compile the problem's functions with the system C compiler, cached
-    cache_dir: str = ""  # "" -> $Q2P_CACHE_DIR or ~/.cache/q2p
+    rti_damping: float = param_field(3e-5, "Levenberg-Marquardt term on the Gauss-Newton Hessian", 1e-12, 1e3)
+    rti_step_tol: float = param_field(1e-6, "SQP stops when max |dw| is below this", 1e-14, 1.0)
+    ipopt_max_iter: int = param_field(200, "IPOPT iteration cap", 1, 10000)
+    ipopt_max_time_s: float = param_field(5.0, "IPOPT wall-time cap [s]", 1e-3, 600.0)
+    ipopt_tol: float = param_field(1e-8, "IPOPT tolerance", 1e-14, 1.0)
+    slsqp_max_iter: int = param_field(100, "SLSQP iteration cap", 1, 10000)
+    slsqp_ftol: float = param_field(1e-6, "SLSQP tolerance", 1e-14, 1.0)
+    slsqp_backend: str = param_field("numpy_fd", "numpy_fd (as the paper) or casadi_exact", choices=SLSQP_BACKENDS)
+    codegen: bool = param_field(True, "compile the problem with the system C compiler (cached); false: interpreted")
+    cache_dir: str = param_field("", "cache of compiled problems ('' = $Q2P_CACHE_DIR or ~/.cache/q2p)")
 
     def __post_init__(self):
         weights = tuple(float(w) for w in self.state_weights)

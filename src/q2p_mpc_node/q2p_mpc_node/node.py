@@ -27,6 +27,7 @@ from q2p_msgs_py.node_utils import (
     steady_clock,
     uses_sim_time,
 )
+from q2p_msgs_py.params import dataclass_params
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import QuadParams, vehicle_params
 from rclpy.node import Node
@@ -35,40 +36,13 @@ from q2p_msgs_py import contract, convert
 
 from . import codegen
 from .closed_loop import SATURATION_MARGIN
-from .config import QP_SOLVERS, SLSQP_BACKENDS, SOLVERS, THRUST_COSTS, MpcConfig
+from .config import MpcConfig
 from .guard import HOVER, SHIFTED_PLAN, SafeController
 from .inputs import RESEND, SOLVE, InputLatch, RealtimeSchedule
 from .solvers import make_solver
 
 NODE_NAME = "mpc"
 _STATUS_PERIOD_S = 1.0  # steady-clock status while nothing is solved (says why)
-
-# (description, min, max, choices) of every MpcConfig field, declared as a ROS parameter.
-CONFIG_INFO = {
-    "horizon_s": ("prediction horizon T [s]", 0.05, 10.0, None),
-    "nodes": ("shooting intervals N over the horizon (command and plan have N and N+1 points)", 2, 200, None),
-    "rk4_substeps": ("RK4 steps per shooting interval", 1, 20, None),
-    "state_weights": ("w_x of the 12-state error, NED/FRD order [n e d u v w roll pitch yaw p q r]", None, None, None),
-    "thrust_weight": ("weight of the thrust cost", 0.0, 1e3, None),
-    "thrust_cost": ("hover: 0.5*sum (T_i - T_hover)^2 (no bias); paper: 0.5*sum T_i^2", None, None, THRUST_COSTS),
-    "max_tilt_rad": ("soft bound on |roll| and |pitch| [rad]", 0.01, 1.57, None),
-    "tilt_weight": ("weight of the squared tilt beyond max_tilt_rad", 0.0, 1e6, None),
-    "rate_weight": ("weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3, None),
-    "solver": ("rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", None, None, SOLVERS),
-    "qp_solver": ("QP solver of the RTI", None, None, QP_SOLVERS),
-    "rti_iterations": ("Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000, None),
-    "rti_cold_iterations": ("SQP iterations on a cold start", 1, 1000, None),
-    "rti_damping": ("Levenberg-Marquardt term on the Gauss-Newton Hessian", 1e-12, 1e3, None),
-    "rti_step_tol": ("SQP stops when max |dw| is below this", 1e-14, 1.0, None),
-    "ipopt_max_iter": ("IPOPT iteration cap", 1, 10000, None),
-    "ipopt_max_time_s": ("IPOPT wall-time cap [s]", 1e-3, 600.0, None),
-    "ipopt_tol": ("IPOPT tolerance", 1e-14, 1.0, None),
-    "slsqp_max_iter": ("SLSQP iteration cap", 1, 10000, None),
-    "slsqp_ftol": ("SLSQP tolerance", 1e-14, 1.0, None),
-    "slsqp_backend": ("numpy_fd (as the paper) or casadi_exact", None, None, SLSQP_BACKENDS),
-    "codegen": ("compile the problem with the system C compiler (cached); false: interpreted", None, None, None),
-    "cache_dir": ("cache of compiled problems ('' = $Q2P_CACHE_DIR or ~/.cache/q2p)", None, None, None),
-}
 
 NODE_PARAMS = [
     Param("control_rate_hz", 50.0, "real time: the most solves per second, one per new odometry (lock-step: one solve "
@@ -78,10 +52,8 @@ NODE_PARAMS = [
 
 
 def config_params(defaults: MpcConfig | None = None) -> list[Param]:
-    values = (defaults or MpcConfig()).to_dict()
-    return [
-        Param(name, values[name], desc, lo, hi, choices) for name, (desc, lo, hi, choices) in CONFIG_INFO.items()
-    ]
+    """One ROS parameter per MpcConfig field, described in config.py."""
+    return dataclass_params(defaults or MpcConfig)
 
 
 class MpcNode(Node):
