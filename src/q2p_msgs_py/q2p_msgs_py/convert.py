@@ -27,7 +27,7 @@ from trajectory_msgs.msg import (
     MultiDOFJointTrajectoryPoint,
 )
 
-from . import contract, frames
+from . import contract, wire
 from .validation import (
     EMPTY,
     FRAME_ID,
@@ -38,7 +38,8 @@ from .validation import (
     require_finite,
 )
 
-NS_PER_S = 1_000_000_000
+NS_PER_S = wire.NS_PER_S
+s_to_ns = wire.s_to_ns
 
 
 # --- time ------------------------------------------------------------------------------------
@@ -51,12 +52,8 @@ def ns_to_stamp(t_ns: int) -> Time:
     return Time(sec=t_ns // NS_PER_S, nanosec=t_ns % NS_PER_S)
 
 
-def s_to_ns(t_s: float) -> int:
-    return int(round(float(t_s) * NS_PER_S))
-
-
 def duration_to_s(d) -> float:
-    return int(d.sec) + int(d.nanosec) * 1e-9
+    return wire.seconds_from_sec_nanosec(d.sec, d.nanosec)
 
 
 def s_to_duration(t_s: float) -> Duration:
@@ -71,46 +68,9 @@ def clock_message(t_ns: int):
 
 
 # --- single states: Odometry ----------------------------------------------------------------
-# On the wire a state is 13 numbers: ENU position (3), ENU<-FLU quaternion w, x, y, z (4), body FLU
-# linear velocity (3), body FLU rates (3). Both directions are vectorised over N states: a
-# 21-point reference is converted with one set of numpy calls, not 21 (this runs at 50 Hz).
-def _wire_from_states(x_ned: np.ndarray) -> np.ndarray:
-    x_ned = np.atleast_2d(np.asarray(x_ned, dtype=float))
-    x_enu = frames.state_ned_to_enu(x_ned)
-    wire = np.empty((x_ned.shape[0], 13))
-    wire[:, 0:3] = x_enu[:, frames.POS]
-    wire[:, 3:7] = frames.quat_ned_frd_to_enu_flu(
-        frames.euler_to_quat_wxyz(x_ned[:, 6], x_ned[:, 7], x_ned[:, 8])
-    )
-    wire[:, 7:10] = x_enu[:, frames.VEL_BODY]
-    wire[:, 10:13] = x_enu[:, frames.RATES_BODY]
-    return wire
-
-
-_WIRE_FIELDS = ((0, "position"), (3, "orientation"), (7, "linear"), (10, "angular"))
-
-
-def _states_from_wire(wire: np.ndarray, field_of) -> np.ndarray:
-    """(N, 13) wire values -> (N, 12) NED/FRD states; `field_of(i, part)` names a field for errors."""
-    bad = ~np.isfinite(wire)
-    if bad.any():
-        i, j = (int(v) for v in np.argwhere(bad)[0])
-        start, part = max((s, p) for s, p in _WIRE_FIELDS if s <= j)
-        raise MessageRejected("non_finite", f"{field_of(i, part)}[{j - start}]", f"value {wire[i, j]!r}")
-    norm = np.linalg.norm(wire[:, 3:7], axis=1)
-    off = (norm <= 0.5) | (norm >= 1.5)
-    if off.any():
-        i = int(np.argmax(off))
-        raise MessageRejected(
-            "out_of_range", field_of(i, "orientation"), f"quaternion norm {norm[i]:.3g} is not ~1"
-        )
-    roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(wire[:, 3:7] / norm[:, None]))
-    x = np.empty((wire.shape[0], frames.STATE_SIZE))
-    x[:, frames.POS] = frames.enu_to_ned_position(wire[:, 0:3])
-    x[:, frames.VEL_BODY] = frames.flu_to_frd_vector(wire[:, 7:10])
-    x[:, 6], x[:, 7], x[:, 8] = roll, pitch, yaw
-    x[:, frames.RATES_BODY] = frames.flu_to_frd_vector(wire[:, 10:13])
-    return x
+# On the wire a state is 13 numbers (wire.py, which the in-process loop applies too).
+_wire_from_states = wire.wire_from_states
+_states_from_wire = wire.states_from_wire
 
 
 def _pose_twist_values(position, orientation, twist: Twist) -> list[float]:
