@@ -28,15 +28,13 @@ from q2p_msgs_py.node_utils import (
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
 
-from q2p_msgs_py import contract, convert, frames
+from q2p_msgs_py import contract, convert
 
-from .flight_log import FlightLogTrajectory, load_flight_log
-from .sources import FlightLogTarget, JsbsimTarget
+from .target import Target, engagement_from_platform
 
 NODE_NAME = "target_model"
 _ENGAGE_REPUBLISH_S = 0.2  # initial odometry until the first tick (docs/lockstep.md)
 _STATUS_PERIOD_S = 0.5
-MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
 
 PARAMS = [
     Param("source", "jsbsim", "target source: the JSBSim X8 or a recorded flight", choices=("jsbsim", "flight_log")),
@@ -77,12 +75,15 @@ class TargetModelNode(Node):
         self.lockstep = uses_sim_time(self)
         self.dt_s = 1.0 / p["rate_hz"]
         n = int(p["reference_nodes"])
-        self.offsets_s = np.arange(n + 1) * (p["horizon_s"] / n)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
-        self.source = self._make_source(p)
+        try:
+            self.target = Target.from_params(p)  # the per-tick computation (target.py)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self.source = self.target.source
+        self.offsets_s = self.target.offsets_s
         self.deadline_misses = 0
         self.references_sent = 0
-        self.engage_ns: int | None = None  # node time (ns) of target time 0
         self.last_tick_ns: int | None = None
         self.pending_tick_ns: int | None = None
         self._pending_since_s = 0.0
@@ -124,42 +125,31 @@ class TargetModelNode(Node):
         )
 
     # --- set-up -------------------------------------------------------------------------------
-    def _make_source(self, p):
-        if p["source"] == "jsbsim":
-            return JsbsimTarget(
-                self.dt_s, p["initial_airspeed_mps"], p["initial_altitude_m"], p["command_timeout_s"],
-                p["map_origin_lat_deg"], p["map_origin_lon_deg"],
-            )
-        if not p["flight_log_path"]:
-            raise ParameterError("parameter 'flight_log_path' is required with source 'flight_log'")
-        try:
-            log = load_flight_log(p["flight_log_path"], p["flight_log_format"])
-            end = None if p["flight_log_end_s"] < 0 else p["flight_log_end_s"]
-            trajectory = FlightLogTrajectory(
-                log, p["flight_log_start_s"], end, p["flight_log_attitude"], fit=p["flight_log_fit"]
-            )
-        except (OSError, ValueError) as exc:
-            raise ParameterError(f"parameter 'flight_log_path' = {p['flight_log_path']!r}: {exc}") from exc
-        return FlightLogTarget(trajectory, self.dt_s)
+    @property
+    def engage_ns(self) -> int | None:
+        """Node time (ns) of target time 0."""
+        return self.target.engage_ns
 
     def _engage_from_params(self, p) -> None:
-        position = np.asarray(p["initial_position_enu_m"], dtype=float)
-        if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ParameterError(f"parameter 'initial_position_enu_m' needs 3 finite values, got {p['initial_position_enu_m']!r}")
-        if self.source.name == "flight_log":
-            if p["flight_log_keep_position"]:
-                self._engage(None, None, None)
-            else:
-                self._engage(frames.enu_to_ned_position(position), None, None)
-        else:
-            self._engage(frames.enu_to_ned_position(position), np.radians(p["initial_heading_deg"]), None)
-
-    def _engage(self, position_ned, yaw_rad, speed_mps) -> None:
         try:
-            x = self.source.engage(position_ned, yaw_rad, speed_mps)
+            x = self.target.engage_from_params(p, self._engage_stamp_ns())
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
         except RuntimeError as exc:  # no trim at that airspeed
             raise ParameterError(f"engagement: {exc}") from exc
-        self.engage_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
+        self._engaged(x)
+
+    def _engage_stamp_ns(self) -> int:
+        return 0 if self.lockstep else self.get_clock().now().nanoseconds
+
+    def _engage(self, position_ned, yaw_rad, speed_mps, engage_ns: int) -> None:
+        try:
+            x = self.target.engage(position_ned, yaw_rad, speed_mps, engage_ns)
+        except RuntimeError as exc:  # no trim at that airspeed
+            raise ParameterError(f"engagement: {exc}") from exc
+        self._engaged(x)
+
+    def _engaged(self, x) -> None:
         self._last_odom = self._odom(x, self.engage_ns)
         self.odom_pub.publish(self._last_odom)
         self.get_logger().info(
@@ -175,24 +165,15 @@ class TargetModelNode(Node):
         except MessageRejected as exc:
             self.rejections.reject("platform odometry", exc)
             return
-        v_ned = frames.velocity_world_from_state_ned(x_platform)
-        speed = float(np.hypot(v_ned[0], v_ned[1]))
-        # Heading and speed of the platform's horizontal motion when it is fast enough to be an X8
-        # airspeed, else its yaw and the configured airspeed.
-        moving = speed >= MIN_ENGAGE_SPEED_MPS
-        yaw = float(np.arctan2(v_ned[1], v_ned[0])) if moving else float(x_platform[8])
-        self._engage(x_platform[0:3], yaw, speed if moving else None)
-        if self.lockstep:
-            self.engage_ns = stamp_ns
+        # Lock-step: target time 0 is the platform odometry's stamp.
+        position, yaw, speed = engagement_from_platform(x_platform)
+        self._engage(position, yaw, speed, stamp_ns if self.lockstep else self._engage_stamp_ns())
         self.destroy_subscription(self._platform_sub)
         self._platform_sub = None
 
     # --- messages -----------------------------------------------------------------------------
     def _odom(self, x_ned, stamp_ns: int):
         return convert.odometry_from_state_ned(x_ned, stamp_ns, contract.TARGET_BODY_FRAME)
-
-    def _target_time_s(self, t_ns: int) -> float:
-        return (t_ns - self.engage_ns) * 1e-9
 
     def _on_command(self, msg) -> None:
         try:
@@ -207,18 +188,18 @@ class TargetModelNode(Node):
             return
         if not self.source.engaged:
             return
-        self.source.set_command(self._target_time_s(stamp_ns), offsets, values)
+        self.target.set_command(stamp_ns, offsets, values)
         self._command_stamp_ns = stamp_ns
         if self.pending_tick_ns is not None and stamp_ns == self.pending_tick_ns:
             self._publish_reference(self.pending_tick_ns)
 
     def _advance(self, t_ns: int) -> None:
-        for t_step_s, x in self.source.advance_to(self._target_time_s(t_ns)):
-            self._last_odom = self._odom(x, self.engage_ns + convert.s_to_ns(t_step_s))
+        for stamp_ns, x in self.target.advance(t_ns):
+            self._last_odom = self._odom(x, stamp_ns)
             self.odom_pub.publish(self._last_odom)
 
     def _publish_reference(self, t_ns: int) -> None:
-        states = self.source.reference(self._target_time_s(t_ns), self.offsets_s)
+        states = self.target.reference(t_ns)
         self._last_reference = convert.states_to_multidof_trajectory(
             self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT
         )

@@ -1,0 +1,115 @@
+"""What the target_model node computes, tick by tick, without ROS: one home for the node and the
+in-process loop (q2p_bringup.mimicry_loop).
+
+    target = Target.from_params(p)          # p: the node's parameter values (node.PARAMS)
+    target.engage(position_ned, yaw, speed, engage_ns)  # or engage_from_params(p, engage_ns)
+    target.advance(t_ns) -> [(stamp_ns, x_ned), ...]    # every step up to t_k: the odometry
+    target.set_command(stamp_ns, offsets_s, values)     # the policy's command (validated)
+    target.reference(t_ns) -> states (N+1, 12)          # at target.offsets_s after t_k
+
+Node time t_ns (sim time in lock-step) maps to target time (seconds since engagement) through
+engage_ns; an odometry is stamped engage_ns + the step's time rounded to ns.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from q2p_msgs_py import frames, wire
+
+from .flight_log import FlightLogTrajectory, load_flight_log
+from .sources import FlightLogTarget, JsbsimTarget
+
+MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
+
+
+def make_source(p: Mapping) -> JsbsimTarget | FlightLogTarget:
+    """The source the parameters describe; ValueError naming the parameter when they describe none."""
+    dt_s = 1.0 / p["rate_hz"]
+    if p["source"] == "jsbsim":
+        return JsbsimTarget(
+            dt_s, p["initial_airspeed_mps"], p["initial_altitude_m"], p["command_timeout_s"],
+            p["map_origin_lat_deg"], p["map_origin_lon_deg"],
+        )
+    if not p["flight_log_path"]:
+        raise ValueError("parameter 'flight_log_path' is required with source 'flight_log'")
+    try:
+        log = load_flight_log(p["flight_log_path"], p["flight_log_format"])
+        end = None if p["flight_log_end_s"] < 0 else p["flight_log_end_s"]
+        trajectory = FlightLogTrajectory(
+            log, p["flight_log_start_s"], end, p["flight_log_attitude"], fit=p["flight_log_fit"]
+        )
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"parameter 'flight_log_path' = {p['flight_log_path']!r}: {exc}") from exc
+    return FlightLogTarget(trajectory, dt_s)
+
+
+def reference_offsets_s(horizon_s: float, nodes: int) -> np.ndarray:
+    """The reference's N+1 offsets 0, T/N, ..., T."""
+    n = int(nodes)
+    return np.arange(n + 1) * (horizon_s / n)
+
+
+def engagement_from_platform(x_platform_ned) -> tuple[np.ndarray, float, float | None]:
+    """(position, yaw, speed or None) of an X8 spawned at the platform's state: the heading and speed
+    of its horizontal motion when fast enough to be an X8 airspeed, else its yaw and the configured
+    airspeed (None)."""
+    x = np.asarray(x_platform_ned, dtype=float)
+    v_ned = frames.velocity_world_from_state_ned(x)
+    speed = float(np.hypot(v_ned[0], v_ned[1]))
+    moving = speed >= MIN_ENGAGE_SPEED_MPS
+    yaw = float(np.arctan2(v_ned[1], v_ned[0])) if moving else float(x[8])
+    return x[0:3], yaw, (speed if moving else None)
+
+
+class Target:
+    def __init__(self, source, horizon_s: float, nodes: int):
+        self.source = source
+        self.offsets_s = reference_offsets_s(horizon_s, nodes)
+        self.engage_ns: int | None = None  # node time (ns) of target time 0
+
+    @classmethod
+    def from_params(cls, p: Mapping) -> Target:
+        return cls(make_source(p), p["horizon_s"], p["reference_nodes"])
+
+    @property
+    def engaged(self) -> bool:
+        return self.source.engaged
+
+    def engage(self, position_ned, yaw_rad, speed_mps, engage_ns: int) -> np.ndarray:
+        """Spawns the target (RuntimeError when the X8 has no trim there); returns its state."""
+        x = self.source.engage(position_ned, yaw_rad, speed_mps)
+        self.engage_ns = int(engage_ns)
+        return x
+
+    def engage_from_params(self, p: Mapping, engage_ns: int) -> np.ndarray:
+        """Spawns where initial_position_enu_m and initial_heading_deg say (a flight log: turned to
+        its own heading, at its logged position with flight_log_keep_position)."""
+        position = np.asarray(p["initial_position_enu_m"], dtype=float)
+        if position.shape != (3,) or not np.all(np.isfinite(position)):
+            raise ValueError(f"parameter 'initial_position_enu_m' needs 3 finite values, got {p['initial_position_enu_m']!r}")
+        if self.source.name == "flight_log":
+            if p["flight_log_keep_position"]:
+                return self.engage(None, None, None, engage_ns)
+            return self.engage(frames.enu_to_ned_position(position), None, None, engage_ns)
+        return self.engage(frames.enu_to_ned_position(position), np.radians(p["initial_heading_deg"]), None, engage_ns)
+
+    def target_time_s(self, t_ns: int) -> float:
+        return (t_ns - self.engage_ns) * 1e-9
+
+    def set_command(self, stamp_ns: int, offsets_s, values) -> int:
+        """Holds a policy command stamped stamp_ns (node time); returns how many values were clipped."""
+        return self.source.set_command(self.target_time_s(stamp_ns), offsets_s, values)
+
+    def advance(self, t_ns: int) -> list[tuple[int, np.ndarray]]:
+        """Steps to the last step time <= t_ns: [(odometry stamp_ns, x_ned), ...]."""
+        return [
+            (self.engage_ns + wire.s_to_ns(t_step_s), x)
+            for t_step_s, x in self.source.advance_to(self.target_time_s(t_ns))
+        ]
+
+    def reference(self, t_ns: int) -> np.ndarray:
+        """The predicted states (N+1, 12) at t_ns + offsets_s."""
+        return self.source.reference(self.target_time_s(t_ns), self.offsets_s)
