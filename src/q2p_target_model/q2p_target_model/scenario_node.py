@@ -15,7 +15,6 @@ or the node's start (real time).
 
 from __future__ import annotations
 
-import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
@@ -41,7 +40,7 @@ PARAMS = [
         "scenario",
         "trim_hold",
         "the scripted policy",
-        choices=("trim_hold", "pitch_disturbance", "roll_disturbance", "climbing_turn", "file"),
+        choices=scenarios.SCENARIOS,
     ),
     Param("command_file", "", "YAML or CSV command schedule for scenario 'file' (format: scenarios.py)"),
     Param("disturbance_time_s", 5.0, "start of the disturbance pulse [s]", 0.0, 1e6),
@@ -63,34 +62,11 @@ PARAMS = [
 
 
 def build_policy(p: dict, x8: X8):
-    """The scenario object (an object with window(t0, horizon, x_ned) and needs_state)."""
-    trim = x8.trim(p["initial_airspeed_mps"], p["initial_altitude_m"])
-    name = p["scenario"]
-    if name == "trim_hold":
-        return scenarios.trim_hold(trim), trim
-    if name == "pitch_disturbance":
-        return scenarios.pitch_disturbance(
-            trim, p["disturbance_time_s"], p["disturbance_duration_s"], p["disturbance_fraction"]
-        ), trim
-    if name == "roll_disturbance":
-        return scenarios.roll_disturbance(
-            trim, p["disturbance_time_s"], p["disturbance_duration_s"], p["disturbance_fraction"]
-        ), trim
-    if name == "climbing_turn":
-        turn = x8.trim(
-            p["initial_airspeed_mps"], p["initial_altitude_m"],
-            np.radians(p["climbing_turn_bank_deg"]), np.radians(p["climbing_turn_flight_path_deg"]),
-        )
-        return scenarios.ClimbingTurnPolicy(
-            turn, trim, p["climbing_turn_start_s"], p["climbing_turn_duration_s"],
-            p["climbing_turn_k_roll"], p["climbing_turn_k_roll_rate"],
-        ), trim
-    if not p["command_file"]:
-        raise ParameterError("parameter 'command_file' is required with scenario 'file'")
+    """scenarios.build_policy with the node's error type."""
     try:
-        return scenarios.load_schedule(p["command_file"], trim), trim
-    except (OSError, ValueError) as exc:
-        raise ParameterError(f"parameter 'command_file' = {p['command_file']!r}: {exc}") from exc
+        return scenarios.build_policy(p, x8)
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from exc
 
 
 class ScenarioPlayerNode(Node):
@@ -104,7 +80,7 @@ class ScenarioPlayerNode(Node):
             raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
         self.lockstep = uses_sim_time(self)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
-        self.start_ns: int | None = None
+        self.player = scenarios.PolicyPlayer(self.policy, p["horizon_s"])  # the per-tick computation
         self.last_tick_ns: int | None = None
         self.pending_tick_ns: int | None = None
         self._pending_since_s = 0.0
@@ -133,11 +109,12 @@ class ScenarioPlayerNode(Node):
             f"elevator {self.trim.controls[1]:.4f} throttle {self.trim.controls[2]:.4f}"
         )
 
+    @property
+    def start_ns(self) -> int | None:
+        return self.player.start_ns
+
     def _send(self, t_ns: int) -> None:
-        if self.start_ns is None:
-            self.start_ns = t_ns
-        t_s = (t_ns - self.start_ns) * 1e-9
-        offsets, values = self.policy.window(t_s, self.cfg["horizon_s"], self._x_ned)
+        offsets, values = self.player.command(t_ns, self._x_ned)
         self._last_msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
         self.pub.publish(self._last_msg)
         self.sent += 1
@@ -153,7 +130,7 @@ class ScenarioPlayerNode(Node):
             self._send(self.pending_tick_ns)
 
     def _state_current(self, t_ns: int) -> bool:
-        return self._x_stamp_ns is not None and t_ns - self._x_stamp_ns < 1e9 / self.cfg["state_rate_hz"]
+        return scenarios.state_is_current(t_ns, self._x_stamp_ns, self.cfg["state_rate_hz"])
 
     def _on_clock(self, msg) -> None:
         t_ns = convert.stamp_to_ns(msg.clock)

@@ -167,6 +167,59 @@ def _controls_of(trim) -> np.ndarray:
     return np.asarray(controls, dtype=float).reshape(N_CONTROLS).copy()
 
 
+# --- the scenario player's computation (scenario_node.py and the in-process loop) -------------
+SCENARIOS = ("trim_hold", "pitch_disturbance", "roll_disturbance", "climbing_turn", "file")
+
+
+def build_policy(p, x8):
+    """(policy, level trim) from the scenario_player's parameter values `p`, trimmed on the X8 core
+    `x8` at initial_airspeed_mps and initial_altitude_m (RuntimeError: no trim there; ValueError:
+    no usable command file)."""
+    trim = x8.trim(p["initial_airspeed_mps"], p["initial_altitude_m"])
+    name = p["scenario"]
+    if name == "trim_hold":
+        return trim_hold(trim), trim
+    if name == "pitch_disturbance":
+        return pitch_disturbance(trim, p["disturbance_time_s"], p["disturbance_duration_s"], p["disturbance_fraction"]), trim
+    if name == "roll_disturbance":
+        return roll_disturbance(trim, p["disturbance_time_s"], p["disturbance_duration_s"], p["disturbance_fraction"]), trim
+    if name == "climbing_turn":
+        turn = x8.trim(
+            p["initial_airspeed_mps"], p["initial_altitude_m"],
+            np.radians(p["climbing_turn_bank_deg"]), np.radians(p["climbing_turn_flight_path_deg"]),
+        )
+        return ClimbingTurnPolicy(
+            turn, trim, p["climbing_turn_start_s"], p["climbing_turn_duration_s"],
+            p["climbing_turn_k_roll"], p["climbing_turn_k_roll_rate"],
+        ), trim
+    if not p["command_file"]:
+        raise ValueError("parameter 'command_file' is required with scenario 'file'")
+    try:
+        return load_schedule(p["command_file"], trim), trim
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"parameter 'command_file' = {p['command_file']!r}: {exc}") from exc
+
+
+class PolicyPlayer:
+    """A policy's command for node time t_ns: scenario time 0 is the first command asked for."""
+
+    def __init__(self, policy, horizon_s: float):
+        self.policy = policy
+        self.horizon_s = float(horizon_s)
+        self.start_ns: int | None = None
+
+    def command(self, t_ns: int, x_ned=None) -> tuple[np.ndarray, np.ndarray]:
+        """(offsets_s, values (m, 4)) of the window from t_ns; x_ned: the target's current state."""
+        if self.start_ns is None:
+            self.start_ns = int(t_ns)
+        return self.policy.window((t_ns - self.start_ns) * 1e-9, self.horizon_s, x_ned)
+
+
+def state_is_current(t_ns: int, state_stamp_ns: int | None, state_rate_hz: float) -> bool:
+    """An odometry stamped within one period of the target's rate before t_ns is the current one."""
+    return state_stamp_ns is not None and t_ns - state_stamp_ns < 1e9 / state_rate_hz
+
+
 # --- files --------------------------------------------------------------------------------------
 def _check_bounds(values: np.ndarray, source: str) -> None:
     bad = (values < CONTROL_LOWER - 1e-12) | (values > CONTROL_UPPER + 1e-12) | ~np.isfinite(values)
