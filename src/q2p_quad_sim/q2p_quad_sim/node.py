@@ -29,7 +29,7 @@ from q2p_msgs_py import contract, convert, frames
 from . import dynamics, timing
 from .params import FIELD_INFO, QuadParams
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
-from .sim import DEFAULT_MOTOR_LAG_S, OdomNoise, QuadSim, integrate_plan, level_state_from_world_velocity
+from .sim import DEFAULT_MOTOR_LAG_S, engage_state_from_target, integrate_plan, sim_from_params
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
@@ -80,13 +80,6 @@ SIM_PARAMS = [
 ]
 
 
-def _vector3(values: dict, name: str) -> np.ndarray:
-    v = np.asarray(values[name], dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ParameterError(f"parameter {name!r} needs 3 finite values, got {values[name]!r}")
-    return v
-
-
 class QuadSimNode(Node):
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
@@ -102,20 +95,10 @@ class QuadSimNode(Node):
             raise ParameterError(
                 f"parameter 'tick_period_s' = {p['tick_period_s']} is not a multiple of sim_dt_s = {p['sim_dt_s']}"
             )
-        noise = OdomNoise(
-            p["noise_position_std_m"], p["noise_velocity_std_mps"], p["noise_attitude_std_rad"], p["noise_rate_std_radps"]
-        )
-        self.sim = QuadSim(
-            self.params,
-            integrator=p["integrator"],
-            substeps=p["substeps"],
-            motor_lag=p["motor_lag"],
-            motor_lag_s=p["motor_lag_s"],
-            wind_ned_mps=frames.enu_to_ned_position(_vector3(p, "wind_enu_mps")),
-            noise=noise,
-            seed=p["noise_seed"],
-            x0_ned=self._initial_state_from_params(p),
-        )
+        try:
+            self.sim = sim_from_params(self.params, p)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
         self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.lockstep = bool(p["lockstep"])
@@ -175,13 +158,6 @@ class QuadSimNode(Node):
             self._start_lockstep()
 
     # --- set-up -----------------------------------------------------------------------------
-    @staticmethod
-    def _initial_state_from_params(p: dict) -> np.ndarray:
-        position_ned = frames.enu_to_ned_position(_vector3(p, "initial_position_enu_m"))
-        velocity_ned = frames.enu_to_ned_position(_vector3(p, "initial_velocity_enu_mps"))
-        yaw_ned = float(frames.wrap_angle_rad(0.5 * np.pi - p["initial_yaw_enu_rad"]))
-        return level_state_from_world_velocity(position_ned, yaw_ned, velocity_ned)
-
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
@@ -197,7 +173,7 @@ class QuadSimNode(Node):
             self.rejections.reject("target odometry", exc)
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
-        self.sim.reset(level_state_from_world_velocity(x_target[0:3], x_target[8], v_world_ned))
+        self.sim.reset(engage_state_from_target(x_target))
         first = not self._engaged
         self._engaged = True
         if self.lockstep:

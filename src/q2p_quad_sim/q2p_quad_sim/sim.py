@@ -7,10 +7,12 @@ dynamics.state_derivative, the same ones the MPC optimises.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from q2p_msgs_py import frames
 
 from . import dynamics
 from .params import QuadParams
@@ -163,3 +165,43 @@ def integrate_plan(sim: QuadSim, command_at, t_from_ns: int, t_to_ns: int, dt_ns
         sim.step(command_at(t_ns), h_ns * 1e-9)
         t_ns += h_ns
     return t_ns
+
+
+# --- the quad_sim node's set-up and engagement (the node and the in-process loop) ---------------
+def vector3(values: Mapping, name: str) -> np.ndarray:
+    v = np.asarray(values[name], dtype=float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"parameter {name!r} needs 3 finite values, got {values[name]!r}")
+    return v
+
+
+def initial_state_from_params(p: Mapping) -> np.ndarray:
+    """The spawn of initial_position_enu_m, initial_yaw_enu_rad, initial_velocity_enu_mps."""
+    position_ned = frames.enu_to_ned_position(vector3(p, "initial_position_enu_m"))
+    velocity_ned = frames.enu_to_ned_position(vector3(p, "initial_velocity_enu_mps"))
+    yaw_ned = float(frames.wrap_angle_rad(0.5 * np.pi - p["initial_yaw_enu_rad"]))
+    return level_state_from_world_velocity(position_ned, yaw_ned, velocity_ned)
+
+
+def sim_from_params(params: QuadParams, p: Mapping) -> QuadSim:
+    """The QuadSim of the quad_sim node's parameter values p (vehicle: params), at its spawn."""
+    noise = OdomNoise(
+        p["noise_position_std_m"], p["noise_velocity_std_mps"], p["noise_attitude_std_rad"], p["noise_rate_std_radps"]
+    )
+    return QuadSim(
+        params,
+        integrator=p["integrator"],
+        substeps=p["substeps"],
+        motor_lag=p["motor_lag"],
+        motor_lag_s=p["motor_lag_s"],
+        wind_ned_mps=frames.enu_to_ned_position(vector3(p, "wind_enu_mps")),
+        noise=noise,
+        seed=p["noise_seed"],
+        x0_ned=initial_state_from_params(p),
+    )
+
+
+def engage_state_from_target(x_target_ned) -> np.ndarray:
+    """engage_from_target: the platform at the target's position, heading and world velocity, level."""
+    x = np.asarray(x_target_ned, dtype=float)
+    return level_state_from_world_velocity(x[0:3], x[8], frames.velocity_world_from_state_ned(x))
