@@ -1,5 +1,7 @@
 """One closed loop without ROS: a SafeController flying a platform core (q2p_quad_sim.QuadSim)
-along a reference, one control step at a time (what the node graph does in lock-step)."""
+along a reference, one control step at a time (what the node graph does in lock-step). Also the
+mpc node's per-solve computation (solve_at, plan_times_s, saturated_fraction), which the node and
+the in-process loop (q2p_bringup.mimicry_loop) both call."""
 
 from __future__ import annotations
 
@@ -12,6 +14,27 @@ from .guard import SafeController
 from .references import SampledTrajectory
 
 SATURATION_MARGIN = 1e-3  # a motor within this of 0 or 1 counts as saturated
+
+
+def saturated_fraction(u_plan) -> float:
+    """The share of motor values within SATURATION_MARGIN of 0 or 1."""
+    u = np.asarray(u_plan, dtype=float)
+    if not u.size:
+        return 0.0
+    return float(np.mean((u <= SATURATION_MARGIN) | (u >= 1.0 - SATURATION_MARGIN)))
+
+
+def plan_times_s(config) -> np.ndarray:
+    """Offsets of the plan's N+1 states (the command's N points are the first N)."""
+    return config.dt_s * np.arange(config.nodes + 1)
+
+
+def solve_at(controller: SafeController, inputs, t_ns: int):
+    """One solve of the mpc node for time t_ns from its held inputs (an inputs.InputLatch): the
+    held reference resampled at t_ns (InputLatch.horizon_at), from the held odometry."""
+    cfg = controller.ocp.config
+    reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
+    return controller.step(inputs.state_ned, reference)
 
 
 @dataclass
@@ -38,8 +61,7 @@ class ClosedLoopResult:
 
     @property
     def saturated_fraction(self) -> float:
-        sat = (self.commands <= SATURATION_MARGIN) | (self.commands >= 1.0 - SATURATION_MARGIN)
-        return float(np.mean(sat)) if sat.size else 0.0
+        return saturated_fraction(self.commands)
 
     @property
     def failures(self) -> int:

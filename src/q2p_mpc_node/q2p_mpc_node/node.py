@@ -34,7 +34,7 @@ from rclpy.node import Node
 from q2p_msgs_py import contract, convert
 
 from . import codegen
-from .closed_loop import SATURATION_MARGIN
+from .closed_loop import plan_times_s, saturated_fraction, solve_at
 from .config import QP_SOLVERS, SLSQP_BACKENDS, SOLVERS, THRUST_COSTS, MpcConfig
 from .guard import HOVER, SHIFTED_PLAN, SafeController
 from .inputs import RESEND, SOLVE, InputLatch, RealtimeSchedule
@@ -228,13 +228,11 @@ class MpcNode(Node):
         self._solve_and_publish(odom_ns)
 
     def _solve_and_publish(self, t_ns: int) -> None:
-        cfg = self.config
-        reference = self.inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
-        solution = self.controller.step(self.inputs.state_ned, reference)
+        solution = solve_at(self.controller, self.inputs, t_ns)
         self.solves += 1
         if solution.solve_time_s > self.period_s:
             self.deadline_misses += 1
-        times_s = cfg.dt_s * np.arange(cfg.nodes + 1)
+        times_s = plan_times_s(self.config)
         command = convert.controls_to_joint_trajectory(
             times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns
         )
@@ -291,7 +289,7 @@ class MpcNode(Node):
                 cost=float(solution.cost),
                 success=solution.success,
                 fallback=solution.fallback,
-                saturated_fraction=float(np.mean((u <= SATURATION_MARGIN) | (u >= 1.0 - SATURATION_MARGIN))),
+                saturated_fraction=saturated_fraction(u),
             )
         values.update(self.rejections.as_dict())
         if self.controller.last_error:
