@@ -1,0 +1,135 @@
+"""The in-process mimicry loop (q2p_bringup.mimicry_loop): it holds a trim X8 alone, and it is the
+loop the lock-step ROS graph flies, tick by tick."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from q2p_bringup import bag, launch, metrics
+from q2p_bringup import mimicry_loop as ml
+
+TICK_NS = 20_000_000
+
+
+def test_parameters_are_the_launchers_merge_with_the_lockstep_flags():
+    params = ml.node_params("sim", "pitch_disturbance", {"quad_sim": {"motor_lag": True}})
+    assert params["scenario_player"]["scenario"] == "pitch_disturbance"  # the scenario's file
+    assert params["mpc"]["state_weights"][0] == 10.0  # sim.yaml
+    assert params["mpc"]["mass_kg"] == 2.0 and params["quad_sim"]["max_thrust_per_motor_n"] == 9.81  # profile
+    assert params["quad_sim"]["motor_lag"] is True  # the override
+    assert params["quad_sim"]["lockstep"] is True and params["target_model"]["lockstep_wait_for_policy"] is True
+    assert params["target_model"]["command_timeout_s"] == 0.5  # a declared default nothing sets
+
+
+def test_a_trim_x8_is_held_within_a_few_cm():
+    loop = ml.MimicryLoop.from_config("sim", "pitch_disturbance", {"scenario_player": {"scenario": "trim_hold"}})
+    run = loop.run(3.0)
+    report = run.report(scenario="trim_hold")
+    assert report["control_steps"] == 151
+    # Spawned level at the X8's velocity, the quad first tilts into the 18 m/s wind of its motion
+    # (measured: 8.4 cm at 0.5 s); then it holds the X8 to millimetres (measured: 1.3 mm at 3 s).
+    assert report["max_position_error_m"] < 0.1, report["max_position_error_m"]
+    data = run.run_data()
+    err_t, err = metrics.tracking_error(data.platform, data.target)
+    steady = np.linalg.norm(err[err_t >= 2 * 10**9], axis=1)
+    assert steady.max() < 0.01, steady.max()
+    assert report["saturation_fraction"] == 0.0
+    assert all(t.success and not t.fallback for t in run.ticks)
+    # Engaged from the target: the platform starts at the X8's position, flying its velocity.
+    assert np.allclose(run.platform_ned[0, 0:3], run.target_ned[0, 0:3], atol=1e-9)
+    # The X8 flies north at 18 m/s: 3 s later the quad is 54 m further, with it.
+    assert run.platform_ned[-1, 0] - run.platform_ned[0, 0] == pytest.approx(54.0, abs=0.5)
+    speed = run.speed()
+    assert set(speed["cpu_ms_per_tick"]) == set(ml.PHASES)
+
+
+def test_a_run_is_reproducible_and_reset_restarts_it():
+    loop = ml.MimicryLoop.from_config("sim", "pitch_disturbance", {"scenario_player": {"disturbance_time_s": 0.2}})
+    first = loop.run(0.6)
+    second = loop.run(0.6)  # run() resets: the same cores, fresh state
+    assert np.array_equal(first.platform_ned, second.platform_ned)
+    assert np.array_equal(first.motor_plans, second.motor_plans)
+    assert not np.allclose(first.motor_commands[-1], first.motor_commands[0])  # the pulse was flown
+
+
+def test_a_policy_callable_takes_the_players_place():
+    seen = []
+
+    def nose_up(t_s, horizon_s, x_ned):
+        seen.append((t_s, x_ned))
+        return np.array([0.0, horizon_s]), np.array([[0.0, -0.3, 0.5, 0.0]] * 2)
+
+    loop = ml.MimicryLoop.from_config("sim", "pitch_disturbance", policy=nose_up)
+    run = loop.run(0.5)
+    assert [round(t, 9) for t, _ in seen] == [round(0.02 * k, 9) for k in range(26)]
+    # The policy sees the target's odometry at t_k: the last JSBSim step at or before it.
+    assert np.array_equal(seen[0][1], run.target_ned[0])
+    assert np.array_equal(seen[-1][1], run.target_ned[-1])
+    assert run.target_t_ns[-1] == 500_000_000  # 60 steps of 1/120 s
+    assert np.array_equal(run.ticks[-1].policy_values[0], [0.0, -0.3, 0.5, 0.0])
+
+
+# --- the same loop as the graph's ------------------------------------------------------------
+GRAPH_DURATION_S = 4.0
+GRAPH_OVERRIDES = {"scenario_player": {"disturbance_time_s": 1.0}}  # the pulse inside the 4 s
+
+
+def _by_stamp(stamps, values, until_ns):
+    """The first message of each stamp up to until_ns (re-sent ticks are copies)."""
+    t, v = metrics.unique_by_stamp(np.asarray(stamps, dtype=np.int64), np.asarray(values))
+    keep = t <= until_ns
+    return t[keep], v[keep]
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path):
+    from q2p_msgs_py import contract, convert
+
+    res = launch.run(launch.RunOptions(
+        scenario="pitch_disturbance", mode="lockstep", out_dir=tmp_path / "graph", duration_s=GRAPH_DURATION_S,
+        overrides=GRAPH_OVERRIDES, plots=False, quiet=True,
+    ))
+    assert res.exit_code == 0, res.failure
+    # A lock-step wait that timed out is another run, whatever the code: the comparison needs none.
+    misses = {n: k for n, k in res.report["deadline_misses_per_node"].items() if n != "mpc"}
+    assert set(misses.values()) <= {0}, misses
+
+    until = int(GRAPH_DURATION_S * 1e9)
+    msgs = bag.read_bag(res.out_dir / "bag", [
+        contract.PLATFORM_ODOM.name, contract.MOTOR_COMMAND.name, contract.TARGET_ODOM.name,
+        contract.TARGET_REFERENCE.name,
+    ])
+    odom = [convert.state_ned_from_odometry(m.msg) for m in msgs[contract.PLATFORM_ODOM.name]]
+    g_odom_t, g_odom = _by_stamp([s for _, s in odom], [x for x, _ in odom], until)
+    cmds = [convert.joint_trajectory_to_controls(m.msg, contract.MOTOR_JOINTS) for m in msgs[contract.MOTOR_COMMAND.name]]
+    g_cmd_t, g_cmd = _by_stamp([c[0] for c in cmds], [c[2] for c in cmds], until)
+    tgt = [convert.state_ned_from_odometry(m.msg) for m in msgs[contract.TARGET_ODOM.name]]
+    g_tgt_t, g_tgt = _by_stamp([s for _, s in tgt], [x for x, _ in tgt], until)
+    refs = [convert.multidof_trajectory_to_states(m.msg) for m in msgs[contract.TARGET_REFERENCE.name]]
+    g_ref_t, g_ref = _by_stamp([r[0] for r in refs], [r[2] for r in refs], until)
+
+    loop = ml.MimicryLoop.from_config("sim", "pitch_disturbance", GRAPH_OVERRIDES)
+    run = loop.run(GRAPH_DURATION_S)
+    ticks = np.arange(0, until + 1, TICK_NS)
+    for t in (g_odom_t, g_cmd_t, g_ref_t, run.t_ns):
+        assert np.array_equal(t, ticks)
+    assert np.array_equal(g_tgt_t, run.target_t_ns)
+
+    # Bit-identical: the same cores, called with the same values in the same order.
+    diffs = {
+        "platform state": np.max(np.abs(g_odom - run.platform_ned)),
+        "motor command": np.max(np.abs(g_cmd - run.motor_plans)),
+        "target odometry": np.max(np.abs(g_tgt - run.target_ned)),
+        "reference": np.max(np.abs(g_ref - run.reference_ned)),
+    }
+    print("graph vs loop, largest difference:", diffs)
+    assert all(d == 0.0 for d in diffs.values()), diffs
+    # The pulse was flown (the comparison is not of two hovers).
+    assert res.report["max_position_error_m"] > 0.01
+    # And the metrics are the report's, computed the same way from the same numbers.
+    loop_report = run.report()
+    for key in ("position_mse_m2", "max_position_error_m", "altitude_departure_m", "saturation_fraction",
+                "saturation_intervals_s", "control_steps", "samples"):
+        assert loop_report[key] == res.report[key], key
