@@ -70,6 +70,16 @@ def test_a_policy_callable_takes_the_players_place():
     assert np.array_equal(run.ticks[-1].policy_values[0], [0.0, -0.3, 0.5, 0.0])
 
 
+def test_the_tick_state_of_a_feedback_policy_is_the_last_step_at_or_before_the_tick():
+    from q2p_target_model.scenarios import state_is_current
+
+    step_ns = [round(n * 1e9 / 120) for n in range(13)]  # the target's odometry stamps at 120 Hz
+    assert state_is_current(100_000_000, step_ns[12], 120.0)
+    assert not state_is_current(100_000_000, step_ns[11], 120.0)  # 8333333 ns old: the step before
+    assert state_is_current(80_000_000, step_ns[9], 120.0) and not state_is_current(80_000_000, step_ns[8], 120.0)
+    assert not state_is_current(20_000_000, None, 120.0)
+
+
 # --- the same loop as the graph's ------------------------------------------------------------
 GRAPH_DURATION_S = 4.0
 GRAPH_OVERRIDES = {"scenario_player": {"disturbance_time_s": 1.0}}  # the pulse inside the 4 s
@@ -82,49 +92,56 @@ def _by_stamp(stamps, values, until_ns):
     return t[keep], v[keep]
 
 
-@pytest.mark.ros
-@pytest.mark.slow
-def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path):
+def _graph_and_loop(tmp_path, scenario, duration_s, overrides):
+    """The same run through the lock-step graph (its bag, as read by the report) and the loop."""
     from q2p_msgs_py import contract, convert
 
     res = launch.run(launch.RunOptions(
-        scenario="pitch_disturbance", mode="lockstep", out_dir=tmp_path / "graph", duration_s=GRAPH_DURATION_S,
-        overrides=GRAPH_OVERRIDES, plots=False, quiet=True,
+        scenario=scenario, mode="lockstep", out_dir=tmp_path / "graph", duration_s=duration_s,
+        overrides=overrides, plots=False, quiet=True,
     ))
     assert res.exit_code == 0, res.failure
     # A lock-step wait that timed out is another run, whatever the code: the comparison needs none.
     misses = {n: k for n, k in res.report["deadline_misses_per_node"].items() if n != "mpc"}
     assert set(misses.values()) <= {0}, misses
 
-    until = int(GRAPH_DURATION_S * 1e9)
+    until = int(round(duration_s * 1e9))
     msgs = bag.read_bag(res.out_dir / "bag", [
         contract.PLATFORM_ODOM.name, contract.MOTOR_COMMAND.name, contract.TARGET_ODOM.name,
         contract.TARGET_REFERENCE.name,
     ])
     odom = [convert.state_ned_from_odometry(m.msg) for m in msgs[contract.PLATFORM_ODOM.name]]
-    g_odom_t, g_odom = _by_stamp([s for _, s in odom], [x for x, _ in odom], until)
     cmds = [convert.joint_trajectory_to_controls(m.msg, contract.MOTOR_JOINTS) for m in msgs[contract.MOTOR_COMMAND.name]]
-    g_cmd_t, g_cmd = _by_stamp([c[0] for c in cmds], [c[2] for c in cmds], until)
     tgt = [convert.state_ned_from_odometry(m.msg) for m in msgs[contract.TARGET_ODOM.name]]
-    g_tgt_t, g_tgt = _by_stamp([s for _, s in tgt], [x for x, _ in tgt], until)
     refs = [convert.multidof_trajectory_to_states(m.msg) for m in msgs[contract.TARGET_REFERENCE.name]]
-    g_ref_t, g_ref = _by_stamp([r[0] for r in refs], [r[2] for r in refs], until)
-
-    loop = ml.MimicryLoop.from_config("sim", "pitch_disturbance", GRAPH_OVERRIDES)
-    run = loop.run(GRAPH_DURATION_S)
-    ticks = np.arange(0, until + 1, TICK_NS)
-    for t in (g_odom_t, g_cmd_t, g_ref_t, run.t_ns):
-        assert np.array_equal(t, ticks)
-    assert np.array_equal(g_tgt_t, run.target_t_ns)
-
-    # Bit-identical: the same cores, called with the same values in the same order.
-    diffs = {
-        "platform state": np.max(np.abs(g_odom - run.platform_ned)),
-        "motor command": np.max(np.abs(g_cmd - run.motor_plans)),
-        "target odometry": np.max(np.abs(g_tgt - run.target_ned)),
-        "reference": np.max(np.abs(g_ref - run.reference_ned)),
+    graph = {
+        "platform state": _by_stamp([s for _, s in odom], [x for x, _ in odom], until),
+        "motor command": _by_stamp([c[0] for c in cmds], [c[2] for c in cmds], until),
+        "target odometry": _by_stamp([s for _, s in tgt], [x for x, _ in tgt], until),
+        "reference": _by_stamp([r[0] for r in refs], [r[2] for r in refs], until),
     }
-    print("graph vs loop, largest difference:", diffs)
+    run = ml.MimicryLoop.from_config("sim", scenario, overrides).run(duration_s)
+    loop = {
+        "platform state": (run.t_ns, run.platform_ned),
+        "motor command": (run.t_ns, run.motor_plans),
+        "target odometry": (run.target_t_ns, run.target_ned),
+        "reference": (run.t_ns, run.reference_ned),
+    }
+    ticks = np.arange(0, until + 1, TICK_NS)
+    for name in ("platform state", "motor command", "reference"):
+        assert np.array_equal(graph[name][0], ticks), name
+    for name in graph:
+        assert np.array_equal(graph[name][0], loop[name][0]), name
+    diffs = {name: float(np.max(np.abs(graph[name][1] - loop[name][1]))) for name in graph}
+    print(f"{scenario}: graph vs loop, largest difference:", diffs)
+    return res, run, diffs
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path):
+    res, run, diffs = _graph_and_loop(tmp_path, "pitch_disturbance", GRAPH_DURATION_S, GRAPH_OVERRIDES)
+    # Bit-identical: the same cores, called with the same values in the same order.
     assert all(d == 0.0 for d in diffs.values()), diffs
     # The pulse was flown (the comparison is not of two hovers).
     assert res.report["max_position_error_m"] > 0.01
@@ -133,3 +150,12 @@ def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path):
     for key in ("position_mse_m2", "max_position_error_m", "altitude_departure_m", "saturation_fraction",
                 "saturation_intervals_s", "control_steps", "samples"):
         assert loop_report[key] == res.report[key], key
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_state_feedback_policy_sees_the_same_target_state_in_the_graph(tmp_path):
+    """The climbing turn's aileron feedback reads the target's odometry of the tick: the last
+    JSBSim step at or before t_k (at 0.1 s ticks a step falls exactly on the tick)."""
+    _res, _run, diffs = _graph_and_loop(tmp_path, "climbing_turn", 1.0, {})
+    assert all(d == 0.0 for d in diffs.values()), diffs

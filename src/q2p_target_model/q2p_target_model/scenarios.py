@@ -216,8 +216,12 @@ class PolicyPlayer:
 
 
 def state_is_current(t_ns: int, state_stamp_ns: int | None, state_rate_hz: float) -> bool:
-    """An odometry stamped within one period of the target's rate before t_ns is the current one."""
-    return state_stamp_ns is not None and t_ns - state_stamp_ns < 1e9 / state_rate_hz
+    """The target's odometry of tick t_ns is its last step at or before t_ns: stamped less than one
+    step period before it. Stamps are rounded to ns, so the step before that one can be a period
+    less 0.5 ns old (at 120 Hz, every 0.1 s tick: 8333333 ns, which "< 1e9 / 120" let through, and
+    the feedback then used the older state or the newer one by the order messages arrived in):
+    one period less 1 ns tells them apart."""
+    return state_stamp_ns is not None and t_ns - state_stamp_ns < 1e9 / state_rate_hz - 1.0
 
 
 # --- files --------------------------------------------------------------------------------------
