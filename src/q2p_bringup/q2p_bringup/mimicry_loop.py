@@ -384,7 +384,9 @@ def main(argv: list[str] | None = None) -> int:
     loop = MimicryLoop(params)
     build_s = time.perf_counter() - started
     run = loop.run(duration)
-    report = run.report(scenario=args.scenario or "", profile=args.profile, mode="in-process")
+    from .report import _clean
+
+    report = _clean(run.report(scenario=args.scenario or "", profile=args.profile, mode="in-process"))
     speed = run.speed()
     print(f"mimicry loop: {args.profile} / {args.scenario}, {duration:g} s, set-up {build_s:.2f} s")
     for key in SUMMARY_KEYS:
@@ -405,8 +407,6 @@ def main(argv: list[str] | None = None) -> int:
     except OSError:
         pass
     if args.json:
-        from .report import _clean
-
         with open(args.json, "w") as handle:
             json.dump(_clean({"report": report, "speed": speed, "build_s": build_s}), handle, indent=2)
     return 0
