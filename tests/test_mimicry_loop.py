@@ -70,6 +70,32 @@ def test_a_policy_callable_takes_the_players_place():
     assert np.array_equal(run.ticks[-1].policy_values[0], [0.0, -0.3, 0.5, 0.0])
 
 
+def test_the_simulator_parameters_reach_the_platform_core():
+    """Motor lag (the paper's T_lag) in the platform only: the same run flies differently."""
+    plain = ml.MimicryLoop.from_config("sim", "pitch_disturbance", {"scenario_player": {"disturbance_time_s": 0.1}})
+    lagged = ml.MimicryLoop.from_config("sim", "pitch_disturbance", {
+        "scenario_player": {"disturbance_time_s": 0.1}, "quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30},
+    })
+    assert lagged.sim.motor_lag and not plain.sim.motor_lag and lagged.sim.motor_lag_s == 1 / 30
+    a, b = plain.run(0.5), lagged.run(0.5)
+    assert np.array_equal(a.platform_ned[0], b.platform_ned[0])  # the same spawn
+    assert np.max(np.abs(a.platform_ned[-1, 0:3] - b.platform_ned[-1, 0:3])) > 1e-4
+
+
+def test_the_target_can_engage_at_the_platform():
+    """engage_from_platform (the field's engagement): the X8 spawns at the quad's state."""
+    loop = ml.MimicryLoop.from_config("sim", "pitch_disturbance", {
+        "quad_sim": {"engage_from_target": False, "initial_position_enu_m": [5.0, 7.0, 120.0],
+                     "initial_velocity_enu_mps": [18.0, 0.0, 0.0], "initial_yaw_enu_rad": 0.0},
+        "target_model": {"engage_from_platform": True},
+    })
+    run = loop.run(0.2)
+    assert np.allclose(run.target_ned[0, 0:3], [7.0, 5.0, -120.0], atol=1e-6)  # NED of ENU (5, 7, 120)
+    assert run.target_ned[0, 8] == pytest.approx(np.pi / 2, abs=1e-6)  # flying east, as the quad
+    with pytest.raises(ValueError, match="each waits for the other"):
+        ml.MimicryLoop.from_config("sim", "pitch_disturbance", {"target_model": {"engage_from_platform": True}})
+
+
 def test_the_tick_state_of_a_feedback_policy_is_the_last_step_at_or_before_the_tick():
     from q2p_target_model.scenarios import state_is_current
 
