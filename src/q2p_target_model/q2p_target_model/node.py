@@ -132,24 +132,23 @@ class TargetModelNode(Node):
 
     def _engage_from_params(self, p) -> None:
         try:
-            x = self.target.engage_from_params(p, self._engage_stamp_ns())
+            x = self.target.engage_from_params(p)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         except RuntimeError as exc:  # no trim at that airspeed
             raise ParameterError(f"engagement: {exc}") from exc
         self._engaged(x)
 
-    def _engage_stamp_ns(self) -> int:
-        return 0 if self.lockstep else self.get_clock().now().nanoseconds
-
-    def _engage(self, position_ned, yaw_rad, speed_mps, engage_ns: int) -> None:
+    def _engage(self, position_ned, yaw_rad, speed_mps, lockstep_engage_ns: int = 0) -> None:
         try:
-            x = self.target.engage(position_ned, yaw_rad, speed_mps, engage_ns)
+            x = self.target.engage(position_ned, yaw_rad, speed_mps, lockstep_engage_ns)
         except RuntimeError as exc:  # no trim at that airspeed
             raise ParameterError(f"engagement: {exc}") from exc
         self._engaged(x)
 
     def _engaged(self, x) -> None:
+        if not self.lockstep:  # target time 0 is now, once the X8 is trimmed
+            self.target.engage_ns = self.get_clock().now().nanoseconds
         self._last_odom = self._odom(x, self.engage_ns)
         self.odom_pub.publish(self._last_odom)
         self.get_logger().info(
@@ -166,8 +165,7 @@ class TargetModelNode(Node):
             self.rejections.reject("platform odometry", exc)
             return
         # Lock-step: target time 0 is the platform odometry's stamp.
-        position, yaw, speed = engagement_from_platform(x_platform)
-        self._engage(position, yaw, speed, stamp_ns if self.lockstep else self._engage_stamp_ns())
+        self._engage(*engagement_from_platform(x_platform), lockstep_engage_ns=stamp_ns)
         self.destroy_subscription(self._platform_sub)
         self._platform_sub = None
 

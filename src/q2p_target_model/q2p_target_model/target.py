@@ -78,13 +78,14 @@ class Target:
     def engaged(self) -> bool:
         return self.source.engaged
 
-    def engage(self, position_ned, yaw_rad, speed_mps, engage_ns: int) -> np.ndarray:
-        """Spawns the target (RuntimeError when the X8 has no trim there); returns its state."""
+    def engage(self, position_ned, yaw_rad, speed_mps, engage_ns: int = 0) -> np.ndarray:
+        """Spawns the target (RuntimeError when the X8 has no trim there); returns its state. Target
+        time 0 is node time engage_ns (a real-time node sets engage_ns to its clock after this)."""
         x = self.source.engage(position_ned, yaw_rad, speed_mps)
         self.engage_ns = int(engage_ns)
         return x
 
-    def engage_from_params(self, p: Mapping, engage_ns: int) -> np.ndarray:
+    def engage_from_params(self, p: Mapping, engage_ns: int = 0) -> np.ndarray:
         """Spawns where initial_position_enu_m and initial_heading_deg say (a flight log: turned to
         its own heading, at its logged position with flight_log_keep_position)."""
         position = np.asarray(p["initial_position_enu_m"], dtype=float)
