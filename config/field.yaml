@@ -1,14 +1,7 @@
-# Profile "field" (issue 7): JSBSim X8 target -> t2p-MPC -> mavlink_bridge -> PX4 over MAVLink.
-# In the field the quad simulator is swapped for the bridge and nothing else changes.
-#
-# This file holds the parameters of the bridge only (q2p_mavlink_bridge). The launcher's q2p_launch
-# section (owned by the launcher, issue 6) should say:
-#   modes: [realtime]                     # no clock owner: every node on the wall clock
-#   processes: mpc (mpc_node), target_model (target_model_node), scenario_player (scenario_player),
-#              mavlink_bridge (mavlink_bridge_node)
-#   the shared `vehicle` block merged into mavlink_bridge as into mpc (mass_kg, max_thrust_per_motor_n,
-#   gravity_mps2 give the MPC model's hover fraction that anchors the thrust map)
-#   target_model: engage_from_platform: true (the X8 starts at the quad's position, heading, velocity)
+# Profile "field": JSBSim X8 target -> t2p-MPC -> mavlink_bridge -> PX4 over MAVLink. In the field
+# the quad simulator is swapped for the bridge and nothing else changes (config/profiles.yaml: the
+# processes, the vehicle file, target_model.engage_from_platform). This file holds the bridge's
+# parameters; the other nodes get sim.yaml's.
 # With no autopilot answering, mavlink_bridge_node logs "no autopilot HEARTBEAT from system 1 on
 # <connection> within 15.0 s" and exits with code 3, so the launcher stops the graph and says why.
 mavlink_bridge:
@@ -28,7 +21,6 @@ mavlink_bridge:
     stream_before_offboard_s: 1.5         # PX4 wants > 1 s of setpoints before OFFBOARD
     allow_arm: false                      # the pilot arms; the bridge only asks for OFFBOARD
     require_mpc_for_offboard: true
-    command_timeout_s: 0.1                # stale MPC command -> level hover setpoint
     mode_timeout_s: 1.0                   # still stale -> request failsafe_mode
     heartbeat_timeout_s: 1.5              # PX4 heartbeats at 1 Hz: one missed by half a period
     failsafe_mode: hold                   # hold (AUTO.LOITER), position (POSCTL) or land
@@ -41,5 +33,5 @@ mavlink_bridge:
     px4_hover_thrust: 0.5                 # set to the vehicle's MPC_THR_HOVER
     thrust_min: 0.05
     thrust_max: 0.95
-    rate_lookahead_s: 0.05                # one MPC node T/N: rates the first command aims at
+    rate_lookahead_s: 0.05                # rates 50 ms ahead in the MPC plan (bridge.py)
     max_rate_radps: 3.5

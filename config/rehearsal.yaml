@@ -1,19 +1,11 @@
-# Profile "rehearsal" (issue 7): the field profile against a PX4-like vehicle on 127.0.0.1, started
-# by the launcher: JSBSim X8 target -> t2p-MPC -> mavlink_bridge -> MAVLink UDP -> px4_like_vehicle.
-#
-# This file holds the parameters of the two q2p_mavlink_bridge nodes only. The launcher's q2p_launch
-# section (owned by the launcher, issue 6) should say:
-#   modes: [realtime]                     # no clock owner: every node on the wall clock
-#   processes, in this order: px4_like_vehicle (px4_like_vehicle), mavlink_bridge (mavlink_bridge_node),
-#              mpc (mpc_node), target_model (target_model_node), scenario_player (scenario_player)
-#   the shared `vehicle` block merged into px4_like_vehicle, mavlink_bridge and mpc (one quad)
-#   target_model: engage_from_platform: true: the vehicle starts carried at 18 m/s north
-#     (initial_velocity_enu_mps below), the X8 spawns at its first odometry (position, heading,
-#     velocity), then the vehicle is carried with the X8 (follow_target_until_offboard) until the
-#     bridge engages: both start together, as quad_sim's engage_from_target does in the sim
-#   mpc and target_model: the sim profile's values
-# Parallel rehearsals need a UDP port each: the launcher may substitute a free one for 24540 in both
-# connection strings (the same number in both).
+# Profile "rehearsal": the field profile against a PX4-like vehicle on 127.0.0.1, started by the
+# launcher: JSBSim X8 target -> t2p-MPC -> mavlink_bridge -> MAVLink UDP -> px4_like_vehicle.
+# This file holds the parameters of the two q2p_mavlink_bridge nodes; config/profiles.yaml gives
+# both the vehicle file and one free UDP port per run in both connection strings (parallel
+# rehearsals), and target_model engage_from_platform: the vehicle starts carried at 18 m/s north
+# (initial_velocity_enu_mps below), the X8 spawns at its first odometry, then the vehicle is carried
+# with the X8 (follow_target_until_offboard) until the bridge engages, as quad_sim's
+# engage_from_target does in the sim.
 mavlink_bridge:
   ros__parameters:
     connection: "udpin:127.0.0.1:24540"   # not PX4 SITL's 14540, so a SITL on this machine is untouched
@@ -28,17 +20,16 @@ mavlink_bridge:
     stream_before_offboard_s: 1.5
     allow_arm: true                       # rehearsal: the bridge arms the PX4-like vehicle
     require_mpc_for_offboard: true
-    command_timeout_s: 0.1
     mode_timeout_s: 1.0
     heartbeat_timeout_s: 1.5
     failsafe_mode: hold
     geofence_half_width_m: 600.0          # the X8 flies 18 m/s: a 30 s scenario covers 540 m
     geofence_half_height_m: 50.0
-    thrust_map: linear                    # the PX4-like vehicle is linear, hover thrust = hover_fraction
-    px4_hover_thrust: 0.5                 # = QuadParams().hover_fraction (thrust-to-weight 2)
+    thrust_map: linear                    # the PX4-like vehicle is linear; px4_hover_thrust is its
+                                          # hover fraction, derived by the launcher (RULES)
     thrust_min: 0.05
     thrust_max: 0.95
-    rate_lookahead_s: 0.05                # one MPC node T/N (bridge.py: 0 would not fly)
+    rate_lookahead_s: 0.05                # rates 50 ms ahead in the plan (bridge.py: 0 would not fly)
     max_rate_radps: 3.5
 
 px4_like_vehicle:

@@ -1,6 +1,23 @@
-# Parameters of the sim profile's nodes (config/profiles.yaml lists the processes and adds the
-# vehicle block to quad_sim and mpc). A ROS 2 parameter file: every node of the run gets it; the
-# scenario's file (config/scenarios/*.yaml) comes after it and overrides it.
+# Parameters of the sim profile's nodes, a ROS 2 parameter file (no YAML anchors: rcl refuses them).
+# config/profiles.yaml lists the processes; every node of the run gets this file, then the vehicle
+# (config/vehicles/*.yaml), then the scenario (config/scenarios/*.yaml), which overrides both.
+#
+# Values that nodes must share are written once. The wildcard section below reaches every node that
+# declares the name; a node's own section beats it (keep this section first in the file: rcl applies
+# sections in the order it first meets them). Parameters that carry a shared value under another
+# name (quad_sim.tick_period_s = 1 / control_rate_hz, target_model.reference_nodes = mpc.nodes) are
+# derived by the launcher (q2p_bringup.config.RULES), which refuses a run where they disagree.
+# On a command line after this file, `-p NAME:=VALUE` goes to rcl's wildcard entry and loses to a
+# node's own section here: `-p NODE:NAME:=VALUE` wins (or set what no section below sets).
+/**:
+  ros__parameters:
+    horizon_s: 1.0                       # the paper's T: the MPC plans over it, the target predicts
+                                         # over it, the scenario player's command windows cover it
+    control_rate_hz: 50.0                # the MPC's step; the target's reference and the player's
+                                         # commands come at it (lock-step: one tick of quad_sim)
+    initial_airspeed_mps: 18.0           # the X8's trim: target_model flies it, scenario_player
+    initial_altitude_m: 200.0            # trims at it
+    lockstep_timeout_s: 10.0             # a miss breaks determinism: generous on a loaded machine
 
 quad_sim:
   ros__parameters:
@@ -9,13 +26,10 @@ quad_sim:
     motor_lag: false                     # the paper's T_lag = 1/30 s: scenarios motor_lag_*
     motor_lag_s: 0.0333333333
     engage_from_target: true             # spawn at the X8's position, heading and velocity
-    lockstep_timeout_s: 10.0                # a miss breaks determinism: generous on a loaded machine
     startup_timeout_s: 120.0
-    tick_period_s: 0.02                  # = 1 / mpc.control_rate_hz
 
 mpc:
   ros__parameters:
-    horizon_s: 1.0                       # the paper's T
     nodes: 20
     thrust_weight: 0.5                   # the paper's thrust cost weight
     # Position weight 10 (the paper: 1, i.e. w_x = [1, 1, 1, 0, ...]): tracking on the ALFA flight
@@ -29,24 +43,8 @@ mpc:
     # (x above the paper's 0.00182). The MPC README's failed solves with 0.1 are from 5 m offset starts.
     rate_weight: 0.1
     solver: rti
-    control_rate_hz: 50.0
 
 target_model:
   ros__parameters:
     source: jsbsim
     rate_hz: 120.0
-    horizon_s: 1.0                       # = mpc.horizon_s
-    reference_nodes: 20                  # = mpc.nodes
-    control_rate_hz: 50.0
-    initial_airspeed_mps: &trim_airspeed 18.0
-    initial_altitude_m: &trim_altitude 200.0
-    lockstep_timeout_s: 10.0                # a miss breaks determinism: generous on a loaded machine
-
-scenario_player:
-  ros__parameters:
-    scenario: trim_hold
-    horizon_s: 1.0
-    control_rate_hz: 50.0
-    initial_airspeed_mps: *trim_airspeed # the player trims the X8 as the target does
-    initial_altitude_m: *trim_altitude
-    lockstep_timeout_s: 10.0                # a miss breaks determinism: generous on a loaded machine

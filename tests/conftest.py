@@ -1,5 +1,5 @@
 """Every test run gets its own ROS_DOMAIN_ID and localhost-only discovery, for the test process and
-every process it starts (they inherit os.environ, or take `ros_env` explicitly)."""
+every process it starts (they inherit os.environ, set once here, or take `ros_env` explicitly)."""
 
 from __future__ import annotations
 
@@ -26,17 +26,10 @@ def ros_domain_id() -> int:
 @pytest.fixture
 def ros_env():
     """A fresh domain for one test that starts processes, so a straggler of an earlier test can
-    never talk to it. Yields the environment to pass to subprocesses; os.environ follows it."""
-    lease = DomainLease()
-    saved = dict(os.environ)
-    env = lease.env()
-    os.environ.update(env)
-    try:
-        yield env
-    finally:
-        os.environ.clear()
-        os.environ.update(saved)
-        lease.release()
+    never talk to it. Yields the environment to pass to subprocesses (and its ROS_DOMAIN_ID to the
+    test's own rclpy contexts: ros_harness.Probe(env=...)); os.environ is left as it is."""
+    with DomainLease() as lease:
+        yield lease.env()
 
 
 @pytest.fixture(scope="session")

@@ -87,15 +87,19 @@ class NodeProcess:
 
 
 class Probe:
-    """A test-side node: `listen(topic)` records messages with receive times; `publisher(topic)`."""
+    """A test-side node: `listen(topic)` records messages with receive times; `publisher(topic)`.
+    It joins the domain of `env` (the `ros_env` the test's processes got) in a context of its own;
+    the discovery range is the process's (conftest sets LOCALHOST once)."""
 
-    def __init__(self, name: str = "q2p_test_probe"):
+    def __init__(self, name: str = "q2p_test_probe", *, env: dict):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
 
+        if os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") != "LOCALHOST":
+            raise RuntimeError("the test process must keep DDS on this host (conftest sets it)")
         self._rclpy = rclpy
         self._context = rclpy.Context()
-        rclpy.init(context=self._context)
+        rclpy.init(context=self._context, domain_id=int(env["ROS_DOMAIN_ID"]))
         self.node = rclpy.create_node(name, context=self._context)
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)

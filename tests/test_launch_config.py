@@ -3,6 +3,7 @@ resolved into the run's parameter files, turned into the nodes' command lines. N
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -36,14 +37,17 @@ def test_installed_share_is_found_without_the_source_tree(tmp_path, monkeypatch)
     assert cfg.config_dir() == share / "config"
     profile = cfg.load_profile("sim")
     assert profile.path == (share / "config" / "profiles.yaml").resolve()
-    assert profile.params_files == [(share / "config" / "sim.yaml").resolve()]
+    assert profile.params_files == [
+        (share / "config" / "sim.yaml").resolve(), (share / "config" / "vehicles" / "quad_2kg_tw2.yaml").resolve()
+    ]
     monkeypatch.setenv(cfg.CONFIG_DIR_ENV, str(REPO / "config"))
     assert cfg.config_dir() == REPO / "config"
 
 
 def test_setup_py_installs_profiles_and_scenarios():
     text = (REPO / "src" / "q2p_bringup" / "setup.py").read_text()
-    assert '"../../config/*.yaml"' in text and '"../../config/scenarios/*.yaml"' in text
+    for pattern in ("*.yaml", "scenarios/*.yaml", "vehicles/*.yaml"):
+        assert f'"../../config/{pattern}"' in text, pattern
 
 
 def test_sim_profile_is_data():
@@ -52,14 +56,155 @@ def test_sim_profile_is_data():
     assert profile.modes[0] == "lockstep" and profile.clock_owner == "quad_sim"
     # The vehicle is written once and reaches both the simulator and the MPC's model.
     vehicle_keys = ("mass_kg", "max_thrust_per_motor_n", "inertia_kg_m2", "linear_drag_n_per_mps")
+    quad_sim, mpc = profile.params_for("quad_sim"), profile.params_for("mpc")
     for key in vehicle_keys:
-        assert profile.node_params["quad_sim"][key] == profile.node_params["mpc"][key]
+        assert quad_sim[key] == mpc[key]
     # Thrust-to-weight 2, as in the paper.
-    p = profile.node_params["quad_sim"]
-    assert 4 * p["max_thrust_per_motor_n"] / (p["mass_kg"] * p["gravity_mps2"]) == pytest.approx(2.0)
-    # The horizon the target predicts is the one the MPC plans over, on the same nodes.
-    assert profile.node_params["target_model"]["horizon_s"] == profile.node_params["mpc"]["horizon_s"]
-    assert profile.node_params["target_model"]["reference_nodes"] == profile.node_params["mpc"]["nodes"]
+    assert 4 * quad_sim["max_thrust_per_motor_n"] / (quad_sim["mass_kg"] * quad_sim["gravity_mps2"]) == pytest.approx(2.0)
+
+
+def _plan(tmp_path, **kw) -> launch.RunPlan:
+    return launch.plan_run(launch.RunOptions(out_dir=tmp_path / "run", **kw), env={"ROS_DOMAIN_ID": "7"})
+
+
+def test_the_plan_gives_every_node_one_horizon_rate_and_trim(tmp_path):
+    """Values that must agree are written once (sim.yaml's wildcard section, mpc.nodes) and reach
+    every node, the launcher deriving those with another name."""
+    plan = _plan(tmp_path)
+    params = plan.params
+    for node in ("target_model", "scenario_player"):
+        assert params[node]["horizon_s"] == params["mpc"]["horizon_s"] == 1.0
+        assert params[node]["control_rate_hz"] == params["mpc"]["control_rate_hz"] == 50.0
+    assert params["target_model"]["reference_nodes"] == params["mpc"]["nodes"] == 20
+    assert params["quad_sim"]["tick_period_s"] == pytest.approx(1 / params["mpc"]["control_rate_hz"])
+    for key in ("initial_airspeed_mps", "initial_altitude_m"):
+        assert params["scenario_player"][key] == params["target_model"][key]
+    assert plan.derived == {"target_model": {"reference_nodes": 20}, "quad_sim": {"tick_period_s": 0.02}}
+    # The derived file is on every command line; the plan wrote nothing yet.
+    derived = tmp_path / "run" / "params" / "derived.yaml"
+    assert all(str(derived) in p.args for p in plan.processes)
+    assert plan.files[derived] == {n: {"ros__parameters": p} for n, p in plan.derived.items()}
+    assert not (tmp_path / "run").exists()
+
+
+def test_changing_an_owner_moves_what_follows_it(tmp_path):
+    plan = _plan(tmp_path, overrides={"mpc": {"nodes": 10}, "/**": {"horizon_s": 2.0, "control_rate_hz": 25.0}})
+    assert plan.params["target_model"]["reference_nodes"] == 10
+    assert plan.params["quad_sim"]["tick_period_s"] == pytest.approx(0.04)
+    assert plan.params["scenario_player"]["horizon_s"] == plan.params["target_model"]["horizon_s"] == 2.0
+    assert plan.params["scenario_player"]["control_rate_hz"] == plan.params["mpc"]["control_rate_hz"] == 25.0
+
+
+def _profile_for(rule: cfg.Rule) -> str:
+    for name in cfg.list_profiles():
+        if rule.nodes() <= {p.node_name for p in cfg.load_profile(name).processes}:
+            return name
+    raise AssertionError(f"no profile runs every node of {rule}")
+
+
+def _other_value(value):
+    return value + 1 if isinstance(value, int) else value * 1.5
+
+
+@pytest.mark.parametrize("rule", cfg.RULES, ids=lambda r: r.param)
+def test_each_rule_broken_is_refused_naming_both_parameters(rule, tmp_path):
+    profile = _profile_for(rule)
+    good = _plan(tmp_path, profile=profile)
+    node, _, param = rule.param.partition(".")
+    bad = {node: {param: _other_value(good.params[node][param])}}
+    with pytest.raises(cfg.ConfigError) as refused:
+        _plan(tmp_path, profile=profile, overrides=bad)
+    message = str(refused.value)
+    for name in (rule.param, *rule.sources):
+        assert name in message, (name, message)
+    # Set to the value it follows, the same parameter is fine.
+    _plan(tmp_path, profile=profile, overrides={node: {param: good.params[node][param]}})
+
+
+def test_a_source_changed_alone_against_its_follower_is_refused(tmp_path):
+    """mpc.horizon_s set on its own: target_model and scenario_player still get the wildcard's."""
+    with pytest.raises(cfg.ConfigError, match=r"target_model\.horizon_s = 1\.0 disagrees with mpc\.horizon_s = 2\.0"):
+        _plan(tmp_path, overrides={"mpc": {"horizon_s": 2.0}})
+    with pytest.raises(cfg.ConfigError, match="quad_sim.tick_period_s"):
+        _plan(tmp_path, overrides={"quad_sim": {"tick_period_s": 0.01}})
+
+
+def test_every_profile_and_scenario_plans_consistently(tmp_path, monkeypatch):
+    monkeypatch.setenv(cfg.DATA_DIR_ENV, str(tmp_path / "data"))
+    for profile in cfg.list_profiles():
+        for scenario in cfg.list_scenarios():
+            _plan(tmp_path, profile=profile, scenario=scenario)
+
+
+def test_an_inconsistent_run_exits_2_before_anything_starts(tmp_path, capsys):
+    environ = dict(os.environ)
+    out = tmp_path / "run"
+    code = launch.main(["--set", "target_model.reference_nodes=10", "--out", str(out)])
+    assert code == launch.EXIT_CONFIG == 2
+    err = capsys.readouterr().err
+    assert "target_model.reference_nodes = 10" in err and "mpc.nodes = 20" in err, err
+    assert not out.exists()  # no run directory, no process
+    assert dict(os.environ) == environ  # the launcher leaves its environment as it was
+
+
+def test_rules_apply_only_to_the_nodes_a_run_starts():
+    rules = {r.param: r for r in cfg.RULES}
+    some = (rules["target_model.reference_nodes"], rules["mavlink_bridge.mass_kg"])
+    # No bridge in the run: its rule does not apply; the follower given, nothing is derived.
+    params = {"mpc": {"mass_kg": 2.0, "nodes": 20}, "target_model": {"reference_nodes": 20}}
+    assert cfg.check_rules(params, ["mpc", "target_model"], some) == {}
+    assert cfg.check_rules({"mpc": {"nodes": 8}}, ["mpc", "target_model"], some) == {
+        "target_model": {"reference_nodes": 8}
+    }
+    with pytest.raises(cfg.ConfigError, match="no parameter file of the run sets mpc.nodes"):
+        cfg.check_rules({"target_model": {"reference_nodes": 20}}, ["mpc", "target_model"], some)
+
+
+def test_effective_params_follow_rcl(tmp_path):
+    """rcl keeps one entry per section name in the order it first meets it; a later file updates
+    an entry; a node applies its entries in that order (test_workspace_ros2_run checks it against
+    rcl itself through the README's lines)."""
+    wildcard_first = {"/**": {"a": 1, "b": 1}, "n": {"a": 2}}
+    later = {"n": {"b": 3}, "/**": {"a": 4}}
+    assert cfg.effective_params([wildcard_first], "n") == {"a": 2, "b": 1}
+    assert cfg.effective_params([wildcard_first, later], "n") == {"a": 2, "b": 3}
+    node_first = {"n": {"a": 2}, "/**": {"a": 1}}
+    assert cfg.effective_params([node_first], "n") == {"a": 1}  # the wildcard entry comes later
+    assert cfg.effective_params([wildcard_first], "other") == {"a": 1, "b": 1}
+
+
+def test_every_file_of_config_is_a_ros2_parameter_file():
+    """No YAML anchors or aliases (rcl: "Will not support aliasing"), every section a node name or
+    `/**` holding exactly ros__parameters. profiles.yaml is the launcher's, anchor-free too."""
+    files = sorted((REPO / "config").rglob("*.yaml"))
+    assert len(files) >= 10
+    for path in files:
+        data = cfg.load_yaml(path)  # refuses anchors and aliases
+        if path.name == cfg.PROFILES_FILE:
+            continue
+        sections = cfg.parse_sections(data, path)
+        assert sections or cfg.LAUNCH_SECTION in data, path
+    anchored = REPO / "config" / "scenarios" / "pitch_disturbance.yaml"
+    text = anchored.read_text().replace("duration_s: 15.0", "duration_s: &d 15.0\n    again: *d")
+    bad = Path(cfg.config_dir()).parent / "tests" / "_anchored.yaml"
+    try:
+        bad.write_text(text)
+        with pytest.raises(cfg.ConfigError, match="anchors"):
+            cfg.load_yaml(bad)
+    finally:
+        bad.unlink(missing_ok=True)
+
+
+def test_the_bridge_command_timeout_has_one_default():
+    from q2p_mavlink_bridge.failsafe import FailsafeConfig
+
+    from q2p_mavlink_bridge import node as bridge_node
+
+    declared = next(p for p in bridge_node.PARAMS if p.name == "command_timeout_s")
+    assert declared.default == FailsafeConfig.command_timeout_s
+    # ...and no config file says it again (the node's default is the failsafe's).
+    for name in cfg.list_profiles():
+        assert "command_timeout_s" not in cfg.load_profile(name).params_for("mavlink_bridge"), name
 
 
 @pytest.mark.parametrize("name", SCENARIOS)
@@ -106,10 +251,11 @@ def test_command_lines_follow_the_mode(tmp_path):
         for node, args in commands.items():
             assert args[:4] == ["--ros-args", "-r", f"__node:={node}", "--params-file"]
             assert args.index(str(tmp_path / "profile.yaml")) < args.index(str(tmp_path / "scenario.yaml"))
-            assert f"use_sim_time:={flag}" in args
-        assert f"lockstep:={flag}" in commands["quad_sim"]
-        assert f"lockstep_wait_for_policy:={flag}" in commands["target_model"]
-        assert not any(a.startswith("lockstep") for a in commands["mpc"])
+            # Named for the node: a plain -p would lose to a node's own section of a file.
+            assert f"{node}:use_sim_time:={flag}" in args
+        assert f"quad_sim:lockstep:={flag}" in commands["quad_sim"]
+        assert f"target_model:lockstep_wait_for_policy:={flag}" in commands["target_model"]
+        assert not any("lockstep" in a for a in commands["mpc"])
 
 
 def test_set_overrides_parse_yaml_values():
@@ -149,13 +295,13 @@ def test_field_and_rehearsal_are_config_only():
     assert field.modes == ["realtime"] and field.clock_owner is None
     assert "mavlink_bridge" in [p.node_name for p in field.processes]
     assert "quad_sim" not in [p.node_name for p in field.processes]
-    assert field.node_params["target_model"]["engage_from_platform"] is True
+    assert field.params_for("target_model")["engage_from_platform"] is True
     rehearsal = cfg.load_profile("rehearsal")
     names = [p.node_name for p in rehearsal.processes]
     assert names[0] == "px4_like_vehicle" and "mavlink_bridge" in names
     # The same vehicle for the MPC's model and the vehicles that fly.
     for node in ("mavlink_bridge", "px4_like_vehicle"):
-        assert rehearsal.node_params[node]["mass_kg"] == rehearsal.node_params["mpc"]["mass_kg"]
+        assert rehearsal.params_for(node)["mass_kg"] == rehearsal.params_for("mpc")["mass_kg"]
 
 
 def test_rehearsal_gets_one_free_udp_port_for_both_ends(tmp_path):

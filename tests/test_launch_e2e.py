@@ -150,38 +150,43 @@ def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
 
 
 def _union_of_config_keys() -> tuple[dict[str, dict], dict[str, str]]:
-    """Every (node, key) any profile or scenario sets (the first value seen), and each node's
-    executable."""
+    """Every (node, key) any profile or scenario sets in a section of the node's own, and under
+    "/**" every wildcard key (the first value seen), and each node's executable."""
     merged: dict[str, dict] = {}
     executables: dict[str, str] = {}
+
+    def add(sections: dict) -> None:
+        for node, params in sections.items():
+            for key, value in params.items():
+                merged.setdefault(node, {}).setdefault(key, value)
+
     for name in cfg.list_profiles():
         profile = cfg.load_profile(name)
         for proc in profile.processes:
             executables.setdefault(proc.node_name, proc.executable)
-        for node, params in profile.node_params.items():
-            for key, value in params.items():
-                merged.setdefault(node, {}).setdefault(key, value)
+            for layer in profile.layers(proc.node_name):
+                add(layer)
     for name in cfg.list_scenarios():
-        for node, params in cfg.load_scenario(name).node_params.items():
-            for key, value in params.items():
-                merged.setdefault(node, {}).setdefault(key, value)
+        add(cfg.load_scenario(name).node_params)
     return merged, executables
 
 
 def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
     """ROS accepts a parameter a node never declares without a word: every key of every profile
-    and scenario must be one the node declares (asked over list_parameters)."""
+    and scenario must be one the node declares (asked over list_parameters), and every key of a
+    `/**` section one that some node declares."""
     from rcl_interfaces.srv import ListParameters
 
     merged, executables = _union_of_config_keys()
-    assert set(merged) <= set(executables), "a config section names a node no profile starts"
+    assert set(merged) - {cfg.WILDCARD} <= set(executables), "a config section names a node no profile starts"
     params_file = tmp_path / "all.yaml"
     data = cfg.substitute({n: {"ros__parameters": p} for n, p in merged.items()}, cfg.substitutions(cfg.config_dir()), "all")
     data.setdefault("mavlink_bridge", {"ros__parameters": {}})["ros__parameters"]["startup_heartbeat_timeout_s"] = 120.0
     params_file.write_text(yaml.safe_dump(data))
     procs = {n: NodeProcess(exe, ros_env, params_file=params_file, node_name=n) for n, exe in executables.items()}
+    declared_by_any: set[str] = set()
     try:
-        with Probe() as probe:
+        with Probe(env=ros_env) as probe:
             for name, proc in procs.items():
                 client = probe.node.create_client(ListParameters, f"/{name}/list_parameters")
                 assert client.wait_for_service(timeout_sec=60.0), proc.output()[-2000:]
@@ -190,11 +195,13 @@ def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
                 while not future.done() and time.monotonic() < deadline:
                     time.sleep(0.02)
                 declared = set(future.result().result.names)
+                declared_by_any |= declared
                 keys = cfg.flatten_params(merged.get(name, {}))
                 assert [k for k in keys if k not in declared] == [], name
     finally:
         for p in procs.values():
             p.stop()
+    assert [k for k in merged[cfg.WILDCARD] if k not in declared_by_any] == []
 
 
 def test_sigterm_stops_the_graph_cleanly_and_keeps_the_recording(tmp_path):

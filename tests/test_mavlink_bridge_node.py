@@ -94,7 +94,7 @@ def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
         {"connection": f"udpin:127.0.0.1:{port}", "startup_heartbeat_timeout_s": 20.0},
         params_file=profile,
     )
-    with Probe() as probe, vehicle, bridge:
+    with Probe(env=ros_env) as probe, vehicle, bridge:
         probe.listen(contract.BRIDGE_STATUS)
         probe.listen(contract.PLATFORM_ODOM)
         mpc = StandInMpc(probe, quad)

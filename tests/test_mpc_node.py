@@ -49,7 +49,7 @@ def _check_command(msg, stamp_ns):
 
 
 def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
-    with NodeProcess("mpc_node", ros_env, params={**PARAMS, "use_sim_time": True}) as node, Probe() as probe:
+    with NodeProcess("mpc_node", ros_env, params={**PARAMS, "use_sim_time": True}) as node, Probe(env=ros_env) as probe:
         for topic in (contract.MOTOR_COMMAND, contract.MPC_PLAN, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
@@ -112,7 +112,7 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
     # Without drag a level quad on the 18 m/s line is in equilibrium: the plan from an odometry on
     # the line is the line, so a reference read at the wrong time shows as a plan off the line.
     params = {**PARAMS, "use_sim_time": False, "control_rate_hz": rate_hz, "linear_drag_n_per_mps": [0.0, 0.0, 0.0]}
-    with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
+    with NodeProcess("mpc_node", ros_env, params=params) as node, Probe(env=ros_env) as probe:
         for topic in (contract.MOTOR_COMMAND, contract.MPC_PLAN, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
@@ -189,7 +189,7 @@ def test_realtime_solves_the_newest_odometry_after_a_long_solve(ros_env):
     queue of odometry behind it (the contract keeps the newest 10): the next solve must be for the
     newest one, not the oldest queued (180 ms old at 50 Hz)."""
     params = {**PARAMS, "use_sim_time": False, "solver": "slsqp", "slsqp_max_iter": 15, "input_timeout_s": 5.0}
-    with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
+    with NodeProcess("mpc_node", ros_env, params=params) as node, Probe(env=ros_env) as probe:
         for topic in (contract.MOTOR_COMMAND, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)

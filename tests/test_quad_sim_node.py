@@ -104,7 +104,7 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
     tick per command, odom stamped with the clock; 10 s of hover commands hold position to 1 mm."""
     ticks = 500  # 10 s
     # use_sim_time as the launcher sets it on every node (the clock owner then hears its own /clock).
-    with _node(ros_env, lockstep=True, lockstep_timeout_s=5.0, use_sim_time=True) as node, Probe("quad_probe_hover") as probe:
+    with _node(ros_env, lockstep=True, lockstep_timeout_s=5.0, use_sim_time=True) as node, Probe("quad_probe_hover", env=ros_env) as probe:
         for topic in (contract.CLOCK, contract.PLATFORM_ODOM, contract.PLATFORM_STATUS):
             probe.listen(topic)
         # Before any command: t_0 repeated (start-up/discovery), time does not advance.
@@ -178,7 +178,7 @@ def test_nan_rejected_late_command_follows_plan_then_holds(ros_env):
             return _command(TICK_NS, PLAN_TIMES_S, nan_values)
         return None
 
-    with _node(ros_env, lockstep=True, lockstep_timeout_s=0.05, motor_lag=True) as node, Probe("quad_probe_late") as probe:
+    with _node(ros_env, lockstep=True, lockstep_timeout_s=0.05, motor_lag=True) as node, Probe("quad_probe_late", env=ros_env) as probe:
         for topic in (contract.CLOCK, contract.PLATFORM_ODOM, contract.PLATFORM_STATUS):
             probe.listen(topic)
         responder = _Responder(probe, plan_for, ticks)
@@ -209,7 +209,7 @@ def test_realtime_late_command_follows_plan_then_holds(ros_env):
     the plan's first part, then holds its last point (hover): the vertical speed reached stays, as
     drag lets it decay only slowly, and the missing commands are counted late."""
     climb_s = 0.3
-    with _node(ros_env, odom_rate_hz=100.0) as node, Probe("quad_probe_rt") as probe:
+    with _node(ros_env, odom_rate_hz=100.0) as node, Probe("quad_probe_rt", env=ros_env) as probe:
         for topic in (contract.PLATFORM_ODOM, contract.PLATFORM_STATUS):
             probe.listen(topic)
         probe.wait_for(contract.PLATFORM_ODOM, count=5, timeout_s=20.0)
@@ -248,7 +248,7 @@ def test_engage_from_target_spawns_at_its_position_heading_and_velocity(ros_env)
     target[3:6] = [18.0, 0.5, 1.2]  # body FRD, pitched and banked
     target[6:9] = [0.3, 0.08, math.radians(-130.0)]
     target[9:12] = [0.1, 0.05, -0.2]
-    with _node(ros_env, lockstep=True, engage_from_target=True) as node, Probe("quad_probe_engage") as probe:
+    with _node(ros_env, lockstep=True, engage_from_target=True) as node, Probe("quad_probe_engage", env=ros_env) as probe:
         probe.listen(contract.PLATFORM_ODOM)
         pub = probe.publisher(contract.TARGET_ODOM)
         msg = convert.odometry_from_state_ned(target, 0, contract.TARGET_BODY_FRAME)
@@ -274,7 +274,7 @@ def test_realtime_platform_is_carried_with_the_target_until_the_first_command(ro
     first, second = np.zeros(12), np.zeros(12)
     first[0:3], second[0:3] = [10.0, 0.0, -100.0], [40.0, 5.0, -102.0]
     first[3] = second[3] = 18.0
-    with _node(ros_env, engage_from_target=True) as node, Probe("quad_probe_carry") as probe:
+    with _node(ros_env, engage_from_target=True) as node, Probe("quad_probe_carry", env=ros_env) as probe:
         probe.listen(contract.PLATFORM_ODOM)
         pub = probe.publisher(contract.TARGET_ODOM)
 

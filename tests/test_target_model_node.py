@@ -57,7 +57,7 @@ def _command(stamp_ns, offsets, values, joints=contract.X8_CONTROL_JOINTS):
 
 def test_real_time_odom_rate_and_reference_shape(ros_env):
     params = {"rate_hz": RATE_HZ, "reference_nodes": NODES, "horizon_s": HORIZON_S}
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         with NodeProcess("target_model_node", ros_env, params) as target, NodeProcess(
@@ -96,7 +96,7 @@ def test_lockstep_ticks_initial_odometry_and_prediction_equals_flight(ros_env):
     stamped t_k is in; a repeated tick re-sends. The reference published at t_k is the odometry the
     target then flies (the scenario player's windows are one schedule), within 0.05 m."""
     common = {"use_sim_time": True}
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         clock_pub = probe.publisher(contract.CLOCK)
@@ -146,7 +146,7 @@ def test_lockstep_ticks_initial_odometry_and_prediction_equals_flight(ros_env):
 
 
 def test_bad_commands_are_rejected_clipped_or_timed_out_and_the_node_stays_up(ros_env):
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         probe.listen(contract.TARGET_STATUS)
         probe.listen(contract.TARGET_ODOM)
         pub = probe.publisher(contract.POLICY_COMMAND)
@@ -201,7 +201,7 @@ def test_flight_log_replay_on_the_same_topics(ros_env, alfa_dir):
         "lockstep_wait_for_policy": False,
     }
 
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         clock_pub = probe.publisher(contract.CLOCK)
@@ -230,7 +230,7 @@ def test_flight_log_replay_on_the_same_topics(ros_env, alfa_dir):
 
 
 def test_engagement_from_the_platform_odometry(ros_env):
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         probe.listen(contract.TARGET_ODOM)
         pub = probe.publisher(contract.PLATFORM_ODOM)
         with NodeProcess("target_model_node", ros_env, {"engage_from_platform": True}) as target:
@@ -253,7 +253,7 @@ def test_engagement_from_the_platform_odometry(ros_env):
 
 def test_lockstep_without_a_policy_counts_deadline_misses_and_goes_on(ros_env):
     params = {"use_sim_time": True, "lockstep_timeout_s": 0.2}
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         probe.listen(contract.TARGET_REFERENCE)
         probe.listen(contract.TARGET_STATUS)
         clock_pub = probe.publisher(contract.CLOCK)
@@ -276,7 +276,7 @@ def test_scenario_player_publishes_its_schedule_window_per_tick(ros_env, tmp_pat
     path = tmp_path / "steps.yaml"
     path.write_text("points:\n  - {t: 0.0, elevator: trim, throttle: trim}\n  - {t: 0.5, elevator: -0.3}\n  - {t: 0.9, aileron: 0.2}\n")
     params = {"use_sim_time": True, "scenario": "file", "command_file": str(path), "horizon_s": 1.0}
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         probe.listen(contract.POLICY_COMMAND)
         clock_pub = probe.publisher(contract.CLOCK)
         with NodeProcess("scenario_player", ros_env, params) as player:

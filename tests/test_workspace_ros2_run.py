@@ -1,17 +1,23 @@
 """The workspace builds with colcon, and every executable resolves through ament_index exactly as
 `ros2 run PKG EXE` resolves it (ros2cli is not available here: this is its lookup, spelled out):
 package prefix from the ament resource index, then `<prefix>/lib/<package>/<executable>`.
-Each one is then started from the install space, far enough to see it run."""
+Each one is then started from the install space, far enough to see it run; and each `ros2 run` line
+of the README runs as written and its node comes up with the values its parameter files set."""
 
 from __future__ import annotations
 
 import os
+import shlex
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import pytest
+import yaml
+
+from q2p_bringup import config as cfg
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -93,7 +99,7 @@ def test_executable_resolves_and_runs(install_space, package, executable, ros_en
         if executable in NODE_NAMES:
             from ros_harness import Probe
 
-            with Probe() as probe:
+            with Probe(env=ros_env) as probe:
                 deadline = time.monotonic() + 40.0
                 while time.monotonic() < deadline and proc.poll() is None:
                     if NODE_NAMES[executable] in probe.node.get_node_names():
@@ -111,3 +117,147 @@ def test_executable_resolves_and_runs(install_space, package, executable, ros_en
             proc.wait(10)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+# --- the README's `ros2 run` lines, verbatim ---------------------------------------------------
+def _readme_ros2_run_lines() -> list[str]:
+    """The `ros2 run ...` lines of the README's code block under "Running one node with `ros2 run`"."""
+    text = (REPO / "README.md").read_text()
+    section = text.split("## Running one node with `ros2 run`", 1)[1]
+    block = section.split("```", 2)[1]
+    return [line.strip() for line in block.splitlines() if line.strip().startswith("ros2 run ")]
+
+
+README_LINES = _readme_ros2_run_lines()
+NODE_LINES = [line for line in README_LINES if shlex.split(line)[3] in NODE_NAMES]
+
+
+def _ros_args(args: list[str]) -> tuple[list[Path], list[tuple[str | None, str, object]], str | None]:
+    """--params-file paths, -p rules as (node or None, name, value) and a -r __node:= remap."""
+    files, rules, node_name = [], [], None
+    tail = args[args.index("--ros-args") + 1:] if "--ros-args" in args else []
+    for flag, value in zip(tail[::2], tail[1::2], strict=True):
+        if flag == "--params-file":
+            files.append(REPO / value)
+        elif flag in ("-p", "--param"):
+            key, _, raw = value.partition(":=")
+            node, _, name = key.rpartition(":")
+            rules.append((node or None, name, yaml.safe_load(raw)))
+        elif flag in ("-r", "--remap") and value.startswith("__node:="):
+            node_name = value.split(":=", 1)[1]
+        else:
+            raise AssertionError(f"the test does not know {flag} {value}")
+    return files, rules, node_name
+
+
+def _expected(files: list[Path], rules, node_name: str) -> tuple[dict, set[str]]:
+    """What the line means the node to get: the files' values for it (its sections and `/**`, as
+    rcl orders them: q2p_bringup.config.effective_params), then the -p values. And the keys set in
+    the node's own sections (it must declare each; a `/**` key may be another node's)."""
+    layers = [cfg.load_sections(f) for f in files]
+    values = cfg.effective_params(layers, node_name)
+    for node, name, value in rules:
+        if node in (None, node_name):
+            values[name] = value
+    own = set(cfg.own_keys(layers, node_name)) | {name for node, name, _ in rules if node == node_name}
+    return values, own
+
+
+def _call(node, srv_type, service: str, request, timeout_s: float):
+    client = node.create_client(srv_type, service)
+    try:
+        assert client.wait_for_service(timeout_sec=timeout_s), f"{service} never came up"
+        future = client.call_async(request)
+        deadline = time.monotonic() + 10.0
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert future.done(), f"{service} not answered"
+        return future.result()
+    finally:
+        node.destroy_client(client)
+
+
+def _get_parameters(node, node_name: str, names: list[str], timeout_s: float) -> dict:
+    """{name: value} over the node's parameter services, None for a name it does not declare
+    (rclpy answers get_parameters with nothing at all if one name is undeclared: ask those declared)."""
+    from rcl_interfaces.srv import GetParameters, ListParameters
+    from rclpy.parameter import parameter_value_to_python
+
+    listed = _call(node, ListParameters, f"/{node_name}/list_parameters", ListParameters.Request(), timeout_s)
+    declared = [n for n in names if n in set(listed.result.names)]
+    got = _call(node, GetParameters, f"/{node_name}/get_parameters", GetParameters.Request(names=declared), 10.0)
+    values = dict(zip(declared, (parameter_value_to_python(v) for v in got.values), strict=True))
+    return {n: values.get(n) for n in names}
+
+
+def _same(value, expected) -> bool:
+    if isinstance(expected, list):
+        return len(list(value)) == len(expected) and all(_same(v, e) for v, e in zip(value, expected, strict=True))
+    if isinstance(expected, float) and not isinstance(expected, bool):
+        return value == pytest.approx(expected, rel=1e-12)
+    return value == expected
+
+
+def test_the_readme_has_a_line_for_every_node_and_the_launcher():
+    executables = [shlex.split(line)[3] for line in README_LINES]
+    assert sorted(executables) == sorted([*NODE_NAMES, "q2p-launch"])
+    assert all(shlex.split(line)[:2] == ["ros2", "run"] for line in README_LINES)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("line", NODE_LINES, ids=lambda line: shlex.split(line)[3])
+def test_readme_ros2_run_line_comes_up_with_the_values_its_files_set(install_space, line, ros_env):
+    """The line as written, `ros2 run PKG EXE` resolved as ros2 run resolves it, run from the
+    repository root: the node answers get_parameters with every value its files and -p set.
+    The bridge's line: field.yaml's connection is loopback (checked); it is moved to a free port
+    with one -p after the verbatim arguments, so parallel runs on this machine never share it."""
+    install, env = install_space
+    env = {**env, **{k: ros_env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}}
+    _, _, package, executable, *args = shlex.split(line)
+    path = resolve_like_ros2_run(package, executable, env)
+    assert path.is_relative_to(install)
+    files, rules, remap = _ros_args(args)
+    node_name = remap or NODE_NAMES[executable]
+    expected, own = _expected(files, rules, node_name)
+    if executable == "mavlink_bridge_node":
+        host = expected["connection"].split(":")[1]
+        assert host == "127.0.0.1", f"field.yaml's connection {expected['connection']!r} is not loopback"
+        port = cfg.free_udp_port()
+        connection = f"udpin:127.0.0.1:{port}"
+        args += ["-p", f"{node_name}:connection:={connection}"]  # a node's own section: name it
+        expected["connection"] = connection
+    proc = subprocess.Popen([str(path), *args], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        from ros_harness import Probe
+
+        with Probe(env=ros_env) as probe:
+            got = _get_parameters(probe.node, node_name, sorted(expected), timeout_s=120.0)
+        assert proc.poll() is None, f"{executable} exited early:\n{proc.communicate()[0][-3000:]}"
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            output = proc.communicate(timeout=15)[0]
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            output = proc.communicate()[0]
+    undeclared = sorted(k for k in own if got[k] is None)
+    assert undeclared == [], f"{node_name} does not declare {undeclared}\n{output[-2000:]}"
+    wrong = {k: (got[k], v) for k, v in expected.items() if got[k] is not None and not _same(got[k], v)}
+    assert wrong == {}, f"{node_name}: (got, the files say) {wrong}"
+    print(f"{executable}: {sum(v is not None for v in got.values())} parameters as the files set them")
+
+
+def test_readme_q2p_launch_line_plans_a_consistent_run(tmp_path):
+    """The launcher's line, planned as its main would run it (the whole run is test_launch_e2e's):
+    the profile, scenario and rules hold; the plan writes nothing and starts nothing."""
+    from q2p_bringup import launch
+
+    line = next(line for line in README_LINES if shlex.split(line)[3] == "q2p-launch")
+    args = launch.build_parser().parse_args(shlex.split(line)[4:])
+    opts = launch.RunOptions(profile=args.profile, scenario=args.scenario, mode=args.mode,
+                             out_dir=REPO / args.out, duration_s=args.duration, overrides=launch.parse_set(args.set))
+    plan = launch.plan_run(opts, env={"ROS_DOMAIN_ID": "1"})
+    assert (plan.profile, plan.scenario, plan.out_dir) == ("sim", "pitch_disturbance", (REPO / "runs" / "pitch"))
+    assert {p.node_name for p in plan.processes} == {"quad_sim", "mpc", "target_model", "scenario_player"}

@@ -15,6 +15,7 @@ setup(
         # an installed launcher finds them without the source tree.
         ("share/" + package_name + "/config", glob("../../config/*.yaml")),
         ("share/" + package_name + "/config/scenarios", glob("../../config/scenarios/*.yaml")),
+        ("share/" + package_name + "/config/vehicles", glob("../../config/vehicles/*.yaml")),
     ],
     include_package_data=True,
     zip_safe=False,

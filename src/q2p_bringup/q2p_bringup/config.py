@@ -1,9 +1,9 @@
-"""Profiles and scenarios as data: where config/ is, what a profile starts, what a scenario sets.
+"""Profiles and scenarios as data: where config/ is, what a profile starts, what a scenario sets, and
+the rules that keep values equal across nodes.
 
 No ROS import. `config/profiles.yaml` (read by the launcher only) says for each profile which
-processes it starts and which ROS parameter files (`node_name: ros__parameters: ...`, e.g.
-config/sim.yaml, config/field.yaml) every process gets, in order, plus parameters of its own that
-go after those files (one vehicle block for the simulator and the MPC, say):
+processes it starts and which ROS parameter files every process gets, in order, plus parameters of
+its own that go after those files:
 
     profiles:
       sim:
@@ -11,26 +11,34 @@ go after those files (one vehicle block for the simulator and the MPC, say):
         clock_owner: quad_sim              # publishes /clock in lock-step (omit: none)
         default_scenario: pitch_disturbance
         lockstep_params: [quad_sim.lockstep]   # booleans set to (mode == lockstep) with -p
-        params_files: [sim.yaml]
-        node_params: {quad_sim: {...}, mpc: {...}}
+        params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml]
+        node_params: {target_model: {...}}
         processes:                         # node name: executable, started in this order
           quad_sim: {executable: quad_sim_node, params_files: [extra.yaml]}
 
-A scenario (config/scenarios/<name>.yaml) is a parameter file that comes after the profile's, with a
-section for the pseudo-node `q2p_launch` that only the launcher reads (nodes ignore other names):
+A parameter file is a ROS 2 one (`node_name: ros__parameters: ...`, or `/**:` for every node that
+declares the name); no YAML anchors or aliases, which rcl refuses. `effective_params` says what a
+node gets from a list of them, as rcl decides it. A scenario (config/scenarios/<name>.yaml) is a
+parameter file that comes after the profile's, with a section for the pseudo-node `q2p_launch` that
+only the launcher reads (nodes ignore other names):
 
     q2p_launch:
       ros__parameters: {duration_s: 15.0, description: "..."}
 
+`RULES` is the table of values that must agree across nodes: a parameter that follows another is
+derived from it when no file sets it, and a run where they disagree is refused (`check_rules`).
+
 String values may contain `${data_dir}` (Q2P_DATA_DIR, or ../shared/data beside the repo),
 `${config_dir}` and `${free_udp_port}` (one free loopback UDP port per run); the launcher writes
-the resolved files, YAML anchors expanded, into the run directory.
+the resolved files into the run directory.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -101,7 +109,7 @@ PROFILES_FILE = "profiles.yaml"
 def list_profiles(cfg_dir: Path | None = None) -> list[str]:
     cfg_dir = cfg_dir or config_dir()
     path = cfg_dir / PROFILES_FILE
-    return sorted((_load_yaml(path).get("profiles") or {}).keys()) if path.is_file() else []
+    return sorted((load_yaml(path).get("profiles") or {}).keys()) if path.is_file() else []
 
 
 def list_scenarios(cfg_dir: Path | None = None) -> list[str]:
@@ -110,6 +118,11 @@ def list_scenarios(cfg_dir: Path | None = None) -> list[str]:
 
 
 # --- the data -------------------------------------------------------------------------------
+WILDCARD = "/**"  # a ROS 2 parameter-file section for every node that declares the name
+
+Sections = dict[str, dict]  # {node name or WILDCARD: {flat parameter name: value}}
+
+
 @dataclass(frozen=True)
 class ProcessSpec:
     node_name: str
@@ -128,13 +141,25 @@ class Profile:
     default_scenario: str | None
     params_files: list[Path] = field(default_factory=list)  # every process gets these, in order
     inline_params: dict[str, dict] = field(default_factory=dict)  # node -> params after the files
-    node_params: dict[str, dict] = field(default_factory=dict)  # what the nodes get, merged
+    file_sections: list[Sections] = field(default_factory=list)  # of params_files, in order
 
     def process(self, node_name: str) -> ProcessSpec:
         for p in self.processes:
             if p.node_name == node_name:
                 return p
         raise KeyError(node_name)
+
+    def layers(self, node_name: str) -> list[Sections]:
+        """What a process gets, in --params-file order: the files, the inline params, its own files."""
+        out = [*self.file_sections, {n: flat_params(p) for n, p in self.inline_params.items()}]
+        for spec in self.processes:
+            if spec.node_name == node_name:
+                out += [load_sections(f) for f in spec.params_files]
+        return out
+
+    def params_for(self, node_name: str) -> dict:
+        """The parameters the profile's files give this node, as rcl resolves them."""
+        return effective_params(self.layers(node_name), node_name)
 
 
 @dataclass
@@ -143,26 +168,92 @@ class Scenario:
     path: Path
     duration_s: float
     description: str
-    node_params: dict[str, dict] = field(default_factory=dict)
+    node_params: Sections = field(default_factory=dict)  # its sections, q2p_launch left out
 
 
-def _load_yaml(path: Path) -> dict:
-    with open(path) as handle:
-        data = yaml.safe_load(handle) or {}
+def load_yaml(path: Path) -> dict:
+    """A YAML mapping, refused if it uses anchors or aliases: rcl's parser does not take them
+    ("Will not support aliasing"), and every file of config/ must work with `ros2 run` as it is."""
+    text = Path(path).read_text()
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
+            line = event.start_mark.line + 1
+            raise ConfigError(f"{path}:{line}: YAML anchors and aliases are not ROS 2 parameter files")
+    data = yaml.safe_load(text) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of node names")
     return data
 
 
-def _node_params(data: dict, path: Path) -> dict[str, dict]:
+def flat_params(params: dict, prefix: str = "") -> dict:
+    """Nested parameter dicts as ROS names: {"a": {"b": 1}} -> {"a.b": 1}."""
     out = {}
-    for node, section in data.items():
-        if node == LAUNCH_SECTION:
-            continue
-        if not isinstance(section, dict) or set(section) != {PARAMS_KEY}:
-            raise ConfigError(f"{path}: section {node!r} must hold exactly {PARAMS_KEY!r}")
-        out[node] = dict(section[PARAMS_KEY] or {})
+    for k, v in params.items():
+        if isinstance(v, dict):
+            out.update(flat_params(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
     return out
+
+
+def flatten_params(params: dict, prefix: str = "") -> list[str]:
+    """Nested parameter dicts as ROS names: {"a": {"b": 1}} -> ["a.b"]."""
+    return list(flat_params(params, prefix))
+
+
+def parse_sections(data: dict, path: Path) -> Sections:
+    out: Sections = {}
+    for name, section in data.items():
+        if name == LAUNCH_SECTION:
+            continue
+        name = str(name)
+        key = name if name == WILDCARD else name.removeprefix("/")
+        if key != WILDCARD and (not key or "/" in key or "*" in key):
+            raise ConfigError(f"{path}: section {name!r}: expected a node name (root namespace) or {WILDCARD!r}")
+        if not isinstance(section, dict) or set(section) != {PARAMS_KEY}:
+            raise ConfigError(f"{path}: section {name!r} must hold exactly {PARAMS_KEY!r}")
+        params = section[PARAMS_KEY] or {}
+        if not isinstance(params, dict):
+            raise ConfigError(f"{path}: {name}.{PARAMS_KEY} must be a mapping")
+        out[key] = flat_params(params)
+    return out
+
+
+def load_sections(path: Path) -> Sections:
+    """The parameter sections of a ROS 2 parameter file (the q2p_launch section left out)."""
+    return parse_sections(load_yaml(path), path)
+
+
+def effective_params(layers: list[Sections], node_name: str) -> dict:
+    """What a node named node_name gets from parameter files given in this order, as rcl decides:
+    rcl keeps one entry per section name, in the order it first meets the name over all files; a
+    later file updates that entry; a node applies the entries that match it (its name, `/**`) in
+    that order. So a node's own section beats the wildcard when `/**` comes first (as in sim.yaml),
+    and a later file wins within one section name."""
+    entries: Sections = {}
+    for sections in layers:
+        for name, params in sections.items():
+            entries.setdefault(name, {}).update(params)
+    out: dict = {}
+    for name, params in entries.items():
+        if name in (WILDCARD, node_name):
+            out.update(params)
+    return out
+
+
+def own_keys(layers: list[Sections], node_name: str) -> list[str]:
+    """The parameters set in sections named after the node (not the wildcard), in order."""
+    keys: dict[str, None] = {}
+    for sections in layers:
+        keys.update(dict.fromkeys(sections.get(node_name, {})))
+    return list(keys)
+
+
+def wildcard_keys(layers: list[Sections]) -> list[str]:
+    keys: dict[str, None] = {}
+    for sections in layers:
+        keys.update(dict.fromkeys(sections.get(WILDCARD, {})))
+    return list(keys)
 
 
 def _launch_params(data: dict, path: Path) -> dict:
@@ -180,24 +271,31 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
     given = Path(name_or_path)
     if given.suffix == ".yaml":
         path = given.resolve()
-        profiles = (_load_yaml(path).get("profiles") or {}) if path.is_file() else {}
+        profiles = (load_yaml(path).get("profiles") or {}) if path.is_file() else {}
         if len(profiles) != 1:
             raise ConfigError(f"{path}: expected one profile under 'profiles', found {list(profiles)}")
         name, spec = next(iter(profiles.items()))
     else:
         path = cfg_dir / PROFILES_FILE
-        profiles = (_load_yaml(path).get("profiles") or {}) if path.is_file() else {}
+        profiles = (load_yaml(path).get("profiles") or {}) if path.is_file() else {}
         if str(name_or_path) not in profiles:
             raise ConfigError(f"no profile {name_or_path!r} in {path} (have: {sorted(profiles)})")
         name, spec = str(name_or_path), profiles[str(name_or_path)]
     where = f"{path}: profile {name!r}"
     if not isinstance(spec, dict) or not spec.get("processes"):
         raise ConfigError(f"{where} lists no processes")
+
+    def params_file(f) -> Path:
+        file_path = (path.parent / f).resolve()
+        if not file_path.is_file():
+            raise ConfigError(f"{where}: params file {file_path} does not exist")
+        return file_path
+
     processes = []
     for node_name, proc in spec["processes"].items():
         if not isinstance(proc, dict) or "executable" not in proc:
             raise ConfigError(f"{where}: process {node_name!r} needs an executable")
-        extra = tuple((path.parent / f).resolve() for f in proc.get("params_files", []) or [])
+        extra = tuple(params_file(f) for f in proc.get("params_files", []) or [])
         processes.append(ProcessSpec(str(node_name), str(proc["executable"]), extra))
     modes = list(spec.get("modes", ["realtime"]))
     bad = [m for m in modes if m not in MODES]
@@ -214,18 +312,8 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
         node, _, param = item.partition(".")
         if node not in names or not param:
             raise ConfigError(f"{where}: lockstep_params entry {item!r} is not <process node>.<parameter>")
-    params_files = []
-    node_params: dict[str, dict] = {}
-    for f in spec.get("params_files", []) or []:
-        file_path = (path.parent / f).resolve()
-        if not file_path.is_file():
-            raise ConfigError(f"{where}: params file {file_path} does not exist")
-        params_files.append(file_path)
-        for node, params in _node_params(_load_yaml(file_path), file_path).items():
-            node_params.setdefault(node, {}).update(params)
+    params_files = [params_file(f) for f in spec.get("params_files", []) or []]
     inline = {str(n): dict(p or {}) for n, p in (spec.get("node_params") or {}).items()}
-    for node, params in inline.items():
-        node_params.setdefault(node, {}).update(params)
     return Profile(
         name=name,
         path=path,
@@ -236,7 +324,7 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
         default_scenario=spec.get("default_scenario"),
         params_files=params_files,
         inline_params=inline,
-        node_params=node_params,
+        file_sections=[load_sections(f) for f in params_files],
     )
 
 
@@ -249,7 +337,7 @@ def load_scenario(name_or_path: str | Path, cfg_dir: Path | None = None) -> Scen
         raise ConfigError(
             f"no scenario {name_or_path!r}: {path} does not exist (have: {list_scenarios(cfg_dir)})"
         )
-    data = _load_yaml(path)
+    data = load_yaml(path)
     launch = _launch_params(data, path)
     duration_s = float(launch.get("duration_s", 0.0))
     if not duration_s > 0.0:
@@ -259,8 +347,111 @@ def load_scenario(name_or_path: str | Path, cfg_dir: Path | None = None) -> Scen
         path=path.resolve(),
         duration_s=duration_s,
         description=str(launch.get("description", "")),
-        node_params=_node_params(data, path),
+        node_params=parse_sections(data, path),
     )
+
+
+# --- values that must agree across nodes ------------------------------------------------------
+@dataclass(frozen=True)
+class Rule:
+    """`param` follows `sources`: param = derive(*sources). Both ends are NODE.PARAM."""
+
+    param: str
+    sources: tuple[str, ...]
+    formula: str  # what derive computes, for messages
+    why: str
+    derive: Callable = lambda value: value
+
+    def nodes(self) -> set[str]:
+        return {name.partition(".")[0] for name in (self.param, *self.sources)}
+
+
+def _period_s(rate_hz):
+    return 1.0 / float(rate_hz)
+
+
+def _hover_fraction(mass_kg, max_thrust_per_motor_n, gravity_mps2):
+    from q2p_quad_sim.params import QuadParams  # no ROS import: the vehicle's own definition
+
+    return QuadParams(
+        mass_kg=mass_kg, max_thrust_per_motor_n=max_thrust_per_motor_n, gravity_mps2=gravity_mps2
+    ).hover_fraction
+
+
+_BRIDGE_ANCHOR = "the bridge's thrust map is anchored at the MPC model's hover fraction"
+_LINEAR_PX4 = "the PX4-like vehicle's motors are linear: its hover thrust is its hover fraction"
+
+# The one table of cross-node rules. A rule holds in a run that starts every node it names. The
+# first parameter files set the sources (sim.yaml, the vehicle file); the launcher derives a
+# following parameter no file sets, and refuses a run where one is set against its source.
+RULES: tuple[Rule, ...] = (
+    Rule("target_model.horizon_s", ("mpc.horizon_s",), "mpc.horizon_s",
+         "the target predicts over the horizon the MPC plans over"),
+    Rule("target_model.reference_nodes", ("mpc.nodes",), "mpc.nodes",
+         "the reference has one state per MPC shooting node"),
+    Rule("target_model.control_rate_hz", ("mpc.control_rate_hz",), "mpc.control_rate_hz",
+         "one reference per MPC step"),
+    Rule("quad_sim.tick_period_s", ("mpc.control_rate_hz",), "1 / mpc.control_rate_hz",
+         "a lock-step tick is one MPC step", _period_s),
+    Rule("scenario_player.horizon_s", ("target_model.horizon_s",), "target_model.horizon_s",
+         "the player's command window covers the target's prediction"),
+    Rule("scenario_player.control_rate_hz", ("target_model.control_rate_hz",), "target_model.control_rate_hz",
+         "one command window per reference"),
+    Rule("scenario_player.initial_airspeed_mps", ("target_model.initial_airspeed_mps",),
+         "target_model.initial_airspeed_mps", "the player trims the X8 as the target does"),
+    Rule("scenario_player.initial_altitude_m", ("target_model.initial_altitude_m",),
+         "target_model.initial_altitude_m", "the player trims the X8 as the target does"),
+    Rule("mavlink_bridge.mass_kg", ("mpc.mass_kg",), "mpc.mass_kg", _BRIDGE_ANCHOR),
+    Rule("mavlink_bridge.max_thrust_per_motor_n", ("mpc.max_thrust_per_motor_n",),
+         "mpc.max_thrust_per_motor_n", _BRIDGE_ANCHOR),
+    Rule("mavlink_bridge.gravity_mps2", ("mpc.gravity_mps2",), "mpc.gravity_mps2", _BRIDGE_ANCHOR),
+    Rule("mavlink_bridge.px4_hover_thrust",
+         ("px4_like_vehicle.mass_kg", "px4_like_vehicle.max_thrust_per_motor_n", "px4_like_vehicle.gravity_mps2"),
+         "hover fraction of px4_like_vehicle (m g / (4 T_max))", _LINEAR_PX4, _hover_fraction),
+)
+
+
+def _agree(value, expected) -> bool:
+    if isinstance(value, bool) or isinstance(expected, bool):
+        return value == expected
+    if isinstance(value, (int, float)) and isinstance(expected, (int, float)):
+        return math.isclose(value, expected, rel_tol=1e-9, abs_tol=1e-12)
+    return value == expected
+
+
+def check_rules(params: dict[str, dict], nodes, rules: tuple[Rule, ...] = RULES) -> dict[str, dict]:
+    """Checks every rule whose nodes all run (params: node -> what it gets). Returns the derived
+    parameters {node: {param: value}} of the rules whose following parameter no file sets (later
+    rules see them: chains); raises ConfigError naming both parameters when one disagrees."""
+    running = set(nodes)
+    values = {n: dict(params.get(n, {})) for n in running}
+    derived: dict[str, dict] = {}
+    for rule in rules:
+        if not rule.nodes() <= running:
+            continue
+        sources = []
+        for name in rule.sources:
+            node, _, param = name.partition(".")
+            if param not in values[node]:
+                raise ConfigError(
+                    f"{rule.param} follows {name} ({rule.why}), but no parameter file of the run sets {name}"
+                )
+            sources.append(values[node][param])
+        expected = rule.derive(*sources)
+        node, _, param = rule.param.partition(".")
+        if param not in values[node]:
+            values[node][param] = expected
+            derived.setdefault(node, {})[param] = expected
+        elif not _agree(values[node][param], expected):
+            given = ", ".join(f"{s} = {v!r}" for s, v in zip(rule.sources, sources, strict=True))
+            shared = {s.partition(".")[2] for s in rule.sources} == {param}
+            raise ConfigError(
+                f"{rule.param} = {values[node][param]!r} disagrees with {given}: {rule.why} "
+                f"({rule.param} must be {rule.formula} = {expected!r}); change them together"
+                + (f" (one value for every node: --set '{WILDCARD}.{param}=VALUE')" if shared else
+                   f", or leave {rule.param} unset: the launcher derives it")
+            )
+    return derived
 
 
 # --- resolved files for one run ---------------------------------------------------------------
@@ -299,7 +490,7 @@ def substitute(value, subs: dict[str, str], where: str):
 
 def resolve_params_file(src: Path, dst: Path, subs: dict[str, str]) -> Path:
     """Writes src with substitutions applied to dst (the run's copy, kept for provenance)."""
-    return write_params_file(_load_yaml(src), dst, subs, src.name)
+    return write_params_file(load_yaml(src), dst, subs, src.name)
 
 
 def write_params_file(data: dict, dst: Path, subs: dict[str, str], where: str = "") -> Path:
@@ -315,23 +506,3 @@ class _PlainDumper(yaml.SafeDumper):
 
     def ignore_aliases(self, data):
         return True
-
-
-def flatten_params(params: dict, prefix: str = "") -> list[str]:
-    """Nested parameter dicts as ROS names: {"a": {"b": 1}} -> ["a.b"]."""
-    keys = []
-    for k, v in params.items():
-        if isinstance(v, dict):
-            keys += flatten_params(v, f"{prefix}{k}.")
-        else:
-            keys.append(f"{prefix}{k}")
-    return keys
-
-
-def merged_node_params(profile: Profile, scenario: Scenario | None) -> dict[str, dict]:
-    """What each node gets from the files, later files winning (the order of --params-file)."""
-    out = {node: dict(params) for node, params in profile.node_params.items()}
-    if scenario is not None:
-        for node, params in scenario.node_params.items():
-            out.setdefault(node, {}).update(params)
-    return out

@@ -3,11 +3,15 @@
     q2p-launch [--profile sim|field|...] [--scenario NAME] [--mode lockstep|realtime]
                [--out DIR] [--duration S] [--set NODE.PARAM=VALUE ...]
 
-Each node runs as its own process:
-    <exe> --ros-args -r __node:=<name> --params-file <profile> [--params-file <extra>...]
-          --params-file <scenario> [--params-file <overrides>] -p use_sim_time:=<lockstep>
-in a ROS domain of the run's own (DomainLease) with localhost discovery. The launcher never drives
-the clock: in lock-step the profile's clock owner does (docs/lockstep.md); the run ends when /clock
+A run is `plan_run` (pure: each process's parameter files and command line, the cross-node rules
+of config.RULES checked, a broken one refused with exit code 2 before anything starts), then
+`start`, `monitor`, `finish`. Each node runs as its own process:
+    <exe> --ros-args -r __node:=<name> --params-file <profile files...> [--params-file <extra>...]
+          --params-file <scenario> [--params-file <overrides>] [--params-file <derived>]
+          -p use_sim_time:=<lockstep>
+in a ROS domain of the run's own (DomainLease), handed to the processes and to the recorder's
+rclpy context; the launcher's own environment is never rewritten. The launcher never drives the
+clock: in lock-step the profile's clock owner does (docs/lockstep.md); the run ends when /clock
 passes the scenario's duration (lock-step) or the wall duration has elapsed (real time).
 
 A node that dies ends the run: exit code 1, a message naming it with its last log lines, and the
@@ -39,6 +43,7 @@ EXIT_OK = 0
 EXIT_NODE_DIED = 1
 EXIT_STARTUP = 3
 EXIT_CONFIG = 2
+DISCOVERY_RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 END_GRACE_S = 0.5  # recording goes on this long after the end of a run
 MAX_START_ATTEMPTS = 3
 
@@ -68,7 +73,7 @@ class RunResult:
     failure: str | None
 
 
-# --- planning (no processes) -------------------------------------------------------------------
+# --- command lines ---------------------------------------------------------------------------------
 def default_out_dir(scenario: str, mode: str) -> Path:
     repo = cfg.source_repo()
     base = (repo / "runs") if repo is not None else Path.cwd() / "runs"
@@ -92,38 +97,168 @@ def _ros_bool(value: bool) -> str:
     return "true" if value else "false"
 
 
+def mode_flags(profile: cfg.Profile, mode: str) -> dict[str, dict]:
+    """node -> the booleans its command line sets for the mode: use_sim_time, lockstep_params."""
+    lockstep = mode == "lockstep"
+    flags = {proc.node_name: {"use_sim_time": lockstep} for proc in profile.processes}
+    for item in profile.lockstep_params:
+        node, _, param = item.partition(".")
+        flags[node][param] = lockstep
+    return flags
+
+
 def plan_commands(
     profile: cfg.Profile,
     mode: str,
     params_files: dict[str, list[Path]],
 ) -> list[tuple[cfg.ProcessSpec, list[str]]]:
-    """The ROS arguments of each process, in start order."""
-    lockstep = mode == "lockstep"
-    flags: dict[str, list[str]] = {}
-    for item in profile.lockstep_params:
-        node, _, param = item.partition(".")
-        flags.setdefault(node, []).append(f"{param}:={_ros_bool(lockstep)}")
+    """The ROS arguments of each process, in start order. The -p flags name the node: a plain
+    `-p name:=value` goes to rcl's `/**` entry, which a node's own section in a file beats when the
+    file's `/**` section comes first (sim.yaml); `-p node:name:=value` wins over every file."""
+    flags = mode_flags(profile, mode)
     out = []
     for proc in profile.processes:
         args = ["--ros-args", "-r", f"__node:={proc.node_name}"]
         for path in params_files[proc.node_name]:
             args += ["--params-file", str(path)]
-        args += ["-p", f"use_sim_time:={_ros_bool(lockstep)}"]
-        for flag in flags.get(proc.node_name, []):
-            args += ["-p", flag]
+        for param, value in flags[proc.node_name].items():
+            args += ["-p", f"{proc.node_name}:{param}:={_ros_bool(value)}"]
         out.append((proc, args))
     return out
 
 
-def _events_s(scenario: cfg.Scenario) -> list[float]:
+# --- the plan of a run (no processes) ------------------------------------------------------------
+@dataclass(frozen=True)
+class ProcessPlan:
+    node_name: str
+    executable: str
+    args: tuple[str, ...]  # after the executable: --ros-args ...
+    params_files: tuple[Path, ...]  # the run's copies, in --params-file order
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """Everything a run will do, decided before anything starts: what `start` writes and starts."""
+
+    profile: str
+    scenario: str
+    mode: str
+    duration_s: float
+    out_dir: Path
+    processes: tuple[ProcessPlan, ...]  # in start order (the clock owner is held back: `start`)
+    clock_owner: str | None  # in this mode
+    files: dict[Path, dict]  # the run's parameter files: path -> content (substitutions resolved)
+    params: dict[str, dict]  # node -> what it gets, as rcl resolves the files (derived ones in)
+    derived: dict[str, dict]  # node -> parameters the launcher derived (RULES)
+    own_keys: dict[str, list[str]]  # node -> keys of its own sections: it must declare each
+    wildcard_keys: list[str]  # keys of `/**` sections: some node of the run must declare each
+    env: dict  # the processes' environment (the run's domain, localhost discovery)
+    events_s: tuple[float, ...] = ()  # times marked on the plots
+
+    @property
+    def domain_id(self) -> int:
+        return int(self.env["ROS_DOMAIN_ID"])
+
+
+def _events_s(player: dict) -> tuple[float, ...]:
     """Times to mark on the plots: the scenario player's disturbance, if it has one."""
-    player = scenario.node_params.get("scenario_player", {})
     if player.get("scenario", "") in ("pitch_disturbance", "roll_disturbance") and "disturbance_time_s" in player:
-        return [float(player["disturbance_time_s"])]
-    return []
+        return (float(player["disturbance_time_s"]),)
+    return ()
 
 
-# --- running -------------------------------------------------------------------------------------
+def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) -> RunPlan:
+    """The plan of a run: profile, scenario and overrides resolved into each process's parameter
+    files and command line, the cross-node rules checked (ConfigError names both parameters of a
+    broken one). Writes nothing, starts nothing; `env` is what the processes will get."""
+    profile = cfg.load_profile(opts.profile)
+    scenario_name = opts.scenario or profile.default_scenario
+    if not scenario_name:
+        raise cfg.ConfigError(f"profile {profile.name!r} has no default_scenario: give --scenario")
+    scenario = cfg.load_scenario(scenario_name)
+    mode = opts.mode or profile.modes[0]
+    if mode not in profile.modes:
+        raise cfg.ConfigError(f"profile {profile.name!r} runs in {profile.modes}, not {mode!r}")
+    duration_s = float(opts.duration_s or scenario.duration_s)
+    out_dir = Path(opts.out_dir or default_out_dir(scenario.name, mode)).resolve()
+    if (out_dir / "bag").exists():
+        raise cfg.ConfigError(f"{out_dir / 'bag'} exists: give a new --out")
+    subs = cfg.substitutions(profile.path.parent) if subs is None else subs
+
+    # The run's own copies of its parameter files, substitutions resolved (provenance).
+    pdir = out_dir / "params"
+    files: dict[Path, dict] = {}
+
+    def add(dst: Path, data: dict, where: str) -> Path:
+        files[dst] = cfg.substitute(data, subs, where)
+        return dst
+
+    def add_copy(src: Path, dst: Path) -> Path:
+        return add(dst, cfg.load_yaml(src), src.name)
+
+    def as_file(params: dict[str, dict]) -> dict:
+        return {n: {cfg.PARAMS_KEY: p} for n, p in params.items()}
+
+    common = [add_copy(f, pdir / f"profile_{i}_{f.name}") for i, f in enumerate(profile.params_files)]
+    if profile.inline_params:
+        common.append(add(pdir / f"profile_{profile.name}_nodes.yaml", as_file(profile.inline_params), "node_params"))
+    scenario_file = add_copy(scenario.path, pdir / f"scenario_{scenario.name}.yaml")
+    overrides_file = add(pdir / "overrides.yaml", as_file(opts.overrides), "--set") if opts.overrides else None
+    params_files: dict[str, list[Path]] = {}
+    for proc in profile.processes:
+        own = [add_copy(extra, pdir / f"{proc.node_name}_{i}_{extra.name}") for i, extra in enumerate(proc.params_files)]
+        params_files[proc.node_name] = [*common, *own, scenario_file, *([overrides_file] if overrides_file else [])]
+
+    def layers(node: str) -> list[dict]:
+        return [cfg.parse_sections(files[f], f) for f in params_files[node]]
+
+    names = [p.node_name for p in profile.processes]
+    params = {n: cfg.effective_params(layers(n), n) for n in names}
+    derived = cfg.check_rules(params, names)
+    if derived:
+        derived_file = add(pdir / "derived.yaml", as_file(derived), "derived")
+        for node in names:  # sets only what no other file sets: its place in the list is free
+            params_files[node].append(derived_file)
+            params[node].update(derived.get(node, {}))
+    for node, node_flags in mode_flags(profile, mode).items():
+        params[node].update(node_flags)
+    all_layers = {n: layers(n) for n in names}
+    commands = plan_commands(profile, mode, params_files)
+    return RunPlan(
+        profile=profile.name,
+        scenario=scenario.name,
+        mode=mode,
+        duration_s=duration_s,
+        out_dir=out_dir,
+        processes=tuple(
+            ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]))
+            for spec, args in commands
+        ),
+        clock_owner=profile.clock_owner if mode == "lockstep" else None,
+        files=files,
+        params=params,
+        derived=derived,
+        own_keys={n: cfg.own_keys(all_layers[n], n) for n in names},
+        wildcard_keys=list(dict.fromkeys(k for n in names for k in cfg.wildcard_keys(all_layers[n]))),
+        env=dict(env),
+        events_s=_events_s(params.get("scenario_player", {})),
+    )
+
+
+def ensure_localhost_discovery() -> None:
+    """DDS on this host for the launcher's own rclpy context too (the recorder). rclpy takes the
+    domain per context but reads the discovery range from the process's environment: set it there
+    once if unset (the Makefile, .ci/run and the tests set it already), refuse anything else."""
+    value = os.environ.get(DISCOVERY_RANGE_ENV)
+    if value is None:
+        os.environ[DISCOVERY_RANGE_ENV] = "LOCALHOST"
+    elif value != "LOCALHOST":
+        raise cfg.ConfigError(f"{DISCOVERY_RANGE_ENV}={value}: q2p keeps DDS on this host (LOCALHOST)")
+    if os.environ.get("ROS_STATIC_PEERS"):
+        raise cfg.ConfigError("ROS_STATIC_PEERS is set: q2p keeps DDS on this host")
+
+
+# --- start, monitor, finish ----------------------------------------------------------------------
 class _Progress:
     def __init__(self, enabled: bool, quiet: bool):
         self.enabled = enabled
@@ -147,33 +282,39 @@ class _Progress:
             sys.stdout.flush()
 
 
-def _check_parameters(recorder_node, merged: dict[str, dict], node_names, timeout_s: float = 5.0) -> dict:
-    """{node: [keys in the config files that the node did not declare]}, asked over ROS."""
+def _list_parameters(recorder_node, name: str, timeout_s: float) -> set[str] | None:
     from rcl_interfaces.srv import ListParameters
 
+    client = recorder_node.create_client(ListParameters, f"/{name}/list_parameters")
+    try:
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return None
+        future = client.call_async(ListParameters.Request())
+        deadline = time.monotonic() + timeout_s
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return set(future.result().result.names) if future.done() else None
+    finally:
+        recorder_node.destroy_client(client)
+
+
+def _check_parameters(recorder_node, plan: RunPlan, timeout_s: float = 5.0) -> dict:
+    """{node: [keys its sections set that it does not declare]}, asked over ROS (ROS accepts those
+    silently), and {"/**": [wildcard keys no node of the run declares]}."""
     unknown: dict[str, list[str]] = {}
-    for name in node_names:
-        keys = cfg.flatten_params(merged.get(name, {}))
-        if not keys:
+    declared_by_any: set[str] = set()
+    for proc in plan.processes:
+        declared = _list_parameters(recorder_node, proc.node_name, timeout_s)
+        if declared is None:
+            unknown[proc.node_name] = ["(list_parameters not answered)"]
             continue
-        client = recorder_node.create_client(ListParameters, f"/{name}/list_parameters")
-        try:
-            if not client.wait_for_service(timeout_sec=timeout_s):
-                unknown[name] = ["(list_parameters not answered)"]
-                continue
-            future = client.call_async(ListParameters.Request())
-            deadline = time.monotonic() + timeout_s
-            while not future.done() and time.monotonic() < deadline:
-                time.sleep(0.02)
-            if not future.done():
-                unknown[name] = ["(list_parameters not answered)"]
-                continue
-            declared = set(future.result().result.names)
-            missing = sorted(k for k in keys if k not in declared)
-            if missing:
-                unknown[name] = missing
-        finally:
-            recorder_node.destroy_client(client)
+        declared_by_any |= declared
+        missing = sorted(k for k in plan.own_keys.get(proc.node_name, []) if k not in declared)
+        if missing:
+            unknown[proc.node_name] = missing
+    nobody = sorted(k for k in plan.wildcard_keys if k not in declared_by_any)
+    if nobody and not any(v == ["(list_parameters not answered)"] for v in unknown.values()):
+        unknown[cfg.WILDCARD] = nobody
     return unknown
 
 
@@ -202,28 +343,6 @@ _START_TOPICS = (
 )
 
 
-def _start_graph(supervisor, recorder, commands, owner, out_dir, run_info, timeout_s, say) -> None:
-    """Starts every process; in lock-step the clock owner last, once the recorder is matched with
-    every other node's publishers (nothing steps before then)."""
-
-    def start(proc, args):
-        managed = supervisor.start(proc.node_name, proc.executable, args, out_dir / "logs" / f"{proc.node_name}.log")
-        run_info["processes"].append(
-            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
-        )
-        (out_dir / "run.json").write_text(json.dumps(run_info, indent=2) + "\n")
-
-    for proc, args in commands:
-        if proc.node_name != owner:
-            start(proc, args)
-    if owner is not None:
-        others = [p.node_name for p, _ in commands if p.node_name != owner]
-        pending = _wait_until_recorded(recorder, supervisor, others, timeout_s)
-        if pending:
-            say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
-        start(*next((p, a) for p, a in commands if p.node_name == owner))
-
-
 def _missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_ns: int = 100_000_000) -> list[str]:
     """Lock-step: once the clock has run settle_ticks_ns, the loop streams the bag got whose first
     message is later than the first tick (the recorder matched their publisher late)."""
@@ -238,68 +357,217 @@ def _missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_
     return []  # the main loop reports the death, signal or start-up timeout
 
 
-def run(opts: RunOptions) -> RunResult:
-    profile = cfg.load_profile(opts.profile)
-    scenario_name = opts.scenario or profile.default_scenario
-    if not scenario_name:
-        raise cfg.ConfigError(f"profile {profile.name!r} has no default_scenario: give --scenario")
-    scenario = cfg.load_scenario(scenario_name)
-    mode = opts.mode or profile.modes[0]
-    if mode not in profile.modes:
-        raise cfg.ConfigError(f"profile {profile.name!r} runs in {profile.modes}, not {mode!r}")
-    duration_s = float(opts.duration_s or scenario.duration_s)
-    out_dir = Path(opts.out_dir or default_out_dir(scenario.name, mode)).resolve()
-    if (out_dir / "bag").exists():
-        raise cfg.ConfigError(f"{out_dir / 'bag'} exists: give a new --out")
-    out_dir.mkdir(parents=True, exist_ok=True)
+class Graph:
+    """The processes and the recorder of a run while it runs (`start` fills it, `stop` empties it)."""
 
-    # The run's own copies of its parameter files, substitutions resolved (provenance).
-    subs = cfg.substitutions(profile.path.parent)
-    pdir = out_dir / "params"
-    profile_files = [
-        cfg.resolve_params_file(f, pdir / f"profile_{i}_{f.name}", subs) for i, f in enumerate(profile.params_files)
-    ]
-    if profile.inline_params:
-        profile_files.append(
-            cfg.write_params_file(
-                {n: {"ros__parameters": p} for n, p in profile.inline_params.items()},
-                pdir / f"profile_{profile.name}_nodes.yaml",
-                subs,
-            )
+    def __init__(self, plan: RunPlan):
+        self.plan = plan
+        self.supervisor = Supervisor(plan.env)
+        self.recorder = None
+        self.t_start = time.monotonic()
+        self.run_info = {
+            "profile": plan.profile,
+            "scenario": plan.scenario,
+            "mode": plan.mode,
+            "duration_s": plan.duration_s,
+            "ros_domain_id": plan.domain_id,
+            "started_utc": datetime.now(UTC).isoformat(),
+            "attempts": 0,
+            "processes": [],
+        }
+
+    def _write_run_info(self) -> None:
+        (self.plan.out_dir / "run.json").write_text(json.dumps(self.run_info, indent=2) + "\n")
+
+    def start_process(self, proc: ProcessPlan) -> None:
+        log = self.plan.out_dir / "logs" / f"{proc.node_name}.log"
+        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log)
+        self.run_info["processes"].append(
+            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
         )
-    scenario_file = cfg.resolve_params_file(scenario.path, pdir / f"scenario_{scenario.name}.yaml", subs)
-    overrides_file = None
-    if opts.overrides:
-        overrides_file = cfg.write_params_file(
-            {n: {"ros__parameters": p} for n, p in opts.overrides.items()}, pdir / "overrides.yaml", subs
-        )
-    params_files: dict[str, list[Path]] = {}
-    for proc in profile.processes:
-        files = list(profile_files)
-        for i, extra in enumerate(proc.params_files):
-            files.append(cfg.resolve_params_file(extra, pdir / f"{proc.node_name}_{i}_{extra.name}", subs))
-        files.append(scenario_file)
-        if overrides_file is not None:
-            files.append(overrides_file)
-        params_files[proc.node_name] = files
-    merged = cfg.merged_node_params(profile, scenario)
-    for node, params in opts.overrides.items():
-        merged.setdefault(node, {}).update(params)
-    commands = plan_commands(profile, mode, params_files)
+        self._write_run_info()
 
-    lease = DomainLease()
-    saved_env = dict(os.environ)
-    env = lease.env()
-    os.environ.update(env)  # the recorder's rclpy context reads the domain from the environment
-    say = (lambda *a: None) if opts.quiet else (lambda *a: print(*a, flush=True))
-    say(
-        f"q2p-launch: profile {profile.name}, scenario {scenario.name}, mode {mode}, "
-        f"{duration_s:g} s, ROS_DOMAIN_ID {lease.domain_id}, out {out_dir}"
-    )
+    def stop(self, timeout_s: float) -> tuple[dict[str, int], float]:
+        """Stops the nodes, then closes the bag; returns the exit codes and when the nodes were gone."""
+        codes = self.supervisor.stop(timeout_s)
+        t_nodes = time.monotonic()
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None
+        return codes, t_nodes
 
+
+def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
+    """Writes the run's files, starts the recorder and every process; in lock-step the clock owner
+    last, once the recorder is matched with every other node's publishers (nothing steps before
+    then), and the whole graph again if the bag still missed the first ticks (rare, DDS discovery)."""
     from .bag import BagWriter
     from .recorder import Recorder
 
+    plan.out_dir.mkdir(parents=True, exist_ok=True)
+    for path, data in plan.files.items():
+        cfg.write_params_file(data, path, {})
+    owner = plan.clock_owner
+    for attempt in range(1, MAX_START_ATTEMPTS + 1):
+        graph.run_info["attempts"] = attempt
+        graph.run_info["processes"] = []
+        graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
+        graph.supervisor = Supervisor(plan.env)
+        for proc in plan.processes:
+            if proc.node_name != owner:
+                graph.start_process(proc)
+        if owner is None:
+            return
+        others = [p.node_name for p in plan.processes if p.node_name != owner]
+        pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
+        if pending:
+            say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
+        graph.start_process(next(p for p in plan.processes if p.node_name == owner))
+        missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
+        if not missed:
+            return
+        if attempt == MAX_START_ATTEMPTS:
+            say(f"q2p-launch: warning: the bag misses the start of {missed}; going on")
+            return
+        # The bag would miss the first ticks and the run would not be reproducible: start again.
+        say(f"q2p-launch: the recorder missed the start of {missed}; restarting the graph")
+        graph.stop(opts.failure_stop_timeout_s)
+        shutil.rmtree(plan.out_dir / "bag")
+        if (plan.out_dir / "logs").is_dir():
+            shutil.move(plan.out_dir / "logs", plan.out_dir / f"logs_attempt{attempt}")
+        graph.t_start = time.monotonic()
+
+
+@dataclass
+class Outcome:
+    failure: str | None = None
+    exit_code: int = EXIT_OK
+    death: NodeDeath | None = None
+    unknown_parameters: dict = field(default_factory=dict)
+    t_stepping: float | None = None  # when the loop started to run (monotonic)
+
+
+def monitor(plan: RunPlan, graph: Graph, opts: RunOptions, say, stop_signal: list[int]) -> Outcome:
+    """Until the run's duration has passed, a node died, a signal came or the loop never started."""
+    out = Outcome()
+    progress = _Progress(sys.stdout.isatty() if opts.progress is None else opts.progress, opts.quiet)
+    recorder, supervisor = graph.recorder, graph.supervisor
+    duration_ns = int(round(plan.duration_s * NS_PER_S))
+    checked = not opts.check_parameters
+    t_reached = None
+    t_err, err = 0.0, None
+    while True:
+        death = supervisor.first_death()
+        if death is not None:
+            out.death, out.failure, out.exit_code = death, death.describe(), EXIT_NODE_DIED
+            print(f"\nq2p-launch: {out.failure}", file=sys.stderr, flush=True)  # say it first
+            break
+        if stop_signal:
+            out.failure = f"stopped by {signal.Signals(stop_signal[0]).name}"
+            out.exit_code = 128 + stop_signal[0]
+            break
+        now = time.monotonic()
+        if plan.mode == "lockstep":
+            started = recorder.first_step_wall_s
+            sim_ns = recorder.clock_ns or 0
+        else:
+            started = recorder.first_seen_wall_s.get("/q2p/platform/odom")
+            sim_ns = int((now - started) * NS_PER_S) if started is not None else 0
+        if started is None:
+            if now - graph.t_start > opts.startup_timeout_s:
+                out.failure = (
+                    f"the run did not start within {opts.startup_timeout_s:g} s "
+                    f"(no {'stepping /clock' if plan.mode == 'lockstep' else 'platform odometry'}); "
+                    f"message counts: {recorder.counts()}"
+                )
+                out.exit_code = EXIT_STARTUP
+                break
+            time.sleep(0.05)
+            continue
+        if out.t_stepping is None:
+            out.t_stepping = started
+        if not checked:
+            checked = True
+            out.unknown_parameters = _check_parameters(recorder.node, plan)
+            for node, keys in out.unknown_parameters.items():
+                say(f"\nq2p-launch: warning: {node} does not declare {keys} (set in the config files)")
+        if sim_ns >= duration_ns:
+            if t_reached is None:
+                t_reached = now
+            # Messages stamped at the last tick may still be on their way to the recorder
+            # (the MPC's command for it, its status): keep recording a little.
+            if now - t_reached >= END_GRACE_S:
+                break
+        elapsed = max(1e-9, now - out.t_stepping)
+        if now - t_err >= 0.5:  # deserializing odometry costs CPU the graph could use
+            t_err, err = now, recorder.tracking_error_m()
+        line = f"sim {sim_ns / NS_PER_S:7.2f}/{plan.duration_s:g} s | RTF {sim_ns / NS_PER_S / elapsed:5.2f}"
+        progress.update(line + (f" | tracking error {err[1]:7.3f} m" if err else ""))
+        time.sleep(0.05)
+    progress.done()
+    return out
+
+
+def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_codes: dict,
+           t_end: float, t_nodes_stopped: float) -> RunResult:
+    """The report from the bag alone (a partial one, no plots, after a failure)."""
+    if out.failure and out.death is None:
+        print(f"q2p-launch: {out.failure}", file=sys.stderr, flush=True)
+    timings = {
+        "nodes_s": round(t_nodes_stopped - t_end, 3),
+        "recorder_s": round(time.monotonic() - t_nodes_stopped, 3),
+    }
+    exit_code = out.exit_code
+    report = None
+    try:
+        from .report import report_from_bag
+
+        until_ns = None
+        if out.failure is None and plan.mode == "lockstep":
+            until_ns = int(round(plan.duration_s * NS_PER_S))  # the nodes ran a few ticks on: cut them
+        report = report_from_bag(
+            plan.out_dir,
+            plots=opts.plots and out.failure is None,
+            scenario=plan.scenario,
+            profile=plan.profile,
+            mode=plan.mode,
+            wall_time_s=(t_end - out.t_stepping) if out.t_stepping is not None else None,
+            complete=out.failure is None,
+            failure=out.failure,
+            until_ns=until_ns,
+            events_s=list(plan.events_s),
+            extra={
+                "duration_s": plan.duration_s,
+                "unknown_parameters": out.unknown_parameters,
+                "exit_codes": exit_codes,
+                "ros_domain_id": plan.domain_id,
+                "dead_node": out.death.node_name if out.death else None,
+                "shutdown": timings,
+                "start_attempts": graph.run_info["attempts"],
+            },
+        )
+    except Exception as exc:
+        print(f"q2p-launch: report failed: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
+        if exit_code == EXIT_OK:
+            exit_code = EXIT_CONFIG
+    if report is not None and not opts.quiet:
+        print(
+            f"q2p-launch: {plan.scenario}: sim {report.get('sim_time_s', 0):.2f} s, "
+            f"RTF {report.get('realtime_factor') or float('nan'):.2f}, "
+            f"max error {report.get('max_position_error_m') or float('nan'):.3f} m, "
+            f"report {plan.out_dir / 'report.md'}",
+            flush=True,
+        )
+    return RunResult(exit_code, plan.out_dir, report, out.failure)
+
+
+def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
+    """Starts the plan's graph, supervises it, stops it and writes the report (whatever happened)."""
+    say = (lambda *a: None) if opts.quiet else (lambda *a: print(*a, flush=True))
+    say(
+        f"q2p-launch: profile {plan.profile}, scenario {plan.scenario}, mode {plan.mode}, "
+        f"{plan.duration_s:g} s, ROS_DOMAIN_ID {plan.domain_id}, out {plan.out_dir}"
+    )
     stop_signal: list[int] = []
     previous_handlers = {}
 
@@ -311,170 +579,28 @@ def run(opts: RunOptions) -> RunResult:
             previous_handlers[sig] = signal.signal(sig, on_signal)
         except ValueError:  # not the main thread (an in-process caller): no handlers
             pass
-
-    supervisor = Supervisor(env)
-    recorder = None
-    failure: str | None = None
-    exit_code = EXIT_OK
-    death: NodeDeath | None = None
-    unknown_params: dict = {}
-    t_start = time.monotonic()
-    t_stepping: float | None = None
-    run_info = {
-        "profile": profile.name,
-        "scenario": scenario.name,
-        "mode": mode,
-        "duration_s": duration_s,
-        "ros_domain_id": lease.domain_id,
-        "started_utc": datetime.now(UTC).isoformat(),
-        "attempts": 0,
-        "processes": [],
-    }
+    graph = Graph(plan)
+    out = Outcome()
     try:
-        owner = profile.clock_owner if mode == "lockstep" else None
-        for attempt in range(1, MAX_START_ATTEMPTS + 1):
-            run_info["attempts"] = attempt
-            run_info["processes"] = []
-            recorder = Recorder(BagWriter(out_dir / "bag"))
-            supervisor = Supervisor(env)
-            _start_graph(supervisor, recorder, commands, owner, out_dir, run_info, opts.startup_timeout_s, say)
-            if owner is None:
-                break
-            missed = _missed_start(recorder, supervisor, lambda: bool(stop_signal), opts.startup_timeout_s)
-            if not missed:
-                break
-            if attempt == MAX_START_ATTEMPTS:
-                say(f"q2p-launch: warning: the bag misses the start of {missed}; going on")
-                break
-            # DDS discovery of the recorder was late (rare): the bag would miss the first ticks and
-            # the run would not be reproducible, so the graph starts again.
-            say(f"q2p-launch: the recorder missed the start of {missed}; restarting the graph")
-            supervisor.stop(opts.failure_stop_timeout_s)
-            recorder.close()
-            recorder = None
-            shutil.rmtree(out_dir / "bag")
-            if (out_dir / "logs").is_dir():
-                shutil.move(out_dir / "logs", out_dir / f"logs_attempt{attempt}")
-            t_start = time.monotonic()
-
-        progress = _Progress(sys.stdout.isatty() if opts.progress is None else opts.progress, opts.quiet)
-        duration_ns = int(round(duration_s * NS_PER_S))
-        checked = not opts.check_parameters
-        t_reached = None
-        t_err, err = 0.0, None
-        while True:
-            death = supervisor.first_death()
-            if death is not None:
-                failure = death.describe()
-                exit_code = EXIT_NODE_DIED
-                print(f"\nq2p-launch: {failure}", file=sys.stderr, flush=True)  # say it first
-                break
-            if stop_signal:
-                failure = f"stopped by {signal.Signals(stop_signal[0]).name}"
-                exit_code = 128 + stop_signal[0]
-                break
-            now = time.monotonic()
-            if mode == "lockstep":
-                started = recorder.first_step_wall_s
-                sim_ns = recorder.clock_ns or 0
-            else:
-                started = recorder.first_seen_wall_s.get("/q2p/platform/odom")
-                sim_ns = int((now - started) * NS_PER_S) if started is not None else 0
-            if started is None:
-                if now - t_start > opts.startup_timeout_s:
-                    failure = (
-                        f"the run did not start within {opts.startup_timeout_s:g} s "
-                        f"(no {'stepping /clock' if mode == 'lockstep' else 'platform odometry'}); "
-                        f"message counts: {recorder.counts()}"
-                    )
-                    exit_code = EXIT_STARTUP
-                    break
-                time.sleep(0.05)
-                continue
-            if t_stepping is None:
-                t_stepping = started
-            if not checked:
-                checked = True
-                unknown_params = _check_parameters(recorder.node, merged, [p.node_name for p in profile.processes])
-                for node, keys in unknown_params.items():
-                    say(f"\nq2p-launch: warning: {node} does not declare {keys} (set in the config files)")
-            if sim_ns >= duration_ns:
-                if t_reached is None:
-                    t_reached = now
-                # Messages stamped at the last tick may still be on their way to the recorder
-                # (the MPC's command for it, its status): keep recording a little.
-                if now - t_reached >= END_GRACE_S:
-                    break
-            elapsed = max(1e-9, now - t_stepping)
-            if now - t_err >= 0.5:  # deserializing odometry costs CPU the graph could use
-                t_err, err = now, recorder.tracking_error_m()
-            line = f"sim {sim_ns / NS_PER_S:7.2f}/{duration_s:g} s | RTF {sim_ns / NS_PER_S / elapsed:5.2f}"
-            progress.update(line + (f" | tracking error {err[1]:7.3f} m" if err else ""))
-            time.sleep(0.05)
-        progress.done()
+        start(plan, graph, opts, say, lambda: bool(stop_signal))
+        out = monitor(plan, graph, opts, say, stop_signal)
     except Exception as exc:  # the bag and a report are written whatever went wrong
-        failure = f"launcher error: {type(exc).__name__}: {exc}"
-        exit_code = EXIT_CONFIG
+        out = Outcome(failure=f"launcher error: {type(exc).__name__}: {exc}", exit_code=EXIT_CONFIG)
     finally:
         t_end = time.monotonic()
-        stop_timeout = opts.stop_timeout_s if failure is None else opts.failure_stop_timeout_s
-        exit_codes = supervisor.stop(stop_timeout)
-        t_nodes_stopped = time.monotonic()
-        if recorder is not None:
-            recorder.close()
-        lease.release()
-        os.environ.clear()
-        os.environ.update(saved_env)
+        exit_codes, t_nodes_stopped = graph.stop(opts.stop_timeout_s if out.failure is None else opts.failure_stop_timeout_s)
         for sig, handler in previous_handlers.items():
             signal.signal(sig, handler)
-    if failure and death is None:
-        print(f"q2p-launch: {failure}", file=sys.stderr, flush=True)
-    timings = {
-        "nodes_s": round(t_nodes_stopped - t_end, 3),
-        "recorder_s": round(time.monotonic() - t_nodes_stopped, 3),
-    }
+    return finish(plan, opts, out, graph, exit_codes, t_end, t_nodes_stopped)
 
-    report = None
-    try:
-        from .report import report_from_bag
 
-        until_ns = None
-        if failure is None and mode == "lockstep":
-            until_ns = duration_ns  # the nodes ran a few ticks on while stopping: cut them
-        report = report_from_bag(
-            out_dir,
-            plots=opts.plots and failure is None,
-            scenario=scenario.name,
-            profile=profile.name,
-            mode=mode,
-            wall_time_s=(t_end - t_stepping) if t_stepping is not None else None,
-            complete=failure is None,
-            failure=failure,
-            until_ns=until_ns,
-            events_s=_events_s(scenario),
-            extra={
-                "duration_s": duration_s,
-                "unknown_parameters": unknown_params,
-                "exit_codes": exit_codes,
-                "ros_domain_id": run_info["ros_domain_id"],
-                "dead_node": death.node_name if death else None,
-                "shutdown": timings,
-                "start_attempts": run_info["attempts"],
-            },
-        )
-    except Exception as exc:
-        print(f"q2p-launch: report failed: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
-        if exit_code == EXIT_OK:
-            exit_code = EXIT_CONFIG
-    if report is not None and not opts.quiet:
-        print(
-            f"q2p-launch: {scenario.name}: sim {report.get('sim_time_s', 0):.2f} s, "
-            f"RTF {report.get('realtime_factor') or float('nan'):.2f}, "
-            f"max error {report.get('max_position_error_m') or float('nan'):.3f} m, "
-            f"report {out_dir / 'report.md'}",
-            flush=True,
-        )
-    return RunResult(exit_code, out_dir, report, failure)
+def run(opts: RunOptions) -> RunResult:
+    """Plans the run (ConfigError before anything starts), takes a domain of its own for the
+    processes and the recorder (the parent's environment is left as it is), executes the plan."""
+    ensure_localhost_discovery()
+    with DomainLease() as lease:
+        plan = plan_run(opts, env=lease.env())
+        return execute(plan, opts)
 
 
 def build_parser() -> argparse.ArgumentParser:

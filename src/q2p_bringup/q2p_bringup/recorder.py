@@ -39,10 +39,12 @@ def _fast_executor(context):
 
 
 class Recorder:
-    def __init__(self, bag: BagWriter, topics=contract.ALL_TOPICS, node_name: str = "q2p_recorder"):
+    def __init__(self, bag: BagWriter, topics=contract.ALL_TOPICS, node_name: str = "q2p_recorder",
+                 domain_id: int | None = None):
         self.bag = bag
         self._context = rclpy.Context()
-        rclpy.init(context=self._context)
+        # The run's domain for this context only: the process's environment stays as it is.
+        rclpy.init(context=self._context, domain_id=domain_id)
         self.node = rclpy.create_node(node_name, context=self._context)
         self._lock = threading.Lock()
         self.clock_ns: int | None = None  # latest /clock value

@@ -53,7 +53,8 @@ PARAMS = [
     Param("require_mpc_for_offboard", True, "request OFFBOARD only while MPC commands are fresh"),
     Param("command_retry_s", 0.5, "a refused or unanswered command is sent again after [s]", 0.05, 10.0),
     Param("max_command_attempts", 10, "attempts before the handshake gives up (state `refused`)", 1, 1000),
-    Param("command_timeout_s", 0.1, "MPC command older than this -> level hover setpoint [s]", 0.005, 10.0),
+    Param("command_timeout_s", FailsafeConfig.command_timeout_s, "MPC command older than this -> level hover "
+          "setpoint [s]", 0.005, 10.0),
     Param("mode_timeout_s", 1.0, "MPC command older than this -> request failsafe_mode [s]", 0.01, 60.0),
     Param("heartbeat_timeout_s", 1.5, "autopilot heartbeat older than this is reported lost [s] "
           "(PX4 sends 1 Hz)", 0.5, 60.0),

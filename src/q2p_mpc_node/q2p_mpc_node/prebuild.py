@@ -1,7 +1,8 @@
 """Warm the compiled-problem cache before a run: `python -m q2p_mpc_node.prebuild [mpc.yaml]`.
 
 Builds the solver of the given mpc_node parameters (a ROS parameter file with an `mpc:` or `/**:`
-block, or none for the defaults) so the node's first start does not spend ~20 s in the C compiler.
+block, or both, or none for the defaults) so the node's first start does not spend ~20 s in the C
+compiler.
 No ROS import."""
 
 from __future__ import annotations
@@ -20,11 +21,12 @@ from .solvers import make_solver
 def _ros_parameters(path: str) -> dict:
     with open(path) as handle:
         data = yaml.safe_load(handle) or {}
-    for key in ("mpc", "/mpc", "/**"):
+    values: dict = {}
+    for key in ("/**", "mpc", "/mpc"):  # the node's own section beats the wildcard (config/sim.yaml)
         block = data.get(key)
         if isinstance(block, dict) and "ros__parameters" in block:
-            return block["ros__parameters"]
-    return {}
+            values.update(block["ros__parameters"] or {})
+    return values
 
 
 def main(argv=None) -> int:
