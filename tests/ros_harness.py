@@ -40,7 +40,10 @@ class NodeProcess:
         if params_file is not None:
             ros_args += ["--params-file", str(params_file)]
         if params:
-            # A params file keeps types exact (lists, floats that look like ints).
+            # A params file keeps types exact (lists, floats that look like ints). Under `/**`,
+            # after params_file: it wins over a file with no `/**` section (field.yaml,
+            # rehearsal.yaml), not over node sections that follow a `/**` one (sim.yaml): rcl
+            # orders sections by first appearance (q2p_bringup.config.effective_params).
             handle = tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False)
             yaml.safe_dump({"/**": {"ros__parameters": params}}, handle)
             handle.close()
