@@ -22,10 +22,11 @@ ALFA = "alfa-carbonz-2018-07-18-15-53-31"
 # run would read (the parameter files, then each parameter value that names a file or directory).
 CHECK = r"""
 import json
+import tempfile
 from pathlib import Path
 
-import yaml
 from q2p_bringup import config as cfg
+from q2p_bringup.launch import RunOptions, plan_run
 
 PATH_SUFFIXES = ("_path", "_file", "_dir")
 MARKERS = ("${data_dir}", "${config_dir}")
@@ -49,13 +50,10 @@ for profile_name in cfg.list_profiles(cfg_dir):
         scenario = cfg.load_scenario(scenario_name, cfg_dir)
         files = [profile.path, *profile.params_files, scenario.path]
         files += [f for proc in profile.processes for f in proc.params_files]
-        params = cfg.merged_node_params(profile, scenario)
-        for proc in profile.processes:
-            # A process's own files (none in the default profiles): config.py merges no node
-            # parameters from them, so their one section for this node is read here.
-            for f in proc.params_files:
-                section = (yaml.safe_load(Path(f).read_text()) or {}).get(proc.node_name) or {}
-                params.setdefault(proc.node_name, {}).update(section.get(cfg.PARAMS_KEY) or {})
+        # What each node of that run gets, as the launcher plans it (nothing is written or started).
+        plan = plan_run(RunOptions(profile=profile_name, scenario=scenario_name,
+                                   out_dir=Path(tempfile.mkdtemp()) / "plan"), env={})
+        params = plan.params
         names = []
         for node, node_params in params.items():
             for key, value in named_paths(node_params):
@@ -65,8 +63,8 @@ for profile_name in cfg.list_profiles(cfg_dir):
                             "files": [str(f) for f in files], "params": names})
 # The real flight, as the target model loads it: the shipped (compressed) files are complete.
 from q2p_target_model.flight_log import load_flight_log
-real = cfg.merged_node_params(cfg.load_profile("sim", cfg_dir), cfg.load_scenario("real_flight", cfg_dir))
-tm = real["target_model"]
+real = plan_run(RunOptions(profile="sim", scenario="real_flight", out_dir=Path(tempfile.mkdtemp()) / "plan"), env={})
+tm = real.params["target_model"]
 try:
     log = load_flight_log(cfg.substitute(tm["flight_log_path"], subs, "flight_log_path"), tm["flight_log_format"])
     out["real_flight_log"] = {"samples": int(len(log.time_s)), "duration_s": float(log.duration_s)}

@@ -16,6 +16,7 @@ setup(
         # an installed launcher finds them without the source tree.
         ("share/" + package_name + "/config", glob("../../config/*.yaml")),
         ("share/" + package_name + "/config/scenarios", glob("../../config/scenarios/*.yaml")),
+        ("share/" + package_name + "/config/vehicles", glob("../../config/vehicles/*.yaml")),
         # The flight logs the scenarios name as ${data_dir} (data/README.md), one entry per folder.
         ("share/" + package_name + "/data", glob("../../data/*.md")),
         *[

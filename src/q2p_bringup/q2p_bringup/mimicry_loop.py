@@ -34,10 +34,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from q2p_mpc_node.closed_loop import saturated_fraction, solve_at
@@ -88,22 +90,21 @@ def node_params(
 ) -> dict[str, dict]:
     """{node: {parameter: value}}: what each node of the profile would run with (the launcher's
     merge, ${...} substitutions resolved, the lock-step flags set)."""
+    from .launch import RunOptions, plan_run
+
     prof = cfg.load_profile(profile)
-    scen = cfg.load_scenario(scenario or prof.default_scenario)
-    merged = cfg.merged_node_params(prof, scen)
-    for node, params in (overrides or {}).items():
-        merged.setdefault(node, {}).update(params)
-    merged = cfg.substitute(merged, cfg.substitutions(prof.path.parent), "params")
     missing = [n for n in NODES if n not in {p.node_name for p in prof.processes}]
     if missing:
         raise cfg.ConfigError(f"profile {prof.name!r} does not run {missing}: the loop needs {list(NODES)}")
+    # The launcher's own plan (files in rcl's order, cross-node rules derived and checked, the
+    # mode's flags): the loop runs with exactly what the graph's nodes would get. Nothing is written.
+    opts = RunOptions(profile=profile, scenario=scenario, mode=mode, overrides={k: dict(v) for k, v in (overrides or {}).items()},
+                      out_dir=Path(tempfile.gettempdir()) / "q2p-mimicry-loop-plan")
+    plan = plan_run(opts, env={})
     lockstep = mode == "lockstep"
-    for item in prof.lockstep_params:
-        node, _, param = item.partition(".")
-        merged.setdefault(node, {})[param] = lockstep
     out = declared_defaults()
     for node in NODES:
-        out[node].update(merged.get(node, {}))
+        out[node].update(plan.params.get(node, {}))
         out[node]["use_sim_time"] = lockstep
     return out
 
