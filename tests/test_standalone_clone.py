@@ -127,11 +127,11 @@ def test_every_path_of_every_run_exists_inside_the_clone(clone, resolved):
 def test_the_real_flight_log_is_found_and_loads_in_every_profile(clone, resolved):
     """The check has something to check: real_flight names the ALFA log through ${data_dir}."""
     expected = (clone / "data" / ALFA).resolve()
+    assert "${data_dir}/" + ALFA in (clone / "config" / "scenarios" / "real_flight.yaml").read_text()
     for profile in ("sim", "field", "rehearsal"):
         run = next(r for r in resolved["runs"] if (r["profile"], r["scenario"]) == (profile, "real_flight"))
         log_paths = [p for p in run["params"] if (p["node"], p["param"]) == ("target_model", "flight_log_path")]
         assert len(log_paths) == 1, run["params"]
-        assert log_paths[0]["raw"].startswith("${data_dir}/")
         assert Path(log_paths[0]["resolved"]).resolve() == expected
     # The whole 132 s flight at 4 Hz odometry (544 samples), read from the shipped .csv.gz files.
     assert "error" not in resolved["real_flight_log"], resolved["real_flight_log"]
