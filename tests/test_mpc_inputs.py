@@ -25,8 +25,9 @@ def test_solve_once_both_inputs_of_a_tick_are_held_then_resend():
     assert latch.lockstep_wait_reason() == "waiting for a reference"
     _ref(latch, 0)
     assert latch.lockstep_action() == (SOLVE, 0)
-    latch.last_solved_ns = 0
-    assert latch.lockstep_action() == (RESEND, 0)
+    latch.solved("answer of t_0")
+    assert latch.lockstep_action() == (RESEND, 0)  # t_0 again (a re-sent input): re-send, no solve
+    assert latch.ticks.resend() == "answer of t_0"
     latch.set_odometry(TICK, np.zeros(12))
     assert latch.lockstep_action() is None
     assert "reference of tick 20000000" in latch.lockstep_wait_reason()

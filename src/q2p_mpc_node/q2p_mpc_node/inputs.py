@@ -1,6 +1,7 @@
 """The MPC node's inputs as plain data: the newest good reference and odometry, the decision
 docs/lockstep.md asks for (solve tick t_k once both inputs stamped t_k are held; re-send on a
-repeated tick), and the real-time schedule (solve each new odometry, at most at the control rate).
+repeated tick: a q2p_msgs_py.lockstep.TickFollower whose tick is the inputs' common stamp), and the
+real-time schedule (solve each new odometry, at most at the control rate).
 No ROS import: stamps are integer nanoseconds."""
 
 from __future__ import annotations
@@ -8,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.lockstep import NEW, REPEATED, TickFollower
 from q2p_msgs_py.validation import LENGTH, STALE, MessageRejected
 
 from .references import SampledTrajectory
@@ -29,7 +31,8 @@ class InputLatch:
         self.reference_held: Held | None = None
         self.state_ned: np.ndarray | None = None
         self.odometry_held: Held | None = None
-        self.last_solved_ns: int | None = None
+        # No bounded wait of its own: quad_sim's bounds the tick (it follows its plan past a miss).
+        self.ticks = TickFollower()
 
     # --- inputs (raise MessageRejected; the held input is then unchanged) ----------------------
     def set_reference(self, stamp_ns: int, times_s, states_ned, received_ns: int = 0) -> None:
@@ -68,16 +71,22 @@ class InputLatch:
         return ""
 
     def lockstep_action(self) -> tuple[str, int] | None:
-        """(SOLVE, t_k) once both inputs are stamped t_k and t_k is new; (RESEND, t_k) when t_k was
-        already solved (a repeated tick); None while the stamps differ."""
+        """Called once per good input: (SOLVE, t_k) when both inputs are now stamped t_k and t_k is new
+        (solve it, then `solved`); (RESEND, t_k) when t_k came again (a repeated tick: re-send
+        `ticks.resend()`); None while the stamps differ."""
         if self.reference_held is None or self.odometry_held is None:
             return None
         t_ref, t_odom = self.reference_held.stamp_ns, self.odometry_held.stamp_ns
         if t_ref != t_odom:
             return None
-        if self.last_solved_ns == t_odom:
-            return RESEND, t_odom
-        return SOLVE, t_odom
+        kind = self.ticks.on_tick(t_odom)
+        if kind == NEW:
+            return SOLVE, t_odom
+        return (RESEND, t_odom) if kind == REPEATED else None
+
+    def solved(self, answer) -> None:
+        """The solve of the current tick went out as `answer` (re-sent on a repeated tick)."""
+        self.ticks.answered(answer)
 
     def lockstep_wait_reason(self) -> str:
         reason = self.waiting_reason()

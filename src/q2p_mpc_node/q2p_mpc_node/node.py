@@ -119,7 +119,7 @@ class MpcNode(Node):
         self.resends = 0
         self.deadline_misses = 0
         self.last_solution = None
-        self._last_msgs = None  # (command, plan) of the last solve, re-sent on a repeated tick
+        self._last_msgs = None  # (command, plan) of the last solve (lock-step: kept by inputs.ticks for re-sends)
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
@@ -207,14 +207,16 @@ class MpcNode(Node):
         if action is None:
             return
         kind, t_ns = action
-        if kind == RESEND and self._last_msgs is not None:
-            self.resends += 1
-            for publisher, message in zip((self.command_pub, self.plan_pub), self._last_msgs, strict=True):
-                publisher.publish(message)
+        if kind == RESEND:
+            sent = self.inputs.ticks.resend()
+            if sent is not None:
+                self.resends += 1
+                for publisher, message in zip((self.command_pub, self.plan_pub), sent, strict=True):
+                    publisher.publish(message)
             return
         if kind == SOLVE:
             self._solve_and_publish(t_ns)
-            self.inputs.last_solved_ns = t_ns
+            self.inputs.solved(self._last_msgs)
 
     def _realtime_step(self) -> None:
         now_ns = self._now_ns()

@@ -5,9 +5,12 @@ Lock-step, as the clock owner: tick k is t_k = k * tick_ns. The node publishes /
 t_k, then waits for the motor command stamped t_k; when it arrives (or the bounded wait runs out: a
 deadline miss, and the sim follows the plan it holds) it integrates to t_{k+1}. Before the first
 command it re-publishes t_0 every `republish_period_s` of wall time, bounded by startup_timeout_s.
+The bounded waits are q2p_msgs_py.lockstep's, as every follower's.
 """
 
 from __future__ import annotations
+
+from q2p_msgs_py.lockstep import BoundedWait
 
 STARTUP = "startup"  # publishing t_0, waiting for the first command
 RUNNING = "running"
@@ -34,11 +37,14 @@ class LockstepLoop:
         self.republish_period_s = float(republish_period_s)
         self.tick_index = 0
         self.phase = STARTUP
-        self.deadline_misses = 0
-        self._started_wall_s: float | None = None
+        self._started = False
+        self._startup = BoundedWait(startup_timeout_s)
+        self._command = BoundedWait(timeout_s)  # the current tick's motor command
         self._last_publish_wall_s = 0.0
-        self._waiting_since_wall_s = 0.0
-        self._step_pending = False
+
+    @property
+    def deadline_misses(self) -> int:
+        return self._command.misses
 
     @property
     def t_ns(self) -> int:
@@ -47,38 +53,36 @@ class LockstepLoop:
 
     def start(self, now_wall_s: float) -> None:
         """Call right after publishing t_0 the first time."""
-        self._started_wall_s = now_wall_s
+        self._started = True
+        self._startup.start(now_wall_s)
         self._last_publish_wall_s = now_wall_s
-        self._waiting_since_wall_s = now_wall_s
 
     def on_command(self, stamp_ns: int) -> bool:
         """A good motor command arrived; True when it is the input of the current tick (step now)."""
         if self.phase == FAILED or stamp_ns < self.t_ns:
             return False
         self.phase = RUNNING
+        self._startup.stop()
         return True
 
     def poll(self, now_wall_s: float) -> str | None:
         """Called on the steady timer: REPUBLISH t_0, STEP on a deadline miss, STARTUP_TIMEOUT, or None."""
-        if self._started_wall_s is None or self.phase == FAILED:
+        if not self._started or self.phase == FAILED:
             return None
         if self.phase == STARTUP:
-            if now_wall_s - self._started_wall_s > self.startup_timeout_s:
+            if self._startup.expired(now_wall_s):
                 self.phase = FAILED
                 return STARTUP_TIMEOUT
             if now_wall_s - self._last_publish_wall_s >= self.republish_period_s:
                 self._last_publish_wall_s = now_wall_s
                 return REPUBLISH
             return None
-        if now_wall_s - self._waiting_since_wall_s > self.timeout_s:
-            self.deadline_misses += 1
-            return STEP
-        return None
+        return STEP if self._command.expired(now_wall_s) else None
 
     def advance(self, now_wall_s: float) -> int:
         """The step to t_{k+1} is done and t_{k+1} published: now wait for its command."""
         self.tick_index += 1
-        self._waiting_since_wall_s = now_wall_s
+        self._command.start(now_wall_s)
         self._last_publish_wall_s = now_wall_s
         return self.t_ns
 

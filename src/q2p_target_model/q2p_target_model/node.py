@@ -28,7 +28,7 @@ from q2p_msgs_py.node_utils import (
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
 
-from q2p_msgs_py import contract, convert, frames
+from q2p_msgs_py import contract, convert, frames, lockstep
 
 from .flight_log import FlightLogTrajectory, load_flight_log
 from .sources import FlightLogTarget, JsbsimTarget
@@ -80,13 +80,10 @@ class TargetModelNode(Node):
         self.offsets_s = np.arange(n + 1) * (p["horizon_s"] / n)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.source = self._make_source(p)
-        self.deadline_misses = 0
         self.references_sent = 0
         self.engage_ns: int | None = None  # node time (ns) of target time 0
-        self.last_tick_ns: int | None = None
-        self.pending_tick_ns: int | None = None
-        self._pending_since_s = 0.0
-        self._last_reference = None
+        # The reference answers a tick once the policy command stamped t_k is held (bounded wait).
+        self.ticks = lockstep.TickFollower(p["lockstep_timeout_s"])
         self._last_odom = None
         self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
@@ -209,8 +206,9 @@ class TargetModelNode(Node):
             return
         self.source.set_command(self._target_time_s(stamp_ns), offsets, values)
         self._command_stamp_ns = stamp_ns
-        if self.pending_tick_ns is not None and stamp_ns == self.pending_tick_ns:
-            self._publish_reference(self.pending_tick_ns)
+        t_ns = self.ticks.on_input(lambda tick_ns: stamp_ns == tick_ns)
+        if t_ns is not None:
+            self._publish_reference(t_ns)
 
     def _advance(self, t_ns: int) -> None:
         for t_step_s, x in self.source.advance_to(self._target_time_s(t_ns)):
@@ -219,13 +217,10 @@ class TargetModelNode(Node):
 
     def _publish_reference(self, t_ns: int) -> None:
         states = self.source.reference(self._target_time_s(t_ns), self.offsets_s)
-        self._last_reference = convert.states_to_multidof_trajectory(
-            self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT
-        )
-        self.ref_pub.publish(self._last_reference)
+        reference = convert.states_to_multidof_trajectory(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
+        self.ref_pub.publish(reference)
         self.references_sent += 1
-        if self.pending_tick_ns == t_ns:
-            self.pending_tick_ns = None
+        self.ticks.answered(reference)  # lock-step: the tick's answer (kept for a repeated tick)
 
     # --- lock-step ----------------------------------------------------------------------------
     def _on_clock(self, msg) -> None:
@@ -235,31 +230,29 @@ class TargetModelNode(Node):
         if self._engage_timer is not None:
             self.destroy_timer(self._engage_timer)
             self._engage_timer = None
-        if self.last_tick_ns is not None and t_ns <= self.last_tick_ns:
-            if t_ns == self.last_tick_ns:  # a repeated tick asks for what was sent for it
-                if self._last_odom is not None:
-                    self.odom_pub.publish(self._last_odom)
-                if self._last_reference is not None and self.pending_tick_ns is None:
-                    self.ref_pub.publish(self._last_reference)
-            return
-        self.last_tick_ns = t_ns
-        self._advance(t_ns)
-        waiting = self.cfg["lockstep_wait_for_policy"] and self._command_stamp_ns != t_ns
-        if waiting:
-            self.pending_tick_ns = t_ns
-            self._pending_since_s = self._steady.now().nanoseconds * 1e-9
-        else:
-            self._publish_reference(t_ns)
+        kind = self.ticks.on_tick(t_ns)
+        if kind == lockstep.REPEATED:  # asks for what was sent for it
+            if self._last_odom is not None:
+                self.odom_pub.publish(self._last_odom)
+            reference = self.ticks.resend()
+            if reference is not None:
+                self.ref_pub.publish(reference)
+        elif kind == lockstep.NEW:
+            self._advance(t_ns)
+            held = not self.cfg["lockstep_wait_for_policy"] or self._command_stamp_ns == t_ns
+            if self.ticks.await_inputs(held, self._wall_s()):
+                self._publish_reference(t_ns)
 
     def _on_watchdog(self) -> None:
-        if self.pending_tick_ns is None:
-            return
-        if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
-            self.deadline_misses += 1
-            self._publish_reference(self.pending_tick_ns)
+        t_ns = self.ticks.poll(self._wall_s())
+        if t_ns is not None:  # a deadline miss: the reference goes out with the command held
+            self._publish_reference(t_ns)
+
+    def _wall_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
 
     def _republish_initial(self) -> None:
-        if self._last_odom is not None and self.last_tick_ns is None:
+        if self._last_odom is not None and self.ticks.last_tick_ns is None:
             self.odom_pub.publish(self._last_odom)
 
     # --- real time ----------------------------------------------------------------------------
@@ -287,7 +280,7 @@ class TargetModelNode(Node):
             "clipped_values": counters.clipped_values,
             "stale_command_holds": counters.stale_holds,
             "holding_trim": self.source.holding_trim,
-            "deadline_misses": self.deadline_misses,
+            "deadline_misses": self.ticks.deadline_misses,
             "references": self.references_sent,
             **self.rejections.as_dict(),
         }
@@ -299,7 +292,7 @@ class TargetModelNode(Node):
         if self.source.name == "flight_log":
             values["log_ended"] = self.source.ended if self.source.engaged else False
         level = convert.LEVEL_OK
-        if self.rejections.total or self.deadline_misses or counters.stale_holds:
+        if self.rejections.total or self.ticks.deadline_misses or counters.stale_holds:
             level = convert.LEVEL_WARN
         stamp_ns = self.get_clock().now().nanoseconds
         self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level))

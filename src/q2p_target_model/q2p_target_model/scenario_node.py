@@ -28,7 +28,7 @@ from q2p_msgs_py.node_utils import (
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from rclpy.node import Node
 
-from q2p_msgs_py import contract, convert
+from q2p_msgs_py import contract, convert, lockstep
 
 from . import scenarios
 from .x8 import X8
@@ -105,14 +105,12 @@ class ScenarioPlayerNode(Node):
         self.lockstep = uses_sim_time(self)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.start_ns: int | None = None
-        self.last_tick_ns: int | None = None
-        self.pending_tick_ns: int | None = None
-        self._pending_since_s = 0.0
-        self._last_msg = None
+        # The command answers a tick at once, or (climbing turn) once the target's odometry of the
+        # tick is held (bounded wait).
+        self.ticks = lockstep.TickFollower(p["lockstep_timeout_s"])
         self._x_ned = None
         self._x_stamp_ns = None
         self.sent = 0
-        self.deadline_misses = 0
         self._steady = steady_clock()
 
         qos = lambda t: t.qos.to_ros()  # noqa: E731
@@ -138,10 +136,10 @@ class ScenarioPlayerNode(Node):
             self.start_ns = t_ns
         t_s = (t_ns - self.start_ns) * 1e-9
         offsets, values = self.policy.window(t_s, self.cfg["horizon_s"], self._x_ned)
-        self._last_msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
-        self.pub.publish(self._last_msg)
+        msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
+        self.pub.publish(msg)
         self.sent += 1
-        self.pending_tick_ns = None
+        self.ticks.answered(msg)  # lock-step: the tick's answer (kept for a repeated tick)
 
     def _on_odom(self, msg) -> None:
         try:
@@ -149,31 +147,32 @@ class ScenarioPlayerNode(Node):
         except MessageRejected as exc:
             self.rejections.reject("target odometry", exc)
             return
-        if self.pending_tick_ns is not None and self._state_current(self.pending_tick_ns):
-            self._send(self.pending_tick_ns)
+        t_ns = self.ticks.on_input(self._state_current)
+        if t_ns is not None:
+            self._send(t_ns)
 
     def _state_current(self, t_ns: int) -> bool:
         return self._x_stamp_ns is not None and t_ns - self._x_stamp_ns < 1e9 / self.cfg["state_rate_hz"]
 
     def _on_clock(self, msg) -> None:
         t_ns = convert.stamp_to_ns(msg.clock)
-        if self.last_tick_ns is not None and t_ns <= self.last_tick_ns:
-            if t_ns == self.last_tick_ns and self._last_msg is not None and self.pending_tick_ns is None:
-                self.pub.publish(self._last_msg)
-            return
-        self.last_tick_ns = t_ns
-        if self.policy.needs_state and not self._state_current(t_ns):
-            self.pending_tick_ns = t_ns
-            self._pending_since_s = self._steady.now().nanoseconds * 1e-9
-        else:
-            self._send(t_ns)
+        kind = self.ticks.on_tick(t_ns)
+        if kind == lockstep.REPEATED:  # asks for what was sent for it
+            sent = self.ticks.resend()
+            if sent is not None:
+                self.pub.publish(sent)
+        elif kind == lockstep.NEW:
+            held = not self.policy.needs_state or self._state_current(t_ns)
+            if self.ticks.await_inputs(held, self._wall_s()):
+                self._send(t_ns)
 
     def _on_watchdog(self) -> None:
-        if self.pending_tick_ns is None:
-            return
-        if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
-            self.deadline_misses += 1
-            self._send(self.pending_tick_ns)
+        t_ns = self.ticks.poll(self._wall_s())
+        if t_ns is not None:  # a deadline miss: the command goes out with the state held
+            self._send(t_ns)
+
+    def _wall_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
 
     def _on_timer(self) -> None:
         self._send(self.get_clock().now().nanoseconds)
@@ -182,7 +181,7 @@ class ScenarioPlayerNode(Node):
         values = {
             "scenario": self.cfg["scenario"],
             "commands_sent": self.sent,
-            "deadline_misses": self.deadline_misses,
+            "deadline_misses": self.ticks.deadline_misses,
             "trim_elevator": float(self.trim.controls[1]),
             "trim_throttle": float(self.trim.controls[2]),
             **self.rejections.as_dict(),
