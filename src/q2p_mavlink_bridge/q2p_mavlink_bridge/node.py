@@ -10,13 +10,11 @@ from the node clock. Exits with code 3 when no autopilot heartbeat arrives withi
 from __future__ import annotations
 
 import select
-import sys
 import threading
 import time
 
-from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, steady_clock
+from q2p_msgs_py.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node, steady_clock
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert
 
@@ -99,10 +97,9 @@ def config_from_values(v: dict) -> BridgeConfig:
         raise ParameterError(f"bridge parameters: {exc}") from exc
 
 
-class MavlinkBridgeNode(Node):
+class MavlinkBridgeNode(Q2pNode):
     def __init__(self):
         super().__init__("mavlink_bridge")
-        self.exit_code = 0
         v = declare_parameters(self, PARAMS)
         self._values = v
         self.core = BridgeCore(config_from_values(v))
@@ -196,15 +193,15 @@ class MavlinkBridgeNode(Node):
 
     def _check_startup(self, now_s: float) -> None:
         timeout_s = self._values["startup_heartbeat_timeout_s"]
-        if self.exit_code or timeout_s <= 0 or self.core.handshake.vehicle.heartbeat_s is not None:
+        if self.exit_code is not None or timeout_s <= 0 or self.core.handshake.vehicle.heartbeat_s is not None:
             return
         if now_s - self._start_s > timeout_s:
-            self.get_logger().error(
+            reason = (
                 f"no autopilot HEARTBEAT from system {self._values['target_system']} on "
                 f"{self._values['connection']} within {timeout_s:.1f} s: is the autopilot connected?"
             )
-            self.exit_code = EXIT_NO_AUTOPILOT
-            raise SystemExit(EXIT_NO_AUTOPILOT)
+            self.get_logger().error(reason)
+            self.request_exit(EXIT_NO_AUTOPILOT, reason)
 
     def _tick(self) -> None:
         now_s = time.monotonic()
@@ -221,7 +218,10 @@ class MavlinkBridgeNode(Node):
         with self._lock:
             self.link.send(self.core.heartbeat())
 
-    def _publish_status(self) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(message=f"stopped: {reason}")
+
+    def _publish_status(self, message: str = "") -> None:
         now_s = time.monotonic()
         with self._lock:
             values = self.core.status(now_s)
@@ -237,6 +237,7 @@ class MavlinkBridgeNode(Node):
             level, text = convert.LEVEL_WARN, f"failsafe {values['failsafe_action']}: {values['failsafe_reason']}"
         else:
             level, text = convert.LEVEL_OK, values["state"]
+        text = message or text
         self.status_pub.publish(
             convert.status_message("mavlink_bridge", values, self.get_clock().now().nanoseconds, level, text)
         )
@@ -250,17 +251,8 @@ class MavlinkBridgeNode(Node):
 
 
 def main(args=None) -> int:
-    holder = {}
+    return run_node(MavlinkBridgeNode, args)
 
-    def factory():
-        holder["node"] = MavlinkBridgeNode()
-        return holder["node"]
 
-    try:
-        code = run_node(factory, args)
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    node = holder.get("node")
-    if code == 0 and node is not None and node.exit_code:
-        code = node.exit_code
-    sys.exit(code)
+if __name__ == "__main__":
+    raise SystemExit(main())

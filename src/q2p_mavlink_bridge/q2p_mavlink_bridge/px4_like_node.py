@@ -15,9 +15,8 @@ import select
 import threading
 import time
 
-from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node
+from q2p_msgs_py.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert, frames
 
@@ -83,7 +82,7 @@ def config_from_values(v: dict) -> Px4LikeConfig:
         raise ParameterError(f"px4_like_vehicle parameters: {exc}") from exc
 
 
-class Px4LikeNode(Node):
+class Px4LikeNode(Q2pNode):
     def __init__(self):
         super().__init__("px4_like_vehicle")
         v = declare_parameters(self, PARAMS)
@@ -158,3 +157,7 @@ class Px4LikeNode(Node):
 
 def main(args=None) -> int:
     return run_node(Px4LikeNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

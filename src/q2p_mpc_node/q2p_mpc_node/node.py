@@ -22,6 +22,7 @@ import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
@@ -29,7 +30,6 @@ from q2p_msgs_py.node_utils import (
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import FIELD_INFO, QuadParams
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert
 
@@ -90,7 +90,7 @@ def vehicle_params(defaults: QuadParams | None = None) -> list[Param]:
     return [Param(name, values[name], f"MPC model: {desc}", lo, hi) for name, (desc, lo, hi) in FIELD_INFO.items()]
 
 
-class MpcNode(Node):
+class MpcNode(Q2pNode):
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         config_list, vehicle_list = config_params(), vehicle_params()
@@ -108,6 +108,10 @@ class MpcNode(Node):
         self.period_s = 1.0 / values["control_rate_hz"]
         self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
         self.lockstep = uses_sim_time(self)
+        # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
+        # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
+        # subscription itself, which the events executor does not expect.
+        self.use_events_executor = self.lockstep
 
         started = time.perf_counter()
         self.controller = SafeController(make_solver(self.config, self.params))
@@ -263,7 +267,10 @@ class MpcNode(Node):
         if self.solves == 0 or self._waiting():
             self._publish_status(self._now_ns())
 
-    def _publish_status(self, stamp_ns: int) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(self._now_ns(), final=f"stopped: {reason}")
+
+    def _publish_status(self, stamp_ns: int, final: str = "") -> None:
         solution = self.last_solution
         waiting = self._waiting()
         values = {
@@ -304,14 +311,12 @@ class MpcNode(Node):
             level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.controller.last_error}"
         else:
             level, message = convert.LEVEL_OK, waiting or "ok"
+        message = final or message
         self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:
-    # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
-    # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
-    # subscription itself, which the events executor does not expect.
-    return run_node(MpcNode, args, use_events=uses_sim_time)
+    return run_node(MpcNode, args)
 
 
 if __name__ == "__main__":

@@ -1,13 +1,15 @@
 """Small rclpy helpers every q2p node uses: parameters with descriptors, steady timers, entry points.
 
 Nodes stay thin: they declare their parameters with `declare_parameters`, check them at start-up
-(a bad value raises ParameterError naming the parameter), and run under `run_node`.
+(a bad value raises ParameterError naming the parameter), and subclass `Q2pNode` to run under
+`run_node`, which owns the process's life (signals, exit requests, the final status, shutdown).
 """
 
 from __future__ import annotations
 
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -15,8 +17,10 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 
 class ParameterError(ValueError):
@@ -86,51 +90,128 @@ def watchdog_period_s(timeout_s: float) -> float:
     return min(MAX_WATCHDOG_PERIOD_S, max(MIN_WATCHDOG_PERIOD_S, 0.1 * float(timeout_s)))
 
 
-def _spin_events(node: Node, spin_timeout_s: float = 0.1) -> None:
-    """rclpy's C++ events executor: dispatch without rebuilding a wait set in Python per wake-up
-    (the lock-step chain is one callback per hop). Falls back to rclpy.spin where it is missing."""
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        rclpy.spin(node)
-        return
-    executor = EventsExecutor(context=node.context)
+class Q2pNode(Node):
+    """The skeleton every q2p node follows under run_node. A node asks to end the process with
+    `request_exit(code, reason)` (from any callback: run_node ends the spin once it returns), sends
+    its last status in `publish_final_status` (a node with a status topic overrides it), and spins
+    on rclpy's events executor when `use_events_executor` is true (class or instance attribute)."""
+
+    use_events_executor = False
+
+    def __init__(self, node_name: str, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.exit_code: int | None = None  # None while the node runs
+        self.exit_reason = ""
+
+    def request_exit(self, code: int, reason: str) -> None:
+        """End the process with exit code `code` (the first request wins)."""
+        if self.exit_code is None:
+            self.exit_code = int(code)
+            self.exit_reason = reason
+
+    def publish_final_status(self, reason: str) -> None:
+        """The last status before the node is destroyed; reason: why it stops ("SIGTERM", ...)."""
+
+
+SPIN_TIMEOUT_S = 0.1  # the longest a signal or an exit request waits for the spin loop to notice it
+FINAL_ACK_TIMEOUT_S = 1.0  # bounded wait for subscribers to acknowledge the last messages
+
+
+class _StopSignals:
+    """SIGINT and SIGTERM (Ctrl-C, kill, systemd, docker, the launcher) only note the signal: the
+    spin loop ends after the current callback, so no callback is cut short and no publisher is used
+    after shutdown (rclpy's own handlers shut the context down from another thread, mid-callback)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._previous = {sig: signal.signal(sig, self._on_signal) for sig in self.SIGNALS}
+
+    def _on_signal(self, signum, _frame) -> None:
+        if self.signum is None:
+            self.signum = signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name if self.signum is not None else ""
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def _executor(node: Node):
+    """rclpy's C++ events executor when the node asks for it: dispatch without rebuilding a wait set
+    in Python per wake-up (the lock-step chain is one callback per hop); else rclpy's
+    single-threaded executor (also where the events executor is missing)."""
+    if getattr(node, "use_events_executor", False):
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=node.context)
+    return SingleThreadedExecutor(context=node.context)
+
+
+def _spin_until_stop(node: Node, stop: _StopSignals) -> None:
+    executor = _executor(node)
     executor.add_node(node)
     # spin_once in a loop, not spin(): this rclpy's EventsExecutor.spin() busy-loops without firing
-    # timers (measured); spin_once serves timers and messages and wakes on shutdown.
+    # timers (measured); spin_once serves timers and messages, and the loop sees signals and exit
+    # requests at least every SPIN_TIMEOUT_S.
     try:
-        while node.context.ok():
-            executor.spin_once(timeout_sec=spin_timeout_s)
+        while node.context.ok() and stop.signum is None and getattr(node, "exit_code", None) is None:
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     finally:
         executor.shutdown()
 
 
-def run_node(
-    factory: Callable[[], Node],
-    args: Sequence[str] | None = None,
-    use_events: bool | Callable[[Node], bool] = False,
-) -> int:
-    """Entry point body: init, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+def _finish(node: Node, reason: str) -> None:
+    """The last status out, and acknowledged (bounded) before the node's endpoints go away."""
+    if not node.context.ok():
+        return
+    node.get_logger().info(f"stopping: {reason}")
+    if isinstance(node, Q2pNode):
+        node.publish_final_status(reason)
+    deadline = time.monotonic() + FINAL_ACK_TIMEOUT_S
+    for publisher in list(node.publishers):
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        publisher.wait_for_all_acked(Duration(seconds=remaining))
 
-    A ParameterError exits with code 2 and a one-line message naming the parameter. With
-    use_events (or use_events(node) true) the node spins on the events executor."""
-    rclpy.init(args=args if args is not None else sys.argv)
-    # SIGTERM (the launcher's stop) is handled like SIGINT: leave spin, destroy, exit 0.
-    signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+    """The whole life of a node process (every node's main() is `return run_node(Factory, args)`):
+    init, build the node, spin until SIGINT/SIGTERM or the node's request_exit, publish the node's
+    final status, destroy it, shut down. Returns the exit code: 0 on a signal, the requested code,
+    or 2 with a one-line message naming the parameter on a ParameterError."""
+    stop = _StopSignals()  # before init: a signal during start-up is a clean stop too
+    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    code = 0
     try:
         node = factory()
-        if use_events(node) if callable(use_events) else use_events:
-            _spin_events(node)
+        try:
+            _spin_until_stop(node, stop)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        requested = getattr(node, "exit_code", None)
+        if stop.signum is not None:
+            reason = stop.name
+        elif requested is not None:
+            code, reason = requested, getattr(node, "exit_reason", "") or f"exit code {requested}"
         else:
-            rclpy.spin(node)
+            reason = "context shut down"
+        _finish(node, reason)
     except ParameterError as exc:
         print(f"[error] {exc}", file=sys.stderr, flush=True)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        code = 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+        stop.restore()
+    return code

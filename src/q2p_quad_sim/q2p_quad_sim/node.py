@@ -9,20 +9,17 @@ the plan logic PlanFollower (plan.py), the tick bookkeeping timing.py.
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
-import rclpy
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
     watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert, frames
 
@@ -87,7 +84,9 @@ def _vector3(values: dict, name: str) -> np.ndarray:
     return v
 
 
-class QuadSimNode(Node):
+class QuadSimNode(Q2pNode):
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         p = declare_parameters(self, VEHICLE_PARAMS + SIM_PARAMS)
@@ -121,7 +120,6 @@ class QuadSimNode(Node):
         self.lockstep = bool(p["lockstep"])
         self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"])
         self.late = timing.LateCommandCounter(self.tick_ns)
-        self.exit_code = 0
         self.sim_time_ns: int | None = None  # None until the clock starts (after engagement)
         self.commands_received = 0
         self._last_odom = None
@@ -220,9 +218,7 @@ class QuadSimNode(Node):
 
     def _fail(self, reason: str) -> None:
         self.get_logger().error(f"quad_sim stops: {reason}")
-        self.exit_code = EXIT_STARTUP_TIMEOUT
-        self._publish_status(level=convert.LEVEL_ERROR, message=reason)
-        rclpy.try_shutdown(context=self.context)
+        self.request_exit(EXIT_STARTUP_TIMEOUT, reason)  # the final status says it, at level error
 
     # --- commands ---------------------------------------------------------------------------
     def _on_motor_command(self, msg) -> None:
@@ -340,6 +336,10 @@ class QuadSimNode(Node):
         if self._counts() != self._last_counts:
             self._publish_status()
 
+    def publish_final_status(self, reason: str) -> None:
+        failed = bool(self.exit_code)
+        self._publish_status(convert.LEVEL_ERROR if failed else convert.LEVEL_OK, reason if failed else f"stopped: {reason}")
+
     def _publish_status(self, level: int = convert.LEVEL_OK, message: str = "") -> None:
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
         self._last_counts = self._counts()
@@ -350,18 +350,8 @@ class QuadSimNode(Node):
 
 
 def main(args=None) -> int:
-    built = []
-
-    def factory():
-        node = QuadSimNode()
-        built.append(node)
-        return node
-
-    code = run_node(factory, args, use_events=True)
-    if code == 0 and built and built[0].exit_code:
-        code = built[0].exit_code
-    return code
+    return run_node(QuadSimNode, args)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

@@ -19,6 +19,7 @@ import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
@@ -26,7 +27,6 @@ from q2p_msgs_py.node_utils import (
     watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert, frames, lockstep
 
@@ -69,7 +69,9 @@ PARAMS = [
 ]
 
 
-class TargetModelNode(Node):
+class TargetModelNode(Q2pNode):
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         p = declare_parameters(self, PARAMS)
@@ -268,7 +270,10 @@ class TargetModelNode(Node):
         self._publish_reference(now_ns)
 
     # --- status -------------------------------------------------------------------------------
-    def _publish_status(self) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(message=f"stopped: {reason}")
+
+    def _publish_status(self, message: str = "") -> None:
         counters = self.source.counters
         values = {
             "source": self.source.name,
@@ -295,11 +300,11 @@ class TargetModelNode(Node):
         if self.rejections.total or self.ticks.deadline_misses or counters.stale_holds:
             level = convert.LEVEL_WARN
         stamp_ns = self.get_clock().now().nanoseconds
-        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level))
+        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:
-    return run_node(TargetModelNode, args, use_events=True)
+    return run_node(TargetModelNode, args)
 
 
 if __name__ == "__main__":

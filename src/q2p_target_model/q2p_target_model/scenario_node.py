@@ -19,6 +19,7 @@ import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
@@ -26,7 +27,6 @@ from q2p_msgs_py.node_utils import (
     watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert, lockstep
 
@@ -93,7 +93,9 @@ def build_policy(p: dict, x8: X8):
         raise ParameterError(f"parameter 'command_file' = {p['command_file']!r}: {exc}") from exc
 
 
-class ScenarioPlayerNode(Node):
+class ScenarioPlayerNode(Q2pNode):
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         p = declare_parameters(self, PARAMS)
@@ -177,7 +179,10 @@ class ScenarioPlayerNode(Node):
     def _on_timer(self) -> None:
         self._send(self.get_clock().now().nanoseconds)
 
-    def _publish_status(self) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(message=f"stopped: {reason}")
+
+    def _publish_status(self, message: str = "") -> None:
         values = {
             "scenario": self.cfg["scenario"],
             "commands_sent": self.sent,
@@ -186,11 +191,13 @@ class ScenarioPlayerNode(Node):
             "trim_throttle": float(self.trim.controls[2]),
             **self.rejections.as_dict(),
         }
-        self.status_pub.publish(convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds))
+        self.status_pub.publish(
+            convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
+        )
 
 
 def main(args=None) -> int:
-    return run_node(ScenarioPlayerNode, args, use_events=True)
+    return run_node(ScenarioPlayerNode, args)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,176 @@
+"""Every node executable of the workspace stops cleanly on SIGINT and on SIGTERM (what Ctrl-C, kill,
+systemd and docker send): exit code 0, no traceback, and its last status out (run_node's final
+status, message "stopped: SIG...", on each status topic the node publishes).
+
+The executables are the console scripts of the workspace's q2p packages (their setup.py entry
+points, the ones `ros2 run` and the launcher start), so a new one is covered without editing this
+file. Each signal gets its own ROS domain and one run of every executable, all started at once;
+a run is up when its node is in the graph and, where it publishes a status topic, a first status
+arrived."""
+
+from __future__ import annotations
+
+import signal
+import socket
+import threading
+import time
+from collections import defaultdict
+from importlib.metadata import distributions
+
+import pytest
+from q2p_msgs_py.ros_env import DomainLease
+from ros_harness import NodeProcess
+
+from q2p_msgs_py import contract, convert
+
+pytestmark = pytest.mark.ros
+
+# Executables that are no node: what they do on a signal is tested where they are.
+NOT_NODES = {"q2p-launch": "the launcher (supervisor): its SIGTERM stop is in test_launch_e2e.py"}
+UP_TIMEOUT_S = 60.0  # wall time for every run of one signal to come up, all started at once
+EXIT_TIMEOUT_S = 10.0
+STOPPED = "stopped: "
+
+
+def workspace_executables() -> list[str]:
+    names = set()
+    for dist in distributions():
+        if dist.metadata["Name"].replace("-", "_").startswith("q2p_"):
+            names.update(ep.name for ep in dist.entry_points if ep.group == "console_scripts")
+    return sorted(names - set(NOT_NODES))
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _params(port: int) -> dict[str, dict]:
+    """What some executables need to come up here: the PX4-like vehicle and the bridge on one
+    loopback link; the MPC interpreted (its compile is not what this test is about)."""
+    return {
+        "px4_like_vehicle": {"connection": f"udpout:127.0.0.1:{port}"},
+        "mavlink_bridge_node": {"connection": f"udpin:127.0.0.1:{port}"},
+        "mpc_node": {"codegen": False},
+    }
+
+
+class GraphProbe:
+    """A node in one domain that sees which nodes are up and records every status topic."""
+
+    def __init__(self, domain_id: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = rclpy.create_node("q2p_signal_probe", context=self.context)
+        self.status: dict[str, list] = defaultdict(list)  # topic -> DiagnosticArray messages
+        self._lock = threading.Lock()
+        for topic in contract.ALL_TOPICS:
+            if topic.name.endswith("/status"):
+                self.node.create_subscription(
+                    topic.msg_type, topic.name, lambda m, n=topic.name: self._on_status(n, m), topic.qos.to_ros()
+                )
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._stop = False
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop and self.context.ok():
+            self._executor.spin_once(timeout_sec=0.05)
+
+    def _on_status(self, topic, msg):
+        with self._lock:
+            self.status[topic].append(msg)
+
+    def statuses(self, topic) -> list[dict]:
+        with self._lock:
+            return [convert.status_values(m) for m in self.status[topic]]
+
+    def status_topics_of(self, node_name: str) -> list[str] | None:
+        """The status topics node_name publishes, or None while it is not in the graph."""
+        if node_name not in self.node.get_node_names():
+            return None
+        pubs = self.node.get_publisher_names_and_types_by_node(node_name, "/")
+        return sorted(name for name, _types in pubs if name.endswith("/status"))
+
+    def close(self):
+        self._stop = True
+        self._thread.join(2.0)
+        self.node.destroy_node()
+        self._rclpy.shutdown(context=self.context)
+
+
+class Run:
+    def __init__(self, executable: str, sig: int, env: dict, params: dict):
+        self.executable, self.sig = executable, sig
+        self.node_name = "sig_" + executable.replace("-", "_")
+        self.proc = NodeProcess(executable, env, params=params or None, node_name=self.node_name)
+        self.status_topics: list[str] | None = None
+
+
+def _up(run: Run, probe: GraphProbe) -> bool:
+    if run.status_topics is None:
+        run.status_topics = probe.status_topics_of(run.node_name)
+    return run.status_topics is not None and all(probe.statuses(t) for t in run.status_topics)
+
+
+def test_every_executable_is_found():
+    found = workspace_executables()
+    # The graph's nodes are all there (a lookup that finds nothing would make the test below vacuous).
+    for name in ("target_model_node", "scenario_player", "mpc_node", "quad_sim_node", "mavlink_bridge_node",
+                 "px4_like_vehicle"):
+        assert name in found, found
+
+
+def test_sigint_and_sigterm_stop_every_node_cleanly():
+    executables = workspace_executables()
+    leases, probes, runs = [], [], []
+    try:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            lease = DomainLease()
+            leases.append(lease)
+            probe = GraphProbe(lease.domain_id)
+            probes.append(probe)
+            params = _params(_free_udp_port())
+            for exe in executables:
+                runs.append((Run(exe, sig, lease.env(), params.get(exe, {})), probe))
+        deadline = time.monotonic() + UP_TIMEOUT_S
+        pending = list(runs)
+        while pending and time.monotonic() < deadline:
+            for run, probe in list(pending):
+                assert run.proc.alive(), f"{run.executable} died at start:\n{run.proc.output()[-3000:]}"
+                if _up(run, probe):
+                    pending.remove((run, probe))
+            time.sleep(0.1)
+        assert not pending, "not up: " + ", ".join(
+            f"{r.executable} ({signal.Signals(r.sig).name}):\n{r.proc.output()[-1500:]}" for r, _ in pending
+        )
+
+        for run, _probe in runs:
+            run.proc.proc.send_signal(run.sig)
+        for run, probe in runs:
+            name = signal.Signals(run.sig).name
+            try:
+                code = run.proc.proc.wait(EXIT_TIMEOUT_S)
+            except Exception:  # noqa: BLE001 - said below with its log
+                code = None
+            out = run.proc.output()
+            assert code == 0, f"{run.executable} on {name}: exit {code}\n{out[-3000:]}"
+            assert "Traceback" not in out, f"{run.executable} on {name}:\n{out[-3000:]}"
+            for topic in run.status_topics:
+                # Acknowledged before the node went away (run_node), so it is here once the process is.
+                finals = [v for v in probe.statuses(topic) if str(v.get("message", "")).startswith(STOPPED)]
+                assert [v["message"] for v in finals] == [STOPPED + name], f"{run.executable} {topic}: {finals}"
+    finally:
+        for run, _probe in runs:
+            run.proc.stop()
+        for probe in probes:
+            probe.close()
+        for lease in leases:
+            lease.release()
