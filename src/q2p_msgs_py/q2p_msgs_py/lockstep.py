@@ -3,21 +3,15 @@ integer nanoseconds, the wall time passed in (seconds of a steady clock).
 
 - `BoundedWait`: a wait for a tick's input that runs out after timeout_s of wall time, counted as a
   deadline miss. The clock owner (quad_sim's LockstepLoop) and every follower wait this way.
-- `TickFollower`: what a node that follows /clock does with each tick t_k. A new tick opens; the
-  node does its own step and answers at once when it holds the tick's inputs, else the tick waits
-  (bounded) until they arrive or the wait runs out (a deadline miss: the node answers with what it
-  holds). A repeated tick asks for the answer again: it is re-sent when it went out. An older tick
-  is ignored.
-
-The node's side, in outline (target_model, scenario_player; the MPC opens a tick when both of its
-inputs carry the same stamp and has no wait of its own):
-
-    on /clock t:    kind = ticks.on_tick(t)
-                    REPEATED -> publish ticks.resend() unless None
-                    NEW      -> own step; if ticks.await_inputs(held(t), now): answer(t)
-    on an input:    t = ticks.on_input(held); if t is not None: answer(t)
-    on the watchdog t = ticks.poll(now); if t is not None: answer(t)   (a deadline miss)
-    answer(t):      build and publish the message, ticks.answered(message)
+- `TickFollower`: what a node that follows /clock does with each tick t_k, as state. A new tick
+  opens; the node does its own step and answers at once when it holds the tick's inputs, else the
+  tick waits (bounded) until they arrive or the wait runs out (a deadline miss: the node answers
+  with what it holds). A repeated tick asks for the answer again: it is re-sent once it went out.
+  An older tick is ignored. The MPC uses it directly: its tick opens when both of its inputs carry
+  the same stamp, and it has no wait of its own (quad_sim's bounds the tick).
+- `TickResponder`: a TickFollower wired to a node's hooks (held, answer, resend, its own step, a
+  steady wall clock): the whole follower protocol of target_model and scenario_player. The node
+  calls on_tick from its /clock callback, on_input when an input arrived, poll on a steady timer.
 """
 
 from __future__ import annotations
@@ -115,3 +109,64 @@ class TickFollower:
     def resend(self) -> Any:
         """For a REPEATED tick: the answer sent for it, or None while it is still pending."""
         return self.last_answer if self.pending_tick_ns is None else None
+
+
+class TickResponder:
+    """A follower node's side of the protocol, on the node's hooks:
+
+    - held(t_ns) -> bool: the inputs tick t_ns waits for are held
+    - answer(t_ns) -> message: build and publish the tick's answer (returned: kept for re-sends)
+    - resend(message): publish that answer again
+    - wall_s() -> float: a steady clock [s] for the bounded wait
+    - step(t_ns), optional: the node's own work for a new tick, before it is answered
+    """
+
+    def __init__(
+        self,
+        timeout_s: float,
+        held: Callable[[int], bool],
+        answer: Callable[[int], Any],
+        resend: Callable[[Any], None],
+        wall_s: Callable[[], float],
+        step: Callable[[int], None] | None = None,
+    ):
+        self.ticks = TickFollower(timeout_s)
+        self._held, self._answer, self._resend, self._wall_s, self._step = held, answer, resend, wall_s, step
+
+    @property
+    def deadline_misses(self) -> int:
+        return self.ticks.deadline_misses
+
+    @property
+    def last_tick_ns(self) -> int | None:
+        return self.ticks.last_tick_ns
+
+    def on_tick(self, t_ns: int) -> str | None:
+        """/clock t_ns: NEW (stepped; answered now or waiting), REPEATED (answer re-sent if it went
+        out) or None (an older tick)."""
+        kind = self.ticks.on_tick(t_ns)
+        if kind == REPEATED:
+            sent = self.ticks.resend()
+            if sent is not None:
+                self._resend(sent)
+        elif kind == NEW:
+            if self._step is not None:
+                self._step(t_ns)
+            if self.ticks.await_inputs(self._held(t_ns), self._wall_s()):
+                self._reply(t_ns)
+        return kind
+
+    def on_input(self) -> None:
+        """An input arrived: answers the waiting tick if its inputs are now held."""
+        t_ns = self.ticks.on_input(self._held)
+        if t_ns is not None:
+            self._reply(t_ns)
+
+    def poll(self) -> None:
+        """The steady watchdog: a wait that ran out is a deadline miss, answered with what is held."""
+        t_ns = self.ticks.poll(self._wall_s())
+        if t_ns is not None:
+            self._reply(t_ns)
+
+    def _reply(self, t_ns: int) -> None:
+        self.ticks.answered(self._answer(t_ns))

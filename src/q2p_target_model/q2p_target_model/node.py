@@ -84,8 +84,12 @@ class TargetModelNode(Q2pNode):
         self.source = self._make_source(p)
         self.references_sent = 0
         self.engage_ns: int | None = None  # node time (ns) of target time 0
-        # The reference answers a tick once the policy command stamped t_k is held (bounded wait).
-        self.ticks = lockstep.TickFollower(p["lockstep_timeout_s"])
+        # Lock-step: each tick steps the target, and the reference answers it once the policy
+        # command stamped t_k is held (bounded wait).
+        self.ticks = lockstep.TickResponder(
+            p["lockstep_timeout_s"], held=self._policy_held, answer=self._publish_reference,
+            resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
+        )
         self._last_odom = None
         self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
@@ -111,7 +115,7 @@ class TargetModelNode(Q2pNode):
             self._engage_from_params(p)
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self.ticks.poll, clock=self._steady)
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
         else:
             self.create_timer(self.dt_s, self._on_step_timer)
@@ -208,21 +212,19 @@ class TargetModelNode(Q2pNode):
             return
         self.source.set_command(self._target_time_s(stamp_ns), offsets, values)
         self._command_stamp_ns = stamp_ns
-        t_ns = self.ticks.on_input(lambda tick_ns: stamp_ns == tick_ns)
-        if t_ns is not None:
-            self._publish_reference(t_ns)
+        self.ticks.on_input()
 
     def _advance(self, t_ns: int) -> None:
         for t_step_s, x in self.source.advance_to(self._target_time_s(t_ns)):
             self._last_odom = self._odom(x, self.engage_ns + convert.s_to_ns(t_step_s))
             self.odom_pub.publish(self._last_odom)
 
-    def _publish_reference(self, t_ns: int) -> None:
+    def _publish_reference(self, t_ns: int):
         states = self.source.reference(self._target_time_s(t_ns), self.offsets_s)
         reference = convert.states_to_multidof_trajectory(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
         self.ref_pub.publish(reference)
         self.references_sent += 1
-        self.ticks.answered(reference)  # lock-step: the tick's answer (kept for a repeated tick)
+        return reference
 
     # --- lock-step ----------------------------------------------------------------------------
     def _on_clock(self, msg) -> None:
@@ -232,23 +234,12 @@ class TargetModelNode(Q2pNode):
         if self._engage_timer is not None:
             self.destroy_timer(self._engage_timer)
             self._engage_timer = None
-        kind = self.ticks.on_tick(t_ns)
-        if kind == lockstep.REPEATED:  # asks for what was sent for it
-            if self._last_odom is not None:
-                self.odom_pub.publish(self._last_odom)
-            reference = self.ticks.resend()
-            if reference is not None:
-                self.ref_pub.publish(reference)
-        elif kind == lockstep.NEW:
-            self._advance(t_ns)
-            held = not self.cfg["lockstep_wait_for_policy"] or self._command_stamp_ns == t_ns
-            if self.ticks.await_inputs(held, self._wall_s()):
-                self._publish_reference(t_ns)
+        if t_ns == self.ticks.last_tick_ns and self._last_odom is not None:
+            self.odom_pub.publish(self._last_odom)  # a repeated tick: its odometry again (and the reference)
+        self.ticks.on_tick(t_ns)
 
-    def _on_watchdog(self) -> None:
-        t_ns = self.ticks.poll(self._wall_s())
-        if t_ns is not None:  # a deadline miss: the reference goes out with the command held
-            self._publish_reference(t_ns)
+    def _policy_held(self, t_ns: int) -> bool:
+        return not self.cfg["lockstep_wait_for_policy"] or self._command_stamp_ns == t_ns
 
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9

@@ -107,9 +107,12 @@ class ScenarioPlayerNode(Q2pNode):
         self.lockstep = uses_sim_time(self)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.start_ns: int | None = None
-        # The command answers a tick at once, or (climbing turn) once the target's odometry of the
-        # tick is held (bounded wait).
-        self.ticks = lockstep.TickFollower(p["lockstep_timeout_s"])
+        # Lock-step: the command answers a tick at once, or (climbing turn) once the target's
+        # odometry of the tick is held (bounded wait).
+        self.ticks = lockstep.TickResponder(
+            p["lockstep_timeout_s"], held=self._state_held, answer=self._send,
+            resend=lambda msg: self.pub.publish(msg), wall_s=self._wall_s,
+        )
         self._x_ned = None
         self._x_stamp_ns = None
         self.sent = 0
@@ -124,7 +127,7 @@ class ScenarioPlayerNode(Q2pNode):
             self.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_odom, qos(contract.TARGET_ODOM))
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self.ticks.poll, clock=self._steady)
         else:
             self.create_timer(1.0 / p["control_rate_hz"], self._on_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
@@ -133,7 +136,7 @@ class ScenarioPlayerNode(Q2pNode):
             f"elevator {self.trim.controls[1]:.4f} throttle {self.trim.controls[2]:.4f}"
         )
 
-    def _send(self, t_ns: int) -> None:
+    def _send(self, t_ns: int):
         if self.start_ns is None:
             self.start_ns = t_ns
         t_s = (t_ns - self.start_ns) * 1e-9
@@ -141,7 +144,7 @@ class ScenarioPlayerNode(Q2pNode):
         msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
         self.pub.publish(msg)
         self.sent += 1
-        self.ticks.answered(msg)  # lock-step: the tick's answer (kept for a repeated tick)
+        return msg
 
     def _on_odom(self, msg) -> None:
         try:
@@ -149,29 +152,16 @@ class ScenarioPlayerNode(Q2pNode):
         except MessageRejected as exc:
             self.rejections.reject("target odometry", exc)
             return
-        t_ns = self.ticks.on_input(self._state_current)
-        if t_ns is not None:
-            self._send(t_ns)
+        self.ticks.on_input()
 
     def _state_current(self, t_ns: int) -> bool:
         return self._x_stamp_ns is not None and t_ns - self._x_stamp_ns < 1e9 / self.cfg["state_rate_hz"]
 
-    def _on_clock(self, msg) -> None:
-        t_ns = convert.stamp_to_ns(msg.clock)
-        kind = self.ticks.on_tick(t_ns)
-        if kind == lockstep.REPEATED:  # asks for what was sent for it
-            sent = self.ticks.resend()
-            if sent is not None:
-                self.pub.publish(sent)
-        elif kind == lockstep.NEW:
-            held = not self.policy.needs_state or self._state_current(t_ns)
-            if self.ticks.await_inputs(held, self._wall_s()):
-                self._send(t_ns)
+    def _state_held(self, t_ns: int) -> bool:
+        return not self.policy.needs_state or self._state_current(t_ns)
 
-    def _on_watchdog(self) -> None:
-        t_ns = self.ticks.poll(self._wall_s())
-        if t_ns is not None:  # a deadline miss: the command goes out with the state held
-            self._send(t_ns)
+    def _on_clock(self, msg) -> None:
+        self.ticks.on_tick(convert.stamp_to_ns(msg.clock))
 
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
