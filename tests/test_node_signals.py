@@ -115,9 +115,16 @@ class Run:
 
 
 def _up(run: Run, probe: GraphProbe) -> bool:
-    if run.status_topics is None:
-        run.status_topics = probe.status_topics_of(run.node_name)
+    """In the graph, and a status heard on each status topic it publishes (so far: a node's
+    publishers join the graph one by one, hence asked again before the signal)."""
+    run.status_topics = probe.status_topics_of(run.node_name)
     return run.status_topics is not None and all(probe.statuses(t) for t in run.status_topics)
+
+
+def _wait_until(predicate, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.02)
 
 
 def test_every_executable_is_found():
@@ -152,6 +159,9 @@ def test_sigint_and_sigterm_stop_every_node_cleanly():
             f"{r.executable} ({signal.Signals(r.sig).name}):\n{r.proc.output()[-1500:]}" for r, _ in pending
         )
 
+        _wait_until(lambda: all(_up(run, probe) for run, probe in runs))  # every publisher known by now
+        assert all(_up(run, probe) for run, probe in runs)
+        assert any(run.status_topics for run, _ in runs)  # the final status is checked somewhere
         for run, _probe in runs:
             run.proc.proc.send_signal(run.sig)
         for run, probe in runs:
@@ -164,9 +174,13 @@ def test_sigint_and_sigterm_stop_every_node_cleanly():
             assert code == 0, f"{run.executable} on {name}: exit {code}\n{out[-3000:]}"
             assert "Traceback" not in out, f"{run.executable} on {name}:\n{out[-3000:]}"
             for topic in run.status_topics:
-                # Acknowledged before the node went away (run_node), so it is here once the process is.
-                finals = [v for v in probe.statuses(topic) if str(v.get("message", "")).startswith(STOPPED)]
-                assert [v["message"] for v in finals] == [STOPPED + name], f"{run.executable} {topic}: {finals}"
+                # Acknowledged by the probe's reader before the node went away (run_node): here once
+                # the probe's executor has taken it.
+                def finals(topic=topic, probe=probe):
+                    return [v["message"] for v in probe.statuses(topic) if str(v.get("message", "")).startswith(STOPPED)]
+
+                _wait_until(finals)
+                assert finals() == [STOPPED + name], f"{run.executable} {topic}: {probe.statuses(topic)[-3:]}"
     finally:
         for run, _probe in runs:
             run.proc.stop()
@@ -174,3 +188,31 @@ def test_sigint_and_sigterm_stop_every_node_cleanly():
             probe.close()
         for lease in leases:
             lease.release()
+
+
+def test_a_node_that_asks_to_exit_ends_with_its_code_and_final_status(ros_env):
+    """request_exit: quad_sim with no target to engage from gives up after startup_timeout_s with
+    exit code 3, its last status at level error naming why, and no traceback."""
+    from q2p_quad_sim.node import EXIT_STARTUP_TIMEOUT
+
+    probe = GraphProbe(int(ros_env["ROS_DOMAIN_ID"]))
+    try:
+        # The probe hears the node's periodic status before it gives up, so the final status
+        # (acknowledged by run_node, not timed) reaches it.
+        timeout_s = 8.0
+        run = NodeProcess("quad_sim_node", ros_env, params={"engage_from_target": True, "startup_timeout_s": timeout_s})
+        try:
+            deadline = time.monotonic() + 2 * timeout_s
+            while not probe.statuses(contract.PLATFORM_STATUS.name) and run.alive() and time.monotonic() < deadline:
+                time.sleep(0.05)
+            assert probe.statuses(contract.PLATFORM_STATUS.name), "no status before the exit:\n" + run.output()[-2000:]
+            code = run.proc.wait(2 * timeout_s)
+        finally:
+            run.stop()
+        out = run.output()
+        assert code == EXIT_STARTUP_TIMEOUT and "Traceback" not in out, out[-3000:]
+        _wait_until(lambda: probe.statuses(contract.PLATFORM_STATUS.name)[-1]["level"] == convert.LEVEL_ERROR)
+        last = probe.statuses(contract.PLATFORM_STATUS.name)[-1]
+        assert last["level"] == convert.LEVEL_ERROR and "no target odometry" in last["message"], last
+    finally:
+        probe.close()
