@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -16,8 +17,10 @@ from typing import Any
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 
@@ -112,6 +115,7 @@ class Q2pNode(Node):
 
 
 SPIN_TIMEOUT_S = 0.1  # the longest a signal or an exit request waits for the spin loop to notice it
+FINAL_ACK_TIMEOUT_S = 0.3  # bounded wait for the final status to be acknowledged
 
 
 class _StopSignals:
@@ -166,15 +170,23 @@ def _spin_until_stop(node: Node, stop: _StopSignals) -> None:
 
 
 def _finish(node: Node, reason: str) -> None:
-    """The last status out before the node's endpoints go away. Its acknowledgement is not waited
-    for: rmw_fastrtps publishes synchronously by default (the data is sent to every matched reader
-    within publish), and wait_for_all_acked on the recorder's readers took more than 0.5 s in a
-    launcher run (measured): longer than the launcher gives a node to stop after a failed run."""
+    """The last status out, acknowledged (bounded) before the node's endpoints go away: published
+    alone, it was lost when the process ended right after (measured). Only latched (transient-local)
+    publishers are waited for: their last message is the node's state; a stream's reader may lag
+    (the recorder's odometry reader took more than 0.1 s) and the launcher gives a node 0.5 s to
+    stop after a failed run."""
     if not node.context.ok():
         return
     node.get_logger().info(f"stopping: {reason}")
     if isinstance(node, Q2pNode):
         node.publish_final_status(reason)
+    deadline = time.monotonic() + FINAL_ACK_TIMEOUT_S
+    for publisher in list(node.publishers):
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            break
+        if publisher.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL:
+            publisher.wait_for_all_acked(Duration(seconds=remaining))
 
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
