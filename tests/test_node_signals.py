@@ -162,6 +162,7 @@ def test_sigint_and_sigterm_stop_every_node_cleanly():
         _wait_until(lambda: all(_up(run, probe) for run, probe in runs))  # every publisher known by now
         assert all(_up(run, probe) for run, probe in runs)
         assert any(run.status_topics for run, _ in runs)  # the final status is checked somewhere
+        t_signal = time.monotonic()
         for run, _probe in runs:
             run.proc.proc.send_signal(run.sig)
         for run, probe in runs:
@@ -170,6 +171,7 @@ def test_sigint_and_sigterm_stop_every_node_cleanly():
                 code = run.proc.proc.wait(EXIT_TIMEOUT_S)
             except Exception:  # noqa: BLE001 - said below with its log
                 code = None
+            print(f"{run.executable} {name}: exit {code}, gone {time.monotonic() - t_signal:.2f} s after the signals")
             out = run.proc.output()
             assert code == 0, f"{run.executable} on {name}: exit {code}\n{out[-3000:]}"
             assert "Traceback" not in out, f"{run.executable} on {name}:\n{out[-3000:]}"
