@@ -118,20 +118,29 @@ SPIN_TIMEOUT_S = 0.1  # the longest a signal or an exit request waits for the sp
 FINAL_ACK_TIMEOUT_S = 0.3  # bounded wait for the final status to be acknowledged
 
 
+class _StartupInterrupted(BaseException):
+    """A signal while the node is being built (not an Exception: no `except Exception` takes it)."""
+
+
 class _StopSignals:
-    """SIGINT and SIGTERM (Ctrl-C, kill, systemd, docker, the launcher) only note the signal: the
-    spin loop ends after the current callback, so no callback is cut short and no publisher is used
-    after shutdown (rclpy's own handlers shut the context down from another thread, mid-callback)."""
+    """SIGINT and SIGTERM (Ctrl-C, kill, systemd, docker, the launcher) only note the signal once
+    the node spins: the spin loop ends after the current callback, so no callback is cut short and
+    no publisher is used after shutdown (rclpy's own handlers shut the context down from another
+    thread, mid-callback). While the node is being built (an MPC compile can take a minute) a
+    signal ends the start-up at once."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self):
         self.signum: int | None = None
+        self.starting = True
         self._previous = {sig: signal.signal(sig, self._on_signal) for sig in self.SIGNALS}
 
     def _on_signal(self, signum, _frame) -> None:
         if self.signum is None:
             self.signum = signum
+            if self.starting:
+                raise _StartupInterrupted(signum)
 
     @property
     def name(self) -> str:
@@ -195,11 +204,12 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     final status, destroy it, shut down. Returns the exit code: 0 on a signal, the requested code,
     or 2 with a one-line message naming the parameter on a ParameterError."""
     stop = _StopSignals()  # before init: a signal during start-up is a clean stop too
-    rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     code = 0
     try:
+        rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
+        stop.starting = False
         try:
             _spin_until_stop(node, stop)
         except (KeyboardInterrupt, ExternalShutdownException):
@@ -215,6 +225,8 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     except ParameterError as exc:
         print(f"[error] {exc}", file=sys.stderr, flush=True)
         code = 2
+    except _StartupInterrupted:
+        print(f"[info] stopped by {stop.name} while starting", file=sys.stderr, flush=True)
     finally:
         if node is not None:
             node.destroy_node()
