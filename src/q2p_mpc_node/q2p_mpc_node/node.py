@@ -123,7 +123,6 @@ class MpcNode(Q2pNode):
         self.resends = 0
         self.deadline_misses = 0
         self.last_solution = None
-        self._last_msgs = None  # (command, plan) of the last solve (lock-step: kept by inputs.ticks for re-sends)
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
@@ -219,8 +218,7 @@ class MpcNode(Q2pNode):
                     publisher.publish(message)
             return
         if kind == SOLVE:
-            self._solve_and_publish(t_ns)
-            self.inputs.solved(self._last_msgs)
+            self.inputs.solved(self._solve_and_publish(t_ns))  # kept for a repeated tick
 
     def _realtime_step(self) -> None:
         now_ns = self._now_ns()
@@ -233,7 +231,8 @@ class MpcNode(Q2pNode):
         self.state_age_ms = 1e-6 * (now_ns - odom_ns)
         self._solve_and_publish(odom_ns)
 
-    def _solve_and_publish(self, t_ns: int) -> None:
+    def _solve_and_publish(self, t_ns: int) -> tuple:
+        """Solves for t_ns, publishes; returns (command, plan)."""
         cfg = self.config
         reference = self.inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
         solution = self.controller.step(self.inputs.state_ned, reference)
@@ -253,9 +252,9 @@ class MpcNode(Q2pNode):
             times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
         )
         self.plan_pub.publish(plan)
-        self._last_msgs = (command, plan)
         self.last_solution = solution
         self._publish_status(t_ns)
+        return command, plan
 
     # --- status ---------------------------------------------------------------------------------
     def _waiting(self) -> str:
