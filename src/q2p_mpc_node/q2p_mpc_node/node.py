@@ -22,6 +22,7 @@ import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
@@ -30,7 +31,6 @@ from q2p_msgs_py.node_utils import (
 from q2p_msgs_py.params import dataclass_params
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import QuadParams, vehicle_params
-from rclpy.node import Node
 
 from q2p_msgs_py import contract, convert
 
@@ -56,7 +56,7 @@ def config_params(defaults: MpcConfig | None = None) -> list[Param]:
     return dataclass_params(defaults or MpcConfig)
 
 
-class MpcNode(Node):
+class MpcNode(Q2pNode):
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         # The MPC's model of the vehicle: the vehicle's own list, the same names as quad_sim's, so one
@@ -76,6 +76,10 @@ class MpcNode(Node):
         self.period_s = 1.0 / values["control_rate_hz"]
         self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
         self.lockstep = uses_sim_time(self)
+        # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
+        # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
+        # subscription itself, which the events executor does not expect.
+        self.use_events_executor = self.lockstep
 
         started = time.perf_counter()
         self.controller = SafeController(make_solver(self.config, self.params))
@@ -87,7 +91,6 @@ class MpcNode(Node):
         self.resends = 0
         self.deadline_misses = 0
         self.last_solution = None
-        self._last_msgs = None  # (command, plan) of the last solve, re-sent on a repeated tick
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
@@ -175,14 +178,15 @@ class MpcNode(Node):
         if action is None:
             return
         kind, t_ns = action
-        if kind == RESEND and self._last_msgs is not None:
-            self.resends += 1
-            for publisher, message in zip((self.command_pub, self.plan_pub), self._last_msgs, strict=True):
-                publisher.publish(message)
+        if kind == RESEND:
+            sent = self.inputs.ticks.resend()
+            if sent is not None:
+                self.resends += 1
+                for publisher, message in zip((self.command_pub, self.plan_pub), sent, strict=True):
+                    publisher.publish(message)
             return
         if kind == SOLVE:
-            self._solve_and_publish(t_ns)
-            self.inputs.last_solved_ns = t_ns
+            self.inputs.solved(self._solve_and_publish(t_ns))  # kept for a repeated tick
 
     def _realtime_step(self) -> None:
         now_ns = self._now_ns()
@@ -195,7 +199,8 @@ class MpcNode(Node):
         self.state_age_ms = 1e-6 * (now_ns - odom_ns)
         self._solve_and_publish(odom_ns)
 
-    def _solve_and_publish(self, t_ns: int) -> None:
+    def _solve_and_publish(self, t_ns: int) -> tuple:
+        """Solves for t_ns, publishes; returns (command, plan)."""
         solution = solve_at(self.controller, self.inputs, t_ns)
         self.solves += 1
         if solution.solve_time_s > self.period_s:
@@ -213,9 +218,9 @@ class MpcNode(Node):
             times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
         )
         self.plan_pub.publish(plan)
-        self._last_msgs = (command, plan)
         self.last_solution = solution
         self._publish_status(t_ns)
+        return command, plan
 
     # --- status ---------------------------------------------------------------------------------
     def _waiting(self) -> str:
@@ -227,7 +232,10 @@ class MpcNode(Node):
         if self.solves == 0 or self._waiting():
             self._publish_status(self._now_ns())
 
-    def _publish_status(self, stamp_ns: int) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(self._now_ns(), final=f"stopped: {reason}")
+
+    def _publish_status(self, stamp_ns: int, final: str = "") -> None:
         solution = self.last_solution
         waiting = self._waiting()
         values = {
@@ -268,14 +276,12 @@ class MpcNode(Node):
             level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.controller.last_error}"
         else:
             level, message = convert.LEVEL_OK, waiting or "ok"
+        message = final or message
         self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:
-    # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
-    # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
-    # subscription itself, which the events executor does not expect.
-    return run_node(MpcNode, args, use_events=uses_sim_time)
+    return run_node(MpcNode, args)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,7 @@ import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
@@ -26,9 +27,8 @@ from q2p_msgs_py.node_utils import (
     watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
-from q2p_msgs_py import contract, convert
+from q2p_msgs_py import contract, convert, lockstep
 
 from .target import Target, engagement_from_platform
 
@@ -67,7 +67,9 @@ PARAMS = [
 ]
 
 
-class TargetModelNode(Node):
+class TargetModelNode(Q2pNode):
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         p = declare_parameters(self, PARAMS)
@@ -82,12 +84,13 @@ class TargetModelNode(Node):
             raise ParameterError(str(exc)) from exc
         self.source = self.target.source
         self.offsets_s = self.target.offsets_s
-        self.deadline_misses = 0
         self.references_sent = 0
-        self.last_tick_ns: int | None = None
-        self.pending_tick_ns: int | None = None
-        self._pending_since_s = 0.0
-        self._last_reference = None
+        # Lock-step: each tick steps the target, and the reference answers it once the policy
+        # command stamped t_k is held (bounded wait).
+        self.ticks = lockstep.TickResponder(
+            p["lockstep_timeout_s"], held=self._policy_held, answer=self._publish_reference,
+            resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
+        )
         self._last_odom = None
         self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
@@ -113,7 +116,7 @@ class TargetModelNode(Node):
             self._engage_from_params(p)
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self.ticks.poll, clock=self._steady)
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
         else:
             self.create_timer(self.dt_s, self._on_step_timer)
@@ -188,23 +191,19 @@ class TargetModelNode(Node):
             return
         self.target.set_command(stamp_ns, offsets, values)
         self._command_stamp_ns = stamp_ns
-        if self.pending_tick_ns is not None and stamp_ns == self.pending_tick_ns:
-            self._publish_reference(self.pending_tick_ns)
+        self.ticks.on_input()
 
     def _advance(self, t_ns: int) -> None:
         for stamp_ns, x in self.target.advance(t_ns):
             self._last_odom = self._odom(x, stamp_ns)
             self.odom_pub.publish(self._last_odom)
 
-    def _publish_reference(self, t_ns: int) -> None:
+    def _publish_reference(self, t_ns: int):
         states = self.target.reference(t_ns)
-        self._last_reference = convert.states_to_multidof_trajectory(
-            self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT
-        )
-        self.ref_pub.publish(self._last_reference)
+        reference = convert.states_to_multidof_trajectory(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
+        self.ref_pub.publish(reference)
         self.references_sent += 1
-        if self.pending_tick_ns == t_ns:
-            self.pending_tick_ns = None
+        return reference
 
     # --- lock-step ----------------------------------------------------------------------------
     def _on_clock(self, msg) -> None:
@@ -214,31 +213,18 @@ class TargetModelNode(Node):
         if self._engage_timer is not None:
             self.destroy_timer(self._engage_timer)
             self._engage_timer = None
-        if self.last_tick_ns is not None and t_ns <= self.last_tick_ns:
-            if t_ns == self.last_tick_ns:  # a repeated tick asks for what was sent for it
-                if self._last_odom is not None:
-                    self.odom_pub.publish(self._last_odom)
-                if self._last_reference is not None and self.pending_tick_ns is None:
-                    self.ref_pub.publish(self._last_reference)
-            return
-        self.last_tick_ns = t_ns
-        self._advance(t_ns)
-        waiting = self.cfg["lockstep_wait_for_policy"] and self._command_stamp_ns != t_ns
-        if waiting:
-            self.pending_tick_ns = t_ns
-            self._pending_since_s = self._steady.now().nanoseconds * 1e-9
-        else:
-            self._publish_reference(t_ns)
+        if t_ns == self.ticks.last_tick_ns and self._last_odom is not None:
+            self.odom_pub.publish(self._last_odom)  # a repeated tick: its odometry again (and the reference)
+        self.ticks.on_tick(t_ns)
 
-    def _on_watchdog(self) -> None:
-        if self.pending_tick_ns is None:
-            return
-        if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
-            self.deadline_misses += 1
-            self._publish_reference(self.pending_tick_ns)
+    def _policy_held(self, t_ns: int) -> bool:
+        return not self.cfg["lockstep_wait_for_policy"] or self._command_stamp_ns == t_ns
+
+    def _wall_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
 
     def _republish_initial(self) -> None:
-        if self._last_odom is not None and self.last_tick_ns is None:
+        if self._last_odom is not None and self.ticks.last_tick_ns is None:
             self.odom_pub.publish(self._last_odom)
 
     # --- real time ----------------------------------------------------------------------------
@@ -254,7 +240,10 @@ class TargetModelNode(Node):
         self._publish_reference(now_ns)
 
     # --- status -------------------------------------------------------------------------------
-    def _publish_status(self) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(message=f"stopped: {reason}")
+
+    def _publish_status(self, message: str = "") -> None:
         counters = self.source.counters
         values = {
             "source": self.source.name,
@@ -266,7 +255,7 @@ class TargetModelNode(Node):
             "clipped_values": counters.clipped_values,
             "stale_command_holds": counters.stale_holds,
             "holding_trim": self.source.holding_trim,
-            "deadline_misses": self.deadline_misses,
+            "deadline_misses": self.ticks.deadline_misses,
             "references": self.references_sent,
             **self.rejections.as_dict(),
         }
@@ -278,14 +267,14 @@ class TargetModelNode(Node):
         if self.source.name == "flight_log":
             values["log_ended"] = self.source.ended if self.source.engaged else False
         level = convert.LEVEL_OK
-        if self.rejections.total or self.deadline_misses or counters.stale_holds:
+        if self.rejections.total or self.ticks.deadline_misses or counters.stale_holds:
             level = convert.LEVEL_WARN
         stamp_ns = self.get_clock().now().nanoseconds
-        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level))
+        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:
-    return run_node(TargetModelNode, args, use_events=True)
+    return run_node(TargetModelNode, args)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from __future__ import annotations
 from q2p_msgs_py.node_utils import (
     Param,
     ParameterError,
+    Q2pNode,
     declare_parameters,
     run_node,
     steady_clock,
@@ -25,9 +26,8 @@ from q2p_msgs_py.node_utils import (
     watchdog_period_s,
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from rclpy.node import Node
 
-from q2p_msgs_py import contract, convert
+from q2p_msgs_py import contract, convert, lockstep
 
 from . import scenarios
 from .x8 import X8
@@ -69,7 +69,9 @@ def build_policy(p: dict, x8: X8):
         raise ParameterError(str(exc)) from exc
 
 
-class ScenarioPlayerNode(Node):
+class ScenarioPlayerNode(Q2pNode):
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         p = declare_parameters(self, PARAMS)
@@ -81,14 +83,15 @@ class ScenarioPlayerNode(Node):
         self.lockstep = uses_sim_time(self)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.player = scenarios.PolicyPlayer(self.policy, p["horizon_s"])  # the per-tick computation
-        self.last_tick_ns: int | None = None
-        self.pending_tick_ns: int | None = None
-        self._pending_since_s = 0.0
-        self._last_msg = None
+        # Lock-step: the command answers a tick at once, or (climbing turn) once the target's
+        # odometry of the tick is held (bounded wait).
+        self.ticks = lockstep.TickResponder(
+            p["lockstep_timeout_s"], held=self._state_held, answer=self._send,
+            resend=lambda msg: self.pub.publish(msg), wall_s=self._wall_s,
+        )
         self._x_ned = None
         self._x_stamp_ns = None
         self.sent = 0
-        self.deadline_misses = 0
         self._steady = steady_clock()
 
         qos = lambda t: t.qos.to_ros()  # noqa: E731
@@ -100,7 +103,7 @@ class ScenarioPlayerNode(Node):
             self.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_odom, qos(contract.TARGET_ODOM))
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self.ticks.poll, clock=self._steady)
         else:
             self.create_timer(1.0 / p["control_rate_hz"], self._on_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
@@ -113,12 +116,12 @@ class ScenarioPlayerNode(Node):
     def start_ns(self) -> int | None:
         return self.player.start_ns
 
-    def _send(self, t_ns: int) -> None:
+    def _send(self, t_ns: int):
         offsets, values = self.player.command(t_ns, self._x_ned)
-        self._last_msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
-        self.pub.publish(self._last_msg)
+        msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
+        self.pub.publish(msg)
         self.sent += 1
-        self.pending_tick_ns = None
+        return msg
 
     def _on_odom(self, msg) -> None:
         try:
@@ -126,49 +129,42 @@ class ScenarioPlayerNode(Node):
         except MessageRejected as exc:
             self.rejections.reject("target odometry", exc)
             return
-        if self.pending_tick_ns is not None and self._state_current(self.pending_tick_ns):
-            self._send(self.pending_tick_ns)
+        self.ticks.on_input()
 
     def _state_current(self, t_ns: int) -> bool:
         return scenarios.state_is_current(t_ns, self._x_stamp_ns, self.cfg["state_rate_hz"])
 
-    def _on_clock(self, msg) -> None:
-        t_ns = convert.stamp_to_ns(msg.clock)
-        if self.last_tick_ns is not None and t_ns <= self.last_tick_ns:
-            if t_ns == self.last_tick_ns and self._last_msg is not None and self.pending_tick_ns is None:
-                self.pub.publish(self._last_msg)
-            return
-        self.last_tick_ns = t_ns
-        if self.policy.needs_state and not self._state_current(t_ns):
-            self.pending_tick_ns = t_ns
-            self._pending_since_s = self._steady.now().nanoseconds * 1e-9
-        else:
-            self._send(t_ns)
+    def _state_held(self, t_ns: int) -> bool:
+        return not self.policy.needs_state or self._state_current(t_ns)
 
-    def _on_watchdog(self) -> None:
-        if self.pending_tick_ns is None:
-            return
-        if self._steady.now().nanoseconds * 1e-9 - self._pending_since_s > self.cfg["lockstep_timeout_s"]:
-            self.deadline_misses += 1
-            self._send(self.pending_tick_ns)
+    def _on_clock(self, msg) -> None:
+        self.ticks.on_tick(convert.stamp_to_ns(msg.clock))
+
+    def _wall_s(self) -> float:
+        return self._steady.now().nanoseconds * 1e-9
 
     def _on_timer(self) -> None:
         self._send(self.get_clock().now().nanoseconds)
 
-    def _publish_status(self) -> None:
+    def publish_final_status(self, reason: str) -> None:
+        self._publish_status(message=f"stopped: {reason}")
+
+    def _publish_status(self, message: str = "") -> None:
         values = {
             "scenario": self.cfg["scenario"],
             "commands_sent": self.sent,
-            "deadline_misses": self.deadline_misses,
+            "deadline_misses": self.ticks.deadline_misses,
             "trim_elevator": float(self.trim.controls[1]),
             "trim_throttle": float(self.trim.controls[2]),
             **self.rejections.as_dict(),
         }
-        self.status_pub.publish(convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds))
+        self.status_pub.publish(
+            convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
+        )
 
 
 def main(args=None) -> int:
-    return run_node(ScenarioPlayerNode, args, use_events=True)
+    return run_node(ScenarioPlayerNode, args)
 
 
 if __name__ == "__main__":
