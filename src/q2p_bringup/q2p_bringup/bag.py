@@ -1,248 +1,282 @@
-"""rosbag2 MCAP bags of q2p topics, written and read without ROS (the `rosbags` package).
+"""rosbag2 MCAP bags of q2p topics, written and read without ROS (the `mcap` libraries).
 
-Writing: `BagWriter` takes serialized CDR bytes as they came off the wire and stores them unchanged,
-with the message definitions and RIHS01 type hashes that `rosbags` generates for ROS 2 Jazzy (the
-same hashes rclpy advertises), so `ros2 bag info/play` and Foxglove read the bag.
+Writing: `BagWriter` stores serialized CDR bytes as they came off the wire, unchanged, with
+`mcap.writer.Writer` in the layout rosbag2 uses: profile "ros2", one "ros2msg" schema per type (the
+message definitions and RIHS01 type hashes `rosbags` generates for ROS 2 Jazzy, the hashes rclpy
+advertises), one "cdr" channel per topic carrying its offered QoS, and metadata.yaml beside the
+file, so `ros2 bag info/play`, rosbags and Foxglove read the bag.
 
-Crash safety: rosbags only writes a chunk when it reaches 1 MiB and metadata.yaml only at close.
-`flush()` (the recorder calls it every second) closes the pending chunk, flushes the file and
-rewrites a provisional metadata.yaml, so a crash of the recorder loses at most the last second and
-the bag stays readable (the reader falls back to a linear scan of an MCAP without footer).
+Crash safety: a chunk reaches the file when it is full (1 MiB) and metadata.yaml is final only at
+close. `flush()` (the recorder calls it every second) ends the pending chunk, flushes the file and
+rewrites metadata.yaml with the counts so far, so a recorder that dies loses at most the last
+second. The file of a bag never closed ends without the MCAP summary; `read_bag` reads it up to its
+last whole record (`mcap recover` makes an indexed copy for other tools).
 
-Reading: `read_bag` returns the messages per topic, deserialized into rosbags' dataclasses, which
-have the same field names as the ROS messages, so q2p_msgs_py.convert reads them as it reads ROS ones.
+Reading: `read_bag` decodes with mcap-ros2-support's decoder, from the definitions in the file, into
+objects with the ROS messages' field names, so q2p_msgs_py.convert reads them as it reads ROS ones.
+The decoder reads a message's fields and ignores what follows them, which matters: rclpy's
+serialize_message (rmw_fastrtps) returns buffers longer than the message.
 """
 
 from __future__ import annotations
 
-import time
+import struct
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from io import StringIO
 from pathlib import Path
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_typestore
-from ruamel.yaml import YAML
+import yaml
+from mcap.exceptions import EndOfFile
+from mcap.reader import NonSeekingReader
+from mcap.records import Schema
+from mcap.stream_reader import CRCValidationError
+from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+from mcap_ros2.decoder import DecoderFactory
 
 from q2p_msgs_py import contract
 
+ROSBAG2_VERSION = 9  # the metadata.yaml version of ROS 2 Jazzy
+MCAP_MAGIC = b"\x89MCAP0\r\n"  # opens and closes every MCAP file (the format's spec)
 _TYPESTORE = None
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-# DataEnd (op 0x0f, crc 0) + Footer (op 0x02, summary_start 0 = no summary, crc 0) + magic.
-_TRAILER = (
-    b"\x0f" + (4).to_bytes(8, "little") + (0).to_bytes(4, "little")
-    + b"\x02" + (20).to_bytes(8, "little") + bytes(20)
-    + MCAP_MAGIC
-)
 
 
 def typestore():
-    """The ROS 2 Jazzy type store (message definitions, hashes, CDR (de)serialization)."""
+    """rosbags' ROS 2 Jazzy type store: message definitions and RIHS01 hashes of the types."""
     global _TYPESTORE
     if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
     return _TYPESTORE
 
 
-def _qos_of(spec: contract.QosSpec) -> Qos:
-    """The offered QoS as rosbag2 stores it, so `ros2 bag play` re-offers the contract's QoS."""
-    zero = QosTime(sec=0, nsec=0)
-    return Qos(
-        history=QosHistory.KEEP_LAST,
-        depth=spec.depth,
-        reliability=QosReliability.RELIABLE if spec.reliable else QosReliability.BEST_EFFORT,
-        durability=QosDurability.TRANSIENT_LOCAL if spec.transient_local else QosDurability.VOLATILE,
-        deadline=zero,
-        lifespan=zero,
-        liveliness=QosLiveliness.AUTOMATIC,
-        liveliness_lease_duration=zero,
-        avoid_ros_namespace_conventions=False,
-    )
+def _qos_profiles(spec: contract.QosSpec) -> list[dict]:
+    """The offered QoS as rosbag2 (metadata version 9) lists it, so `ros2 bag play` re-offers the
+    contract's QoS. Zero durations: the rmw defaults (no deadline, lifespan or lease)."""
+    zero = {"sec": 0, "nsec": 0}
+    return [
+        {
+            "history": "keep_last",
+            "depth": spec.depth,
+            "reliability": "reliable" if spec.reliable else "best_effort",
+            "durability": "transient_local" if spec.transient_local else "volatile",
+            "deadline": dict(zero),
+            "lifespan": dict(zero),
+            "liveliness": "automatic",
+            "liveliness_lease_duration": dict(zero),
+            "avoid_ros_namespace_conventions": False,
+        }
+    ]
+
+
+# libyaml's emitter where PyYAML has it: metadata.yaml is rewritten every second, and the pure-Python
+# emitters cost the recorder more CPU than the messages do.
+_Dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+_Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _yaml_text(data) -> str:
+    return yaml.dump(data, Dumper=_Dumper, default_flow_style=False)
+
+
+@dataclass
+class _Channel:
+    topic: contract.Topic
+    channel_id: int
+    type_hash: str
+    qos: list[dict]
 
 
 class BagWriter:
-    """One rosbag2 (MCAP storage) directory; one connection per contract topic."""
+    """One rosbag2 (MCAP storage) directory; one channel per contract topic."""
 
     def __init__(self, path: str | Path, topics: Sequence[contract.Topic] = contract.ALL_TOPICS):
         self.path = Path(path)
-        self._writer = Writer(self.path, version=Writer.VERSION_LATEST, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
-        self._connections = {}
+        self.path.mkdir(parents=True)  # a new bag only: an existing one is never overwritten
+        self._file_name = f"{self.path.name}.mcap"
+        self._file = (self.path / self._file_name).open("xb")
+        # Uncompressed chunks, as rosbag2 writes by default: compression would cost the recorder CPU.
+        self._writer = Writer(self._file, compression=CompressionType.NONE)
+        self._writer.start(profile=Profile.ROS2, library="q2p")
+        store = typestore()
+        schema_ids: dict[str, int] = {}
+        self._channels: dict[str, _Channel] = {}
         for topic in topics:
-            self._connections[topic.name] = self._writer.add_connection(
+            if topic.type_name not in schema_ids:
+                msgdef, _ = store.generate_msgdef(topic.type_name, ros_version=2)
+                schema_ids[topic.type_name] = self._writer.register_schema(
+                    topic.type_name, SchemaEncoding.ROS2, msgdef.encode()
+                )
+            type_hash = store.hash_rihs01(topic.type_name)
+            qos = _qos_profiles(topic.qos)
+            channel_id = self._writer.register_channel(
                 topic.name,
-                topic.type_name,
-                typestore=typestore(),
-                offered_qos_profiles=[_qos_of(topic.qos)],
+                MessageEncoding.CDR,
+                schema_ids[topic.type_name],
+                {"offered_qos_profiles": _yaml_text(qos).strip(), "topic_type_hash": type_hash},
             )
+            self._channels[topic.name] = _Channel(topic, channel_id, type_hash, qos)
         self.counts: dict[str, int] = {t.name: 0 for t in topics}
+        self._ids = {name: c.channel_id for name, c in self._channels.items()}
+        self._first_ns: int | None = None
+        self._last_ns = 0
         self._closed = False
         self.flush()
 
     @property
     def topic_names(self) -> list[str]:
-        return list(self._connections)
+        return list(self._channels)
 
     def write(self, topic_name: str, log_time_ns: int, data: bytes | memoryview) -> None:
-        """Stores one serialized message as it is; log_time_ns is its receive time."""
-        storage = self._writer.storage
-        chunks_before = len(storage.chunks)
-        self._writer.write(self._connections[topic_name], int(log_time_ns), data)
+        """Stores one serialized message as it is; log_time_ns is its receive time (also its
+        publish_time, as rosbag2 writes when the sender's time is unknown)."""
+        t = int(log_time_ns)
+        self._writer.add_message(self._ids[topic_name], t, data, t)
         self.counts[topic_name] += 1
-        if len(storage.chunks) != chunks_before:  # a full chunk went to the file
-            self._write_trailer()
+        if self._first_ns is None or t < self._first_ns:
+            self._first_ns = t
+        if t > self._last_ns:
+            self._last_ns = t
 
     def flush(self) -> None:
         """Everything written so far reaches the disk, readable even if close() never runs."""
-        storage = self._writer.storage
-        if storage is None:
+        if self._closed:
             return
-        if storage.chunk.bio.tell():
-            storage.close_chunk()
-        self._write_trailer()
+        self._writer.flush()
         self._write_metadata(provisional=True)
 
-    def _write_trailer(self) -> None:
-        """A DataEnd record and a footer without summary after the last chunk: a valid MCAP that
-        readers index by scanning. The file position stays before it, so the next chunk (or the
-        real summary at close) overwrites it."""
-        bio = self._writer.storage.bio
-        pos = bio.tell()
-        bio.write(_TRAILER)
-        bio.flush()
-        bio.seek(pos)
-
-    def _write_metadata(self, provisional: bool) -> None:
-        # The same layout rosbags writes at close, with the counts so far; replaced at close.
-        w = self._writer
-        start = w.min_timestamp if w.min_timestamp < 2**63 - 1 else 0
-        duration = max(0, w.max_timestamp - start)
+    def _metadata(self, provisional: bool) -> dict:
+        start = self._first_ns or 0
+        duration = max(0, self._last_ns - start)
         total = sum(self.counts.values())
-        name = f"{self.path.name}.mcap"
-        info = {
-            "version": w.version,
+        return {
+            "version": ROSBAG2_VERSION,
             "storage_identifier": "mcap",
-            "relative_file_paths": [name],
+            "relative_file_paths": [self._file_name],
             "duration": {"nanoseconds": duration},
             "starting_time": {"nanoseconds_since_epoch": start},
             "message_count": total,
             "topics_with_message_count": [
                 {
                     "topic_metadata": {
-                        "name": c.topic,
-                        "type": c.msgtype,
-                        "serialization_format": c.ext.serialization_format,
-                        "offered_qos_profiles": _dump_qos(c.ext.offered_qos_profiles),
-                        "type_description_hash": c.digest,
+                        "name": name,
+                        "type": c.topic.type_name,
+                        "serialization_format": MessageEncoding.CDR,
+                        "offered_qos_profiles": c.qos,
+                        "type_description_hash": c.type_hash,
                     },
-                    "message_count": w.counts[c.id],
+                    "message_count": self.counts[name],
                 }
-                for c in w.connections
+                for name, c in self._channels.items()
             ],
             "compression_format": "",
             "compression_mode": "",
             "files": [
                 {
-                    "path": name,
+                    "path": self._file_name,
                     "starting_time": {"nanoseconds_since_epoch": start},
                     "duration": {"nanoseconds": duration},
                     "message_count": total,
                 }
             ],
             "custom_data": {"q2p_provisional": "true"} if provisional else None,
-            "ros_distro": "rosbags",
+            "ros_distro": "jazzy",
         }
-        yaml = YAML(typ="safe")
-        yaml.default_flow_style = False
-        text = StringIO()
-        yaml.dump({"rosbag2_bagfile_information": info}, text)
+
+    def _write_metadata(self, provisional: bool) -> None:
+        text = _yaml_text({"rosbag2_bagfile_information": self._metadata(provisional)})
         tmp = self.path / "metadata.yaml.tmp"
-        tmp.write_text(text.getvalue(), "utf8")
+        tmp.write_text(text, "utf8")
         tmp.replace(self.path / "metadata.yaml")
 
     def close(self) -> None:
-        """Writes the MCAP summary and the final metadata.yaml (rosbags' own)."""
+        """Writes the MCAP summary (with the metadata record rosbag2 writes) and the final
+        metadata.yaml."""
         if self._closed:
             return
         self._closed = True
-        self._writer.storage.bio.truncate()  # drop the provisional trailer before the summary
-        self._writer.close()
-
-
-def _dump_qos(profiles):
-    from rosbags.rosbag2.metadata import dump_qos_v9
-
-    return dump_qos_v9(list(profiles))
+        info = self._metadata(provisional=False)
+        self._writer.add_metadata("rosbag2", {"serialized_metadata": _yaml_text(info).strip()})
+        self._writer.finish()
+        self._file.close()
+        self._write_metadata(provisional=False)
 
 
 @dataclass
 class BagMessage:
     topic: str
     log_time_ns: int  # receive time, as recorded
-    msg: object  # rosbags dataclass with the ROS message's field names
+    msg: object  # decoded message with the ROS message's field names
+
+
+def _ends_with_footer(f) -> bool:
+    """Whether the MCAP file was finished (a footer and the closing magic after the summary)."""
+    size = f.seek(0, 2)
+    f.seek(max(0, size - len(MCAP_MAGIC)))
+    closed = size > len(MCAP_MAGIC) and f.read() == MCAP_MAGIC
+    f.seek(0)
+    return closed
+
+
+def _messages(path: str | Path, topics: Iterable[str] | None):
+    """(schema, channel, message) of every message of the topics, in recording order. A linear
+    read, so a bag whose writer died (no summary) reads up to its last whole chunk: a cut chunk
+    fails its CRC, a cut record its read, and what was cut is what the crash lost."""
+    bag_dir = Path(path)
+    with open(bag_dir / f"{bag_dir.name}.mcap", "rb") as f:
+        finished = _ends_with_footer(f)
+        reader = NonSeekingReader(f, validate_crcs=True)
+        messages = reader.iter_messages(topics=set(topics) if topics is not None else None, log_time_order=False)
+        if finished:
+            yield from messages
+            return
+        try:
+            yield from messages
+        except (EndOfFile, CRCValidationError, struct.error):
+            return
 
 
 def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[BagMessage]]:
     """{topic: [BagMessage, ...] in recording order} for the given topics (default: all)."""
-    store = typestore()
+    decoders = DecoderFactory()
     out: dict[str, list[BagMessage]] = defaultdict(list)
-    with Reader(Path(path)) as reader:
-        wanted = set(topics) if topics is not None else None
-        conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            out[conn.topic].append(BagMessage(conn.topic, t_ns, deserialize(raw, conn.msgtype, store)))
+    for schema, channel, message in _messages(path, topics):
+        msg = decoders.decoder_for(channel.message_encoding, schema)(message.data)
+        out[channel.topic].append(BagMessage(channel.topic, message.log_time, msg))
     return dict(out)
 
 
-def deserialize(raw: bytes | memoryview, msgtype: str, store=None):
-    """CDR bytes -> rosbags dataclass. Tolerates trailing padding after the message: rclpy's
-    serialize_message (rmw_fastrtps) returns buffers a few bytes longer than the message, which
-    rosbags' strict size check rejects although every field is there."""
-    from rosbags.serde import SerdeError
-
-    store = store or typestore()
-    try:
-        return store.deserialize_cdr(raw, msgtype)
-    except SerdeError:
-        if len(raw) < 4 or bytes(raw[:2]) not in (b"\x00\x00", b"\x00\x01"):
-            raise
-        msgdef = store.get_msgdef(msgtype)
-        func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
-        message, _ = func(memoryview(raw)[4:], 0, msgdef.cls, store)
-        return message
+# Every q2p message begins with its time (std_msgs/Header.stamp, or Clock.clock) and CDR lays the
+# fields out in order without framing, so decoding a message as a builtin_interfaces/Time reads its
+# stamp without the rest (the decoder ignores what follows the fields it reads).
+_TIME_SCHEMA = Schema(
+    id=1, name="builtin_interfaces/msg/Time", encoding=SchemaEncoding.ROS2, data=b"int32 sec\nuint32 nanosec\n"
+)
 
 
 def read_stamps(path: str | Path, topics: Iterable[str]) -> dict[str, list[tuple[int, int]]]:
-    """{topic: [(stamp_ns, log_time_ns), ...]} without deserializing: every q2p message starts with
-    its time (std_msgs/Header.stamp, or Clock.clock), so the stamp is the first 8 CDR bytes after
-    the 4-byte encapsulation header (little endian, as Fast DDS writes it)."""
-    import struct
-
+    """{topic: [(stamp_ns, log_time_ns), ...]} without decoding the messages' other fields."""
+    stamp_of = DecoderFactory().decoder_for(MessageEncoding.CDR, _TIME_SCHEMA)
     out: dict[str, list[tuple[int, int]]] = defaultdict(list)
-    with Reader(Path(path)) as reader:
-        wanted = set(topics)
-        conns = [c for c in reader.connections if c.topic in wanted]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            if len(raw) < 12 or raw[1] != 1:
-                continue
-            sec, nanosec = struct.unpack_from("<iI", raw, 4)
-            out[conn.topic].append((sec * 1_000_000_000 + nanosec, t_ns))
+    for _, channel, message in _messages(path, topics):
+        stamp = stamp_of(message.data)
+        out[channel.topic].append((stamp.sec * 1_000_000_000 + stamp.nanosec, message.log_time))
     return dict(out)
 
 
+def _metadata_topics(path: str | Path) -> list[dict]:
+    """The topics of the bag's metadata.yaml (rosbag2's index, kept current by every flush)."""
+    text = (Path(path) / "metadata.yaml").read_text("utf8")
+    info = yaml.load(text, Loader=_Loader)["rosbag2_bagfile_information"]
+    return info["topics_with_message_count"]
+
+
 def bag_topic_counts(path: str | Path) -> dict[str, int]:
-    """{topic: message count} from the bag's index (every recorded topic, zeros included)."""
-    with Reader(Path(path)) as reader:
-        return {c.topic: c.msgcount for c in reader.connections}
+    """{topic: message count} from the bag's metadata (every recorded topic, zeros included)."""
+    return {t["topic_metadata"]["name"]: int(t["message_count"]) for t in _metadata_topics(path)}
 
 
 def bag_topic_types(path: str | Path) -> dict[str, str]:
-    with Reader(Path(path)) as reader:
-        return {c.topic: c.msgtype for c in reader.connections}
-
-
-def now_ns() -> int:
-    return time.time_ns()
+    return {t["topic_metadata"]["name"]: t["topic_metadata"]["type"] for t in _metadata_topics(path)}

@@ -1,7 +1,7 @@
 """The run's report, from the bag alone: what crossed the topics, not what the nodes think.
 
 `load_run(bag_dir)` reads the bag into arrays (messages read with q2p_msgs_py.convert, which reads
-rosbags' dataclasses as it reads ROS messages), `compute_report(run, ...)` gives the metrics dict,
+the bag's decoded messages as it reads ROS ones), `compute_report(run, ...)` gives the metrics dict,
 `write_report(out_dir, ...)` writes report.json, report.md and the plots. No rclpy.
 """
 
