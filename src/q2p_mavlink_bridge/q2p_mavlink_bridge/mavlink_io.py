@@ -213,14 +213,11 @@ class FrameParser:
         self._mav.robust_parsing = True
 
     def discard_partial(self) -> None:
-        """Forgets a frame begun but not finished (a datagram's end: UDP never splits a frame)."""
-        mav = self._mav
-        if mav.buf_len():
+        """Forgets a frame begun but not finished (a datagram's end: UDP never splits a frame): a
+        fresh parser, since pymavlink has no call to drop a partial frame."""
+        if self._mav.buf_len():
             self.stats.bad_frames += 1
-        mav.buf = bytearray()
-        mav.buf_index = 0
-        mav.expected_length = mavlink.HEADER_LEN_V1 + 2
-        mav.have_prefix_error = False
+            self._new_parser()
 
     def feed(self, data: bytes, whole_frames: bool = False) -> list:
         """Decoded messages in `data`. whole_frames: data is one datagram, so a frame left
