@@ -103,12 +103,24 @@ def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
         assert node.alive()
 
 
+def _stamps(msgs) -> list[int]:
+    return [convert.stamp_to_ns(m.header.stamp) for m in msgs]
+
+
+def _wait_for_command(probe, stamp_ns, timeout_s=20.0):
+    probe.wait_for(contract.MOTOR_COMMAND, 1, timeout_s, lambda m: convert.stamp_to_ns(m.header.stamp) == stamp_ns)
+
+
 def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate(ros_env):
-    """Real time: odometry at ~100 Hz, 60 ms older than the node's clock (a slow telemetry path),
-    references stamped 60 ms newer than the odometry, then 60 ms older. Each command and plan must
-    carry the stamp of an odometry it was solved from, start at that odometry's state, follow the
-    reference read at the odometry's time, and come at most at control_rate_hz."""
-    rate_hz, lag_ns = 50.0, 60_000_000
+    """Real time: odometry at 100 Hz of stamp time, stamped at least 60 ms before the node's clock (a
+    slow telemetry path), references stamped 60 ms newer than the odometry, then 60 ms older. Each
+    command and plan must carry the stamp of an odometry it was solved from, start at that
+    odometry's state, follow the reference read at the odometry's time, and come for every other
+    odometry (the 50 Hz control rate), no more, no fewer.
+    The test owns the odometry stamps and waits for each expected command before the next odometry
+    (then waits 50 ms after one that must not be solved), so what is solved does not depend on how
+    fast the machine is."""
+    rate_hz, lag_ns, odom_step_ns = 50.0, 60_000_000, 10_000_000
     # Without drag a level quad on the 18 m/s line is in equilibrium: the plan from an odometry on
     # the line is the line, so a reference read at the wrong time shows as a plan off the line.
     params = {**PARAMS, "use_sim_time": False, "control_rate_hz": rate_hz, "linear_drag_n_per_mps": [0.0, 0.0, 0.0]}
@@ -117,55 +129,57 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
         _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
-        clock = probe.node.get_clock()
-        origin_ns = clock.now().nanoseconds
-        odom_stamps: set[int] = set()
+        # Stamps start 2 s before the node's clock and advance 20 ms per >= 50 ms of wall time (the
+        # pause after each unsolved odometry), so they stay more than lag_ns behind it.
+        origin_ns = probe.node.get_clock().now().nanoseconds - 2_000_000_000 - lag_ns
+        stamp_ns = origin_ns
 
-        def feed(duration_s, ref_offset_ns, corrupt_every=0):
-            end = time.monotonic() + duration_s
-            i = 0
-            while time.monotonic() < end:
-                odom_ns = clock.now().nanoseconds - lag_ns
-                # The platform on the line (open loop: the test is about the node, not the physics).
-                odom_pub.publish(_odom_msg(odom_ns, LINE.at((odom_ns - origin_ns) * 1e-9)))
-                odom_stamps.add(odom_ns)
-                if i % 2 == 0:  # the reference at 50 Hz
-                    corrupt = bool(corrupt_every) and i % corrupt_every == 2
-                    # Two nodes (100 ms) more than the horizon: an older reference still covers it.
-                    ref_pub.publish(_reference_msg(odom_ns + ref_offset_ns, corrupt, origin_ns, extra_nodes=2))
-                i += 1
-                time.sleep(0.01)
+        def send(ref_offset_ns, corrupt=False, with_reference=True):
+            nonlocal stamp_ns
+            stamp_ns += odom_step_ns
+            if with_reference:  # first, so the node holds it when the odometry comes
+                # Two nodes (100 ms) more than the horizon: an older reference still covers it.
+                ref_pub.publish(_reference_msg(stamp_ns + ref_offset_ns, corrupt, origin_ns, extra_nodes=2))
+            # The platform on the line (open loop: the test is about the node, not the physics).
+            odom_pub.publish(_odom_msg(stamp_ns, LINE.at((stamp_ns - origin_ns) * 1e-9)))
+            return stamp_ns
 
-        feed(2.0, lag_ns)  # warm-up: discovery, first solves
+        # Discovery: a period apart (each one due) until the first command comes back, then the
+        # command for the last one sent.
+        deadline = time.monotonic() + 30.0
+        while not probe.received(contract.MOTOR_COMMAND) and time.monotonic() < deadline:
+            stamp_ns += odom_step_ns
+            last = send(lag_ns)
+            time.sleep(0.3)
         assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
+        _wait_for_command(probe, last)
+        stamp_ns += odom_step_ns  # the loop's first odometry is a period after the last solved
         start = len(probe.received(contract.MOTOR_COMMAND))
-        feed(1.5, +lag_ns, corrupt_every=10)  # the reference newer than the odometry
-        feed(1.5, -lag_ns, corrupt_every=10)  # and older
-        time.sleep(0.3)
+        expected = []
+        for ref_offset_ns in (+lag_ns, -lag_ns):  # the reference newer than the odometry, then older
+            for k in range(30):
+                if k % 2 == 0:  # a period after the last solve: due
+                    expected.append(send(ref_offset_ns, corrupt=k % 10 == 4))
+                    _wait_for_command(probe, expected[-1])
+                else:  # half a period after it: not due
+                    send(ref_offset_ns, with_reference=False)
+                    time.sleep(0.05)
         commands = probe.received(contract.MOTOR_COMMAND)[start:]
         plans = {convert.stamp_to_ns(m.header.stamp): m for m in probe.received(contract.MPC_PLAN)}
-        stamps = sorted(convert.stamp_to_ns(m.header.stamp) for m in commands)
-        assert len(stamps) > 20, node.output()[-3000:]
-        # Stamped with the odometry solved for, once each.
-        assert set(stamps) <= odom_stamps
-        assert len(set(stamps)) == len(stamps)
+        # One command for each odometry a period after the last solve, none for those between.
+        assert _stamps(commands) == expected, node.output()[-3000:]
         for msg in commands:
             _check_command(msg, convert.stamp_to_ns(msg.header.stamp))
-        # At most control_rate_hz in odometry time (RealtimeSchedule: span / period + 1.4), and at
-        # that rate when odometry comes faster; the median allows for a loaded machine.
-        period_ns = int(1e9 / rate_hz)
-        span_ns = stamps[-1] - stamps[0]
-        assert len(stamps) <= span_ns / period_ns + 1.4
-        assert np.median(np.diff(stamps)) * 1e-9 == pytest.approx(1.0 / rate_hz, abs=0.006)
         # The plan starts at that odometry's state and follows the line read at the odometry's
         # time, not 60 ms (1.1 m at 18 m/s) earlier or later, as a reference read at its own
         # stamp would be.
         # Judged on the median plan: a one-QP-per-step controller may take a few solves to settle
-        # after a restart of its warm start (seen on a loaded machine: one plan 0.19 m off).
+        # after a restart of its warm start.
+        probe.wait_for(contract.MPC_PLAN, 1, 10.0, lambda m: convert.stamp_to_ns(m.header.stamp) == expected[-1])
+        plans = {convert.stamp_to_ns(m.header.stamp): m for m in probe.received(contract.MPC_PLAN)}
         errors = []
-        for stamp in stamps:
-            if stamp not in plans:
-                continue
+        for stamp in expected:
+            assert stamp in plans
             _, times_s, states = convert.multidof_trajectory_to_states(plans[stamp], contract.PLATFORM_STATE_JOINT)
             t_s = (stamp - origin_ns) * 1e-9 + times_s
             np.testing.assert_allclose(states[0], LINE.at(t_s)[0], atol=1e-6)
@@ -173,7 +187,6 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
                 [np.mean(np.abs(states[1:, 0] - LINE.at(t_s + shift_ns * 1e-9)[1:, 0])) for shift_ns in (0, -lag_ns, lag_ns)]
             )
         errors = np.array(errors)
-        assert len(errors) > 20
         assert np.median(errors[:, 0]) < 0.1, errors[:, 0]
         assert np.median(np.min(errors[:, 1:], axis=1)) > 0.6, errors
         status = _status(probe, lambda v: v.get("rejected_non_finite", 0) >= 1)
@@ -185,35 +198,52 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
 
 
 def test_realtime_solves_the_newest_odometry_after_a_long_solve(ros_env):
-    """A solve much longer than the odometry period (the paper's SLSQP, ~0.3-1 s here) leaves a
-    queue of odometry behind it (the contract keeps the newest 10): the next solve must be for the
-    newest one, not the oldest queued (180 ms old at 50 Hz)."""
-    params = {**PARAMS, "use_sim_time": False, "solver": "slsqp", "slsqp_max_iter": 15, "input_timeout_s": 5.0}
+    """A solve much longer than the odometry period (the paper's SLSQP) leaves odometry waiting
+    behind it: the next solve must be for the newest one, not the oldest (the contract's queue of
+    10 is 180 ms old at 50 Hz).
+    Each round sends 11 odometry messages, a period apart in stamp time, back to back. The node
+    solves the one it takes first; the rest arrive during that solve, as long as sending them took
+    less than one solve (checked against the node's own solve times; a round where it did not is
+    sent again). So the node solves at most the first it took, one taken while the round was still
+    coming, and then the last; solving each in turn would be 11 solves."""
+    burst = 11
+    params = {**PARAMS, "use_sim_time": False, "solver": "slsqp", "slsqp_max_iter": 15, "input_timeout_s": 60.0}
+    step_ns = TICK_NS
     with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
         for topic in (contract.MOTOR_COMMAND, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
         _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
-        clock = probe.node.get_clock()
-        origin_ns = clock.now().nanoseconds
-        end = time.monotonic() + 25.0
-        while time.monotonic() < end and len(probe.received(contract.MOTOR_COMMAND)) < 5:
-            t_ns = clock.now().nanoseconds
-            odom_pub.publish(_odom_msg(t_ns, LINE.at((t_ns - origin_ns) * 1e-9)))
-            ref_pub.publish(_reference_msg(t_ns, origin_ns=origin_ns))
-            time.sleep(0.02)
-        commands = probe.received(contract.MOTOR_COMMAND)
-        assert len(commands) >= 5, node.output()[-3000:]
-        stamps = np.array([convert.stamp_to_ns(m.header.stamp) for m in commands])
-        status = _status(probe, lambda v: v.get("solves", 0) >= 5)
-        assert status["solve_time_ms"] > 250.0  # the premise: solves far longer than 20 ms
-        assert len(set(stamps.tolist())) == len(stamps)
-        # Each solve after the first is for the newest odometry: its age at the solve's start is
-        # the transport's, not the ~180 ms of the oldest of 10 queued at 50 Hz.
-        ages_ms = [
-            convert.status_values(m)["state_age_ms"] for m in probe.received(contract.MPC_STATUS)
-            if convert.status_values(m).get("solves", 0) >= 2
-        ]
-        assert ages_ms and np.median(ages_ms) < 90.0, ages_ms
-        assert status["odometry_skipped"] > 0
+        # One reference for the whole test (a 10 s line from stamp 0), held by the node from the
+        # first solve on; every odometry stamp below lies inside it.
+        reference = _reference_msg(0, extra_nodes=200)
+        deadline = time.monotonic() + 60.0
+        while not probe.received(contract.MOTOR_COMMAND) and time.monotonic() < deadline:
+            ref_pub.publish(reference)
+            odom_pub.publish(_odom_msg(0, LINE.at(0.0)))
+            time.sleep(0.3)
+        assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
+        for round_k in range(1, 6):
+            base_ns = round_k * 1_000_000_000
+            stamps = [base_ns + k * step_ns for k in range(burst)]
+            before = len(probe.received(contract.MOTOR_COMMAND))
+            sent_at = time.monotonic()
+            for t_ns in stamps:
+                odom_pub.publish(_odom_msg(t_ns, LINE.at(t_ns * 1e-9)))
+            send_ms = 1e3 * (time.monotonic() - sent_at)
+            _wait_for_command(probe, stamps[-1], timeout_s=60.0)
+            solved = [t for t in _stamps(probe.received(contract.MOTOR_COMMAND)[before:]) if t in stamps]
+            solve_ms = [
+                convert.status_values(m)["solve_time_ms"] for m in probe.received(contract.MPC_STATUS)
+                if convert.stamp_to_ns(m.header.stamp) in solved and "solve_time_ms" in convert.status_values(m)
+            ]
+            if solve_ms and send_ms < min(solve_ms):
+                break  # the premise held: judge this round
+        else:
+            pytest.fail(f"no round was sent within one solve (last: {send_ms:.1f} ms sent, solves {solve_ms} ms)")
+        assert solved == sorted(set(solved)), solved  # each once, in order
+        assert solved[-1] == stamps[-1]  # the newest is solved...
+        assert len(solved) <= 3, solved  # ...without the ones queued before it
+        status = _status(probe, lambda v: v.get("solves", 0) >= 2)
+        assert status["odometry_skipped"] >= burst - 3  # the replaced ones, counted
         assert node.alive()

@@ -134,12 +134,18 @@ class MpcNode(Node):
             contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, self._on_reference,
             contract.TARGET_REFERENCE.qos.to_ros(),
         )
-        self._odom_sub = self.create_subscription(
-            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_odometry,
-            contract.PLATFORM_ODOM.qos.to_ros(),
+        odom_qos = contract.PLATFORM_ODOM.qos.to_ros()
+        on_odometry = self._on_odometry
+        if not self.lockstep:
+            # Real time: while a solve runs only the newest odometry waits (KEEP_LAST 1), so the next
+            # solve is for it, not for the oldest of a queue (the contract's 10 are 200 ms at 50 Hz).
+            odom_qos.depth = 1
+            on_odometry = self._on_realtime_odometry
+        self.create_subscription(
+            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, on_odometry, odom_qos
         )
-        self._drain_odometry = not self.lockstep
-        self.odometry_skipped = 0  # real time: queued odometry passed over for a newer one
+        self.odometry_skipped = 0  # real time: odometry sent but replaced by a newer one before a solve
+        self._odom_sequence: int | None = None  # the publisher's sequence number of the last one
         self._steady = steady_clock()
         self.create_timer(_STATUS_PERIOD_S, self._on_status_timer, clock=self._steady)
         self.get_logger().info(
@@ -164,20 +170,18 @@ class MpcNode(Node):
             self._lockstep_step()
 
     def _on_odometry(self, msg) -> None:
-        good = self._latch_odometry(msg)
-        if self.lockstep:
-            if good:
-                self._lockstep_step()
-            return
-        # Real time: a solve that overran its period leaves odometry queued (the contract's QoS
-        # keeps 10, i.e. 200 ms at 50 Hz); solving each in turn would fly on 200 ms old states.
-        while self._drain_odometry:
-            taken = self._take_queued_odometry()
-            if taken is None:
-                break
-            self.odometry_skipped += 1
-            good = self._latch_odometry(taken) or good
-        if good:
+        if self._latch_odometry(msg):
+            self._lockstep_step()
+
+    def _on_realtime_odometry(self, msg, info) -> None:
+        """Real time: solve for this odometry (the newest: the queue is one deep). The publisher's
+        sequence numbers count what the queue replaced while a solve ran."""
+        sequence = info.get("publication_sequence_number")
+        if isinstance(sequence, int) and 0 < sequence < 2**63:  # rmw's "unsupported" is UINT64_MAX
+            if self._odom_sequence is not None and sequence > self._odom_sequence + 1:
+                self.odometry_skipped += sequence - self._odom_sequence - 1
+            self._odom_sequence = sequence
+        if self._latch_odometry(msg):
             self._realtime_step()
 
     def _latch_odometry(self, msg) -> bool:
@@ -188,18 +192,6 @@ class MpcNode(Node):
             self.rejections.reject("odometry", exc)
             return False
         return True
-
-    def _take_queued_odometry(self):
-        """The next queued odometry message, or None (rclpy's executor takes messages this way)."""
-        sub = self._odom_sub
-        try:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-        except (AttributeError, TypeError) as exc:  # an rclpy without this API: solve each in turn
-            self.get_logger().warning(f"cannot drain the odometry queue ({exc}); solving each message")
-            self._drain_odometry = False
-            return None
-        return None if taken is None else taken[0]
 
     # --- control --------------------------------------------------------------------------------
     def _lockstep_step(self) -> None:
