@@ -63,8 +63,8 @@ def test_mpc_through_the_bridge_tracks_the_reference(name):
 def test_slow_late_mpc_needs_plans_stamped_at_their_state_time():
     """A 12 Hz MPC whose state is 40 ms old and whose answer takes 40 ms more (what a loaded
     machine gives), flown through the bridge: with its output stamped at the time of the state it
-    solved from (reference read there too) it tracks; stamped at the solve time, as mpc_node does in
-    real time today, the error is several times larger (docs: bridge.py, "Plan timing")."""
+    solved from (reference read there too), as mpc_node does in real time, it tracks; stamped at
+    the solve time, the error is several times larger (docs: bridge.py, "Plan timing")."""
     reference = climbing_turn(duration_s=30.0)
     late = {"mpc_rate_hz": 12.0, "mpc_latency_s": 0.04, "state_age_s": 0.04}
     _, _, stamped = fly(reference, duration_s=8.0, stamp_at_state_time=True, **late)

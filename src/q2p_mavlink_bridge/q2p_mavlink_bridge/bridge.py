@@ -27,23 +27,19 @@ What it costs:
 - the rates are the MPC's open-loop prediction: if the plan is stale, PX4 still tracks it, hence
   the failsafe on command age.
 
-Plan timing. Rates are read from the plan by time, so the plan's time base should be the time of
-the state it starts from. In real time mpc_node stamps its output with the solve time while its
-first state is the newest odometry it held, older by up to a period plus transport. Measured with
-closed_loop.py (t2p-MPC, climbing turn, MPC 50 Hz, 20 ms command latency): max error 0.09 m with a
-fresh state, 0.46 m at 20 ms and 0.84 m at 40 ms staleness, pitch swings to -53 deg; when the MPC
-also reads its reference at the state's time the error is back to 0.09 m; a 12 Hz MPC with a 40 ms
+Plan timing. Rates are read from the plan by time since its stamp, so the stamp must be the time
+of the state the plan starts from. mpc_node stamps its command and plan with the stamp of the
+odometry it solved from (reading its reference at that time too), so the bridge reads both from
+their stamp. Stamped with the solve time instead, a plan that starts from older odometry makes the
+loop lag. Measured with closed_loop.py (t2p-MPC, climbing turn, MPC 50 Hz, 20 ms command latency):
+max error 0.09 m with a fresh state, 0.46 m at 20 ms and 0.84 m at 40 ms staleness, pitch swings
+to -53 deg, back to 0.09 m with the output stamped at the state's time; a 12 Hz MPC with a 40 ms
 old state and 40 ms late answers tracks to 0.44 m stamped at the state's time, 1.9 m stamped at the
-solve time (tests/test_mavlink_rehearsal_loop.py). So the fix is the MPC's: solve for the time of
-its odometry (reference read there, output stamped with it) or predict the state to the solve time. With
-`retime_plans` the bridge finds the published state equal to the plan's first state and reads the
-plan from that state's stamp: it halves the pitch swings at 20-40 ms but not the error, and makes
-the loop diverge at 60 ms staleness with an 18 Hz MPC, so it is off by default.
+solve time (tests/test_mavlink_rehearsal_loop.py).
 """
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -78,7 +74,6 @@ class BridgeConfig:
     telemetry_rate_hz: float = 50.0
     rate_lookahead_s: float = 0.05  # one MPC node (T/N); must be > 0, see the module doc
     attitude_gain_per_s: float = 0.0  # rate correction towards the plan's attitude, see the module doc
-    retime_plans: bool = False  # index a plan from the time of the state it starts at (module doc)
     max_rate_radps: float = 3.5
     thrust_map: ThrustMap = field(default_factory=ThrustMap)
     handshake: hs.HandshakeConfig = field(default_factory=hs.HandshakeConfig)
@@ -91,11 +86,6 @@ class _Trajectory:
     times_s: np.ndarray
     values: np.ndarray
     received_s: float
-    start_ns: int | None = None  # time of the state a plan starts from, when the bridge knows it
-
-    @property
-    def time_base_ns(self) -> int:
-        return self.stamp_ns if self.start_ns is None else self.start_ns
 
 
 @dataclass
@@ -107,16 +97,8 @@ class Setpoint:
     source: str  # "mpc", "hover"
 
 
-# Published states kept to find the one a plan starts from (2 s at 50 Hz), and how close it must be.
-STATE_HISTORY = 100
-RETIME_TOLERANCE = 1e-6
-MAX_RETIME_S = 0.5
-
-
 @dataclass
 class BridgeCounters:
-    plans_retimed: int = 0
-    last_retime_ms: float = 0.0
     setpoints_sent: int = 0
     nonfinite_replaced: int = 0
     heartbeat_losses: int = 0
@@ -145,7 +127,6 @@ class BridgeCore:
         self._heartbeat_lost = True
         self._interval_acked: set[int] = set()
         self._interval_sent: dict[int, tuple[float, int]] = {}
-        self._history: deque = deque(maxlen=STATE_HISTORY)  # (stamp_ns, 12-state) as published
 
     # --- inputs ---------------------------------------------------------------------------------
     def set_motor_command(self, stamp_ns: int, times_s, values, now_s: float) -> None:
@@ -155,31 +136,11 @@ class BridgeCore:
         self._motor = _Trajectory(int(stamp_ns), np.asarray(times_s, dtype=float), values, now_s)
 
     def set_plan(self, stamp_ns: int, times_s, states_ned, now_s: float) -> None:
-        states_ned = np.asarray(states_ned, dtype=float)
-        plan = _Trajectory(int(stamp_ns), np.asarray(times_s, dtype=float), states_ned, now_s)
-        if self.config.retime_plans:
-            plan.start_ns = self._state_time_ns(states_ned[0], int(stamp_ns))
-            if plan.start_ns is not None:
-                self.counters.plans_retimed += 1
-                self.counters.last_retime_ms = (int(stamp_ns) - plan.start_ns) * 1e-6
-        self._plan = plan
+        states = np.asarray(states_ned, dtype=float)
+        self._plan = _Trajectory(int(stamp_ns), np.asarray(times_s, dtype=float), states, now_s)
 
-    def _state_time_ns(self, x0_ned: np.ndarray, stamp_ns: int) -> int | None:
-        """Stamp of the newest published state equal to x0 (the MPC solved from it), if recent."""
-        for t_ns, x in reversed(self._history):
-            if t_ns > stamp_ns:
-                continue
-            if stamp_ns - t_ns > MAX_RETIME_S * 1e9:
-                return None
-            d = np.abs(x - x0_ned)
-            d[8] = abs(float(frames.wrap_angle_rad(x[8] - x0_ned[8])))
-            if np.all(d < RETIME_TOLERANCE * np.maximum(1.0, np.abs(x))):
-                return t_ns
-        return None
-
-    def on_message(self, msg, now_s: float, stamp_ns: int | None = None) -> np.ndarray | None:
-        """One autopilot message; returns a fresh 12-state when telemetry completes one (to be
-        published with `stamp_ns`, which the bridge remembers to re-time plans).
+    def on_message(self, msg, now_s: float) -> np.ndarray | None:
+        """One autopilot message; returns a fresh 12-state when telemetry completes one.
         Raises MessageRejected for telemetry that must not be used."""
         if msg.get_srcSystem() != self.config.target_system:
             return None
@@ -200,8 +161,6 @@ class BridgeCore:
         if x is not None:
             self.last_state_ned = x
             self.counters.states += 1
-            if stamp_ns is not None:
-                self._history.append((int(stamp_ns), x))
         return x
 
     # --- the clock ------------------------------------------------------------------------------
@@ -252,13 +211,11 @@ class BridgeCore:
 
     def _mpc_setpoint(self, now_ns: int) -> Setpoint | None:
         motor, plan = self._motor, self._plan
-        # A motor command shares the time base of the plan of the same solve.
-        motor_base_ns = plan.time_base_ns if motor.stamp_ns == plan.stamp_ns else motor.stamp_ns
-        offset_s = (now_ns - motor_base_ns) * 1e-9
+        offset_s = (now_ns - motor.stamp_ns) * 1e-9
         # Zero-order hold: the point with the largest time <= now (the first before the plan starts).
         i = max(0, int(np.searchsorted(motor.times_s, offset_s, side="right")) - 1)
         thrust = self.config.thrust_map.normalized_thrust(motor.values[i])
-        plan_offset_s = (now_ns - plan.time_base_ns) * 1e-9 + self.config.rate_lookahead_s
+        plan_offset_s = (now_ns - plan.stamp_ns) * 1e-9 + self.config.rate_lookahead_s
         rates = np.array(
             [np.interp(plan_offset_s, plan.times_s, plan.values[:, k]) for k in range(9, 12)]
         )
@@ -364,8 +321,6 @@ class BridgeCore:
             "mode_requests": ev.mode_requests,
             "command_rejections": ev.rejections,
             "nonfinite_replaced": self.counters.nonfinite_replaced,
-            "plans_retimed": self.counters.plans_retimed,
-            "last_plan_retime_ms": round(self.counters.last_retime_ms, 2),
             "telemetry_source": self.telemetry.source,
             "states": self.counters.states,
         }

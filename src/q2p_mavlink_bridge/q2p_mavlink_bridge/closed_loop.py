@@ -67,7 +67,7 @@ class ClosedLoop:
         # The state a real MPC solves from is its newest odometry, older than the solve: it gets the
         # newest state at least `state_age_s` old. `stamp_at_state_time`: the MPC solves for that
         # state's time (reference read there) and stamps its output with it; otherwise it solves
-        # for now and stamps now (mpc_node's real-time behaviour today).
+        # for now and stamps now (the stamping mpc_node gave up).
         self.state_age_s = state_age_s
         self.stamp_at_state_time = stamp_at_state_time
         self._states: list = []
@@ -80,7 +80,7 @@ class ClosedLoop:
             data = link_filter("to_bridge", data, self.t_s)
         for msg in self.bridge_parser.feed(data):
             try:
-                self.bridge.on_message(msg, self.t_s, int(round(self.t_s * NS_PER_S)))
+                self.bridge.on_message(msg, self.t_s)
             except ValueError:  # MessageRejected: counted, the last good state stays
                 self.rejections += 1
 

@@ -70,8 +70,6 @@ PARAMS = [
     Param("thrust_max", 0.95, "highest normalized thrust sent", 0.0, 1.0),
     Param("rate_lookahead_s", 0.05, "body rates are taken this far ahead in the MPC plan [s]; > 0, since "
           "the plan starts at the measured state (bridge.py)", 0.005, 0.5),
-    Param("retime_plans", False, "read a plan from the stamp of the published state it starts from "
-          "(bridge.py, 'Plan timing')"),
     Param("attitude_gain_per_s", 0.0, "rate correction towards the plan's attitude [1/s]; 0 = pure rates",
           0.0, 20.0),
     Param("max_rate_radps", 3.5, "body-rate setpoints are clipped to +- this [rad/s]", 0.1, 20.0),
@@ -85,7 +83,7 @@ def config_from_values(v: dict) -> BridgeConfig:
             system_id=v["system_id"], component_id=v["component_id"],
             target_system=v["target_system"], target_component=v["target_component"],
             telemetry_rate_hz=v["telemetry_rate_hz"], rate_lookahead_s=v["rate_lookahead_s"],
-            max_rate_radps=v["max_rate_radps"], retime_plans=v["retime_plans"],
+            max_rate_radps=v["max_rate_radps"],
             attitude_gain_per_s=v["attitude_gain_per_s"],
             thrust_map=ThrustMap(quad.hover_fraction, v["px4_hover_thrust"], v["thrust_map"],
                                  v["thrust_min"], v["thrust_max"]),
@@ -185,7 +183,7 @@ class MavlinkBridgeNode(Node):
             for m in msgs:
                 stamp_ns = self.get_clock().now().nanoseconds
                 try:
-                    x = self.core.on_message(m, now_s, stamp_ns)
+                    x = self.core.on_message(m, now_s)
                 except MessageRejected as exc:
                     self.rejections.reject(f"MAVLink {m.get_type()}", exc)
                     continue
