@@ -16,7 +16,8 @@ PLATFORM_BODY_FRAME = "base_link"  # FLU body of the multirotor
 TARGET_BODY_FRAME = "x8/base_link"  # FLU body of the X8 target (its own id, so TF never mixes them)
 
 # --- joint names -----------------------------------------------------------------------------
-# Fixed-wing controls u_fw = [ail, elev, tla, rud], normalized, bounds below.
+# Fixed-wing controls u_fw = [ail, elev, tla, rud], normalized to the bounds below: the ranges of
+# /q2p/policy/command, which the target model clips to and validates against (jsbsim_fdm).
 X8_CONTROL_JOINTS = ("aileron", "elevator", "throttle", "rudder")
 X8_CONTROL_LOWER = (-1.0, -1.0, 0.0, -1.0)
 X8_CONTROL_UPPER = (1.0, 1.0, 1.0, 1.0)

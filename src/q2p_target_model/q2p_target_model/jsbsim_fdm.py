@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import jsbsim
 import numpy as np
 
-from q2p_msgs_py import frames
+from q2p_msgs_py import contract, frames
 
 from .geodesy import GeodeticOrigin, LocalNed
 
@@ -25,8 +25,9 @@ FT_PER_M = 1.0 / 0.3048
 M_PER_FT = 0.3048
 SURFACE_LIMIT_RAD = np.radians(30.0)  # +-1 normalized <-> +-30 deg of equivalent elevator/aileron
 N_CONTROLS = 4  # [ail, elev, tla, rud]
-CONTROL_LOWER = np.array([-1.0, -1.0, 0.0, -1.0])
-CONTROL_UPPER = np.array([1.0, 1.0, 1.0, 1.0])
+# The normalized ranges are the policy command's (the topic contract), as arrays for the model.
+CONTROL_LOWER = np.array(contract.X8_CONTROL_LOWER)
+CONTROL_UPPER = np.array(contract.X8_CONTROL_UPPER)
 
 _CMD_PROPS = ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/throttle-cmd-norm", "fcs/rudder-cmd-norm")
 # Actuator outputs in the order of the controls: aileron rad, elevator rad, throttle 0..1, rudder rad.
