@@ -27,10 +27,10 @@ STATUS_TOPICS = {
     contract.BRIDGE_STATUS.name: "mavlink_bridge",
     contract.SCENARIO_STATUS.name: "scenario_player",
 }
-# Keys the nodes publish in their status (first one present wins).
-SOLVE_TIME_KEYS = ("solve_time_ms", "solve_ms", "last_solve_ms")
-DEADLINE_KEYS = ("deadline_misses", "deadline_miss_count")
-REJECTED_KEYS = ("rejected_total",)
+# Status keys the report reads: the MPC's solve time, and the counters of every node that has them.
+SOLVE_TIME_KEY = "solve_time_ms"  # mpc
+DEADLINE_KEY = "deadline_misses"  # mpc, quad_sim, target_model, scenario_player
+REJECTED_KEY = "rejected_total"  # every node's RejectionCounter
 # One lock-step tick, in the order docs/lockstep.md runs it.
 LOOP_CHAIN = (
     contract.CLOCK.name,
@@ -130,16 +130,9 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
     )
 
 
-def _first_key(values: dict, keys) -> object | None:
-    for k in keys:
-        if k in values:
-            return values[k]
-    return None
-
-
-def _last_counter(values: list[dict], keys) -> int | None:
+def _last_counter(values: list[dict], key: str) -> int | None:
     for v in reversed(values):
-        found = _first_key(v, keys)
+        found = v.get(key)
         if isinstance(found, (int, float)):
             return int(found)
     return None
@@ -216,11 +209,11 @@ def compute_report(
             run.motor_t_ns, run.motor_values, contract.MOTOR_LOWER, contract.MOTOR_UPPER, t0_ns=t0
         )
     )
-    solve_ms = [_first_key(v, SOLVE_TIME_KEYS) for v in run.statuses.get("mpc", [])]
+    solve_ms = [v.get(SOLVE_TIME_KEY) for v in run.statuses.get("mpc", [])]
     report["mpc_solve_ms"] = metrics.percentile_stats(
         [float(v) for v in solve_ms if isinstance(v, (int, float))]
     )
-    misses = {node: _last_counter(values, DEADLINE_KEYS) for node, values in run.statuses.items()}
+    misses = {node: _last_counter(values, DEADLINE_KEY) for node, values in run.statuses.items()}
     misses = {node: n for node, n in misses.items() if n is not None}
     report["deadline_misses"] = int(sum(misses.values()))
     report["deadline_misses_per_node"] = misses
@@ -230,7 +223,7 @@ def compute_report(
     report["deadline_miss_fraction"] = (
         float(misses.get("mpc", report["deadline_misses"]) / steps) if steps else float("nan")
     )
-    rejected = {node: _last_counter(values, REJECTED_KEYS) for node, values in run.statuses.items()}
+    rejected = {node: _last_counter(values, REJECTED_KEY) for node, values in run.statuses.items()}
     report["rejected_messages"] = {node: n for node, n in rejected.items() if n is not None}
     report["loop_latency_ms"] = dict(run.loop_latency_ms)
     report["topic_counts"] = dict(run.topic_counts)
