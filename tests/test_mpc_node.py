@@ -107,8 +107,12 @@ def _stamps(msgs) -> list[int]:
     return [convert.stamp_to_ns(m.header.stamp) for m in msgs]
 
 
-def _wait_for_command(probe, stamp_ns, timeout_s=20.0):
-    probe.wait_for(contract.MOTOR_COMMAND, 1, timeout_s, lambda m: convert.stamp_to_ns(m.header.stamp) == stamp_ns)
+def _wait_for_command(probe, stamp_ns, timeout_s=20.0, node=None):
+    try:
+        probe.wait_for(contract.MOTOR_COMMAND, 1, timeout_s, lambda m: convert.stamp_to_ns(m.header.stamp) == stamp_ns)
+    except TimeoutError as exc:
+        got = _stamps(probe.received(contract.MOTOR_COMMAND))[-5:]
+        raise AssertionError(f"no command for {stamp_ns}; last ones {got}\n{node.output()[-3000:] if node else ''}") from exc
 
 
 def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate(ros_env):
@@ -123,15 +127,22 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
     rate_hz, lag_ns, odom_step_ns = 50.0, 60_000_000, 10_000_000
     # Without drag a level quad on the 18 m/s line is in equilibrium: the plan from an odometry on
     # the line is the line, so a reference read at the wrong time shows as a plan off the line.
-    params = {**PARAMS, "use_sim_time": False, "control_rate_hz": rate_hz, "linear_drag_n_per_mps": [0.0, 0.0, 0.0]}
+    # A long input timeout: after the switch to older references the node holds the newer one for
+    # six solves (the older ones are rejected as stale), however long the machine takes for them.
+    params = {
+        **PARAMS, "use_sim_time": False, "control_rate_hz": rate_hz, "linear_drag_n_per_mps": [0.0, 0.0, 0.0],
+        "input_timeout_s": 30.0,
+    }
     with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
         for topic in (contract.MOTOR_COMMAND, contract.MPC_PLAN, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
         _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
-        # Stamps start 2 s before the node's clock and advance 20 ms per >= 50 ms of wall time (the
-        # pause after each unsolved odometry), so they stay more than lag_ns behind it.
-        origin_ns = probe.node.get_clock().now().nanoseconds - 2_000_000_000 - lag_ns
+        # Discovery stamps are the clock's (the node's too) minus the lag; from then on the stamps
+        # advance 20 ms per >= 50 ms of wall time (the pause after each unsolved odometry), so they
+        # stay more than lag_ns behind the node's clock.
+        clock = probe.node.get_clock()
+        origin_ns = clock.now().nanoseconds - lag_ns
         stamp_ns = origin_ns
 
         def send(ref_offset_ns, corrupt=False, with_reference=True):
@@ -148,7 +159,7 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
         # command for the last one sent.
         deadline = time.monotonic() + 30.0
         while not probe.received(contract.MOTOR_COMMAND) and time.monotonic() < deadline:
-            stamp_ns += odom_step_ns
+            stamp_ns = clock.now().nanoseconds - lag_ns - odom_step_ns
             last = send(lag_ns)
             time.sleep(0.3)
         assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
@@ -160,7 +171,7 @@ def test_realtime_solves_each_odometry_for_its_stamp_at_most_at_the_control_rate
             for k in range(30):
                 if k % 2 == 0:  # a period after the last solve: due
                     expected.append(send(ref_offset_ns, corrupt=k % 10 == 4))
-                    _wait_for_command(probe, expected[-1])
+                    _wait_for_command(probe, expected[-1], node=node)
                 else:  # half a period after it: not due
                     send(ref_offset_ns, with_reference=False)
                     time.sleep(0.05)
@@ -208,30 +219,35 @@ def test_realtime_solves_the_newest_odometry_after_a_long_solve(ros_env):
     coming, and then the last; solving each in turn would be 11 solves."""
     burst = 11
     params = {**PARAMS, "use_sim_time": False, "solver": "slsqp", "slsqp_max_iter": 15, "input_timeout_s": 60.0}
-    step_ns = TICK_NS
+    step_ns = TICK_NS  # a control period apart: each one due
     with NodeProcess("mpc_node", ros_env, params=params) as node, Probe() as probe:
         for topic in (contract.MOTOR_COMMAND, contract.MPC_STATUS):
             probe.listen(topic)
         ref_pub, odom_pub = probe.publisher(contract.TARGET_REFERENCE), probe.publisher(contract.PLATFORM_ODOM)
         _status(probe, lambda v: "waiting" in str(v.get("waiting_for")))
-        # One reference for the whole test (a 10 s line from stamp 0), held by the node from the
-        # first solve on; every odometry stamp below lies inside it.
-        reference = _reference_msg(0, extra_nodes=200)
+        # Stamps from the clock (the node's too): the platform's odometry in real time is stamped so.
+        clock = probe.node.get_clock()
+        origin_ns = clock.now().nanoseconds
         deadline = time.monotonic() + 60.0
         while not probe.received(contract.MOTOR_COMMAND) and time.monotonic() < deadline:
-            ref_pub.publish(reference)
-            odom_pub.publish(_odom_msg(0, LINE.at(0.0)))
+            t_ns = clock.now().nanoseconds
+            ref_pub.publish(_reference_msg(t_ns, origin_ns=origin_ns))
+            odom_pub.publish(_odom_msg(t_ns, LINE.at((t_ns - origin_ns) * 1e-9)))
             time.sleep(0.3)
         assert probe.received(contract.MOTOR_COMMAND), node.output()[-3000:]
-        for round_k in range(1, 6):
-            base_ns = round_k * 1_000_000_000
+        stamps = [0]
+        for _ in range(5):
+            base_ns = max(clock.now().nanoseconds, stamps[-1] + step_ns)  # after the last round's
+            # The round's reference (a horizon plus the round's 200 ms); solves go on with the
+            # previous one if this one comes later than the odometry.
+            ref_pub.publish(_reference_msg(base_ns, origin_ns=origin_ns, extra_nodes=4))
             stamps = [base_ns + k * step_ns for k in range(burst)]
             before = len(probe.received(contract.MOTOR_COMMAND))
             sent_at = time.monotonic()
             for t_ns in stamps:
-                odom_pub.publish(_odom_msg(t_ns, LINE.at(t_ns * 1e-9)))
+                odom_pub.publish(_odom_msg(t_ns, LINE.at((t_ns - origin_ns) * 1e-9)))
             send_ms = 1e3 * (time.monotonic() - sent_at)
-            _wait_for_command(probe, stamps[-1], timeout_s=60.0)
+            _wait_for_command(probe, stamps[-1], timeout_s=60.0, node=node)
             solved = [t for t in _stamps(probe.received(contract.MOTOR_COMMAND)[before:]) if t in stamps]
             solve_ms = [
                 convert.status_values(m)["solve_time_ms"] for m in probe.received(contract.MPC_STATUS)
