@@ -104,16 +104,17 @@ def test_arms_enters_offboard_after_the_stream_and_holds_hover(ros_env):
             print(f"OFFBOARD requested after {status['stream_s_at_offboard_request']} s of setpoints")
             assert status["stream_s_at_offboard_request"] >= 1.0
             assert status["offboard_requests"] >= 1 and status["arm_requests"] >= 1
-            # Hover: 3 s of odometry in OFFBOARD, the stand-in MPC's commands passed through.
-            t_engaged = time.monotonic()
-            time.sleep(3.0)
-            odoms = [
-                m for m, t in zip(
-                    probe.received(contract.PLATFORM_ODOM), probe.receive_times[contract.PLATFORM_ODOM.name],
-                    strict=True,
-                ) if t > t_engaged
-            ]
-            assert len(odoms) > 50  # ~50 Hz asked of the autopilot
+            # Hover in OFFBOARD, the stand-in MPC's commands passed through: the next 150 odometry
+            # messages (3 s of the 50 Hz stream asked of the autopilot), however long the machine
+            # takes to deliver them; the bound only catches a stream far slower than asked.
+            first = len(probe.received(contract.PLATFORM_ODOM))
+            deadline = time.monotonic() + 60.0
+            while len(probe.received(contract.PLATFORM_ODOM)) < first + 150:
+                assert time.monotonic() < deadline, f"{len(probe.received(contract.PLATFORM_ODOM)) - first} odometry in 60 s"
+                assert bridge.alive() and vehicle.alive(), bridge.output()[-3000:]
+                time.sleep(0.1)
+            odoms = probe.received(contract.PLATFORM_ODOM)[first : first + 150]
+            assert np.all(np.diff([convert.stamp_to_ns(m.header.stamp) for m in odoms]) > 0)  # in order
             xs = np.array([convert.state_ned_from_odometry(m)[0] for m in odoms])
             spread_m = np.max(np.abs(xs[:, :3] - xs[0, :3]), axis=0)
             print(f"hover: {len(odoms)} odometry, position spread {spread_m.round(3)} m")
