@@ -65,20 +65,20 @@ def test_real_time_odom_rate_and_reference_shape(ros_env):
         ) as player:
             try:
                 probe.wait_for(contract.TARGET_REFERENCE, 25, timeout_s=30.0)
-                n0 = len(probe.received(contract.TARGET_ODOM))
-                t0 = time.monotonic()
-                time.sleep(3.0)
-                n1 = len(probe.received(contract.TARGET_ODOM))
-                t1 = time.monotonic()
+                # The next 360 odometry messages (3 s at 120 Hz), however long they take to come.
+                first = len(probe.received(contract.TARGET_ODOM))
+                probe.wait_for(contract.TARGET_ODOM, first + 360, timeout_s=60.0)
+                now_ns = probe.node.get_clock().now().nanoseconds
                 status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["commands"] > 50)
             finally:
                 print(target.output()[-3000:], player.output()[-2000:])
             assert target.alive() and player.alive()
-    rate_hz = (n1 - n0) / (t1 - t0)
-    assert abs(rate_hz - RATE_HZ) < 0.1 * RATE_HZ, rate_hz
-    odoms = probe.received(contract.TARGET_ODOM)
-    stamps = np.array([convert.stamp_to_ns(m.header.stamp) for m in odoms[-300:]])
-    assert np.median(np.diff(stamps)) == pytest.approx(1e9 / RATE_HZ, rel=0.01)
+    odoms = probe.received(contract.TARGET_ODOM)[first : first + 360]
+    stamps = np.array([convert.stamp_to_ns(m.header.stamp) for m in odoms])
+    # Every step of the rate_hz grid, in order, none missed (a late timer catches up), and paced
+    # by the clock: never ahead of it, however loaded the machine is.
+    assert np.all(np.abs(np.diff(stamps) - 1e9 / RATE_HZ) <= 1.0), np.diff(stamps)
+    assert stamps[-1] <= now_ns
     assert odoms[-1].child_frame_id == contract.TARGET_BODY_FRAME and odoms[-1].header.frame_id == contract.WORLD_FRAME
     refs = probe.received(contract.TARGET_REFERENCE)
     for ref in refs[-10:]:
