@@ -120,8 +120,9 @@ class BagWriter:
             self._channels[topic.name] = _Channel(topic, channel_id, type_hash, qos)
         self.counts: dict[str, int] = {t.name: 0 for t in topics}
         self._ids = {name: c.channel_id for name, c in self._channels.items()}
-        self._first_ns: int | None = None
-        self._last_ns = 0
+        self._add_message = self._writer.add_message
+        self._first_ns = 2**63 - 1  # the log time span, for metadata.yaml
+        self._last_ns = -1
         self._closed = False
         self.flush()
 
@@ -133,12 +134,12 @@ class BagWriter:
         """Stores one serialized message as it is; log_time_ns is its receive time (also its
         publish_time, as rosbag2 writes when the sender's time is unknown)."""
         t = int(log_time_ns)
-        self._writer.add_message(self._ids[topic_name], t, data, t)
+        self._add_message(self._ids[topic_name], t, data, t)
         self.counts[topic_name] += 1
-        if self._first_ns is None or t < self._first_ns:
-            self._first_ns = t
         if t > self._last_ns:
             self._last_ns = t
+        if t < self._first_ns:
+            self._first_ns = t
 
     def flush(self) -> None:
         """Everything written so far reaches the disk, readable even if close() never runs."""
@@ -148,7 +149,7 @@ class BagWriter:
         self._write_metadata(provisional=True)
 
     def _metadata(self, provisional: bool) -> dict:
-        start = self._first_ns or 0
+        start = self._first_ns if self._last_ns >= 0 else 0
         duration = max(0, self._last_ns - start)
         total = sum(self.counts.values())
         return {
