@@ -39,6 +39,7 @@ EXIT_OK = 0
 EXIT_NODE_DIED = 1
 EXIT_STARTUP = 3
 EXIT_CONFIG = 2
+EXIT_CRASH = 4  # the platform hit the ground (quad_sim's status, the report's crash verdict)
 END_GRACE_S = 0.5  # recording goes on this long after the end of a run
 MAX_START_ATTEMPTS = 3
 
@@ -466,6 +467,10 @@ def run(opts: RunOptions) -> RunResult:
         print(f"q2p-launch: report failed: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         if exit_code == EXIT_OK:
             exit_code = EXIT_CONFIG
+    if report is not None and report.get("crashed"):
+        print(f"q2p-launch: CRASH: the platform hit the ground ({report.get('crash')})", file=sys.stderr, flush=True)
+        if exit_code == EXIT_OK:
+            exit_code = EXIT_CRASH
     if report is not None and not opts.quiet:
         print(
             f"q2p-launch: {scenario.name}: sim {report.get('sim_time_s', 0):.2f} s, "

@@ -182,6 +182,18 @@ def mimicry_window_ns(run: RunData) -> tuple[int, int] | None:
     return (min(engaged), max(engaged))
 
 
+def crash_verdict(run: RunData) -> dict:
+    """The platform simulator's crash (quad_sim status `crashed`: below its ground): the first
+    status that reports it. A crash is the run's verdict whatever the other metrics say."""
+    for values in run.statuses.get("quad_sim", []):
+        if values.get("crashed") is True:
+            return {
+                "crashed": True,
+                "crash": {k: values.get(k) for k in ("crash_after_s", "ground_altitude_m", "sim_time_s")},
+            }
+    return {"crashed": False}
+
+
 def compute_report(
     run: RunData,
     scenario: str = "",
@@ -210,6 +222,7 @@ def compute_report(
         "error_frame": "NED (x north, y east, z down), platform minus target at the same stamp",
         "tracking_window": "whole run" if window is None else "bridge engaged (OFFBOARD mimicry)",
         "max_position_error_whole_run_m": whole_run_max_m,
+        **crash_verdict(run),
     }
     report.update(
         metrics.saturation(
@@ -274,7 +287,7 @@ def _fmt(value) -> str:
 
 
 MD_KEYS = (
-    "scenario", "profile", "mode", "complete", "failure", "sim_time_s", "wall_time_s",
+    "scenario", "profile", "mode", "complete", "failure", "crashed", "crash", "sim_time_s", "wall_time_s",
     "realtime_factor", "tracking_window", "position_mse_m2", "position_rmse_m", "max_position_error_m",
     "max_position_error_whole_run_m",
     "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",

@@ -12,6 +12,10 @@ from .guard import SafeController
 from .references import SampledTrajectory
 
 SATURATION_MARGIN = 1e-3  # a motor within this of 0 or 1 counts as saturated
+# Bang-bang chatter: a motor command jumping from below CHATTER_LOW to above CHATTER_HIGH (or back)
+# between two consecutive control steps. A lost real-time iteration does it at most steps
+# (10-30 % of all steps measured); a held one almost never (< 1 %).
+CHATTER_LOW, CHATTER_HIGH = 0.05, 0.95
 
 
 @dataclass
@@ -44,6 +48,35 @@ class ClosedLoopResult:
     @property
     def failures(self) -> int:
         return sum(1 for f in self.fallbacks if f)
+
+    @property
+    def chatter_fraction(self) -> float:
+        """Share of control steps (after the first) at which any motor jumps between below
+        CHATTER_LOW and above CHATTER_HIGH."""
+        u = self.commands
+        if len(u) < 2:
+            return 0.0
+        low, high = u < CHATTER_LOW, u > CHATTER_HIGH
+        jump = (low[1:] & high[:-1]) | (high[1:] & low[:-1])
+        return float(np.mean(np.any(jump, axis=1)))
+
+    @property
+    def tilt_rad(self) -> np.ndarray:
+        """(K+1,) angle between the body z axis and the vertical: acos(cos(roll) cos(pitch))."""
+        c = np.cos(self.states_ned[:, 6]) * np.cos(self.states_ned[:, 7])
+        return np.arccos(np.clip(c, -1.0, 1.0))
+
+    def recapture_time_s(self, after_s: float, within_m: float = 1.0) -> float:
+        """Seconds from after_s until the position error stays below within_m to the end of the
+        run (0 if it never left it, inf if it is not back by the end)."""
+        err = np.linalg.norm(self.position_error_m, axis=1)
+        idx = np.nonzero(self.times_s >= after_s)[0]
+        outside = np.nonzero(err[idx] >= within_m)[0]
+        if outside.size == 0:
+            return 0.0
+        if outside[-1] == idx.size - 1:
+            return float("inf")
+        return float(self.times_s[idx[outside[-1] + 1]] - after_s)
 
 
 def run_closed_loop(

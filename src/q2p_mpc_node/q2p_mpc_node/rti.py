@@ -7,6 +7,18 @@ residual there, solve the QP in the step dw, take the full step. `rti_iterations
 linearization until max|dw| < rti_step_tol (a Gauss-Newton SQP, used to measure convergence); a cold
 start runs `rti_cold_iterations` of them.
 
+Divergence and rescue: a real-time iteration takes one full Gauss-Newton step per sample with no
+globalization. From a target beyond the platform's envelope (a 40 m/s velocity reversal in 2 s,
+the X8 after a full-aileron pulse of 1 s) the steps stop converging: the plan's shooting gaps grow
+from < 0.05 to 6-900 within 0.2 s, its Euler angles go past 200 deg, and the QPs still "succeed"
+while the quad flips (measured: scripts/bench_mpc_edge.py). Such a plan is not a solution of the
+model at all, so each accepted iterate is checked (`diverged`: max nonlinear gap above
+DIVERGED_GAP, or a planned roll/pitch beyond the Euler singularity) and, when it fails the check,
+the step is re-solved to convergence by IPOPT from the feasible hover rollout of the measured
+state (the same NLP); its optimum becomes the iteration's new warm start. Normal tracking never
+trips the check (max gap <= 0.05 on the bench scenarios), so its cost there is the one gap
+evaluation (~10 us compiled).
+
 Speed: everything between two solves stays in CasADi DMs (a NumPy <-> DM conversion of a vector of
 this size costs ~50 us in Python, more than the whole linearization); the shift, the linearization
 and the QP bounds are CasADi functions, compiled together when codegen is on.
@@ -20,8 +32,16 @@ import casadi as ca
 import numpy as np
 
 from . import codegen
-from .ocp import U_MAX, U_MIN
+from .ocp import PITCH, ROLL, U_MAX, U_MIN
 from .solution import MpcSolution, Solver
+
+# A plan whose largest shooting gap exceeds this is not a solution of the model: the iteration
+# diverges. Healthy real-time iterates stay below 0.05 (bench scenarios, 5 m offsets); the
+# divergences measured jumped from 0.4 to 6.5 within one step, so 1.0 separates both with margin.
+DIVERGED_GAP = 1.0
+# Roll or pitch planned beyond this is past the ZYX Euler singularity: no flyable plan goes there.
+DIVERGED_ANGLE_RAD = 0.5 * np.pi
+RESCUE = "ipopt_rescue"
 
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
@@ -94,6 +114,19 @@ class RtiSolver(Solver):
         opts.setdefault("error_on_fail", False)
         self._qp = ca.conic("t2p_rti_qp", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, opts)
         self._zero_w = ca.DM.zeros(ocp.nw)
+        check = ca.Function(
+            "t2p_rti_check",
+            [w],
+            [ca.mmax(ca.fabs(gaps)), ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)])))],
+            ["w"],
+            ["max_gap", "max_angle"],
+        )
+        self._check = codegen.maybe_compile(check, cfg) if cfg.codegen else check
+        from .ipopt_solver import IpoptSolver
+
+        self._rescuer = IpoptSolver(ocp)
+        self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
+        self.last_divergence = ""
         self.reset()
 
     def reset(self) -> None:
@@ -105,6 +138,34 @@ class RtiSolver(Solver):
     @property
     def warm(self) -> bool:
         return self._w is not None
+
+    def diverged(self, w) -> str:
+        """Why the iterate w is not a plan of the model ("" when it is one)."""
+        max_gap, max_angle = (float(v) for v in self._check(w))
+        if not (np.isfinite(max_gap) and np.isfinite(max_angle)):
+            return "non-finite plan"
+        if max_gap > DIVERGED_GAP:
+            return f"shooting gap {max_gap:.3g} > {DIVERGED_GAP}"
+        if max_angle > DIVERGED_ANGLE_RAD:
+            return f"planned roll/pitch {np.degrees(max_angle):.0f} deg past the Euler singularity"
+        return ""
+
+    def _rescue(self, x0, reference_ned, why: str, start: float) -> MpcSolution:
+        """The step re-solved to convergence from the hover rollout of x0 (a feasible guess)."""
+        self.rescues += 1
+        self.last_divergence = why
+        self._rescuer.reset()
+        solution = self._rescuer.solve(x0, reference_ned)
+        if solution.success:
+            self._w = ca.DM(self.ocp.pack(solution.x_plan, solution.u_plan))
+            self._lam_x = ca.DM.zeros(self.ocp.nw)
+            self._lam_a = ca.DM.zeros(self.ocp.ng)
+            self._failures_in_row = 0
+        else:
+            self.reset()
+        solution.status = f"{RESCUE} ({why}): {solution.status}"
+        solution.solve_time_s = time.perf_counter() - start
+        return solution
 
     def solve(self, x0_ned, reference_ned) -> MpcSolution:
         ocp, cfg = self.ocp, self.ocp.config
@@ -141,6 +202,10 @@ class RtiSolver(Solver):
             cost = float(cost_dm)  # at the linearization point (acados reports the same)
             if iterations > 1 and float(ca.mmax(ca.fabs(dw))) < cfg.rti_step_tol:
                 break
+        if accepted > 0:
+            why = self.diverged(w)
+            if why:
+                return self._rescue(x0, reference_ned, why, start)
         w_np = np.asarray(w).ravel()
         success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).

@@ -65,6 +65,13 @@ SIM_PARAMS = [
         False,
         "spawn at the target's first /q2p/target/odom: same position, heading, world velocity, level",
     ),
+    Param(
+        "ground_below_spawn_m",
+        150.0,
+        "ground this far below the spawn/engagement altitude; the quad under it is a crash (0: no ground) [m]",
+        0.0,
+        1e5,
+    ),
     Param("lockstep", False, "own /clock and step only when the tick's motor command arrived (docs/lockstep.md)"),
     Param("lockstep_timeout_s", 1.0, "bounded wait for a tick's motor command (wall) [s]", 0.001, 600.0),
     Param("startup_timeout_s", 60.0, "wall time allowed for the first command / target odometry [s]", 0.1, 3600.0),
@@ -116,6 +123,7 @@ class QuadSimNode(Node):
             seed=p["noise_seed"],
             x0_ned=self._initial_state_from_params(p),
         )
+        self._place_ground()
         self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.lockstep = bool(p["lockstep"])
@@ -182,6 +190,11 @@ class QuadSimNode(Node):
         yaw_ned = float(frames.wrap_angle_rad(0.5 * np.pi - p["initial_yaw_enu_rad"]))
         return level_state_from_world_velocity(position_ned, yaw_ned, velocity_ned)
 
+    def _place_ground(self) -> None:
+        """The ground under the spawn (map frame): a crash below it (sim.py)."""
+        below = float(self.cfg["ground_below_spawn_m"])
+        self.sim.ground_altitude_m = -float(self.sim.state[2]) - below if below > 0.0 else None
+
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
@@ -198,6 +211,7 @@ class QuadSimNode(Node):
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
         self.sim.reset(level_state_from_world_velocity(x_target[0:3], x_target[8], v_world_ned))
+        self._place_ground()
         first = not self._engaged
         self._engaged = True
         if self.lockstep:
@@ -327,12 +341,19 @@ class QuadSimNode(Node):
             "holding_last_point": self.follower.holding_last_point(t_ns),
             "past_plan_end_steps": self.follower.past_end_steps,
             "plan_stamp_ns": -1 if self.follower.stamp_ns is None else self.follower.stamp_ns,
+            # The crash verdict the launcher ends a run with (q2p_bringup.report).
+            "crashed": self.sim.crashed,
+            "crash_after_s": -1.0 if self.sim.crash_time_s is None else self.sim.crash_time_s,  # since engagement
+            "ground_altitude_m": float("nan") if self.sim.ground_altitude_m is None else self.sim.ground_altitude_m,
         }
         values.update(self.rejections.as_dict())
         return values
 
     def _counts(self) -> tuple:
-        return (self.loop.deadline_misses, self.late.late_commands, self.rejections.total, self.follower.clipped_commands)
+        return (
+            self.loop.deadline_misses, self.late.late_commands, self.rejections.total,
+            self.follower.clipped_commands, self.sim.crashed,
+        )
 
     def _publish_status_if_counts_changed(self) -> None:
         # A fault counter's change goes out at once (not only on the 0.5 s timer), so the last
@@ -346,6 +367,11 @@ class QuadSimNode(Node):
         values = self.status_values()
         if level == convert.LEVEL_OK and (values["late_commands"] or self.rejections.total):
             level = convert.LEVEL_WARN
+        if self.sim.crashed and level != convert.LEVEL_ERROR:
+            level = convert.LEVEL_ERROR
+            message = message or (
+                f"crashed: below the ground at {self.sim.ground_altitude_m:.1f} m {self.sim.crash_time_s:.2f} s after engagement"
+            )
         self.status_pub.publish(convert.status_message(NODE_NAME, values, t_ns, level, message))
 
 

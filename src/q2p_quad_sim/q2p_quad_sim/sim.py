@@ -3,6 +3,11 @@
 What the simulator has and the MPC's model does not (the paper, "Experiments"): a first-order motor
 lag, seeded sensor noise on what is published, and a constant wind. The equations themselves are
 dynamics.state_derivative, the same ones the MPC optimises.
+
+Ground: with `ground_altitude_m` set (map frame, up; None = no ground), a step that takes the quad
+below it is a crash: the state is frozen where it went through (the simulator stops
+integrating), `crashed` is set with the time, and every later step returns that state. A lost
+platform then ends as a crash verdict instead of a fall of hundreds of metres.
 """
 
 from __future__ import annotations
@@ -64,6 +69,7 @@ class QuadSim:
         noise: OdomNoise | None = None,
         seed: int = 0,
         x0_ned: Sequence[float] | None = None,
+        ground_altitude_m: float | None = None,
     ):
         if integrator not in dynamics.INTEGRATORS:
             raise ValueError(f"integrator {integrator!r} is not one of {sorted(dynamics.INTEGRATORS)}")
@@ -85,6 +91,7 @@ class QuadSim:
         self.noise = noise if noise is not None else OdomNoise()
         self._rng = np.random.default_rng(seed)
         self._noise_std = self.noise.std_vector()
+        self.ground_altitude_m = ground_altitude_m
         self.reset(x0_ned)
 
     def reset(self, x0_ned: Sequence[float] | None = None, motor_output: Sequence[float] | None = None):
@@ -100,6 +107,22 @@ class QuadSim:
             else np.array(motor_output, dtype=float)
         )
         self.time_s = 0.0
+        self.crashed = False
+        self.crash_time_s: float | None = None
+
+    @property
+    def ground_altitude_m(self) -> float | None:
+        return self._ground_altitude_m
+
+    @ground_altitude_m.setter
+    def ground_altitude_m(self, value: float | None) -> None:
+        if value is not None and not np.isfinite(value):
+            raise ValueError(f"ground_altitude_m must be finite or None, got {value}")
+        self._ground_altitude_m = None if value is None else float(value)
+
+    def below_ground(self, x_ned) -> bool:
+        """Whether a state is under the ground (NED down = -altitude)."""
+        return self._ground_altitude_m is not None and -float(x_ned[2]) < self._ground_altitude_m
 
     @property
     def state(self) -> np.ndarray:
@@ -115,14 +138,22 @@ class QuadSim:
         return dynamics.numeric_dynamics(x, u, self.params, self.wind_ned_mps)
 
     def step(self, u: Sequence[float], dt_s: float) -> np.ndarray:
-        """Advances by dt_s holding command u (4 thrust fractions, clipped to [0, 1]); returns the state."""
+        """Advances by dt_s holding command u (4 thrust fractions, clipped to [0, 1]); returns the state.
+        After a crash the state stays where the ground was hit (time still advances)."""
+        if self.crashed:
+            self.time_s += dt_s
+            return self.state
         u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
         h = dt_s / self.substeps
         a = lag_coefficient(h, self.motor_lag_s) if self.motor_lag else 1.0
         x = self._x
-        for _ in range(self.substeps):
+        for i in range(self.substeps):
             self._y = (1.0 - a) * self._y + a * u
             x = self._step_fn(self._f, x, self._y, h)
+            if self.below_ground(x):
+                self.crashed = True
+                self.crash_time_s = self.time_s + (i + 1) * h
+                break
         if not np.all(np.isfinite(x)):
             raise FloatingPointError(f"state diverged at t = {self.time_s:.3f} s: {x}")
         self._x = x

@@ -1,0 +1,76 @@
+"""The simulator has ground: below it the quad has crashed, the simulator stops integrating, and
+the run's report carries the crash verdict (the launcher turns it into exit code EXIT_CRASH)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from q2p_bringup.launch import EXIT_CRASH, EXIT_OK
+from q2p_bringup.report import crash_verdict
+from q2p_quad_sim.params import QuadParams
+from q2p_quad_sim.sim import QuadSim
+
+PARAMS = QuadParams()
+DT_S = 0.02
+
+
+def _falling(ground_altitude_m):
+    x0 = np.zeros(12)
+    x0[2] = -100.0  # 100 m up
+    return QuadSim(PARAMS, x0_ned=x0, ground_altitude_m=ground_altitude_m)
+
+
+def test_free_fall_through_the_ground_is_a_crash_and_freezes_the_state():
+    sim = _falling(ground_altitude_m=90.0)
+    steps = 0
+    while not sim.crashed and steps < 500:
+        sim.step(np.zeros(4), DT_S)
+        steps += 1
+    assert sim.crashed
+    # 10 m of fall against the linear drag c = k_z / m: z(t) = (g / c) (t - (1 - exp(-c t)) / c)
+    g, c = PARAMS.gravity_mps2, PARAMS.linear_drag_n_per_mps[2] / PARAMS.mass_kg
+    t = np.linspace(0.0, 3.0, 300001)
+    t_hit = t[np.argmax((g / c) * (t - (1.0 - np.exp(-c * t)) / c) >= 10.0)]
+    assert sim.crash_time_s == pytest.approx(t_hit, abs=DT_S)
+    frozen = sim.state
+    assert -frozen[2] < 90.0 and -frozen[2] > 89.0  # where it went through, not further
+    for _ in range(10):
+        np.testing.assert_array_equal(sim.step(np.ones(4), DT_S), frozen)
+    assert sim.time_s == pytest.approx((steps + 10) * DT_S)
+
+
+def test_without_ground_the_fall_goes_on():
+    sim = _falling(ground_altitude_m=None)
+    for _ in range(100):
+        sim.step(np.zeros(4), DT_S)
+    assert not sim.crashed and -sim.state[2] < 90.0
+
+
+def test_reset_clears_the_crash():
+    sim = _falling(ground_altitude_m=99.9)
+    for _ in range(20):
+        sim.step(np.zeros(4), DT_S)
+    assert sim.crashed
+    sim.reset(sim.state + np.array([0, 0, -50.0] + [0.0] * 9))
+    assert not sim.crashed and sim.crash_time_s is None
+
+
+def test_ground_must_be_finite():
+    with pytest.raises(ValueError):
+        QuadSim(PARAMS, ground_altitude_m=float("nan"))
+
+
+class _Run:
+    def __init__(self, statuses):
+        self.statuses = statuses
+
+
+def test_report_verdict_is_the_first_crashed_status():
+    ok = {"crashed": False, "sim_time_s": 1.0}
+    crash = {"crashed": True, "crash_after_s": 3.2, "ground_altitude_m": 50.0, "sim_time_s": 3.5}
+    assert crash_verdict(_Run({"quad_sim": [ok, ok]})) == {"crashed": False}
+    assert crash_verdict(_Run({})) == {"crashed": False}
+    verdict = crash_verdict(_Run({"quad_sim": [ok, crash, dict(crash, sim_time_s=4.0)]}))
+    assert verdict["crashed"] is True
+    assert verdict["crash"] == {"crash_after_s": 3.2, "ground_altitude_m": 50.0, "sim_time_s": 3.5}
+    assert EXIT_CRASH != EXIT_OK
