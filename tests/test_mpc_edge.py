@@ -12,7 +12,6 @@ being flyable again, no fallback plan.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +26,7 @@ from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim, level_state_from_world_velocity
 
+from q2p_mpc_node import references
 from q2p_msgs_py import frames
 
 REPO = Path(__file__).resolve().parents[1]
@@ -71,24 +71,6 @@ def _x8_aileron_pulse(fraction: float, duration_s: float, at_s: float = 5.0, flo
     return SampledTrajectory(np.arange(steps + 1) * x8.dt_s, np.array(states))
 
 
-def _reversal(speed_mps=20.0, turn_s=2.0, at_s=3.0, duration_s=17.0, dt_s=0.01):
-    """Level flight north at speed_mps, then a half circle in turn_s: the velocity reverses by
-    2 speed_mps (40 m/s in 2 s: a centripetal 31 m/s^2, three times what the quad can)."""
-    t = np.arange(0.0, duration_s + 1e-9, dt_s)
-    x = np.zeros((t.size, 12))
-    rate = math.pi / turn_s
-    radius = speed_mps / rate
-    heading = np.clip(t - at_s, 0.0, turn_s) * rate
-    after = t > at_s + turn_s
-    x[:, 0] = np.where(t < at_s, speed_mps * t, speed_mps * at_s + radius * np.sin(heading))
-    x[:, 0] = np.where(after, speed_mps * at_s - speed_mps * (t - at_s - turn_s), x[:, 0])
-    x[:, 1] = np.where(after, 2.0 * radius, radius * (1.0 - np.cos(heading)))
-    x[:, 2] = -200.0
-    x[:, 3] = speed_mps
-    x[:, 8] = (heading + math.pi) % (2.0 * math.pi) - math.pi
-    return SampledTrajectory(t, x)
-
-
 def _assert_held(controller, result, max_alt_err_m, recapture_after_s, recapture_within_s):
     err = np.linalg.norm(result.position_error_m, axis=1)
     assert np.all(np.isfinite(err))
@@ -117,7 +99,7 @@ def test_full_aileron_pulse_is_held_and_recaptured(aileron_run):
 def test_velocity_reversal_of_40_mps_in_2_s_is_held_and_recaptured():
     """Measured: max error 17.1 m, altitude 6.1 m, tilt 65 deg, back under 1 m ~4 s after the turn
     (IPOPT at every step: 18.2 m, 5.4 m, 66 deg, 3.55 s)."""
-    controller, result = _fly(_reversal(), 14.0)
+    controller, result = _fly(references.velocity_reversal(), 14.0)
     _assert_held(controller, result, max_alt_err_m=8.0, recapture_after_s=5.0, recapture_within_s=5.0)
 
 
@@ -131,7 +113,7 @@ def test_thrust_to_weight_1_5_against_a_full_aileron_half_second():
 def test_divergence_check_rejects_a_plan_that_is_not_the_model():
     solver = RtiSolver(make_solver(_sim_config(), PARAMS).ocp)
     ocp = solver.ocp
-    x0 = _engage(_reversal())
+    x0 = _engage(references.velocity_reversal())
     w = ocp.cold_guess(x0)  # the hover rollout: gap-free
     assert solver.diverged(w) == ""
     bad = w.copy()

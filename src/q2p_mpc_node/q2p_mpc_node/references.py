@@ -3,7 +3,8 @@
 `SampledTrajectory` holds states at increasing times and interpolates them (the node uses it to
 resample a received reference to the solve time; the benchmark to slice a recorded X8 flight).
 `straight_line` and `climbing_turn` are kinematic references (constant speed, level body or a
-coordinated turn) used before / besides the X8 model.
+coordinated turn) used before / besides the X8 model; `velocity_reversal` one beyond the quad's
+envelope (the hard turn of issue 11).
 """
 
 from __future__ import annotations
@@ -97,5 +98,31 @@ def climbing_turn(
     x[:, 3] = speed_mps
     x[:, 6] = bank
     x[:, 7] = gamma
+    x[:, YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
+    return SampledTrajectory(t, x)
+
+
+def velocity_reversal(
+    speed_mps: float = 20.0,
+    turn_s: float = 2.0,
+    at_s: float = 3.0,
+    altitude_m: float = 200.0,
+    duration_s: float = 17.0,
+    dt_s: float = 0.01,
+) -> SampledTrajectory:
+    """Level flight north at speed_mps, a half circle to the east in turn_s from at_s, then level
+    flight south: the velocity reverses by 2 speed_mps. At 20 m/s in 2 s the centripetal
+    acceleration is pi * 20 / 2 = 31 m/s^2, three times what a thrust-to-weight-2 quad can make."""
+    t = np.arange(0.0, duration_s + 1e-9, dt_s)
+    x = np.zeros((t.size, 12))
+    rate = np.pi / turn_s
+    radius = speed_mps / rate
+    heading = np.clip(t - at_s, 0.0, turn_s) * rate
+    after = t > at_s + turn_s
+    north = np.where(t < at_s, speed_mps * t, speed_mps * at_s + radius * np.sin(heading))
+    x[:, 0] = np.where(after, speed_mps * at_s - speed_mps * (t - at_s - turn_s), north)
+    x[:, 1] = np.where(after, 2.0 * radius, radius * (1.0 - np.cos(heading)))
+    x[:, 2] = -altitude_m
+    x[:, 3] = speed_mps
     x[:, YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
     return SampledTrajectory(t, x)
