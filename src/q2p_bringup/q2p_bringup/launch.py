@@ -12,7 +12,8 @@ passes the scenario's duration (lock-step) or the wall duration has elapsed (rea
 
 A node that dies ends the run: exit code 1, a message naming it with its last log lines, and the
 bag plus a partial report (no plots, to be quick) still written. SIGINT/SIGTERM stop the run the
-same way with exit code 128 + signal.
+same way with exit code 128 + signal. A platform that hit the simulator's ground (quad_sim's status
+`crashed`) makes the report's verdict a crash and the exit code EXIT_CRASH.
 """
 
 from __future__ import annotations
