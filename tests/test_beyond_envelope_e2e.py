@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from q2p_bringup.report import load_run
 
 from q2p_bringup import launch, metrics
-from q2p_bringup.report import load_run
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
