@@ -13,7 +13,8 @@ the X8 after a full-aileron pulse of 1 s) the steps stop converging: the plan's 
 from < 0.05 to 6-900 within 0.2 s, its Euler angles go past 200 deg, and the QPs still "succeed"
 while the quad flips (measured: scripts/bench_mpc_edge.py). Such a plan is not a solution of the
 model at all, so each accepted iterate is checked (`diverged`: max nonlinear gap above
-DIVERGED_GAP, or a planned roll/pitch beyond the Euler singularity) and, when it fails the check,
+DIVERGED_GAP, a planned roll/pitch beyond the Euler singularity, or the zero-thrust trap of
+STALLED_STEPS free-fall commands in a row) and, when it fails the check,
 the step is re-solved to convergence by IPOPT from the feasible hover rollout of the measured
 state (the same NLP); its optimum becomes the iteration's new warm start. Normal tracking never
 trips the check (max gap <= 0.05 on the bench scenarios), so its cost there is the one gap
@@ -41,6 +42,13 @@ from .solution import MpcSolution, Solver
 DIVERGED_GAP = 1.0
 # Roll or pitch planned beyond this is past the ZYX Euler singularity: no flyable plan goes there.
 DIVERGED_ANGLE_RAD = 0.5 * np.pi
+# Every motor commanded (almost) zero for STALLED_STEPS steps in a row (0.2 s of free fall at 50 Hz)
+# is the iteration's trap, not a plan: at u = 0 the attitude has no first-order effect on the
+# position (force = R(att) T), so no Gauss-Newton step turns the quad back and the fixed point
+# holds while the error grows (measured: 5 s of free fall at 60 deg of tilt after a full-aileron
+# pulse of 1 s, cost x 7000). A legitimate dive that long only costs a converged solve.
+STALLED_THRUST = 0.01
+STALLED_STEPS = 10
 RESCUE = "ipopt_rescue"
 
 _QP_OPTIONS = {
@@ -117,9 +125,13 @@ class RtiSolver(Solver):
         check = ca.Function(
             "t2p_rti_check",
             [w],
-            [ca.mmax(ca.fabs(gaps)), ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)])))],
+            [
+                ca.mmax(ca.fabs(gaps)),
+                ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)]))),
+                ca.mmax(w[ocp.u_index[0].tolist()]),
+            ],
             ["w"],
-            ["max_gap", "max_angle"],
+            ["max_gap", "max_angle", "max_first_thrust"],
         )
         self._check = codegen.maybe_compile(check, cfg) if cfg.codegen else check
         from .ipopt_solver import IpoptSolver
@@ -131,6 +143,7 @@ class RtiSolver(Solver):
 
     def reset(self) -> None:
         self._failures_in_row = 0
+        self._stalled_steps = 0
         self._w = None  # DM: the last accepted solution
         self._lam_x = ca.DM.zeros(self.ocp.nw)
         self._lam_a = ca.DM.zeros(self.ocp.ng)
@@ -140,20 +153,25 @@ class RtiSolver(Solver):
         return self._w is not None
 
     def diverged(self, w) -> str:
-        """Why the iterate w is not a plan of the model ("" when it is one)."""
-        max_gap, max_angle = (float(v) for v in self._check(w))
-        if not (np.isfinite(max_gap) and np.isfinite(max_angle)):
+        """Why the iterate w is not a plan of the model ("" when it is one). Called once per
+        accepted iterate: it counts the steps in a row whose first control is a free fall."""
+        max_gap, max_angle, max_thrust = (float(v) for v in self._check(w))
+        if not (np.isfinite(max_gap) and np.isfinite(max_angle) and np.isfinite(max_thrust)):
             return "non-finite plan"
         if max_gap > DIVERGED_GAP:
             return f"shooting gap {max_gap:.3g} > {DIVERGED_GAP}"
         if max_angle > DIVERGED_ANGLE_RAD:
             return f"planned roll/pitch {np.degrees(max_angle):.0f} deg past the Euler singularity"
+        self._stalled_steps = self._stalled_steps + 1 if max_thrust < STALLED_THRUST else 0
+        if self._stalled_steps >= STALLED_STEPS:
+            return f"every motor below {STALLED_THRUST} for {self._stalled_steps} steps (zero-thrust trap)"
         return ""
 
     def _rescue(self, x0, reference_ned, why: str, start: float) -> MpcSolution:
         """The step re-solved to convergence from the hover rollout of x0 (a feasible guess)."""
         self.rescues += 1
         self.last_divergence = why
+        self._stalled_steps = 0
         self._rescuer.reset()
         solution = self._rescuer.solve(x0, reference_ned)
         if solution.success:
