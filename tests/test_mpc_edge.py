@@ -97,7 +97,7 @@ def test_full_aileron_pulse_is_held_and_recaptured(aileron_run):
 
 
 def test_velocity_reversal_of_40_mps_in_2_s_is_held_and_recaptured():
-    """Measured: max error 17.1 m, altitude 6.1 m, tilt 65 deg, back under 1 m ~4 s after the turn
+    """Measured: max error 17.1 m, altitude 6.2 m, tilt 65 deg, back under 1 m 3.45 s after the turn
     (IPOPT at every step: 18.2 m, 5.4 m, 66 deg, 3.55 s)."""
     controller, result = _fly(references.velocity_reversal(), 14.0)
     _assert_held(controller, result, max_alt_err_m=8.0, recapture_after_s=5.0, recapture_within_s=5.0)

@@ -2,7 +2,8 @@
 # dives at ~15 m/s, faster than a thrust-to-weight-2 quad can follow; the real-time iteration
 # alone flipped the quad and lost it (tilt 164 deg). With its divergence rescue (rti.py), measured
 # in the closed loop without ROS (tests/test_mpc_edge.py): max error 4.6 m, altitude error 3.8 m,
-# tilt <= 73 deg, chatter < 1 % of steps, back under 1 m 4.9 s after the pulse.
+# tilt <= 73 deg, chatter 1.3 % of steps, back under 1 m 4.85 s after the pulse; through the graph
+# (tests/test_beyond_envelope_e2e.py) 3.86 m, 3.14 m, 71.7 deg, 0.4 %, 4.56 s.
 q2p_launch:
   ros__parameters:
     duration_s: 15.0
