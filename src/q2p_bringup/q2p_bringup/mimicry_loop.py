@@ -49,7 +49,7 @@ from q2p_mpc_node.inputs import InputLatch
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
-from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, sim_from_params
+from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_params
 from q2p_target_model.target import Target, engagement_from_platform
 from q2p_target_model.x8 import X8
 
@@ -279,6 +279,7 @@ class MimicryLoop:
         """Fresh cores (the MPC's solver keeps its compiled functions, starts cold), tick 0 next."""
         p_sim, p_target, p_player = self.params["quad_sim"], self.params["target_model"], self.params["scenario_player"]
         self.sim = sim_from_params(self.vehicle, p_sim)
+        place_ground(self.sim, p_sim["ground_below_spawn_m"])
         self.follower = PlanFollower(dynamics.hover_command(self.vehicle), p_sim["command_clip_tolerance"])
         self.controller.reset()
         self.inputs = InputLatch()
@@ -297,6 +298,7 @@ class MimicryLoop:
         self.target_odom: list[tuple[int, np.ndarray]] = [(0, self.target_state)]
         if p_sim["engage_from_target"]:
             self.sim.reset(engage_state_from_target(self.target_state))
+            place_ground(self.sim, p_sim["ground_below_spawn_m"])
 
     @property
     def t_ns(self) -> int:

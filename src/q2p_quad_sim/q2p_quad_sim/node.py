@@ -26,7 +26,7 @@ from q2p_msgs_py import contract, convert, frames
 from . import dynamics, timing
 from .params import QuadParams, vehicle_params
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
-from .sim import DEFAULT_MOTOR_LAG_S, engage_state_from_target, integrate_plan, sim_from_params
+from .sim import DEFAULT_MOTOR_LAG_S, engage_state_from_target, integrate_plan, place_ground, sim_from_params
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
@@ -56,6 +56,13 @@ SIM_PARAMS = [
         "engage_from_target",
         False,
         "spawn at the target's first /q2p/target/odom: same position, heading, world velocity, level",
+    ),
+    Param(
+        "ground_below_spawn_m",
+        150.0,
+        "ground this far below the spawn/engagement altitude; the quad under it is a crash (0: no ground) [m]",
+        0.0,
+        1e5,
     ),
     Param("lockstep", False, "own /clock and step only when the tick's motor command arrived (docs/lockstep.md)"),
     Param("lockstep_timeout_s", 1.0, "bounded wait for a tick's motor command (wall) [s]", 0.001, 600.0),
@@ -93,6 +100,7 @@ class QuadSimNode(Q2pNode):
             self.sim = sim_from_params(self.params, p)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
+        place_ground(self.sim, self.cfg["ground_below_spawn_m"])
         self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.lockstep = bool(p["lockstep"])
@@ -167,6 +175,7 @@ class QuadSimNode(Q2pNode):
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
         self.sim.reset(engage_state_from_target(x_target))
+        place_ground(self.sim, self.cfg["ground_below_spawn_m"])
         first = not self._engaged
         self._engaged = True
         if self.lockstep:
@@ -294,12 +303,19 @@ class QuadSimNode(Q2pNode):
             "holding_last_point": self.follower.holding_last_point(t_ns),
             "past_plan_end_steps": self.follower.past_end_steps,
             "plan_stamp_ns": -1 if self.follower.stamp_ns is None else self.follower.stamp_ns,
+            # The crash verdict the launcher ends a run with (q2p_bringup.report).
+            "crashed": self.sim.crashed,
+            "crash_after_s": -1.0 if self.sim.crash_time_s is None else self.sim.crash_time_s,  # since engagement
+            "ground_altitude_m": float("nan") if self.sim.ground_altitude_m is None else self.sim.ground_altitude_m,
         }
         values.update(self.rejections.as_dict())
         return values
 
     def _counts(self) -> tuple:
-        return (self.loop.deadline_misses, self.late.late_commands, self.rejections.total, self.follower.clipped_commands)
+        return (
+            self.loop.deadline_misses, self.late.late_commands, self.rejections.total,
+            self.follower.clipped_commands, self.sim.crashed,
+        )
 
     def _publish_status_if_counts_changed(self) -> None:
         # A fault counter's change goes out at once (not only on the 0.5 s timer), so the last
@@ -317,6 +333,11 @@ class QuadSimNode(Q2pNode):
         values = self.status_values()
         if level == convert.LEVEL_OK and (values["late_commands"] or self.rejections.total):
             level = convert.LEVEL_WARN
+        if self.sim.crashed and level != convert.LEVEL_ERROR:
+            level = convert.LEVEL_ERROR
+            message = message or (
+                f"crashed: below the ground at {self.sim.ground_altitude_m:.1f} m {self.sim.crash_time_s:.2f} s after engagement"
+            )
         self.status_pub.publish(convert.status_message(NODE_NAME, values, t_ns, level, message))
 
 
