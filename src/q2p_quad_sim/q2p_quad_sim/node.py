@@ -108,6 +108,7 @@ class QuadSimNode(Node):
         self._steady = steady_clock()
         self._startup_wall_s = self._wall_s()
         self._engaged = not p["engage_from_target"]
+        self._carried_stamp_ns: int | None = None  # real time: stamp of the target state carried to
 
         self.odom_pub = self.create_publisher(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
@@ -163,12 +164,13 @@ class QuadSimNode(Node):
         if self._engaged and (self.lockstep or self.commands_received > 0):
             return
         try:
-            x_target, _stamp = convert.state_ned_from_odometry(msg)
+            x_target, stamp_ns = convert.state_ned_from_odometry(msg)
         except MessageRejected as exc:
             self.rejections.reject("target odometry", exc)
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
         self.sim.reset(engage_state_from_target(x_target))
+        self._carried_stamp_ns = stamp_ns
         first = not self._engaged
         self._engaged = True
         if self.lockstep:
@@ -208,6 +210,8 @@ class QuadSimNode(Node):
         if self._target_sub is not None and not self.lockstep:
             self.destroy_subscription(self._target_sub)  # engaged for good: the controller is live
             self._target_sub = None
+        if self.commands_received == 1 and not self.lockstep and self._engaged:
+            self._start_realtime(stamp_ns)
         if self.sim_time_ns is None:
             return
         if self.lockstep:
@@ -252,6 +256,20 @@ class QuadSimNode(Node):
             self._fail(f"no motor command within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
 
     # --- real time ------------------------------------------------------------------------------
+    def _start_realtime(self, command_stamp_ns: int) -> None:
+        """The first command: the held state starts flying from the time it belongs to, the later
+        of the command's stamp (the state it was solved from; a flight-log target starts its replay
+        at this stamp too) and the stamp of the target state it was last carried to (a moving
+        target: that part of the plan is past). The next timer integrates from there to now."""
+        start_ns = int(command_stamp_ns)
+        if self._carried_stamp_ns is not None:
+            start_ns = max(start_ns, self._carried_stamp_ns)
+        self.sim_time_ns = start_ns
+        self.get_logger().info(
+            f"controller live: flying from t = {start_ns * 1e-9:.3f} s (the first command's stamp "
+            f"{int(command_stamp_ns) * 1e-9:.3f} s)"
+        )
+
     def _on_realtime_timer(self) -> None:
         if not self._engaged:
             self._check_startup_timeout()

@@ -8,7 +8,9 @@ Time (docs/lockstep.md): with use_sim_time the node reacts to /clock ticks: step
 the odometry, wait (lockstep_wait_for_policy, bounded by lockstep_timeout_s, a deadline miss when
 exceeded) for the policy command stamped t_k, publish the reference stamped t_k; a repeated tick
 re-sends; until the first tick the initial odometry (stamp 0) goes out every 0.2 s of wall time.
-Without sim time it runs on wall-clock timers. Bad commands (NaN/inf, wrong joints, bad times) are
+Without sim time it runs on wall-clock timers; a flight-log replay is held at its start (its initial
+odometry every 0.2 s, the reference from its time 0 at the control rate) until the controller's first
+/q2p/platform/motor_command, whose stamp is the replay's time 0 (docs/lockstep.md, "Real time"). Bad commands (NaN/inf, wrong joints, bad times) are
 rejected and counted, out-of-bounds values clipped and counted, a command older than
 command_timeout_s makes the X8 fly its trim controls.
 """
@@ -91,6 +93,10 @@ class TargetModelNode(Node):
         self._last_odom = None
         self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
+        # Real time: a replay waits for the controller (sources.py, starts_with_controller).
+        self.start_on_command = not self.lockstep and self.source.starts_with_controller
+        self._motor_sub = None
+        self._engage_timer = None
 
         qos = lambda t: t.qos.to_ros()  # noqa: E731
         self.odom_pub = self.create_publisher(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, qos(contract.TARGET_ODOM))
@@ -116,6 +122,12 @@ class TargetModelNode(Node):
             self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self._on_watchdog, clock=self._steady)
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
         else:
+            if self.start_on_command:
+                self._motor_sub = self.create_subscription(
+                    contract.MOTOR_COMMAND.msg_type, contract.MOTOR_COMMAND.name, self._on_first_motor_command,
+                    qos(contract.MOTOR_COMMAND),
+                )
+                self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_held, clock=self._steady)
             self.create_timer(self.dt_s, self._on_step_timer)
             self.create_timer(1.0 / p["control_rate_hz"], self._on_reference_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
@@ -147,13 +159,15 @@ class TargetModelNode(Node):
         self._engaged(x)
 
     def _engaged(self, x) -> None:
-        if not self.lockstep:  # target time 0 is now, once the X8 is trimmed
-            self.target.engage_ns = self.get_clock().now().nanoseconds
-        self._last_odom = self._odom(x, self.engage_ns)
+        now_ns = self.get_clock().now().nanoseconds
+        if not self.lockstep:  # target time 0 is now, once the X8 is trimmed; a replay's: later
+            self.target.engage_ns = None if self.start_on_command else now_ns
+        self._last_odom = self._odom(x, now_ns if self.engage_ns is None else self.engage_ns)
         self.odom_pub.publish(self._last_odom)
+        held = ", held at its start until the controller's first motor command" if self.engage_ns is None else ""
         self.get_logger().info(
             f"engaged: NED {np.round(x[0:3], 2).tolist()} m, yaw {np.degrees(x[8]):.1f} deg, "
-            f"body velocity {np.round(x[3:6], 2).tolist()} m/s"
+            f"body velocity {np.round(x[3:6], 2).tolist()} m/s{held}"
         )
 
     def _on_platform_odom(self, msg) -> None:
@@ -242,6 +256,37 @@ class TargetModelNode(Node):
             self.odom_pub.publish(self._last_odom)
 
     # --- real time ----------------------------------------------------------------------------
+    def _on_first_motor_command(self, msg) -> None:
+        """The controller is live: the replay's time 0 is this command's stamp, the time of the
+        platform state it was solved from, where the platform (held until now) starts flying it."""
+        if not self.source.engaged or self.engage_ns is not None:
+            return
+        try:
+            stamp_ns, _, _ = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
+        except MessageRejected as exc:
+            self.rejections.reject("motor command", exc)
+            return
+        held_ns = convert.stamp_to_ns(self._last_odom.header.stamp)
+        self.target.engage_ns = max(stamp_ns, held_ns)  # never before the held odometry already published
+        self.destroy_subscription(self._motor_sub)
+        self._motor_sub = None
+        self.destroy_timer(self._engage_timer)
+        self._engage_timer = None
+        # Time 0 on the record: the held state up to the start, the replay's steps after it.
+        self._last_odom = self._odom(self.source.state_ned(), self.engage_ns)
+        self.odom_pub.publish(self._last_odom)
+        self.get_logger().info(
+            f"started at the controller's first motor command: target time 0 = its stamp "
+            f"({(self.get_clock().now().nanoseconds - self.engage_ns) * 1e-6:.1f} ms ago), "
+            f"{(self.engage_ns - held_ns) * 1e-9:.3f} s after engagement"
+        )
+
+    def _republish_held(self) -> None:
+        # The initial odometry, unchanged (same stamp), as in lock-step before the first tick: a
+        # late subscriber (quad_sim engaging from the target) still gets it.
+        if self.engage_ns is None and self._last_odom is not None:
+            self.odom_pub.publish(self._last_odom)
+
     def _on_step_timer(self) -> None:
         if self.source.engaged:
             self._advance(self.get_clock().now().nanoseconds)
@@ -260,6 +305,7 @@ class TargetModelNode(Node):
             "source": self.source.name,
             "mode": "lockstep" if self.lockstep else "realtime",
             "engaged": self.source.engaged,
+            "waiting_for_controller": self.source.engaged and self.engage_ns is None,
             "target_time_s": self.source.time_s if self.source.engaged else 0.0,
             "commands": counters.commands,
             "clipped_commands": counters.clipped_commands,

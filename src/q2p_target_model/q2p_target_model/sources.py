@@ -8,7 +8,12 @@ One small interface, two implementations:
 - JsbsimTarget: the X8 core, flown with the policy's held command (zero-order hold over absolute
   time), the trim controls when that command is older than command_timeout_s.
 - FlightLogTarget: a recorded flight replayed (commands are ignored).
-Times are seconds since engagement.
+Times are seconds since engagement. `starts_with_controller`: a replay is a schedule fixed in
+advance, so its time 0 must be the instant the controller takes the platform over, or the platform
+joins it somewhere in the middle of the flight (on ALFA 2.6 s in: the tightest turn, beyond a level
+quad's reach); in real time the node holds such a source at its start until the first motor command
+(docs/lockstep.md, "Real time"). The JSBSim X8 flies trim from its spawn, the platform carried
+alongside it, and a policy steers it by the commands' own stamps.
 """
 
 from __future__ import annotations
@@ -69,6 +74,7 @@ class _FlownSchedule:
 
 class JsbsimTarget:
     name = "jsbsim"
+    starts_with_controller = False
 
     def __init__(self, dt_s: float, airspeed_mps: float, altitude_asl_m: float,
                  command_timeout_s: float = 0.5, origin_lat_deg: float = 0.0, origin_lon_deg: float = 0.0,
@@ -173,6 +179,7 @@ class JsbsimTarget:
 
 class FlightLogTarget:
     name = "flight_log"
+    starts_with_controller = True
 
     def __init__(self, trajectory: FlightLogTrajectory, dt_s: float):
         self.trajectory = trajectory

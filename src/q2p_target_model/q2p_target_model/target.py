@@ -8,7 +8,8 @@ in-process loop (q2p_bringup.mimicry_loop).
     target.reference(t_ns) -> states (N+1, 12)          # at target.offsets_s after t_k
 
 Node time t_ns (sim time in lock-step) maps to target time (seconds since engagement) through
-engage_ns; an odometry is stamped engage_ns + the step's time rounded to ns.
+engage_ns; an odometry is stamped engage_ns + the step's time rounded to ns. engage_ns None: engaged
+but not started (a real-time replay held at its time 0 until the controller's first command).
 """
 
 from __future__ import annotations
@@ -98,6 +99,8 @@ class Target:
         return self.engage(frames.enu_to_ned_position(position), np.radians(p["initial_heading_deg"]), None, engage_ns)
 
     def target_time_s(self, t_ns: int) -> float:
+        if self.engage_ns is None:  # held at the start
+            return 0.0
         return (t_ns - self.engage_ns) * 1e-9
 
     def set_command(self, stamp_ns: int, offsets_s, values) -> int:
