@@ -189,3 +189,28 @@ def test_sampled_trajectory_interpolates_yaw_across_pi():
     states[:, 8] = [math.pi - 0.1, -math.pi + 0.1]
     mid = references.SampledTrajectory(times, states).at(0.5)
     assert abs(abs(mid[8]) - math.pi) < 1e-9  # through pi, not through 0
+
+
+def test_rti_warm_start_is_unchanged_by_the_odometry_wrapping_yaw_at_pi():
+    """Odometry wraps yaw into [-pi, pi); the warm start is continuous. A heading crossing +-pi
+    (here a quad yawing through south) must give the same plans as the unwrapped state: the model
+    and the cost are 2 pi-periodic in yaw. Without re-branching the measured yaw, the crossing
+    put x_0 2 pi from the guess and the next plans saturated and flipped the quad."""
+    config = MpcConfig(**FAST)
+    continuous, wrapped = (SafeController(make_solver(config, PARAMS)) for _ in range(2))
+    south = references.straight_line(speed_mps=18.0, heading_rad=math.pi, duration_s=5.0)
+    x0 = south.at(0.0).copy()
+    x0[8], x0[11] = math.pi - 0.03, 0.6  # yawing through pi within the first steps
+    sim = QuadSim(PARAMS, x0_ned=x0)
+    crossed = False
+    for k in range(15):
+        x = sim.state
+        x_wrapped = x.copy()
+        x_wrapped[8] = math.atan2(math.sin(x[8]), math.cos(x[8]))
+        crossed |= x[8] > math.pi
+        reference = south.horizon(k * config.dt_s, config.nodes, config.dt_s)
+        a, b = continuous.step(x, reference), wrapped.step(x_wrapped, reference)
+        assert not a.fallback and not b.fallback
+        np.testing.assert_allclose(b.u_plan, a.u_plan, atol=1e-6)
+        sim.step(a.u_plan[0], config.dt_s)
+    assert crossed

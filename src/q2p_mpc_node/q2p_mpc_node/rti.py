@@ -23,6 +23,8 @@ from . import codegen
 from .ocp import U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
+YAW = 8
+
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
     # Mode "balance": "speed" and "speed_abs" save ~0.2 ms but their QPs failed from the 5 m
@@ -101,6 +103,7 @@ class RtiSolver(Solver):
         self._w = None  # DM: the last accepted solution
         self._lam_x = ca.DM.zeros(self.ocp.nw)
         self._lam_a = ca.DM.zeros(self.ocp.ng)
+        self._guess_yaw_rad = 0.0  # yaw of the shifted guess's first state (the last plan's x_1)
 
     @property
     def warm(self) -> bool:
@@ -109,8 +112,7 @@ class RtiSolver(Solver):
     def solve(self, x0_ned, reference_ned) -> MpcSolution:
         ocp, cfg = self.ocp, self.ocp.config
         start = time.perf_counter()
-        x0 = np.asarray(x0_ned, dtype=float).ravel()
-        p = ca.DM(ocp.parameters(x0, reference_ned))
+        x0 = np.array(x0_ned, dtype=float).ravel()  # a copy: its yaw may be re-branched below
         iterations = cfg.rti_iterations
         if self._w is None:
             # A cold start has no previous solution to stay close to: converge it (SQP) once, so
@@ -119,6 +121,15 @@ class RtiSolver(Solver):
             w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
         else:
             w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
+            # Odometry wraps yaw into [-pi, pi); the guess is continuous. Where the heading crosses
+            # +-pi the fixed x_0 would sit 2 pi from the guess, and the Gauss-Newton step would try to
+            # turn the quad once around in one interval (it flipped the quad 25 s into a real-time
+            # real_flight run). The model and the wrapped cost are 2 pi-periodic in yaw: x0's yaw is
+            # taken on the guess's branch, exactly the same problem.
+            x0[YAW] = self._guess_yaw_rad + np.arctan2(
+                np.sin(x0[YAW] - self._guess_yaw_rad), np.cos(x0[YAW] - self._guess_yaw_rad)
+            )
+        p = ca.DM(ocp.parameters(x0, reference_ned))
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for _ in range(iterations):
@@ -148,6 +159,7 @@ class RtiSolver(Solver):
         x_plan, u_plan = ocp.unpack(w_np)
         if success:
             self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
+            self._guess_yaw_rad = float(x_plan[1, YAW])
             self._failures_in_row = 0
         elif self._w is not None and self._failures_in_row == 0:
             # One failed QP: keep the shifted previous solution (so the next shift stays aligned
