@@ -91,6 +91,10 @@ class MpcNode(Node):
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
+        # Real time: the cold start (a converged SQP, tens of ms) runs once on the first inputs and is
+        # not published; the first command comes from a warm solve of an odometry stamped after it.
+        self.cold_start_ms = float("nan")
+        self._fresh_after_ns: int | None = None
 
         def pub(topic):
             return self.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
@@ -189,11 +193,26 @@ class MpcNode(Node):
         if self.inputs.waiting_reason(now_ns, self.timeout_ns):
             return  # the status timer says why
         odom_ns = self.inputs.odometry_held.stamp_ns
-        if not self.schedule.due(odom_ns):
+        if self._fresh_after_ns is None:
+            self._cold_start(odom_ns)
+            return
+        if odom_ns < self._fresh_after_ns or not self.schedule.due(odom_ns):
             return
         self.schedule.solved(odom_ns)
         self.state_age_ms = 1e-6 * (now_ns - odom_ns)
         self._solve_and_publish(odom_ns)
+
+    def _cold_start(self, odom_ns: int) -> None:
+        """Converges the first problem without publishing it. Published, its command would be as
+        old as the cold solve (50-200 ms) when it lands, and the platform and a flight-log target
+        start at its stamp (docs/lockstep.md, "Real time"): the odometry the platform sent in
+        between, still held, would then be false, and the next solve, from it, saturated the
+        motors. The odometry queued meanwhile is passed over: the first command is ~2 ms old."""
+        cfg = self.config
+        started = time.perf_counter()
+        self.controller.step(self.inputs.state_ned, self.inputs.horizon_at(odom_ns, cfg.nodes, cfg.dt_s))
+        self.cold_start_ms = 1e3 * (time.perf_counter() - started)
+        self._fresh_after_ns = self._now_ns()
 
     def _solve_and_publish(self, t_ns: int) -> None:
         solution = solve_at(self.controller, self.inputs, t_ns)
@@ -246,7 +265,7 @@ class MpcNode(Node):
         if not self.lockstep:
             values.update(
                 state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
-                odometry_skipped=self.odometry_skipped,
+                odometry_skipped=self.odometry_skipped, cold_start_ms=self.cold_start_ms,
             )
         if solution is not None:
             u = solution.u_plan
