@@ -303,6 +303,40 @@ def test_realtime_platform_is_carried_with_the_target_until_the_first_command(ro
     assert x[0] > second[0] + 10.0, x[0:3]
 
 
+def test_realtime_platform_held_at_a_still_target_flies_from_the_first_commands_stamp(ros_env):
+    """A held target (a flight-log replay waiting for the controller, its odometry re-sent with its
+    engagement stamp) starts at the first motor command's stamp; the platform, held at it, must fly
+    from that stamp too, not from when the command arrived (docs/lockstep.md, "Real time")."""
+    start = np.zeros(12)
+    start[0:3], start[3] = [10.0, 0.0, -100.0], 18.0
+    with _node(ros_env, engage_from_target=True, linear_drag_n_per_mps=[0.0, 0.0, 0.0]) as node, \
+            Probe("quad_probe_held") as probe:
+        probe.listen(contract.PLATFORM_ODOM)
+        pub = probe.publisher(contract.TARGET_ODOM)
+        held = convert.odometry_from_state_ned(start, probe.node.get_clock().now().nanoseconds, contract.TARGET_BODY_FRAME)
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and not probe.received(contract.PLATFORM_ODOM):
+            pub.publish(held)
+            time.sleep(0.1)
+        assert probe.received(contract.PLATFORM_ODOM), node.output()[-2000:]
+        # A command stamped 300 ms ago (its state: the held one): 5.4 m of flight already due.
+        sent_ns = probe.node.get_clock().now().nanoseconds
+        stamp_ns = sent_ns - 300_000_000
+        probe.publisher(contract.MOTOR_COMMAND).publish(_command(stamp_ns, [0.0], [HOVER]))
+        time.sleep(0.5)
+        assert node.alive(), node.output()[-2000:]
+    odometry = [convert.state_ned_from_odometry(m) for m in probe.received(contract.PLATFORM_ODOM)]
+    # Held (exactly the start) until the command arrived, then flying.
+    moved = [abs(x[0] - start[0]) > 1e-9 for x, _ in odometry]
+    first = moved.index(True)
+    assert all(moved[first:]) and first > 0
+    assert convert.stamp_to_ns(probe.received(contract.PLATFORM_ODOM)[first].header.stamp) > sent_ns
+    for x, t_ns in odometry[first:]:
+        # Level at hover thrust without drag: 18 m/s north from the stamp on.
+        assert x[0] - start[0] == pytest.approx(18.0 * (t_ns - stamp_ns) * 1e-9, abs=0.05), (x[0], t_ns - stamp_ns)
+    assert "controller live: flying from" in node.output()
+
+
 def test_bad_parameter_exits_naming_it(ros_env):
     node = _node(ros_env, integrator="euler")
     node.proc.wait(20.0)

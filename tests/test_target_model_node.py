@@ -307,3 +307,58 @@ def test_scenario_player_publishes_its_schedule_window_per_tick(ros_env, tmp_pat
         np.testing.assert_allclose(offsets, expected_offsets, atol=1e-9)
         np.testing.assert_allclose(values, expected_values, atol=1e-12)
     assert len(convert.joint_trajectory_to_controls(got[20_000_000], contract.X8_CONTROL_JOINTS)[1]) == 4  # 0, 0.48, 0.88, 1.0
+
+
+def test_flight_log_in_real_time_is_held_until_the_first_motor_command(ros_env, alfa_dir):
+    """Real time: the replay must not run before the controller does (it would leave the platform
+    to join it mid-flight). Held at its start (the same odometry re-sent, references from time 0)
+    until the first motor command, whose stamp is then the replay's time 0."""
+    params = {
+        "source": "flight_log", "flight_log_path": str(alfa_dir), "flight_log_format": "alfa",
+        "flight_log_end_s": 116.0, "initial_position_enu_m": [10.0, 20.0, 30.0],
+    }
+    with Probe() as probe:
+        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+            probe.listen(topic)
+        motor_pub = probe.publisher(contract.MOTOR_COMMAND)
+        with NodeProcess("target_model_node", ros_env, params) as target:
+            try:
+                probe.wait_for(contract.TARGET_REFERENCE, 10, timeout_s=30.0)
+                time.sleep(1.0)
+                held = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["waiting_for_controller"])
+                n_held_refs = len(probe.received(contract.TARGET_REFERENCE))
+                sent_ns = probe.node.get_clock().now().nanoseconds
+                stamp_ns = sent_ns - 100_000_000  # the odometry the first plan was solved from
+                motor_pub.publish(convert.controls_to_joint_trajectory(
+                    [0.0, 0.05], np.full((2, 4), 0.5), contract.MOTOR_JOINTS, stamp_ns))
+                started = _wait_status(probe, contract.TARGET_STATUS, lambda s: not s["waiting_for_controller"])
+                time.sleep(0.5)
+            finally:
+                print(target.output()[-3000:])
+            assert target.alive()
+            assert "started at the controller's first motor command" in target.output()
+    assert held["target_time_s"] == 0.0 and started["target_time_s"] > 0.0
+    odoms = [convert.state_ned_from_odometry(m) for m in probe.received(contract.TARGET_ODOM)]
+    start_ned = frames.enu_to_ned_position([10.0, 20.0, 30.0])
+    before = [(x, t) for x, t in odoms if t < stamp_ns]
+    assert len(before) >= 3 and len({t for _, t in before}) == 1  # the initial odometry, re-sent
+    for x, _ in before:
+        np.testing.assert_allclose(x[0:3], start_ned, atol=1e-6)
+    at_zero = [x for x, t in odoms if t == stamp_ns]
+    assert at_zero
+    np.testing.assert_allclose(at_zero[0][0:3], start_ned, atol=1e-6)
+    after = sorted((t, x) for x, t in odoms if t > stamp_ns)
+    # 120 Hz steps from the command's stamp on, at the log's ~18 m/s.
+    assert after[0][0] == stamp_ns + 8_333_333
+    t_last, x_last = after[-1]
+    speed = np.linalg.norm(x_last[0:3] - start_ned) / ((t_last - stamp_ns) * 1e-9)
+    assert 12.0 < speed < 25.0
+    # References while held: the flight from its time 0 (stamped with the node's clock) ...
+    refs = probe.received(contract.TARGET_REFERENCE)
+    _, _, held_states = convert.multidof_trajectory_to_states(refs[n_held_refs - 1])
+    np.testing.assert_allclose(held_states[0, 0:3], start_ned, atol=1e-6)
+    # ... then from where the replay is at the reference's stamp.
+    ref = refs[-1]
+    _, _, states = convert.multidof_trajectory_to_states(ref)
+    assert np.linalg.norm(states[0, 0:3] - start_ned) / ((convert.stamp_to_ns(ref.header.stamp) - stamp_ns) * 1e-9) \
+        == pytest.approx(speed, rel=0.2)
