@@ -91,10 +91,11 @@ class MpcNode(Node):
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
-        # Real time: the cold start (a converged SQP, tens of ms) runs once on the first inputs and is
-        # not published; the first command comes from a warm solve of an odometry stamped after it.
+        # Real time, RTI: the cold start (a converged SQP, ~30 one-QP steps) runs once on the first
+        # inputs and is not published; the first command comes from a warm solve of an odometry
+        # stamped after it. (IPOPT's and SLSQP's first solve costs what every solve does.)
         self.cold_start_ms = float("nan")
-        self._fresh_after_ns: int | None = None
+        self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
 
         def pub(topic):
             return self.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
