@@ -209,9 +209,8 @@ class MpcNode(Node):
         start at its stamp (docs/lockstep.md, "Real time"): the odometry the platform sent in
         between, still held, would then be false, and the next solve, from it, saturated the
         motors. The odometry queued meanwhile is passed over: the first command is ~2 ms old."""
-        cfg = self.config
         started = time.perf_counter()
-        self.controller.step(self.inputs.state_ned, self.inputs.horizon_at(odom_ns, cfg.nodes, cfg.dt_s))
+        solve_at(self.controller, self.inputs, odom_ns)
         self.cold_start_ms = 1e3 * (time.perf_counter() - started)
         self._fresh_after_ns = self._now_ns()
 
