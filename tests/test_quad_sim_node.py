@@ -310,7 +310,7 @@ def test_realtime_platform_held_at_a_still_target_flies_from_the_first_commands_
     start = np.zeros(12)
     start[0:3], start[3] = [10.0, 0.0, -100.0], 18.0
     with _node(ros_env, engage_from_target=True, linear_drag_n_per_mps=[0.0, 0.0, 0.0]) as node, \
-            Probe("quad_probe_held") as probe:
+            Probe("quad_probe_held", env=ros_env) as probe:
         probe.listen(contract.PLATFORM_ODOM)
         pub = probe.publisher(contract.TARGET_ODOM)
         held = convert.odometry_from_state_ned(start, probe.node.get_clock().now().nanoseconds, contract.TARGET_BODY_FRAME)

@@ -317,7 +317,7 @@ def test_flight_log_in_real_time_is_held_until_the_first_motor_command(ros_env, 
         "source": "flight_log", "flight_log_path": str(alfa_dir), "flight_log_format": "alfa",
         "flight_log_end_s": 116.0, "initial_position_enu_m": [10.0, 20.0, 30.0],
     }
-    with Probe() as probe:
+    with Probe(env=ros_env) as probe:
         for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         motor_pub = probe.publisher(contract.MOTOR_COMMAND)
