@@ -117,13 +117,18 @@ class Probe:
         while not self._stop and self._context.ok():
             self._executor.spin_once(timeout_sec=0.05)
 
-    def listen(self, topic) -> None:
+    def listen(self, topic, depth: int | None = None) -> None:
+        """Records every message of topic. depth: a deeper queue than the contract's, for a test
+        that must see each message of a burst (KEEP_LAST drops the oldest of a burst it can't hold)."""
         def callback(msg, name=topic.name):
             with self._lock:
                 self.messages[name].append(msg)
                 self.receive_times[name].append(time.monotonic())
 
-        self.node.create_subscription(topic.msg_type, topic.name, callback, topic.qos.to_ros())
+        qos = topic.qos.to_ros()
+        if depth is not None:
+            qos.depth = int(depth)
+        self.node.create_subscription(topic.msg_type, topic.name, callback, qos)
 
     def publisher(self, topic):
         return self.node.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
