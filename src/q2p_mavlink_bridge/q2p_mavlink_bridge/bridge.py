@@ -39,6 +39,16 @@ its odometry (reference read there, output stamped with it) or predict the state
 `retime_plans` the bridge finds the published state equal to the plan's first state and reads the
 plan from that state's stamp: it halves the pitch swings at 20-40 ms but not the error, and makes
 the loop diverge at 60 ms staleness with an 18 Hz MPC, so it is off by default.
+
+State stamps. With `stamp_source: autopilot` (the default) a state is stamped with the time the
+autopilot sampled it, mapped to the bridge's clock (telemetry.py, AutopilotClock): the receive stamp
+the caller gives minus how late the message was read beyond the smallest delay seen. A reader
+thread starved for 100 ms that then reads a burst publishes the burst's states with the times they
+were sampled at; stamped at the receive time (`stamp_source: receive`) they would all carry the
+time of the late read, and anything that compares them with a moving reference at their stamps (the
+MPC, the report's tracking error) would see an error of speed x lateness (1.8 m at 18 m/s and
+100 ms) that the vehicle never had (tests/test_mavlink_time.py). Published stamps never go back
+(a regression under `clock_reboot_s` is held at the last stamp and counted).
 """
 
 from __future__ import annotations
@@ -55,7 +65,7 @@ from . import offboard as hs
 from . import px4_modes as modes
 from .failsafe import HOVER, MIMIC, MODE, Decision, Failsafe, FailsafeConfig, finite_or_none
 from .mavlink_io import mavlink
-from .telemetry import TelemetryAssembler
+from .telemetry import NS_PER_S, AutopilotClock, TelemetryAssembler
 from .thrust_map import ThrustMap
 
 # SET_ATTITUDE_TARGET type masks, from the dialect's ATTITUDE_TARGET_TYPEMASK_* bits.
@@ -70,6 +80,7 @@ REQUESTED_STREAMS = (
     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
 )
+STAMP_SOURCES = ("autopilot", "receive")
 INTERVAL_RETRY_S = 2.0
 INTERVAL_ATTEMPTS = 3
 
@@ -85,9 +96,16 @@ class BridgeConfig:
     attitude_gain_per_s: float = 0.0  # rate correction towards the plan's attitude, see the module doc
     retime_plans: bool = False  # index a plan from the time of the state it starts at (module doc)
     max_rate_radps: float = 3.5
+    stamp_source: str = "autopilot"  # state stamps: the autopilot's sample time or the receive time
+    clock_window_s: float = 2.0  # the clock offset is the minimum over this much autopilot time
+    clock_reboot_s: float = 0.5  # the autopilot's clock going back by more: it rebooted
     thrust_map: ThrustMap = field(default_factory=ThrustMap)
     handshake: hs.HandshakeConfig = field(default_factory=hs.HandshakeConfig)
     failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+
+    def __post_init__(self):
+        if self.stamp_source not in STAMP_SOURCES:
+            raise ValueError(f"stamp_source must be one of {STAMP_SOURCES}, not {self.stamp_source!r}")
 
 
 @dataclass
@@ -127,6 +145,9 @@ class BridgeCounters:
     heartbeat_losses: int = 0
     autopilot_heartbeats: int = 0
     states: int = 0
+    last_lateness_ms: float = 0.0  # how late the last state was read, beyond the smallest delay
+    max_lateness_ms: float = 0.0
+    stamps_held: int = 0  # states whose stamp would have gone back, published at the last one
 
 
 def check_motor_values(values: np.ndarray) -> None:
@@ -141,6 +162,8 @@ class BridgeCore:
         self.handshake = hs.OffboardHandshake(config.handshake)
         self.failsafe = Failsafe(config.failsafe)
         self.telemetry = TelemetryAssembler()
+        self.clock = AutopilotClock(config.clock_window_s, config.clock_reboot_s)
+        self.last_state_stamp_ns: int | None = None  # the stamp of last_state_ned, to publish it with
         self.counters = BridgeCounters()
         self.decision = Decision(MIMIC)
         self.last_state_ned: np.ndarray | None = None
@@ -183,11 +206,16 @@ class BridgeCore:
         return None
 
     def on_message(self, msg, now_s: float, stamp_ns: int | None = None) -> np.ndarray | None:
-        """One autopilot message; returns a fresh 12-state when telemetry completes one (to be
-        published with `stamp_ns`, which the bridge remembers to re-time plans).
-        Raises MessageRejected for telemetry that must not be used."""
+        """One autopilot message received at `now_s` (the steady clock of the ages), `stamp_ns` on
+        the clock of the published stamps; returns a fresh 12-state when telemetry completes one,
+        to be published with `last_state_stamp_ns` (remembered to re-time plans; see the module
+        doc, "State stamps"). Raises MessageRejected for telemetry that must not be used."""
         if msg.get_srcSystem() != self.config.target_system:
             return None
+        receive_ns = int(round(now_s * NS_PER_S))
+        sampled_ns = None
+        if msg.get_srcComponent() == self.config.target_component:
+            sampled_ns = self.clock.update(msg, receive_ns)
         kind = msg.get_type()
         if kind == "HEARTBEAT":
             if msg.get_srcComponent() == self.config.target_component:
@@ -206,8 +234,22 @@ class BridgeCore:
             self.last_state_ned = x
             self.counters.states += 1
             if stamp_ns is not None:
-                self._history.append((int(stamp_ns), x))
+                stamp = self._state_stamp(int(stamp_ns), receive_ns, sampled_ns)
+                self.last_state_stamp_ns = stamp
+                self._history.append((stamp, x))
         return x
+
+    def _state_stamp(self, stamp_ns: int, receive_ns: int, sampled_ns: int | None) -> int:
+        c, n = self.config, self.counters
+        late_ns = 0 if sampled_ns is None or c.stamp_source == "receive" else receive_ns - sampled_ns
+        n.last_lateness_ms = late_ns * 1e-6
+        n.max_lateness_ms = max(n.max_lateness_ms, n.last_lateness_ms)
+        stamp = stamp_ns - late_ns
+        last = self.last_state_stamp_ns
+        if last is not None and last - c.clock_reboot_s * NS_PER_S < stamp < last:
+            n.stamps_held += 1  # a better offset found: stamps do not go back (a clock jump may)
+            stamp = last
+        return stamp
 
     # --- the clock ------------------------------------------------------------------------------
     def mpc_command_age_s(self, now_s: float) -> float:
@@ -372,4 +414,9 @@ class BridgeCore:
             "last_plan_retime_ms": round(self.counters.last_retime_ms, 2),
             "telemetry_source": self.telemetry.source,
             "states": self.counters.states,
+            "stamp_source": self.config.stamp_source,
+            "telemetry_lateness_ms": round(self.counters.last_lateness_ms, 2),
+            "telemetry_lateness_max_ms": round(self.counters.max_lateness_ms, 2),
+            "stamps_held": self.counters.stamps_held,
+            "autopilot_clock_resets": self.clock.resets,
         }

@@ -20,7 +20,7 @@ from q2p_quad_sim.params import QuadParams, vehicle_params
 from q2p_msgs_py import contract, convert
 
 from . import offboard as hs
-from .bridge import BridgeConfig, BridgeCore
+from .bridge import STAMP_SOURCES, BridgeConfig, BridgeCore
 from .failsafe import FailsafeConfig
 from .mavlink_io import ConnectionStringError, MavlinkLink, open_transport
 from .px4_modes import FAILSAFE_MODES
@@ -74,6 +74,10 @@ PARAMS = [
     Param("attitude_gain_per_s", 0.0, "rate correction towards the plan's attitude [1/s]; 0 = pure rates",
           0.0, 20.0),
     Param("max_rate_radps", 3.5, "body-rate setpoints are clipped to +- this [rad/s]", 0.1, 20.0),
+    Param("stamp_source", "autopilot", "odometry stamps: the autopilot's sample time mapped to this clock, "
+          "or the receive time (bridge.py, 'State stamps')", choices=STAMP_SOURCES),
+    Param("clock_window_s", 2.0, "the autopilot clock offset is the minimum delay over this window [s]",
+          0.1, 60.0),
 ] + vehicle_params()  # the MPC's model: its hover fraction anchors the thrust map
 
 
@@ -86,6 +90,7 @@ def config_from_values(v: dict) -> BridgeConfig:
             telemetry_rate_hz=v["telemetry_rate_hz"], rate_lookahead_s=v["rate_lookahead_s"],
             max_rate_radps=v["max_rate_radps"], retime_plans=v["retime_plans"],
             attitude_gain_per_s=v["attitude_gain_per_s"],
+            stamp_source=v["stamp_source"], clock_window_s=v["clock_window_s"],
             thrust_map=ThrustMap(quad.hover_fraction, v["px4_hover_thrust"], v["thrust_map"],
                                  v["thrust_min"], v["thrust_max"]),
             handshake=hs.HandshakeConfig(v["stream_before_offboard_s"], v["allow_arm"],
@@ -172,7 +177,6 @@ class MavlinkBridgeNode(Q2pNode):
                 self._poll()
 
     def _poll(self) -> None:
-        now_s = time.monotonic()
         states = []
         with self._lock:
             try:
@@ -180,15 +184,18 @@ class MavlinkBridgeNode(Q2pNode):
             except Exception as exc:  # noqa: BLE001 - a link error must not stop the bridge
                 self.rejections.reject("mavlink", MessageRejected("link", "transport", str(exc)))
                 return
+            # One receive time per read, taken after it: every message read was in by then (an
+            # earlier time could make a delay negative and the autopilot clock offset too small).
+            now_s = time.monotonic()
+            stamp_ns = self.get_clock().now().nanoseconds
             for m in msgs:
-                stamp_ns = self.get_clock().now().nanoseconds
                 try:
                     x = self.core.on_message(m, now_s, stamp_ns)
                 except MessageRejected as exc:
                     self.rejections.reject(f"MAVLink {m.get_type()}", exc)
                     continue
                 if x is not None:
-                    states.append((x, stamp_ns))
+                    states.append((x, self.core.last_state_stamp_ns))
         for x, stamp_ns in states:
             self.odom_pub.publish(convert.odometry_from_state_ned(x, stamp_ns))
 

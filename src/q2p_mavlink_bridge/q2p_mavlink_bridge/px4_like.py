@@ -13,7 +13,34 @@ does for what the bridge uses, and no more:
   (rates ignored); normalized thrust t in [0, 1] gives total thrust t * 4 * T_max (PX4 with
   THR_MDL_FAC = 0 and a linear motor: hover thrust = QuadParams.hover_fraction);
 - rate loop, mixer and position hold of px4_control.py on the q2p_quad_sim dynamics (RK4);
-- ODOMETRY (LOCAL_NED / BODY_FRD, as PX4 sends it), ATTITUDE_QUATERNION, LOCAL_POSITION_NED streamed.
+- TIMESYNC answered as PX4 does (mavlink_timesync.cpp): a request (tc1 = 0) gets tc1 = the
+  vehicle's boot time in ns, ts1 echoed;
+- the streams PX4 sends on an onboard link by default (`mavlink start -m onboard`, what PX4 SITL runs
+  on udp 14540 for the companion), at PX4's default onboard rates, as far as this vehicle has the
+  data (below). Source: PX4-Autopilot src/modules/mavlink/mavlink_main.cpp, `streams_mode_onboard[]`
+  (used by `configure_streams_to_default` for MAVLINK_MODE_ONBOARD), commit 002d0ab4fd6a:
+
+  | message             | Hz  | here                                                              |
+  | ------------------- | --- | ----------------------------------------------------------------- |
+  | HEARTBEAT           | 1   | always (Mavlink::task_main), not in the table                     |
+  | TIMESYNC            | 10  | a request: tc1 = 0, ts1 = boot time [ns] at sending               |
+  | ATTITUDE            | 100 | Euler NED->FRD + body rates (what ground stations read attitude from) |
+  | ATTITUDE_QUATERNION | 50  | the same as a quaternion                                          |
+  | LOCAL_POSITION_NED  | 30  | position, world velocity                                          |
+  | ODOMETRY            | 30  | LOCAL_NED / BODY_FRD, NaN covariances (`stream_odometry`)         |
+  | GLOBAL_POSITION_INT | 50  | the local position about `origin_*` (PX4's map projection)        |
+  | ALTITUDE            | 10  | AMSL, local, relative to home (the origin), clearance to the ground |
+  | ATTITUDE_TARGET     | 10  | the attitude / rate / thrust setpoint the controller is flying    |
+  | EXTENDED_SYS_STATE  | 5   | multicopter, on the ground or in the air                          |
+  | SYS_STATUS          | 5   | sensors present and healthy, no battery (unknown values)          |
+  | SYSTEM_TIME         | 1   | Unix time of the vehicle's start + its clock, boot time           |
+
+  PX4's other onboard streams (HIGHRES_IMU, GPS_RAW_INT, ESC_*, BATTERY_STATUS, ESTIMATOR_STATUS,
+  ...) describe hardware this vehicle does not simulate and are not sent. `telemetry_rate_hz` > 0
+  sets ODOMETRY, ATTITUDE_QUATERNION and LOCAL_POSITION_NED to that rate instead (the bridge asks
+  for 50 Hz with MAV_CMD_SET_MESSAGE_INTERVAL anyway, which PX4 and this vehicle accept).
+  Every message's time (time_boot_ms, time_usec) is the vehicle's own clock since it started: the
+  time the state it carries was integrated to (PX4's timestamp_sample), TIMESYNC the sending time.
 Disarmed, the vehicle stands still where it is (as on a stand or on the ground): the rehearsal
 starts it at `initial_position_ned` and the bridge arms it there.
 
@@ -43,12 +70,50 @@ from .px4_control import Mixer, PositionHold, RateController, attitude_rate_setp
 
 # SET_ATTITUDE_TARGET: this bit set = body rates + thrust, clear = attitude + thrust (the dialect's).
 TYPE_MASK_ATTITUDE_IGNORE = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
-STREAMED_IDS = (
-    mavlink.MAVLINK_MSG_ID_ODOMETRY,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
-)
+# PX4's default onboard-link rates [Hz] for what this vehicle sends (the module doc's table).
+ONBOARD_STREAM_RATES_HZ = {
+    "TIMESYNC": 10.0,
+    "ATTITUDE": 100.0,
+    "ATTITUDE_QUATERNION": 50.0,
+    "LOCAL_POSITION_NED": 30.0,
+    "ODOMETRY": 30.0,
+    "GLOBAL_POSITION_INT": 50.0,
+    "ALTITUDE": 10.0,
+    "ATTITUDE_TARGET": 10.0,
+    "EXTENDED_SYS_STATE": 5.0,
+    "SYS_STATUS": 5.0,
+    "SYSTEM_TIME": 1.0,
+}
+STREAM_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in ONBOARD_STREAM_RATES_HZ}
+STREAMED_IDS = tuple(STREAM_IDS.values())
+# The streams `telemetry_rate_hz` overrides: the bridge's state comes from them.
+STATE_STREAMS = ("ODOMETRY", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED")
 LAND_SINK_RATE_MPS = 0.7  # PX4's MPC_LAND_SPEED default
+EARTH_RADIUS_M = 6371000.0  # PX4's CONSTANTS_RADIUS_OF_EARTH (its map projection)
+# SYS_STATUS: what PX4 reports present, enabled and healthy on a flying multicopter with GPS.
+SENSORS = (
+    mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO | mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG | mavlink.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink.MAV_SYS_STATUS_SENSOR_GPS | mavlink.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mavlink.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mavlink.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL | mavlink.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+    | mavlink.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+)
+
+
+def ned_to_global(p_ned, origin_lat_deg: float, origin_lon_deg: float, origin_alt_m: float):
+    """(lat deg, lon deg, alt m AMSL) of a local NED position: PX4's MapProjection::reproject
+    (azimuthal equidistant about the origin, spherical earth)."""
+    lat0, lon0 = np.radians(origin_lat_deg), np.radians(origin_lon_deg)
+    x_rad, y_rad = p_ned[0] / EARTH_RADIUS_M, p_ned[1] / EARTH_RADIUS_M
+    c = float(np.hypot(x_rad, y_rad))
+    if c == 0.0:
+        lat, lon = lat0, lon0
+    else:
+        sin_c, cos_c = np.sin(c), np.cos(c)
+        lat = np.arcsin(cos_c * np.sin(lat0) + x_rad * sin_c * np.cos(lat0) / c)
+        lon = lon0 + np.arctan2(y_rad * sin_c, c * np.cos(lat0) * cos_c - x_rad * np.sin(lat0) * sin_c)
+    return float(np.degrees(lat)), float(np.degrees(lon)), origin_alt_m - float(p_ned[2])
 
 
 @dataclass
@@ -60,7 +125,8 @@ class Px4LikeConfig:
     # 250 Hz, PX4's default rate-loop rate on most boards
     sim_dt_s: float = param_field(0.004, "physics and rate-loop step [s]", 0.0005, 0.05)
     telemetry_rate_hz: float = param_field(
-        50.0, "default ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED rate [Hz]", 1.0, 500.0
+        0.0, "ODOMETRY/ATTITUDE_QUATERNION/LOCAL_POSITION_NED rate [Hz]; 0 = PX4's onboard defaults "
+        "(30/50/30, px4_like.py)", 0.0, 500.0
     )
     # False rehearses the LOCAL_POSITION_NED + attitude path
     stream_odometry: bool = param_field(
@@ -93,6 +159,12 @@ class Px4LikeConfig:
     start_armed: bool = param_field(False, "start armed (else disarmed, standing still where it is)")
     initial_mode: str = param_field("hold", "mode at start", choices=tuple(modes.FAILSAFE_MODES))
     ground_down_m: float = 0.0  # the ground, NED down; below it the vehicle cannot go
+    # Where local (0, 0, 0) is on the earth, and home: PX4 SITL's default home (PX4_HOME_LAT/LON/ALT).
+    origin_lat_deg: float = param_field(47.397742, "latitude of the local origin and home [deg]", -90.0, 90.0)
+    origin_lon_deg: float = param_field(8.545594, "longitude of the local origin and home [deg]", -180.0, 180.0)
+    origin_alt_m: float = param_field(488.0, "altitude AMSL of the local origin and home [m]", -500.0, 9000.0)
+    # SYSTEM_TIME's Unix time at the vehicle's start [s]; fixed, so runs are reproducible.
+    unix_time_at_boot_s: float = 1.7e9
 
     def __post_init__(self):
         if self.initial_mode not in modes.FAILSAFE_MODES or self.offboard_loss_mode not in modes.FAILSAFE_MODES:
@@ -130,11 +202,17 @@ class Px4LikeVehicle:
         self._stream_start_s: float | None = None
         self._last_setpoint_s: float | None = None
         self._next_heartbeat_s = now_s
-        interval = 1.0 / config.telemetry_rate_hz
-        self._intervals = {i: interval for i in STREAMED_IDS}
+        self._intervals = {STREAM_IDS[name]: 1.0 / hz for name, hz in ONBOARD_STREAM_RATES_HZ.items()}
+        if config.telemetry_rate_hz > 0.0:
+            for name in STATE_STREAMS:
+                self._intervals[STREAM_IDS[name]] = 1.0 / config.telemetry_rate_hz
         if not config.stream_odometry:
             self._intervals[mavlink.MAVLINK_MSG_ID_ODOMETRY] = None
         self._next_send = {i: now_s for i in STREAMED_IDS}
+        # What the controller flies, for ATTITUDE_TARGET: (type_mask, q_wxyz, rates FRD, thrust 0..1);
+        # the mask and attitude as _control chose them (attitude ignored when flying rates).
+        self._target_attitude = (TYPE_MASK_ATTITUDE_IGNORE, np.array([1.0, 0.0, 0.0, 0.0]))
+        self._flown = (*self._target_attitude, np.zeros(3), 0.0)
         self.carried = False  # becomes True with the first carry(), False for good once released
         self.released = False
         if np.any(np.asarray(config.initial_velocity_ned, dtype=float) != 0.0):
@@ -149,8 +227,14 @@ class Px4LikeVehicle:
     def in_offboard(self) -> bool:
         return self.main_mode == modes.MAIN_OFFBOARD
 
-    def _time_boot_ms(self, now_s: float) -> int:
-        return int(max(0.0, now_s - self._boot_s) * 1000.0) & 0xFFFFFFFF
+    def _boot_ns(self, t_s: float) -> int:
+        """The vehicle's clock: ns since it started (PX4's hrt_absolute_time)."""
+        return int(round(max(0.0, t_s - self._boot_s) * 1e9))
+
+    @property
+    def sample_time_s(self) -> float:
+        """The vehicle-clock time [s since start] of the state it holds (its telemetry's stamps)."""
+        return self._sim_s - self._boot_s
 
     def _stream_ok(self, now_s: float) -> bool:
         return self._last_setpoint_s is not None and now_s - self._last_setpoint_s <= self.config.setpoint_gap_s
@@ -171,6 +255,12 @@ class Px4LikeVehicle:
     def handle(self, msg, now_s: float) -> list:
         """One received message; returns the replies (COMMAND_ACKs)."""
         kind = msg.get_type()
+        if kind == "TIMESYNC":
+            # PX4 (mavlink_timesync.cpp): a request is answered at once with its own clock in tc1;
+            # an answer to its own requests (tc1 > 0) only feeds PX4's estimate of the peer's clock.
+            if msg.tc1 == 0:
+                return [mavlink.MAVLink_timesync_message(self._boot_ns(now_s), msg.ts1)]
+            return []
         if kind == "SET_ATTITUDE_TARGET" and self._addressed(msg):
             self._on_setpoint(msg, now_s)
         elif kind == "COMMAND_LONG" and self._addressed(msg):
@@ -283,10 +373,12 @@ class Px4LikeVehicle:
                 return
         if not self.armed:
             self.motors[:] = 0.0
+            self._flown = (*self._target_attitude, np.zeros(3), 0.0)
             return
         x = self.x_ned
         rot = frames.euler_to_rotation(*x[frames.EULER])
         thrust_n, rate_sp = self._control(x, rot)
+        self._flown = (*self._target_attitude, rate_sp, thrust_n / (4.0 * self.quad.max_thrust_per_motor_n))
         torque = self._rates.torque(rate_sp, x[frames.RATES_BODY], dt)
         u_cmd = self._mixer.motors(thrust_n, torque)
         tau = self.config.motor_time_constant_s
@@ -312,7 +404,9 @@ class Px4LikeVehicle:
             type_mask, q_wxyz, rates_frd, thrust_norm = self._setpoint
             thrust_n = thrust_norm * 4.0 * self.quad.max_thrust_per_motor_n
             if type_mask & TYPE_MASK_ATTITUDE_IGNORE:
+                self._target_attitude = (TYPE_MASK_ATTITUDE_IGNORE, np.array([1.0, 0.0, 0.0, 0.0]))
                 return thrust_n, np.clip(rates_frd, -c.max_rate_radps, c.max_rate_radps)
+            self._target_attitude = (0, q_wxyz)
             rot_desired = frames.quat_to_rotation(q_wxyz)
             return thrust_n, attitude_rate_setpoint(rot, rot_desired, c.attitude_gain_per_s, c.max_rate_radps)
         sink = LAND_SINK_RATE_MPS if (self.main_mode, self.sub_mode) == modes.FAILSAFE_MODES["land"] else 0.0
@@ -320,6 +414,7 @@ class Px4LikeVehicle:
         rot_desired, thrust_n = self._hold.command(
             x[frames.POS], v_ned, rot, self._hold_p_ned, self._hold_yaw, sink
         )
+        self._target_attitude = (0, np.asarray(frames.euler_to_quat_wxyz(*frames.rotation_to_euler(rot_desired))))
         return thrust_n, attitude_rate_setpoint(rot, rot_desired, c.attitude_gain_per_s, c.max_rate_radps)
 
     # --- outputs --------------------------------------------------------------------------------
@@ -349,18 +444,56 @@ class Px4LikeVehicle:
             out.append(self._telemetry(msg_id, now_s))
         return out
 
+    def _landed_state(self) -> int:
+        on_ground = self.x_ned[2] >= self.config.ground_down_m - 1e-6 or (not self.armed and not self.carried)
+        return mavlink.MAV_LANDED_STATE_ON_GROUND if on_ground else mavlink.MAV_LANDED_STATE_IN_AIR
+
     def _telemetry(self, msg_id: int, now_s: float):
-        x = self.x_ned
-        q = frames.euler_to_quat_wxyz(*x[frames.EULER])
-        p, v_body, rates = x[frames.POS], x[frames.VEL_BODY], x[frames.RATES_BODY]
-        t_ms = self._time_boot_ms(now_s)
+        """One streamed message: the state as integrated to _sim_s, stamped with that time."""
+        c, x = self.config, self.x_ned
+        euler, rates = x[frames.EULER], x[frames.RATES_BODY]
+        p, v_body = x[frames.POS], x[frames.VEL_BODY]
+        sample_ns = self._boot_ns(self._sim_s)
+        t_ms, t_us = (sample_ns // 1_000_000) & 0xFFFFFFFF, sample_ns // 1000
+        if msg_id == mavlink.MAVLINK_MSG_ID_TIMESYNC:
+            return mavlink.MAVLink_timesync_message(0, self._boot_ns(now_s))  # a request, as PX4's stream
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE:
+            return mavlink.MAVLink_attitude_message(t_ms, *euler, *rates)
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+            return mavlink.MAVLink_attitude_quaternion_message(t_ms, *frames.euler_to_quat_wxyz(*euler), *rates)
         if msg_id == mavlink.MAVLINK_MSG_ID_ODOMETRY:
             nan21 = [float("nan")] * 21  # PX4 sends NaN covariances when unknown
             return mavlink.MAVLink_odometry_message(
-                t_ms * 1000, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
-                *p, list(q), *v_body, *rates, nan21, nan21, 0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100,
+                t_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                *p, list(frames.euler_to_quat_wxyz(*euler)), *v_body, *rates, nan21, nan21, 0,
+                mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100,
             )
-        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
-            return mavlink.MAVLink_attitude_quaternion_message(t_ms, *q, *rates)
-        v_ned = frames.euler_to_rotation(*x[frames.EULER]) @ v_body
-        return mavlink.MAVLink_local_position_ned_message(t_ms, *p, *v_ned)
+        if msg_id == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+            # No battery simulated: voltage UINT16_MAX, current and remaining -1 ("unknown").
+            return mavlink.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 0, 0xFFFF, -1, -1, 0, 0, 0, 0, 0, 0)
+        if msg_id == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, self._landed_state())
+        if msg_id == mavlink.MAVLINK_MSG_ID_SYSTEM_TIME:
+            unix_us = int(round((c.unix_time_at_boot_s + now_s - self._boot_s) * 1e6))
+            return mavlink.MAVLink_system_time_message(unix_us, (self._boot_ns(now_s) // 1_000_000) & 0xFFFFFFFF)
+        if msg_id == mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET:
+            type_mask, q, rate_sp, thrust = self._flown
+            return mavlink.MAVLink_attitude_target_message(
+                t_ms, type_mask, [float(v) for v in q], *(float(r) for r in rate_sp), float(thrust)
+            )
+        v_ned = frames.euler_to_rotation(*euler) @ v_body
+        if msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+            return mavlink.MAVLink_local_position_ned_message(t_ms, *p, *v_ned)
+        lat, lon, alt = ned_to_global(p, c.origin_lat_deg, c.origin_lon_deg, c.origin_alt_m)
+        if msg_id == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
+            v_cm = [int(np.clip(round(v * 100.0), -32768, 32767)) for v in v_ned]
+            hdg_cdeg = int(round(np.degrees(frames.wrap_angle_rad(euler[2])) * 100.0)) % 36000
+            return mavlink.MAVLink_global_position_int_message(
+                t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
+                int(round(-p[2] * 1000.0)), *v_cm, hdg_cdeg,
+            )
+        # ALTITUDE: home is the origin, so local and relative altitudes are both -down.
+        clearance_m = c.ground_down_m - float(p[2])
+        return mavlink.MAVLink_altitude_message(
+            t_us, alt, alt, -float(p[2]), -float(p[2]), c.origin_alt_m - c.ground_down_m, clearance_m
+        )

@@ -8,10 +8,25 @@ No ROS import. Two sources, as the autopilot offers them:
 - LOCAL_POSITION_NED (world NED position and velocity) with the latest ATTITUDE_QUATERNION or
   ATTITUDE received before it (as mavros does): a state is formed on every LOCAL_POSITION_NED.
 While ODOMETRY keeps arriving the second source stays silent, so one state is published per update.
+
+The autopilot's time (AutopilotClock): a state is stamped with the time the autopilot sampled it
+(the message's `time_usec` / `time_boot_ms`, PX4's sample time on its boot clock), mapped to the
+bridge's clock by the offset bridge - autopilot estimated as the minimum of (receive time -
+autopilot time) over the last `window_s` of autopilot time. Every such difference is the clock
+offset plus that message's delay (sampling -> send -> link -> read), and delays are >= 0, so the
+minimum is the offset plus the smallest delay seen: a reader thread starved for 100 ms that then
+reads a burst only adds large differences, which the minimum ignores, so the burst's states keep
+the times they were sampled at instead of the time of the late read. The window lets the offset
+follow the crystals' drift (20-50 ppm: 0.1 ms over 2 s). PX4's own TIMESYNC requests (tc1 = 0,
+ts1 = its boot time in ns, 10 Hz on an onboard link) are samples as well. The autopilot's clock
+going back by more than `reboot_s` is a reboot (or time_boot_ms wrapping after 49 days): the
+estimate starts again from the new clock. A `time_usec` that is Unix time rather than boot time
+(MAVLink allows both) has an estimate of its own.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -86,6 +101,83 @@ def state_from_odometry(msg) -> np.ndarray:
     x[frames.EULER] = frames.rotation_to_euler(rot)
     x[frames.RATES_BODY] = rates
     return x
+
+
+NS_PER_S = 1_000_000_000
+# MAVLink's convention: a time_usec this large is Unix time (after 2001), smaller is time since boot.
+UNIX_TIME_MIN_US = 1_000_000_000_000_000 // 1000  # 1e15 us = 31.7 years
+
+
+def autopilot_time(msg) -> tuple[str, int] | None:
+    """(clock, time in ns) the autopilot stamped `msg` with, or None. clock: "boot" or "unix"."""
+    kind = msg.get_type()
+    if kind == "TIMESYNC":
+        # A request of the autopilot's (tc1 = 0) carries its clock in ts1; its answer, in tc1.
+        ns = msg.ts1 if msg.tc1 == 0 else msg.tc1
+        return ("boot", int(ns)) if ns > 0 else None
+    # 0 is "no time yet" (an autopilot still starting, a hand-made message): the receive time stands.
+    usec = getattr(msg, "time_usec", None)
+    if usec:
+        return ("unix" if usec >= UNIX_TIME_MIN_US else "boot", int(usec) * 1000)
+    ms = getattr(msg, "time_boot_ms", None)
+    if ms:
+        return "boot", int(ms) * 1_000_000
+    return None
+
+
+class ClockOffset:
+    """bridge clock - autopilot clock [ns], as the windowed minimum of (receive - autopilot time)."""
+
+    def __init__(self, window_s: float = 2.0, reboot_s: float = 0.5):
+        self.window_ns = int(window_s * NS_PER_S)
+        self.reboot_ns = int(reboot_s * NS_PER_S)
+        # (autopilot_ns, offset_ns) with offsets increasing from the front: the front is the minimum
+        # (a sliding-window minimum; a sample larger than a newer one can never be the minimum again).
+        self._samples: deque = deque()
+        self._newest_ns: int | None = None
+        self.resets = 0
+
+    @property
+    def offset_ns(self) -> int | None:
+        return self._samples[0][1] if self._samples else None
+
+    def update(self, autopilot_ns: int, receive_ns: int) -> int:
+        """Adds a sample; returns the bridge-clock time of `autopilot_ns` (<= receive_ns)."""
+        if self._newest_ns is not None and autopilot_ns < self._newest_ns - self.reboot_ns:
+            self._samples.clear()  # the autopilot's clock went back: it rebooted
+            self._newest_ns = None
+            self.resets += 1
+        offset = receive_ns - autopilot_ns
+        while self._samples and self._samples[-1][1] >= offset:
+            self._samples.pop()
+        self._samples.append((autopilot_ns, offset))
+        self._newest_ns = autopilot_ns if self._newest_ns is None else max(self._newest_ns, autopilot_ns)
+        while len(self._samples) > 1 and self._samples[0][0] < self._newest_ns - self.window_ns:
+            self._samples.popleft()
+        return autopilot_ns + self._samples[0][1]
+
+
+class AutopilotClock:
+    """Maps the autopilot's message times to the bridge's clock, one ClockOffset per clock."""
+
+    def __init__(self, window_s: float = 2.0, reboot_s: float = 0.5):
+        self._window_s, self._reboot_s = window_s, reboot_s
+        self.offsets: dict[str, ClockOffset] = {}
+
+    @property
+    def resets(self) -> int:
+        return sum(o.resets for o in self.offsets.values())
+
+    def update(self, msg, receive_ns: int) -> int | None:
+        """The bridge-clock time `msg` was stamped at by the autopilot, None if it has no time."""
+        stamped = autopilot_time(msg)
+        if stamped is None:
+            return None
+        clock, ns = stamped
+        offset = self.offsets.get(clock)
+        if offset is None:
+            offset = self.offsets[clock] = ClockOffset(self._window_s, self._reboot_s)
+        return offset.update(ns, receive_ns)
 
 
 class TelemetryAssembler:
