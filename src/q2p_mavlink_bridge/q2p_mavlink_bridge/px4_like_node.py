@@ -4,7 +4,9 @@ A ROS node for its parameters (so the launcher configures it from the same profi
 other node) and, with `follow_target_until_offboard`, for /q2p/target/odom: the vehicle is carried
 along with the X8 until the bridge has it armed in OFFBOARD (px4_like.py, "Carried"). It publishes
 no topic: the bridge publishes the platform's odometry from this vehicle's MAVLink telemetry. The vehicle runs in its own thread on the wall clock:
-read the socket, answer commands, integrate to now, send what is due, sleep until the next step.
+read the socket, answer commands, integrate to now, send what is due (PX4's onboard streams at
+PX4's rates, px4_like.py), sleep until the next step. Its clock, the one in its messages' time_boot_ms
+and TIMESYNC, is the monotonic time since the node started (a starved loop drops what fell due meanwhile).
 By default it plays PX4 SITL's side of the offboard link: it sends to udp 127.0.0.1:14540, where
 the bridge listens (`udpin:127.0.0.1:14540`), and answers whoever replies.
 """
