@@ -183,3 +183,13 @@ def test_published_stamps_never_go_back_when_a_better_offset_turns_up():
     # Once timely messages set the offset, states are stamped 1 ms (the delay) after sampling.
     assert stamps[-1] == round((100.0 + 0.400 + 0.001) * NS)
     assert core.status(101.0)["autopilot_clock_resets"] == 0
+
+
+def test_times_that_are_not_sample_times_are_not_clock_samples():
+    """HOME_POSITION's time_usec is when home was set (minutes ago): not a delay, not a reboot."""
+    clock = AutopilotClock()
+    att = mavlink.MAVLink_attitude_message(600_000, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert clock.update(att, 700 * NS) == 700 * NS
+    home = mavlink.MAVLink_home_position_message(0, 0, 0, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0, time_usec=5_000_000)
+    assert clock.update(home, 700 * NS + 1_000_000) is None
+    assert clock.resets == 0

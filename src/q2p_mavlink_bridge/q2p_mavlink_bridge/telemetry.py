@@ -18,7 +18,8 @@ minimum is the offset plus the smallest delay seen: a reader thread starved for 
 reads a burst only adds large differences, which the minimum ignores, so the burst's states keep
 the times they were sampled at instead of the time of the late read. The window lets the offset
 follow the crystals' drift (20-50 ppm: 0.1 ms over 2 s). PX4's own TIMESYNC requests (tc1 = 0,
-ts1 = its boot time in ns, 10 Hz on an onboard link) are samples as well. The autopilot's clock
+ts1 = its boot time in ns, 10 Hz on an onboard link) are samples as well; messages whose time is
+not a sample or send time (HOME_POSITION: when home was set) are not (CLOCK_MESSAGES). The autopilot's clock
 going back by more than `reboot_s` is a reboot (or time_boot_ms wrapping after 49 days): the
 estimate starts again from the new clock. A `time_usec` that is Unix time rather than boot time
 (MAVLink allows both) has an estimate of its own.
@@ -108,9 +109,21 @@ NS_PER_S = 1_000_000_000
 UNIX_TIME_MIN_US = 1_000_000_000_000_000 // 1000  # 1e15 us = 31.7 years
 
 
+# Messages whose time is when they were sampled or sent, so (receive - time) is a delay. Not, for
+# example, HOME_POSITION or GPS_GLOBAL_ORIGIN, whose time_usec is when home / the origin was set.
+CLOCK_MESSAGES = frozenset({
+    "TIMESYNC", "SYSTEM_TIME", "ODOMETRY", "LOCAL_POSITION_NED", "ATTITUDE", "ATTITUDE_QUATERNION",
+    "GLOBAL_POSITION_INT", "ALTITUDE", "HIGHRES_IMU", "ATTITUDE_TARGET",
+})
+
+
 def autopilot_time(msg) -> tuple[str, int] | None:
     """(clock, time in ns) the autopilot stamped `msg` with, or None. clock: "boot" or "unix"."""
     kind = msg.get_type()
+    if kind not in CLOCK_MESSAGES:
+        return None
+    if kind == "SYSTEM_TIME":
+        return ("boot", int(msg.time_boot_ms) * 1_000_000) if msg.time_boot_ms else None
     if kind == "TIMESYNC":
         # A request of the autopilot's (tc1 = 0) carries its clock in ts1; its answer, in tc1.
         ns = msg.ts1 if msg.tc1 == 0 else msg.tc1
