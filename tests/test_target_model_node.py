@@ -58,7 +58,10 @@ def _command(stamp_ns, offsets, values, joints=contract.X8_CONTROL_JOINTS):
 def test_real_time_odom_rate_and_reference_shape(ros_env):
     params = {"rate_hz": RATE_HZ, "reference_nodes": NODES, "horizon_s": HORIZON_S}
     with Probe(env=ros_env) as probe:
-        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+        # A starved node catches up with a burst of every step it owes: the test's queue must hold
+        # a burst longer than the contract's 10 (the recorder's does), or it would see a gap.
+        probe.listen(contract.TARGET_ODOM, depth=1000)
+        for topic in (contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         with NodeProcess("target_model_node", ros_env, params) as target, NodeProcess(
             "scenario_player", ros_env, {"scenario": "pitch_disturbance", "disturbance_time_s": 1.0}
