@@ -25,6 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 CONFIG_DIR = REPO / "config"
 
 
+LISTEN_DEPTH = 1000
+
 class NodeProcess:
     def __init__(
         self,
@@ -117,17 +119,18 @@ class Probe:
         while not self._stop and self._context.ok():
             self._executor.spin_once(timeout_sec=0.05)
 
-    def listen(self, topic, depth: int | None = None) -> None:
-        """Records every message of topic. depth: a deeper queue than the contract's, for a test
-        that must see each message of a burst (KEEP_LAST drops the oldest of a burst it can't hold)."""
+    def listen(self, topic, depth: int = LISTEN_DEPTH) -> None:
+        """Records every message of topic, through a queue deeper than the contract's: a node that
+        was starved catches up with a burst (a real-time target owes every step), and KEEP_LAST
+        would drop the oldest of a burst it cannot hold: the test would see a gap the node never
+        left (the recorder listens as deep, for the same reason)."""
         def callback(msg, name=topic.name):
             with self._lock:
                 self.messages[name].append(msg)
                 self.receive_times[name].append(time.monotonic())
 
         qos = topic.qos.to_ros()
-        if depth is not None:
-            qos.depth = int(depth)
+        qos.depth = max(int(depth), qos.depth)
         self.node.create_subscription(topic.msg_type, topic.name, callback, qos)
 
     def publisher(self, topic):

@@ -58,10 +58,7 @@ def _command(stamp_ns, offsets, values, joints=contract.X8_CONTROL_JOINTS):
 def test_real_time_odom_rate_and_reference_shape(ros_env):
     params = {"rate_hz": RATE_HZ, "reference_nodes": NODES, "horizon_s": HORIZON_S}
     with Probe(env=ros_env) as probe:
-        # A starved node catches up with a burst of every step it owes: the test's queue must hold
-        # a burst longer than the contract's 10 (the recorder's does), or it would see a gap.
-        probe.listen(contract.TARGET_ODOM, depth=1000)
-        for topic in (contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         with NodeProcess("target_model_node", ros_env, params) as target, NodeProcess(
             "scenario_player", ros_env, {"scenario": "pitch_disturbance", "disturbance_time_s": 1.0}
@@ -322,9 +319,8 @@ def test_flight_log_in_real_time_is_held_until_the_first_motor_command(ros_env, 
     }
     with Probe(env=ros_env) as probe:
         # The start steps the replay from the command's stamp (100 ms ago) to now in one burst of
-        # ~12 odometry messages: deeper than the contract's 10, so the test sees every one.
-        probe.listen(contract.TARGET_ODOM, depth=1000)
-        for topic in (contract.TARGET_REFERENCE, contract.TARGET_STATUS):
+        # ~12 odometry messages, more than the contract's depth: the probe listens deeper.
+        for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
         motor_pub = probe.publisher(contract.MOTOR_COMMAND)
         with NodeProcess("target_model_node", ros_env, params) as target:
