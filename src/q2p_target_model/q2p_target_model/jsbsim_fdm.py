@@ -9,6 +9,7 @@ instance can be set exactly to the state of another (that is how the predictor w
 from __future__ import annotations
 
 import importlib.resources
+import math
 from dataclasses import dataclass, field
 
 import jsbsim
@@ -16,7 +17,7 @@ import numpy as np
 
 from q2p_msgs_py import contract, frames
 
-from .geodesy import GeodeticOrigin, LocalNed
+from .geodesy import WGS84_A_M, WGS84_E2, GeodeticOrigin, LocalNed, geodetic_to_ecef
 
 # JSBSim prints a banner for every instance unless the shared debug level is 0 before creation.
 jsbsim.FGJSBBase().debug_lvl = 0
@@ -85,7 +86,14 @@ class X8Fdm:
         self._lat, self._lon, self._h = get("position/lat-geod-rad"), get("position/long-gc-rad"), get("position/h-sl-ft")
         self._uvw = [get("velocities/u-fps"), get("velocities/v-fps"), get("velocities/w-fps")]
         self._pqr = [get("velocities/p-rad_sec"), get("velocities/q-rad_sec"), get("velocities/r-rad_sec")]
-        self._propagate = self.fdm.get_propagate()
+        # JSBSim's Euler angles, relative to the local NED (tangent to the ellipsoid at the geodetic
+        # latitude) under the aircraft.
+        self._euler = [get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")]
+        # The origin as plain floats: x_ned() runs for every recorded step (the predictor reads ~40
+        # states per reference), and scalar math is ~10x cheaper than numpy on 3-vectors.
+        origin = self.frame.origin
+        self._p0_ecef = tuple(float(v) for v in geodetic_to_ecef(math.radians(origin.lat_deg), math.radians(origin.lon_deg), origin.alt_m))
+        self._r0 = tuple(tuple(float(v) for v in row) for row in self.frame.r_ned0_from_ecef)
         for name, value in (actuator or {}).items():
             self.set_property(f"fcs/x8/{name}", value)
         self.set_full_state(FullState(np.array([0, 0, -200.0, 18, 0, 0, 0, 0, 0, 0, 0, 0]), np.zeros(4)))
@@ -99,15 +107,39 @@ class X8Fdm:
 
     # --- state ------------------------------------------------------------------------------
     def x_ned(self) -> np.ndarray:
+        """The 12-state in the origin's NED, from JSBSim's geodetic position, Euler angles (local
+        NED) and body velocities and rates (property nodes, scalar math: no numpy per element)."""
         lat, lon, h_m = self._lat.get_double_value(), self._lon.get_double_value(), self._h.get_double_value() * M_PER_FT
-        x = np.empty(frames.STATE_SIZE)
-        x[0:3] = self.frame.ned_from_geodetic(lat, lon, h_m)
-        x[3:6] = [n.get_double_value() * M_PER_FT for n in self._uvw]
-        # Euler angles relative to the origin's NED (JSBSim's are relative to the NED under the aircraft).
-        r_ned0_from_body = self.frame.r_ned0_from_ecef @ np.asarray(self._propagate.get_Tec2b()).T
-        x[6], x[7], x[8] = frames.rotation_to_euler(r_ned0_from_body)
-        x[9:12] = [n.get_double_value() for n in self._pqr]
-        return x
+        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
+        n_m = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
+        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._r0  # origin NED <- ECEF
+        p0 = self._p0_ecef
+        dx, dy, dz = (n_m + h_m) * cl * co - p0[0], (n_m + h_m) * cl * so - p0[1], (n_m * (1.0 - WGS84_E2) + h_m) * sl - p0[2]
+        # ECEF <- local NED at (lat, lon): the transpose of geodesy.rotation_ned_from_ecef.
+        e00, e01, e02 = -sl * co, -so, -cl * co
+        e10, e11, e12 = -sl * so, co, -cl * so
+        e20, e21, e22 = cl, 0.0, -sl
+        # origin NED <- local NED
+        m00, m01, m02 = a00 * e00 + a01 * e10 + a02 * e20, a00 * e01 + a01 * e11 + a02 * e21, a00 * e02 + a01 * e12 + a02 * e22
+        m10, m11, m12 = a10 * e00 + a11 * e10 + a12 * e20, a10 * e01 + a11 * e11 + a12 * e21, a10 * e02 + a11 * e12 + a12 * e22
+        m20, m21, m22 = a20 * e00 + a21 * e10 + a22 * e20, a20 * e01 + a21 * e11 + a22 * e21, a20 * e02 + a21 * e12 + a22 * e22
+        # local NED <- body, ZYX (frames.euler_to_rotation); only the columns rotation_to_euler needs.
+        phi, theta, psi = (n.get_double_value() for n in self._euler)
+        cr, sr, cp, sp, cy, sy = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
+        b00, b10, b20 = cp * cy, cp * sy, -sp
+        b01, b11, b21 = sr * sp * cy - cr * sy, sr * sp * sy + cr * cy, sr * cp
+        b02, b12, b22 = cr * sp * cy + sr * sy, cr * sp * sy - sr * cy, cr * cp
+        r00, r10 = m00 * b00 + m01 * b10 + m02 * b20, m10 * b00 + m11 * b10 + m12 * b20
+        r20 = m20 * b00 + m21 * b10 + m22 * b20
+        r21, r22 = m20 * b01 + m21 * b11 + m22 * b21, m20 * b02 + m21 * b12 + m22 * b22
+        u, v, w = (n.get_double_value() * M_PER_FT for n in self._uvw)
+        p, q, r = (n.get_double_value() for n in self._pqr)
+        return np.array([
+            a00 * dx + a01 * dy + a02 * dz, a10 * dx + a11 * dy + a12 * dz, a20 * dx + a21 * dy + a22 * dz,
+            u, v, w,
+            math.atan2(r21, r22), math.asin(min(1.0, max(-1.0, -r20))), math.atan2(r10, r00),
+            p, q, r,
+        ])
 
     def actuators(self) -> np.ndarray:
         return np.array([n.get_double_value() for n in self._pos])
