@@ -28,6 +28,7 @@ PAPER_ROLL_SATURATION_S = (5.5, 10.0)
 PAPER_ROLL_ALTITUDE_DEPARTURE_M = 10.0
 PAPER_REAL_FLIGHT_MSE_M2 = {"x": 0.00182, "y": 0.00357, "z": 0.310}
 PITCH_MAX_ERROR_BAR_M = 1.0
+LOCKSTEP_RTF_BAR = 4.0  # issue 15: the recorded sim graph in lock-step, 2 cores
 
 
 def _num(v, fmt="{:.4g}") -> str:
@@ -86,7 +87,11 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
         "MPC solve median / p99 [ms]", f"{_num(solve.get('median'), '{:.2f}')} / {_num(solve.get('p99'), '{:.2f}')}",
         "10-100x too slow for online", "",
     ))
-    rows.append(("real-time factor (lock-step)", _num(r.get("realtime_factor"), "{:.2f}"), "-", ""))
+    rtf = r.get("realtime_factor")
+    rows.append((
+        "real-time factor (lock-step)", _num(rtf, "{:.2f}"), f">= {LOCKSTEP_RTF_BAR:g} (issue 15, 2 cores)",
+        "yes" if rtf is not None and rtf >= LOCKSTEP_RTF_BAR else "NO",
+    ))
     rows.append(("deadline misses", _num(r.get("deadline_misses"), "{:d}"), "-", ""))
     return rows
 

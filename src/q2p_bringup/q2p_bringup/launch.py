@@ -25,11 +25,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -47,7 +46,6 @@ EXIT_CONFIG = 2
 DISCOVERY_RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 EXIT_CRASH = 4  # the platform hit the ground (quad_sim's status, the report's crash verdict)
 END_GRACE_S = 0.5  # recording goes on this long after the end of a run
-MAX_START_ATTEMPTS = 3
 
 
 @dataclass
@@ -399,10 +397,21 @@ class Graph:
         return codes, t_nodes
 
 
+class StartRefused(RuntimeError):
+    """The lock-step bag misses the first tick of a stream: the run would not be reproducible."""
+
+
+# The clock owner's lock-step streams it waits for (quad_sim's lockstep_start_subscriptions, in
+# this order): it publishes the first tick only when each has this many matched subscriptions.
+_OWNER_START_TOPICS = ("/clock", "/q2p/platform/odom")
+
+
 def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     """Writes the run's files, starts the recorder and every process; in lock-step the clock owner
-    last, once the recorder is matched with every other node's publishers (nothing steps before
-    then), and the whole graph again if the bag still missed the first ticks (rare, DDS discovery)."""
+    last, once the recorder is matched with every other node's publishers, told how many
+    subscriptions its /clock and odometry have in the graph then (the recorder's among them): it
+    starts the clock only when its publishers are matched with all of them (docs/lockstep.md,
+    start-up), so the bag has the first tick. A bag that misses it anyway is refused (StartRefused)."""
     from .bag import BagWriter
     from .recorder import Recorder
 
@@ -410,34 +419,27 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     for path, data in plan.files.items():
         cfg.write_params_file(data, path, {})
     owner = plan.clock_owner
-    for attempt in range(1, MAX_START_ATTEMPTS + 1):
-        graph.run_info["attempts"] = attempt
-        graph.run_info["processes"] = []
-        graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
-        graph.supervisor = Supervisor(plan.env)
-        for proc in plan.processes:
-            if proc.node_name != owner:
-                graph.start_process(proc)
-        if owner is None:
-            return
-        others = [p.node_name for p in plan.processes if p.node_name != owner]
-        pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
-        if pending:
-            say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
-        graph.start_process(next(p for p in plan.processes if p.node_name == owner))
-        missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
-        if not missed:
-            return
-        if attempt == MAX_START_ATTEMPTS:
-            say(f"q2p-launch: warning: the bag misses the start of {missed}; going on")
-            return
-        # The bag would miss the first ticks and the run would not be reproducible: start again.
-        say(f"q2p-launch: the recorder missed the start of {missed}; restarting the graph")
-        graph.stop(opts.failure_stop_timeout_s)
-        shutil.rmtree(plan.out_dir / "bag")
-        if (plan.out_dir / "logs").is_dir():
-            shutil.move(plan.out_dir / "logs", plan.out_dir / f"logs_attempt{attempt}")
-        graph.t_start = time.monotonic()
+    graph.run_info["attempts"] = 1
+    graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
+    for proc in plan.processes:
+        if proc.node_name != owner:
+            graph.start_process(proc)
+    if owner is None:
+        return
+    others = [p.node_name for p in plan.processes if p.node_name != owner]
+    pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
+    if pending:
+        say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
+    counts = [graph.recorder.node.count_subscribers(t) for t in _OWNER_START_TOPICS]
+    proc = next(p for p in plan.processes if p.node_name == owner)
+    arg = f"{owner}:lockstep_start_subscriptions:=[{', '.join(str(c) for c in counts)}]"
+    graph.start_process(replace(proc, args=(*proc.args, "-p", arg)))
+    missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
+    if missed:
+        raise StartRefused(
+            f"the bag misses the first tick of {missed}: the clock owner started before the recorder "
+            f"received it (subscriptions waited for: {dict(zip(_OWNER_START_TOPICS, counts, strict=True))})"
+        )
 
 
 @dataclass
@@ -590,6 +592,9 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
     try:
         start(plan, graph, opts, say, lambda: bool(stop_signal))
         out = monitor(plan, graph, opts, say, stop_signal)
+    except StartRefused as exc:
+        print(f"\nq2p-launch: {exc}", file=sys.stderr, flush=True)
+        out = Outcome(failure=f"start refused: {exc}", exit_code=EXIT_STARTUP)
     except Exception as exc:  # the bag and a report are written whatever went wrong
         out = Outcome(failure=f"launcher error: {type(exc).__name__}: {exc}", exit_code=EXIT_CONFIG)
     finally:

@@ -67,6 +67,12 @@ SIM_PARAMS = [
     Param("lockstep", False, "own /clock and step only when the tick's motor command arrived (docs/lockstep.md)"),
     Param("lockstep_timeout_s", 1.0, "bounded wait for a tick's motor command (wall) [s]", 0.001, 600.0),
     Param("startup_timeout_s", 60.0, "wall time allowed for the first command / target odometry [s]", 0.1, 3600.0),
+    Param(
+        "lockstep_start_subscriptions",
+        [0, 0],
+        "lock-step: the first tick waits until /clock and /q2p/platform/odom have at least this many "
+        "matched subscriptions (the launcher's count, its recorder's among them; 0: no wait)",
+    ),
     Param("tick_period_s", 0.02, "lock-step tick = the MPC control period [s]", 0.001, 1.0),
     Param("odom_rate_hz", 50.0, "odometry rate in real time [Hz]", 1.0, 1000.0),
     Param(
@@ -156,8 +162,12 @@ class QuadSimNode(Q2pNode):
             f"{p['integrator']}, dt {p['sim_dt_s']} s, motor lag {'on' if p['motor_lag'] else 'off'}, "
             f"thrust-to-weight {self.params.thrust_to_weight:.2f}, hover u {self.params.hover_fraction:.3f}"
         )
+        start_subs = [int(v) for v in p["lockstep_start_subscriptions"]]
+        if len(start_subs) != 2 or min(start_subs) < 0:
+            raise ParameterError(f"parameter 'lockstep_start_subscriptions' needs 2 counts >= 0, got {start_subs}")
+        self._start_subscriptions = start_subs
         if self._engaged and self.lockstep:
-            self._start_lockstep()
+            self._start_lockstep_when_matched()
 
     # --- set-up -----------------------------------------------------------------------------
     def _wall_s(self) -> float:
@@ -190,12 +200,12 @@ class QuadSimNode(Q2pNode):
             f"yaw {np.degrees(x_target[8]):.1f} deg, world velocity {np.round(v_world_ned, 2).tolist()} m/s"
         )
         if self.lockstep:
-            self._start_lockstep()
+            self._start_lockstep_when_matched()
 
-    def _check_startup_timeout(self) -> bool:
+    def _check_startup_timeout(self, waiting_for: str = "target odometry") -> bool:
         if self._wall_s() - self._startup_wall_s <= self.cfg["startup_timeout_s"]:
             return False
-        self._fail(f"no target odometry within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
+        self._fail(f"no {waiting_for} within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
         return True
 
     def _fail(self, reason: str) -> None:
@@ -226,6 +236,16 @@ class QuadSimNode(Q2pNode):
             self.late.on_command(self.sim_time_ns)
 
     # --- lock-step ----------------------------------------------------------------------------
+    def _subscriptions_matched(self) -> bool:
+        n_clock, n_odom = self._start_subscriptions
+        return self.clock_pub.get_subscription_count() >= n_clock and self.odom_pub.get_subscription_count() >= n_odom
+
+    def _start_lockstep_when_matched(self) -> None:
+        """The first tick goes out once every expected subscriber is matched (checked again on the
+        lock-step timer until then): a recorder matched late would miss it."""
+        if self.sim_time_ns is None and self._subscriptions_matched():
+            self._start_lockstep()
+
     def _start_lockstep(self) -> None:
         self.sim_time_ns = self.loop.t_ns
         self._publish_tick()
@@ -249,6 +269,14 @@ class QuadSimNode(Q2pNode):
     def _on_lockstep_timer(self) -> None:
         if not self._engaged:
             self._check_startup_timeout()
+            return
+        if self.sim_time_ns is None:  # engaged, waiting for the subscriptions
+            self._start_lockstep_when_matched()
+            if self.sim_time_ns is None:
+                counts = [self.clock_pub.get_subscription_count(), self.odom_pub.get_subscription_count()]
+                self._check_startup_timeout(
+                    f"match of {self._start_subscriptions} subscriptions on /clock, odom (have {counts})"
+                )
             return
         action = self.loop.poll(self._wall_s())
         if action == timing.REPUBLISH:
