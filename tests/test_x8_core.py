@@ -164,3 +164,26 @@ def test_steady_climbing_turn_trim(x8):
     assert climb_mps == pytest.approx(18.0 * np.sin(np.radians(3)), rel=0.02)
     assert np.abs(states[:, 6] - np.radians(20)).max() < 0.01
     assert np.abs(np.linalg.norm(states[:, 3:6], axis=1) - 18.0).max() < 0.05
+
+
+@pytest.mark.parametrize("origin", [GeodeticOrigin(), GeodeticOrigin(56.0, -3.2, 150.0), GeodeticOrigin(-70.0, 100.0, 0.0)])
+def test_state_read_from_euler_properties_matches_jsbsim_ecef_rotation(origin):
+    # x_ned() composes the attitude from JSBSim's local Euler angles and the geodetic latitude (no
+    # numpy.matrix per read); JSBSim's own ECEF->body rotation must give the same state.
+    import warnings
+
+
+    x8 = X8.load(origin=origin)
+    x8.set_state_ned([2500.0, -1800.0, -300.0, 17.0, 0.8, 1.1, 0.5, -0.3, 2.9, 0.3, -0.1, 0.2], [0.3, -0.2, 0.5, 0.0])
+    fdm = x8.fdm
+    for _ in range(20):
+        x8.step([0.4, -0.3, 0.6, 0.0], 5)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # JSBSim returns a numpy.matrix
+            tec2b = np.asarray(fdm.fdm.get_propagate().get_Tec2b())
+        expected = frames.rotation_to_euler(fdm.frame.r_ned0_from_ecef @ tec2b.T)
+        x = fdm.x_ned()
+        np.testing.assert_allclose(frames.wrap_angle_rad(x[6:9] - np.array(expected)), 0.0, atol=1e-12)
+        lat, lon = fdm.get_property("position/lat-geod-rad"), fdm.get_property("position/long-gc-rad")
+        h_m = fdm.get_property("position/h-sl-ft") * 0.3048
+        np.testing.assert_allclose(x[0:3], fdm.frame.ned_from_geodetic(lat, lon, h_m), atol=1e-8)
