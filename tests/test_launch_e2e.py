@@ -191,9 +191,10 @@ def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
                 client = probe.node.create_client(ListParameters, f"/{name}/list_parameters")
                 assert client.wait_for_service(timeout_sec=60.0), proc.output()[-2000:]
                 future = client.call_async(ListParameters.Request())
-                deadline = time.monotonic() + 10
+                deadline = time.monotonic() + 60  # answered once the node spins (the MPC builds first)
                 while not future.done() and time.monotonic() < deadline:
                     time.sleep(0.02)
+                assert future.done(), f"/{name}/list_parameters not answered: " + proc.output()[-2000:]
                 declared = set(future.result().result.names)
                 declared_by_any |= declared
                 keys = cfg.flatten_params(merged.get(name, {}))

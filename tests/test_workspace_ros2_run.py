@@ -168,7 +168,9 @@ def _call(node, srv_type, service: str, request, timeout_s: float):
     try:
         assert client.wait_for_service(timeout_sec=timeout_s), f"{service} never came up"
         future = client.call_async(request)
-        deadline = time.monotonic() + 10.0
+        # The service is up once the node exists; it answers once the node spins, which a node that
+        # builds its solver first (the MPC) does later on a loaded machine: the same bound.
+        deadline = time.monotonic() + timeout_s
         while not future.done() and time.monotonic() < deadline:
             time.sleep(0.02)
         assert future.done(), f"{service} not answered"
