@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench lint clean
+.PHONY: setup test test-fast demo bench bench-realtime lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -39,6 +39,12 @@ demo: setup
 
 bench: setup
 	$(PY) scripts/bench_mpc.py
+
+# Real-time graphs on the idle machine and with one core busy (runs/bench/realtime.json); the MPC's
+# compiled problem is built first, so no run starts in the C compiler.
+bench-realtime: setup
+	$(PY) -m q2p_mpc_node.prebuild config/sim.yaml
+	$(PY) scripts/bench_realtime.py $(ARGS)
 
 lint: setup
 	$(PY) -m ruff check src tests scripts

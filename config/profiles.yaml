@@ -3,6 +3,18 @@
 # entry here. The vehicle is one parameter file (config/vehicles/), given to every node: those that
 # fly or model it declare its parameters, the others ignore them.
 
+#
+# Real-time scheduling per process (applied by the launcher when it starts the process, in real-time
+# mode only; `q2p-launch --no-scheduling` starts them without): `cpu_affinity` (CPU indices; a CPU
+# the computer does not have is refused before anything starts), `sched_policy` fifo|rr with
+# `sched_priority` 1-99 (runs before every ordinary process on its CPU: the camera, the logger, a
+# build), `nice` (-20..19: the fallback where the real-time class is not permitted, e.g. without
+# CAP_SYS_NICE; the launcher says which it got). The control chain is real-time, highest first: the
+# MPC, the platform link (it flies the MPC's plan and streams the odometry the MPC answers), the
+# target model (the reference), the policy. The MPC and the platform link share CPU 1: they take
+# turns (odometry -> solve -> command), and CPU 0 takes the rest; any computer with 2 or more CPUs.
+# Measured with `make bench-realtime`: src/q2p_bringup/README.md, "Real time on a busy computer".
+
 profiles:
   # JSBSim X8 target -> t2p-MPC -> quad simulator; lock-step (quad_sim owns /clock) or real time.
   sim:
@@ -12,10 +24,10 @@ profiles:
     lockstep_params: [quad_sim.lockstep, target_model.lockstep_wait_for_policy]
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml]
     processes:
-      quad_sim: {executable: quad_sim_node}
-      mpc: {executable: mpc_node}
-      target_model: {executable: target_model_node}
-      scenario_player: {executable: scenario_player}
+      quad_sim: {executable: quad_sim_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 70, nice: -10}
+      mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -15}
+      target_model: {executable: target_model_node, sched_policy: fifo, sched_priority: 60, nice: -5}
+      scenario_player: {executable: scenario_player, sched_policy: fifo, sched_priority: 50, nice: -5}
 
   # The field: the quad simulator is swapped for the MAVLink bridge to PX4, nothing else changes.
   # The vehicle file must be the real quad's (mass, max thrust) before a flight.
@@ -26,10 +38,10 @@ profiles:
     node_params:
       target_model: {engage_from_platform: true}   # the X8 starts at the quad's state
     processes:
-      mavlink_bridge: {executable: mavlink_bridge_node}
-      mpc: {executable: mpc_node}
-      target_model: {executable: target_model_node}
-      scenario_player: {executable: scenario_player}
+      mavlink_bridge: {executable: mavlink_bridge_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 70, nice: -10}
+      mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -15}
+      target_model: {executable: target_model_node, sched_policy: fifo, sched_priority: 60, nice: -5}
+      scenario_player: {executable: scenario_player, sched_policy: fifo, sched_priority: 50, nice: -5}
 
   # The field profile against a PX4-like vehicle on 127.0.0.1 (one free UDP port per run).
   rehearsal:
@@ -41,8 +53,10 @@ profiles:
       mavlink_bridge: {connection: "udpin:127.0.0.1:${free_udp_port}"}
       target_model: {engage_from_platform: true}   # the X8 spawns at the vehicle's first odometry
     processes:
-      px4_like_vehicle: {executable: px4_like_vehicle}
-      mavlink_bridge: {executable: mavlink_bridge_node}
-      mpc: {executable: mpc_node}
-      target_model: {executable: target_model_node}
-      scenario_player: {executable: scenario_player}
+      # The autopilot stand-in: PX4 has a processor of its own; here it runs above the companion's
+      # chain on the other CPU, so that its lateness is not mistaken for the controller's.
+      px4_like_vehicle: {executable: px4_like_vehicle, cpu_affinity: [0], sched_policy: fifo, sched_priority: 85, nice: -15}
+      mavlink_bridge: {executable: mavlink_bridge_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 70, nice: -10}
+      mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -15}
+      target_model: {executable: target_model_node, sched_policy: fifo, sched_priority: 60, nice: -5}
+      scenario_player: {executable: scenario_player, sched_policy: fifo, sched_priority: 50, nice: -5}

@@ -15,6 +15,10 @@ its own that go after those files:
         node_params: {target_model: {...}}
         processes:                         # node name: executable, started in this order
           quad_sim: {executable: quad_sim_node, params_files: [extra.yaml]}
+          mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -10}
+
+The scheduling keys of a process (`Scheduling`: cpu_affinity, sched_policy, sched_priority, nice)
+apply in real-time mode only; `check_cpu_affinity` refuses CPUs the computer does not have.
 
 A parameter file is a ROS 2 one (`node_name: ros__parameters: ...`, or `/**:` for every node that
 declares the name); no YAML anchors or aliases, which rcl refuses. `effective_params` says what a
@@ -130,11 +134,108 @@ WILDCARD = "/**"  # a ROS 2 parameter-file section for every node that declares 
 Sections = dict[str, dict]  # {node name or WILDCARD: {flat parameter name: value}}
 
 
+# How a real-time process is scheduled (config/profiles.yaml, per process; the launcher applies it
+# when it starts the process, in real-time mode only: in lock-step every node waits for its input,
+# there is no deadline to hold and pinning would only take cores from the loop).
+SCHED_POLICIES = ("other", "fifo", "rr")  # SCHED_OTHER (the default), SCHED_FIFO, SCHED_RR
+RT_PRIORITY_RANGE = (1, 99)  # sched_priority of SCHED_FIFO / SCHED_RR on Linux
+NICE_RANGE = (-20, 19)
+SCHEDULING_KEYS = ("cpu_affinity", "sched_policy", "sched_priority", "nice")
+
+
+@dataclass(frozen=True)
+class Scheduling:
+    """cpu_affinity: the CPUs (indices, as os.sched_setaffinity takes them) the process may run on;
+    sched_policy/sched_priority: a real-time class (fifo or rr, priority 1-99: it runs before every
+    ordinary process of its CPU); nice: the niceness with policy other, and what the launcher falls
+    back to where the real-time class is not permitted (no CAP_SYS_NICE, RLIMIT_RTPRIO too low)."""
+
+    cpu_affinity: tuple[int, ...] | None = None
+    sched_policy: str = "other"
+    sched_priority: int = 0
+    nice: int | None = None
+
+    @property
+    def realtime(self) -> bool:
+        return self.sched_policy in ("fifo", "rr")
+
+    def is_default(self) -> bool:
+        return self == Scheduling()
+
+    def describe(self) -> str:
+        parts = []
+        if self.cpu_affinity is not None:
+            parts.append(f"CPUs {list(self.cpu_affinity)}")
+        if self.realtime:
+            parts.append(f"SCHED_{self.sched_policy.upper()} {self.sched_priority}")
+        if self.nice is not None:
+            parts.append(f"nice {self.nice}" + (" (fallback)" if self.realtime else ""))
+        return ", ".join(parts) or "default"
+
+
+def _int(value, where: str, key: str, lo: int, hi: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise ConfigError(f"{where}: {key} = {value!r}, expected an integer in [{lo}, {hi}]")
+    return value
+
+
+def parse_scheduling(proc: dict, where: str) -> Scheduling:
+    """The scheduling keys of one process entry of profiles.yaml (absent: the OS default)."""
+    affinity = proc.get("cpu_affinity")
+    if affinity is not None:
+        if not isinstance(affinity, list) or not affinity:
+            raise ConfigError(f"{where}: cpu_affinity = {affinity!r}, expected a non-empty list of CPU indices")
+        affinity = tuple(_int(c, where, "cpu_affinity entry", 0, 4095) for c in affinity)
+        if len(set(affinity)) != len(affinity):
+            raise ConfigError(f"{where}: cpu_affinity = {list(affinity)} names a CPU twice")
+    policy = str(proc.get("sched_policy", "other")).lower()
+    if policy not in SCHED_POLICIES:
+        raise ConfigError(f"{where}: sched_policy = {policy!r}, expected one of {list(SCHED_POLICIES)}")
+    priority = proc.get("sched_priority")
+    if policy == "other":
+        if priority not in (None, 0):
+            raise ConfigError(f"{where}: sched_priority = {priority!r} needs sched_policy fifo or rr")
+        priority = 0
+    else:
+        if priority is None:
+            raise ConfigError(f"{where}: sched_policy {policy} needs sched_priority (1-99)")
+        priority = _int(priority, where, "sched_priority", *RT_PRIORITY_RANGE)
+    nice = proc.get("nice")
+    if nice is not None:
+        nice = _int(nice, where, "nice", *NICE_RANGE)
+    return Scheduling(affinity, policy, priority, nice)
+
+
+def usable_cpus() -> set[int]:
+    """The CPUs this process may run on (a container's cpuset can be smaller than os.cpu_count())."""
+    try:
+        return set(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return set(range(os.cpu_count() or 1))
+
+
+def check_cpu_affinity(profile: Profile, cpus: set[int] | None = None) -> None:
+    """Every process's cpu_affinity names CPUs this computer has (the field profile runs on
+    companion computers with other core counts): ConfigError naming the process otherwise."""
+    cpus = usable_cpus() if cpus is None else set(cpus)
+    for spec in profile.processes:
+        affinity = spec.scheduling.cpu_affinity
+        missing = sorted(set(affinity or ()) - cpus)
+        if missing:
+            raise ConfigError(
+                f"{profile.path}: profile {profile.name!r}: {spec.node_name}.cpu_affinity = {list(affinity)} "
+                f"names CPU {', '.join(map(str, missing))}, but this computer lets the launcher use CPUs "
+                f"{sorted(cpus)} (os.cpu_count() = {os.cpu_count()}): change cpu_affinity for this computer, "
+                f"or run with --no-scheduling"
+            )
+
+
 @dataclass(frozen=True)
 class ProcessSpec:
     node_name: str
     executable: str
     params_files: tuple[Path, ...] = ()
+    scheduling: Scheduling = field(default_factory=Scheduling)
 
 
 @dataclass
@@ -302,8 +403,15 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
     for node_name, proc in spec["processes"].items():
         if not isinstance(proc, dict) or "executable" not in proc:
             raise ConfigError(f"{where}: process {node_name!r} needs an executable")
+        unknown = sorted(set(proc) - {"executable", "params_files", *SCHEDULING_KEYS})
+        if unknown:
+            raise ConfigError(
+                f"{where}: process {node_name!r}: unknown keys {unknown} "
+                f"(expected executable, params_files, {', '.join(SCHEDULING_KEYS)})"
+            )
         extra = tuple(params_file(f) for f in proc.get("params_files", []) or [])
-        processes.append(ProcessSpec(str(node_name), str(proc["executable"]), extra))
+        scheduling = parse_scheduling(proc, f"{where}: process {node_name!r}")
+        processes.append(ProcessSpec(str(node_name), str(proc["executable"]), extra, scheduling))
     modes = list(spec.get("modes", ["realtime"]))
     bad = [m for m in modes if m not in MODES]
     if bad or not modes:

@@ -65,6 +65,7 @@ class RunOptions:
     plots: bool = True
     check_parameters: bool = True
     quiet: bool = False
+    scheduling: bool = True  # real time: the profile's cpu_affinity / sched_policy / nice per process
 
 
 @dataclass
@@ -136,6 +137,7 @@ class ProcessPlan:
     executable: str
     args: tuple[str, ...]  # after the executable: --ros-args ...
     params_files: tuple[Path, ...]  # the run's copies, in --params-file order
+    scheduling: cfg.Scheduling = field(default_factory=cfg.Scheduling)  # applied at start
 
 
 @dataclass(frozen=True)
@@ -226,6 +228,10 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         params[node].update(node_flags)
     all_layers = {n: layers(n) for n in names}
     commands = plan_commands(profile, mode, params_files)
+    # Real time only (config.Scheduling); the CPUs named must exist on this computer.
+    scheduled = mode == "realtime" and opts.scheduling
+    if scheduled:
+        cfg.check_cpu_affinity(profile)
     return RunPlan(
         profile=profile.name,
         scenario=scenario.name,
@@ -233,7 +239,8 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         duration_s=duration_s,
         out_dir=out_dir,
         processes=tuple(
-            ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]))
+            ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]),
+                        spec.scheduling if scheduled else cfg.Scheduling())
             for spec, args in commands
         ),
         clock_owner=profile.clock_owner if mode == "lockstep" else None,
@@ -362,8 +369,9 @@ def _missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_
 class Graph:
     """The processes and the recorder of a run while it runs (`start` fills it, `stop` empties it)."""
 
-    def __init__(self, plan: RunPlan):
+    def __init__(self, plan: RunPlan, say=print):
         self.plan = plan
+        self.say = say
         self.supervisor = Supervisor(plan.env)
         self.recorder = None
         self.t_start = time.monotonic()
@@ -383,9 +391,13 @@ class Graph:
 
     def start_process(self, proc: ProcessPlan) -> None:
         log = self.plan.out_dir / "logs" / f"{proc.node_name}.log"
-        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log)
+        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log, proc.scheduling)
+        applied = managed.scheduling
+        for note in applied.notes if applied is not None else ():
+            self.say(f"q2p-launch: {note}")
         self.run_info["processes"].append(
-            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
+            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv,
+             "scheduling": applied.as_dict() if applied is not None else None}
         )
         self._write_run_info()
 
@@ -585,7 +597,7 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
             previous_handlers[sig] = signal.signal(sig, on_signal)
         except ValueError:  # not the main thread (an in-process caller): no handlers
             pass
-    graph = Graph(plan)
+    graph = Graph(plan, say)
     out = Outcome()
     try:
         start(plan, graph, opts, say, lambda: bool(stop_signal))
@@ -620,6 +632,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="override one parameter (YAML value), repeatable")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--startup-timeout", type=float, default=90.0, help="seconds until the loop runs")
+    parser.add_argument("--no-scheduling", action="store_true",
+                        help="real time: start the nodes without the profile's cpu_affinity, sched_policy, nice")
     parser.add_argument("--list", action="store_true", help="list profiles and scenarios and exit")
     return parser
 
@@ -640,6 +654,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides=parse_set(args.set),
             plots=not args.no_plots,
             startup_timeout_s=args.startup_timeout,
+            scheduling=not args.no_scheduling,
         )
         return run(opts).exit_code
     except cfg.ConfigError as exc:

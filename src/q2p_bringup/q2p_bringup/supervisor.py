@@ -2,6 +2,13 @@
 
 No ROS import. Each node's stdout and stderr go to DIR/logs/<node>.log (nodes run with
 PYTHONUNBUFFERED, so a dying node's last lines are in the file when we read it).
+
+A process can be started with a scheduling of its own (config.Scheduling: CPU affinity, a real-time
+class, niceness), applied to its pid right after exec: the interpreter has not started a thread
+yet (it takes tens of milliseconds to get there), and every thread it starts later (the DDS
+threads, the bridge's reader) inherits the class, priority and affinity of the thread that starts
+it. A real-time class or a negative niceness needs CAP_SYS_NICE (or RLIMIT_RTPRIO / RLIMIT_NICE):
+where it is refused the process runs with the fallback and the launcher says so.
 """
 
 from __future__ import annotations
@@ -12,8 +19,10 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from .config import Scheduling
 
 
 def executable_path(name: str) -> str:
@@ -52,8 +61,88 @@ class NodeDeath:
         )
 
 
+_POLICIES = {"other": "SCHED_OTHER", "fifo": "SCHED_FIFO", "rr": "SCHED_RR"}
+
+
+@dataclass
+class AppliedScheduling:
+    """What a process got: its affinity, its class (`SCHED_FIFO 80`, `nice -10`, `default`), and a
+    line for each thing that was refused."""
+
+    requested: str
+    cpu_affinity: list[int] | None = None
+    policy: str = "default"
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {"requested": self.requested, "cpu_affinity": self.cpu_affinity, "policy": self.policy,
+                "notes": list(self.notes)}
+
+
+def _threads(pid: int) -> list[int]:
+    """The thread ids of a process (Linux sets affinity, class and niceness per thread)."""
+    try:
+        return sorted(int(t) for t in os.listdir(f"/proc/{pid}/task")) or [pid]
+    except OSError:
+        return [pid]
+
+
+def _rlimit(name: str) -> str:
+    try:
+        import resource
+
+        return str(resource.getrlimit(getattr(resource, name))[0])
+    except (ImportError, AttributeError, OSError, ValueError):
+        return "?"
+
+
+def apply_scheduling(pid: int, sched: Scheduling, who: str = "") -> AppliedScheduling:
+    """Applies sched to every thread of pid; a refused request leaves a note (never raises for a
+    permission: a computer without CAP_SYS_NICE still runs, at the fallback)."""
+    who = who or f"pid {pid}"
+    out = AppliedScheduling(sched.describe())
+    tids = _threads(pid)
+    if sched.cpu_affinity is not None:
+        try:
+            for tid in tids:
+                os.sched_setaffinity(tid, sched.cpu_affinity)
+            out.cpu_affinity = sorted(os.sched_getaffinity(pid))
+        except OSError as exc:  # EINVAL: none of the CPUs is usable here
+            out.notes.append(f"{who}: CPU affinity {list(sched.cpu_affinity)} refused ({exc}): runs on any CPU")
+    nice = sched.nice
+    if sched.realtime:
+        name = _POLICIES[sched.sched_policy]
+        try:
+            for tid in tids:
+                os.sched_setscheduler(tid, getattr(os, name), os.sched_param(sched.sched_priority))
+            out.policy = f"{name} {sched.sched_priority}"
+            nice = None  # a real-time thread's niceness does not count
+        except PermissionError:
+            then = f"falling back to nice {nice}" if nice is not None else "running as an ordinary process"
+            out.notes.append(
+                f"{who}: {name} priority {sched.sched_priority} not permitted (needs CAP_SYS_NICE or "
+                f"RLIMIT_RTPRIO >= {sched.sched_priority}; RLIMIT_RTPRIO here: {_rlimit('RLIMIT_RTPRIO')}): {then}"
+            )
+        except OSError as exc:
+            out.notes.append(f"{who}: {name} priority {sched.sched_priority} refused ({exc})")
+    if nice is not None:
+        try:
+            for tid in tids:
+                os.setpriority(os.PRIO_PROCESS, tid, nice)
+            out.policy = f"nice {nice}"
+        except PermissionError:
+            out.notes.append(
+                f"{who}: nice {nice} not permitted (a negative niceness needs CAP_SYS_NICE or RLIMIT_NICE "
+                f">= {20 - nice}; RLIMIT_NICE here: {_rlimit('RLIMIT_NICE')}): running at the default priority"
+            )
+        except OSError as exc:
+            out.notes.append(f"{who}: nice {nice} refused ({exc})")
+    return out
+
+
 class ManagedProcess:
-    def __init__(self, node_name: str, executable: str, argv: list[str], env: dict, log_path: Path):
+    def __init__(self, node_name: str, executable: str, argv: list[str], env: dict, log_path: Path,
+                 scheduling: Scheduling | None = None):
         self.node_name = node_name
         self.executable = executable
         self.argv = argv
@@ -65,6 +154,11 @@ class ManagedProcess:
         self.proc = subprocess.Popen(
             argv, env=env, stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True
         )
+        # Not a preexec_fn: the launcher has threads (the recorder's rclpy), and a preexec_fn
+        # can deadlock a child forked from a threaded process.
+        self.scheduling = None
+        if scheduling is not None and not scheduling.is_default():
+            self.scheduling = apply_scheduling(self.proc.pid, scheduling, node_name)
 
     @property
     def pid(self) -> int:
@@ -90,9 +184,10 @@ class Supervisor:
         self.processes: list[ManagedProcess] = []
         self.stopping = False
 
-    def start(self, node_name: str, executable: str, args: list[str], log_path: Path) -> ManagedProcess:
+    def start(self, node_name: str, executable: str, args: list[str], log_path: Path,
+              scheduling: Scheduling | None = None) -> ManagedProcess:
         argv = [executable_path(executable), *args]
-        proc = ManagedProcess(node_name, executable, argv, self.env, log_path)
+        proc = ManagedProcess(node_name, executable, argv, self.env, log_path, scheduling)
         self.processes.append(proc)
         return proc
 
