@@ -151,6 +151,7 @@ def test_a_source_changed_alone_against_its_follower_is_refused(tmp_path):
 
 def test_every_profile_and_scenario_plans_consistently(tmp_path, monkeypatch):
     monkeypatch.setenv(cfg.DATA_DIR_ENV, str(tmp_path / "data"))
+    monkeypatch.setattr(cfg, "usable_cpus", lambda: set(range(8)))  # the profiles' CPUs, on any machine
     for profile in cfg.list_profiles():
         for scenario in cfg.list_scenarios():
             _plan(tmp_path, profile=profile, scenario=scenario)
@@ -373,3 +374,63 @@ def test_a_recording_that_missed_the_first_tick_is_detected():
     assert launch._missed_start(late_odom, _AliveSupervisor(), lambda: False, 1.0) == ["/q2p/platform/odom"]
     late_clock = _FakeRecorder({"/clock": 620_000_000}, clock_ns=800_000_000)
     assert launch._missed_start(late_clock, _AliveSupervisor(), lambda: False, 1.0) == ["/clock"]
+
+
+# --- real-time scheduling per process (profiles.yaml: cpu_affinity, sched_policy, sched_priority, nice)
+def _scheduling_profile(tmp_path, **proc) -> Path:
+    return _profile_file(tmp_path, {"processes": {"mpc": {"executable": "mpc_node", **proc}}})
+
+
+def test_the_profiles_schedule_the_control_chain_first():
+    for name, link in (("sim", "quad_sim"), ("field", "mavlink_bridge"), ("rehearsal", "mavlink_bridge")):
+        procs = {p.node_name: p.scheduling for p in cfg.load_profile(name).processes}
+        mpc, platform = procs["mpc"], procs[link]
+        assert mpc.sched_policy == "fifo" and platform.sched_policy == "fifo"
+        # The MPC above the platform link above the reference above the policy; the MPC and the
+        # link share a CPU; each real-time entry has a niceness to fall back to.
+        order = [mpc, platform, procs["target_model"], procs["scenario_player"]]
+        assert [s.sched_priority for s in order] == sorted((s.sched_priority for s in order), reverse=True)
+        assert mpc.cpu_affinity == platform.cpu_affinity == (1,)
+        assert all(s.nice is not None and s.nice < 0 for s in procs.values())
+
+
+def test_scheduling_keys_are_checked(tmp_path):
+    spec = cfg.load_profile(_scheduling_profile(
+        tmp_path, cpu_affinity=[0, 1], sched_policy="rr", sched_priority=42, nice=-3)).processes[0].scheduling
+    assert spec == cfg.Scheduling((0, 1), "rr", 42, -3)
+    assert cfg.load_profile(_scheduling_profile(tmp_path)).processes[0].scheduling.is_default()
+    bad = (
+        ({"cpu_affinity": []}, "cpu_affinity"),
+        ({"cpu_affinity": [1, 1]}, "names a CPU twice"),
+        ({"cpu_affinity": [-1]}, "cpu_affinity entry"),
+        ({"sched_policy": "deadline"}, "sched_policy"),
+        ({"sched_policy": "fifo"}, "needs sched_priority"),
+        ({"sched_policy": "fifo", "sched_priority": 100}, r"sched_priority = 100, expected an integer in \[1, 99\]"),
+        ({"sched_priority": 10}, "needs sched_policy fifo or rr"),
+        ({"nice": -21}, "nice"),
+        ({"priority": 10}, "unknown keys"),
+    )
+    for proc, match in bad:
+        with pytest.raises(cfg.ConfigError, match=match):
+            cfg.load_profile(_scheduling_profile(tmp_path, **proc))
+
+
+def test_a_cpu_the_computer_lacks_is_refused_naming_the_process():
+    field = cfg.load_profile("field")
+    cfg.check_cpu_affinity(field, {0, 1, 2, 3})  # a 4-core companion computer
+    with pytest.raises(cfg.ConfigError, match=r"mavlink_bridge.cpu_affinity = \[1\] names CPU 1.*CPUs \[0\]"):
+        cfg.check_cpu_affinity(field, {0})  # a single core
+
+
+def test_scheduling_is_planned_for_real_time_only(tmp_path, monkeypatch):
+    monkeypatch.setattr(cfg, "usable_cpus", lambda: {0, 1})
+    realtime = {p.node_name: p.scheduling for p in _plan(tmp_path, profile="sim", mode="realtime").processes}
+    assert realtime["mpc"] == cfg.load_profile("sim").process("mpc").scheduling
+    lockstep = _plan(tmp_path, profile="sim", mode="lockstep").processes
+    assert all(p.scheduling.is_default() for p in lockstep)  # lock-step: nodes wait, no deadline
+    off = _plan(tmp_path, profile="sim", mode="realtime", scheduling=False).processes
+    assert all(p.scheduling.is_default() for p in off)
+    monkeypatch.setattr(cfg, "usable_cpus", lambda: {0})
+    with pytest.raises(cfg.ConfigError, match="--no-scheduling"):
+        _plan(tmp_path, profile="sim", mode="realtime")
+    _plan(tmp_path, profile="sim", mode="realtime", scheduling=False)  # the way out on that computer

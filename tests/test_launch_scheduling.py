@@ -1,0 +1,79 @@
+"""The launcher applies a process's scheduling (config.Scheduling) when it starts it: the child's
+CPU affinity, class and niceness are read back from the kernel. Processes, no ROS."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import pytest
+
+from q2p_bringup import config as cfg
+from q2p_bringup import supervisor
+
+SLEEPER = ["-c", "import threading, time; threading.Thread(target=time.sleep, args=(30,)).start(); time.sleep(30)"]
+PYTHON = os.path.basename(sys.executable)
+
+
+@pytest.fixture
+def sup(tmp_path):
+    s = supervisor.Supervisor(dict(os.environ))
+    yield s
+    s.stop(2.0)
+
+
+def _start(sup, tmp_path, sched):
+    return sup.start("probe", PYTHON, SLEEPER, tmp_path / "probe.log", sched)
+
+
+def test_the_child_runs_on_the_cpu_the_profile_names(sup, tmp_path):
+    cpu = min(os.sched_getaffinity(0))
+    proc = _start(sup, tmp_path, cfg.Scheduling(cpu_affinity=(cpu,)))
+    assert os.sched_getaffinity(proc.pid) == {cpu}
+    assert proc.scheduling.cpu_affinity == [cpu] and not proc.scheduling.notes
+
+
+def test_threads_started_later_inherit_the_affinity_and_niceness(sup, tmp_path):
+    cpu = max(os.sched_getaffinity(0))
+    proc = _start(sup, tmp_path, cfg.Scheduling(cpu_affinity=(cpu,), nice=7))  # raising niceness: allowed
+    for _ in range(100):  # until the child has started its own thread
+        if len(os.listdir(f"/proc/{proc.pid}/task")) >= 2:
+            break
+        time.sleep(0.1)
+    tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")]
+    assert len(tids) >= 2
+    for tid in tids:
+        assert os.sched_getaffinity(tid) == {cpu}
+        assert os.getpriority(os.PRIO_PROCESS, tid) == 7
+    assert proc.scheduling.policy == "nice 7"
+
+
+def test_a_real_time_class_is_applied_where_permitted_else_said(sup, tmp_path):
+    proc = _start(sup, tmp_path, cfg.Scheduling(sched_policy="fifo", sched_priority=10, nice=3))
+    applied = proc.scheduling
+    if applied.policy == "SCHED_FIFO 10":
+        assert os.sched_getscheduler(proc.pid) == os.SCHED_FIFO
+        assert os.sched_getparam(proc.pid).sched_priority == 10
+    else:  # no CAP_SYS_NICE here: the fallback, and a line that says why
+        assert applied.policy == "nice 3" and "SCHED_FIFO priority 10 not permitted" in applied.notes[0]
+        assert os.sched_getscheduler(proc.pid) == os.SCHED_OTHER
+
+
+def test_a_refused_class_falls_back_to_nice_with_a_clear_line(sup, tmp_path, monkeypatch):
+    def refuse(*_args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(supervisor.os, "sched_setscheduler", refuse)
+    proc = _start(sup, tmp_path, cfg.Scheduling(sched_policy="fifo", sched_priority=80, nice=4))
+    assert proc.scheduling.policy == "nice 4"
+    assert os.getpriority(os.PRIO_PROCESS, proc.pid) == 4
+    (note,) = proc.scheduling.notes
+    assert note.startswith("probe: SCHED_FIFO priority 80 not permitted (needs CAP_SYS_NICE or RLIMIT_RTPRIO >= 80")
+    assert note.endswith("falling back to nice 4")
+
+
+def test_a_default_scheduling_leaves_the_child_alone(sup, tmp_path):
+    proc = _start(sup, tmp_path, cfg.Scheduling())
+    assert proc.scheduling is None
+    assert os.sched_getaffinity(proc.pid) == os.sched_getaffinity(0)
