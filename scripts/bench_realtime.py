@@ -6,17 +6,20 @@ real-time `sim` profile on `real_flight` (60 s) and the `rehearsal` profile on `
 machine as it is ("idle") and while a CPU-bound child process this script starts and kills keeps one
 core busy ("loaded"). Prints a table and writes runs/bench/realtime.json, per case:
 
-  missed_deadlines.{count,percent}     control steps whose command was not out within one control
-                                       period of the odometry it answers: the MPC's solves over a
-                                       period (its `deadline_misses`) and the periods in which no
-                                       new command came at all (the MPC was not even scheduled)
-  carried_periods                      control periods the platform flew on a plan older than one
-                                       period (a gap in the command stamps; quad_sim's
-                                       `late_commands` beside it in the sim profile)
+  missed_deadlines.{count,percent}     control steps whose command did not come within its period:
+                                       commands whose solve took over a period (the MPC's own
+                                       `deadline_misses`, joined to each command by its stamp)
+                                       plus the periods with no command at all (a gap in the
+                                       command stamps: the MPC was not even scheduled)
+  carried.{periods,longest_periods}    what the platform flew on the plan it held (quad_sim and
+                                       the bridge follow the MPC's last plan when a command is
+                                       late): periods, and the longest run of them; quad_sim's own
+                                       `late_commands` beside it in the sim profile
   mpc.{solve_ms,feedback_ms,command_age_ms,iterations}  percentiles from the MPC's status
                                        (`feedback_ms` only where the MPC publishes it)
   max_tracking_error_m, diverged, failures (the MPC's fallbacks), exit_code
-  scheduling                           what the launcher applied to each process (affinity, class)
+  scheduling                           what the launcher applied to each process (affinity,
+                                       class; `--no-scheduling` for the OS default, to compare)
   machine.{uptime_before,uptime_after,loadavg_before,loadavg_during,cpu_busy_percent_during}
   load.{cpu_s_per_s}                   how much of a core the competing process got
 
@@ -24,6 +27,7 @@ The verdict per loaded case: missed deadlines < 0.1 %, no divergence, max tracki
 Speed depends on the machine and its other work: the load seen is written beside every figure.
 
 Usage: .venv/bin/python scripts/bench_realtime.py [--cases sim,rehearsal-loaded] [--duration 20]
+       [--no-scheduling] [--out FILE]   (make bench-realtime ARGS="--duration 20")
 """
 
 from __future__ import annotations
