@@ -13,8 +13,6 @@
 # MPC, the platform link (it flies the MPC's plan and streams the odometry the MPC answers), the
 # target model (the reference), the policy. The MPC and the platform link share CPU 1: they take
 # turns (odometry -> solve -> command), and CPU 0 takes the rest; any computer with 2 or more CPUs.
-# `recorder:` (same keys) is for the launcher's recorder threads: below the chain, above ordinary
-# work, so that the bag the report is computed from keeps up with a busy computer.
 # Measured with `make bench-realtime`: src/q2p_bringup/README.md, "Real time on a busy computer".
 
 profiles:
@@ -25,7 +23,6 @@ profiles:
     default_scenario: pitch_disturbance
     lockstep_params: [quad_sim.lockstep, target_model.lockstep_wait_for_policy]
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml]
-    recorder: {sched_policy: fifo, sched_priority: 40, nice: -5}
     processes:
       quad_sim: {executable: quad_sim_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 70, nice: -10}
       mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -15}
@@ -38,7 +35,6 @@ profiles:
     modes: [realtime]
     default_scenario: pitch_disturbance
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml, field.yaml]
-    recorder: {sched_policy: fifo, sched_priority: 40, nice: -5}
     node_params:
       target_model: {engage_from_platform: true}   # the X8 starts at the quad's state
     processes:
@@ -52,7 +48,6 @@ profiles:
     modes: [realtime]
     default_scenario: pitch_disturbance
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml, rehearsal.yaml]
-    recorder: {sched_policy: fifo, sched_priority: 40, nice: -5}
     node_params:
       px4_like_vehicle: {connection: "udpout:127.0.0.1:${free_udp_port}"}
       mavlink_bridge: {connection: "udpin:127.0.0.1:${free_udp_port}"}

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import os
 import sys
-import threading
 import time
 
 import pytest
@@ -78,23 +77,3 @@ def test_a_default_scheduling_leaves_the_child_alone(sup, tmp_path):
     proc = _start(sup, tmp_path, cfg.Scheduling())
     assert proc.scheduling is None
     assert os.sched_getaffinity(proc.pid) == os.sched_getaffinity(0)
-
-
-def test_the_recorder_threads_keep_their_scheduling_and_the_launcher_thread_is_put_back():
-    cpu = min(os.sched_getaffinity(0))
-    before = (os.sched_getaffinity(0), os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0))
-    seen = {}
-
-    def probe():
-        tid = threading.get_native_id()
-        seen.update(affinity=os.sched_getaffinity(tid), nice=os.getpriority(os.PRIO_PROCESS, tid))
-
-    with supervisor.thread_scheduling(cfg.Scheduling(cpu_affinity=(cpu,), nice=before[2] + 2)) as applied:
-        thread = threading.Thread(target=probe)  # as the recorder's rclpy context and spin thread
-        thread.start()
-        thread.join()
-    assert seen == {"affinity": {cpu}, "nice": before[2] + 2} and not applied.notes
-    after = (os.sched_getaffinity(0), os.sched_getscheduler(0), os.getpriority(os.PRIO_PROCESS, 0))
-    if before[2] + 2 > before[2] and os.geteuid() != 0:
-        after = (*after[:2], before[2])  # lowering niceness back needs CAP_SYS_NICE
-    assert after == before

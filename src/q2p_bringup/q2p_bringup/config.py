@@ -18,8 +18,7 @@ its own that go after those files:
           mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -10}
 
 The scheduling keys of a process (`Scheduling`: cpu_affinity, sched_policy, sched_priority, nice)
-apply in real-time mode only; `check_cpu_affinity` refuses CPUs the computer does not have. A
-profile's `recorder:` takes the same keys, for the launcher's recorder threads.
+apply in real-time mode only; `check_cpu_affinity` refuses CPUs the computer does not have.
 
 A parameter file is a ROS 2 one (`node_name: ros__parameters: ...`, or `/**:` for every node that
 declares the name); no YAML anchors or aliases, which rcl refuses. `effective_params` says what a
@@ -219,13 +218,12 @@ def check_cpu_affinity(profile: Profile, cpus: set[int] | None = None) -> None:
     """Every process's cpu_affinity names CPUs this computer has (the field profile runs on
     companion computers with other core counts): ConfigError naming the process otherwise."""
     cpus = usable_cpus() if cpus is None else set(cpus)
-    entries = [(spec.node_name, spec.scheduling) for spec in profile.processes]
-    for name, sched in [*entries, ("recorder", profile.recorder_scheduling)]:
-        affinity = sched.cpu_affinity
+    for spec in profile.processes:
+        affinity = spec.scheduling.cpu_affinity
         missing = sorted(set(affinity or ()) - cpus)
         if missing:
             raise ConfigError(
-                f"{profile.path}: profile {profile.name!r}: {name}.cpu_affinity = {list(affinity)} "
+                f"{profile.path}: profile {profile.name!r}: {spec.node_name}.cpu_affinity = {list(affinity)} "
                 f"names CPU {', '.join(map(str, missing))}, but this computer lets the launcher use CPUs "
                 f"{sorted(cpus)} (os.cpu_count() = {os.cpu_count()}): change cpu_affinity for this computer, "
                 f"or run with --no-scheduling"
@@ -252,7 +250,6 @@ class Profile:
     params_files: list[Path] = field(default_factory=list)  # every process gets these, in order
     inline_params: dict[str, dict] = field(default_factory=dict)  # node -> params after the files
     file_sections: list[Sections] = field(default_factory=list)  # of params_files, in order
-    recorder_scheduling: Scheduling = field(default_factory=lambda: Scheduling())  # the launcher's bag
 
     def process(self, node_name: str) -> ProcessSpec:
         for p in self.processes:
@@ -432,10 +429,6 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
             raise ConfigError(f"{where}: lockstep_params entry {item!r} is not <process node>.<parameter>")
     params_files = [params_file(f) for f in spec.get("params_files", []) or []]
     inline = {str(n): dict(p or {}) for n, p in (spec.get("node_params") or {}).items()}
-    recorder = spec.get("recorder") or {}
-    unknown = sorted(set(recorder) - set(SCHEDULING_KEYS)) if isinstance(recorder, dict) else ["(not a mapping)"]
-    if unknown:
-        raise ConfigError(f"{where}: recorder: unknown keys {unknown} (expected {', '.join(SCHEDULING_KEYS)})")
     return Profile(
         name=name,
         path=path,
@@ -447,7 +440,6 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
         params_files=params_files,
         inline_params=inline,
         file_sections=[load_sections(f) for f in params_files],
-        recorder_scheduling=parse_scheduling(recorder, f"{where}: recorder"),
     )
 
 

@@ -37,7 +37,7 @@ import yaml
 from q2p_msgs_py.ros_env import DomainLease
 
 from . import config as cfg
-from .supervisor import NodeDeath, Supervisor, thread_scheduling
+from .supervisor import NodeDeath, Supervisor
 
 NS_PER_S = 1_000_000_000
 EXIT_OK = 0
@@ -158,7 +158,6 @@ class RunPlan:
     wildcard_keys: list[str]  # keys of `/**` sections: some node of the run must declare each
     env: dict  # the processes' environment (the run's domain, localhost discovery)
     events_s: tuple[float, ...] = ()  # times marked on the plots
-    recorder_scheduling: cfg.Scheduling = field(default_factory=cfg.Scheduling)  # its threads (real time)
 
     @property
     def domain_id(self) -> int:
@@ -252,7 +251,6 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         wildcard_keys=list(dict.fromkeys(k for n in names for k in cfg.wildcard_keys(all_layers[n]))),
         env=dict(env),
         events_s=_events_s(params.get("scenario_player", {})),
-        recorder_scheduling=profile.recorder_scheduling if scheduled else cfg.Scheduling(),
     )
 
 
@@ -427,10 +425,7 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     for attempt in range(1, MAX_START_ATTEMPTS + 1):
         graph.run_info["attempts"] = attempt
         graph.run_info["processes"] = []
-        with thread_scheduling(plan.recorder_scheduling) as applied:  # its DDS and spin threads
-            graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
-        for note in applied.notes if applied is not None else ():
-            say(f"q2p-launch: {note}")
+        graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
         graph.supervisor = Supervisor(plan.env)
         for proc in plan.processes:
             if proc.node_name != owner:

@@ -13,13 +13,11 @@ where it is refused the process runs with the fallback and the launcher says so.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shutil
 import signal
 import subprocess
 import sys
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,17 +96,17 @@ def _rlimit(name: str) -> str:
         return "?"
 
 
-def apply_scheduling(pid: int, sched: Scheduling, who: str = "", threads: list[int] | None = None) -> AppliedScheduling:
-    """Applies sched to every thread of pid (or to `threads`); a refused request leaves a note (never
-    raises for a permission: a computer without CAP_SYS_NICE still runs, at the fallback)."""
+def apply_scheduling(pid: int, sched: Scheduling, who: str = "") -> AppliedScheduling:
+    """Applies sched to every thread of pid; a refused request leaves a note (never raises for a
+    permission: a computer without CAP_SYS_NICE still runs, at the fallback)."""
     who = who or f"pid {pid}"
     out = AppliedScheduling(sched.describe())
-    tids = _threads(pid) if threads is None else list(threads)
+    tids = _threads(pid)
     if sched.cpu_affinity is not None:
         try:
             for tid in tids:
                 os.sched_setaffinity(tid, sched.cpu_affinity)
-            out.cpu_affinity = sorted(os.sched_getaffinity(tids[0]))
+            out.cpu_affinity = sorted(os.sched_getaffinity(pid))
         except OSError as exc:  # EINVAL: none of the CPUs is usable here
             out.notes.append(f"{who}: CPU affinity {list(sched.cpu_affinity)} refused ({exc}): runs on any CPU")
     nice = sched.nice
@@ -140,28 +138,6 @@ def apply_scheduling(pid: int, sched: Scheduling, who: str = "", threads: list[i
         except OSError as exc:
             out.notes.append(f"{who}: nice {nice} refused ({exc})")
     return out
-
-
-@contextlib.contextmanager
-def thread_scheduling(sched: Scheduling, who: str = "recorder"):
-    """Runs the block with the calling thread scheduled as sched, then puts the thread back: the
-    threads the block starts (an rclpy context's DDS threads, a spin thread) keep sched."""
-    if sched.is_default():
-        yield None
-        return
-    tid = threading.get_native_id()
-    affinity = os.sched_getaffinity(tid)
-    policy, param = os.sched_getscheduler(tid), os.sched_getparam(tid)
-    nice = os.getpriority(os.PRIO_PROCESS, tid)
-    try:
-        yield apply_scheduling(tid, sched, who, threads=[tid])
-    finally:
-        os.sched_setaffinity(tid, affinity)
-        os.sched_setscheduler(tid, policy, param)  # back to an ordinary class: always permitted
-        try:
-            os.setpriority(os.PRIO_PROCESS, tid, nice)
-        except PermissionError:  # lowering niceness back needs CAP_SYS_NICE; it was raised only with it
-            pass
 
 
 class ManagedProcess:
