@@ -434,3 +434,15 @@ def test_scheduling_is_planned_for_real_time_only(tmp_path, monkeypatch):
     with pytest.raises(cfg.ConfigError, match="--no-scheduling"):
         _plan(tmp_path, profile="sim", mode="realtime")
     _plan(tmp_path, profile="sim", mode="realtime", scheduling=False)  # the way out on that computer
+
+
+def test_the_platform_link_starts_last_in_real_time(tmp_path, monkeypatch):
+    # The flight starts at the MPC's answer to the platform's first odometry: started once the
+    # recorder hears every other node, the platform cannot start it before the bag records it.
+    monkeypatch.setattr(cfg, "usable_cpus", lambda: {0, 1})
+    assert _plan(tmp_path, profile="sim", mode="realtime").start_last == "quad_sim"
+    assert _plan(tmp_path, profile="sim", mode="lockstep").start_last == "quad_sim"  # the clock owner
+    assert _plan(tmp_path, profile="rehearsal").start_last == "mavlink_bridge"
+    assert cfg.load_profile("field").platform == "mavlink_bridge"
+    with pytest.raises(cfg.ConfigError, match="platform 'nope' is not one of the processes"):
+        cfg.load_profile(_profile_file(tmp_path, {"processes": {"mpc": {"executable": "mpc_node"}}, "platform": "nope"}))

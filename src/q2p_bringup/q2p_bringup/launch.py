@@ -151,6 +151,7 @@ class RunPlan:
     out_dir: Path
     processes: tuple[ProcessPlan, ...]  # in start order (the clock owner is held back: `start`)
     clock_owner: str | None  # in this mode
+    start_last: str | None  # the clock owner (lock-step), the platform link (real time): `start`
     files: dict[Path, dict]  # the run's parameter files: path -> content (substitutions resolved)
     params: dict[str, dict]  # node -> what it gets, as rcl resolves the files (derived ones in)
     derived: dict[str, dict]  # node -> parameters the launcher derived (RULES)
@@ -244,6 +245,7 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
             for spec, args in commands
         ),
         clock_owner=profile.clock_owner if mode == "lockstep" else None,
+        start_last=profile.clock_owner if mode == "lockstep" else profile.platform,
         files=files,
         params=params,
         derived=derived,
@@ -421,7 +423,7 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     plan.out_dir.mkdir(parents=True, exist_ok=True)
     for path, data in plan.files.items():
         cfg.write_params_file(data, path, {})
-    owner = plan.clock_owner
+    owner = plan.start_last
     for attempt in range(1, MAX_START_ATTEMPTS + 1):
         graph.run_info["attempts"] = attempt
         graph.run_info["processes"] = []
@@ -435,8 +437,10 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
         others = [p.node_name for p in plan.processes if p.node_name != owner]
         pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
         if pending:
-            say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
+            say(f"q2p-launch: warning: recorder not matched with {pending} before {owner} starts")
         graph.start_process(next(p for p in plan.processes if p.node_name == owner))
+        if plan.clock_owner is None:
+            return  # real time: the flight starts at the MPC's answer to the platform's odometry
         missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
         if not missed:
             return
