@@ -20,7 +20,7 @@ profiles:
   sim:
     modes: [lockstep, realtime]
     clock_owner: quad_sim
-    platform: quad_sim                   # real time: started last, once the bag hears the others
+    platform: [quad_sim]                 # real time: started last, once the bag hears the others
     default_scenario: pitch_disturbance
     lockstep_params: [quad_sim.lockstep, target_model.lockstep_wait_for_policy]
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml]
@@ -34,7 +34,7 @@ profiles:
   # The vehicle file must be the real quad's (mass, max thrust) before a flight.
   field:
     modes: [realtime]
-    platform: mavlink_bridge             # started last, once the bag hears the others
+    platform: [mavlink_bridge]           # started last, once the bag hears the others
     default_scenario: pitch_disturbance
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml, field.yaml]
     node_params:
@@ -48,7 +48,7 @@ profiles:
   # The field profile against a PX4-like vehicle on 127.0.0.1 (one free UDP port per run).
   rehearsal:
     modes: [realtime]
-    platform: mavlink_bridge             # started last, once the bag hears the others
+    platform: [px4_like_vehicle, mavlink_bridge]  # started last, once the bag hears the others
     default_scenario: pitch_disturbance
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml, rehearsal.yaml]
     node_params:

@@ -440,9 +440,10 @@ def test_the_platform_link_starts_last_in_real_time(tmp_path, monkeypatch):
     # The flight starts at the MPC's answer to the platform's first odometry: started once the
     # recorder hears every other node, the platform cannot start it before the bag records it.
     monkeypatch.setattr(cfg, "usable_cpus", lambda: {0, 1})
-    assert _plan(tmp_path, profile="sim", mode="realtime").start_last == "quad_sim"
-    assert _plan(tmp_path, profile="sim", mode="lockstep").start_last == "quad_sim"  # the clock owner
-    assert _plan(tmp_path, profile="rehearsal").start_last == "mavlink_bridge"
-    assert cfg.load_profile("field").platform == "mavlink_bridge"
-    with pytest.raises(cfg.ConfigError, match="platform 'nope' is not one of the processes"):
-        cfg.load_profile(_profile_file(tmp_path, {"processes": {"mpc": {"executable": "mpc_node"}}, "platform": "nope"}))
+    assert _plan(tmp_path, profile="sim", mode="realtime").start_last == ("quad_sim",)
+    assert _plan(tmp_path, profile="sim", mode="lockstep").start_last == ("quad_sim",)  # the clock owner
+    # The PX4-like vehicle publishes no q2p topic (MAVLink only): it is the platform's too.
+    assert _plan(tmp_path, profile="rehearsal").start_last == ("px4_like_vehicle", "mavlink_bridge")
+    assert cfg.load_profile("field").platform == ("mavlink_bridge",)
+    with pytest.raises(cfg.ConfigError, match="names a node that is not one of the processes"):
+        cfg.load_profile(_profile_file(tmp_path, {"processes": {"mpc": {"executable": "mpc_node"}}, "platform": ["nope"]}))

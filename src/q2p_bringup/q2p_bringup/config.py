@@ -9,7 +9,7 @@ its own that go after those files:
       sim:
         modes: [lockstep, realtime]        # the first is the default
         clock_owner: quad_sim              # publishes /clock in lock-step (omit: none)
-        platform: quad_sim                 # real time: started last (see Profile.platform)
+        platform: [quad_sim]               # real time: started last (see Profile.platform)
         default_scenario: pitch_disturbance
         lockstep_params: [quad_sim.lockstep]   # booleans set to (mode == lockstep) with -p
         params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml]
@@ -251,10 +251,11 @@ class Profile:
     params_files: list[Path] = field(default_factory=list)  # every process gets these, in order
     inline_params: dict[str, dict] = field(default_factory=dict)  # node -> params after the files
     file_sections: list[Sections] = field(default_factory=list)  # of params_files, in order
-    # Real time: the platform link, started once the recorder has matched every other node's
-    # publishers. The flight starts at the MPC's first command, which answers the platform's first
-    # odometry: started last, the platform cannot start the flight before the bag records it.
-    platform: str | None = None
+    # Real time: the platform link's processes, started (in order) once the recorder has matched
+    # every other node's publishers. The flight starts at the MPC's first command, which answers the
+    # platform's first odometry: started last, the platform cannot start the flight before the bag
+    # records it.
+    platform: tuple[str, ...] = ()
 
     def process(self, node_name: str) -> ProcessSpec:
         for p in self.processes:
@@ -427,9 +428,9 @@ def load_profile(name_or_path: str | Path, cfg_dir: Path | None = None) -> Profi
         raise ConfigError(f"{where}: clock_owner {clock_owner!r} is not one of the processes {names}")
     if "lockstep" in modes and clock_owner is None:
         raise ConfigError(f"{where}: lock-step needs a clock_owner")
-    platform = spec.get("platform") or None
-    if platform is not None and platform not in names:
-        raise ConfigError(f"{where}: platform {platform!r} is not one of the processes {names}")
+    platform = tuple(str(p) for p in spec.get("platform", []) or [])
+    if any(p not in names for p in platform):
+        raise ConfigError(f"{where}: platform {list(platform)} names a node that is not one of the processes {names}")
     lockstep_params = [str(x) for x in spec.get("lockstep_params", []) or []]
     for item in lockstep_params:
         node, _, param = item.partition(".")

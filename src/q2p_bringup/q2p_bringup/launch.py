@@ -151,7 +151,7 @@ class RunPlan:
     out_dir: Path
     processes: tuple[ProcessPlan, ...]  # in start order (the clock owner is held back: `start`)
     clock_owner: str | None  # in this mode
-    start_last: str | None  # the clock owner (lock-step), the platform link (real time): `start`
+    start_last: tuple[str, ...]  # the clock owner (lock-step), the platform link (real time): `start`
     files: dict[Path, dict]  # the run's parameter files: path -> content (substitutions resolved)
     params: dict[str, dict]  # node -> what it gets, as rcl resolves the files (derived ones in)
     derived: dict[str, dict]  # node -> parameters the launcher derived (RULES)
@@ -245,7 +245,7 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
             for spec, args in commands
         ),
         clock_owner=profile.clock_owner if mode == "lockstep" else None,
-        start_last=profile.clock_owner if mode == "lockstep" else profile.platform,
+        start_last=(profile.clock_owner,) if mode == "lockstep" else profile.platform,
         files=files,
         params=params,
         derived=derived,
@@ -423,22 +423,23 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     plan.out_dir.mkdir(parents=True, exist_ok=True)
     for path, data in plan.files.items():
         cfg.write_params_file(data, path, {})
-    owner = plan.start_last
+    last = plan.start_last
     for attempt in range(1, MAX_START_ATTEMPTS + 1):
         graph.run_info["attempts"] = attempt
         graph.run_info["processes"] = []
         graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
         graph.supervisor = Supervisor(plan.env)
         for proc in plan.processes:
-            if proc.node_name != owner:
+            if proc.node_name not in last:
                 graph.start_process(proc)
-        if owner is None:
+        if not last:
             return
-        others = [p.node_name for p in plan.processes if p.node_name != owner]
+        others = [p.node_name for p in plan.processes if p.node_name not in last]
         pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
         if pending:
-            say(f"q2p-launch: warning: recorder not matched with {pending} before {owner} starts")
-        graph.start_process(next(p for p in plan.processes if p.node_name == owner))
+            say(f"q2p-launch: warning: recorder not matched with {pending} before {', '.join(last)} start")
+        for name in last:
+            graph.start_process(next(p for p in plan.processes if p.node_name == name))
         if plan.clock_owner is None:
             return  # real time: the flight starts at the MPC's answer to the platform's odometry
         missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
