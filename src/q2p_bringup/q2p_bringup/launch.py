@@ -63,6 +63,7 @@ class RunOptions:
     plots: bool = True
     check_parameters: bool = True
     quiet: bool = False
+    scheduling: bool = True  # real time: the profile's cpu_affinity / sched_policy / nice per process
 
 
 @dataclass
@@ -134,6 +135,7 @@ class ProcessPlan:
     executable: str
     args: tuple[str, ...]  # after the executable: --ros-args ...
     params_files: tuple[Path, ...]  # the run's copies, in --params-file order
+    scheduling: cfg.Scheduling = field(default_factory=cfg.Scheduling)  # applied at start
 
 
 @dataclass(frozen=True)
@@ -147,6 +149,7 @@ class RunPlan:
     out_dir: Path
     processes: tuple[ProcessPlan, ...]  # in start order (the clock owner is held back: `start`)
     clock_owner: str | None  # in this mode
+    start_last: tuple[str, ...]  # the clock owner (lock-step), the platform link (real time): `start`
     files: dict[Path, dict]  # the run's parameter files: path -> content (substitutions resolved)
     params: dict[str, dict]  # node -> what it gets, as rcl resolves the files (derived ones in)
     derived: dict[str, dict]  # node -> parameters the launcher derived (RULES)
@@ -224,6 +227,10 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         params[node].update(node_flags)
     all_layers = {n: layers(n) for n in names}
     commands = plan_commands(profile, mode, params_files)
+    # Real time only (config.Scheduling); the CPUs named must exist on this computer.
+    scheduled = mode == "realtime" and opts.scheduling
+    if scheduled:
+        cfg.check_cpu_affinity(profile)
     return RunPlan(
         profile=profile.name,
         scenario=scenario.name,
@@ -231,10 +238,12 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         duration_s=duration_s,
         out_dir=out_dir,
         processes=tuple(
-            ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]))
+            ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]),
+                        spec.scheduling if scheduled else cfg.Scheduling())
             for spec, args in commands
         ),
         clock_owner=profile.clock_owner if mode == "lockstep" else None,
+        start_last=(profile.clock_owner,) if mode == "lockstep" else profile.platform,
         files=files,
         params=params,
         derived=derived,
@@ -360,8 +369,9 @@ def _missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_
 class Graph:
     """The processes and the recorder of a run while it runs (`start` fills it, `stop` empties it)."""
 
-    def __init__(self, plan: RunPlan):
+    def __init__(self, plan: RunPlan, say=print):
         self.plan = plan
+        self.say = say
         self.supervisor = Supervisor(plan.env)
         self.recorder = None
         self.t_start = time.monotonic()
@@ -381,9 +391,13 @@ class Graph:
 
     def start_process(self, proc: ProcessPlan) -> None:
         log = self.plan.out_dir / "logs" / f"{proc.node_name}.log"
-        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log)
+        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log, proc.scheduling)
+        applied = managed.scheduling
+        for note in applied.notes if applied is not None else ():
+            self.say(f"q2p-launch: {note}")
         self.run_info["processes"].append(
-            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
+            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv,
+             "scheduling": applied.as_dict() if applied is not None else None}
         )
         self._write_run_info()
 
@@ -419,17 +433,24 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     for path, data in plan.files.items():
         cfg.write_params_file(data, path, {})
     owner = plan.clock_owner
+    last = plan.start_last
     graph.run_info["attempts"] = 1
     graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
     for proc in plan.processes:
-        if proc.node_name != owner:
+        if proc.node_name not in last:
             graph.start_process(proc)
-    if owner is None:
+    if not last:
         return
-    others = [p.node_name for p in plan.processes if p.node_name != owner]
+    others = [p.node_name for p in plan.processes if p.node_name not in last]
     pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
     if pending:
-        say(f"q2p-launch: warning: recorder not matched with {pending} before the clock starts")
+        say(f"q2p-launch: warning: recorder not matched with {pending} before {', '.join(last)} start")
+    if owner is None:
+        # Real time: the platform link last, so the flight starts at the MPC's answer to its first
+        # odometry with every other stream already recorded.
+        for name in last:
+            graph.start_process(next(p for p in plan.processes if p.node_name == name))
+        return
     counts = [graph.recorder.node.count_subscribers(t) for t in _OWNER_START_TOPICS]
     proc = next(p for p in plan.processes if p.node_name == owner)
     arg = f"{owner}:lockstep_start_subscriptions:=[{', '.join(str(c) for c in counts)}]"
@@ -587,7 +608,7 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
             previous_handlers[sig] = signal.signal(sig, on_signal)
         except ValueError:  # not the main thread (an in-process caller): no handlers
             pass
-    graph = Graph(plan)
+    graph = Graph(plan, say)
     out = Outcome()
     try:
         start(plan, graph, opts, say, lambda: bool(stop_signal))
@@ -625,6 +646,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="override one parameter (YAML value), repeatable")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument("--startup-timeout", type=float, default=90.0, help="seconds until the loop runs")
+    parser.add_argument("--no-scheduling", action="store_true",
+                        help="real time: start the nodes without the profile's cpu_affinity, sched_policy, nice")
     parser.add_argument("--list", action="store_true", help="list profiles and scenarios and exit")
     return parser
 
@@ -645,6 +668,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides=parse_set(args.set),
             plots=not args.no_plots,
             startup_timeout_s=args.startup_timeout,
+            scheduling=not args.no_scheduling,
         )
         return run(opts).exit_code
     except cfg.ConfigError as exc:
