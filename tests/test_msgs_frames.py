@@ -9,9 +9,9 @@ from q2p_msgs_py import frames
 def random_states(n, seed=0):
     rng = np.random.default_rng(seed)
     x = rng.uniform(-50.0, 50.0, size=(n, 12))
-    x[:, 6] = rng.uniform(-np.pi, np.pi, n)
-    x[:, 7] = rng.uniform(-1.5, 1.5, n)  # away from the Euler singularity at +-90 deg
-    x[:, 8] = rng.uniform(-np.pi, np.pi, n)
+    x[:, frames.ROLL] = rng.uniform(-np.pi, np.pi, n)
+    x[:, frames.PITCH] = rng.uniform(-1.5, 1.5, n)  # away from the Euler singularity at +-90 deg
+    x[:, frames.YAW] = rng.uniform(-np.pi, np.pi, n)
     return x
 
 
@@ -41,7 +41,7 @@ def test_body_rates_frd_to_flu():
     p, q, r = 0.1, -0.2, 0.3
     assert np.allclose(frames.frd_to_flu_vector([p, q, r]), [p, -q, -r])
     x = np.zeros(12)
-    x[9:12] = p, q, r
+    x[frames.RATES_BODY] = p, q, r
     assert np.allclose(frames.state_ned_to_enu(x)[9:12], [p, -q, -r])
 
 
@@ -60,7 +60,7 @@ def test_quaternion_conversion_agrees_with_rotation_matrices():
     x = random_states(200, seed=1)
     t_enu_ned = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
     t_frd_flu = np.diag([1.0, -1.0, -1.0])
-    for roll, pitch, yaw in x[:, 6:9]:
+    for roll, pitch, yaw in x[:, frames.EULER]:
         r_ned_frd = frames.euler_to_rotation(roll, pitch, yaw)
         r_enu_flu = t_enu_ned @ r_ned_frd @ t_frd_flu
         q = frames.quat_ned_frd_to_enu_flu(frames.euler_to_quat_wxyz(roll, pitch, yaw))
@@ -80,8 +80,8 @@ def test_euler_quaternion_matrix_consistency():
 
 def test_world_velocity_of_pitched_aircraft_climbs():
     x = np.zeros(12)
-    x[3] = 18.0
-    x[7] = 0.1  # nose up
+    x[frames.VEL_U] = 18.0
+    x[frames.PITCH] = 0.1  # nose up
     v_ned = frames.velocity_world_from_state_ned(x)
     assert v_ned[2] < 0.0  # climbing: down velocity negative
     assert np.linalg.norm(v_ned) == pytest.approx(18.0)

@@ -25,6 +25,14 @@ POS = slice(0, 3)
 VEL_BODY = slice(3, 6)
 EULER = slice(6, 9)
 RATES_BODY = slice(9, 12)
+# Its scalar entries, named once.
+NORTH, EAST, DOWN = range(POS.start, POS.stop)
+VEL_U, VEL_V, VEL_W = range(VEL_BODY.start, VEL_BODY.stop)
+ROLL, PITCH, YAW = range(EULER.start, EULER.stop)
+RATE_P, RATE_Q, RATE_R = range(RATES_BODY.start, RATES_BODY.stop)
+
+# The gravity every core assumes, along +down in NED (a vehicle may carry its own gravity_mps2).
+G_MPS2 = 9.81
 
 _SQRT_HALF = np.sqrt(0.5)
 # Rotation taking NED coordinates to ENU coordinates (swap x/y, negate z): a pi turn about (1,1,0)/sqrt2.
@@ -203,8 +211,8 @@ def state_ned_to_enu(x_ned):
     out = np.empty_like(x)
     out[..., POS] = ned_to_enu_position(x[..., POS])
     out[..., VEL_BODY] = frd_to_flu_vector(x[..., VEL_BODY])
-    roll, pitch, yaw = euler_ned_frd_to_enu_flu(x[..., 6], x[..., 7], x[..., 8])
-    out[..., 6], out[..., 7], out[..., 8] = roll, pitch, yaw
+    roll, pitch, yaw = euler_ned_frd_to_enu_flu(x[..., ROLL], x[..., PITCH], x[..., YAW])
+    out[..., ROLL], out[..., PITCH], out[..., YAW] = roll, pitch, yaw
     out[..., RATES_BODY] = frd_to_flu_vector(x[..., RATES_BODY])
     return out
 
@@ -217,5 +225,5 @@ def state_enu_to_ned(x_enu):
 def velocity_world_from_state_ned(x_ned):
     """World NED velocity (..., 3) of a 12-state: R(euler) @ v_body."""
     x = np.asarray(x_ned, dtype=float)
-    rot = euler_to_rotation(x[..., 6], x[..., 7], x[..., 8])
+    rot = euler_to_rotation(x[..., ROLL], x[..., PITCH], x[..., YAW])
     return np.einsum("...ij,...j->...i", rot, x[..., VEL_BODY])

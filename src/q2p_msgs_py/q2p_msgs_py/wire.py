@@ -46,7 +46,7 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
     wire = np.empty((x_ned.shape[0], 13))
     wire[:, 0:3] = x_enu[:, frames.POS]
     wire[:, 3:7] = frames.quat_ned_frd_to_enu_flu(
-        frames.euler_to_quat_wxyz(x_ned[:, 6], x_ned[:, 7], x_ned[:, 8])
+        frames.euler_to_quat_wxyz(x_ned[:, frames.ROLL], x_ned[:, frames.PITCH], x_ned[:, frames.YAW])
     )
     wire[:, 7:10] = x_enu[:, frames.VEL_BODY]
     wire[:, 10:13] = x_enu[:, frames.RATES_BODY]
@@ -74,7 +74,7 @@ def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}")
     x = np.empty((wire.shape[0], frames.STATE_SIZE))
     x[:, frames.POS] = frames.enu_to_ned_position(wire[:, 0:3])
     x[:, frames.VEL_BODY] = frames.flu_to_frd_vector(wire[:, 7:10])
-    x[:, 6], x[:, 7], x[:, 8] = roll, pitch, yaw
+    x[:, frames.ROLL], x[:, frames.PITCH], x[:, frames.YAW] = roll, pitch, yaw
     x[:, frames.RATES_BODY] = frames.flu_to_frd_vector(wire[:, 10:13])
     return x
 
