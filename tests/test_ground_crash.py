@@ -10,13 +10,15 @@ from q2p_bringup.report import crash_verdict
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
 
+from q2p_msgs_py import frames
+
 PARAMS = QuadParams()
 DT_S = 0.02
 
 
 def _falling(ground_altitude_m):
     x0 = np.zeros(12)
-    x0[2] = -100.0  # 100 m up
+    x0[frames.DOWN] = -100.0  # 100 m up
     return QuadSim(PARAMS, x0_ned=x0, ground_altitude_m=ground_altitude_m)
 
 
@@ -43,7 +45,7 @@ def test_without_ground_the_fall_goes_on():
     sim = _falling(ground_altitude_m=None)
     for _ in range(100):
         sim.step(np.zeros(4), DT_S)
-    assert not sim.crashed and -sim.state[2] < 90.0
+    assert not sim.crashed and -sim.state[frames.DOWN] < 90.0
 
 
 def test_reset_clears_the_crash():

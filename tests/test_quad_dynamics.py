@@ -11,6 +11,7 @@ import pytest
 from q2p_quad_sim.params import QuadParams
 from scipy.optimize import fsolve
 
+from q2p_msgs_py import frames
 from q2p_quad_sim import dynamics as dyn
 
 PARAMS = QuadParams()
@@ -58,7 +59,7 @@ def _level_trim(params, speed_mps):
         v_body = (speed_mps * math.cos(pitch), 0.0, speed_mps * math.sin(pitch))
         x = [0, 0, 0, *v_body, 0.0, pitch, 0.0, 0, 0, 0]
         xdot = dyn.numeric_dynamics(x, [fraction] * 4, params)
-        return [xdot[3], xdot[5]]
+        return [xdot[frames.VEL_U], xdot[frames.VEL_W]]
 
     pitch, fraction = fsolve(residual, [-0.2, 0.5], xtol=1e-12)
     assert np.allclose(residual([pitch, fraction]), 0.0, atol=1e-9)
@@ -94,23 +95,23 @@ def _accel(u, x=None):
 def test_front_pair_pitches_nose_up():
     h = PARAMS.hover_fraction
     xdot = _accel([h + 0.1, h, h + 0.1, h])  # motor_0 and motor_2 are the front pair
-    assert xdot[10] > 0.0  # q: nose up in FRD
-    assert abs(xdot[9]) < 1e-12 and abs(xdot[11]) < 1e-12
+    assert xdot[frames.RATE_Q] > 0.0  # q: nose up in FRD
+    assert abs(xdot[frames.RATE_P]) < 1e-12 and abs(xdot[frames.RATE_R]) < 1e-12
     arm_x = PARAMS.arm_length_m / math.sqrt(2.0)
     expected = 2 * 0.1 * PARAMS.max_thrust_per_motor_n * arm_x / PARAMS.inertia_kg_m2[1]
-    assert xdot[10] == pytest.approx(expected, rel=1e-12)
+    assert xdot[frames.RATE_Q] == pytest.approx(expected, rel=1e-12)
     # Integrated: the pitch angle rises.
     x = _integrate(dyn.rk4_step, _f(), np.zeros(12), np.array([h + 0.05, h, h + 0.05, h]), 0.005, 0.2)
-    assert x[7] > 0.0
+    assert x[frames.PITCH] > 0.0
 
 
 def test_left_pair_rolls_right():
     h = PARAMS.hover_fraction
     xdot = _accel([h, h + 0.1, h + 0.1, h])  # motor_1 rear left and motor_2 front left
-    assert xdot[9] > 0.0  # p: right wing down in FRD
-    assert abs(xdot[10]) < 1e-12
+    assert xdot[frames.RATE_P] > 0.0  # p: right wing down in FRD
+    assert abs(xdot[frames.RATE_Q]) < 1e-12
     x = _integrate(dyn.rk4_step, _f(), np.zeros(12), np.array([h, h + 0.05, h + 0.05, h]), 0.005, 0.2)
-    assert x[6] > 0.0
+    assert x[frames.ROLL] > 0.0
     # Rolling right with more thrust tilts the thrust to the right: east velocity grows.
     x = _integrate(dyn.rk4_step, _f(), x, dyn.hover_command(PARAMS) * 1.05, 0.005, 0.5)
     assert dyn.numeric_dynamics(x, dyn.hover_command(PARAMS), PARAMS)[1] > 0.0
@@ -120,10 +121,10 @@ def test_yaw_torque_follows_rotor_directions():
     h = PARAMS.hover_fraction
     xdot = _accel([h + 0.1, h + 0.1, h, h])  # more on the CCW pair
     # A CCW rotor's reaction turns the airframe CW seen from above: +r in FRD (nose right).
-    assert xdot[11] > 0.0
+    assert xdot[frames.RATE_R] > 0.0
     expected = 2 * 0.1 * PARAMS.max_thrust_per_motor_n * PARAMS.yaw_moment_per_thrust_m
-    assert xdot[11] == pytest.approx(expected / PARAMS.inertia_kg_m2[2], rel=1e-12)
-    assert abs(xdot[9]) < 1e-12 and abs(xdot[10]) < 1e-12  # diagonal pairs: no roll or pitch
+    assert xdot[frames.RATE_R] == pytest.approx(expected / PARAMS.inertia_kg_m2[2], rel=1e-12)
+    assert abs(xdot[frames.RATE_P]) < 1e-12 and abs(xdot[frames.RATE_Q]) < 1e-12  # diagonal pairs: no roll or pitch
     assert _accel([h, h, h + 0.1, h + 0.1])[11] < 0.0
 
 
@@ -132,9 +133,9 @@ def test_zero_thrust_is_free_fall_at_g_in_any_attitude():
     rng = np.random.default_rng(1)
     for _ in range(5):
         x0 = np.zeros(12)
-        x0[6:9] = rng.uniform(-1.0, 1.0, 3)
+        x0[frames.EULER] = rng.uniform(-1.0, 1.0, 3)
         x = _integrate(dyn.rk4_step, _f(no_drag), x0, np.zeros(4), 0.01, 1.0)
-        assert np.allclose(x[0:3], [0.0, 0.0, 0.5 * 9.81], atol=1e-9)
+        assert np.allclose(x[frames.POS], [0.0, 0.0, 0.5 * 9.81], atol=1e-9)
         v_world = dyn.numeric_dynamics(x, np.zeros(4), no_drag)[0:3]
         assert np.allclose(v_world, [0.0, 0.0, 9.81], atol=1e-9)
 
@@ -142,22 +143,22 @@ def test_zero_thrust_is_free_fall_at_g_in_any_attitude():
 def test_drag_opposes_air_relative_velocity():
     # Hovering in a 5 m/s north wind, the quad is pushed north (air moves north relative to it).
     xdot = dyn.numeric_dynamics(np.zeros(12), dyn.hover_command(PARAMS), PARAMS, wind_ned=[5, 0, 0])
-    assert xdot[3] == pytest.approx(PARAMS.linear_drag_n_per_mps[0] * 5 / PARAMS.mass_kg)
+    assert xdot[frames.VEL_U] == pytest.approx(PARAMS.linear_drag_n_per_mps[0] * 5 / PARAMS.mass_kg)
     # Moving with the wind: no drag.
     x = np.zeros(12)
-    x[3] = 5.0
+    x[frames.VEL_U] = 5.0
     xdot = dyn.numeric_dynamics(x, dyn.hover_command(PARAMS), PARAMS, wind_ned=[5, 0, 0])
-    assert abs(xdot[3]) < 1e-12
+    assert abs(xdot[frames.VEL_U]) < 1e-12
 
 
 # --- hover --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("step", [dyn.rk4_step, dyn.euler2_step])
 def test_hover_holds_position_within_1mm_for_10s(step):
     x0 = np.zeros(12)
-    x0[0:3] = [12.0, -7.0, -30.0]
-    x0[8] = 1.1  # any heading
+    x0[frames.POS] = [12.0, -7.0, -30.0]
+    x0[frames.YAW] = 1.1  # any heading
     x = _integrate(step, _f(), x0, dyn.hover_command(PARAMS), 0.005, 10.0)
-    assert np.max(np.abs(x[0:3] - x0[0:3])) < 1e-3
+    assert np.max(np.abs(x[frames.POS] - x0[frames.POS])) < 1e-3
     assert np.max(np.abs(x[3:] - x0[3:])) < 1e-6
 
 
@@ -189,11 +190,11 @@ def test_euler2_converges_at_first_order():
 
 def _mechanical_energy_j(x, params):
     """Kinetic (translation + rotation) plus potential (down is positive, so -m g d)."""
-    v = x[3:6]
-    w = x[9:12]
+    v = x[frames.VEL_BODY]
+    w = x[frames.RATES_BODY]
     inertia = np.array(params.inertia_kg_m2)
     return (
-        0.5 * params.mass_kg * v @ v + 0.5 * w @ (inertia * w) - params.mass_kg * params.gravity_mps2 * x[2]
+        0.5 * params.mass_kg * v @ v + 0.5 * w @ (inertia * w) - params.mass_kg * params.gravity_mps2 * x[frames.DOWN]
     )
 
 
@@ -211,10 +212,10 @@ def test_energy_conserved_without_drag_or_thrust(step, dt, tolerance):
     for _ in range(int(2.0 / dt)):
         x = step(f, x, np.zeros(4), dt)
         worst = max(worst, abs(_mechanical_energy_j(x, params) - e0) / abs(e0))
-        assert abs(x[7]) < 1.3  # stays away from the Euler singularity over this run
+        assert abs(x[frames.PITCH]) < 1.3  # stays away from the Euler singularity over this run
     assert worst < tolerance
     # And it is not trivially conserved: the energy moved between kinetic and potential.
-    assert abs(0.5 * params.mass_kg * x[3:6] @ x[3:6] - 0.5 * params.mass_kg * 21.0) > 1.0
+    assert abs(0.5 * params.mass_kg * x[frames.VEL_BODY] @ x[frames.VEL_BODY] - 0.5 * params.mass_kg * 21.0) > 1.0
 
 
 def test_euler2_energy_error_shrinks_with_dt():
@@ -309,28 +310,25 @@ def test_vehicle_params_cover_every_field_and_yaml_loads(tmp_path):
 
 def test_kinematics_use_the_contract_rotation():
     # Position rates are the world velocity of q2p_msgs_py.frames (the convention the topics use).
-    from q2p_msgs_py import frames
-
     rng = np.random.default_rng(21)
     for _ in range(50):
         x = _random_state(rng)
         xdot = dyn.numeric_dynamics(x, rng.uniform(0, 1, 4), PARAMS)
-        assert np.allclose(xdot[0:3], frames.velocity_world_from_state_ned(x), atol=1e-12)
+        assert np.allclose(xdot[frames.POS], frames.velocity_world_from_state_ned(x), atol=1e-12)
 
 
 def test_torque_free_rotation_conserves_world_angular_momentum():
     # No thrust, no damping: L_world = R(euler) I w is constant. This checks the gyroscopic term
     # and the Euler-rate map together (an error in either turns L).
-    from q2p_msgs_py import frames
 
     params = QuadParams(inertia_kg_m2=(0.02, 0.035, 0.05), angular_drag_nm_per_radps=(0, 0, 0))
     x = np.zeros(12)
-    x[6:9] = [0.2, -0.3, 0.4]
-    x[9:12] = [1.0, 1.5, -0.7]  # mostly about the intermediate axis: a tumbling motion
+    x[frames.EULER] = [0.2, -0.3, 0.4]
+    x[frames.RATES_BODY] = [1.0, 1.5, -0.7]  # mostly about the intermediate axis: a tumbling motion
 
     def momentum(state):
-        rot = frames.euler_to_rotation(*state[6:9])
-        return rot @ (np.array(params.inertia_kg_m2) * state[9:12])
+        rot = frames.euler_to_rotation(*state[frames.EULER])
+        return rot @ (np.array(params.inertia_kg_m2) * state[frames.RATES_BODY])
 
     l0 = momentum(x)
     worst = 0.0
@@ -338,4 +336,4 @@ def test_torque_free_rotation_conserves_world_angular_momentum():
         x = dyn.rk4_step(lambda s, u: dyn.numeric_dynamics(s, u, params), x, np.zeros(4), 0.005)
         worst = max(worst, np.linalg.norm(momentum(x) - l0) / np.linalg.norm(l0))
     assert worst < 1e-6
-    assert np.linalg.norm(x[9:12] - [1.0, 1.5, -0.7]) > 0.1  # the body rates did change
+    assert np.linalg.norm(x[frames.RATES_BODY] - [1.0, 1.5, -0.7]) > 0.1  # the body rates did change

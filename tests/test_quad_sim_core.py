@@ -18,6 +18,7 @@ from q2p_quad_sim.sim import (
     level_state_from_world_velocity,
 )
 
+from q2p_msgs_py import frames
 from q2p_quad_sim import dynamics, timing
 
 PARAMS = QuadParams()
@@ -68,7 +69,7 @@ def test_lag_off_applies_the_command_at_once_and_lag_delays_the_response():
     assert np.allclose(quick.motor_output, up)
     assert np.all(lagged.motor_output < up) and np.all(lagged.motor_output > HOVER)
     # Climbing (down decreasing), the lagged one less so.
-    assert quick.state[5] < lagged.state[5] < 0.0
+    assert quick.state[frames.VEL_W] < lagged.state[frames.VEL_W] < 0.0
 
 
 # --- wind --------------------------------------------------------------------------------------
@@ -81,7 +82,7 @@ def test_hover_in_wind_drifts_to_the_wind_velocity():
     # Hover thrust, level: drag is the only horizontal force, so it carries the quad with the air
     # (time constant m / k = 5 s; after 30 s the residual is e^-6 of the wind).
     assert np.allclose(v_world[0:2], wind_ned[0:2], atol=0.02)
-    assert abs(sim.state[6]) < 1e-9 and abs(sim.state[7]) < 1e-9
+    assert abs(sim.state[frames.ROLL]) < 1e-9 and abs(sim.state[frames.PITCH]) < 1e-9
 
 
 # --- noise --------------------------------------------------------------------------------------
@@ -105,7 +106,7 @@ def test_level_spawn_keeps_world_velocity():
     x = level_state_from_world_velocity([10.0, 20.0, -50.0], math.radians(30.0), [15.0, 5.0, -1.0])
     v_world = dynamics.numeric_dynamics(x, HOVER, PARAMS)[0:3]
     assert np.allclose(v_world, [15.0, 5.0, -1.0], atol=1e-12)
-    assert x[6] == 0.0 and x[7] == 0.0 and x[8] == pytest.approx(math.radians(30.0))
+    assert x[frames.ROLL] == 0.0 and x[frames.PITCH] == 0.0 and x[frames.YAW] == pytest.approx(math.radians(30.0))
 
 
 def test_bad_sim_settings_raise():

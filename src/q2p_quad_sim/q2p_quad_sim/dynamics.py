@@ -24,13 +24,15 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from .params import QuadParams
 
-STATE_SIZE = 12
+STATE_SIZE = frames.STATE_SIZE
 CONTROL_SIZE = 4
 # Kinematic (position, Euler) and dynamic (velocity, rate) index groups of the 12-state.
-KINEMATIC_INDICES = (0, 1, 2, 6, 7, 8)
-DYNAMIC_INDICES = (3, 4, 5, 9, 10, 11)
+KINEMATIC_INDICES = (frames.NORTH, frames.EAST, frames.DOWN, frames.ROLL, frames.PITCH, frames.YAW)
+DYNAMIC_INDICES = (frames.VEL_U, frames.VEL_V, frames.VEL_W, frames.RATE_P, frames.RATE_Q, frames.RATE_R)
 # Spin direction, +1 = CCW seen from above (reaction torque +z FRD), in contract motor order.
 SPIN_CCW = 1.0
 SPIN_CW = -1.0

@@ -22,11 +22,12 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from q2p_msgs_py.frames import G_MPS2
 from q2p_msgs_py.params import Param, dataclass_param_names, dataclass_params, param_field
 
 _VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps")
 _DEFAULT_MASS_KG = 2.0
-_DEFAULT_GRAVITY_MPS2 = 9.81
+_DEFAULT_GRAVITY_MPS2 = G_MPS2  # the vehicle's own value, standard by default
 _DEFAULT_THRUST_TO_WEIGHT = 2.0
 
 

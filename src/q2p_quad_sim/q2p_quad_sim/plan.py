@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from q2p_msgs_py.validation import NON_FINITE, OUT_OF_RANGE, STALE, MessageRejected
+from q2p_msgs_py.wire import NS_PER_S
 
-NS_PER_S = 1_000_000_000
 DEFAULT_CLIP_TOLERANCE = 0.01
 
 

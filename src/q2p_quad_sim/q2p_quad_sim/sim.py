@@ -99,9 +99,9 @@ class QuadSim:
     def reset(self, x0_ned: Sequence[float] | None = None, motor_output: Sequence[float] | None = None):
         """Sets the state (default: at rest at the origin) and the motors' outputs (default: hover,
         so a spawn in flight starts without a lag transient)."""
-        x = np.zeros(dynamics.STATE_SIZE) if x0_ned is None else np.array(x0_ned, dtype=float)
-        if x.shape != (dynamics.STATE_SIZE,) or not np.all(np.isfinite(x)):
-            raise ValueError(f"x0_ned must be {dynamics.STATE_SIZE} finite values")
+        x = np.zeros(frames.STATE_SIZE) if x0_ned is None else np.array(x0_ned, dtype=float)
+        if x.shape != (frames.STATE_SIZE,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"x0_ned must be {frames.STATE_SIZE} finite values")
         self._x = x
         self._y = (
             dynamics.hover_command(self.params)
@@ -124,7 +124,7 @@ class QuadSim:
 
     def below_ground(self, x_ned) -> bool:
         """Whether a state is under the ground (NED down = -altitude)."""
-        return self._ground_altitude_m is not None and -float(x_ned[2]) < self._ground_altitude_m
+        return self._ground_altitude_m is not None and -float(x_ned[frames.DOWN]) < self._ground_altitude_m
 
     @property
     def state(self) -> np.ndarray:
@@ -166,8 +166,8 @@ class QuadSim:
         """The state as published: the true state plus the seeded noise (if any); yaw wrapped."""
         x = self._x.copy()
         if self.noise.enabled:
-            x += self._rng.normal(0.0, 1.0, dynamics.STATE_SIZE) * self._noise_std
-        x[8] = (x[8] + np.pi) % (2.0 * np.pi) - np.pi
+            x += self._rng.normal(0.0, 1.0, frames.STATE_SIZE) * self._noise_std
+        x[frames.YAW] = (x[frames.YAW] + np.pi) % (2.0 * np.pi) - np.pi
         return x
 
 
@@ -176,13 +176,13 @@ def level_state_from_world_velocity(
 ) -> np.ndarray:
     """A level (roll = pitch = 0), non-rotating 12-state at a position, heading and world velocity:
     the engagement spawn."""
-    x = np.zeros(dynamics.STATE_SIZE)
-    x[0:3] = position_ned_m
-    x[8] = yaw_rad
+    x = np.zeros(frames.STATE_SIZE)
+    x[frames.POS] = position_ned_m
+    x[frames.YAW] = yaw_rad
     c, s = np.cos(yaw_rad), np.sin(yaw_rad)
     vn, ve, vd = (float(v) for v in velocity_ned_mps)
     # Body FRD velocity of a level body: R_z(yaw)^T v_ned.
-    x[3:6] = (c * vn + s * ve, -s * vn + c * ve, vd)
+    x[frames.VEL_BODY] = (c * vn + s * ve, -s * vn + c * ve, vd)
     return x
 
 
@@ -236,10 +236,10 @@ def place_ground(sim: QuadSim, ground_below_spawn_m: float) -> None:
     """The ground ground_below_spawn_m under the sim's current state (its spawn or engagement), in
     the map frame; 0 or less: no ground."""
     below = float(ground_below_spawn_m)
-    sim.ground_altitude_m = -float(sim.state[2]) - below if below > 0.0 else None
+    sim.ground_altitude_m = -float(sim.state[frames.DOWN]) - below if below > 0.0 else None
 
 
 def engage_state_from_target(x_target_ned) -> np.ndarray:
     """engage_from_target: the platform at the target's position, heading and world velocity, level."""
     x = np.asarray(x_target_ned, dtype=float)
-    return level_state_from_world_velocity(x[0:3], x[8], frames.velocity_world_from_state_ned(x))
+    return level_state_from_world_velocity(x[frames.POS], x[frames.YAW], frames.velocity_world_from_state_ned(x))
