@@ -41,7 +41,7 @@ def test_hermite_spline_passes_the_samples_with_their_velocities():
     log = _circle_log()
     traj = FlightLogTrajectory(log, fit="hermite")
     x = traj.states_ned(log.time_s)
-    np.testing.assert_allclose(x[:, 0:3], frames.enu_to_ned_position(log.position_enu_m), atol=1e-9)
+    np.testing.assert_allclose(x[:, frames.POS], frames.enu_to_ned_position(log.position_enu_m), atol=1e-9)
     v_world = frames.velocity_world_from_state_ned(x)
     np.testing.assert_allclose(v_world, frames.enu_to_ned_position(log.velocity_enu_mps), atol=1e-6)
     # Between samples the circle is followed closely (Hermite error ~ (w dt)^4 R).
@@ -57,12 +57,12 @@ def test_attitude_and_body_rates_of_a_steady_turn(attitude):
     x = FlightLogTrajectory(log, attitude=attitude).states_ned(np.linspace(1.0, 9.0, 33))
     bank = np.arctan(20.0 * 0.2 / 9.81)
     # Counter-clockwise seen from above is a left turn in NED: negative roll, yaw rate -0.2 rad/s.
-    np.testing.assert_allclose(x[:, 6], -bank, atol=2e-3)
-    np.testing.assert_allclose(x[:, 7], 0.0, atol=1e-3)
-    np.testing.assert_allclose(x[:, 3], 20.0, atol=0.01)
+    np.testing.assert_allclose(x[:, frames.ROLL], -bank, atol=2e-3)
+    np.testing.assert_allclose(x[:, frames.PITCH], 0.0, atol=1e-3)
+    np.testing.assert_allclose(x[:, frames.VEL_U], 20.0, atol=0.01)
     np.testing.assert_allclose(x[:, 4:6], 0.0, atol=0.02)
     expected_rates = -0.2 * np.array([0.0, np.sin(-bank), np.cos(-bank)])  # p, q, r of a yaw rate
-    np.testing.assert_allclose(x[:, 9:12], np.broadcast_to(expected_rates, (33, 3)), atol=2e-3)
+    np.testing.assert_allclose(x[:, frames.RATES_BODY], np.broadcast_to(expected_rates, (33, 3)), atol=2e-3)
 
 
 def test_q2p_csv_round_trip_with_quaternion_euler_or_no_attitude(tmp_path):
@@ -149,10 +149,10 @@ def test_alfa_conversion_is_the_flight_of_the_readme(alfa, alfa_dir):
     x = traj.states_ned(np.arange(0.0, ALFA_POWERED_END_S, 0.1))
     ground_speed = np.linalg.norm(frames.velocity_world_from_state_ned(x)[:, :2], axis=1)
     assert 15.0 < np.median(ground_speed) < 19.0
-    up = -x[:, 2]
+    up = -x[:, frames.DOWN]
     assert up[0] == pytest.approx(35.6, abs=0.5) and up[:71].max() == pytest.approx(57.0, abs=1.5)
-    assert np.degrees(x[:, 6]).min() < -45.0 and np.degrees(x[:, 6]).max() > 40.0
-    heading_change = np.abs(np.diff(np.unwrap(x[:, 8]))).sum()
+    assert np.degrees(x[:, frames.ROLL]).min() < -45.0 and np.degrees(x[:, frames.ROLL]).max() > 40.0
+    heading_change = np.abs(np.diff(np.unwrap(x[:, frames.YAW]))).sum()
     assert np.degrees(heading_change) > 600.0
 
 
@@ -197,16 +197,16 @@ def test_flight_log_target_is_placed_and_replayed_at_its_rate(alfa):
     own = traj.states_ned([10.0, 12.0])
     target = FlightLogTarget(traj, 1.0 / 120.0)
     x0 = target.engage(np.array([0.0, 0.0, -200.0]), np.radians(30.0))
-    np.testing.assert_allclose(x0[0:3], [0.0, 0.0, -200.0], atol=1e-9)
-    assert x0[8] == pytest.approx(np.radians(30.0))
+    np.testing.assert_allclose(x0[frames.POS], [0.0, 0.0, -200.0], atol=1e-9)
+    assert x0[frames.YAW] == pytest.approx(np.radians(30.0))
     steps = target.advance_to(2.0)
     assert len(steps) == 240 and steps[-1][0] == pytest.approx(2.0)
     x2 = steps[-1][1]
     # The placement is a rigid motion: same distance travelled, same climb, body states unchanged.
     assert np.linalg.norm(x2[0:2] - x0[0:2]) == pytest.approx(np.linalg.norm(own[1, 0:2] - own[0, 0:2]), abs=1e-9)
-    assert x2[2] - x0[2] == pytest.approx(own[1, 2] - own[0, 2], abs=1e-9)
-    np.testing.assert_allclose(x2[3:6], own[1, 3:6], atol=1e-9)
-    np.testing.assert_allclose(x2[9:12], own[1, 9:12], atol=1e-9)
+    assert x2[frames.DOWN] - x0[frames.DOWN] == pytest.approx(own[1, 2] - own[0, 2], abs=1e-9)
+    np.testing.assert_allclose(x2[frames.VEL_BODY], own[1, 3:6], atol=1e-9)
+    np.testing.assert_allclose(x2[frames.RATES_BODY], own[1, 9:12], atol=1e-9)
     ref = target.reference(2.0, np.arange(21) * 0.05)
     np.testing.assert_allclose(ref[0], x2, atol=1e-9)
     # Beyond the end of the log the reference continues at constant velocity.
@@ -214,7 +214,7 @@ def test_flight_log_target_is_placed_and_replayed_at_its_rate(alfa):
     far.engage(None, None)
     ref = far.reference(0.5, np.array([0.0, 0.5, 1.0]))
     v_end = far.trajectory.velocity_ned(101.0)[0]
-    np.testing.assert_allclose(ref[2, 0:3] - ref[1, 0:3], 0.5 * v_end, atol=1e-9)
+    np.testing.assert_allclose(ref[2, frames.POS] - ref[1, frames.POS], 0.5 * v_end, atol=1e-9)
     assert Placement().anchor_time_s == 0.0
 
 

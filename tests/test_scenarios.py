@@ -120,12 +120,12 @@ def test_climbing_turn_policy_flies_a_steady_climbing_turn(x8):
     states = np.array(states)
     t = (np.arange(len(states)) + 1) * x8.dt_s
     steady = t > 20.0
-    assert np.abs(states[steady, 6] - turn.roll_rad).max() < 0.01
-    climb_mps = -(states[-1, 2] - states[steady][0, 2]) / (t[-1] - t[steady][0])
+    assert np.abs(states[steady, frames.ROLL] - turn.roll_rad).max() < 0.01
+    climb_mps = -(states[-1, frames.DOWN] - states[steady][0, frames.DOWN]) / (t[-1] - t[steady][0])
     assert climb_mps == pytest.approx(18.0 * np.sin(np.radians(3)), rel=0.03)
-    yaw = np.unwrap(states[steady, 8])
-    assert (yaw[-1] - yaw[0]) / (t[-1] - t[steady][0]) == pytest.approx(turn.turn_rate_rps, rel=0.03)
-    assert np.abs(np.linalg.norm(states[steady, 3:6], axis=1) - 18.0).max() < 0.5  # phugoid settling
+    yaw = np.unwrap(states[steady, frames.YAW])
+    assert (yaw[-1] - yaw[0]) / (t[-1] - t[steady][0]) == pytest.approx(turn.turn_rate_radps, rel=0.03)
+    assert np.abs(np.linalg.norm(states[steady, frames.VEL_BODY], axis=1) - 18.0).max() < 0.5  # phugoid settling
     # Open loop, the same feed-forward does not hold the turn (the dutch roll is unstable).
     x8.set_state_ned(level.state_ned(), level.controls)
     open_loop = np.array([x8.step(turn.controls) for _ in range(40 * 120)])

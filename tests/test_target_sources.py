@@ -7,6 +7,7 @@ import pytest
 from q2p_target_model.sources import JsbsimTarget
 from q2p_target_model.x8 import X8
 
+from q2p_msgs_py import frames
 from q2p_target_model import scenarios
 
 
@@ -19,8 +20,8 @@ def target():
 
 def test_engagement_puts_the_trimmed_x8_at_the_spawn_with_the_configured_atmosphere(target):
     x = target.state_ned()
-    np.testing.assert_allclose(x[0:3], [0.0, 0.0, -50.0], atol=1e-9)
-    assert x[8] == pytest.approx(np.radians(90.0))
+    np.testing.assert_allclose(x[frames.POS], [0.0, 0.0, -50.0], atol=1e-9)
+    assert x[frames.YAW] == pytest.approx(np.radians(90.0))
     # 50 m up in the map, 200 m above sea level for JSBSim: the density of 200 m.
     assert target.x8.fdm.get_property("position/h-sl-meters") == pytest.approx(200.0, abs=1e-6)
     assert target.trim.density_kgm3 == pytest.approx(1.2017, abs=2e-4)

@@ -54,10 +54,10 @@ def test_nose_up_elevator_gives_positive_q_and_a_climb(x8, trim):
     states = _fly(x8, schedule, 3.0)
     t = (np.arange(len(states)) + 1) * x8.dt_s
     during = (t > 1.05) & (t <= 1.25)
-    assert np.all(states[during, 10] > 0.1)  # q > 0 FRD: nose up
-    assert np.abs(states[t <= 1.0, 10]).max() < 1e-3
-    assert -states[-1, 2] > 200.5  # climbed
-    assert states[-1, 7] > trim.pitch_rad + 0.05
+    assert np.all(states[during, frames.RATE_Q] > 0.1)  # q > 0 FRD: nose up
+    assert np.abs(states[t <= 1.0, frames.RATE_Q]).max() < 1e-3
+    assert -states[-1, frames.DOWN] > 200.5  # climbed
+    assert states[-1, frames.PITCH] > trim.pitch_rad + 0.05
 
 
 def test_left_aileron_gives_negative_p_and_a_left_turn(x8, trim):
@@ -68,10 +68,10 @@ def test_left_aileron_gives_negative_p_and_a_left_turn(x8, trim):
     states = _fly(x8, schedule, 6.0)
     t = (np.arange(len(states)) + 1) * x8.dt_s
     during = (t > 1.05) & (t <= 1.25)
-    assert np.all(states[during, 9] < -0.1)  # p < 0 FRD: left wing down
-    assert states[t <= 1.5, 6].min() < -0.2  # banked left
-    assert frames.wrap_angle_rad(states[t > 2.5, 8]).mean() < -0.1  # heading decreased: a left turn
-    assert states[-1, 1] < -5.0  # west of the straight northbound line
+    assert np.all(states[during, frames.RATE_P] < -0.1)  # p < 0 FRD: left wing down
+    assert states[t <= 1.5, frames.ROLL].min() < -0.2  # banked left
+    assert frames.wrap_angle_rad(states[t > 2.5, frames.YAW]).mean() < -0.1  # heading decreased: a left turn
+    assert states[-1, frames.EAST] < -5.0  # west of the straight northbound line
 
 
 def test_lateral_modes_of_the_published_model(x8, trim):
@@ -87,7 +87,7 @@ def test_lateral_modes_of_the_published_model(x8, trim):
     def f(x):
         fdm.set_full_state(FullState(x, act, trim.controls))
         a = fdm.accelerations()
-        phi, theta, (p, q, r) = x[6], x[7], x[9:12]
+        phi, theta, (p, q, r) = x[frames.ROLL], x[frames.PITCH], x[frames.RATES_BODY]
         return np.array([a[1], a[3], a[5], p + np.tan(theta) * (q * np.sin(phi) + r * np.cos(phi))])
 
     columns = []
@@ -157,13 +157,13 @@ def test_prediction_is_deterministic_and_repeatable(x8, trim):
 
 def test_steady_climbing_turn_trim(x8):
     turn = x8.trim(18.0, 200.0, bank_rad=np.radians(20), flight_path_rad=np.radians(3))
-    assert turn.residual < 1e-8 and turn.turn_rate_rps > 0.1  # right bank, clockwise turn
+    assert turn.residual < 1e-8 and turn.turn_rate_radps > 0.1  # right bank, clockwise turn
     x8.set_state_ned(turn.state_ned(), turn.controls)
     states = np.array([x8.step(turn.controls) for _ in range(20 * 120)])
-    climb_mps = -(states[-1, 2] - states[0, 2]) / (20.0 - x8.dt_s)
+    climb_mps = -(states[-1, frames.DOWN] - states[0, frames.DOWN]) / (20.0 - x8.dt_s)
     assert climb_mps == pytest.approx(18.0 * np.sin(np.radians(3)), rel=0.02)
-    assert np.abs(states[:, 6] - np.radians(20)).max() < 0.01
-    assert np.abs(np.linalg.norm(states[:, 3:6], axis=1) - 18.0).max() < 0.05
+    assert np.abs(states[:, frames.ROLL] - np.radians(20)).max() < 0.01
+    assert np.abs(np.linalg.norm(states[:, frames.VEL_BODY], axis=1) - 18.0).max() < 0.05
 
 
 @pytest.mark.parametrize("origin", [GeodeticOrigin(), GeodeticOrigin(56.0, -3.2, 150.0), GeodeticOrigin(-70.0, 100.0, 0.0)])
@@ -183,7 +183,7 @@ def test_state_read_from_euler_properties_matches_jsbsim_ecef_rotation(origin):
             tec2b = np.asarray(fdm.fdm.get_propagate().get_Tec2b())
         expected = frames.rotation_to_euler(fdm.frame.r_ned0_from_ecef @ tec2b.T)
         x = fdm.x_ned()
-        np.testing.assert_allclose(frames.wrap_angle_rad(x[6:9] - np.array(expected)), 0.0, atol=1e-12)
+        np.testing.assert_allclose(frames.wrap_angle_rad(x[frames.EULER] - np.array(expected)), 0.0, atol=1e-12)
         lat, lon = fdm.get_property("position/lat-geod-rad"), fdm.get_property("position/long-gc-rad")
         h_m = fdm.get_property("position/h-sl-ft") * 0.3048
-        np.testing.assert_allclose(x[0:3], fdm.frame.ned_from_geodetic(lat, lon, h_m), atol=1e-8)
+        np.testing.assert_allclose(x[frames.POS], fdm.frame.ned_from_geodetic(lat, lon, h_m), atol=1e-8)

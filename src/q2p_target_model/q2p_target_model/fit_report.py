@@ -18,8 +18,6 @@ from q2p_msgs_py import frames
 
 from .flight_log import ALFA_POWERED_END_S, FlightLogTrajectory, _read_columns, read_alfa
 
-G_MPS2 = 9.81
-
 
 def fit_figures(traj: FlightLogTrajectory, roll_time_s: np.ndarray, roll_rad: np.ndarray,
                 t0_s: float = 0.5, t1_s: float = ALFA_POWERED_END_S) -> dict:
@@ -41,7 +39,7 @@ def fit_figures(traj: FlightLogTrajectory, roll_time_s: np.ndarray, roll_rad: np
     a_h = np.hypot(a[:, 0], a[:, 1])
     v_h = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-6)
     a_lateral = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / v_h  # + to the right (NED)
-    a_bank = G_MPS2 * np.tan(np.interp(t, roll_time_s, roll_rad))
+    a_bank = frames.G_MPS2 * np.tan(np.interp(t, roll_time_s, roll_rad))
     rms = lambda x, axis=None: np.sqrt(np.mean(np.square(x), axis=axis))  # noqa: E731
     return {
         "position_residual_rms_m": rms(r_p, 0),

@@ -55,7 +55,6 @@ from q2p_msgs_py import frames
 
 from . import log_fit
 
-G_MPS2 = 9.81
 POSITION_COLUMNS = ("east_m", "north_m", "up_m")
 VELOCITY_COLUMNS = ("v_east_mps", "v_north_mps", "v_up_mps")
 QUAT_COLUMNS = ("qw", "qx", "qy", "qz")
@@ -326,7 +325,7 @@ class FlightLogTrajectory:
         yaw = np.arctan2(v[:, 1], v[:, 0])
         pitch = np.arctan2(-v[:, 2], horizontal)
         yaw_rate = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / horizontal**2
-        roll = np.arctan(horizontal * yaw_rate / G_MPS2)
+        roll = np.arctan(horizontal * yaw_rate / frames.G_MPS2)
         return frames.euler_to_rotation(roll, pitch, yaw)
 
     def states_ned(self, t_s) -> np.ndarray:
@@ -347,11 +346,11 @@ class FlightLogTrajectory:
         rates = frames.rotation_vector(rel) / np.maximum(t_hi - t_lo, 1e-9)[:, None]
         rot_placed = self._r_place @ rot
         x = np.empty((len(t), frames.STATE_SIZE))
-        x[:, 0:3] = (self._r_place @ p.T).T + self._offset
-        x[:, 3:6] = np.einsum("mji,mj->mi", rot, v)  # body velocity: R^T v (placement-invariant)
+        x[:, frames.POS] = (self._r_place @ p.T).T + self._offset
+        x[:, frames.VEL_BODY] = np.einsum("mji,mj->mi", rot, v)  # body velocity: R^T v (placement-invariant)
         roll, pitch, yaw = frames.rotation_to_euler(rot_placed)
-        x[:, 6], x[:, 7], x[:, 8] = roll, pitch, yaw
-        x[:, 9:12] = rates
+        x[:, frames.ROLL], x[:, frames.PITCH], x[:, frames.YAW] = roll, pitch, yaw
+        x[:, frames.RATES_BODY] = rates
         return x
 
     def state_ned(self, t_s: float) -> np.ndarray:

@@ -158,15 +158,15 @@ class X8Fdm:
         """Puts the aircraft exactly into `state` and evaluates its derivatives there (JSBSim's reset
         and run_ic, which do not advance time: the actuators hold their outputs since dt is 0)."""
         x = np.asarray(state.x_ned, dtype=float)
-        lat, lon, h_m = self.frame.geodetic_from_ned(x[0:3])
-        r_local_from_body = self.frame.r_ned0_from_local(lat, lon).T @ frames.euler_to_rotation(x[6], x[7], x[8])
+        lat, lon, h_m = self.frame.geodetic_from_ned(x[frames.POS])
+        r_local_from_body = self.frame.r_ned0_from_local(lat, lon).T @ frames.euler_to_rotation(x[frames.ROLL], x[frames.PITCH], x[frames.YAW])
         roll, pitch, yaw = frames.rotation_to_euler(r_local_from_body)
         f = self.fdm
         f["ic/lat-geod-rad"], f["ic/long-gc-rad"], f["ic/h-sl-ft"] = lat, lon, h_m * FT_PER_M
         # Attitude before body velocities: JSBSim's IC keeps the NED velocity when attitude changes.
         f["ic/phi-rad"], f["ic/theta-rad"], f["ic/psi-true-rad"] = roll, pitch, yaw
-        f["ic/u-fps"], f["ic/v-fps"], f["ic/w-fps"] = (float(v) * FT_PER_M for v in x[3:6])
-        f["ic/p-rad_sec"], f["ic/q-rad_sec"], f["ic/r-rad_sec"] = (float(v) for v in x[9:12])
+        f["ic/u-fps"], f["ic/v-fps"], f["ic/w-fps"] = (float(v) * FT_PER_M for v in x[frames.VEL_BODY])
+        f["ic/p-rad_sec"], f["ic/q-rad_sec"], f["ic/r-rad_sec"] = (float(v) for v in x[frames.RATES_BODY])
         for node, value in zip(self._pos, state.actuators, strict=True):
             node.set_double_value(float(value))
         # A full reset (models re-initialized, then run_ic) rather than run_ic alone: run_ic keeps the

@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER, N_CONTROLS
 from .zoh import TIME_EPS_S, zoh_values
 
@@ -150,10 +152,10 @@ class ClimbingTurnPolicy:
         offsets, values = self.feedforward.window(t0_s, horizon_s)
         if x_ned is not None:
             if self.in_turn(t0_s):
-                roll_ref, p_ref = self.turn_trim.roll_rad, float(self.turn_trim.rates_frd_rps[0])
+                roll_ref, p_ref = self.turn_trim.roll_rad, float(self.turn_trim.rates_frd_radps[0])
             else:
                 roll_ref, p_ref = 0.0, 0.0
-            correction = self.k_roll * (roll_ref - x_ned[6]) - self.k_roll_rate * (x_ned[9] - p_ref)
+            correction = self.k_roll * (roll_ref - x_ned[frames.ROLL]) - self.k_roll_rate * (x_ned[frames.RATE_P] - p_ref)
             values = values.copy()
             values[:, AIL] = np.clip(values[:, AIL] + correction, CONTROL_LOWER[AIL], CONTROL_UPPER[AIL])
         return offsets, values

@@ -22,6 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from .flight_log import FlightLogTrajectory, Placement
 from .geodesy import GeodeticOrigin
 from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER
@@ -197,7 +199,7 @@ class FlightLogTarget:
         """Places the log's start at position_ned_m (None: where it was flown), turned to yaw_rad
         (None: its own heading). The speed is the log's."""
         traj = self.trajectory
-        yaw_log = traj.state_ned(traj.start_s)[8]
+        yaw_log = traj.state_ned(traj.start_s)[frames.YAW]
         yaw_offset = 0.0 if yaw_rad is None else float(yaw_rad - yaw_log)
         traj.place(Placement(traj.start_s, None if position_ned_m is None else np.asarray(position_ned_m, float), yaw_offset))
         self.steps = 0

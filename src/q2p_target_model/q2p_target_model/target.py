@@ -61,8 +61,8 @@ def engagement_from_platform(x_platform_ned) -> tuple[np.ndarray, float, float |
     v_ned = frames.velocity_world_from_state_ned(x)
     speed = float(np.hypot(v_ned[0], v_ned[1]))
     moving = speed >= MIN_ENGAGE_SPEED_MPS
-    yaw = float(np.arctan2(v_ned[1], v_ned[0])) if moving else float(x[8])
-    return x[0:3], yaw, (speed if moving else None)
+    yaw = float(np.arctan2(v_ned[1], v_ned[0])) if moving else float(x[frames.YAW])
+    return x[frames.POS], yaw, (speed if moving else None)
 
 
 class Target:

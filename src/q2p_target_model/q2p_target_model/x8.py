@@ -61,8 +61,8 @@ class X8Trim:
     altitude_m: float  # above sea level
     down_m: float  # the same altitude as the NED down of the X8 that trimmed (origin not at sea level)
     flight_path_rad: float
-    turn_rate_rps: float  # yaw rate of the steady turn, positive clockwise seen from above
-    rates_frd_rps: np.ndarray  # (3,) body p, q, r of the steady condition
+    turn_rate_radps: float  # yaw rate of the steady turn, positive clockwise seen from above
+    rates_frd_radps: np.ndarray  # (3,) body p, q, r of the steady condition
     density_kgm3: float
     residual: float  # largest |acceleration| left, m/s^2 or rad/s^2
 
@@ -72,7 +72,7 @@ class X8Trim:
         down = self.down_m if down is None else down
         return np.array(
             [north, east, down, self.u_mps, self.v_mps, self.w_mps, self.roll_rad, self.pitch_rad, yaw_rad,
-             *self.rates_frd_rps]
+             *self.rates_frd_radps]
         )
 
     def full_state(self, position_ned_m=(0.0, 0.0, None), yaw_rad: float = 0.0) -> FullState:
@@ -183,9 +183,9 @@ class X8:
                 states[i] = recorded[lo]
             else:
                 a, b = recorded[lo], recorded[hi].copy()
-                b[6:9] = a[6:9] + frames.wrap_angle_rad(b[6:9] - a[6:9])
+                b[frames.EULER] = a[frames.EULER] + frames.wrap_angle_rad(b[frames.EULER] - a[frames.EULER])
                 states[i] = a + (sf - lo) * (b - a)
-                states[i, 6:9] = frames.wrap_angle_rad(states[i, 6:9])
+                states[i, frames.EULER] = frames.wrap_angle_rad(states[i, frames.EULER])
         return states
 
     # --- trim --------------------------------------------------------------------------------
@@ -226,7 +226,7 @@ class X8:
             v_down = frames.velocity_world_from_state_ned(x)[2]
             return np.concatenate([fdm.accelerations(), [(v_down + airspeed_mps * np.sin(flight_path_rad))]])
 
-        z0 = np.array([0.03, 0.0, 0.03 + flight_path_rad, 0.04, 0.0, 0.15, 9.81 * np.tan(phi) / airspeed_mps])
+        z0 = np.array([0.03, 0.0, 0.03 + flight_path_rad, 0.04, 0.0, 0.15, frames.G_MPS2 * np.tan(phi) / airspeed_mps])
         sol = root(residual, z0, method="hybr", options={"xtol": 1e-12})
         res = residual(sol.x)
         err = float(np.max(np.abs(res)))
@@ -243,9 +243,9 @@ class X8:
             controls=controls,
             pitch_rad=float(theta),
             roll_rad=phi,
-            u_mps=float(x[3]),
-            v_mps=float(x[4]),
-            w_mps=float(x[5]),
+            u_mps=float(x[frames.VEL_U]),
+            v_mps=float(x[frames.VEL_V]),
+            w_mps=float(x[frames.VEL_W]),
             alpha_rad=float(alpha),
             beta_rad=float(beta),
             elevator_rad=float(elev),
@@ -255,8 +255,8 @@ class X8:
             altitude_m=float(altitude_m),
             down_m=down_m,
             flight_path_rad=float(flight_path_rad),
-            turn_rate_rps=float(omega),
-            rates_frd_rps=x[9:12].copy(),
+            turn_rate_radps=float(omega),
+            rates_frd_radps=x[frames.RATES_BODY].copy(),
             density_kgm3=float(rho),
             residual=err,
         )

@@ -17,7 +17,7 @@
     accepted and has no effect (the X8 has no rudder).
   - Actuators (a documented, settable property each):
       surfaces: discrete first-order lag, time constant fcs/x8/surface-tau-s (0.05 s),
-                followed by a rate limit fcs/x8/surface-rate-limit-rps (3.49 rad/s);
+                followed by a rate limit fcs/x8/surface-rate-limit-radps (3.49 rad/s);
       throttle: first-order lag fcs/x8/throttle-tau-s (0.2 s).
     Each actuator's whole state is its output property (fcs/x8/*-pos-*), read from itself in the
     previous frame, so a wrapper can save and set it exactly. With integration suspended
@@ -150,7 +150,7 @@
     <!-- Actuator model (see the header). -->
     <property value="0.52359877559830">fcs/x8/surface-limit-rad</property>
     <property value="0.05">fcs/x8/surface-tau-s</property>
-    <property value="3.49">fcs/x8/surface-rate-limit-rps</property>
+    <property value="3.49">fcs/x8/surface-rate-limit-radps</property>
     <property value="0.2">fcs/x8/throttle-tau-s</property>
     <property value="0">fcs/throttle-cmd-norm</property>
 
@@ -164,9 +164,9 @@
           <sum>
             <property>fcs/x8/elevator-pos-rad</property>
             <min>
-              <product><property>fcs/x8/surface-rate-limit-rps</property><property>simulation/dt</property></product>
+              <product><property>fcs/x8/surface-rate-limit-radps</property><property>simulation/dt</property></product>
               <max>
-                <product><value>-1</value><property>fcs/x8/surface-rate-limit-rps</property><property>simulation/dt</property></product>
+                <product><value>-1</value><property>fcs/x8/surface-rate-limit-radps</property><property>simulation/dt</property></product>
                 <product>
                   <difference>
                     <product>
@@ -192,9 +192,9 @@
           <sum>
             <property>fcs/x8/aileron-pos-rad</property>
             <min>
-              <product><property>fcs/x8/surface-rate-limit-rps</property><property>simulation/dt</property></product>
+              <product><property>fcs/x8/surface-rate-limit-radps</property><property>simulation/dt</property></product>
               <max>
-                <product><value>-1</value><property>fcs/x8/surface-rate-limit-rps</property><property>simulation/dt</property></product>
+                <product><value>-1</value><property>fcs/x8/surface-rate-limit-radps</property><property>simulation/dt</property></product>
                 <product>
                   <difference>
                     <product>
