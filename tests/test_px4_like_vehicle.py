@@ -13,6 +13,7 @@ from q2p_quad_sim.dynamics import body_wrench
 from q2p_quad_sim.params import QuadParams
 
 from q2p_mavlink_bridge import px4_modes as modes
+from q2p_msgs_py import frames
 
 QUAD = QuadParams()
 RATES_MASK = 128
@@ -129,7 +130,7 @@ def test_collective_thrust_accelerates_as_newton_says():
     """Offboard thrust t gives T = 4 t T_max; with linear drag, w(t) follows the 1-D ODE exactly."""
     v, t = offboard_armed_vehicle(motor_time_constant_s=0.0)
     thrust = 0.6
-    v.x_ned[3:6] = 0.0
+    v.x_ned[frames.VEL_BODY] = 0.0
     w0 = 0.0
     sim_start_s = v._sim_s  # the new thrust applies from the last integrated step on
     t_end = stream(v, t, t + 1.0, thrust=thrust)
@@ -138,9 +139,9 @@ def test_collective_thrust_accelerates_as_newton_says():
     w_inf = a0 * m / kz
     elapsed = v._sim_s - sim_start_s
     w_expected = w_inf + (w0 - w_inf) * np.exp(-kz * elapsed / m)
-    print(f"climb: w = {v.x_ned[5]:.4f} m/s after {elapsed:.3f} s, analytic {w_expected:.4f}")
-    assert v.x_ned[5] == pytest.approx(w_expected, rel=0.01)
-    assert abs(v.x_ned[6]) < 1e-6 and abs(v.x_ned[7]) < 1e-6
+    print(f"climb: w = {v.x_ned[frames.VEL_W]:.4f} m/s after {elapsed:.3f} s, analytic {w_expected:.4f}")
+    assert v.x_ned[frames.VEL_W] == pytest.approx(w_expected, rel=0.01)
+    assert abs(v.x_ned[frames.ROLL]) < 1e-6 and abs(v.x_ned[frames.PITCH]) < 1e-6
     assert t_end > t
 
 
@@ -152,7 +153,7 @@ def test_rate_step_is_tracked_by_the_rate_loop():
     while t < t_step + 0.4:
         v.handle(setpoint(rates=(roll_rate, 0.0, 0.0), thrust=QUAD.hover_fraction), t)
         v.advance(t)
-        rates_seen.append(v.x_ned[9])
+        rates_seen.append(v.x_ned[frames.RATE_P])
         times.append(t - t_step)
         t = round(t + 0.004, 9)
     rates_seen, times = np.array(rates_seen), np.array(times)
@@ -161,17 +162,17 @@ def test_rate_step_is_tracked_by_the_rate_loop():
     assert 0.02 < rise_s < 0.12  # the rate loop's time constant, 1/30 s, plus the motors' 20 ms
     assert rates_seen[-1] == pytest.approx(roll_rate, abs=0.03)
     # The attitude is the integral of the rate (roll only, small pitch/yaw coupling).
-    assert v.x_ned[6] == pytest.approx(np.trapezoid(rates_seen, times), abs=0.02)
+    assert v.x_ned[frames.ROLL] == pytest.approx(np.trapezoid(rates_seen, times), abs=0.02)
 
 
 def test_hold_mode_keeps_position():
     v = Px4LikeVehicle(Px4LikeConfig(start_armed=True, initial_mode="hold"), QUAD)
-    start = v.x_ned[:3].copy()
-    v.x_ned[3] = 2.0  # a push forward
+    start = v.x_ned[frames.POS].copy()
+    v.x_ned[frames.VEL_U] = 2.0  # a push forward
     for i in range(1, 2001):
         v.advance(i * 0.004)
-    assert np.linalg.norm(v.x_ned[:3] - start) < 0.3
-    assert np.linalg.norm(v.x_ned[3:6]) < 0.1
+    assert np.linalg.norm(v.x_ned[frames.POS] - start) < 0.3
+    assert np.linalg.norm(v.x_ned[frames.VEL_BODY]) < 0.1
 
 
 def test_disarmed_vehicle_stands_still():
@@ -203,29 +204,29 @@ def test_carried_until_armed_in_offboard_then_own_physics():
     assert v.carry([0.0, 0.0, -100.0], v_ned, 0.0)
     t = stream(v, 0.0, 1.2, thrust=QUAD.hover_fraction)
     # Carried at constant velocity between updates, even though disarmed.
-    assert v.x_ned[0] == pytest.approx(18.0 * v._sim_s, abs=1e-6)
+    assert v.x_ned[frames.NORTH] == pytest.approx(18.0 * v._sim_s, abs=1e-6)
     v.handle(set_mode(modes.MAIN_OFFBOARD), t)
     v.handle(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), t)
-    north_at_release, sim_at_release = v.x_ned[0], v._sim_s
+    north_at_release, sim_at_release = v.x_ned[frames.NORTH], v._sim_s
     t = stream(v, t, t + 0.5, thrust=QUAD.hover_fraction)
     assert v.released and not v.carry([0.0, 0.0, -100.0], v_ned, 0.0)
     # Level at hover thrust, only drag acts along north: u(t) = u0 exp(-k t / m).
     k_per_s = QUAD.linear_drag_n_per_mps[0] / QUAD.mass_kg
     elapsed = v._sim_s - sim_at_release
     expected_m = 18.0 / k_per_s * (1.0 - np.exp(-k_per_s * elapsed))
-    assert v.x_ned[0] - north_at_release == pytest.approx(expected_m, rel=0.01)
-    assert v.x_ned[3] == pytest.approx(18.0 * np.exp(-k_per_s * elapsed), rel=0.01)
+    assert v.x_ned[frames.NORTH] - north_at_release == pytest.approx(expected_m, rel=0.01)
+    assert v.x_ned[frames.VEL_U] == pytest.approx(18.0 * np.exp(-k_per_s * elapsed), rel=0.01)
 
 
 def test_hold_from_cruise_speed_brakes_without_losing_height():
     """The failsafe hold entered at the X8's 18 m/s: the vehicle stops and keeps its height."""
     v = Px4LikeVehicle(Px4LikeConfig(start_armed=True, initial_mode="hold"), QUAD)
-    v.x_ned[3] = 18.0
+    v.x_ned[frames.VEL_U] = 18.0
     v._enter_mode(modes.MAIN_POSCTL, 0)  # hold where the mode is entered
-    start = v.x_ned[:3].copy()
+    start = v.x_ned[frames.POS].copy()
     heights = []
     for i in range(1, 2501):
         v.advance(i * 0.004)
-        heights.append(v.x_ned[2])
+        heights.append(v.x_ned[frames.DOWN])
     assert np.max(np.abs(np.array(heights) - start[2])) < 2.0
-    assert np.linalg.norm(v.x_ned[3:6]) < 0.5
+    assert np.linalg.norm(v.x_ned[frames.VEL_BODY]) < 0.5

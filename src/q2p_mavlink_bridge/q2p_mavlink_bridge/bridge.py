@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from q2p_msgs_py.validation import OUT_OF_RANGE, MessageRejected
+from q2p_msgs_py.wire import NS_PER_S
 
 from q2p_msgs_py import frames
 
@@ -61,7 +62,7 @@ from . import offboard as hs
 from . import px4_modes as modes
 from .failsafe import HOVER, MIMIC, MODE, Decision, Failsafe, FailsafeConfig, finite_or_none
 from .mavlink_io import mavlink
-from .telemetry import NS_PER_S, AutopilotClock, TelemetryAssembler
+from .telemetry import AutopilotClock, TelemetryAssembler
 from .thrust_map import ThrustMap
 
 # SET_ATTITUDE_TARGET type masks, from the dialect's ATTITUDE_TARGET_TYPEMASK_* bits.
@@ -281,7 +282,7 @@ class BridgeCore:
     def _attitude_correction(self, plan: _Trajectory, offset_s: float) -> np.ndarray:
         """-K frames.attitude_error(R, R_d): turns the vehicle towards the plan's attitude, from the
         bridge's own telemetry (fresher than the state the MPC solved from)."""
-        euler = plan.values[:, 6:9].copy()
+        euler = plan.values[:, frames.EULER].copy()
         euler[:, 2] = np.unwrap(euler[:, 2])
         desired = [np.interp(offset_s, plan.times_s, euler[:, k]) for k in range(3)]
         rot_desired = frames.euler_to_rotation(*desired)
@@ -290,7 +291,7 @@ class BridgeCore:
 
     def _hover_setpoint(self) -> Setpoint:
         """Level at the current heading, hover thrust: always finite."""
-        yaw = 0.0 if self.last_state_ned is None else float(self.last_state_ned[8])
+        yaw = 0.0 if self.last_state_ned is None else float(self.last_state_ned[frames.YAW])
         if not np.isfinite(yaw):
             self.counters.nonfinite_replaced += 1
             yaw = 0.0

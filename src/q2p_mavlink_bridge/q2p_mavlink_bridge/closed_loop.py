@@ -17,13 +17,14 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.params import QuadParams
+
+from q2p_msgs_py import frames
 
 from .bridge import BridgeConfig, BridgeCore
 from .mavlink_io import Encoder, FrameParser
 from .px4_like import Px4LikeConfig, Px4LikeVehicle
-
-NS_PER_S = 1_000_000_000
 
 
 @dataclass
@@ -144,8 +145,8 @@ class ClosedLoop:
             motors, rates_frd = result
             times = plan_times = np.arange(self.horizon_points) * self.mpc_period_s
             values = np.tile(np.asarray(motors, dtype=float), (self.horizon_points, 1))
-            states = np.zeros((self.horizon_points, 12))
-            states[:, 9:12] = rates_frd
+            states = np.zeros((self.horizon_points, frames.STATE_SIZE))
+            states[:, frames.RATES_BODY] = rates_frd
         self._in_flight.append((self.t_s + self.mpc_latency_s, stamp_ns, times, values, plan_times, states))
 
     def _record(self) -> None:
@@ -166,14 +167,14 @@ def hover_mpc(quad: QuadParams, hold_down_m: float | None = None, gain_per_s: fl
         if x_ned is None:
             return np.full(4, quad.hover_fraction), np.zeros(3)
         if state["down_m"] is None:
-            state["down_m"] = float(x_ned[2])
-        rot_z_down = np.cos(x_ned[6]) * np.cos(x_ned[7])
+            state["down_m"] = float(x_ned[frames.DOWN])
+        rot_z_down = np.cos(x_ned[frames.ROLL]) * np.cos(x_ned[frames.PITCH])
         v_down = float(
-            -np.sin(x_ned[7]) * x_ned[3] + np.sin(x_ned[6]) * np.cos(x_ned[7]) * x_ned[4] + rot_z_down * x_ned[5]
+            -np.sin(x_ned[frames.PITCH]) * x_ned[frames.VEL_U] + np.sin(x_ned[frames.ROLL]) * np.cos(x_ned[frames.PITCH]) * x_ned[frames.VEL_V] + rot_z_down * x_ned[frames.VEL_W]
         )
-        accel_down = 1.5 * (x_ned[2] - state["down_m"]) + 2.0 * v_down  # push back up when low
+        accel_down = 1.5 * (x_ned[frames.DOWN] - state["down_m"]) + 2.0 * v_down  # push back up when low
         fraction = quad.hover_fraction * (1.0 + accel_down / quad.gravity_mps2) / max(rot_z_down, 0.5)
-        rates = -gain_per_s * np.array([x_ned[6], x_ned[7], 0.0])
+        rates = -gain_per_s * np.array([x_ned[frames.ROLL], x_ned[frames.PITCH], 0.0])
         return np.full(4, float(np.clip(fraction, 0.0, 1.0))), rates
 
     return mpc

@@ -187,7 +187,7 @@ class Px4LikeVehicle:
         self.stats = VehicleStats()
         self.x_ned = np.zeros(frames.STATE_SIZE)
         self.x_ned[frames.POS] = config.initial_position_ned
-        self.x_ned[8] = config.initial_yaw_rad
+        self.x_ned[frames.YAW] = config.initial_yaw_rad
         self.motors = np.zeros(4)
         self.armed = bool(config.start_armed)
         self.main_mode, self.sub_mode = modes.FAILSAFE_MODES[config.initial_mode]
@@ -247,7 +247,7 @@ class Px4LikeVehicle:
         self.carried = True
         x = np.zeros(frames.STATE_SIZE)
         x[frames.POS] = p_ned
-        x[8] = yaw_rad
+        x[frames.YAW] = yaw_rad
         x[frames.VEL_BODY] = frames.euler_to_rotation(0.0, 0.0, yaw_rad).T @ np.asarray(v_ned, dtype=float)
         self.x_ned = x
         return True
@@ -322,7 +322,7 @@ class Px4LikeVehicle:
             if arm and not self.armed:
                 self._rates.reset()
                 self._hold_p_ned = self.x_ned[frames.POS].copy()
-                self._hold_yaw = float(self.x_ned[8])
+                self._hold_yaw = float(self.x_ned[frames.YAW])
             self.armed = arm
             return mavlink.MAV_RESULT_ACCEPTED
         if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
@@ -340,7 +340,7 @@ class Px4LikeVehicle:
         if main != modes.MAIN_OFFBOARD and (main, sub) != (self.main_mode, self.sub_mode):
             # Hold where the mode was entered, as PX4's hold/position modes do.
             self._hold_p_ned = self.x_ned[frames.POS].copy()
-            self._hold_yaw = float(self.x_ned[8])
+            self._hold_yaw = float(self.x_ned[frames.YAW])
         self.main_mode, self.sub_mode = main, sub
 
     # --- time -----------------------------------------------------------------------------------
@@ -384,14 +384,14 @@ class Px4LikeVehicle:
         tau = self.config.motor_time_constant_s
         self.motors += (u_cmd - self.motors) * (1.0 if tau <= 0 else dt / (dt + tau))
         x = rk4_step(lambda s, u: numeric_dynamics(s, u, self.quad), x, self.motors, dt)
-        if x[2] > self.config.ground_down_m:
+        if x[frames.DOWN] > self.config.ground_down_m:
             # On the ground: stop there, level, no motion (a crude contact, enough for a land).
-            x[2] = self.config.ground_down_m
-            x[3:8] = 0.0
-            x[9:] = 0.0
+            x[frames.DOWN] = self.config.ground_down_m
+            x[frames.VEL_U : frames.YAW] = 0.0  # body velocity, roll and pitch
+            x[frames.RATES_BODY] = 0.0
             if self.main_mode == modes.MAIN_AUTO and self.sub_mode == modes.SUB_AUTO_LAND:
                 self.armed = False
-        x[8] = frames.wrap_angle_rad(x[8])
+        x[frames.YAW] = frames.wrap_angle_rad(x[frames.YAW])
         self.x_ned = x
 
     def _mimicry_setpoint(self) -> bool:
@@ -445,7 +445,7 @@ class Px4LikeVehicle:
         return out
 
     def _landed_state(self) -> int:
-        on_ground = self.x_ned[2] >= self.config.ground_down_m - 1e-6 or (not self.armed and not self.carried)
+        on_ground = self.x_ned[frames.DOWN] >= self.config.ground_down_m - 1e-6 or (not self.armed and not self.carried)
         return mavlink.MAV_LANDED_STATE_ON_GROUND if on_ground else mavlink.MAV_LANDED_STATE_IN_AIR
 
     def _telemetry(self, msg_id: int, now_s: float):

@@ -101,7 +101,7 @@ class Px4LikeNode(Q2pNode):
             return
         v_ned = frames.velocity_world_from_state_ned(x_ned)
         with self._lock:
-            still_carried = self.vehicle.carry(x_ned[frames.POS], v_ned, float(x_ned[8]))
+            still_carried = self.vehicle.carry(x_ned[frames.POS], v_ned, float(x_ned[frames.YAW]))
         if not still_carried:
             self.destroy_subscription(self._target_sub)
             self.get_logger().info("released from the target: flying on its own")

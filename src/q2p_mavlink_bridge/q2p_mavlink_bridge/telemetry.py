@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from q2p_msgs_py.validation import FRAME_ID, OUT_OF_RANGE, MessageRejected, require_finite
+from q2p_msgs_py.wire import NS_PER_S
 
 from q2p_msgs_py import frames
 
@@ -104,7 +105,6 @@ def state_from_odometry(msg) -> np.ndarray:
     return x
 
 
-NS_PER_S = 1_000_000_000
 # MAVLink's convention: a time_usec this large is Unix time (after 2001), smaller is time since boot.
 UNIX_TIME_MIN_US = 1_000_000_000_000_000 // 1000  # 1e15 us = 31.7 years
 
