@@ -34,11 +34,11 @@ from pathlib import Path
 
 import yaml
 from q2p_msgs_py.ros_env import DomainLease
+from q2p_msgs_py.wire import NS_PER_S
 
 from . import config as cfg
 from .supervisor import NodeDeath, Supervisor
 
-NS_PER_S = 1_000_000_000
 EXIT_OK = 0
 EXIT_NODE_DIED = 1
 EXIT_STARTUP = 3

@@ -10,8 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.wire import NS_PER_S
 
-NS_PER_S = 1_000_000_000
+from q2p_msgs_py import frames
 
 
 @dataclass
@@ -58,7 +59,7 @@ def positions_at(track: Track, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray
         out[:, axis] = np.interp(tq, ts, track.x_ned[:, axis])
     idx = np.searchsorted(track.t_ns, t_ns)
     exact = (idx < len(track)) & (track.t_ns[np.minimum(idx, len(track) - 1)] == t_ns)
-    out[exact] = track.x_ned[idx[exact], 0:3]
+    out[exact] = track.x_ned[idx[exact], frames.POS]
     out[~valid] = np.nan
     return out, valid
 
@@ -66,7 +67,7 @@ def positions_at(track: Track, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray
 def tracking_error(platform: Track, target: Track) -> tuple[np.ndarray, np.ndarray]:
     """(stamps (K,), error_ned (K, 3) = platform - target) at the platform's stamps the target covers."""
     p_target, valid = positions_at(target, platform.t_ns)
-    return platform.t_ns[valid], platform.x_ned[valid, 0:3] - p_target[valid]
+    return platform.t_ns[valid], platform.x_ned[valid, frames.POS] - p_target[valid]
 
 
 def position_metrics(error_ned: np.ndarray) -> dict:

@@ -47,6 +47,7 @@ from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.inputs import InputLatch
 from q2p_mpc_node.solvers import make_solver
+from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
 from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_params
@@ -59,7 +60,6 @@ from q2p_target_model import scenarios
 
 from . import config as cfg
 
-NS_PER_S = 1_000_000_000
 NODES = ("quad_sim", "mpc", "target_model", "scenario_player")
 # Where the time of a tick goes (LoopTiming keys, in tick order).
 PHASES = ("odometry", "target_step", "policy", "predictor", "mpc", "sim")

@@ -14,6 +14,8 @@ matplotlib.use("Agg")  # files only, no display
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from q2p_msgs_py import frames  # noqa: E402
+
 from . import metrics  # noqa: E402
 
 _AXES = ("north [m]", "east [m]", "altitude [m]")
@@ -56,8 +58,8 @@ def plot_run(run, out_dir: str | Path, events_s=()) -> list[Path]:
     t0 = int(run.platform.t_ns[0])
     tp = _seconds(run.platform.t_ns, t0)
     tt = _seconds(run.target.t_ns, t0)
-    pos_p = run.platform.x_ned[:, 0:3] * _TO_DISPLAY
-    pos_t = run.target.x_ned[:, 0:3] * _TO_DISPLAY if len(run.target) else np.zeros((0, 3))
+    pos_p = run.platform.x_ned[:, frames.POS] * _TO_DISPLAY
+    pos_t = run.target.x_ned[:, frames.POS] * _TO_DISPLAY if len(run.target) else np.zeros((0, 3))
 
     path = out / "positions.png"
     _three_axes(path, tt, pos_t, tp, pos_p, _AXES, "position", events_s)

@@ -17,7 +17,7 @@ from q2p_msgs_py.validation import MessageRejected
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 
-from q2p_msgs_py import contract, convert
+from q2p_msgs_py import contract, convert, frames
 
 from .bag import BagWriter
 
@@ -123,7 +123,7 @@ class Recorder:
             for raw in reversed(targets):
                 x_t, t_t = convert.state_ned_from_odometry(deserialize_message(raw, odom_type))
                 if t_t == t_p:
-                    return t_p, float(((x_p[0:3] - x_t[0:3]) ** 2).sum() ** 0.5)
+                    return t_p, float(((x_p[frames.POS] - x_t[frames.POS]) ** 2).sum() ** 0.5)
         except MessageRejected:
             return None
         return None

@@ -11,12 +11,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from q2p_msgs_py.wire import NS_PER_S
 
-from q2p_msgs_py import contract, convert
+from q2p_msgs_py import contract, convert, frames
 
 from .bag import BagWriter
-
-NS_PER_S = 1_000_000_000
 
 
 @dataclass
@@ -36,10 +35,10 @@ class SyntheticRun:
     repeat_first_tick: int = 3  # quad_sim re-publishes t_0 until the loop runs
 
     def target_state(self, t_s: float) -> np.ndarray:
-        x = np.zeros(12)
-        x[0] = self.speed_mps * t_s
-        x[2] = -self.altitude_m
-        x[3] = self.speed_mps
+        x = np.zeros(frames.STATE_SIZE)
+        x[frames.NORTH] = self.speed_mps * t_s
+        x[frames.DOWN] = -self.altitude_m
+        x[frames.VEL_U] = self.speed_mps
         return x
 
     def error_ned(self, t_s: float) -> np.ndarray:
@@ -71,7 +70,7 @@ class SyntheticRun:
                 wall += 1_000_000
                 bag.write(contract.CLOCK.name, wall, serialize_message(convert.clock_message(int(t_ns))))
                 x_p = self.target_state(t_s)
-                x_p[0:3] += self.error_ned(t_s)
+                x_p[frames.POS] += self.error_ned(t_s)
                 bag.write(
                     contract.PLATFORM_ODOM.name,
                     wall,
