@@ -196,8 +196,8 @@ class QuadSimNode(Q2pNode):
         if not first:
             return
         self.get_logger().info(
-            f"engaged at the target: NED position {np.round(x_target[0:3], 2).tolist()} m, "
-            f"yaw {np.degrees(x_target[8]):.1f} deg, world velocity {np.round(v_world_ned, 2).tolist()} m/s"
+            f"engaged at the target: NED position {np.round(x_target[frames.POS], 2).tolist()} m, "
+            f"yaw {np.degrees(x_target[frames.YAW]):.1f} deg, world velocity {np.round(v_world_ned, 2).tolist()} m/s"
         )
         if self.lockstep:
             self._start_lockstep_when_matched()

@@ -30,7 +30,7 @@ from q2p_msgs_py.node_utils import (
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
-from q2p_msgs_py import contract, convert, lockstep
+from q2p_msgs_py import contract, convert, frames, lockstep
 
 from .target import Target, engagement_from_platform
 
@@ -169,8 +169,8 @@ class TargetModelNode(Q2pNode):
         self.odom_pub.publish(self._last_odom)
         held = ", held at its start until the controller's first motor command" if self.engage_ns is None else ""
         self.get_logger().info(
-            f"engaged: NED {np.round(x[0:3], 2).tolist()} m, yaw {np.degrees(x[8]):.1f} deg, "
-            f"body velocity {np.round(x[3:6], 2).tolist()} m/s{held}"
+            f"engaged: NED {np.round(x[frames.POS], 2).tolist()} m, yaw {np.degrees(x[frames.YAW]):.1f} deg, "
+            f"body velocity {np.round(x[frames.VEL_BODY], 2).tolist()} m/s{held}"
         )
 
     def _on_platform_odom(self, msg) -> None:
