@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from . import scenarios
 from .x8 import X8
 
@@ -57,7 +59,7 @@ def main() -> None:
             save_run_restore()
         x8.step(u)
         twin.step(u)
-    disturbance_m = float(np.linalg.norm(x8.state_ned()[:3] - twin.state_ned()[:3]))
+    disturbance_m = float(np.linalg.norm(x8.state_ned()[frames.POS] - twin.state_ned()[frames.POS]))
 
     step_us = _per_call_ms(lambda: x8.step(trim.controls), 2000) * 1e3
     trim_ms = _per_call_ms(lambda: x8.trim(18.0, 200.0), 20)
