@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from .guard import SafeController
 from .references import SampledTrajectory
 
@@ -85,7 +87,7 @@ class ClosedLoopResult:
     @property
     def tilt_rad(self) -> np.ndarray:
         """(K+1,) angle between the body z axis and the vertical: acos(cos(roll) cos(pitch))."""
-        c = np.cos(self.states_ned[:, 6]) * np.cos(self.states_ned[:, 7])
+        c = np.cos(self.states_ned[:, frames.ROLL]) * np.cos(self.states_ned[:, frames.PITCH])
         return np.arccos(np.clip(c, -1.0, 1.0))
 
     def recapture_time_s(self, after_s: float, within_m: float = 1.0) -> float:

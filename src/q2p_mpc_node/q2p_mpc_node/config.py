@@ -12,9 +12,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from q2p_msgs_py.frames import STATE_SIZE
 from q2p_msgs_py.params import param_field
 
-STATE_SIZE = 12
 CONTROL_SIZE = 4
 # The paper's w_x: position error only.
 PAPER_STATE_WEIGHTS = (1.0, 1.0, 1.0) + (0.0,) * 9

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 from q2p_msgs_py.lockstep import NEW, REPEATED, TickFollower
 from q2p_msgs_py.validation import LENGTH, STALE, MessageRejected
+from q2p_msgs_py.wire import NS_PER_S
 
 from .references import SampledTrajectory
 
-NS_PER_S = 1_000_000_000
 SOLVE = "solve"
 RESEND = "resend"
 

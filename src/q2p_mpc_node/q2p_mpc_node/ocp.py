@@ -18,10 +18,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from .config import CONTROL_SIZE, STATE_SIZE, MpcConfig
 
-ANGLE_INDICES = (6, 7, 8)
-ROLL, PITCH = 6, 7
+ANGLE_INDICES = (frames.ROLL, frames.PITCH, frames.YAW)
+ROLL, PITCH = frames.ROLL, frames.PITCH
 U_MIN, U_MAX = 0.0, 1.0
 
 
@@ -115,7 +117,7 @@ class Ocp:
                 parts.append(np.sqrt(cfg.thrust_weight) * (us[k] - self.u_ref))
         if cfg.rate_weight > 0.0:
             for k in range(1, self.N + 1):
-                parts.append(np.sqrt(cfg.rate_weight) * xs[k][9:12])
+                parts.append(np.sqrt(cfg.rate_weight) * xs[k][frames.RATES_BODY])
         if cfg.tilt_weight > 0.0:
             for k in range(1, self.N + 1):
                 for i in (ROLL, PITCH):

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-G_MPS2 = 9.81
-YAW = 8
+from q2p_msgs_py import frames
 
 
 @dataclass
@@ -25,21 +24,21 @@ class SampledTrajectory:
     def __post_init__(self):
         self.times_s = np.asarray(self.times_s, dtype=float)
         self.states_ned = np.asarray(self.states_ned, dtype=float)
-        if self.times_s.ndim != 1 or self.states_ned.shape != (self.times_s.size, 12):
+        if self.times_s.ndim != 1 or self.states_ned.shape != (self.times_s.size, frames.STATE_SIZE):
             raise ValueError(f"need times (M,) and states (M, 12), got {self.times_s.shape}, {self.states_ned.shape}")
         if self.times_s.size > 1 and np.any(np.diff(self.times_s) <= 0.0):
             raise ValueError("times must increase strictly")
         # Yaw is interpolated on its unwrapped track so a crossing of +-pi is not a full turn.
         self._unwrapped = self.states_ned.copy()
-        self._unwrapped[:, YAW] = np.unwrap(self.states_ned[:, YAW])
+        self._unwrapped[:, frames.YAW] = np.unwrap(self.states_ned[:, frames.YAW])
 
     def at(self, t_s) -> np.ndarray:
         """States (..., 12) at times t_s, linear in between, held constant outside the samples."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        out = np.empty((t.size, 12))
-        for i in range(12):
+        out = np.empty((t.size, frames.STATE_SIZE))
+        for i in range(frames.STATE_SIZE):
             out[:, i] = np.interp(t, self.times_s, self._unwrapped[:, i])
-        out[:, YAW] = (out[:, YAW] + np.pi) % (2.0 * np.pi) - np.pi
+        out[:, frames.YAW] = (out[:, frames.YAW] + np.pi) % (2.0 * np.pi) - np.pi
         return out if np.ndim(t_s) else out[0]
 
     def horizon(self, t0_s: float, nodes: int, dt_s: float) -> np.ndarray:
@@ -61,13 +60,13 @@ def straight_line(
 ) -> SampledTrajectory:
     """Level flight at constant speed and heading (a wings-level X8 cruise)."""
     t = np.arange(0.0, duration_s + 1e-9, dt_s)
-    x = np.zeros((t.size, 12))
+    x = np.zeros((t.size, frames.STATE_SIZE))
     n0, e0 = float(start_ned_m[0]), float(start_ned_m[1])
-    x[:, 0] = n0 + speed_mps * np.cos(heading_rad) * t
-    x[:, 1] = e0 + speed_mps * np.sin(heading_rad) * t
-    x[:, 2] = -altitude_m
-    x[:, 3] = speed_mps
-    x[:, YAW] = heading_rad
+    x[:, frames.NORTH] = n0 + speed_mps * np.cos(heading_rad) * t
+    x[:, frames.EAST] = e0 + speed_mps * np.sin(heading_rad) * t
+    x[:, frames.DOWN] = -altitude_m
+    x[:, frames.VEL_U] = speed_mps
+    x[:, frames.YAW] = heading_rad
     return SampledTrajectory(t, x)
 
 
@@ -83,22 +82,22 @@ def climbing_turn(
     """Level straight flight for `straight_s`, then a coordinated (bank = atan(V w / g)) constant-rate
     turn with a constant climb rate: a kinematic stand-in for the paper's climbing turn."""
     t = np.arange(0.0, duration_s + 1e-9, dt_s)
-    x = np.zeros((t.size, 12))
+    x = np.zeros((t.size, frames.STATE_SIZE))
     tau = np.maximum(t - straight_s, 0.0)
     heading = turn_rate_radps * tau
     horizontal = np.sqrt(max(speed_mps**2 - climb_rate_mps**2, 1.0))
     # Heading integral of the horizontal velocity: straight part, then an arc.
     radius = horizontal / turn_rate_radps
     in_turn = t > straight_s
-    x[:, 0] = np.where(in_turn, horizontal * straight_s + radius * np.sin(heading), horizontal * t)
-    x[:, 1] = np.where(in_turn, radius * (1.0 - np.cos(heading)), 0.0)
-    x[:, 2] = -altitude_m - np.where(in_turn, climb_rate_mps * tau, 0.0)
+    x[:, frames.NORTH] = np.where(in_turn, horizontal * straight_s + radius * np.sin(heading), horizontal * t)
+    x[:, frames.EAST] = np.where(in_turn, radius * (1.0 - np.cos(heading)), 0.0)
+    x[:, frames.DOWN] = -altitude_m - np.where(in_turn, climb_rate_mps * tau, 0.0)
     gamma = np.where(in_turn, np.arcsin(climb_rate_mps / speed_mps), 0.0)
-    bank = np.where(in_turn, np.arctan(horizontal * turn_rate_radps / G_MPS2), 0.0)
-    x[:, 3] = speed_mps
-    x[:, 6] = bank
-    x[:, 7] = gamma
-    x[:, YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
+    bank = np.where(in_turn, np.arctan(horizontal * turn_rate_radps / frames.G_MPS2), 0.0)
+    x[:, frames.VEL_U] = speed_mps
+    x[:, frames.ROLL] = bank
+    x[:, frames.PITCH] = gamma
+    x[:, frames.YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
     return SampledTrajectory(t, x)
 
 
@@ -114,15 +113,15 @@ def velocity_reversal(
     flight south: the velocity reverses by 2 speed_mps. At 20 m/s in 2 s the centripetal
     acceleration is pi * 20 / 2 = 31 m/s^2, three times what a thrust-to-weight-2 quad can make."""
     t = np.arange(0.0, duration_s + 1e-9, dt_s)
-    x = np.zeros((t.size, 12))
+    x = np.zeros((t.size, frames.STATE_SIZE))
     rate = np.pi / turn_s
     radius = speed_mps / rate
     heading = np.clip(t - at_s, 0.0, turn_s) * rate
     after = t > at_s + turn_s
     north = np.where(t < at_s, speed_mps * t, speed_mps * at_s + radius * np.sin(heading))
-    x[:, 0] = np.where(after, speed_mps * at_s - speed_mps * (t - at_s - turn_s), north)
-    x[:, 1] = np.where(after, 2.0 * radius, radius * (1.0 - np.cos(heading)))
-    x[:, 2] = -altitude_m
-    x[:, 3] = speed_mps
-    x[:, YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
+    x[:, frames.NORTH] = np.where(after, speed_mps * at_s - speed_mps * (t - at_s - turn_s), north)
+    x[:, frames.EAST] = np.where(after, 2.0 * radius, radius * (1.0 - np.cos(heading)))
+    x[:, frames.DOWN] = -altitude_m
+    x[:, frames.VEL_U] = speed_mps
+    x[:, frames.YAW] = (heading + np.pi) % (2.0 * np.pi) - np.pi
     return SampledTrajectory(t, x)

@@ -31,6 +31,7 @@ import time
 
 import casadi as ca
 import numpy as np
+from q2p_msgs_py.frames import YAW
 
 from . import codegen
 from .ocp import PITCH, ROLL, U_MAX, U_MIN
@@ -50,7 +51,6 @@ DIVERGED_ANGLE_RAD = 0.5 * np.pi
 STALLED_THRUST = 0.01
 STALLED_STEPS = 10
 RESCUE = "ipopt_rescue"
-YAW = 8
 
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.

@@ -16,6 +16,8 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
+from q2p_msgs_py import frames
+
 from .ocp import ANGLE_INDICES, PITCH, ROLL, U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
@@ -61,7 +63,7 @@ class NumpyCost:
                 e = _wrap(err[i]) if i in ANGLE_INDICES else err[i]
                 cost += self._weights[i] * e * e
         cost += cfg.thrust_weight * float(np.sum((u_plan - ocp.u_ref) ** 2))
-        cost += cfg.rate_weight * float(np.sum(xs[1:, 9:12] ** 2))
+        cost += cfg.rate_weight * float(np.sum(xs[1:, frames.RATES_BODY] ** 2))
         bound = cfg.max_tilt_rad
         tilt = xs[1:, [ROLL, PITCH]]
         excess = np.maximum(tilt - bound, 0.0) + np.minimum(tilt + bound, 0.0)
