@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench lint clean
+.PHONY: setup test test-fast demo bench envelope lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -39,6 +39,10 @@ demo: setup
 
 bench: setup
 	$(PY) scripts/bench_mpc.py
+
+# The mimicry envelope on the in-process loop (no ROS), over the cores: runs/envelope/.
+envelope: setup
+	$(VENV)/bin/q2p-envelope
 
 lint: setup
 	$(PY) -m ruff check src tests scripts

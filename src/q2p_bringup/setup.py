@@ -33,6 +33,7 @@ setup(
     entry_points={
         "console_scripts": [
             "q2p-launch = q2p_bringup.launch:main",
+            "q2p-envelope = q2p_bringup.envelope:main",
         ],
     },
 )
