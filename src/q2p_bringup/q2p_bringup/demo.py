@@ -4,7 +4,8 @@ Runs pitch_disturbance, roll_disturbance and real_flight with the sim profile (e
 directory with bag, report and plots under runs/demo-<time>/) and prints each metric beside the
 paper's figure. The paper's figures (Experiments section):
 - pitch disturbance: tracked well (no figure; our bar: max position error < 1 m);
-- roll disturbance: motors saturated from 5.5 s to 10.0 s, a 10 m altitude departure;
+- roll disturbance: motors saturated from 5.5 s to 10.0 s, a 10 m altitude departure (flown on the
+  public X8 file, whose aileron is twice our faithful X8's: roll_disturbance_paper flies that bank);
 - real flight: per-axis position MSE [0.00182, 0.00357, 0.310] m^2.
 """
 
@@ -19,7 +20,7 @@ from pathlib import Path
 from . import config as cfg
 from . import launch
 
-DEFAULT_SCENARIOS = ("pitch_disturbance", "roll_disturbance", "real_flight")
+DEFAULT_SCENARIOS = ("pitch_disturbance", "roll_disturbance", "roll_disturbance_paper", "real_flight")
 # The lock-step graph runs at about 0.6-0.7x real time on this 2-core machine, so the whole 116 s
 # of the ALFA flight would take ~3 min alone: the demo flies its first 60 s (the length of the
 # paper's real-flight section) unless --full is given.
@@ -28,6 +29,12 @@ PAPER_ROLL_SATURATION_S = (5.5, 10.0)
 PAPER_ROLL_ALTITUDE_DEPARTURE_M = 10.0
 PAPER_REAL_FLIGHT_MSE_M2 = {"x": 0.00182, "y": 0.00357, "z": 0.310}
 PITCH_MAX_ERROR_BAR_M = 1.0
+# Why our roll disturbance is milder than the paper's (measured open loop, the X8 core, 50 % for 0.2 s;
+# config/scenarios/roll_disturbance_paper.yaml): the public file's aileron sums both elevons.
+ROLL_AUTHORITY_ROW = (
+    "why it differs", "faithful X8 (Gryte): half the aileron authority, 22 deg bank",
+    "public X8 file: 2x aileron, 41 deg bank (= roll_disturbance_paper)", "",
+)
 
 
 def _num(v, fmt="{:.4g}") -> str:
@@ -51,7 +58,9 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
         err = r.get("max_position_error_m")
         ok = err is not None and err < PITCH_MAX_ERROR_BAR_M
         rows.append(("max position error [m]", _num(err), "tracks well (bar: < 1)", "yes" if ok else "NO"))
-    if name.endswith("roll_disturbance") or name == "motor_lag_roll":
+    if name == "roll_disturbance":
+        rows.append(ROLL_AUTHORITY_ROW)
+    if name.endswith("roll_disturbance") or name in ("motor_lag_roll", "roll_disturbance_paper"):
         span = _span(r.get("saturation_intervals_s"))
         paper = PAPER_ROLL_SATURATION_S
         rows.append((

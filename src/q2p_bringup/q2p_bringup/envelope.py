@@ -215,6 +215,25 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
     return row
 
 
+def run_cell_in_graph(cell: Cell, out_dir: Path, profile: str = "sim", lost_error_m: float = LOST_ERROR_M):
+    """The same cell through the ROS graph (the launcher, lock-step): (row, launcher result); the
+    row from the run's bag, cut at the run's duration as the launcher's report is."""
+    from . import launch
+    from .mimicry_loop import node_params
+    from .report import load_run
+
+    overrides = cell.overrides(profile)
+    res = launch.run(launch.RunOptions(
+        profile=profile, scenario=cell.scenario, mode="lockstep", out_dir=Path(out_dir), duration_s=cell.run_s,
+        overrides=overrides, plots=False, quiet=True,
+    ))
+    if res.report is None:
+        return None, res
+    data = load_run(res.out_dir / "bag", until_ns=int(round(cell.run_s * 1e9)))
+    max_tilt = node_params(profile, cell.scenario, overrides)["mpc"]["max_tilt_rad"]
+    return cell_metrics(data, res.report, cell, max_tilt, bool(res.report.get("crashed")), lost_error_m), res
+
+
 def _run_cell_args(args):
     return run_cell(*args)
 
@@ -368,8 +387,9 @@ def summary_lines(doc: dict) -> Iterable[str]:
     for name, tw in s["per_paper_pulse"].items():
         yield f"  {name}: tracked within 1 m from T/W {tw if tw is not None else 'none of the grid'}"
     answer = s["smallest_thrust_to_weight_paper_pulses_within_1m"]
-    yield ("  sizing (the paper's question): every pulse the paper flew is tracked within 1 m from "
-           f"thrust-to-weight {answer if answer is not None else '(none of the grid)'}")
+    yield ("  sizing (the paper's question): every pulse the paper flew "
+           f"({len(s['paper_pulses_in_grid'])} of {len(s['paper_pulses'])} in this grid) is tracked within 1 m "
+           f"from thrust-to-weight {answer if answer is not None else '(none of the grid)'}")
     every = s["smallest_thrust_to_weight_all_cells_within_1m"]
     yield f"  every cell of the grid within 1 m from T/W {every if every is not None else '(none of the grid)'}"
     for note in doc["notes"]:
