@@ -334,7 +334,8 @@ def plot_heatmaps(doc: dict, out_dir: Path) -> list[Path]:
                     values[i, j, k] = r[metric]
             finite = values[np.isfinite(values)]
             vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
-            fig, axes = plt.subplots(1, len(tws), figsize=(2.0 + 2.6 * len(tws), 3.4), squeeze=False, sharey=True)
+            fig, axes = plt.subplots(1, len(tws), figsize=(2.0 + 2.6 * len(tws), 3.6), squeeze=False,
+                                     sharey=True, layout="constrained")
             for i, tw in enumerate(tws):
                 ax = axes[0, i]
                 image = ax.imshow(values[i], origin="lower", cmap="viridis", vmin=0.0, vmax=vmax, aspect="auto")
