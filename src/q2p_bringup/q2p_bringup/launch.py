@@ -16,7 +16,8 @@ passes the scenario's duration (lock-step) or the wall duration has elapsed (rea
 
 A node that dies ends the run: exit code 1, a message naming it with its last log lines, and the
 bag plus a partial report (no plots, to be quick) still written. SIGINT/SIGTERM stop the run the
-same way with exit code 128 + signal.
+same way with exit code 128 + signal. A platform that hit the simulator's ground (quad_sim's status
+`crashed`) makes the report's verdict a crash and the exit code EXIT_CRASH.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ EXIT_NODE_DIED = 1
 EXIT_STARTUP = 3
 EXIT_CONFIG = 2
 DISCOVERY_RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
+EXIT_CRASH = 4  # the platform hit the ground (quad_sim's status, the report's crash verdict)
 END_GRACE_S = 0.5  # recording goes on this long after the end of a run
 MAX_START_ATTEMPTS = 3
 
@@ -550,6 +552,10 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
         print(f"q2p-launch: report failed: {type(exc).__name__}: {exc}", file=sys.stderr, flush=True)
         if exit_code == EXIT_OK:
             exit_code = EXIT_CONFIG
+    if report is not None and report.get("crashed"):
+        print(f"q2p-launch: CRASH: the platform hit the ground ({report.get('crash')})", file=sys.stderr, flush=True)
+        if exit_code == EXIT_OK:
+            exit_code = EXIT_CRASH
     if report is not None and not opts.quiet:
         print(
             f"q2p-launch: {plan.scenario}: sim {report.get('sim_time_s', 0):.2f} s, "

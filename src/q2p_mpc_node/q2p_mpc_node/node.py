@@ -94,6 +94,11 @@ class MpcNode(Q2pNode):
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
+        # Real time, RTI: the cold start (a converged SQP, ~30 one-QP steps) runs once on the first
+        # inputs and is not published; the first command comes from a warm solve of an odometry
+        # stamped after it. (IPOPT's and SLSQP's first solve costs what every solve does.)
+        self.cold_start_ms = float("nan")
+        self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
 
         def pub(topic):
             return self.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
@@ -105,12 +110,18 @@ class MpcNode(Q2pNode):
             contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, self._on_reference,
             contract.TARGET_REFERENCE.qos.to_ros(),
         )
-        self._odom_sub = self.create_subscription(
-            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_odometry,
-            contract.PLATFORM_ODOM.qos.to_ros(),
+        odom_qos = contract.PLATFORM_ODOM.qos.to_ros()
+        on_odometry = self._on_odometry
+        if not self.lockstep:
+            # Real time: while a solve runs only the newest odometry waits (KEEP_LAST 1), so the next
+            # solve is for it, not for the oldest of a queue (the contract's 10 are 200 ms at 50 Hz).
+            odom_qos.depth = 1
+            on_odometry = self._on_realtime_odometry
+        self.create_subscription(
+            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, on_odometry, odom_qos
         )
-        self._drain_odometry = not self.lockstep
-        self.odometry_skipped = 0  # real time: queued odometry passed over for a newer one
+        self.odometry_skipped = 0  # real time: odometry sent but replaced by a newer one before a solve
+        self._odom_sequence: int | None = None  # the publisher's sequence number of the last one
         self._steady = steady_clock()
         self.create_timer(_STATUS_PERIOD_S, self._on_status_timer, clock=self._steady)
         self.get_logger().info(
@@ -135,20 +146,18 @@ class MpcNode(Q2pNode):
             self._lockstep_step()
 
     def _on_odometry(self, msg) -> None:
-        good = self._latch_odometry(msg)
-        if self.lockstep:
-            if good:
-                self._lockstep_step()
-            return
-        # Real time: a solve that overran its period leaves odometry queued (the contract's QoS
-        # keeps 10, i.e. 200 ms at 50 Hz); solving each in turn would fly on 200 ms old states.
-        while self._drain_odometry:
-            taken = self._take_queued_odometry()
-            if taken is None:
-                break
-            self.odometry_skipped += 1
-            good = self._latch_odometry(taken) or good
-        if good:
+        if self._latch_odometry(msg):
+            self._lockstep_step()
+
+    def _on_realtime_odometry(self, msg, info) -> None:
+        """Real time: solve for this odometry (the newest: the queue is one deep). The publisher's
+        sequence numbers count what the queue replaced while a solve ran."""
+        sequence = info.get("publication_sequence_number")
+        if isinstance(sequence, int) and 0 < sequence < 2**63:  # rmw's "unsupported" is UINT64_MAX
+            if self._odom_sequence is not None and sequence > self._odom_sequence + 1:
+                self.odometry_skipped += sequence - self._odom_sequence - 1
+            self._odom_sequence = sequence
+        if self._latch_odometry(msg):
             self._realtime_step()
 
     def _latch_odometry(self, msg) -> bool:
@@ -159,18 +168,6 @@ class MpcNode(Q2pNode):
             self.rejections.reject("odometry", exc)
             return False
         return True
-
-    def _take_queued_odometry(self):
-        """The next queued odometry message, or None (rclpy's executor takes messages this way)."""
-        sub = self._odom_sub
-        try:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, sub.raw)
-        except (AttributeError, TypeError) as exc:  # an rclpy without this API: solve each in turn
-            self.get_logger().warning(f"cannot drain the odometry queue ({exc}); solving each message")
-            self._drain_odometry = False
-            return None
-        return None if taken is None else taken[0]
 
     # --- control --------------------------------------------------------------------------------
     def _lockstep_step(self) -> None:
@@ -193,11 +190,25 @@ class MpcNode(Q2pNode):
         if self.inputs.waiting_reason(now_ns, self.timeout_ns):
             return  # the status timer says why
         odom_ns = self.inputs.odometry_held.stamp_ns
-        if not self.schedule.due(odom_ns):
+        if self._fresh_after_ns is None:
+            self._cold_start(odom_ns)
+            return
+        if odom_ns < self._fresh_after_ns or not self.schedule.due(odom_ns):
             return
         self.schedule.solved(odom_ns)
         self.state_age_ms = 1e-6 * (now_ns - odom_ns)
         self._solve_and_publish(odom_ns)
+
+    def _cold_start(self, odom_ns: int) -> None:
+        """Converges the first problem without publishing it. Published, its command would be as
+        old as the cold solve (50-200 ms) when it lands, and the platform and a flight-log target
+        start at its stamp (docs/lockstep.md, "Real time"): the odometry the platform sent in
+        between, still held, would then be false, and the next solve, from it, saturated the
+        motors. The odometry queued meanwhile is passed over: the first command is ~2 ms old."""
+        started = time.perf_counter()
+        solve_at(self.controller, self.inputs, odom_ns)
+        self.cold_start_ms = 1e3 * (time.perf_counter() - started)
+        self._fresh_after_ns = self._now_ns()
 
     def _solve_and_publish(self, t_ns: int) -> tuple:
         """Solves for t_ns, publishes; returns (command, plan)."""
@@ -254,7 +265,7 @@ class MpcNode(Q2pNode):
         if not self.lockstep:
             values.update(
                 state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
-                odometry_skipped=self.odometry_skipped,
+                odometry_skipped=self.odometry_skipped, cold_start_ms=self.cold_start_ms,
             )
         if solution is not None:
             u = solution.u_plan
