@@ -1,6 +1,6 @@
 """`make demo`: the paper's experiments through the ROS graph, in lock-step, one table at the end.
 
-Runs pitch_disturbance, roll_disturbance and real_flight with the sim profile (each its own run
+Runs pitch_disturbance, roll_disturbance, roll_disturbance_paper and real_flight with the sim profile (each its own run
 directory with bag, report and plots under runs/demo-<time>/) and prints each metric beside the
 paper's figure. The paper's figures (Experiments section):
 - pitch disturbance: tracked well (no figure; our bar: max position error < 1 m);
