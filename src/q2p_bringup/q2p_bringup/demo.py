@@ -35,6 +35,7 @@ ROLL_AUTHORITY_ROW = (
     "why it differs", "faithful X8 (Gryte): half the aileron authority, 22 deg bank",
     "public X8 file: 2x aileron, 41 deg bank (= roll_disturbance_paper)", "",
 )
+LOCKSTEP_RTF_BAR = 4.0  # issue 15: the recorded sim graph in lock-step, 2 cores
 
 
 def _num(v, fmt="{:.4g}") -> str:
@@ -95,7 +96,11 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
         "MPC solve median / p99 [ms]", f"{_num(solve.get('median'), '{:.2f}')} / {_num(solve.get('p99'), '{:.2f}')}",
         "10-100x too slow for online", "",
     ))
-    rows.append(("real-time factor (lock-step)", _num(r.get("realtime_factor"), "{:.2f}"), "-", ""))
+    rtf = r.get("realtime_factor")
+    rows.append((
+        "real-time factor (lock-step)", _num(rtf, "{:.2f}"), f">= {LOCKSTEP_RTF_BAR:g} (issue 15, 2 cores)",
+        "yes" if rtf is not None and rtf >= LOCKSTEP_RTF_BAR else "NO",
+    ))
     rows.append(("deadline misses", _num(r.get("deadline_misses"), "{:d}"), "-", ""))
     return rows
 

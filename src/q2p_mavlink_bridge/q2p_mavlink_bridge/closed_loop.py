@@ -80,7 +80,7 @@ class ClosedLoop:
             data = link_filter("to_bridge", data, self.t_s)
         for msg in self.bridge_parser.feed(data):
             try:
-                self.bridge.on_message(msg, self.t_s)
+                self.bridge.on_message(msg, self.t_s, int(round(self.t_s * NS_PER_S)))
             except ValueError:  # MessageRejected: counted, the last good state stays
                 self.rejections += 1
 
