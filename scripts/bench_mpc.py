@@ -2,10 +2,13 @@
 X8 pitch disturbance, the X8 climbing turn and a start 5 m off the reference. Prints a table and
 writes runs/bench/mpc.json:
 
-  solvers.<name>.solve_ms.{median,p99,max}  steady-state wall solve times (each run's first, cold
-                                            solve is excluded and reported as cold_start_ms);
-                                            solve_cpu_ms: the same in thread CPU time (the machine
-                                            is shared: wall time includes waiting for a core)
+  solvers.<name>.solve_ms.{median,p99,max}  steady-state wall time of a control step's work, both
+                                            phases of the RTI (each run's first, cold solve is
+                                            excluded and reported as cold_start_ms); solve_cpu_ms:
+                                            the same in thread CPU time (the machine is shared: wall
+                                            time includes waiting for a core)
+  solvers.<name>.feedback_ms.{median,p99,max}  state in -> command out (RTI: the feedback phase;
+                                            the preparation runs after the command); feedback_cpu_ms
   solvers.<name>.rmse_m                     3-D position RMSE over all scenarios
   solvers.<name>.failures                   solves that fell back (shifted plan or hover)
   slsqp_over_rti_time_ratio                 median SLSQP / median RTI solve time, identical problems
@@ -70,6 +73,7 @@ def _replay(params, scenario, states, t0_s, **config):
     times = []
     for k, x in enumerate(states):
         solution = controller.step(x, scenario.reference.horizon(t0_s + k * dt, controller.ocp.N, dt))
+        controller.prepare()
         times.append(solution.solve_time_s)
     return np.array(times)
 
@@ -81,6 +85,8 @@ def _summary(results: dict) -> dict:
     entry = {
         "solve_ms": _ms_stats(steady),
         "solve_cpu_ms": _ms_stats(np.concatenate([r.cpu_times_s[1:] for r in results.values()])),
+        "feedback_ms": _ms_stats(np.concatenate([r.feedback_times_s[1:] for r in results.values()])),
+        "feedback_cpu_ms": _ms_stats(np.concatenate([r.feedback_cpu_times_s[1:] for r in results.values()])),
         "cold_start_ms": _ms_stats([r.solve_times_s[0] for r in results.values()]),
         "rmse_m": float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))),
         "failures": int(sum(r.failures for r in results.values())),
@@ -100,6 +106,8 @@ def _summary(results: dict) -> dict:
             "failures": r.failures,
             "solve_ms": _ms_stats(r.solve_times_s[1:]),
             "solve_cpu_ms": _ms_stats(r.cpu_times_s[1:]),
+            "feedback_ms": _ms_stats(r.feedback_times_s[1:]),
+            "feedback_cpu_ms": _ms_stats(r.feedback_cpu_times_s[1:]),
             "iterations_median": float(np.median(r.iterations)),
         }
     return entry
@@ -170,6 +178,11 @@ def main(argv=None) -> int:
     checks = {
         "rti_median_le_2ms": rti["solve_ms"]["median"] <= 2.0,
         "rti_p99_le_4ms": rti["solve_ms"]["p99"] <= 4.0,
+        # Issue 15: state in -> command out, and both phases in CPU time (acados SQP-RTI + HPIPM
+        # on this machine, same problem: 0.80 ms mean).
+        "rti_feedback_median_le_0.5ms": rti["feedback_ms"]["median"] <= 0.5,
+        "rti_feedback_p99_le_1ms": rti["feedback_ms"]["p99"] <= 1.0,
+        "rti_step_cpu_median_le_0.8ms": rti["solve_cpu_ms"]["median"] <= 0.8,
         "rti_no_failures": rti["failures"] == 0,
         "rti_no_divergence": not any(v["diverged"] for v in rti["scenarios"].values()),
         "slsqp_over_rti_ge_300": ratio >= 300.0,
@@ -205,6 +218,10 @@ def main(argv=None) -> int:
         print(f"{name:<8} {'ALL':<18} {ms['median']:8.2f} {ms['p99']:8.2f} {ms['max']:8.2f} {entry['rmse_m']:8.3f} "
               f"{'':>22} {'':>6} {entry['failures']:5d}   (cold start max {entry['cold_start_ms']['max']:.1f} ms)")
         print(f"{name:<8} {'ALL, CPU time':<18} {cpu['median']:8.2f} {cpu['p99']:8.2f} {cpu['max']:8.2f}")
+        fb, fb_cpu = entry["feedback_ms"], entry["feedback_cpu_ms"]
+        if name == "rti":
+            print(f"{name:<8} {'ALL, feedback':<18} {fb['median']:8.2f} {fb['p99']:8.2f} {fb['max']:8.2f}   "
+                  f"(CPU {fb_cpu['median']:.2f}/{fb_cpu['p99']:.2f}/{fb_cpu['max']:.2f})")
     same = solvers["rti"]["same_window_as_slsqp"]
     print(f"rti on the SLSQP windows: rmse {same['rmse_m']:.3f} m vs slsqp {solvers['slsqp']['rmse_m']:.3f} m")
     print(f"SLSQP (paper, numpy_fd) / RTI time on identical problems: {ratio:.0f}x; "

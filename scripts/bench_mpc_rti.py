@@ -1,4 +1,4 @@
-"""RTI timing alone (the must-hold figures), quick enough to repeat on a shared machine:
+"""RTI timing alone (the must-hold figures: whole step and feedback), quick enough to repeat on a shared machine:
 `.venv/bin/python scripts/bench_mpc_rti.py [--duration 20] [--repeat 1]`. Prints wall and CPU
 solve-time statistics with the load average of each repeat; writes runs/bench/mpc_rti.json."""
 
@@ -35,11 +35,15 @@ def main(argv=None) -> int:
         runs = [_run(params, s, args.duration, solver="rti", qp_solver=args.qp_solver) for s in scenarios]
         wall = _ms_stats(np.concatenate([r.solve_times_s[1:] for r in runs]))
         cpu = _ms_stats(np.concatenate([r.cpu_times_s[1:] for r in runs]))
+        fb = _ms_stats(np.concatenate([r.feedback_times_s[1:] for r in runs]))
+        fb_cpu = _ms_stats(np.concatenate([r.feedback_cpu_times_s[1:] for r in runs]))
         failures = sum(r.failures for r in runs)
-        repeats.append({"load_average_1min": load, "solve_ms": wall, "solve_cpu_ms": cpu, "failures": failures})
-        print(f"repeat {i}: load {load:.2f}  wall median {wall['median']:.2f} p99 {wall['p99']:.2f} "
-              f"max {wall['max']:.2f} ms | cpu median {cpu['median']:.2f} p99 {cpu['p99']:.2f} "
-              f"max {cpu['max']:.2f} ms | failures {failures}", flush=True)
+        repeats.append({"load_average_1min": load, "solve_ms": wall, "solve_cpu_ms": cpu, "feedback_ms": fb,
+                        "feedback_cpu_ms": fb_cpu, "failures": failures})
+        print(f"repeat {i}: load {load:.2f}  step wall median {wall['median']:.2f} p99 {wall['p99']:.2f} "
+              f"max {wall['max']:.2f} ms | step cpu median {cpu['median']:.2f} p99 {cpu['p99']:.2f} "
+              f"max {cpu['max']:.2f} ms | feedback wall median {fb['median']:.2f} p99 {fb['p99']:.2f} "
+              f"max {fb['max']:.2f} ms, cpu median {fb_cpu['median']:.2f} | failures {failures}", flush=True)
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps({"qp_solver": args.qp_solver, "duration_s": args.duration, "repeats": repeats}, indent=2))
     return 0

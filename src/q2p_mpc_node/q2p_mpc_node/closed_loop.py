@@ -35,7 +35,9 @@ def plan_times_s(config) -> np.ndarray:
 
 def solve_at(controller: SafeController, inputs, t_ns: int):
     """One solve of the mpc node for time t_ns from its held inputs (an inputs.InputLatch): the
-    held reference resampled at t_ns (InputLatch.horizon_at), from the held odometry."""
+    held reference resampled at t_ns (InputLatch.horizon_at), from the held odometry. The feedback
+    phase: the caller publishes its command, then calls controller.prepare() for the next step
+    (without it, the next solve prepares first: the same numbers, a longer latency)."""
     cfg = controller.ocp.config
     reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
     return controller.step(inputs.state_ned, reference)
@@ -47,12 +49,16 @@ class ClosedLoopResult:
     states_ned: np.ndarray  # (K+1, 12) platform states
     reference_ned: np.ndarray  # (K+1, 12) reference at the same times
     commands: np.ndarray  # (K, 4) applied thrust fractions
-    solve_times_s: np.ndarray  # (K,) wall time of each solve (what a deadline sees)
+    solve_times_s: np.ndarray  # (K,) wall time of each step's work, both phases (what a deadline sees)
     iterations: np.ndarray  # (K,)
     fallbacks: list[str] = field(default_factory=list)  # (K,) "" when the solver's plan was used
     # (K,) CPU time of this thread per control step (solve + guard): the cost without the waits a
     # shared, loaded machine adds to the wall time.
     cpu_times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # (K,) state in -> command out: the feedback's wall time, and its CPU time (the step's before
+    # the command was applied; cpu_times_s adds the preparation that follows it).
+    feedback_times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    feedback_cpu_times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def position_error_m(self) -> np.ndarray:
@@ -110,12 +116,17 @@ def run_closed_loop(
     times = t0_s + dt_s * np.arange(steps + 1)
     states = [sim.state]
     commands, solve_times, iterations, fallbacks, cpu_times = [], [], [], [], []
+    feedback_times, feedback_cpu = [], []
     for k in range(steps):
         horizon = reference.horizon(times[k], ocp.N, dt_s)
         cpu_start = time.thread_time()
         solution = controller.step(states[-1], horizon)
+        cpu_feedback = time.thread_time()
+        u = solution.u_plan[0]  # the command is out; the preparation of the next step follows
+        controller.prepare()
         cpu_times.append(time.thread_time() - cpu_start)
-        u = solution.u_plan[0]
+        feedback_cpu.append(cpu_feedback - cpu_start)
+        feedback_times.append(solution.feedback_time_s)
         states.append(sim.step(u, dt_s))
         commands.append(u)
         solve_times.append(solution.solve_time_s)
@@ -130,4 +141,6 @@ def run_closed_loop(
         iterations=np.array(iterations),
         fallbacks=fallbacks,
         cpu_times_s=np.array(cpu_times),
+        feedback_times_s=np.array(feedback_times),
+        feedback_cpu_times_s=np.array(feedback_cpu),
     )

@@ -35,6 +35,15 @@ class SafeController:
         self._good = None
         self._steps_since_good = 0
 
+    def prepare(self) -> None:
+        """The solver's preparation of the next step (after this step's command is out). A solver
+        bug here must not take the controller down either: the next step then starts cold."""
+        try:
+            self.solver.prepare()
+        except Exception as exc:
+            self.last_error = f"{type(exc).__name__} in the preparation: {exc}"
+            self.solver.reset()
+
     def step(self, x0_ned, reference_ned) -> MpcSolution:
         """One control step: a plan whose u_plan is finite and bounded, whatever happens."""
         start = time.perf_counter()

@@ -98,6 +98,8 @@ class MpcNode(Q2pNode):
         # inputs and is not published; the first command comes from a warm solve of an odometry
         # stamped after it. (IPOPT's and SLSQP's first solve costs what every solve does.)
         self.cold_start_ms = float("nan")
+        self.feedback_ms = float("nan")  # the last solve: input handled -> motor command published
+        self.prepare_ms = float("nan")  # the last preparation of the next step (after publishing)
         self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
 
         def pub(topic):
@@ -207,20 +209,24 @@ class MpcNode(Q2pNode):
         motors. The odometry queued meanwhile is passed over: the first command is ~2 ms old."""
         started = time.perf_counter()
         solve_at(self.controller, self.inputs, odom_ns)
+        self.controller.prepare()
         self.cold_start_ms = 1e3 * (time.perf_counter() - started)
         self._fresh_after_ns = self._now_ns()
 
     def _solve_and_publish(self, t_ns: int) -> tuple:
-        """Solves for t_ns, publishes; returns (command, plan)."""
+        """Solves for t_ns (the feedback), publishes the command, then the plan and the status,
+        then prepares the next step (real time and lock-step alike: the preparation depends on
+        this solution only, so lock-step stays deterministic); returns (command, plan)."""
+        started = time.perf_counter()
         solution = solve_at(self.controller, self.inputs, t_ns)
-        self.solves += 1
-        if solution.solve_time_s > self.period_s:
-            self.deadline_misses += 1
         times_s = plan_times_s(self.config)
         command = convert.controls_to_joint_trajectory(
             times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns
         )
         self.command_pub.publish(command)
+        # Input handled -> command published: the latency the platform sees (plus transport).
+        self.feedback_ms = 1e3 * (time.perf_counter() - started)
+        self.solves += 1
         if not self.lockstep:
             self.command_age_ms = 1e-6 * (self._now_ns() - t_ns)
         # The plan is built after the command is out: the platform's next step waits for the
@@ -230,6 +236,12 @@ class MpcNode(Q2pNode):
         )
         self.plan_pub.publish(plan)
         self.last_solution = solution
+        prepare_started = time.perf_counter()
+        self.controller.prepare()
+        self.prepare_ms = 1e3 * (time.perf_counter() - prepare_started)
+        # The step's work is both phases (the preparation it used and its feedback).
+        if solution.solve_time_s > self.period_s:
+            self.deadline_misses += 1
         self._publish_status(t_ns)
         return command, plan
 
@@ -271,6 +283,8 @@ class MpcNode(Q2pNode):
             u = solution.u_plan
             values.update(
                 solve_time_ms=1e3 * solution.solve_time_s,
+                feedback_ms=self.feedback_ms,
+                prepare_ms=self.prepare_ms,
                 iterations=solution.iterations,
                 solver_status=solution.status,
                 cost=float(solution.cost),

@@ -82,6 +82,13 @@ class Ocp:
         gaps = ca.vertcat(*[self.interval(xs[k], us[k]) - xs[k + 1] for k in range(N)])
         self.w_sym, self.p_sym = w, p
         self.residual_sym, self.gaps_sym = residual, gaps
+        # The residual in two parts, for a real-time iteration split into preparation and feedback:
+        # the tracking part (the only one that sees the reference) and the rest (of w alone).
+        # tracking_sym = sqrt(w_x) (x_k - x_ref_k), angles wrapped; its Jacobian in w is the
+        # constant selection tracking_jacobian (d wrap(e) / de = 1).
+        self.tracking_sym = self._tracking_residual(xs, refs)
+        self.own_residual_sym = self._own_residual(xs, us)
+        self.tracking_jacobian = ca.jacobian(self._tracking_residual(xs, None), w)
         self.cost_sym = ca.sumsqr(residual)
         self.x0_sym = x0
 
@@ -100,16 +107,29 @@ class Ocp:
 
     # --- the cost, once ---------------------------------------------------------------------
     def _residual(self, xs, us, refs):
-        cfg = self.config
+        return ca.vertcat(self._tracking_residual(xs, refs), self._own_residual(xs, us))
+
+    def _tracking_residual(self, xs, refs):
+        """sqrt(w_x) (x_k - x_ref_k), k = 1..N, angle errors wrapped; refs None: sqrt(w_x) x_k
+        (the same Jacobian in the states: wrap(e) has slope 1)."""
         parts = []
-        weights = np.asarray(cfg.state_weights)
+        weights = np.asarray(self.config.state_weights)
         active = [i for i in range(self.nx) if weights[i] > 0.0]
         sqrt_w = np.sqrt(weights)
         for k in range(1, self.N + 1):
+            if refs is None:
+                parts.extend(sqrt_w[i] * xs[k][i] for i in active)
+                continue
             err = xs[k] - refs[k]
             for i in active:
                 e = _wrap(err[i]) if i in ANGLE_INDICES else err[i]
                 parts.append(sqrt_w[i] * e)
+        return ca.vertcat(*parts)
+
+    def _own_residual(self, xs, us):
+        """The cost terms of w alone: thrust, rates, tilt."""
+        cfg = self.config
+        parts = []
         if cfg.thrust_weight > 0.0:
             for k in range(self.N):
                 parts.append(np.sqrt(cfg.thrust_weight) * (us[k] - self.u_ref))

@@ -20,9 +20,19 @@ state (the same NLP); its optimum becomes the iteration's new warm start. Normal
 trips the check (max gap <= 0.05 on the bench scenarios), so its cost there is the one gap
 evaluation (~10 us compiled).
 
+Preparation and feedback (issue 15): a step is split the way acados' RTI splits it. `prepare()`
+(right after the previous command is out) shifts the last solution and linearizes there: Hessian,
+gap Jacobian and gaps, control bounds, the gradient of the cost terms of w alone; none of it needs
+the new measured state or reference (x_0 is a variable fixed by bounds, the reference enters only
+the tracking part of the gradient, whose Jacobian is constant). `solve(x0, reference)` is the
+feedback: the x_0 bounds and the gradient updated (one small compiled function), the QP solved, the
+plan returned. The latency that matters, state in -> command out, is the feedback's
+(`MpcSolution.feedback_time_s`); `solve_time_s` is both phases. A solve without a prepare() before
+it prepares first (same numbers: the preparation depends on the last solution only).
+
 Speed: everything between two solves stays in CasADi DMs (a NumPy <-> DM conversion of a vector of
 this size costs ~50 us in Python, more than the whole linearization); the shift, the linearization
-and the QP bounds are CasADi functions, compiled together when codegen is on.
+and the QP bounds are CasADi functions, compiled when codegen is on.
 """
 
 from __future__ import annotations
@@ -93,30 +103,53 @@ class RtiSolver(Solver):
     def __init__(self, ocp):
         super().__init__(ocp)
         cfg = ocp.config
-        residual, gaps, w, p = ocp.residual_sym, ocp.gaps_sym, ocp.w_sym, ocp.p_sym
-        j_r = ca.jacobian(residual, w)
+        gaps, w, p = ocp.gaps_sym, ocp.w_sym, ocp.p_sym
+        tracking, own = ocp.tracking_sym, ocp.own_residual_sym
+        # Gauss-Newton: J_r = [J_tracking; J_own]. J_tracking is a constant selection (ocp.py), so
+        # neither the Hessian nor the constraint Jacobian sees the reference or the measured state:
+        # they are the preparation's. The reference enters the gradient only, through
+        # J_tracking^T r_tracking(w, p); x0 enters the bounds of the first node only.
+        j_r = ca.vertcat(ocp.tracking_jacobian, ca.jacobian(own, w))
         # Levenberg-Marquardt damping: the position-only cost leaves attitude and rates nearly
         # free, so an undamped Gauss-Newton step trusts the linearization over large attitude
         # changes. The damping only shapes the steps: a fixed point (dw = 0) is the same optimum.
         hessian = ca.mtimes(j_r.T, j_r) + cfg.rti_damping * ca.SX.eye(ocp.nw)
-        gradient = ca.mtimes(j_r.T, residual)
         j_g = ca.jacobian(gaps, w)
-        # Bounds of the step dw: x_0 + dx_0 = x0, 0 <= u + du <= 1, states free.
+        # Bounds of the step dw: 0 <= u + du <= 1, states free; x_0 + dx_0 = x0 (the feedback's).
         lbw = [-ca.inf] * ocp.nw
         ubw = [ca.inf] * ocp.nw
-        for i, j in enumerate(ocp.x_index[0]):
-            lbw[j] = ubw[j] = p[i]
         for j in ocp.u_index.ravel():
             lbw[j], ubw[j] = U_MIN, U_MAX
-        lin = ca.Function(
-            "t2p_rti_linearization",
-            [w, p],
-            [hessian, gradient, j_g, -gaps, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w, ca.sumsqr(residual)],
-            ["w", "p"],
-            ["h", "g", "a", "lba", "lbx", "ubx", "cost"],
+        own_gradient = ca.mtimes(ca.jacobian(own, w).T, own)
+        prep = ca.Function(
+            "t2p_rti_preparation",
+            [w],
+            [hessian, j_g, -gaps, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w, own_gradient, ca.sumsqr(own)],
+            ["w"],
+            ["h", "a", "lba", "lbx", "ubx", "g_own", "cost_own"],
             {"cse": True},
         )
-        self._lin = codegen.maybe_compile(lin, cfg) if cfg.codegen else lin
+        # The feedback: what the new x0 and reference change. Tiny (no derivative of the model).
+        g_own, lbx_in, ubx_in, cost_own = (ca.SX.sym(n, m) for n, m in (
+            ("g_own", ocp.nw), ("lbx", ocp.nw), ("ubx", ocp.nw), ("cost_own", 1)))
+        x0_idx = ocp.x_index[0]
+        assert list(x0_idx) == list(range(ocp.nx))  # x_0 leads w (HPIPM's stage order)
+        dx0 = ocp.x0_sym - w[: ocp.nx]
+        feedback = ca.Function(
+            "t2p_rti_feedback",
+            [w, p, g_own, lbx_in, ubx_in, cost_own],
+            [
+                g_own + ca.mtimes(ocp.tracking_jacobian.T, tracking),
+                ca.vertcat(dx0, lbx_in[ocp.nx :]),
+                ca.vertcat(dx0, ubx_in[ocp.nx :]),
+                cost_own + ca.sumsqr(tracking),
+            ],
+            ["w", "p", "g_own", "lbx_u", "ubx_u", "cost_own"],
+            ["g", "lbx", "ubx", "cost"],
+            {"cse": True},
+        )
+        self._prep = codegen.maybe_compile(prep, cfg) if cfg.codegen else prep
+        self._feedback = codegen.maybe_compile(feedback, cfg) if cfg.codegen else feedback
         self._shift = _shift_function(ocp)
         self._h_sp, self._a_sp = hessian.sparsity(), j_g.sparsity()
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
@@ -149,6 +182,19 @@ class RtiSolver(Solver):
         self._lam_x = ca.DM.zeros(self.ocp.nw)
         self._lam_a = ca.DM.zeros(self.ocp.ng)
         self._guess_yaw_rad = 0.0  # yaw of the shifted guess's first state (the last plan's x_1)
+        self._prepared = None  # (shifted guess, its multipliers, its QP data) for the next feedback
+        self._prepare_time_s = 0.0
+
+    def prepare(self) -> None:
+        """The preparation of the next control step, from the last accepted solution alone (no new
+        state, no new reference): shift it one interval, linearize there. Runs right after the
+        previous command is out; a cold solver has nothing to prepare (its first solve is an SQP)."""
+        if self._w is None or self._prepared is not None:
+            return
+        start = time.perf_counter()
+        w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
+        self._prepared = (w, lam_x, lam_a, self._prep(w))
+        self._prepare_time_s = time.perf_counter() - start
 
     @property
     def warm(self) -> bool:
@@ -169,7 +215,7 @@ class RtiSolver(Solver):
             return f"every motor below {STALLED_THRUST} for {self._stalled_steps} steps (zero-thrust trap)"
         return ""
 
-    def _rescue(self, x0, reference_ned, why: str, start: float) -> MpcSolution:
+    def _rescue(self, x0, reference_ned, why: str, start: float, prepare_time_s: float) -> MpcSolution:
         """The step re-solved to convergence from the hover rollout of x0 (a feasible guess)."""
         self.rescues += 1
         self.last_divergence = why
@@ -185,10 +231,13 @@ class RtiSolver(Solver):
         else:
             self.reset()
         solution.status = f"{RESCUE} ({why}): {solution.status}"
-        solution.solve_time_s = time.perf_counter() - start
+        solution.feedback_time_s = time.perf_counter() - start
+        solution.solve_time_s = prepare_time_s + solution.feedback_time_s
         return solution
 
     def solve(self, x0_ned, reference_ned) -> MpcSolution:
+        """The feedback: the prepared QP with the new x0 and reference, solved; the plan from x0.
+        Unprepared (a cold start, or nobody called prepare), it prepares first."""
         ocp, cfg = self.ocp, self.ocp.config
         start = time.perf_counter()
         x0 = np.array(x0_ned, dtype=float).ravel()  # a copy: its yaw may be re-branched below
@@ -198,8 +247,14 @@ class RtiSolver(Solver):
             # the real-time iterations that follow start from an optimum, not from hover.
             iterations = max(iterations, cfg.rti_cold_iterations)
             w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
+            prepared, prepare_time_s = None, 0.0
         else:
-            w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
+            if self._prepared is None:
+                self.prepare()  # inside this solve: its time is part of the feedback's
+                prepare_time_s = 0.0
+            else:
+                prepare_time_s = self._prepare_time_s
+            w, lam_x, lam_a, prepared = self._prepared
             # Odometry wraps yaw into [-pi, pi); the guess is continuous. Where the heading crosses
             # +-pi the fixed x_0 would sit 2 pi from the guess, and the Gauss-Newton step would try to
             # turn the quad once around in one interval (it flipped the quad 25 s into a real-time
@@ -208,11 +263,13 @@ class RtiSolver(Solver):
             x0[YAW] = self._guess_yaw_rad + np.arctan2(
                 np.sin(x0[YAW] - self._guess_yaw_rad), np.cos(x0[YAW] - self._guess_yaw_rad)
             )
+        self._prepared = None  # used now: the next step needs a preparation of its own
         p = ca.DM(ocp.parameters(x0, reference_ned))
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
-        for _ in range(iterations):
-            h, g, a, lba, lbx, ubx, cost_dm = self._lin(w, p)
+        for i in range(iterations):
+            h, a, lba, lbx, ubx, g_own, cost_own = prepared if i == 0 and prepared is not None else self._prep(w)
+            g, lbx, ubx, cost_dm = self._feedback(w, p, g_own, lbx, ubx, cost_own)
             sol = self._qp(
                 h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a
             )
@@ -232,9 +289,11 @@ class RtiSolver(Solver):
             if iterations > 1 and float(ca.mmax(ca.fabs(dw))) < cfg.rti_step_tol:
                 break
         if accepted > 0:
+            # Before the command goes out: a diverged iterate's first control is no command to
+            # fly, and the check is one compiled function of the iterate (~10 us).
             why = self.diverged(w)
             if why:
-                return self._rescue(x0, reference_ned, why, start)
+                return self._rescue(x0, reference_ned, why, start, prepare_time_s)
         w_np = np.asarray(w).ravel()
         success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).
@@ -251,12 +310,14 @@ class RtiSolver(Solver):
             self._failures_in_row = 1
         else:
             self.reset()
+        feedback_time_s = time.perf_counter() - start
         return MpcSolution(
             u_plan=u_plan,
             x_plan=x_plan,
-            solve_time_s=time.perf_counter() - start,
+            solve_time_s=prepare_time_s + feedback_time_s,
             iterations=qp_iterations,
             status=status,
             cost=cost,
             success=success,
+            feedback_time_s=feedback_time_s,
         )

@@ -12,12 +12,21 @@ import numpy as np
 class MpcSolution:
     u_plan: np.ndarray  # (N, 4) motor thrust fractions, zero-order hold over each interval
     x_plan: np.ndarray  # (N+1, 12) predicted NED/FRD states at the node times 0, T/N, ..., T
-    solve_time_s: float  # wall time of this solve (process CPU is not what the deadline sees)
+    # Wall time of this control step's work: its preparation (done ahead, RTI) and its feedback
+    # (process CPU is not what the deadline sees).
+    solve_time_s: float
     iterations: int  # solver iterations (QP iterations for RTI, NLP iterations otherwise)
     status: str  # the solver's own status string
     cost: float  # the OCP cost of the returned plan
     success: bool
     fallback: str = ""  # "" when the plan is the solver's; else which fallback produced it
+    # Wall time from the state in to the plan out (a real-time iteration's feedback phase; for a
+    # solver without a preparation phase, None: the whole solve_time_s).
+    feedback_time_s: float | None = None
+
+    def __post_init__(self):
+        if self.feedback_time_s is None:
+            self.feedback_time_s = self.solve_time_s
 
 
 class Solver(abc.ABC):
@@ -31,6 +40,11 @@ class Solver(abc.ABC):
     @abc.abstractmethod
     def solve(self, x0_ned: np.ndarray, reference_ned: np.ndarray) -> MpcSolution:
         """x0_ned (12,), reference_ned (N+1, 12) at the node times: the plan from x0."""
+
+    def prepare(self) -> None:
+        """The work of the next solve that needs neither its state nor its reference, done ahead
+        (right after the previous command is out). A no-op for solvers without such a phase."""
+        return None
 
     @abc.abstractmethod
     def reset(self) -> None:
