@@ -64,8 +64,9 @@ YAW = 8
 
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
-    # Mode "balance": "speed" and "speed_abs" save ~0.2 ms but their QPs failed from the 5 m
-    # offset start of scripts/bench_mpc.py, and the failures cascaded.
+    # Mode "balance" for the cold SQP: "speed" and "speed_abs" save ~0.2 ms but their QPs failed
+    # from the 5 m offset start of scripts/bench_mpc.py, and the failures cascaded. The warm
+    # real-time steps use _WARM_QP_OPTIONS.
     "hpipm": {"inf": 1e6, "hpipm": {"iter_max": 100, "mode": "balance"}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "max_iter": 200},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000}, "warm_start_primal": True},
@@ -75,6 +76,13 @@ _QP_OPTIONS = {
     "proxqp": {"proxqp": {"eps_abs": 1e-7}},
     "highs": {"highs": {"output_flag": False}},
 }
+# The real-time steps' QPs (warm: a small step from the shifted optimum). HPIPM's "speed" mode
+# (no iterative refinement, Cholesky only) takes 3 interior-point iterations where "balance" takes
+# 4 and 4.0 M instructions per QP against 6.2 M (callgrind, a climbing-turn QP). From the cold
+# start's large steps "speed" QPs failed (the 5 m offset), so the cold SQP keeps "balance"; the
+# warm steps with "speed" gave the same RMSE to 5 digits and no failure on the three bench
+# scenarios (pitch 0.06196, turn 0.05353, 5 m offset 0.89795 m).
+_WARM_QP_OPTIONS = {"hpipm": {"hpipm": {"iter_max": 100, "mode": "speed"}}}
 
 
 def _shift_function(ocp) -> ca.Function:
@@ -155,6 +163,12 @@ class RtiSolver(Solver):
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
         opts.setdefault("error_on_fail", False)
         self._qp = ca.conic("t2p_rti_qp", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, opts)
+        # The real-time steps' QP: warm (a small step from the shifted optimum), where HPIPM's
+        # faster modes hold; the cold SQP (large steps from hover) keeps the robust one.
+        warm_opts = dict(opts)
+        if cfg.qp_solver in _WARM_QP_OPTIONS:
+            warm_opts.update(_WARM_QP_OPTIONS[cfg.qp_solver])
+        self._qp_warm = ca.conic("t2p_rti_qp_warm", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, warm_opts)
         self._zero_w = ca.DM.zeros(ocp.nw)
         check = ca.Function(
             "t2p_rti_check",
@@ -270,10 +284,9 @@ class RtiSolver(Solver):
         for i in range(iterations):
             h, a, lba, lbx, ubx, g_own, cost_own = prepared if i == 0 and prepared is not None else self._prep(w)
             g, lbx, ubx, cost_dm = self._feedback(w, p, g_own, lbx, ubx, cost_own)
-            sol = self._qp(
-                h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a
-            )
-            stats = self._qp.stats()
+            qp = self._qp_warm if prepared is not None else self._qp
+            sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a)
+            stats = qp.stats()
             status = str(stats.get("return_status", ""))
             qp_iterations += int(stats.get("iter_count", 0) or 0)
             if not stats.get("success", False):
