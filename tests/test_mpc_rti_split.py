@@ -89,7 +89,7 @@ class _OneShotRti:
         guess_yaw = float(w[self.ocp.x_index[0][8]])  # the shifted guess's x_0: the last plan's x_1
         x0[8] = guess_yaw + np.arctan2(np.sin(x0[8] - guess_yaw), np.cos(x0[8] - guess_yaw))
         h, g, a, lba, lbx, ubx = self.lin(w, ca.DM(self.ocp.parameters(x0, horizon)))
-        qp = s._qp_warm  # the warm steps' QP solver, as in the solver
+        qp = s._qp  # the warm steps' QP solver, as in the solver
         sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=s._zero_w, lam_x0=lam_x, lam_a0=lam_a)
         assert qp.stats()["success"]
         return np.asarray(w + sol["x"]).ravel()

@@ -162,13 +162,13 @@ class RtiSolver(Solver):
         self._h_sp, self._a_sp = hessian.sparsity(), j_g.sparsity()
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
         opts.setdefault("error_on_fail", False)
-        self._qp = ca.conic("t2p_rti_qp", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, opts)
-        # The real-time steps' QP: warm (a small step from the shifted optimum), where HPIPM's
-        # faster modes hold; the cold SQP (large steps from hover) keeps the robust one.
+        # The cold SQP's QP (large steps from hover) keeps the robust options; the real-time steps'
+        # (_qp: warm, a small step from the shifted optimum) take HPIPM's faster mode.
+        self._qp_cold = ca.conic("t2p_rti_qp_cold", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, opts)
         warm_opts = dict(opts)
         if cfg.qp_solver in _WARM_QP_OPTIONS:
             warm_opts.update(_WARM_QP_OPTIONS[cfg.qp_solver])
-        self._qp_warm = ca.conic("t2p_rti_qp_warm", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, warm_opts)
+        self._qp = ca.conic("t2p_rti_qp", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, warm_opts)
         self._zero_w = ca.DM.zeros(ocp.nw)
         check = ca.Function(
             "t2p_rti_check",
@@ -284,7 +284,7 @@ class RtiSolver(Solver):
         for i in range(iterations):
             h, a, lba, lbx, ubx, g_own, cost_own = prepared if i == 0 and prepared is not None else self._prep(w)
             g, lbx, ubx, cost_dm = self._feedback(w, p, g_own, lbx, ubx, cost_own)
-            qp = self._qp_warm if prepared is not None else self._qp
+            qp = self._qp if prepared is not None else self._qp_cold
             sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a)
             stats = qp.stats()
             status = str(stats.get("return_status", ""))
