@@ -38,7 +38,7 @@ import tempfile
 import time
 from collections import defaultdict
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +46,7 @@ from q2p_mpc_node.closed_loop import saturated_fraction, solve_at
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.inputs import InputLatch
+from q2p_mpc_node.margin import MarginMonitor, solve_status
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
@@ -132,6 +133,9 @@ class Tick:
     fallback: str
     saturated_fraction: float
     solve_time_s: float
+    # The status values the mpc node adds per solve: the mimicry margin (q2p_mpc_node.margin) and
+    # its components, the RTI's rescues and last divergence.
+    status: dict = field(default_factory=dict)
 
     @property
     def motor_command(self) -> np.ndarray:
@@ -179,7 +183,7 @@ class MimicryRun:
         wall_ns = (np.asarray(self.wall_s) * 1e9).astype(np.int64)
         statuses = [
             {"solve_time_ms": 1e3 * t.solve_time_s, "iterations": t.iterations, "solver_status": t.solver_status,
-             "success": t.success, "fallback": t.fallback, "saturated_fraction": t.saturated_fraction}
+             "success": t.success, "fallback": t.fallback, "saturated_fraction": t.saturated_fraction, **t.status}
             for t in self.ticks
         ]
         return RunData(
@@ -258,6 +262,7 @@ class MimicryLoop:
         self.config = MpcConfig.from_mapping({k: p_mpc[k] for k in MpcConfig().to_dict()})
         mpc_vehicle = QuadParams.from_values(p_mpc)
         self.controller = SafeController(make_solver(self.config, mpc_vehicle))  # built once: reset() keeps it
+        self.margin = MarginMonitor(mpc_vehicle, self.config)
         self.command_times_s = wire.offsets_on_wire(self.config.dt_s * np.arange(self.config.nodes))
         if p_sim["engage_from_target"] and self.params["target_model"]["engage_from_platform"]:
             raise ValueError("quad_sim.engage_from_target and target_model.engage_from_platform: each waits for the other")
@@ -328,6 +333,7 @@ class MimicryLoop:
         self.follower.accept(t_ns, self.command_times_s, solution.u_plan)
         integrate_plan(self.sim, self.follower.command_at, t_ns, t_ns + self.tick_ns, self.dt_ns)
         t6 = clock()
+        status = solve_status(self.margin, self.controller, self.inputs, t_ns, solution)
         for phase, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5), strict=True):
             timing[phase] += dt
         self.k += 1
@@ -336,6 +342,7 @@ class MimicryLoop:
             reference_ned=reference, motor_plan=solution.u_plan.copy(), solver_status=solution.status,
             iterations=int(solution.iterations), success=bool(solution.success), fallback=solution.fallback,
             saturated_fraction=saturated_fraction(solution.u_plan), solve_time_s=float(solution.solve_time_s),
+            status=status,
         )
 
     def run(self, duration_s: float, on_tick: Callable[[Tick], None] | None = None) -> MimicryRun:

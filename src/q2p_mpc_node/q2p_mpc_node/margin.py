@@ -1,0 +1,191 @@
+"""The online mimicry margin (issue 11): can the quad fly what the aircraft will do over the horizon?
+
+No ROS import. Computed per solve from the solve's reference (N+1 NED/FRD states at T/N spacing)
+and the MPC's plan; the node publishes it in its status, the in-process loop records the same.
+
+Two groups of components, each normalised so that 1 is far from the limit and 0 is at it:
+
+The reference against the platform (independent of the solve; Mueller, Hehn, D'Andrea, "A
+computationally efficient motion primitive for quadrocopter trajectory generation", IEEE T-RO 2015,
+input feasibility): from the reference's world velocities, the accelerations
+a_k = (v_{k+s} - v_k) / (s dt) over a window of s nodes (REFERENCE_WINDOW_S), the mass-normalised
+thrust they need f_k = a_k - g (g = (0, 0, g) NED; drag left out, as in Mueller), and the jerk
+j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed: |omega_xy| <= |j| / |f|.
+  ref_thrust     = 1 - m max|f_k| / (4 max_thrust_per_motor_n)
+  ref_tilt       = 1 - max tilt(f_k) / tilt bound        tilt(f) = angle of f from the vertical
+  ref_body_rate  = 1 - max(|j_k| / min(|f_k|, |f_k+s|)) / BODY_RATE_MAX_RADPS
+
+The plan (what the MPC expects to happen, drag and motor bounds included):
+  plan_thrust    = min over the plan of min(1 - u_max, u_min)   (motor headroom; 0 = saturated)
+  plan_tilt      = 1 - max planned tilt / tilt bound             tilt = acos(cos roll cos pitch)
+  plan_end_error = 1 - |p_plan(T) - p_ref(T)| / END_ERROR_LIMIT_M
+
+  mimicry_margin = min of the six.
+
+Positive: the reference is within the platform's thrust, tilt and rate limits and the plan ends it
+within a metre with motor headroom left; zero or below: somewhere over the horizon the quad is at or
+past a limit. At hover every reference component is 1 except ref_thrust = 1 - u_hover, and
+plan_thrust = min(u_hover, 1 - u_hover): the margin is the thrust headroom (0.5 at
+thrust-to-weight 2). The plan's saturated fraction is published beside it (closed_loop's) but is not
+a term: any saturated motor already puts plan_thrust at 0.
+
+Limits: the vehicle's max_thrust_per_motor_n and mass_kg (the MPC's QuadParams); the tilt bound
+acos(m g / (4 max_thrust_per_motor_n)), the largest tilt at which full thrust still holds altitude
+(60 deg at thrust-to-weight 2; the MPC's soft bound max_tilt_rad, 46 deg per axis, is a cost
+deadzone inside it, and as the bound it alarmed on the roll disturbance and the real flight,
+both tracked within 0.11 m: their references need 52 deg and 53 deg); BODY_RATE_MAX_RADPS (220 deg/s:
+PX4's default roll and pitch rate limits, MC_ROLLRATE_MAX / MC_PITCHRATE_MAX, the platform this
+drives in the field); END_ERROR_LIMIT_M (1 m: the error the report's warning time counts to).
+REFERENCE_WINDOW_S = 0.5 s: a peak of acceleration shorter than that moves the position little
+(the pitch disturbance's X8 needs 1.5x the quad's thrust for 0.1 s and is tracked within 0.14 m);
+with the nodes' own 50 ms differences the reference terms went below 0 on every disturbance the
+quad tracked within 0.14 m (measured: docs in src/q2p_mpc_node/README.md, "Mimicry margin").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from q2p_msgs_py.frames import velocity_world_from_state_ned
+
+from .closed_loop import saturated_fraction
+
+ROLL, PITCH = 6, 7
+BODY_RATE_MAX_RADPS = math.radians(220.0)  # PX4 MC_ROLLRATE_MAX / MC_PITCHRATE_MAX defaults
+END_ERROR_LIMIT_M = 1.0
+REFERENCE_WINDOW_S = 0.5
+_MIN_SPECIFIC_THRUST = 1e-3  # m/s^2: below it the rate bound |j| / |f| is unbounded
+# The terms of the margin, in the order they are published (the limiting one is named).
+COMPONENTS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_thrust", "plan_tilt", "plan_end_error")
+
+
+@dataclass(frozen=True)
+class MarginLimits:
+    mass_kg: float
+    gravity_mps2: float
+    max_collective_thrust_n: float  # 4 * max_thrust_per_motor_n
+    tilt_bound_rad: float  # the level-flight tilt limit acos(m g / max collective thrust)
+    body_rate_max_radps: float = BODY_RATE_MAX_RADPS
+    end_error_limit_m: float = END_ERROR_LIMIT_M
+    reference_window_s: float = REFERENCE_WINDOW_S
+
+    @classmethod
+    def from_params(cls, params, **overrides) -> MarginLimits:
+        """params: QuadParams (the MPC's model of the vehicle)."""
+        values = dict(
+            mass_kg=params.mass_kg,
+            gravity_mps2=params.gravity_mps2,
+            max_collective_thrust_n=4.0 * params.max_thrust_per_motor_n,
+            tilt_bound_rad=math.acos(min(params.hover_fraction, 1.0)),
+        )
+        values.update(overrides)
+        return cls(**values)
+
+
+@dataclass
+class MimicryMargin:
+    margin: float  # min of `components`
+    limiting: str  # the component that sets it
+    components: dict  # name -> normalised value (1 far, 0 at the limit)
+    # Physical values behind them:
+    ref_thrust_n: float  # the largest collective thrust the reference needs
+    ref_tilt_rad: float  # the largest tilt it needs
+    ref_body_rate_radps: float  # the largest body rate its jerk needs (Mueller's bound)
+    plan_thrust_headroom: float  # min over the plan of 1 - max motor fraction
+    plan_thrust_floor: float  # min motor fraction of the plan
+    plan_saturated_fraction: float
+    plan_tilt_margin_rad: float  # tilt bound - max planned tilt
+    plan_end_error_m: float  # |plan - reference| position at the end of the horizon
+
+    def as_status(self) -> dict:
+        """The status keys (mpc_node, mimicry_loop): flat, floats and one string."""
+        out = {"mimicry_margin": self.margin, "margin_limiting": self.limiting}
+        out.update({f"margin_{k}": v for k, v in self.components.items()})
+        out.update(
+            ref_thrust_n=self.ref_thrust_n, ref_tilt_rad=self.ref_tilt_rad,
+            ref_body_rate_radps=self.ref_body_rate_radps, plan_thrust_headroom=self.plan_thrust_headroom,
+            plan_thrust_floor=self.plan_thrust_floor, plan_tilt_margin_rad=self.plan_tilt_margin_rad,
+            plan_end_error_m=self.plan_end_error_m,
+        )
+        return out
+
+
+def reference_requirements(reference_ned, dt_s: float, limits: MarginLimits) -> tuple[float, float, float]:
+    """(collective thrust [N], tilt [rad], body rate [rad/s]) the reference needs at most over its
+    horizon: Mueller et al.'s input-feasibility quantities from its velocities."""
+    v = velocity_world_from_state_ned(np.asarray(reference_ned, dtype=float))
+    s = int(max(1, min(round(limits.reference_window_s / dt_s), (len(v) - 1) // 2)))
+    a = (v[s:] - v[:-s]) / (s * dt_s)
+    f = a - np.array([0.0, 0.0, limits.gravity_mps2])  # thrust / m, NED: hover is (0, 0, -g)
+    f_norm = np.linalg.norm(f, axis=1)
+    # Angle of the thrust from the vertical (up is -z): a thrust pointing down needs > 90 deg.
+    tilt = np.arccos(np.clip(-f[:, 2] / np.maximum(f_norm, _MIN_SPECIFIC_THRUST), -1.0, 1.0))
+    thrust_n = limits.mass_kg * float(f_norm.max())
+    rate = 0.0
+    if len(a) > s:
+        jerk = np.linalg.norm(a[s:] - a[:-s], axis=1) / (s * dt_s)
+        f_low = np.maximum(np.minimum(f_norm[s:], f_norm[:-s]), _MIN_SPECIFIC_THRUST)
+        rate = float(np.max(jerk / f_low))
+    return thrust_n, float(tilt.max()), rate
+
+
+def evaluate(reference_ned, x_plan, u_plan, dt_s: float, limits: MarginLimits) -> MimicryMargin:
+    """The margin of one solve: reference (N+1, 12), plan states (N+1, 12), plan controls (N, 4)."""
+    reference = np.asarray(reference_ned, dtype=float)
+    x, u = np.asarray(x_plan, dtype=float), np.asarray(u_plan, dtype=float)
+    thrust_n, tilt_rad, rate_radps = reference_requirements(reference, dt_s, limits)
+    headroom = float(np.min(1.0 - u.max(axis=1)))
+    floor = float(u.min())
+    plan_tilt = float(np.max(np.arccos(np.clip(np.cos(x[:, ROLL]) * np.cos(x[:, PITCH]), -1.0, 1.0))))
+    end_error = float(np.linalg.norm(x[-1, :3] - reference[-1, :3]))
+    components = {
+        "ref_thrust": 1.0 - thrust_n / limits.max_collective_thrust_n,
+        "ref_tilt": 1.0 - tilt_rad / limits.tilt_bound_rad,
+        "ref_body_rate": 1.0 - rate_radps / limits.body_rate_max_radps,
+        "plan_thrust": min(headroom, floor),
+        "plan_tilt": 1.0 - plan_tilt / limits.tilt_bound_rad,
+        "plan_end_error": 1.0 - end_error / limits.end_error_limit_m,
+    }
+    values = np.array([components[k] for k in COMPONENTS])
+    if np.all(np.isfinite(values)):
+        i = int(np.argmin(values))
+        margin, limiting = float(values[i]), COMPONENTS[i]
+    else:  # a non-finite plan or reference: nothing says the quad can fly it
+        margin, limiting = float("nan"), "non-finite"
+    return MimicryMargin(
+        margin=margin, limiting=limiting, components=components, ref_thrust_n=thrust_n,
+        ref_tilt_rad=tilt_rad, ref_body_rate_radps=rate_radps, plan_thrust_headroom=headroom,
+        plan_thrust_floor=floor, plan_saturated_fraction=saturated_fraction(u),
+        plan_tilt_margin_rad=limits.tilt_bound_rad - plan_tilt, plan_end_error_m=end_error,
+    )
+
+
+class MarginMonitor:
+    """The margin of each of the mpc node's solves (the node and q2p_bringup.mimicry_loop call it
+    alike): limits from the MPC's vehicle model, the node spacing from its config, the reference
+    the solve was given."""
+
+    def __init__(self, params, config, **limit_overrides):
+        self.config = config
+        self.limits = MarginLimits.from_params(params, **limit_overrides)
+
+    def evaluate(self, reference_ned, solution) -> MimicryMargin:
+        return evaluate(reference_ned, solution.x_plan, solution.u_plan, self.config.dt_s, self.limits)
+
+    def of_solve(self, inputs, t_ns: int, solution) -> MimicryMargin:
+        """The margin of closed_loop.solve_at(controller, inputs, t_ns)'s solution: the same
+        reference, resampled from the held inputs again."""
+        cfg = self.config
+        return self.evaluate(inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s), solution)
+
+
+def solve_status(monitor: MarginMonitor, controller, inputs, t_ns: int, solution) -> dict:
+    """The status values the mpc node adds after each solve (and mimicry_loop records per tick):
+    the margin and its components; with the RTI, its rescues so far and the last divergence."""
+    out = monitor.of_solve(inputs, t_ns, solution).as_status()
+    solver = controller.solver
+    if hasattr(solver, "rescues"):
+        out.update(rescues=int(solver.rescues), last_divergence=solver.last_divergence)
+    return out
