@@ -198,3 +198,69 @@ def loop_latency_ms(stamps: dict[str, list[tuple[int, int]]], chain: list[str], 
             key = f"{a.rsplit('/', 1)[-1] if a != clock_topic else 'clock'}->{b.rsplit('/', 1)[-1] if b != clock_topic else 'next_clock'}"
             out[key] = {"median": float(np.median(values)), "p90": float(np.percentile(values, 90))}
     return out
+
+
+def status_series(values: list[dict], stamps_ns: list[int], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps (K,), values (K,)) of a numeric status key, one per stamp (the first: a status
+    repeated at the same stamp, as at a stop, is a copy)."""
+    pairs = [(t, float(v[key])) for v, t in zip(values, stamps_ns, strict=True)
+             if isinstance(v.get(key), (int, float)) and not isinstance(v.get(key), bool)]
+    if not pairs:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    t, x = unique_by_stamp([p[0] for p in pairs], [p[1] for p in pairs])
+    return t, x
+
+
+def episodes_s(t_ns: np.ndarray, flag: np.ndarray, t0_ns: int = 0, merge_gap_s: float = 0.2) -> list[list[float]]:
+    """[start_s, end_s] of the runs of True in a zero-order-hold series (each sample holds to the
+    next), seconds after t0_ns; runs at most merge_gap_s apart merge (one flicker is one episode)."""
+    t = np.asarray(t_ns, dtype=np.int64)
+    hold = hold_durations_s(t)
+    out: list[list[float]] = []
+    for k in np.flatnonzero(np.asarray(flag, dtype=bool)):
+        start = (t[k] - t0_ns) / NS_PER_S
+        end = start + hold[k]
+        if out and start - out[-1][1] <= merge_gap_s + 1e-9:
+            out[-1][1] = end
+        else:
+            out.append([start, end])
+    return out
+
+
+def margin_warning(
+    margin_t_ns, margin, error_t_ns, error_m, t0_ns: int = 0, error_limit_m: float = 1.0,
+    follow_s: float = 3.0, merge_gap_s: float = 0.2,
+) -> dict:
+    """How well the mimicry margin (q2p_mpc_node.margin) warns of a tracking error above
+    error_limit_m.
+
+    Alarms are the episodes of margin <= 0, excursions those of |error| > error_limit_m (both with
+    episodes_s). An alarm [a, b] is false when the error stays within the limit over [a, b + follow_s].
+    The warning time of an excursion starting at e is e - a for the earliest alarm [a, b] with
+    a <= e <= b + follow_s (it warned); else e - a < 0 for the first alarm starting inside the
+    excursion (late); else none (missed). margin_warning_time_s is the first excursion's."""
+    tm = np.asarray(margin_t_ns, dtype=np.int64)
+    m = np.asarray(margin, dtype=float)
+    te = np.asarray(error_t_ns, dtype=np.int64)
+    e = np.asarray(error_m, dtype=float)
+    alarms = episodes_s(tm, m <= 0.0, t0_ns, merge_gap_s)
+    excursions = episodes_s(te, e > error_limit_m, t0_ns, merge_gap_s)
+    te_s = (te - t0_ns) / NS_PER_S
+    false_alarms = sum(
+        1 for a, b in alarms if not np.any((e > error_limit_m) & (te_s >= a) & (te_s <= b + follow_s))
+    )
+    warnings: list[float | None] = []
+    for start, end in excursions:
+        warned = [a for a, b in alarms if a <= start <= b + follow_s]
+        late = [a for a, _ in alarms if start < a <= end]
+        warnings.append(start - warned[0] if warned else (start - late[0] if late else None))
+    return {
+        "margin_min": float(np.nanmin(m)) if m.size and np.any(np.isfinite(m)) else float("nan"),
+        "margin_alarms": len(alarms),
+        "margin_false_alarms": int(false_alarms),
+        "margin_alarm_intervals_s": [[round(float(a), 6), round(float(b), 6)] for a, b in alarms],
+        "error_excursions_s": [[round(float(a), 6), round(float(b), 6)] for a, b in excursions],
+        "margin_warning_time_s": warnings[0] if warnings and warnings[0] is not None else float("nan"),
+        "margin_warning_times_s": [w if w is not None else float("nan") for w in warnings],
+        "margin_missed": sum(1 for w in warnings if w is None or w < 0.0),
+    }

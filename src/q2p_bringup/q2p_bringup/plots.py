@@ -47,7 +47,8 @@ def _three_axes(path, t_target, y_target, t_platform, y_platform, labels, title,
 
 
 def plot_run(run, out_dir: str | Path, events_s=()) -> list[Path]:
-    """Writes positions.png, velocities.png, motors.png, tracks_3d.png, tracking_error.png."""
+    """Writes positions.png, velocities.png, motors.png, tracks_3d.png, tracking_error.png and, when
+    the MPC status carries it, mimicry_margin.png."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -125,4 +126,45 @@ def plot_run(run, out_dir: str | Path, events_s=()) -> list[Path]:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     written.append(path)
+
+    margin_path = _plot_margin(run, out / "mimicry_margin.png", t0, te, err, events_s)
+    if margin_path is not None:
+        written.append(margin_path)
     return written
+
+
+# The margin's terms (q2p_mpc_node.margin.COMPONENTS), as the status names them.
+_MARGIN_TERMS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_thrust", "plan_tilt", "plan_end_error")
+
+
+def _plot_margin(run, path, t0, te, err, events_s):
+    """The tracking error above the MPC's mimicry margin and its terms (None: no margin recorded)."""
+    values, stamps = run.statuses.get("mpc", []), run.status_stamps_ns.get("mpc", [])
+    tm, margin = metrics.status_series(values, stamps, "mimicry_margin")
+    if not tm.size:
+        return None
+    fig, (ax_e, ax_m) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
+    ax_e.plot(te, np.linalg.norm(err, axis=1) if len(err) else [], "k-", label="|error|")
+    ax_e.axhline(1.0, color="tab:red", linestyle="--", linewidth=0.8, label="1 m")
+    ax_e.set_ylabel("tracking error [m]")
+    ax_e.set_yscale("symlog", linthresh=1.0)
+    ax_e.legend(loc="best")
+    ax_e.set_title("tracking error and mimicry margin")
+    for term in _MARGIN_TERMS:
+        t_c, v_c = metrics.status_series(values, stamps, f"margin_{term}")
+        if t_c.size:
+            ax_m.step(_seconds(t_c, t0), np.clip(v_c, -1.0, 1.0), where="post", linewidth=0.7, label=term)
+    ax_m.step(_seconds(tm, t0), np.clip(margin, -1.0, 1.0), where="post", color="k", linewidth=1.5,
+              label="mimicry_margin")
+    ax_m.axhline(0.0, color="tab:red", linestyle="--", linewidth=0.8)
+    ax_m.set_ylim(-1.05, 1.05)
+    ax_m.set_ylabel("margin (clipped to [-1, 1])")
+    ax_m.set_xlabel("time [s]")
+    ax_m.legend(loc="lower left", ncol=4, fontsize=7)
+    for ax in (ax_e, ax_m):
+        ax.grid(True, alpha=0.3)
+        _mark_events(ax, events_s)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -31,6 +31,8 @@ STATUS_TOPICS = {
 SOLVE_TIME_KEY = "solve_time_ms"  # mpc
 DEADLINE_KEY = "deadline_misses"  # mpc, quad_sim, target_model, scenario_player
 REJECTED_KEY = "rejected_total"  # every node's RejectionCounter
+MARGIN_KEY = "mimicry_margin"  # mpc (q2p_mpc_node.margin)
+RESCUES_KEY = "rescues"  # mpc with the RTI: steps re-solved by IPOPT after a divergence
 # One lock-step tick, in the order docs/lockstep.md runs it.
 LOOP_CHAIN = (
     contract.CLOCK.name,
@@ -187,6 +189,15 @@ def crash_verdict(run: RunData) -> dict:
     return {"crashed": False}
 
 
+def margin_report(run: RunData, err_t: np.ndarray, err: np.ndarray, t0_ns: int) -> dict:
+    """The MPC's mimicry margin against the tracking error: its warning time and false alarms
+    (metrics.margin_warning); {} when the status carries no margin."""
+    t, margin = metrics.status_series(run.statuses.get("mpc", []), run.status_stamps_ns.get("mpc", []), MARGIN_KEY)
+    if not t.size:
+        return {}
+    return metrics.margin_warning(t, margin, err_t, np.linalg.norm(err, axis=1) if len(err) else np.zeros(0), t0_ns)
+
+
 def compute_report(
     run: RunData,
     scenario: str = "",
@@ -238,6 +249,10 @@ def compute_report(
     )
     rejected = {node: _last_counter(values, REJECTED_KEY) for node, values in run.statuses.items()}
     report["rejected_messages"] = {node: n for node, n in rejected.items() if n is not None}
+    report.update(margin_report(run, err_t, err, t0))
+    rescues = _last_counter(run.statuses.get("mpc", []), RESCUES_KEY)
+    if rescues is not None:
+        report["mpc_rescues"] = rescues
     report["loop_latency_ms"] = dict(run.loop_latency_ms)
     report["topic_counts"] = dict(run.topic_counts)
     report["unreadable_messages"] = dict(run.unreadable)
@@ -284,6 +299,8 @@ MD_KEYS = (
     "realtime_factor", "tracking_window", "position_mse_m2", "position_rmse_m", "max_position_error_m",
     "max_position_error_whole_run_m",
     "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
+    "margin_min", "margin_warning_time_s", "margin_warning_times_s", "margin_alarms", "margin_false_alarms",
+    "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
 )

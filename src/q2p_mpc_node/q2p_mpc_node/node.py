@@ -39,6 +39,7 @@ from .closed_loop import plan_times_s, saturated_fraction, solve_at
 from .config import MpcConfig
 from .guard import HOVER, SHIFTED_PLAN, SafeController
 from .inputs import RESEND, SOLVE, InputLatch, RealtimeSchedule
+from .margin import MarginMonitor, solve_status
 from .solvers import make_solver
 
 NODE_NAME = "mpc"
@@ -91,6 +92,8 @@ class MpcNode(Q2pNode):
         self.resends = 0
         self.deadline_misses = 0
         self.last_solution = None
+        self.margin = MarginMonitor(self.params, self.config)  # the mimicry margin of each solve
+        self.last_solve_status: dict = {}  # its values and the RTI's rescues, in the status
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
         self.command_age_ms = float("nan")  # real time: ... at publication
@@ -229,6 +232,8 @@ class MpcNode(Q2pNode):
             times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
         )
         self.plan_pub.publish(plan)
+        # After the command is out (no latency for the platform): the margin of this solve.
+        self.last_solve_status = solve_status(self.margin, self.controller, self.inputs, t_ns, solution)
         self.last_solution = solution
         self._publish_status(t_ns)
         return command, plan
@@ -278,6 +283,7 @@ class MpcNode(Q2pNode):
                 fallback=solution.fallback,
                 saturated_fraction=saturated_fraction(u),
             )
+            values.update(self.last_solve_status)  # mimicry_margin and its components, rescues
         values.update(self.rejections.as_dict())
         if self.controller.last_error:
             values["last_error"] = self.controller.last_error
