@@ -166,3 +166,70 @@ def test_sim_metrics_count_the_whole_run():
     rep = report.compute_report(run, profile="sim")
     assert rep["tracking_window"] == "whole run"
     assert rep["max_position_error_m"] == pytest.approx(5.0)
+
+
+# --- the mimicry margin's warning time and false alarms (metrics.margin_warning) ------------
+def _series(duration_s=20.0, step_s=0.02):
+    t_ns = np.arange(int(round(duration_s / step_s)) + 1, dtype=np.int64) * int(round(step_s * 1e9))
+    return t_ns, t_ns / 1e9
+
+
+def test_margin_warning_time_and_false_alarms_on_synthetic_series():
+    t_ns, t = _series()
+    # The margin goes <= 0 at 2.0-2.5 s (nothing follows: a false alarm), at 8.0-12.0 s (the error
+    # passes 1 m at 9.5 s: warned 1.5 s ahead), and flickers at 15.0 and 15.1 s (one episode, false).
+    margin = np.full(t.size, 0.4)
+    margin[(t >= 2.0) & (t < 2.5)] = -0.1
+    margin[(t >= 8.0) & (t < 12.0)] = -0.5
+    margin[np.isclose(t, 15.0) | np.isclose(t, 15.1)] = 0.0
+    error = np.where((t >= 9.5) & (t < 11.0), 3.0, 0.2)
+    out = metrics.margin_warning(t_ns, margin, t_ns, error)
+    assert out["margin_alarms"] == 3
+    assert out["margin_false_alarms"] == 2
+    assert out["margin_warning_time_s"] == pytest.approx(1.5)
+    assert out["margin_missed"] == 0
+    assert out["margin_alarm_intervals_s"][1] == [pytest.approx(8.0), pytest.approx(12.0)]
+    assert out["error_excursions_s"] == [[pytest.approx(9.5), pytest.approx(11.0)]]
+    assert out["margin_min"] == pytest.approx(-0.5)
+
+
+def test_an_alarm_ending_within_the_follow_window_still_warns():
+    t_ns, t = _series()
+    margin = np.where((t >= 5.0) & (t < 6.0), -0.2, 0.3)  # ends at 6 s, the error comes at 8 s
+    error = np.where(t >= 8.0, 2.0, 0.0)
+    out = metrics.margin_warning(t_ns, margin, t_ns, error)
+    assert out["margin_false_alarms"] == 0 and out["margin_warning_time_s"] == pytest.approx(3.0)
+    # 3.5 s later is outside the 3 s window: a false alarm, and the error was missed.
+    out = metrics.margin_warning(t_ns, margin, t_ns, np.where(t >= 9.5, 2.0, 0.0))
+    assert out["margin_false_alarms"] == 1 and out["margin_missed"] == 1
+    assert np.isnan(out["margin_warning_time_s"])
+
+
+def test_a_late_margin_gives_a_negative_warning_time_and_none_no_time():
+    t_ns, t = _series()
+    error = np.where((t >= 4.0) & (t < 9.0), 2.0, 0.0)
+    late = np.where(t >= 5.0, -1.0, 0.5)
+    out = metrics.margin_warning(t_ns, late, t_ns, error)
+    assert out["margin_warning_time_s"] == pytest.approx(-1.0) and out["margin_missed"] == 1
+    out = metrics.margin_warning(t_ns, np.full(t.size, 0.5), t_ns, error)
+    assert out["margin_alarms"] == 0 and out["margin_missed"] == 1 and np.isnan(out["margin_warning_time_s"])
+    out = metrics.margin_warning(t_ns, np.full(t.size, 0.5), t_ns, np.zeros(t.size))
+    assert out["margin_alarms"] == out["margin_false_alarms"] == out["margin_missed"] == 0
+
+
+def test_the_report_reads_the_margin_from_the_mpc_status():
+    t_ns, t = _series(10.0)
+    platform = np.zeros((t.size, 12))
+    platform[:, 0] = np.where(t >= 6.0, 2.0, 0.0)  # 2 m off from 6 s
+    target = np.zeros((t.size, 12))
+    margin = np.where(t >= 5.0, -0.3, 0.4)
+    run = report.RunData(
+        platform=metrics.Track.from_samples(t_ns, platform), target=metrics.Track.from_samples(t_ns, target),
+        motor_t_ns=t_ns, motor_values=np.full((t.size, 4), 0.5), clock_ns=t_ns, clock_recv_ns=t_ns,
+        statuses={"mpc": [{"mimicry_margin": float(m), "rescues": 2} for m in margin]},
+        status_stamps_ns={"mpc": t_ns.tolist()},
+    )
+    rep = report.compute_report(run)
+    assert rep["margin_warning_time_s"] == pytest.approx(1.0)
+    assert rep["margin_false_alarms"] == 0 and rep["mpc_rescues"] == 2
+    assert "margin_warning_time_s" in report.report_markdown(rep)
