@@ -50,7 +50,7 @@ def test_a_hover_reference_has_the_thrust_headroom_as_margin():
     assert m.ref_tilt_rad == pytest.approx(0.0, abs=1e-9) and m.ref_body_rate_radps == pytest.approx(0.0, abs=1e-9)
     assert m.components["ref_tilt"] == pytest.approx(1.0) and m.components["plan_end_error"] == pytest.approx(1.0)
     assert m.margin == pytest.approx(0.5) == pytest.approx(m.plan_thrust_headroom)
-    assert m.limiting in ("ref_thrust", "plan_thrust")
+    assert m.limiting == "ref_thrust"
     status = m.as_status()
     assert status["mimicry_margin"] == m.margin and all(f"margin_{k}" in status for k in COMPONENTS)
 
@@ -91,13 +91,18 @@ def test_a_jerk_that_needs_body_rates_above_the_bound_is_negative():
     assert evaluate(ref, *_hover_plan(ref), DT, LIMITS).components["ref_body_rate"] > 0.5
 
 
-def test_a_plan_that_saturates_or_ends_off_the_reference_has_no_margin():
+def test_a_plan_that_ends_off_the_reference_or_past_the_tilt_bound_has_no_margin():
     ref = _reference(lambda t: np.zeros((t.size, 3)))
     x_plan, u_plan = _hover_plan(ref)
+    u_one = u_plan.copy()
+    u_one[3, 2] = 1.0  # one motor at full thrust: attitude authority used up, not the thrust
+    m = evaluate(ref, x_plan, u_one, DT, LIMITS)
+    assert m.plan_thrust_headroom == 0.0 and m.plan_saturated_fraction == pytest.approx(1 / (4 * N))
+    assert m.components["plan_thrust"] == pytest.approx(0.5 - 0.5 / 4) and m.margin > 0
     u_sat = u_plan.copy()
-    u_sat[3, 2] = 1.0
+    u_sat[3, :] = 1.0  # the collective thrust at its bound: at the limit, not past it
     m = evaluate(ref, x_plan, u_sat, DT, LIMITS)
-    assert m.margin == 0.0 and m.limiting == "plan_thrust" and m.plan_saturated_fraction == pytest.approx(1 / (4 * N))
+    assert m.components["plan_thrust"] == 0.0 and m.margin == pytest.approx(0.5)
     x_off = x_plan.copy()
     x_off[-1, 2] += 2.0  # ends 2 m below the reference
     m = evaluate(ref, x_off, u_plan, DT, LIMITS)
@@ -110,7 +115,8 @@ def test_a_plan_that_saturates_or_ends_off_the_reference_has_no_margin():
 
 def test_the_margin_of_a_real_solve_on_a_cruise_is_its_headroom():
     """The MPC (RTI) on the straight 18 m/s line: the reference is flyable, the plan unsaturated;
-    the margin is the motors' headroom, a little under hover's 0.5 (drag takes thrust)."""
+    the margin is the thrust headroom the reference leaves (0.5), the plan's collective headroom a
+    little less (drag takes thrust), its end on the reference."""
     from q2p_mpc_node.references import straight_line
 
     line = straight_line(speed_mps=18.0, altitude_m=200.0)
@@ -122,6 +128,6 @@ def test_the_margin_of_a_real_solve_on_a_cruise_is_its_headroom():
         solution = controller.step(x, horizon)
         x = solution.x_plan[1]
     m = monitor.evaluate(horizon, solution)
-    assert m.limiting == "plan_thrust"
-    assert 0.3 < m.margin < 0.5
-    assert m.plan_end_error_m < 0.1
+    assert m.limiting == "ref_thrust" and m.margin == pytest.approx(0.5, abs=1e-6)
+    assert 0.3 < m.components["plan_thrust"] < 0.5
+    assert m.plan_end_error_m < 0.1 and m.components["plan_tilt"] > 0.5

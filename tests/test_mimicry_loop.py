@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from q2p_bringup import bag, launch, metrics
+from q2p_bringup import bag, launch, metrics, report
 from q2p_bringup import mimicry_loop as ml
 
 TICK_NS = 20_000_000
@@ -174,8 +174,13 @@ def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path):
     # And the metrics are the report's, computed the same way from the same numbers.
     loop_report = run.report()
     for key in ("position_mse_m2", "max_position_error_m", "altitude_departure_m", "saturation_fraction",
-                "saturation_intervals_s", "control_steps", "samples"):
+                "saturation_intervals_s", "control_steps", "samples", "margin_min", "margin_alarms"):
         assert loop_report[key] == res.report[key], key
+    # The mimicry margin in the graph's bag (the mpc status) is the loop's, tick by tick.
+    graph_run = report.load_run(res.out_dir / "bag", until_ns=int(round(GRAPH_DURATION_S * 1e9)))
+    t_graph, m_graph = metrics.status_series(graph_run.statuses["mpc"], graph_run.status_stamps_ns["mpc"], "mimicry_margin")
+    assert np.array_equal(t_graph, run.t_ns)
+    assert np.array_equal(m_graph, [t.status["mimicry_margin"] for t in run.ticks])
 
 
 @pytest.mark.ros

@@ -93,8 +93,12 @@ def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
         status = _status(probe, lambda v: v.get("solves", 0) >= ticks + 1)
         assert status["mode"] == "lockstep" and status["failures"] == 0 and status["waiting_for"] == ""
         for key in ("solve_time_ms", "iterations", "solver_status", "cost", "saturated_fraction",
-                    "fallbacks_hover", "fallbacks_shifted_plan", "rejected_total", "deadline_misses"):
+                    "fallbacks_hover", "fallbacks_shifted_plan", "rejected_total", "deadline_misses",
+                    "mimicry_margin", "margin_limiting", "margin_ref_thrust", "margin_plan_thrust", "rescues",
+                    "last_divergence"):
             assert key in status
+        # An 18 m/s line is flyable: the margin is the thrust headroom, 1 - u_hover (q2p_mpc_node.margin).
+        assert status["mimicry_margin"] == pytest.approx(0.5, abs=1e-3) and status["rescues"] == 0
 
         # A repeated tick is a request to re-send: the same command comes again, no new solve.
         before = len(probe.received(contract.MOTOR_COMMAND))

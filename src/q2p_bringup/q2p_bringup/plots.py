@@ -133,16 +133,14 @@ def plot_run(run, out_dir: str | Path, events_s=()) -> list[Path]:
     return written
 
 
-# The margin's terms (q2p_mpc_node.margin.COMPONENTS), as the status names them.
-_MARGIN_TERMS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_thrust", "plan_tilt", "plan_end_error")
-
-
 def _plot_margin(run, path, t0, te, err, events_s):
     """The tracking error above the MPC's mimicry margin and its terms (None: no margin recorded)."""
     values, stamps = run.statuses.get("mpc", []), run.status_stamps_ns.get("mpc", [])
     tm, margin = metrics.status_series(values, stamps, "mimicry_margin")
     if not tm.size:
         return None
+    from q2p_mpc_node.margin import COMPONENTS
+
     fig, (ax_e, ax_m) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
     ax_e.plot(te, np.linalg.norm(err, axis=1) if len(err) else [], "k-", label="|error|")
     ax_e.axhline(1.0, color="tab:red", linestyle="--", linewidth=0.8, label="1 m")
@@ -150,7 +148,7 @@ def _plot_margin(run, path, t0, te, err, events_s):
     ax_e.set_yscale("symlog", linthresh=1.0)
     ax_e.legend(loc="best")
     ax_e.set_title("tracking error and mimicry margin")
-    for term in _MARGIN_TERMS:
+    for term in COMPONENTS:
         t_c, v_c = metrics.status_series(values, stamps, f"margin_{term}")
         if t_c.size:
             ax_m.step(_seconds(t_c, t0), np.clip(v_c, -1.0, 1.0), where="post", linewidth=0.7, label=term)

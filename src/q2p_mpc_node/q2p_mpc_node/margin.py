@@ -16,18 +16,21 @@ j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed: |omega_xy| <
   ref_body_rate  = 1 - max(|j_k| / min(|f_k|, |f_k+s|)) / BODY_RATE_MAX_RADPS
 
 The plan (what the MPC expects to happen, drag and motor bounds included):
-  plan_thrust    = min over the plan of min(1 - u_max, u_min)   (motor headroom; 0 = saturated)
+  plan_thrust    = min over the plan's nodes of min(1 - u_mean, u_mean)  (collective thrust
+                   headroom, u_mean = the mean of the four motors; 0 = all at 1 or all at 0)
   plan_tilt      = 1 - max planned tilt / tilt bound             tilt = acos(cos roll cos pitch)
   plan_end_error = 1 - |p_plan(T) - p_ref(T)| / END_ERROR_LIMIT_M
 
-  mimicry_margin = min of the six.
+  mimicry_margin = min of the five terms other than plan_thrust (published beside them).
 
 Positive: the reference is within the platform's thrust, tilt and rate limits and the plan ends it
-within a metre with motor headroom left; zero or below: somewhere over the horizon the quad is at or
-past a limit. At hover every reference component is 1 except ref_thrust = 1 - u_hover, and
-plan_thrust = min(u_hover, 1 - u_hover): the margin is the thrust headroom (0.5 at
-thrust-to-weight 2). The plan's saturated fraction is published beside it (closed_loop's) but is not
-a term: any saturated motor already puts plan_thrust at 0.
+within a metre; zero or below: somewhere over the horizon the quad is at or past a limit. At hover
+every term is 1 except ref_thrust = 1 - u_hover: the margin is the thrust headroom (0.5 at
+thrust-to-weight 2). plan_thrust, the per-motor headroom (min over the plan of 1 - u_max, and
+u_min) and the saturated fraction are published but not terms: a plan at the thrust bound is at
+the limit, not past it (the real flight's climb at 3 s plans all four motors at 1 to within 1e-6
+for 0.3 s and is tracked within 0.11 m; as a term it put the margin at 0 to within 1e-13, an alarm
+decided by rounding), and a plan that cannot make up for it shows in plan_end_error.
 
 Limits: the vehicle's max_thrust_per_motor_n and mass_kg (the MPC's QuadParams); the tilt bound
 acos(m g / (4 max_thrust_per_motor_n)), the largest tilt at which full thrust still holds altitude
@@ -57,8 +60,9 @@ BODY_RATE_MAX_RADPS = math.radians(220.0)  # PX4 MC_ROLLRATE_MAX / MC_PITCHRATE_
 END_ERROR_LIMIT_M = 1.0
 REFERENCE_WINDOW_S = 0.5
 _MIN_SPECIFIC_THRUST = 1e-3  # m/s^2: below it the rate bound |j| / |f| is unbounded
-# The terms of the margin, in the order they are published (the limiting one is named).
+# The published components, in order; TERMS are those the margin is the minimum of.
 COMPONENTS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_thrust", "plan_tilt", "plan_end_error")
+TERMS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_tilt", "plan_end_error")
 
 
 @dataclass(frozen=True)
@@ -86,7 +90,7 @@ class MarginLimits:
 
 @dataclass
 class MimicryMargin:
-    margin: float  # min of `components`
+    margin: float  # min of the TERMS of `components`
     limiting: str  # the component that sets it
     components: dict  # name -> normalised value (1 far, 0 at the limit)
     # Physical values behind them:
@@ -138,20 +142,21 @@ def evaluate(reference_ned, x_plan, u_plan, dt_s: float, limits: MarginLimits) -
     thrust_n, tilt_rad, rate_radps = reference_requirements(reference, dt_s, limits)
     headroom = float(np.min(1.0 - u.max(axis=1)))
     floor = float(u.min())
+    collective = u.mean(axis=1)
     plan_tilt = float(np.max(np.arccos(np.clip(np.cos(x[:, ROLL]) * np.cos(x[:, PITCH]), -1.0, 1.0))))
     end_error = float(np.linalg.norm(x[-1, :3] - reference[-1, :3]))
     components = {
         "ref_thrust": 1.0 - thrust_n / limits.max_collective_thrust_n,
         "ref_tilt": 1.0 - tilt_rad / limits.tilt_bound_rad,
         "ref_body_rate": 1.0 - rate_radps / limits.body_rate_max_radps,
-        "plan_thrust": min(headroom, floor),
+        "plan_thrust": float(min(np.min(1.0 - collective), np.min(collective))),
         "plan_tilt": 1.0 - plan_tilt / limits.tilt_bound_rad,
         "plan_end_error": 1.0 - end_error / limits.end_error_limit_m,
     }
-    values = np.array([components[k] for k in COMPONENTS])
+    values = np.array([components[k] for k in TERMS])
     if np.all(np.isfinite(values)):
         i = int(np.argmin(values))
-        margin, limiting = float(values[i]), COMPONENTS[i]
+        margin, limiting = float(values[i]), TERMS[i]
     else:  # a non-finite plan or reference: nothing says the quad can fly it
         margin, limiting = float("nan"), "non-finite"
     return MimicryMargin(
