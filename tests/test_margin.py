@@ -91,7 +91,7 @@ def test_a_jerk_that_needs_body_rates_above_the_bound_is_negative():
     assert evaluate(ref, *_hover_plan(ref), DT, LIMITS).components["ref_body_rate"] > 0.5
 
 
-def test_a_plan_that_ends_off_the_reference_or_past_the_tilt_bound_has_no_margin():
+def test_a_plan_that_ends_off_the_reference_has_no_margin():
     ref = _reference(lambda t: np.zeros((t.size, 3)))
     x_plan, u_plan = _hover_plan(ref)
     u_one = u_plan.copy()
@@ -110,7 +110,8 @@ def test_a_plan_that_ends_off_the_reference_or_past_the_tilt_bound_has_no_margin
     x_tilt = x_plan.copy()
     x_tilt[5, 6] = math.radians(75.0)  # a planned roll past the 60 deg bound
     m = evaluate(ref, x_tilt, u_plan, DT, LIMITS)
-    assert m.plan_tilt_margin_rad == pytest.approx(math.radians(-15.0)) and m.margin < 0
+    assert m.plan_tilt_margin_rad == pytest.approx(math.radians(-15.0)) and m.components["plan_tilt"] < 0
+    assert m.margin == pytest.approx(0.5)  # a plan past its tilt bound is not a term: its end error is
 
 
 def test_the_margin_of_a_real_solve_on_a_cruise_is_its_headroom():

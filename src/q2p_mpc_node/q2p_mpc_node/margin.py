@@ -21,16 +21,19 @@ The plan (what the MPC expects to happen, drag and motor bounds included):
   plan_tilt      = 1 - max planned tilt / tilt bound             tilt = acos(cos roll cos pitch)
   plan_end_error = 1 - |p_plan(T) - p_ref(T)| / END_ERROR_LIMIT_M
 
-  mimicry_margin = min of the five terms other than plan_thrust (published beside them).
+  mimicry_margin = min(ref_thrust, ref_tilt, ref_body_rate, plan_end_error)   (TERMS)
 
 Positive: the reference is within the platform's thrust, tilt and rate limits and the plan ends it
 within a metre; zero or below: somewhere over the horizon the quad is at or past a limit. At hover
 every term is 1 except ref_thrust = 1 - u_hover: the margin is the thrust headroom (0.5 at
-thrust-to-weight 2). plan_thrust, the per-motor headroom (min over the plan of 1 - u_max, and
-u_min) and the saturated fraction are published but not terms: a plan at the thrust bound is at
-the limit, not past it (the real flight's climb at 3 s plans all four motors at 1 to within 1e-6
-for 0.3 s and is tracked within 0.11 m; as a term it put the margin at 0 to within 1e-13, an alarm
-decided by rounding), and a plan that cannot make up for it shows in plan_end_error.
+thrust-to-weight 2). plan_thrust, plan_tilt, the per-motor headroom (min over the plan of
+1 - u_max, and u_min) and the saturated fraction are published but are not terms: a plan at its
+bounds is at the limit, not past it, and one that cannot make up for it shows in plan_end_error.
+Measured: the real flight's climb at 3 s plans all four motors at 1 (to 1e-6) for 0.3 s and is
+tracked within 0.11 m (as a term plan_thrust put the margin at 0 to within 1e-13, an alarm decided
+by rounding); after the velocity reversal and the aileron pulse the plans hold 61 deg of tilt for
+seconds while the error stays near 0.1 m (as a term plan_tilt kept the alarm on 5.5 s past the
+recapture, and gave the aileron pulse a false alarm).
 
 Limits: the vehicle's max_thrust_per_motor_n and mass_kg (the MPC's QuadParams); the tilt bound
 acos(m g / (4 max_thrust_per_motor_n)), the largest tilt at which full thrust still holds altitude
@@ -62,7 +65,7 @@ REFERENCE_WINDOW_S = 0.5
 _MIN_SPECIFIC_THRUST = 1e-3  # m/s^2: below it the rate bound |j| / |f| is unbounded
 # The published components, in order; TERMS are those the margin is the minimum of.
 COMPONENTS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_thrust", "plan_tilt", "plan_end_error")
-TERMS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_tilt", "plan_end_error")
+TERMS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_end_error")
 
 
 @dataclass(frozen=True)
