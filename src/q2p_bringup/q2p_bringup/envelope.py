@@ -10,7 +10,8 @@ max_thrust_per_motor_n, for the simulated quad and the MPC's model alike. Per ce
   (q2p_bringup.report.compute_report), the same numbers a graph run reports;
 - recapture_time_s: from the pulse's end until the error is under RECAPTURE_WITHIN_M for the rest
   of the run (0: never over it after the pulse; null: not back by the end);
-- margin_warning_s: null (the MPC publishes no `mimicry_margin` yet, see MARGIN_NOTE);
+- margin_warning_s: how long before the error first passed 1 m the MPC's `mimicry_margin` went to
+  zero (the report's margin_warning_time_s; null where the error never passed 1 m);
 - verdict "lost" if the platform crashed (quad_sim's ground), the error passed LOST_ERROR_M, or the
   tilt at the end is beyond the MPC's max_tilt_rad + TILT_MARGIN_RAD; else "held".
 
@@ -37,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from . import config as cfg
 
 SURFACE_SCENARIOS = {"aileron": "roll_disturbance", "elevator": "pitch_disturbance"}
@@ -46,7 +49,7 @@ RECAPTURE_WITHIN_M = 1.0
 TRACKED_WITHIN_M = 1.0  # the sizing question's bar
 LOST_ERROR_M = 50.0
 TILT_MARGIN_RAD = math.radians(20.0)
-MARGIN_NOTE = "the MPC's status has no mimicry_margin yet: margin_warning_s is null"
+MARGIN_NOTE = "margin_warning_s: the report's margin_warning_time_s (null: no error above 1 m to warn of)"
 METRICS = ("max_position_error_m", "altitude_departure_m", "saturated_time_s", "recapture_time_s", "margin_warning_s")
 
 # The pulses the paper flew (Experiments, "Disturbance Tracking"): 50 % for 0.2 s, elevator and
@@ -152,7 +155,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
     err_t_ns, err = metrics.tracking_error(data.platform, data.target)
     err_t_s, err_m = err_t_ns * 1e-9, np.linalg.norm(err, axis=1)
     x = data.platform.x_ned
-    tilt = np.arccos(np.clip(np.cos(x[:, 6]) * np.cos(x[:, 7]), -1.0, 1.0))  # body z from the vertical
+    tilt = np.arccos(np.clip(np.cos(x[:, frames.ROLL]) * np.cos(x[:, frames.PITCH]), -1.0, 1.0))  # body z from the vertical
     crashed = bool(crashed or report.get("crashed"))
     max_error = float(report["max_position_error_m"])
     state, reasons = verdict(max_error, float(tilt[-1]), max_tilt_rad, crashed, lost_error_m)
@@ -163,7 +166,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "saturated_time_s": float(report["saturated_time_s"]),
         "saturation_intervals_s": report["saturation_intervals_s"],
         "recapture_time_s": recapture_time_s(err_t_s, err_m, cell.pulse_end_s),
-        "margin_warning_s": None,
+        "margin_warning_s": report.get("margin_warning_time_s"),
         "max_tilt_deg": float(np.degrees(tilt.max())),
         "final_error_m": float(err_m[-1]),
         "crashed": crashed,
@@ -355,7 +358,7 @@ def plot_heatmaps(doc: dict, out_dir: Path) -> list[Path]:
                         ax.text(k, j, text, ha="center", va="center", fontsize=7,
                                 color="white" if not np.isfinite(v) or v < 0.5 * vmax else "black")
             fig.colorbar(image, ax=axes[0, :].tolist(), shrink=0.9, label=metric)
-            note = " (no mimicry_margin in the MPC's status yet)" if metric == "margin_warning_s" else ""
+            note = " (null: no error above 1 m)" if metric == "margin_warning_s" else ""
             fig.suptitle(f"{surface} pulses at {doc['pulse_at_s']:g} s: {metric}{note}", fontsize=10)
             path = out_dir / f"{surface}_{metric}.png"
             fig.savefig(path, dpi=110)
