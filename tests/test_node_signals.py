@@ -26,7 +26,10 @@ from q2p_msgs_py import contract, convert
 pytestmark = pytest.mark.ros
 
 # Executables that are no node: what they do on a signal is tested where they are.
-NOT_NODES = {"q2p-launch": "the launcher (supervisor): its SIGTERM stop is in test_launch_e2e.py"}
+NOT_NODES = {
+    "q2p-launch": "the launcher (supervisor): its SIGTERM stop is in test_launch_e2e.py",
+    "q2p-envelope": "a ROS-free sweep on the in-process loop, not a node (tests/test_envelope.py)",
+}
 UP_TIMEOUT_S = 60.0  # wall time for every run of one signal to come up, all started at once
 EXIT_TIMEOUT_S = 10.0
 STOPPED = "stopped: "

@@ -147,6 +147,11 @@ def verdict(max_error_m: float, final_tilt_rad: float, max_tilt_rad: float, cras
     return ("lost" if reasons else "held"), reasons
 
 
+def _finite_or_none(value) -> float | None:
+    """A report figure that may be absent (None) or undefined (NaN: nothing to warn of): None then."""
+    return None if value is None or not math.isfinite(float(value)) else float(value)
+
+
 def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: bool = False,
                  lost_error_m: float = LOST_ERROR_M) -> dict:
     """A cell's row from a run's RunData and its report (q2p_bringup.report), loop or graph."""
@@ -166,7 +171,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "saturated_time_s": float(report["saturated_time_s"]),
         "saturation_intervals_s": report["saturation_intervals_s"],
         "recapture_time_s": recapture_time_s(err_t_s, err_m, cell.pulse_end_s),
-        "margin_warning_s": report.get("margin_warning_time_s"),
+        "margin_warning_s": _finite_or_none(report.get("margin_warning_time_s")),
         "max_tilt_deg": float(np.degrees(tilt.max())),
         "final_error_m": float(err_m[-1]),
         "crashed": crashed,
