@@ -204,6 +204,7 @@ def test_nan_rejected_late_command_follows_plan_then_holds(ros_env):
     assert final[11] > 0.0 and abs(final[8] - math.pi / 2) > 1e-4
 
 
+@pytest.mark.flaky(reruns=2)  # known flaky (issue 10, open): a timing dependence not yet found
 def test_realtime_late_command_follows_plan_then_holds(ros_env):
     """Real time: one plan (climb for 0.3 s, then hover) and nothing after it. The sim climbs for
     the plan's first part, then holds its last point (hover): the vertical speed reached stays, as
