@@ -80,8 +80,8 @@ def _inside(path: str, root: Path) -> bool:
 
 @pytest.fixture(scope="module")
 def clone(tmp_path_factory) -> Path:
-    if not (REPO / ".git").exists():
-        pytest.skip(f"{REPO} is not a git repository: nothing to clone")
+    # The suite runs from a checkout (make test, CI's clone): without one the claim is unchecked.
+    assert (REPO / ".git").exists(), f"{REPO} is not a git checkout: the lone-clone check cannot run"
     alone = tmp_path_factory.mktemp("alone")
     dest = alone / "q2p"
     env = {k: v for k, v in os.environ.items() if not k.startswith("GIT_")}
