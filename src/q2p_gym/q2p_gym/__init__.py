@@ -1,0 +1,17 @@
+"""q2p_gym: Gymnasium environments over the mimicry loop (q2p_gym.env). Importing it registers
+    q2p/X8HeadingAltitude-v0   heading and altitude hold to random targets
+    q2p/X8Waypoints-v0         waypoints in a geofenced box at low altitude
+each taking backend="core" (default, no ROS) or "ros" (the lock-step graph) and the other
+Q2pEnv options as gymnasium.make keyword arguments. The core modules import no ROS."""
+
+from gymnasium.envs.registration import register, registry
+
+ENV_IDS = {
+    "q2p/X8HeadingAltitude-v0": {"task": "heading_altitude", "episode_s": 30.0},
+    "q2p/X8Waypoints-v0": {"task": "waypoints", "episode_s": 60.0},
+}
+
+for _env_id, _kwargs in ENV_IDS.items():
+    if _env_id not in registry:
+        # No TimeLimit wrapper: the env truncates at episode_s itself (sim time, not a step count).
+        register(id=_env_id, entry_point="q2p_gym.env:Q2pEnv", kwargs=dict(_kwargs), disable_env_checker=False)
