@@ -28,6 +28,7 @@ EXECUTABLES = {
     "q2p_quad_sim": ["quad_sim_node"],
     "q2p_mavlink_bridge": ["mavlink_bridge_node", "px4_like_vehicle"],
     "q2p_bringup": ["q2p-launch"],
+    "q2p_gym": [],  # a library (Gymnasium envs), no node of its own
 }
 # The default node name each executable creates (so the test can see it join the graph).
 NODE_NAMES = {

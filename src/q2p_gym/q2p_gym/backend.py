@@ -108,6 +108,11 @@ class CoreBackend:
         self.overrides = merge(overrides, {})
         self.loop = None
 
+    def __deepcopy__(self, memo):
+        """A copy is the same configuration, unbuilt (gymnasium.make deep-copies an env spec's
+        kwargs: an env given a built backend then gets one of its own, built at its first reset)."""
+        return CoreBackend(self.profile, self.overrides)
+
     def _params(self, episode: EpisodeParams) -> dict[str, dict]:
         return self._ml.node_params(self.profile, BASE_SCENARIO, merge(self.overrides, episode.overrides()))
 

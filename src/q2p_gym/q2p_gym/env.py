@@ -81,16 +81,17 @@ class Q2pEnv(gym.Env):
             raise ValueError(f"render_mode {render_mode!r}: q2p envs do not render (the launcher's report plots)")
         self.task = tasks.TASKS[task](**dict(task_kwargs or {}))
         self.backend_name = backend
+        self._owns_backend = isinstance(backend, str)
         self.action_horizon = int(action_horizon)
         self.episode_s = float(episode_s)
         self.tracking_tolerance_m = float(tracking_tolerance_m)
         self.mimicry_lost_timeout_s = float(mimicry_lost_timeout_s)
         self.wind_max_mps = float(wind_max_mps)
-        # The platform's ground where the task's floor is (the quad below it is a crash).
-        floor_up = float(self.task.box.lower_enu_m[2])
-        base = {"quad_sim": {"ground_below_spawn_m": 0.0}} if floor_up <= 0 else {}
-        self._overrides = {**base, **{n: dict(v) for n, v in (overrides or {}).items()}}
-        self.backend = make_backend(backend, profile, self._overrides, **dict(backend_kwargs or {}))
+        self._overrides = {n: dict(v) for n, v in (overrides or {}).items()}
+        if isinstance(backend, str):
+            self.backend = make_backend(backend, profile, self._overrides, **dict(backend_kwargs or {}))
+        else:  # a backend object to reuse (its loop or graph already built): one env at a time
+            self.backend, self.backend_name = backend, backend.name
         self._tick_s: float | None = None
         self.action_period_s = float(action_period_s)
         shape = (4,) if self.action_horizon == 1 else (self.action_horizon, 4)
@@ -178,6 +179,6 @@ class Q2pEnv(gym.Env):
         return self._obs(), float(reward), bool(terminated), truncated, info
 
     def close(self):
-        if getattr(self, "backend", None) is not None:
+        if getattr(self, "backend", None) is not None and self._owns_backend:
             self.backend.close()
         super().close()
