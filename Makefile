@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench bench-realtime envelope lint clean
+.PHONY: setup test test-fast demo bench bench-realtime bench-env envelope lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -45,6 +45,10 @@ bench: setup
 bench-realtime: setup
 	$(PY) -m q2p_mpc_node.prebuild config/sim.yaml
 	$(PY) scripts/bench_realtime.py $(ARGS)
+
+# The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), ros: runs/bench/env.json.
+bench-env: setup
+	$(PY) scripts/bench_env.py $(ARGS)
 
 # The mimicry envelope on the in-process loop (no ROS), over the cores: runs/envelope/.
 envelope: setup

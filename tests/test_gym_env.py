@@ -11,10 +11,10 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from q2p_gym.backend import EpisodeParams
 
 import q2p_gym
 from q2p_gym import actions, tasks
-from q2p_gym.backend import EpisodeParams
 
 HEADING = "q2p/X8HeadingAltitude-v0"
 WAYPOINTS = "q2p/X8Waypoints-v0"
@@ -221,19 +221,19 @@ def _episode(env, seed: int, actions_seq):
 
 
 @pytest.mark.ros
-def test_core_and_ros_backends_return_the_same_episode(ros_env):
+def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
     """A whole episode (1 s, 10 steps) of random actions about the trim, seeded: bit-identical
     observations, rewards, flags and infos (the loop equals the graph: tests/test_mimicry_loop.py)."""
     rng = np.random.default_rng(12)
     seq = [np.clip(TRIM + rng.uniform(-0.4, 0.4, 4), -1, 1).astype(np.float32) for _ in range(12)]
     kwargs = {"episode_s": 1.0, "wind_max_mps": 3.0}
     ros = gymnasium.make(HEADING, backend="ros", **kwargs)
-    core = gymnasium.make(HEADING, **kwargs)
     try:
-        a, b = _episode(ros, 3, seq), _episode(core, 3, seq)
+        a = _episode(ros, 3, seq)
     finally:
         ros.close()
-        core.close()
+    with _Options(heading_env, **kwargs):  # the module's core env (its MPC built once)
+        b = _episode(heading_env, 3, seq)
     assert len(a) == len(b) == 11 and a[-1][4] and b[-1][4]  # truncated by time, both
     for ra, rb in zip(a, b, strict=True):
         assert np.array_equal(ra[1], rb[1])
@@ -246,10 +246,31 @@ def test_core_and_ros_backends_return_the_same_episode(ros_env):
                 assert same, (key, ra[5][key], rb[5][key])
 
 
+# Out of make test's 10 minutes (Q2P_GYM_SLOW=1 runs them): minutes of graph starts, or two more
+# MPC builds in the vector env's workers.
+SLOW = pytest.mark.skipif(os.environ.get("Q2P_GYM_SLOW") != "1", reason="minutes: Q2P_GYM_SLOW=1 runs it")
+
+
+@pytest.mark.slow
+@SLOW
+def test_an_async_vector_env_runs_copies_each_equal_to_a_lone_env(heading_env):
+    envs = gymnasium.vector.AsyncVectorEnv([lambda: gymnasium.make(HEADING) for _ in range(2)])
+    try:
+        obs, _ = envs.reset(seed=0)  # copy i seeded 0 + i
+        for _ in range(3):
+            obs, reward, term, trunc, info = envs.step(np.tile(TRIM, (2, 1)).astype(np.float32))
+    finally:
+        envs.close()
+    for i in range(2):
+        lone, _ = heading_env.reset(seed=i)
+        for _ in range(3):
+            lone, r, *_ = heading_env.step(TRIM)
+        assert np.array_equal(lone, obs[i]) and r == reward[i]
+
+
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("Q2P_GYM_ROS_CHECK_ENV") != "1",
-                    reason="about 8 graph starts (minutes): Q2P_GYM_ROS_CHECK_ENV=1 runs it")
+@SLOW
 def test_gymnasium_env_checker_passes_on_the_ros_backend(ros_env):
     env = gymnasium.make(HEADING, backend="ros")
     try:

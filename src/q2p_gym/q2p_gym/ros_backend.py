@@ -190,8 +190,9 @@ class RosBackend:
 
     def __init__(self, profile: str = "sim", overrides: Mapping[str, Mapping] | None = None,
                  startup_timeout_s: float = 120.0, step_timeout_s: float = 60.0, keep_runs: Path | None = None):
-        from q2p_bringup import launch
         from q2p_msgs_py.ros_env import DomainLease
+
+        from q2p_bringup import launch
 
         self._launch = launch
         launch.ensure_localhost_discovery()
