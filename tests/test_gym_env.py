@@ -277,3 +277,24 @@ def test_gymnasium_env_checker_passes_on_the_ros_backend(ros_env):
         _checked(env)
     finally:
         env.close()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@SLOW
+def test_the_rehearsal_backend_flies_on_the_wall_clock(ros_env):
+    """Real time against the PX4-like vehicle: not reproducible, so this checks the flight, not
+    numbers (a loaded machine may fail it: the wall-clock graph then misses its deadlines)."""
+    env = gymnasium.make(HEADING, backend="rehearsal", episode_s=2.0, task_kwargs={"spawn_up_m": 100.0})
+    try:
+        obs, _ = env.reset(seed=0)
+        names = env.unwrapped.obs_names
+        north0 = obs[names.index("north_m")]
+        out = [env.step(TRIM) for _ in range(20)]
+    finally:
+        env.close()
+    obs, _, term, trunc, info = out[-1]
+    assert trunc and not term and info["truncated_by"] == "time"
+    # The X8 spawned at the vehicle, flying north at 18 m/s: 2 s on it is ~36 m further, the quad with it.
+    assert obs[names.index("north_m")] - north0 == pytest.approx(36.0, abs=6.0)
+    assert max(o[4]["tracking_error_m"] for o in out) < 2.0

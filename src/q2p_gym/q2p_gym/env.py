@@ -56,8 +56,12 @@ def make_backend(name: str, profile: str | None, overrides, **kwargs):
         from .ros_backend import RosBackend  # rclpy only here
 
         return RosBackend(profile or "sim", overrides, **kwargs)
-    if name in ("rehearsal", "field"):
-        raise NotImplementedError(f"backend {name!r}: the real-time backends are not built yet (issue 12)")
+    if name == "rehearsal":
+        from .realtime_backend import RealtimeBackend
+
+        return RealtimeBackend(profile or "rehearsal", overrides, **kwargs)
+    if name == "field":
+        raise NotImplementedError("backend 'field': a real vehicle's reset is a flight procedure, not built yet")
     raise ValueError(f"backend {name!r}: expected one of {BACKENDS}")
 
 
