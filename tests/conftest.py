@@ -3,6 +3,7 @@ every process it starts (they inherit os.environ, set once here, or take `ros_en
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -23,12 +24,17 @@ def ros_domain_id() -> int:
     return _SESSION_LEASE.domain_id
 
 
+_LEASES_TAKEN = itertools.count(1)
+
+
 @pytest.fixture
 def ros_env():
     """A fresh domain for one test that starts processes, so a straggler of an earlier test can
-    never talk to it. Yields the environment to pass to subprocesses (and its ROS_DOMAIN_ID to the
-    test's own rclpy contexts: ros_harness.Probe(env=...)); os.environ is left as it is."""
-    with DomainLease() as lease:
+    never talk to it: each test starts its search one id further on, so the id the last test
+    released is the last one reused. Yields the environment to pass to subprocesses (and its
+    ROS_DOMAIN_ID to the test's own rclpy contexts: ros_harness.Probe(env=...)); os.environ is left
+    as it is."""
+    with DomainLease(preferred=os.getpid() + next(_LEASES_TAKEN)) as lease:
         yield lease.env()
 
 

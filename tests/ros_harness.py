@@ -91,6 +91,14 @@ class NodeProcess:
         self.stop()
 
 
+def _wait_until(condition, timeout_s: float, failure: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"{failure} within {timeout_s} s")
+        time.sleep(0.01)
+
+
 class Probe:
     """A test-side node: `listen(topic)` records messages with receive times; `publisher(topic)`.
     It joins the domain of `env` (the `ros_env` the test's processes got) in a context of its own;
@@ -109,6 +117,7 @@ class Probe:
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self.messages: dict[str, list] = defaultdict(list)
+        self._subscriptions: dict[str, object] = {}
         self.receive_times: dict[str, list[float]] = defaultdict(list)
         self._lock = threading.Lock()
         self._stop = False
@@ -131,10 +140,22 @@ class Probe:
 
         qos = topic.qos.to_ros()
         qos.depth = max(int(depth), qos.depth)
-        self.node.create_subscription(topic.msg_type, topic.name, callback, qos)
+        self._subscriptions[topic.name] = self.node.create_subscription(topic.msg_type, topic.name, callback, qos)
 
-    def publisher(self, topic):
-        return self.node.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
+    def publisher(self, topic, *, matched: int = 0, timeout_s: float = 30.0):
+        """A publisher on topic; with `matched`, returned once that many subscriptions matched it
+        (a message published before discovery matched is lost, however short the test's sleep)."""
+        pub = self.node.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
+        _wait_until(lambda: pub.get_subscription_count() >= matched, timeout_s,
+                    f"{topic.name}: {matched} subscription(s) never matched the probe's publisher")
+        return pub
+
+    def wait_listened(self, topic, publishers: int = 1, timeout_s: float = 30.0) -> None:
+        """Returns once `publishers` publishers matched the probe's subscription to topic (listen()
+        first): from then on nothing they publish is lost to discovery."""
+        sub = self._subscriptions[topic.name]
+        _wait_until(lambda: sub.get_publisher_count() >= publishers, timeout_s,
+                    f"{topic.name}: {publishers} publisher(s) never matched the probe's subscription")
 
     def received(self, topic) -> list:
         with self._lock:

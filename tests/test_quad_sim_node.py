@@ -204,22 +204,23 @@ def test_nan_rejected_late_command_follows_plan_then_holds(ros_env):
     assert final[11] > 0.0 and abs(final[8] - math.pi / 2) > 1e-4
 
 
-@pytest.mark.flaky(reruns=2)  # known flaky (issue 10, open): a timing dependence not yet found
 def test_realtime_late_command_follows_plan_then_holds(ros_env):
-    """Real time: one plan (climb for 0.3 s, then hover) and nothing after it. The sim climbs for
-    the plan's first part, then holds its last point (hover): the vertical speed reached stays, as
+    """Real time: one plan (hover, climb for 0.3 s, then hover) and nothing after it. The sim climbs
+    for the plan's climb, then holds its last point (hover): the vertical speed reached stays, as
     drag lets it decay only slowly, and the missing commands are counted late."""
-    climb_s = 0.3
+    lead_s, climb_s = 0.2, 0.3
     with _node(ros_env, odom_rate_hz=100.0) as node, Probe("quad_probe_rt", env=ros_env) as probe:
         for topic in (contract.PLATFORM_ODOM, contract.PLATFORM_STATUS):
             probe.listen(topic)
         probe.wait_for(contract.PLATFORM_ODOM, count=5, timeout_s=20.0)
-        pub = probe.publisher(contract.MOTOR_COMMAND)
-        time.sleep(0.3)  # let the publisher match
-        # Stamped a little ahead of the node's now, so the whole plan is ahead of it on arrival.
+        pub = probe.publisher(contract.MOTOR_COMMAND, matched=1)
+        # The sim flies from the command's arrival, holding the plan's first point before its
+        # stamp: a hover lead of 0.2 s makes the climb exactly 0.3 s of sim time however late
+        # (up to the lead) the command arrives.
         latest = probe.received(contract.PLATFORM_ODOM)[-1]
-        stamp_ns = convert.stamp_to_ns(latest.header.stamp) + 50_000_000
-        pub.publish(_command(stamp_ns, [0.0, climb_s], [HOVER + 0.2, HOVER]))
+        stamp_ns = convert.stamp_to_ns(latest.header.stamp)
+        pub.publish(_command(stamp_ns, [0.0, lead_s, lead_s + climb_s], [HOVER, HOVER + 0.2, HOVER]))
+        stamp_ns += round(lead_s * 1e9)  # the climb's start: the windows below count from it
         end_ns = stamp_ns + 1_500_000_000
         probe.wait_for(
             contract.PLATFORM_ODOM,
@@ -292,7 +293,7 @@ def test_realtime_platform_is_carried_with_the_target_until_the_first_command(ro
 
         assert carried_to(first), node.output()[-2000:]
         assert carried_to(second), node.output()[-2000:]
-        pub_cmd = probe.publisher(contract.MOTOR_COMMAND)
+        pub_cmd = probe.publisher(contract.MOTOR_COMMAND, matched=1)
         stamp_ns = probe.node.get_clock().now().nanoseconds
         pub_cmd.publish(_command(stamp_ns, [0.0], [HOVER]))
         time.sleep(1.0)
@@ -321,9 +322,10 @@ def test_realtime_platform_held_at_a_still_target_flies_from_the_first_commands_
             time.sleep(0.1)
         assert probe.received(contract.PLATFORM_ODOM), node.output()[-2000:]
         # A command stamped 300 ms ago (its state: the held one): 5.4 m of flight already due.
+        motor_pub = probe.publisher(contract.MOTOR_COMMAND, matched=1)
         sent_ns = probe.node.get_clock().now().nanoseconds
         stamp_ns = sent_ns - 300_000_000
-        probe.publisher(contract.MOTOR_COMMAND).publish(_command(stamp_ns, [0.0], [HOVER]))
+        motor_pub.publish(_command(stamp_ns, [0.0], [HOVER]))
         time.sleep(0.5)
         assert node.alive(), node.output()[-2000:]
     odometry = [convert.state_ned_from_odometry(m) for m in probe.received(contract.PLATFORM_ODOM)]
@@ -331,7 +333,9 @@ def test_realtime_platform_held_at_a_still_target_flies_from_the_first_commands_
     moved = [abs(x[0] - start[0]) > 1e-9 for x, _ in odometry]
     first = moved.index(True)
     assert all(moved[first:]) and first > 0
-    assert convert.stamp_to_ns(probe.received(contract.PLATFORM_ODOM)[first].header.stamp) > sent_ns
+    # Integrated from the stamp in sim_dt steps up to the node's now (>= sent): the step that
+    # lands exactly on sent_ns (stamp + 300 ms) is the earliest the first flown odometry can be.
+    assert convert.stamp_to_ns(probe.received(contract.PLATFORM_ODOM)[first].header.stamp) >= sent_ns
     for x, t_ns in odometry[first:]:
         # Level at hover thrust without drag: 18 m/s north from the stamp on.
         assert x[0] - start[0] == pytest.approx(18.0 * (t_ns - stamp_ns) * 1e-9, abs=0.05), (x[0], t_ns - stamp_ns)

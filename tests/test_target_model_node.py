@@ -187,7 +187,6 @@ def test_bad_commands_are_rejected_clipped_or_timed_out_and_the_node_stays_up(ro
     assert output.count("kind non_finite") == 1  # logged once for four rejections
 
 
-@pytest.mark.flaky(reruns=2)  # known flaky (issue 10, open): a timing dependence not yet found
 def test_flight_log_replay_on_the_same_topics(ros_env, alfa_dir):
     """The ALFA flight, in lock-step: its start placed at initial_position_enu_m (initial odometry
     before the first tick), then odometry and references per tick like the JSBSim source."""
@@ -219,8 +218,17 @@ def test_flight_log_replay_on_the_same_topics(ros_env, alfa_dir):
     x0, _ = convert.state_ned_from_odometry(first)
     np.testing.assert_allclose(frames.ned_to_enu_position(x0[0:3]), [10.0, 20.0, 30.0], atol=1e-6)
     assert status["source"] == "flight_log" and status["deadline_misses"] == 0
-    odoms = [m for m in probe.received(contract.TARGET_ODOM) if convert.stamp_to_ns(m.header.stamp) > 0]
-    assert len(odoms) == 120  # 1 s of ticks at 120 Hz
+    # A tick the probe repeated (its answer not seen within 0.5 s, as on a loaded machine) has its
+    # last odometry re-sent, by design (docs/lockstep.md): judge the steps, once each, in order.
+    odoms = {}
+    for m in probe.received(contract.TARGET_ODOM):
+        stamp_ns = convert.stamp_to_ns(m.header.stamp)
+        if stamp_ns > 0:
+            assert stamp_ns >= max(odoms, default=0), "odometry out of order"
+            odoms.setdefault(stamp_ns, m)
+    step_ns = 1e9 / 120.0
+    assert np.allclose(np.array(list(odoms)) / step_ns, np.arange(1, 121), atol=1e-3)  # 1 s at 120 Hz
+    odoms = list(odoms.values())
     _, times, states = convert.multidof_trajectory_to_states(probe.received(contract.TARGET_REFERENCE)[-1])
     assert len(times) == 21
     ground_speed = np.linalg.norm(frames.velocity_world_from_state_ned(states)[:, :2], axis=1)
@@ -230,13 +238,15 @@ def test_flight_log_replay_on_the_same_topics(ros_env, alfa_dir):
     np.testing.assert_allclose(states[0], x_1s, atol=1e-6)
 
 
-@pytest.mark.flaky(reruns=2)  # known flaky (issue 10, open): a timing dependence not yet found
 def test_engagement_from_the_platform_odometry(ros_env):
     with Probe(env=ros_env) as probe:
         probe.listen(contract.TARGET_ODOM)
-        pub = probe.publisher(contract.PLATFORM_ODOM)
         with NodeProcess("target_model_node", ros_env, {"engage_from_platform": True}) as target:
             try:
+                # Both ends matched first: the engagement's own odometry must not go out before
+                # the probe hears it (under load discovery matches endpoints in any order).
+                probe.wait_listened(contract.TARGET_ODOM)
+                pub = probe.publisher(contract.PLATFORM_ODOM, matched=1)
                 yaw_ned = np.radians(60.0)
                 x_platform = np.array([5.0, -3.0, -12.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw_ned, 0.0, 0.0, 0.0])
                 deadline = time.monotonic() + 30.0
@@ -324,10 +334,10 @@ def test_flight_log_in_real_time_is_held_until_the_first_motor_command(ros_env, 
         # ~12 odometry messages, more than the contract's depth: the probe listens deeper.
         for topic in (contract.TARGET_ODOM, contract.TARGET_REFERENCE, contract.TARGET_STATUS):
             probe.listen(topic)
-        motor_pub = probe.publisher(contract.MOTOR_COMMAND)
         with NodeProcess("target_model_node", ros_env, params) as target:
             try:
                 probe.wait_for(contract.TARGET_REFERENCE, 10, timeout_s=30.0)
+                motor_pub = probe.publisher(contract.MOTOR_COMMAND, matched=1)
                 time.sleep(1.0)
                 held = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["waiting_for_controller"])
                 n_held_refs = len(probe.received(contract.TARGET_REFERENCE))

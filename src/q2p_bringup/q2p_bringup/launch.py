@@ -620,7 +620,9 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
         out = Outcome(failure=f"launcher error: {type(exc).__name__}: {exc}", exit_code=EXIT_CONFIG)
     finally:
         t_end = time.monotonic()
-        exit_codes, t_nodes_stopped = graph.stop(opts.stop_timeout_s if out.failure is None else opts.failure_stop_timeout_s)
+        # A user's stop (SIGINT/SIGTERM) lets every node end cleanly; a failure ends fast.
+        failed = out.failure is not None and not stop_signal
+        exit_codes, t_nodes_stopped = graph.stop(opts.failure_stop_timeout_s if failed else opts.stop_timeout_s)
         for sig, handler in previous_handlers.items():
             signal.signal(sig, handler)
     return finish(plan, opts, out, graph, exit_codes, t_end, t_nodes_stopped)
