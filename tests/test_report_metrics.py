@@ -233,3 +233,21 @@ def test_the_report_reads_the_margin_from_the_mpc_status():
     assert rep["margin_warning_time_s"] == pytest.approx(1.0)
     assert rep["margin_false_alarms"] == 0 and rep["mpc_rescues"] == 2
     assert "margin_warning_time_s" in report.report_markdown(rep)
+
+
+def test_live_tracking_error_interpolates_the_target_between_its_samples():
+    from q2p_bringup.recorder import tracking_error_at
+
+    def sample(north_m, t_ms):
+        x = np.zeros(12)
+        x[0] = north_m
+        return x, t_ms * 1_000_000
+
+    # The target at 120 Hz flying 18 m/s north (0.15 m per step), newest first; the platform 0.5 m east.
+    targets = [sample(0.15 * k, 1000 * k / 120) for k in range(12, 0, -1)]
+    t_p = 50_000_000  # between steps 6 (50.0 ms) exactly: on a sample
+    assert tracking_error_at([0.9, 0.5, 0.0], t_p, targets) == pytest.approx(0.5)
+    t_p = 55_000_000  # 5 ms past step 6: the target at 0.9 + 18 * 0.005 = 0.99 m
+    assert tracking_error_at([0.99, 0.0, 0.0], t_p, iter(targets)) == pytest.approx(0.0, abs=1e-9)
+    assert tracking_error_at([0.0, 0.0, 0.0], 200_000_000, targets) is None  # not there yet
+    assert tracking_error_at([0.0, 0.0, 0.0], 1_000_000, targets) is None  # older than all held

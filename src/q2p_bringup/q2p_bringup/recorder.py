@@ -12,6 +12,7 @@ import threading
 import time
 from collections import deque
 
+import numpy as np
 import rclpy
 from q2p_msgs_py.validation import MessageRejected
 from rclpy.executors import SingleThreadedExecutor
@@ -38,6 +39,24 @@ def _fast_executor(context):
         return SingleThreadedExecutor(context=context)
 
 
+def tracking_error_at(position_p_ned, t_p_ns: int, targets_newest_first) -> float | None:
+    """|platform - target| [m] at t_p_ns, the target's position linearly interpolated between the
+    two of its (state_ned, stamp_ns) samples (newest first, lazily) that bracket t_p_ns; None when
+    none is at or after t_p_ns, or none at or before it."""
+    later = None
+    for x_t, t_t in targets_newest_first:
+        if t_t <= t_p_ns:
+            p_t = x_t[frames.POS]
+            if t_t < t_p_ns:
+                if later is None:
+                    return None  # the target is not there yet
+                x_l, t_l = later
+                p_t = p_t + (x_l[frames.POS] - p_t) * ((t_p_ns - t_t) / (t_l - t_t))
+            return float(((np.asarray(position_p_ned) - p_t) ** 2).sum() ** 0.5)
+        later = (x_t, t_t)
+    return None
+
+
 class Recorder:
     def __init__(self, bag: BagWriter, topics=contract.ALL_TOPICS, node_name: str = "q2p_recorder",
                  domain_id: int | None = None):
@@ -54,7 +73,9 @@ class Recorder:
         self.first_seen_wall_s: dict[str, float] = {}  # topic -> when its first message came
         self.first_stamp_ns: dict[str, int] = {}  # topic -> stamp of its first message
         self._platform_raw: bytes | None = None
-        self._target_raw: deque = deque(maxlen=256)
+        # The newest target odometry only: at 120 Hz 16 messages span 133 ms, enough to bracket the
+        # newest platform stamp; each is deserialized when the error is asked for (every 0.5 s).
+        self._target_raw: deque = deque(maxlen=16)
         self._subscriptions = {}
         for topic in topics:
             qos = topic.qos.to_ros()
@@ -111,7 +132,8 @@ class Recorder:
             return dict(self.bag.counts)
 
     def tracking_error_m(self) -> tuple[int, float] | None:
-        """(stamp_ns, |platform - target|) at the newest platform stamp the target has, or None."""
+        """(stamp_ns, |platform - target|) at the newest platform stamp, the target's position
+        interpolated between the two odometry messages that bracket it; None until they exist."""
         with self._lock:
             platform_raw = self._platform_raw
             targets = list(self._target_raw)
@@ -120,13 +142,13 @@ class Recorder:
         odom_type = contract.PLATFORM_ODOM.msg_type
         try:
             x_p, t_p = convert.state_ned_from_odometry(deserialize_message(platform_raw, odom_type))
-            for raw in reversed(targets):
-                x_t, t_t = convert.state_ned_from_odometry(deserialize_message(raw, odom_type))
-                if t_t == t_p:
-                    return t_p, float(((x_p[frames.POS] - x_t[frames.POS]) ** 2).sum() ** 0.5)
+            newest_first = (
+                convert.state_ned_from_odometry(deserialize_message(raw, odom_type)) for raw in reversed(targets)
+            )
+            error_m = tracking_error_at(x_p[frames.POS], t_p, newest_first)
         except MessageRejected:
             return None
-        return None
+        return None if error_m is None else (t_p, error_m)
 
     def unmatched_publishers(self, node_names) -> dict[str, list[str]]:
         """{node: [recorded topics it publishes that the recorder is not matched with yet]}, and
