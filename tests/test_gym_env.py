@@ -264,7 +264,7 @@ def test_an_async_vector_env_runs_copies_each_equal_to_a_lone_env(heading_env):
     for i in range(2):
         lone, _ = heading_env.reset(seed=i)
         for _ in range(3):
-            lone, r, *_ = heading_env.step(TRIM)
+            lone, r, *_ = heading_env.step(TRIM.astype(np.float32))  # the vector env's float32 actions
         assert np.array_equal(lone, obs[i]) and r == reward[i]
 
 
