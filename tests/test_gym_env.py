@@ -298,3 +298,29 @@ def test_the_rehearsal_backend_flies_on_the_wall_clock(ros_env):
     # The X8 spawned at the vehicle, flying north at 18 m/s: 2 s on it is ~36 m further, the quad with it.
     assert obs[names.index("north_m")] - north0 == pytest.approx(36.0, abs=6.0)
     assert max(o[4]["tracking_error_m"] for o in out) < 2.0
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@SLOW
+def test_two_ros_copies_at_once_each_equal_a_lone_run(ros_env, heading_env):
+    """An AsyncVectorEnv of two ros envs: two graphs at once, each in its own ROS_DOMAIN_ID (the
+    workers start processes: daemon=False). Each copy equals the lone core run of its seed (core =
+    ros, above): no cross-talk."""
+    n_steps, kwargs = 5, {"episode_s": 0.5}
+    rng = np.random.default_rng(4)
+    seq = [np.clip(TRIM + rng.uniform(-0.3, 0.3, (2, 4)), -1, 1).astype(np.float32) for _ in range(n_steps)]
+    envs = gymnasium.vector.AsyncVectorEnv([lambda: gymnasium.make(HEADING, backend="ros", **kwargs)] * 2,
+                                           daemon=False)
+    try:
+        obs, _ = envs.reset(seed=20)
+        for a in seq:
+            obs, reward, *_ = envs.step(a)  # the last truncates (time); NEXT_STEP autoreset: its obs is the final one
+    finally:
+        envs.close()
+    with _Options(heading_env, **kwargs):
+        for i in range(2):
+            heading_env.reset(seed=20 + i)
+            for a in seq:
+                lone, r, *_ = heading_env.step(a[i])
+            assert np.array_equal(lone, obs[i]) and r == reward[i]
