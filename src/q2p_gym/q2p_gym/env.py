@@ -83,7 +83,8 @@ class Q2pEnv(gym.Env):
                 raise ValueError(f"{name} = {value}: a positive number")
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r}: q2p envs do not render (the launcher's report plots)")
-        self.task = tasks.TASKS[task](**dict(task_kwargs or {}))
+        self.task_kwargs = dict(task_kwargs or {})
+        self.task = tasks.TASKS[task](**self.task_kwargs)
         self.backend_name = backend
         self._owns_backend = isinstance(backend, str)
         self.action_horizon = int(action_horizon)
@@ -121,7 +122,7 @@ class Q2pEnv(gym.Env):
         return max(0.0, 1.0 - self._t_ns / wire.NS_PER_S / self.episode_s)
 
     def _obs(self) -> np.ndarray:
-        return np.concatenate([tasks.common_observation(self._x), self.task.observe(self._x, self._episode, self._time_left())])
+        return tasks.observation(self.task, self._x, self._episode, self._time_left())
 
     # --- the API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

@@ -67,6 +67,12 @@ def common_observation(x_ned) -> np.ndarray:
     return np.concatenate([pos_enu, [v_ned[1], v_ned[0], -v_ned[2]], euler, x[frames.RATES_BODY], air_data(x)])
 
 
+def observation(task, x_ned, ep: Episode, time_left: float) -> np.ndarray:
+    """The env's observation (OBS_COMMON, then the task's): the one builder, for the env and for a
+    trained policy flying in the graph (q2p_gym.policy)."""
+    return np.concatenate([common_observation(x_ned), task.observe(x_ned, ep, time_left)])
+
+
 def up_m(x_ned) -> float:
     return -float(np.asarray(x_ned)[frames.DOWN])
 

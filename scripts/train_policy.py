@@ -1,0 +1,158 @@
+"""make train: SAC on q2p/X8HeadingAltitude-v0 over the core backend (both cores), seeded; the
+model, its ONNX export, the learning curve and the comparison with baselines under runs/train/.
+
+    .venv/bin/python scripts/train_policy.py [--timesteps 8000] [--envs 2] [--seed 0] [--out runs/train/NAME]
+
+Writes in --out: model.zip and vecnormalize.pkl (stable-baselines3), policy.onnx (q2p_gym.onnx_export:
+the observation normaliser, the actor's MLP and its tanh in one graph, with the env's metadata),
+monitor-*.csv (each episode's return), train.json (settings, the ONNX-vs-torch check, times) and
+learning_curve.png. Then scripts/eval_policy.py scores the ONNX policy beside the baselines.
+
+SAC rather than PPO: on this shared 2-core machine the env gives a few thousand steps in the
+20-minute budget, where an off-policy learner still learns and PPO does not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ENV_ID = "q2p/X8HeadingAltitude-v0"
+
+
+def make_env(rank: int, seed: int, out: Path, env_kwargs: dict):
+    def thunk():
+        import gymnasium
+        from stable_baselines3.common.monitor import Monitor
+
+        import q2p_gym  # noqa: F401  (registers the ids)
+
+        env = gymnasium.make(ENV_ID, **env_kwargs)
+        env = Monitor(env, str(out / f"monitor-{rank}"))
+        env.reset(seed=seed + rank)
+        env.action_space.seed(seed + rank)
+        return env
+
+    return thunk
+
+
+def actor_layers(model) -> list:
+    """stable-baselines3 SAC's actor as (W, b, activation) layers: latent_pi then mu."""
+    import torch.nn as nn
+
+    layers, modules = [], list(model.actor.latent_pi)
+    for i, m in enumerate(modules):
+        if isinstance(m, nn.Linear):
+            nxt = modules[i + 1] if i + 1 < len(modules) else None
+            act = "relu" if isinstance(nxt, nn.ReLU) else ("tanh" if isinstance(nxt, nn.Tanh) else "identity")
+            layers.append((m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy(), act))
+    mu = model.actor.mu
+    layers.append((mu.weight.detach().numpy().T.copy(), mu.bias.detach().numpy().copy(), "identity"))
+    return layers
+
+
+def plot_curve(out: Path, monitors: list[Path]) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = []
+    for path in monitors:
+        lines = [ln for ln in path.read_text().splitlines()[2:] if ln.strip()]
+        for ln in lines:
+            r, length, t = (float(v) for v in ln.split(","))
+            rows.append((t, r, length))
+    rows.sort()
+    t = np.array([r[0] for r in rows])
+    ret = np.array([r[1] for r in rows])
+    steps = np.cumsum([r[2] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(steps, ret, ".", alpha=0.5, label="episode return")
+    if len(ret) >= 5:
+        k = 5
+        ax.plot(steps[k - 1:], np.convolve(ret, np.ones(k) / k, mode="valid"), "-", label=f"mean of {k}")
+    ax.set_xlabel("env steps (0.1 s each, both envs)")
+    ax.set_ylabel("episode return (reward per step in [0, 1])")
+    ax.set_title(f"SAC on {ENV_ID}, core backend")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=120)
+    plt.close(fig)
+    return {"episodes": len(rows), "steps": steps.tolist(), "returns": ret.tolist(), "wall_s": t.tolist()}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--timesteps", type=int, default=8000, help="env steps in total (all envs)")
+    ap.add_argument("--envs", type=int, default=2, help="AsyncVectorEnv-like subprocess envs (one per core)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--episode-s", type=float, default=20.0)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
+
+    from q2p_gym import onnx_export, policy
+
+    torch.set_num_threads(1)  # the envs take the cores; the small nets do not need a pool
+    out = (args.out or Path("runs/train") / time.strftime("%Y%m%d-%H%M%S_sac")).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    env_kwargs = {"episode_s": args.episode_s}
+    t0 = time.monotonic()
+    venv = SubprocVecEnv([make_env(i, args.seed, out, env_kwargs) for i in range(args.envs)], start_method="forkserver")
+    venv.seed(args.seed)
+    venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=0.98)
+    model = SAC("MlpPolicy", venv, seed=args.seed, learning_rate=1e-3, buffer_size=50_000, learning_starts=400,
+                batch_size=128, tau=0.01, gamma=0.98, train_freq=1, gradient_steps=1, ent_coef="auto",
+                policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    print(f"train: SAC, {args.timesteps} steps over {args.envs} core envs, seed {args.seed} -> {out}", flush=True)
+    model.learn(total_timesteps=args.timesteps, progress_bar=False)
+    train_s = time.monotonic() - t0
+    model.save(out / "model.zip")
+    venv.save(str(out / "vecnormalize.pkl"))
+
+    # The ONNX export, checked against the model's own deterministic action on normalised observations.
+    import gymnasium
+
+    import q2p_gym  # noqa: F401
+
+    probe = gymnasium.make(ENV_ID, **env_kwargs).unwrapped
+    meta = policy.env_metadata(probe)
+    probe.close()
+    rms = venv.obs_rms
+    onnx_model = onnx_export.mlp_policy_onnx(actor_layers(model), rms.mean, rms.var, squash="tanh",
+                                             eps=venv.epsilon, clip_obs=venv.clip_obs,
+                                             metadata={policy.METADATA_KEY: json.dumps(meta)})
+    import onnx
+
+    onnx.save(onnx_model, str(out / "policy.onnx"))
+    rng = np.random.default_rng(args.seed)
+    obs = rms.mean + np.sqrt(rms.var) * rng.standard_normal((256, len(rms.mean)))
+    torch_action, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    pol = policy.OnnxPolicy(out / "policy.onnx")
+    onnx_action = np.vstack([pol.act(o) for o in obs])
+    diff = float(np.max(np.abs(onnx_action - torch_action)))
+    curve = plot_curve(out, sorted(out.glob("monitor-*.csv")))
+    venv.close()
+    summary = {
+        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": "SAC", "timesteps": args.timesteps, "envs": args.envs,
+        "seed": args.seed, "torch": torch.__version__, "train_wall_s_loaded_machine": train_s,
+        "onnx_vs_torch_max_abs": diff, "curve": curve, "env_metadata": meta,
+    }
+    (out / "train.json").write_text(json.dumps(summary, indent=1))
+    print(f"train: {curve['episodes']} episodes, ONNX vs torch max |diff| {diff:.2e}, {train_s:.0f} s wall "
+          f"(loaded machine); {out / 'policy.onnx'}", flush=True)
+    return 0 if diff < 1e-4 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
