@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench bench-realtime bench-env envelope lint clean
+.PHONY: setup test test-fast demo bench bench-realtime bench-env envelope train lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -49,6 +49,22 @@ bench-realtime: setup
 # The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), ros: runs/bench/env.json.
 bench-env: setup
 	$(PY) scripts/bench_env.py $(ARGS)
+
+# Training extras (requirements-train.txt: CPU torch, stable-baselines3) beside make test's set,
+# --no-deps: the file pins every package (torch's setuptools>=77 is not taken; see the file).
+TRAIN_STAMP := $(VENV)/.q2p-train-installed
+$(TRAIN_STAMP): requirements-train.txt $(STAMP)
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps -r requirements-train.txt
+	@touch $@
+
+# SAC on q2p/X8HeadingAltitude-v0 over the core backend, 2 envs, seeded, <= 18 min of learning:
+# runs/train/<time>_sac/ (model, policy.onnx, learning_curve.png, train.json), then the policy
+# beside the zero, trim and random baselines (eval.json, eval.png). Fly it: q2p-launch --policy.
+TRAIN_TIME := $(shell date -u +%Y%m%d-%H%M%S)
+TRAIN_OUT ?= runs/train/$(TRAIN_TIME)_sac
+train: $(TRAIN_STAMP)
+	nice -n 19 $(PY) scripts/train_policy.py --out $(TRAIN_OUT) $(ARGS)
+	nice -n 19 $(PY) scripts/eval_policy.py $(TRAIN_OUT)
 
 # The mimicry envelope on the in-process loop (no ROS), over the cores: runs/envelope/.
 envelope: setup

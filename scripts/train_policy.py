@@ -25,14 +25,36 @@ import numpy as np
 ENV_ID = "q2p/X8HeadingAltitude-v0"
 
 
-def make_env(rank: int, seed: int, out: Path, env_kwargs: dict):
+def trim_action(airspeed_mps: float = 18.0, altitude_m: float = 200.0) -> np.ndarray:
+    """The X8's level trim as an env action (q2p_gym.actions.from_controls)."""
+    from q2p_target_model.x8 import X8
+
+    from q2p_gym import actions
+
+    return actions.from_controls(X8.load().trim(airspeed_mps, altitude_m).controls)
+
+
+def make_env(rank: int, seed: int, out: Path, env_kwargs: dict, offset: np.ndarray, scale: float):
     def thunk():
         import gymnasium
         from stable_baselines3.common.monitor import Monitor
 
         import q2p_gym  # noqa: F401  (registers the ids)
 
-        env = gymnasium.make(ENV_ID, **env_kwargs)
+        class TrimResidual(gymnasium.ActionWrapper):
+            """The learner's action as a residual on the trim: env action = clip(trim + scale a).
+            Exploration then stays within what the X8 (and the quad under it) can fly; the
+            export folds the same map into the ONNX graph, so the exported policy takes the env's
+            observation and gives the env's action."""
+
+            def __init__(self, env):
+                super().__init__(env)
+                self.action_space = gymnasium.spaces.Box(-1.0, 1.0, env.action_space.shape, np.float32)
+
+            def action(self, a):
+                return np.clip(offset + scale * np.asarray(a, dtype=float), -1.0, 1.0).astype(np.float32)
+
+        env = TrimResidual(gymnasium.make(ENV_ID, **env_kwargs))
         env = Monitor(env, str(out / f"monitor-{rank}"))
         env.reset(seed=seed + rank)
         env.action_space.seed(seed + rank)
@@ -90,10 +112,13 @@ def plot_curve(out: Path, monitors: list[Path]) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--timesteps", type=int, default=8000, help="env steps in total (all envs)")
+    ap.add_argument("--timesteps", type=int, default=20000, help="env steps in total (all envs)")
     ap.add_argument("--envs", type=int, default=2, help="AsyncVectorEnv-like subprocess envs (one per core)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episode-s", type=float, default=20.0)
+    ap.add_argument("--max-wall-s", type=float, default=1080.0,
+                    help="stop learning after this much wall time (the 20-minute budget, export included)")
+    ap.add_argument("--residual-scale", type=float, default=0.4, help="the learner's action range around the trim")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
 
@@ -106,16 +131,29 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)  # the envs take the cores; the small nets do not need a pool
     out = (args.out or Path("runs/train") / time.strftime("%Y%m%d-%H%M%S_sac")).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = {"episode_s": args.episode_s}
+    # The MPC's IPOPT rescue capped for training: the policy sees only the X8 (its observation and
+    # reward do not depend on the quad), while an uncapped rescue of a wild exploratory step costs
+    # seconds; the quad's figures (info) are still computed, and the graph flies the defaults.
+    env_kwargs = {"episode_s": args.episode_s, "overrides": {"mpc": {"ipopt_max_iter": 30}}}
+    offset = trim_action()
     t0 = time.monotonic()
-    venv = SubprocVecEnv([make_env(i, args.seed, out, env_kwargs) for i in range(args.envs)], start_method="forkserver")
+    venv = SubprocVecEnv([make_env(i, args.seed, out, env_kwargs, offset, args.residual_scale) for i in range(args.envs)],
+                         start_method="forkserver")
     venv.seed(args.seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=0.98)
-    model = SAC("MlpPolicy", venv, seed=args.seed, learning_rate=1e-3, buffer_size=50_000, learning_starts=400,
+    model = SAC("MlpPolicy", venv, seed=args.seed, learning_rate=1e-3, buffer_size=50_000, learning_starts=200,
                 batch_size=128, tau=0.01, gamma=0.98, train_freq=1, gradient_steps=1, ent_coef="auto",
                 policy_kwargs={"net_arch": [64, 64]}, verbose=0)
     print(f"train: SAC, {args.timesteps} steps over {args.envs} core envs, seed {args.seed} -> {out}", flush=True)
-    model.learn(total_timesteps=args.timesteps, progress_bar=False)
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class WallBudget(BaseCallback):
+        """Ends learning at the wall budget (a shared machine's speed varies several-fold)."""
+
+        def _on_step(self) -> bool:
+            return time.monotonic() - t0 < args.max_wall_s
+
+    model.learn(total_timesteps=args.timesteps, progress_bar=False, callback=WallBudget())
     train_s = time.monotonic() - t0
     model.save(out / "model.zip")
     venv.save(str(out / "vecnormalize.pkl"))
@@ -130,7 +168,8 @@ def main(argv=None) -> int:
     probe.close()
     rms = venv.obs_rms
     onnx_model = onnx_export.mlp_policy_onnx(actor_layers(model), rms.mean, rms.var, squash="tanh",
-                                             eps=venv.epsilon, clip_obs=venv.clip_obs,
+                                             eps=venv.epsilon, clip_obs=venv.clip_obs, action_offset=offset,
+                                             action_scale=np.full(4, args.residual_scale),
                                              metadata={policy.METADATA_KEY: json.dumps(meta)})
     import onnx
 
@@ -138,18 +177,20 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     obs = rms.mean + np.sqrt(rms.var) * rng.standard_normal((256, len(rms.mean)))
     torch_action, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+    torch_action = np.clip(offset + args.residual_scale * torch_action, -1.0, 1.0)
     pol = policy.OnnxPolicy(out / "policy.onnx")
     onnx_action = np.vstack([pol.act(o) for o in obs])
     diff = float(np.max(np.abs(onnx_action - torch_action)))
     curve = plot_curve(out, sorted(out.glob("monitor-*.csv")))
     venv.close()
     summary = {
-        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": "SAC", "timesteps": args.timesteps, "envs": args.envs,
-        "seed": args.seed, "torch": torch.__version__, "train_wall_s_loaded_machine": train_s,
+        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": "SAC", "trim_action": offset.tolist(),
+        "residual_scale": args.residual_scale, "timesteps": args.timesteps, "envs": args.envs,
+        "steps_done": int(model.num_timesteps), "max_wall_s": args.max_wall_s, "seed": args.seed, "torch": torch.__version__, "train_wall_s_loaded_machine": train_s,
         "onnx_vs_torch_max_abs": diff, "curve": curve, "env_metadata": meta,
     }
     (out / "train.json").write_text(json.dumps(summary, indent=1))
-    print(f"train: {curve['episodes']} episodes, ONNX vs torch max |diff| {diff:.2e}, {train_s:.0f} s wall "
+    print(f"train: {model.num_timesteps} steps, {curve['episodes']} episodes, ONNX vs torch max |diff| {diff:.2e}, {train_s:.0f} s wall "
           f"(loaded machine); {out / 'policy.onnx'}", flush=True)
     return 0 if diff < 1e-4 else 1
 

@@ -16,6 +16,7 @@ import threading
 import time
 from collections import defaultdict
 from importlib.metadata import distributions
+from pathlib import Path
 
 import pytest
 from q2p_msgs_py.ros_env import DomainLease
@@ -49,13 +50,15 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-def _params(port: int) -> dict[str, dict]:
+def _params(port: int, policy_path: Path) -> dict[str, dict]:
     """What some executables need to come up here: the PX4-like vehicle and the bridge on one
-    loopback link; the MPC interpreted (its compile is not what this test is about)."""
+    loopback link; the MPC interpreted (its compile is not what this test is about); the policy
+    node a (tiny) exported policy."""
     return {
         "px4_like_vehicle": {"connection": f"udpout:127.0.0.1:{port}"},
         "mavlink_bridge_node": {"connection": f"udpin:127.0.0.1:{port}"},
         "mpc_node": {"codegen": False},
+        "policy_node": {"policy_path": str(policy_path)},
     }
 
 
@@ -134,11 +137,14 @@ def test_every_executable_is_found():
     found = workspace_executables()
     # The graph's nodes are all there (a lookup that finds nothing would make the test below vacuous).
     for name in ("target_model_node", "scenario_player", "mpc_node", "quad_sim_node", "mavlink_bridge_node",
-                 "px4_like_vehicle"):
+                 "px4_like_vehicle", "policy_node"):
         assert name in found, found
 
 
-def test_sigint_and_sigterm_stop_every_node_cleanly():
+def test_sigint_and_sigterm_stop_every_node_cleanly(tmp_path):
+    from policy_fixtures import write_tiny_policy
+
+    policy_path = write_tiny_policy(tmp_path / "policy.onnx")
     executables = workspace_executables()
     leases, probes, runs = [], [], []
     try:
@@ -147,7 +153,7 @@ def test_sigint_and_sigterm_stop_every_node_cleanly():
             leases.append(lease)
             probe = GraphProbe(lease.domain_id)
             probes.append(probe)
-            params = _params(_free_udp_port())
+            params = _params(_free_udp_port(), policy_path)
             for exe in executables:
                 runs.append((Run(exe, sig, lease.env(), params.get(exe, {})), probe))
         deadline = time.monotonic() + UP_TIMEOUT_S

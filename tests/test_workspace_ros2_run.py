@@ -28,7 +28,7 @@ EXECUTABLES = {
     "q2p_quad_sim": ["quad_sim_node"],
     "q2p_mavlink_bridge": ["mavlink_bridge_node", "px4_like_vehicle"],
     "q2p_bringup": ["q2p-launch"],
-    "q2p_gym": [],  # a library (Gymnasium envs), no node of its own
+    "q2p_gym": ["policy_node"],  # the Gymnasium envs, and a trained policy's node
 }
 # The default node name each executable creates (so the test can see it join the graph).
 NODE_NAMES = {
@@ -38,6 +38,8 @@ NODE_NAMES = {
     "quad_sim_node": "quad_sim",
     "mavlink_bridge_node": "mavlink_bridge",
 }
+# Nodes that need an argument to come up (no README line: their input is made here).
+EXTRA_NODE_NAMES = {"policy_node": "scenario_player"}  # the player's slot (q2p_gym.policy_node)
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +87,7 @@ def test_every_package_is_in_the_ament_index(install_space):
 @pytest.mark.parametrize(
     "package,executable", [(p, e) for p, exes in EXECUTABLES.items() for e in exes]
 )
-def test_executable_resolves_and_runs(install_space, package, executable, ros_env):
+def test_executable_resolves_and_runs(install_space, package, executable, ros_env, tmp_path):
     install, env = install_space
     env = {**env, **{k: ros_env[k] for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}}
     path = resolve_like_ros2_run(package, executable, env)
@@ -95,20 +97,26 @@ def test_executable_resolves_and_runs(install_space, package, executable, ros_en
         result = subprocess.run([str(path), "--help"], env=env, capture_output=True, text=True, timeout=60)
         assert result.returncode == 0 and "--profile" in result.stdout, result.stdout + result.stderr
         return
-    proc = subprocess.Popen([str(path)], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    args = []
+    if executable == "policy_node":  # it flies a policy: a tiny exported one
+        from policy_fixtures import write_tiny_policy
+
+        args = ["--ros-args", "-p", f"policy_path:={write_tiny_policy(tmp_path / 'p.onnx')}"]
+    names_of = {**NODE_NAMES, **EXTRA_NODE_NAMES}
+    proc = subprocess.Popen([str(path), *args], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        if executable in NODE_NAMES:
+        if executable in names_of:
             from ros_harness import Probe
 
             with Probe(env=ros_env) as probe:
                 deadline = time.monotonic() + 40.0
                 while time.monotonic() < deadline and proc.poll() is None:
-                    if NODE_NAMES[executable] in probe.node.get_node_names():
+                    if names_of[executable] in probe.node.get_node_names():
                         break
                     time.sleep(0.2)
                 names = probe.node.get_node_names()
             assert proc.poll() is None, f"{executable} exited early:\n{proc.communicate()[0][-3000:]}"
-            assert NODE_NAMES[executable] in names, f"{executable} never joined the graph: {names}"
+            assert names_of[executable] in names, f"{executable} never joined the graph: {names}"
         else:
             time.sleep(3.0)
             assert proc.poll() is None, f"{executable} exited early:\n{proc.communicate()[0][-3000:]}"

@@ -12,6 +12,7 @@ setup(
     ],
     include_package_data=True,
     zip_safe=False,
+    entry_points={"console_scripts": ["policy_node = q2p_gym.policy_node:main"]},
     maintainer="q2p developers",
     maintainer_email="dev@q2p.invalid",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],

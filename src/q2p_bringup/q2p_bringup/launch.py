@@ -64,6 +64,7 @@ class RunOptions:
     check_parameters: bool = True
     quiet: bool = False
     scheduling: bool = True  # real time: the profile's cpu_affinity / sched_policy / nice per process
+    policy: Path | None = None  # a trained policy (.onnx): q2p_gym's policy_node in the scenario player's slot
 
 
 @dataclass
@@ -231,17 +232,20 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
     scheduled = mode == "realtime" and opts.scheduling
     if scheduled:
         cfg.check_cpu_affinity(profile)
+    processes = tuple(
+        ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]),
+                    spec.scheduling if scheduled else cfg.Scheduling())
+        for spec, args in commands
+    )
+    if opts.policy is not None:
+        processes = _with_policy(processes, Path(opts.policy), params)
     return RunPlan(
         profile=profile.name,
         scenario=scenario.name,
         mode=mode,
         duration_s=duration_s,
         out_dir=out_dir,
-        processes=tuple(
-            ProcessPlan(spec.node_name, spec.executable, tuple(args), tuple(params_files[spec.node_name]),
-                        spec.scheduling if scheduled else cfg.Scheduling())
-            for spec, args in commands
-        ),
+        processes=processes,
         clock_owner=profile.clock_owner if mode == "lockstep" else None,
         start_last=(profile.clock_owner,) if mode == "lockstep" else profile.platform,
         files=files,
@@ -252,6 +256,32 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         env=dict(env),
         events_s=_events_s(params.get("scenario_player", {})),
     )
+
+
+POLICY_SLOT = "scenario_player"
+POLICY_EXECUTABLE = "policy_node"
+
+
+def _with_policy(processes: tuple[ProcessPlan, ...], path: Path, params: dict[str, dict]) -> tuple[ProcessPlan, ...]:
+    """--policy: q2p_gym's policy_node runs in the scenario player's slot (its name, files, rules and
+    scheduling; it declares the player's parameters) with policy_path set on its command line; the
+    quad_sim's tick is passed too (the policy's action period is a whole number of ticks)."""
+    if not path.is_file():
+        raise cfg.ConfigError(f"--policy {str(path)!r}: no such file")
+    if POLICY_SLOT not in {p.node_name for p in processes}:
+        raise cfg.ConfigError(f"--policy: the profile runs no {POLICY_SLOT} whose place the policy takes")
+    path = path.resolve()
+    extra = {"policy_path": str(path)}
+    if "tick_period_s" in params.get("quad_sim", {}):
+        extra["tick_period_s"] = float(params["quad_sim"]["tick_period_s"])
+    params[POLICY_SLOT].update(extra)
+    out = []
+    for proc in processes:
+        if proc.node_name == POLICY_SLOT:
+            flags = [a for k, v in extra.items() for a in ("-p", f"{POLICY_SLOT}:{k}:={v}")]
+            proc = replace(proc, executable=POLICY_EXECUTABLE, args=(*proc.args, *flags))
+        out.append(proc)
+    return tuple(out)
 
 
 def ensure_localhost_discovery() -> None:
@@ -647,6 +677,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
                         help="override one parameter (YAML value), repeatable")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    parser.add_argument("--policy", type=Path, metavar="PATH.onnx",
+                        help="fly a trained policy (scripts/train_policy.py) in the scenario player's place")
     parser.add_argument("--startup-timeout", type=float, default=90.0, help="seconds until the loop runs")
     parser.add_argument("--no-scheduling", action="store_true",
                         help="real time: start the nodes without the profile's cpu_affinity, sched_policy, nice")
@@ -671,6 +703,7 @@ def main(argv: list[str] | None = None) -> int:
             plots=not args.no_plots,
             startup_timeout_s=args.startup_timeout,
             scheduling=not args.no_scheduling,
+            policy=args.policy,
         )
         return run(opts).exit_code
     except cfg.ConfigError as exc:

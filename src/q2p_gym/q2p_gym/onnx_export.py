@@ -7,6 +7,7 @@ The graph, input "obs" (batch, n_obs) float32 -> output "action" (batch, n_act) 
     z = clip((obs - mean) / sqrt(var + eps), -clip_obs, clip_obs)   # VecNormalize's observation
     z = act_i(z @ W_i + b_i) for each hidden layer, then z @ W_out + b_out
     action = tanh(z) (SAC's squashed mean) or clip(z, -1, 1) (PPO's clipped mean)
+    action = clip(action_offset + action_scale * action, -1, 1)   # if given: a residual on a trim
 so the deterministic action of stable-baselines3's SAC/PPO MlpPolicy is reproduced exactly up to
 float32 rounding (scripts/train_policy.py checks it against the model's predict()).
 """
@@ -21,10 +22,11 @@ OPSET = 17
 
 
 def mlp_policy_onnx(layers, obs_mean, obs_var, *, squash: str = "tanh", eps: float = 1e-8, clip_obs: float = 10.0,
-                    metadata: dict | None = None):
+                    action_offset=None, action_scale=None, metadata: dict | None = None):
     """layers: [(W (n_in, n_out), b (n_out,), activation)], the last one the output layer
     (activation 'identity'); obs_mean, obs_var: the observation normaliser's (zeros and ones
-    for none)."""
+    for none); action_offset, action_scale (n_out,): the env action is offset + scale * the
+    squashed output, clipped to [-1, 1] (a policy trained as a residual on the trim)."""
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
@@ -56,10 +58,19 @@ def mlp_policy_onnx(layers, obs_mean, obs_var, *, squash: str = "tanh", eps: flo
             nodes.append(helper.make_node("Relu" if act == "relu" else "Tanh", [z], [f"a{i}"]))
             z = f"a{i}"
         n_in = b.size
+    residual = action_offset is not None or action_scale is not None
+    squashed = "squashed" if residual else "action"
     if squash == "tanh":
-        nodes.append(helper.make_node("Tanh", [z], ["action"]))
+        nodes.append(helper.make_node("Tanh", [z], [squashed]))
     else:
-        nodes.append(helper.make_node("Clip", [z, "one_lo", "one_hi"], ["action"]))
+        nodes.append(helper.make_node("Clip", [z, "one_lo", "one_hi"], [squashed]))
+    if residual:
+        offset = np.broadcast_to(np.asarray(0.0 if action_offset is None else action_offset, dtype=np.float32), (n_in,))
+        scale_a = np.broadcast_to(np.asarray(1.0 if action_scale is None else action_scale, dtype=np.float32), (n_in,))
+        inits += [numpy_helper.from_array(offset.copy(), "action_offset"), numpy_helper.from_array(scale_a.copy(), "action_scale")]
+        nodes += [helper.make_node("Mul", [squashed, "action_scale"], ["scaled_action"]),
+                  helper.make_node("Add", ["scaled_action", "action_offset"], ["offset_action"]),
+                  helper.make_node("Clip", ["offset_action", "one_lo", "one_hi"], ["action"])]
     graph = helper.make_graph(
         nodes, "q2p_policy",
         [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", n_obs])],
@@ -74,10 +85,15 @@ def mlp_policy_onnx(layers, obs_mean, obs_var, *, squash: str = "tanh", eps: flo
     return model
 
 
-def reference_forward(layers, obs_mean, obs_var, obs, *, squash: str = "tanh", eps: float = 1e-8, clip_obs: float = 10.0):
+def reference_forward(layers, obs_mean, obs_var, obs, *, squash: str = "tanh", eps: float = 1e-8, clip_obs: float = 10.0,
+                      action_offset=None, action_scale=None):
     """The same function in NumPy (float64): what the tests hold the ONNX graph to."""
     z = np.clip((np.atleast_2d(obs) - obs_mean) / np.sqrt(np.asarray(obs_var) + eps), -clip_obs, clip_obs)
     for w, b, act in layers:
         z = z @ np.asarray(w) + np.asarray(b)
         z = np.maximum(z, 0.0) if act == "relu" else (np.tanh(z) if act == "tanh" else z)
-    return np.tanh(z) if squash == "tanh" else np.clip(z, -1.0, 1.0)
+    a = np.tanh(z) if squash == "tanh" else np.clip(z, -1.0, 1.0)
+    if action_offset is not None or action_scale is not None:
+        a = np.clip((0.0 if action_offset is None else np.asarray(action_offset))
+                    + (1.0 if action_scale is None else np.asarray(action_scale)) * a, -1.0, 1.0)
+    return a
