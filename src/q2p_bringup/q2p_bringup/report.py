@@ -253,6 +253,15 @@ def compute_report(
     rescues = _last_counter(run.statuses.get("mpc", []), RESCUES_KEY)
     if rescues is not None:
         report["mpc_rescues"] = rescues
+    # A trained policy in the player's slot (q2p_gym.policy_node): the X8's task as the env scores it.
+    player = run.statuses.get("scenario_player", [])
+    policy_status = [v for v in player if "task_return" in v]
+    if policy_status:
+        last = policy_status[-1]
+        report["policy"] = last.get("policy_path", "")
+        report["policy_task_return"] = float(last["task_return"])
+        report["policy_decisions"] = int(last.get("decisions", 0))
+        report["policy_task_terminated"] = str(last.get("task_terminated", "")) in ("True", "true", "1")
     report["loop_latency_ms"] = dict(run.loop_latency_ms)
     report["topic_counts"] = dict(run.topic_counts)
     report["unreadable_messages"] = dict(run.unreadable)
