@@ -68,9 +68,22 @@ def main(argv=None) -> int:
     train = json.loads((args.run_dir / "train.json").read_text())
     env_kwargs, trim = train["env_kwargs"], train["trim_action"]
     names = [n for n in args.policies.split(",") if n]
-    jobs = [(n, str(args.run_dir), env_kwargs, args.seed + i, trim) for i in range(args.episodes) for n in names]
-    with ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(_episode, jobs))
+    # Episodes already flown (eval-episodes.jsonl: policy, seed) are kept: the baselines can be
+    # scored while the policy still trains.
+    cache_path = args.run_dir / "eval-episodes.jsonl"
+    cached = {}
+    if cache_path.exists():
+        for line in cache_path.read_text().splitlines():
+            row = json.loads(line)
+            cached[(row["policy"], row["seed"])] = row
+    jobs = [(n, str(args.run_dir), env_kwargs, args.seed + i, trim) for i in range(args.episodes) for n in names
+            if (n, args.seed + i) not in cached]
+    with ProcessPoolExecutor(max(1, args.workers)) as pool, cache_path.open("a") as cache:
+        for row in pool.map(_episode, jobs):
+            cache.write(json.dumps(row) + "\n")
+            cache.flush()
+            cached[(row["policy"], row["seed"])] = row
+    rows = [cached[(n, args.seed + i)] for i in range(args.episodes) for n in names]
     out = {"env_kwargs": env_kwargs, "seeds": [args.seed + i for i in range(args.episodes)], "policies": {}}
     for n in names:
         rs = [r for r in rows if r["policy"] == n]
