@@ -297,13 +297,70 @@ def test_command_lines_follow_the_mode(tmp_path):
         assert not any("lockstep" in a for a in commands["mpc"])
 
 
-def test_set_overrides_parse_yaml_values():
-    assert launch.parse_set(["mpc.solver=ipopt", "quad_sim.motor_lag=true", "mpc.nodes=10"]) == {
-        "mpc": {"solver": "ipopt", "nodes": 10},
-        "quad_sim": {"motor_lag": True},
-    }
+def test_set_overrides_are_converted_to_the_declared_types(tmp_path):
+    items = ["mpc.solver=ipopt", "quad_sim.motor_lag=true", "mpc.nodes=10", "target_model.flight_log_end_s=-1",
+             "/**.horizon_s=2", "quad_sim.wind_enu_mps=[1, 0, 0]", "target_model.flight_log_path=007"]
+    overrides = launch.parse_set(items)
+    assert overrides["mpc"] == {"solver": "ipopt", "nodes": "10"}  # text until the plan knows the types
     with pytest.raises(cfg.ConfigError):
         launch.parse_set(["solver=ipopt"])
+    plan = _plan(tmp_path, overrides=overrides)
+    written = plan.files[tmp_path / "run" / "params" / "overrides.yaml"]
+    got = {n: s["ros__parameters"] for n, s in written.items()}
+    assert got == {
+        "mpc": {"solver": "ipopt", "nodes": 10},
+        "quad_sim": {"motor_lag": True, "wind_enu_mps": [1.0, 0.0, 0.0]},
+        "target_model": {"flight_log_end_s": -1.0, "flight_log_path": "007"},
+        "/**": {"horizon_s": 2.0},
+    }
+    # The types rcl checks against the declaration: a double is a float, an integer an int.
+    assert type(got["target_model"]["flight_log_end_s"]) is float and type(got["mpc"]["nodes"]) is int
+    assert all(type(v) is float for v in got["quad_sim"]["wind_enu_mps"])
+    assert type(got["/**"]["horizon_s"]) is float
+    assert plan.params["scenario_player"]["horizon_s"] == 2.0
+
+
+@pytest.mark.parametrize(("item", "words"), [
+    ("target_model.flight_log_end_s=soon", ["double in [-1.0, 1000000.0]", "'soon' is not a number"]),
+    ("target_model.flight_log_end_s=-2", ["double in [-1.0, 1000000.0]", "below its minimum -1.0"]),
+    ("target_model.flight_log_end_s=true", ["double", "'true' is not a number"]),
+    ("mpc.nodes=2.5", ["integer in [", "2.5 is not a whole number"]),
+    ("mpc.nodes=1e30", ["integer in [", "above its maximum"]),
+    ("mpc.solver=sqp", ["string, one of [", "'sqp' is not one of"]),
+    ("quad_sim.motor_lag=1", ["bool", "'1' is not true or false"]),
+    ("quad_sim.wind_enu_mps=[1, east, 0]", ["double[]", "'east' is not a number"]),
+    ("quad_sim.wind_enu_mps=3", ["double[]", "is not a list"]),
+    ("/**.horizon_s=long", ["double", "'long' is not a number"]),
+])
+def test_a_value_that_does_not_convert_is_refused_with_type_and_range(tmp_path, item, words):
+    with pytest.raises(cfg.ConfigError) as refused:
+        _plan(tmp_path, overrides=launch.parse_set([item]))
+    message = str(refused.value)
+    assert item.partition("=")[0] in message
+    for word in words:
+        assert word in message, (word, message)
+
+
+def test_an_unknown_node_or_parameter_is_refused_before_any_process_starts(tmp_path, monkeypatch, capsys):
+    for item, words in [
+        ("planner.horizon_s=1", ["runs no node 'planner'", "quad_sim, mpc, target_model, scenario_player"]),
+        ("mpc.horizon=1", ["mpc (mpc_node) declares no parameter 'horizon'", "did you mean horizon_s"]),
+        ("/**.no_such_param=1", ["no node of profile 'sim' declares 'no_such_param'"]),
+        ("quad_sim.use_sim_time=true", ["set by the launcher from --mode"]),
+        ("mavlink_bridge.connection=udpin:127.0.0.1:1", ["runs no node 'mavlink_bridge'"]),  # not in sim
+    ]:
+        with pytest.raises(cfg.ConfigError) as refused:
+            _plan(tmp_path, overrides=launch.parse_set([item]))
+        for word in words:
+            assert word in str(refused.value), (word, str(refused.value))
+    # Through the command line: exit 2, nothing started (no process, no run directory).
+    from q2p_bringup import supervisor
+
+    monkeypatch.setattr(supervisor.Supervisor, "start", lambda *a, **k: pytest.fail("a process was started"))
+    out = tmp_path / "cli"
+    assert launch.main(["--out", str(out), "--set", "mpc.horizon=1"]) == launch.EXIT_CONFIG
+    assert "declares no parameter 'horizon'" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def _profile_file(tmp_path, spec: dict) -> Path:

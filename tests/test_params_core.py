@@ -97,3 +97,37 @@ def test_the_module_imports_without_ros():
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_coerce_converts_only_where_nothing_is_lost():
+    from q2p_msgs_py.params import coerce_value
+
+    end = Param("end_s", -1.0, "end [s]", -1.0, 1e6)
+    for given in (-1, "-1", "-1.0", -1.0):
+        value = coerce_value(end, given)
+        assert value == -1.0 and type(value) is float, given
+    assert coerce_value(end, "1e-3") == 0.001  # YAML 1.1 reads 1e-3 as a string
+    n = Param("n", 20, "count", 1, 1000)
+    assert coerce_value(n, 3.0) == 3 and type(coerce_value(n, "3.0")) is int
+    flag = Param("on", False, "switch")
+    assert coerce_value(flag, "True") is True and coerce_value(flag, "off") is False
+    vec = Param("w", [0.0, 0.0, 0.0], "wind [m/s]")
+    assert coerce_value(vec, [1, 2, 3]) == [1.0, 2.0, 3.0]
+    assert coerce_value(Param("name", "x", "a name"), "007") == "007"  # a string keeps its text
+    for param, bad in [(end, "soon"), (end, True), (end, 2**60), (n, 2.5), (n, float("inf")), (n, False),
+                       (flag, 1), (flag, "maybe"), (vec, "[1, a]"), (vec, 1.0), (Param("s", "x", "s"), 1)]:
+        with pytest.raises(ParameterError, match=rf"parameter '{param.name}' is an? "):
+            coerce_value(param, bad)
+
+
+def test_refusal_gives_type_and_range():
+    from q2p_msgs_py.params import coerce_value, describe_type, type_name
+
+    rate = Param("rate_hz", 50.0, "rate [Hz]", 1.0, 100.0)
+    assert describe_type(rate) == "double in [1.0, 100.0]"
+    assert type_name(Param("v", [1, 2], "ints")) == "integer[]"
+    assert describe_type(Param("g", 1.0, "gain", min=0.0)) == "double >= 0.0"
+    with pytest.raises(ParameterError, match=r"'rate_hz' is a double in \[1.0, 100.0\]: 0.5 is below its minimum 1.0"):
+        coerce_value(rate, "0.5")
+    with pytest.raises(ParameterError, match=r"'n' is an integer in \[1, 9\]: 2.5 is not a whole number"):
+        coerce_value(Param("n", 3, "count", 1, 9), "2.5")

@@ -32,11 +32,11 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-import yaml
 from q2p_msgs_py.ros_env import DomainLease
 from q2p_msgs_py.wire import NS_PER_S
 
 from . import config as cfg
+from .declared import typed_overrides
 from .supervisor import NodeDeath, Supervisor
 
 EXIT_OK = 0
@@ -83,14 +83,15 @@ def default_out_dir(scenario: str, mode: str) -> Path:
 
 
 def parse_set(items: list[str]) -> dict[str, dict]:
-    """["mpc.solver=ipopt", "quad_sim.motor_lag=true"] -> {"mpc": {"solver": "ipopt"}, ...}."""
+    """["mpc.solver=ipopt", "quad_sim.motor_lag=true"] -> {"mpc": {"solver": "ipopt"}, ...}: the
+    values as text; plan_run converts each to the type its node declares (declared.typed_overrides)."""
     out: dict[str, dict] = {}
     for item in items:
         key, sep, value = item.partition("=")
         node, dot, param = key.partition(".")
         if not sep or not dot or not node or not param:
             raise cfg.ConfigError(f"--set {item!r}: expected NODE.PARAM=VALUE")
-        out.setdefault(node, {})[param] = yaml.safe_load(value)
+        out.setdefault(node, {})[param] = value
     return out
 
 
@@ -175,6 +176,9 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
     files and command line, the cross-node rules checked (ConfigError names both parameters of a
     broken one). Writes nothing, starts nothing; `env` is what the processes will get."""
     profile = cfg.load_profile(opts.profile)
+    # Each override as its node declares it (lossless conversion), an unknown name refused: before
+    # anything is written or started.
+    overrides = typed_overrides(profile, opts.overrides)
     scenario_name = opts.scenario or profile.default_scenario
     if not scenario_name:
         raise cfg.ConfigError(f"profile {profile.name!r} has no default_scenario: give --scenario")
@@ -206,7 +210,7 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
     if profile.inline_params:
         common.append(add(pdir / f"profile_{profile.name}_nodes.yaml", as_file(profile.inline_params), "node_params"))
     scenario_file = add_copy(scenario.path, pdir / f"scenario_{scenario.name}.yaml")
-    overrides_file = add(pdir / "overrides.yaml", as_file(opts.overrides), "--set") if opts.overrides else None
+    overrides_file = add(pdir / "overrides.yaml", as_file(overrides), "--set") if overrides else None
     params_files: dict[str, list[Path]] = {}
     for proc in profile.processes:
         own = [add_copy(extra, pdir / f"{proc.node_name}_{i}_{extra.name}") for i, extra in enumerate(proc.params_files)]

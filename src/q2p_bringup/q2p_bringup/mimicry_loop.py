@@ -67,20 +67,12 @@ PHASES = ("odometry", "target_step", "policy", "predictor", "mpc", "sim")
 
 
 # --- parameters -----------------------------------------------------------------------------
-def declared_defaults() -> dict[str, dict]:
-    """{node: {parameter: default}} as each node declares them."""
-    from q2p_mpc_node.node import NODE_PARAMS, config_params, vehicle_params
-    from q2p_quad_sim.node import SIM_PARAMS, VEHICLE_PARAMS
-    from q2p_target_model.node import PARAMS as TARGET_PARAMS
-    from q2p_target_model.scenario_node import PARAMS as PLAYER_PARAMS
+def declared_defaults(profile: str = "sim") -> dict[str, dict]:
+    """{node: {parameter: default}} as each node of the profile declares them."""
+    from .declared import declared_by_node
 
-    lists = {
-        "quad_sim": VEHICLE_PARAMS + SIM_PARAMS,
-        "mpc": config_params() + vehicle_params() + NODE_PARAMS,
-        "target_model": TARGET_PARAMS,
-        "scenario_player": PLAYER_PARAMS,
-    }
-    return {node: {p.name: p.default for p in params} for node, params in lists.items()}
+    declared = declared_by_node(cfg.load_profile(profile))
+    return {node: {p.name: p.default for p in declared[node].values()} for node in NODES}
 
 
 def node_params(
@@ -103,7 +95,7 @@ def node_params(
                       out_dir=Path(tempfile.gettempdir()) / "q2p-mimicry-loop-plan")
     plan = plan_run(opts, env={})
     lockstep = mode == "lockstep"
-    out = declared_defaults()
+    out = declared_defaults(profile)
     for node in NODES:
         out[node].update(plan.params.get(node, {}))
         out[node]["use_sim_time"] = lockstep

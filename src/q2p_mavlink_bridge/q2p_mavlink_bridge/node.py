@@ -101,10 +101,15 @@ def config_from_values(v: dict) -> BridgeConfig:
         raise ParameterError(f"bridge parameters: {exc}") from exc
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return list(PARAMS)
+
+
 class MavlinkBridgeNode(Q2pNode):
     def __init__(self):
         super().__init__("mavlink_bridge")
-        v = declare_parameters(self, PARAMS)
+        v = declare_parameters(self, declared_params())
         self._values = v
         self.core = BridgeCore(config_from_values(v))
         try:

@@ -69,10 +69,15 @@ def config_from_values(v: dict) -> Px4LikeConfig:
         raise ParameterError(f"px4_like_vehicle parameters: {exc}") from exc
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return list(PARAMS)
+
+
 class Px4LikeNode(Q2pNode):
     def __init__(self):
         super().__init__("px4_like_vehicle")
-        v = declare_parameters(self, PARAMS)
+        v = declare_parameters(self, declared_params())
         self.vehicle = Px4LikeVehicle(config_from_values(v), QuadParams.from_values(v))
         try:
             transport = open_transport(v["connection"], allow_remote=False)

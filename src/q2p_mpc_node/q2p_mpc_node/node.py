@@ -57,6 +57,11 @@ def config_params(defaults: MpcConfig | None = None) -> list[Param]:
     return dataclass_params(defaults or MpcConfig)
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return config_params() + vehicle_params() + NODE_PARAMS
+
+
 class MpcNode(Q2pNode):
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)

@@ -90,3 +90,120 @@ def dataclass_params(instance_or_class: Any) -> list[Param]:
 def dataclass_param_names(cls: type) -> tuple[str, ...]:
     """The names of a dataclass's param_field fields."""
     return tuple(f.name for f in dataclasses.fields(cls) if _METADATA_KEY in f.metadata)
+
+
+# --- a value given as text or as another type, converted to the declared one ---------------------
+_MAX_EXACT_INT = 2**53  # every integer up to this is exactly a double
+_TRUE = ("true", "yes", "on")
+_FALSE = ("false", "no", "off")
+
+
+def _kind(example: Any) -> type:
+    if isinstance(example, bool):
+        return bool
+    if isinstance(example, int):
+        return int
+    if isinstance(example, float):
+        return float
+    if isinstance(example, (list, tuple)):
+        return list
+    return str
+
+
+_ROS_TYPE = {bool: "bool", int: "integer", float: "double", str: "string"}
+
+
+def type_name(param: Param) -> str:
+    """The parameter's ROS type: bool, integer, double, string, or one of those with [] (an array)."""
+    if _kind(param.default) is list:
+        items = param.default
+        return f"{_ROS_TYPE[_kind(items[0])]}[]" if items else "array"
+    return _ROS_TYPE[_kind(param.default)]
+
+
+def describe_type(param: Param) -> str:
+    """"double in [-1.0, 1000000.0]", "string, one of ['rti', 'ipopt']", "integer >= 1", ..."""
+    text = type_name(param)
+    if param.min is not None and param.max is not None:
+        text += f" in [{param.min}, {param.max}]"
+    elif param.min is not None:
+        text += f" >= {param.min}"
+    elif param.max is not None:
+        text += f" <= {param.max}"
+    if param.choices:
+        text += f", one of {list(param.choices)}"
+    return text
+
+
+class _Refused(ValueError):
+    pass
+
+
+def _scalar(kind: type, value: Any) -> Any:
+    """value as kind where that loses nothing, else _Refused saying why."""
+    if kind is str:
+        if isinstance(value, str):
+            return value
+        raise _Refused(f"{value!r} is not a string")
+    if isinstance(value, str):
+        text = value.strip()
+        if kind is bool:
+            if text.lower() in _TRUE:
+                return True
+            if text.lower() in _FALSE:
+                return False
+            raise _Refused(f"{value!r} is not true or false")
+        try:
+            value = int(text)
+        except ValueError:
+            try:
+                value = float(text)
+            except ValueError:
+                raise _Refused(f"{value!r} is not a number") from None
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise _Refused(f"{value!r} is not true or false")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Refused(f"{value!r} is not a number")
+    if kind is float:
+        if isinstance(value, int):
+            if abs(value) > _MAX_EXACT_INT:
+                raise _Refused(f"{value} is not exactly a double")
+            return float(value)
+        return value
+    # an integer parameter: a whole float is one (3.0), anything else would be rounded.
+    if isinstance(value, float):
+        if not math.isfinite(value) or value != math.floor(value):
+            raise _Refused(f"{value!r} is not a whole number")
+        return int(value)
+    return value
+
+
+def coerce_value(param: Param, value: Any) -> Any:
+    """`value` (a Python value, or the text of a command line such as `--set`) as the parameter's
+    declared type where that loses nothing (-1 for a double, 3.0 for an integer, "1e-3" for a
+    double, [1, 2] for a double array), then checked against its range and choices (check_value).
+    Anything else raises ParameterError naming the parameter, its type and its range."""
+    kind = _kind(param.default)
+    try:
+        if kind is list:
+            if isinstance(value, str):
+                import yaml  # a flow sequence on a command line: [1, 2, 3]
+
+                try:
+                    value = yaml.safe_load(value)
+                except yaml.YAMLError:
+                    raise _Refused(f"{value!r} is not a list") from None
+            if not isinstance(value, (list, tuple)):
+                raise _Refused(f"{value!r} is not a list")
+            items = param.default
+            value = [_scalar(_kind(items[0]), v) for v in value] if items else list(value)
+        else:
+            value = _scalar(kind, value)
+        return check_value(param, value)
+    except (_Refused, ParameterError) as exc:
+        why = str(exc).removeprefix(f"parameter {param.name!r} = ")  # check_value's own prefix
+        kind = describe_type(param)
+        article = "an" if kind[0] in "aeiou" else "a"
+        raise ParameterError(f"parameter {param.name!r} is {article} {kind}: {why}") from None

@@ -85,12 +85,17 @@ SIM_PARAMS = [
 ]
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return VEHICLE_PARAMS + SIM_PARAMS
+
+
 class QuadSimNode(Q2pNode):
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        p = declare_parameters(self, VEHICLE_PARAMS + SIM_PARAMS)
+        p = declare_parameters(self, declared_params())
         self.cfg = p
         try:
             self.params = QuadParams.from_values(p)

@@ -69,12 +69,17 @@ PARAMS = [
 ]
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return list(PARAMS)
+
+
 class TargetModelNode(Q2pNode):
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        p = declare_parameters(self, PARAMS)
+        p = declare_parameters(self, declared_params())
         self.cfg = p
         self.lockstep = uses_sim_time(self)
         self.dt_s = 1.0 / p["rate_hz"]

@@ -69,12 +69,17 @@ def build_policy(p: dict, x8: X8):
         raise ParameterError(str(exc)) from exc
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return list(PARAMS)
+
+
 class ScenarioPlayerNode(Q2pNode):
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        p = declare_parameters(self, PARAMS)
+        p = declare_parameters(self, declared_params())
         self.cfg = p
         try:
             self.policy, self.trim = build_policy(p, X8.load())
