@@ -17,6 +17,8 @@
                                          # commands come at it (lock-step: one tick of quad_sim)
     initial_airspeed_mps: 18.0           # the X8's trim: target_model flies it, scenario_player
     initial_altitude_m: 200.0            # trims at it
+    aircraft: x8                         # the target: x8, a JSBSim package aircraft (J3Cub, ...) or
+                                         # an aircraft directory (q2p_target_model/aircraft.py)
     lockstep_timeout_s: 10.0             # a miss breaks determinism: generous on a loaded machine
 
 quad_sim:

@@ -123,6 +123,8 @@ def _profile_for(rule: cfg.Rule) -> str:
 
 
 def _other_value(value):
+    if isinstance(value, str):  # the aircraft
+        return "J3Cub" if value != "J3Cub" else "x8"
     return value + 1 if isinstance(value, int) else value * 1.5
 
 

@@ -522,6 +522,8 @@ RULES: tuple[Rule, ...] = (
          "the player's command window covers the target's prediction"),
     Rule("scenario_player.control_rate_hz", ("target_model.control_rate_hz",), "target_model.control_rate_hz",
          "one command window per reference"),
+    Rule("scenario_player.aircraft", ("target_model.aircraft",), "target_model.aircraft",
+         "the player trims the aircraft the target flies"),
     Rule("scenario_player.initial_airspeed_mps", ("target_model.initial_airspeed_mps",),
          "target_model.initial_airspeed_mps", "the player trims the X8 as the target does"),
     Rule("scenario_player.initial_altitude_m", ("target_model.initial_altitude_m",),

@@ -201,7 +201,7 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
     """One cell on the in-process loop. The loop of a vehicle is built once per process (its MPC
     compiled or loaded once); each cell gets its policy as the scenario player builds it (trimmed
     on a fresh X8), so a cell equals the same run through the graph."""
-    from q2p_target_model.x8 import X8
+    from q2p_target_model.aircraft import load_aircraft
 
     from q2p_target_model import scenarios
 
@@ -214,7 +214,7 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
         policy = CellPolicy()
         _WORKER[key] = (MimicryLoop(params, policy=policy), policy)
     loop, policy = _WORKER[key]
-    policy.schedule, _trim = scenarios.build_policy(params["scenario_player"], X8.load())
+    policy.schedule, _trim = scenarios.build_policy(params["scenario_player"], load_aircraft(params["scenario_player"]["aircraft"]))
     run = loop.run(cell.run_s)
     report = run.report(scenario=cell.scenario, profile=profile, mode="in-process")
     crashed = loop.sim.crashed  # below quad_sim's ground (placed by the loop as by the node)

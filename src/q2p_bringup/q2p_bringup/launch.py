@@ -38,6 +38,7 @@ from q2p_msgs_py.wire import NS_PER_S
 from . import config as cfg
 from .declared import typed_overrides
 from .supervisor import NodeDeath, Supervisor
+from .target_check import check_plan_target
 
 EXIT_OK = 0
 EXIT_NODE_DIED = 1
@@ -64,6 +65,7 @@ class RunOptions:
     check_parameters: bool = True
     quiet: bool = False
     scheduling: bool = True  # real time: the profile's cpu_affinity / sched_policy / nice per process
+    allow_beyond_envelope: bool = False  # run a target the platform cannot mimic (target_check)
 
 
 @dataclass
@@ -158,6 +160,7 @@ class RunPlan:
     wildcard_keys: list[str]  # keys of `/**` sections: some node of the run must declare each
     env: dict  # the processes' environment (the run's domain, localhost discovery)
     events_s: tuple[float, ...] = ()  # times marked on the plots
+    target_check: dict | None = None  # can the platform mimic the target's trim (target_check.py)
 
     @property
     def domain_id(self) -> int:
@@ -229,6 +232,8 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
             params[node].update(derived.get(node, {}))
     for node, node_flags in mode_flags(profile, mode).items():
         params[node].update(node_flags)
+    # The target's trim against the platform, before anything starts (refused: ConfigError).
+    check = check_plan_target(_with_defaults(profile, params), opts.allow_beyond_envelope)
     all_layers = {n: layers(n) for n in names}
     commands = plan_commands(profile, mode, params_files)
     # Real time only (config.Scheduling); the CPUs named must exist on this computer.
@@ -255,7 +260,18 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         wildcard_keys=list(dict.fromkeys(k for n in names for k in cfg.wildcard_keys(all_layers[n]))),
         env=dict(env),
         events_s=_events_s(params.get("scenario_player", {})),
+        target_check=check.as_dict() if check is not None else None,
     )
+
+
+def _with_defaults(profile: cfg.Profile, params: dict[str, dict]) -> dict[str, dict]:
+    """Each node's values over its declared defaults (what it will run with)."""
+    from .declared import declared_by_node
+
+    out = {}
+    for node, declared in declared_by_node(profile).items():
+        out[node] = {**{p.name: p.default for p in (declared or {}).values()}, **params.get(node, {})}
+    return out
 
 
 def ensure_localhost_discovery() -> None:
@@ -573,6 +589,7 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
                 "dead_node": out.death.node_name if out.death else None,
                 "shutdown": timings,
                 "start_attempts": graph.run_info["attempts"],
+                "target_check": plan.target_check,
             },
         )
     except Exception as exc:
@@ -601,6 +618,12 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
         f"q2p-launch: profile {plan.profile}, scenario {plan.scenario}, mode {plan.mode}, "
         f"{plan.duration_s:g} s, ROS_DOMAIN_ID {plan.domain_id}, out {plan.out_dir}"
     )
+    check = plan.target_check or {}
+    if check:
+        say(f"q2p-launch: target {check['aircraft']} at {check['airspeed_mps']:g} m/s: the platform's top speed "
+            f"{float(check['top_speed_mps']):.1f} m/s, top climb there {float(check['top_climb_mps']):.1f} m/s")
+        for line in check.get("refusals", []) + check.get("warnings", []):
+            say(f"q2p-launch: warning: {line}")
     stop_signal: list[int] = []
     previous_handlers = {}
 
@@ -652,6 +675,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--startup-timeout", type=float, default=90.0, help="seconds until the loop runs")
     parser.add_argument("--no-scheduling", action="store_true",
                         help="real time: start the nodes without the profile's cpu_affinity, sched_policy, nice")
+    parser.add_argument("--allow-beyond-envelope", action="store_true",
+                        help="run a target whose trim the platform cannot fly (refused otherwise, with the speeds)")
     parser.add_argument("--list", action="store_true", help="list profiles and scenarios and exit")
     return parser
 
@@ -673,6 +698,7 @@ def main(argv: list[str] | None = None) -> int:
             plots=not args.no_plots,
             startup_timeout_s=args.startup_timeout,
             scheduling=not args.no_scheduling,
+            allow_beyond_envelope=args.allow_beyond_envelope,
         )
         return run(opts).exit_code
     except cfg.ConfigError as exc:

@@ -52,8 +52,8 @@ from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
 from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_params
+from q2p_target_model.aircraft import load_aircraft
 from q2p_target_model.target import Target, engagement_from_platform
-from q2p_target_model.x8 import X8
 
 from q2p_msgs_py import wire
 from q2p_quad_sim import dynamics
@@ -263,7 +263,8 @@ class MimicryLoop:
             # The scenario player's policy, trimmed on an X8 of its own as the node does. Built once:
             # a scenario is immutable, and a trim on an X8 that trimmed before differs in the last
             # bits (JSBSim keeps state: 5e-15 in the controls), so it is never trimmed again.
-            self._policy, _trim = scenarios.build_policy(self.params["scenario_player"], X8.load())
+            self._policy, _trim = scenarios.build_policy(
+                self.params["scenario_player"], load_aircraft(self.params["scenario_player"]["aircraft"]))
         self.reset()
 
     @classmethod

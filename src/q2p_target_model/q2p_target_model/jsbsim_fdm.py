@@ -71,16 +71,12 @@ class X8Fdm:
     def __init__(self, dt_s: float = 1.0 / 120.0, origin: GeodeticOrigin | None = None, actuator=None):
         self.dt_s = float(dt_s)
         self.frame = LocalNed(origin or GeodeticOrigin())
-        with importlib.resources.as_file(jsbsim_root()) as root:
-            self.fdm = jsbsim.FGFDMExec(str(root))
-            self.fdm.set_debug_level(0)
-            if not self.fdm.load_model("x8"):
-                raise RuntimeError(f"JSBSim could not load the X8 from {root}")
+        self.fdm = self._load_model()
         self.fdm.set_dt(self.dt_s)
         manager = self.fdm.get_property_manager()
         self._node = lambda path: manager.get_node(path, False)
-        self._cmd = [self._node(p) for p in _CMD_PROPS]
-        self._pos = [self._node(p) for p in _POS_PROPS]
+        self._cmd = [self._node(p) for p in self._cmd_props()]
+        self._pos = [self._node(p) for p in self._pos_props()]
         self._accel = [self._node(p) for p in _ACCEL_PROPS]
         get = self._node
         self._lat, self._lon, self._h = get("position/lat-geod-rad"), get("position/long-gc-rad"), get("position/h-sl-ft")
@@ -96,7 +92,22 @@ class X8Fdm:
         self._r0 = tuple(tuple(float(v) for v in row) for row in self.frame.r_ned0_from_ecef)
         for name, value in (actuator or {}).items():
             self.set_property(f"fcs/x8/{name}", value)
-        self.set_full_state(FullState(np.array([0, 0, -200.0, 18, 0, 0, 0, 0, 0, 0, 0, 0]), np.zeros(4)))
+        self.set_full_state(FullState(np.array([0, 0, -200.0, 18, 0, 0, 0, 0, 0, 0, 0, 0]), np.zeros(len(self._pos))))
+
+    # --- what a subclass (another aircraft: q2p_target_model.aircraft) changes ---------------
+    def _load_model(self):
+        with importlib.resources.as_file(jsbsim_root()) as root:
+            fdm = jsbsim.FGFDMExec(str(root))
+            fdm.set_debug_level(0)
+            if not fdm.load_model("x8"):
+                raise RuntimeError(f"JSBSim could not load the X8 from {root}")
+        return fdm
+
+    def _cmd_props(self) -> tuple[str, ...]:
+        return _CMD_PROPS
+
+    def _pos_props(self) -> tuple[str, ...]:
+        return _POS_PROPS
 
     # --- properties -------------------------------------------------------------------------
     def get_property(self, path: str) -> float:

@@ -39,7 +39,9 @@ _ENGAGE_REPUBLISH_S = 0.2  # initial odometry until the first tick (docs/lockste
 _STATUS_PERIOD_S = 0.5
 
 PARAMS = [
-    Param("source", "jsbsim", "target source: the JSBSim X8 or a recorded flight", choices=("jsbsim", "flight_log")),
+    Param("source", "jsbsim", "target source: a JSBSim aircraft (`aircraft`) or a recorded flight", choices=("jsbsim", "flight_log")),
+    Param("aircraft", "x8", "the JSBSim aircraft: x8 (ours), one of JSBSim's package aircraft (J3Cub, c172p, ...) or "
+          "an aircraft directory DIR/NAME holding NAME.xml (q2p_target_model.aircraft)"),
     Param("flight_log_path", "", "q2p CSV file, or the ALFA sequence directory"),
     Param("flight_log_format", "q2p_csv", "format of flight_log_path", choices=("q2p_csv", "alfa")),
     Param("flight_log_start_s", 0.0, "log time replayed at engagement [s]", 0.0, 1e6),
@@ -55,7 +57,7 @@ PARAMS = [
     Param("horizon_s", 1.0, "prediction horizon T [s]", 0.01, 30.0),
     Param("reference_nodes", 20, "N: the reference has N+1 states at spacing T/N", 1, 1000),
     Param("control_rate_hz", 50.0, "reference rate in real time [Hz] (lock-step: every /clock tick)", 0.1, 1000.0),
-    Param("initial_airspeed_mps", 18.0, "X8 trim airspeed at engagement [m/s]", 10.0, 40.0),
+    Param("initial_airspeed_mps", 18.0, "the aircraft's trim airspeed at engagement [m/s]", 1.0, 300.0),
     Param("initial_altitude_m", 200.0, "altitude above sea level of the spawn (atmosphere, trim) [m]", 0.0, 10000.0),
     Param("initial_heading_deg", 0.0, "spawn heading, compass (0 north, 90 east) [deg]", -360.0, 360.0),
     Param("initial_position_enu_m", [0.0, 0.0, 200.0], "spawn position in map ENU [m] (flight log: where its start goes)"),
@@ -140,7 +142,8 @@ class TargetModelNode(Q2pNode):
             self.create_timer(1.0 / p["control_rate_hz"], self._on_reference_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
         self.get_logger().info(
-            f"target_model: source {self.source.name}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
+            f"target_model: source {self.source.name}"
+            f"{' (aircraft ' + p['aircraft'] + ')' if self.source.name == 'jsbsim' else ''}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
             f"{p['rate_hz']} Hz, reference {n + 1} states over {p['horizon_s']} s"
         )
 

@@ -30,6 +30,7 @@ from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_msgs_py import contract, convert, lockstep
 
 from . import scenarios
+from .aircraft import load_aircraft
 from .x8 import X8
 
 NODE_NAME = "scenario_player"
@@ -48,7 +49,8 @@ PARAMS = [
     Param("disturbance_fraction", 0.5, "pulse size as a fraction of full nose-up elevator / left aileron", 0.0, 1.0),
     Param("horizon_s", 1.0, "length of each published command window [s]", 0.01, 30.0),
     Param("control_rate_hz", 50.0, "publishing rate in real time [Hz] (lock-step: every /clock tick)", 0.1, 1000.0),
-    Param("initial_airspeed_mps", 18.0, "trim airspeed [m/s] (as the target's)", 10.0, 40.0),
+    Param("aircraft", "x8", "the aircraft trimmed for the commands (as the target's)"),
+    Param("initial_airspeed_mps", 18.0, "trim airspeed [m/s] (as the target's)", 1.0, 300.0),
     Param("initial_altitude_m", 200.0, "trim altitude above sea level [m] (as the target's)", 0.0, 10000.0),
     Param("climbing_turn_bank_deg", 20.0, "bank of the climbing turn, positive right [deg]", -45.0, 45.0),
     Param("climbing_turn_flight_path_deg", 3.0, "flight path angle of the climbing turn [deg]", -10.0, 15.0),
@@ -82,7 +84,7 @@ class ScenarioPlayerNode(Q2pNode):
         p = declare_parameters(self, declared_params())
         self.cfg = p
         try:
-            self.policy, self.trim = build_policy(p, X8.load())
+            self.policy, self.trim = build_policy(p, load_aircraft(p["aircraft"]))
         except RuntimeError as exc:
             raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
         self.lockstep = uses_sim_time(self)

@@ -24,6 +24,7 @@ import numpy as np
 
 from q2p_msgs_py import frames
 
+from .aircraft import load_aircraft
 from .flight_log import FlightLogTrajectory, Placement
 from .geodesy import GeodeticOrigin
 from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER
@@ -80,8 +81,9 @@ class JsbsimTarget:
 
     def __init__(self, dt_s: float, airspeed_mps: float, altitude_asl_m: float,
                  command_timeout_s: float = 0.5, origin_lat_deg: float = 0.0, origin_lon_deg: float = 0.0,
-                 actuator: dict | None = None):
+                 actuator: dict | None = None, aircraft: str = "x8"):
         self.dt_s = float(dt_s)
+        self.aircraft = str(aircraft)
         self.airspeed_mps = float(airspeed_mps)
         self.altitude_asl_m = float(altitude_asl_m)
         self.command_timeout_s = float(command_timeout_s)
@@ -103,7 +105,7 @@ class JsbsimTarget:
         level: the atmosphere is that of the configured altitude wherever the map is."""
         position = np.asarray(position_ned_m, dtype=float)
         origin = GeodeticOrigin(self._lat, self._lon, self.altitude_asl_m + position[2])
-        self.x8 = X8.load(self.dt_s, origin, self._actuator)
+        self.x8 = load_aircraft(self.aircraft, self.dt_s, origin, self._actuator)
         self.trim = self.x8.trim(self.airspeed_mps if speed_mps is None else speed_mps, self.altitude_asl_m)
         self.x8.set_state_ned(self.trim.state_ned(position, yaw_rad), self.trim.controls)
         self.command = self.previous = None

@@ -20,6 +20,7 @@ import numpy as np
 
 from q2p_msgs_py import frames, wire
 
+from .aircraft import resolve_aircraft
 from .flight_log import FlightLogTrajectory, load_flight_log
 from .sources import FlightLogTarget, JsbsimTarget
 
@@ -30,9 +31,13 @@ def make_source(p: Mapping) -> JsbsimTarget | FlightLogTarget:
     """The source the parameters describe; ValueError naming the parameter when they describe none."""
     dt_s = 1.0 / p["rate_hz"]
     if p["source"] == "jsbsim":
+        try:
+            resolve_aircraft(p.get("aircraft", "x8"))
+        except ValueError as exc:
+            raise ValueError(f"parameter 'aircraft': {exc}") from exc
         return JsbsimTarget(
             dt_s, p["initial_airspeed_mps"], p["initial_altitude_m"], p["command_timeout_s"],
-            p["map_origin_lat_deg"], p["map_origin_lon_deg"],
+            p["map_origin_lat_deg"], p["map_origin_lon_deg"], aircraft=p.get("aircraft", "x8"),
         )
     if not p["flight_log_path"]:
         raise ValueError("parameter 'flight_log_path' is required with source 'flight_log'")
