@@ -34,6 +34,7 @@ setup(
         "console_scripts": [
             "q2p-launch = q2p_bringup.launch:main",
             "q2p-envelope = q2p_bringup.envelope:main",
+            "q2p-flightlog = q2p_bringup.flightlog:main",
         ],
     },
 )

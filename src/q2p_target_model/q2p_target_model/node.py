@@ -43,7 +43,8 @@ PARAMS = [
     Param("aircraft", "x8", "the JSBSim aircraft: x8 (ours), one of JSBSim's package aircraft (J3Cub, c172p, ...) or "
           "an aircraft directory DIR/NAME holding NAME.xml (q2p_target_model.aircraft)"),
     Param("flight_log_path", "", "q2p CSV file, or the ALFA sequence directory"),
-    Param("flight_log_format", "q2p_csv", "format of flight_log_path", choices=("q2p_csv", "alfa")),
+    Param("flight_log_format", "q2p_csv", "format of flight_log_path (ulog: PX4, dataflash: ArduPilot .bin; a broken one is "
+          "refused: repair it with q2p-flightlog convert --repair)", choices=("q2p_csv", "alfa", "ulog", "dataflash")),
     Param("flight_log_start_s", 0.0, "log time replayed at engagement [s]", 0.0, 1e6),
     Param("flight_log_end_s", -1.0, "last log time replayed, -1 = end of the log [s] (ALFA powered part: 116)", -1.0, 1e6),
     Param("flight_log_attitude", "data", "attitude of the replay: logged, or from the velocity", choices=("data", "velocity")),
