@@ -165,3 +165,13 @@ def test_full_throttle_climb_of_the_cub_is_its_excess_power(cub):
     assert steep.controls[2] < 1.0
     with pytest.raises(RuntimeError):
         cub.trim(CUB_MPS, ALT_M, flight_path_rad=math.asin(1.1 * climb / CUB_MPS))
+
+
+def test_the_cub_trims_a_climbing_turn_as_physics_says(cub):
+    """JSBSim's turn trim: the coordinated turn's rate g tan(bank) / V, the climb at its angle."""
+    bank, gamma = math.radians(20.0), math.radians(3.0)
+    turn = cub.trim(CUB_MPS, ALT_M, bank_rad=bank, flight_path_rad=gamma)
+    assert turn.roll_rad == pytest.approx(bank, abs=1e-3)
+    assert turn.turn_rate_radps == pytest.approx(9.81 * math.tan(bank) / CUB_MPS, rel=0.01)
+    level = cub.trim(CUB_MPS, ALT_M)
+    assert turn.controls[2] > level.controls[2]  # the climb takes throttle
