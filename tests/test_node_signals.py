@@ -29,6 +29,7 @@ pytestmark = pytest.mark.ros
 NOT_NODES = {
     "q2p-launch": "the launcher (supervisor): its SIGTERM stop is in test_launch_e2e.py",
     "q2p-envelope": "a ROS-free sweep on the in-process loop, not a node (tests/test_envelope.py)",
+    "q2p-flightlog": "a ROS-free flight-log tool, not a node (tests/test_flightlog_cli.py)",
 }
 UP_TIMEOUT_S = 60.0  # wall time for every run of one signal to come up, all started at once
 EXIT_TIMEOUT_S = 10.0

@@ -84,7 +84,11 @@ class ScenarioPlayerNode(Q2pNode):
         p = declare_parameters(self, declared_params())
         self.cfg = p
         try:
-            self.policy, self.trim = build_policy(p, load_aircraft(p["aircraft"]))
+            aircraft = load_aircraft(p["aircraft"])
+        except ValueError as exc:  # no such aircraft
+            raise ParameterError(f"parameter 'aircraft': {exc}") from exc
+        try:
+            self.policy, self.trim = build_policy(p, aircraft)
         except RuntimeError as exc:
             raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
         self.lockstep = uses_sim_time(self)
