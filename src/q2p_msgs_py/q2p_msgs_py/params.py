@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 _METADATA_KEY = "q2p_param"
 
@@ -161,11 +164,13 @@ def _scalar(kind: type, value: Any) -> Any:
             except ValueError:
                 raise _Refused(f"{value!r} is not a number") from None
     if kind is bool:
-        if isinstance(value, bool):
-            return value
+        if isinstance(value, (bool, np.bool_)):  # numpy's too
+            return bool(value)
         raise _Refused(f"{value!r} is not true or false")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise _Refused(f"{value!r} is not a number")
+    # numpy scalars (a caller's np.int64, np.float32) as the Python int or float they equal
+    value = int(value) if isinstance(value, numbers.Integral) else float(value)
     if kind is float:
         if isinstance(value, int):
             if abs(value) > _MAX_EXACT_INT:
