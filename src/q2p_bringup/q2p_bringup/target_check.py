@@ -86,14 +86,20 @@ def check_target(target: dict, mpc: dict) -> TargetCheck:
     return check
 
 
+_CHECKS: dict[str, TargetCheck] = {}
+
+
 def check_plan_target(params: dict[str, dict], allow_beyond: bool) -> TargetCheck | None:
     """The check for a run's parameters (node -> values), ConfigError when it refuses and the run
     does not allow it; None when the run has no JSBSim target or no mpc."""
     target, mpc = params.get("target_model"), params.get("mpc")
     if target is None or mpc is None or target.get("source", "jsbsim") != "jsbsim":
         return None
+    keys = ("aircraft", "initial_airspeed_mps", "initial_altitude_m", "map_origin_lat_deg", "map_origin_lon_deg", "rate_hz")
+    vehicle = ("mass_kg", "max_thrust_per_motor_n", "gravity_mps2", "linear_drag_n_per_mps", "max_tilt_rad")
+    key = repr([target.get(k) for k in keys] + [mpc.get(k) for k in vehicle])
     try:
-        check = check_target(target, mpc)
+        check = _CHECKS.get(key) or _CHECKS.setdefault(key, check_target(target, mpc))  # an env's episodes repeat it
     except (RuntimeError, ValueError) as exc:
         raise cfg.ConfigError(f"target_model: {exc} (target_model.initial_airspeed_mps, .initial_altitude_m)") from None
     if check.refusals and not allow_beyond:
