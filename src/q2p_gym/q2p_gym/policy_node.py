@@ -49,6 +49,11 @@ PARAMS = [p for p in PLAYER_PARAMS] + [
 ]
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return list(PARAMS)
+
+
 def targets_from_params(task_name: str, p: dict) -> dict:
     if task_name == "heading_altitude":
         return {"heading_rad": math.radians(p["target_heading_deg"]), "altitude_m": float(p["target_altitude_m"])}
