@@ -188,3 +188,10 @@ def test_launch_plan_puts_the_policy_node_in_the_players_slot(tmp_path):
     with pytest.raises(cfg.ConfigError, match="no such file"):
         launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "c", policy=tmp_path / "none.onnx"), env={})
     assert launch.build_parser().parse_args(["--policy", "x.onnx"]).policy == Path("x.onnx")
+    # --set is checked against the policy node's parameters (an int converted to its double).
+    targets = {"scenario_player": {"target_heading_deg": 60, "target_altitude_m": 215}}
+    plan = launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "d", policy=path, overrides=targets), env={})
+    assert plan.params["scenario_player"]["target_heading_deg"] == 60.0
+    assert isinstance(plan.params["scenario_player"]["target_heading_deg"], float)
+    with pytest.raises(cfg.ConfigError, match="target_heading_deg"):  # the scenario player has none
+        launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "e", overrides=targets), env={})
