@@ -312,6 +312,7 @@ MD_KEYS = (
     "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
+    "policy", "policy_task_return", "policy_decisions", "policy_task_terminated",
 )
 
 
