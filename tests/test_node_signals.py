@@ -191,8 +191,11 @@ def test_sigint_and_sigterm_stop_every_node_cleanly(tmp_path):
                 def finals(topic=topic, probe=probe):
                     return [v["message"] for v in probe.statuses(topic) if str(v.get("message", "")).startswith(STOPPED)]
 
-                _wait_until(finals)
-                assert finals() == [STOPPED + name], f"{run.executable} {topic}: {probe.statuses(topic)[-3:]}"
+                # One final status per node publishing the topic in this domain (the scenario
+                # player and the policy node, which takes its slot, share /q2p/scenario/status).
+                n_publishers = sum(topic in (r.status_topics or []) for r, p in runs if p is probe)
+                _wait_until(lambda n=n_publishers: len(finals()) >= n)
+                assert finals() == [STOPPED + name] * n_publishers, f"{run.executable} {topic}: {probe.statuses(topic)[-3:]}"
     finally:
         for run, _probe in runs:
             run.proc.stop()
