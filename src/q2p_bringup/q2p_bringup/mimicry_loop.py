@@ -51,7 +51,13 @@ from q2p_mpc_node.solvers import make_solver
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
-from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_params
+from q2p_quad_sim.sim import (
+    engage_offset_ned_m,
+    engage_state_from_target,
+    integrate_plan,
+    place_ground,
+    sim_from_params,
+)
 from q2p_target_model.target import Target, engagement_from_platform
 from q2p_target_model.x8 import X8
 
@@ -302,7 +308,7 @@ class MimicryLoop:
         self.target_state = wire.states_on_wire(x_target)
         self.target_odom: list[tuple[int, np.ndarray]] = [(0, self.target_state)]
         if p_sim["engage_from_target"]:
-            self.sim.reset(engage_state_from_target(self.target_state))
+            self.sim.reset(engage_state_from_target(self.target_state, engage_offset_ned_m(p_sim)))
             place_ground(self.sim, p_sim["ground_below_spawn_m"])
 
     @property

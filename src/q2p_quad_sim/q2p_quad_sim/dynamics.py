@@ -10,11 +10,15 @@ motor_2 front left CW, motor_3 rear right CW (seen from above). A CCW rotor's re
 the airframe is CW seen from above, which is +z in FRD (nose right): yaw torque = +k T for CCW
 rotors and -k T for CW ones, as in PX4's mixer.
 
-Model: thrust, gravity, linear drag on the air-relative body velocity, linear rate damping, and
-the rigid-body Newton-Euler equations in the body frame:
+Model: thrust, gravity, linear drag on the air-relative body velocity (plus, when the vehicle has
+one, a quadratic parasitic drag -c_i v_i |v_i| per body axis), linear rate damping, and the
+rigid-body Newton-Euler equations in the body frame:
     m (dv/dt + w x v) = F_thrust + F_gravity + F_drag
     I dw/dt + w x (I w) = tau_thrust + tau_yaw - k_ang w
     d(pos)/dt = R(euler) v,  d(euler)/dt = E(euler) w   (singular at pitch = +-90 deg)
+An optional additive disturbance (what an estimator says the model misses, q2p_mpc_node.disturbance)
+enters as DISTURBANCE_SIZE accelerations: a world NED acceleration [m/s^2] (rotated into the body)
+and a body FRD angular acceleration [rad/s^2].
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ from .params import QuadParams
 
 STATE_SIZE = frames.STATE_SIZE
 CONTROL_SIZE = 4
+# The additive disturbance: (a_n, a_e, a_d) [m/s^2] world NED, (alpha_p, alpha_q, alpha_r) [rad/s^2] body FRD.
+DISTURBANCE_SIZE = 6
 # Kinematic (position, Euler) and dynamic (velocity, rate) index groups of the 12-state.
 KINEMATIC_INDICES = (frames.NORTH, frames.EAST, frames.DOWN, frames.ROLL, frames.PITCH, frames.YAW)
 DYNAMIC_INDICES = (frames.VEL_U, frames.VEL_V, frames.VEL_W, frames.RATE_P, frames.RATE_Q, frames.RATE_R)
@@ -54,14 +60,14 @@ def _stack_casadi(*items):
 # A backend is what the equations need from a math library: scalar sin/cos/tan and a way to stack
 # scalars into a column. MATH is the fast one for one state at a time (python floats), NUMPY also
 # evaluates a batch (each entry of x an array), CASADI builds a symbolic expression.
-MATH_BACKEND = SimpleNamespace(sin=math.sin, cos=math.cos, tan=math.tan, stack=_stack_numpy)
-NUMPY_BACKEND = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, stack=lambda *a: np.stack(a))
+MATH_BACKEND = SimpleNamespace(sin=math.sin, cos=math.cos, tan=math.tan, fabs=abs, stack=_stack_numpy)
+NUMPY_BACKEND = SimpleNamespace(sin=np.sin, cos=np.cos, tan=np.tan, fabs=np.abs, stack=lambda *a: np.stack(a))
 
 
 def _casadi_backend():
     import casadi
 
-    return SimpleNamespace(sin=casadi.sin, cos=casadi.cos, tan=casadi.tan, stack=_stack_casadi)
+    return SimpleNamespace(sin=casadi.sin, cos=casadi.cos, tan=casadi.tan, fabs=casadi.fabs, stack=_stack_casadi)
 
 
 def motor_layout(params: QuadParams) -> tuple[np.ndarray, np.ndarray]:
@@ -107,12 +113,14 @@ def body_wrench(u, params: QuadParams):
     return total_n, roll_nm, pitch_nm, yaw_nm
 
 
-def state_derivative(x, u, params: QuadParams, backend=MATH_BACKEND, wind_ned=None):
+def state_derivative(x, u, params: QuadParams, backend=MATH_BACKEND, wind_ned=None, disturbance=None):
     """THE equations: dx/dt of the 12-state x under thrust fractions u (see the module doc).
 
     x and u are anything indexable by int whose entries the backend's functions accept (a list
     of floats, a numpy array, a CasADi SX/MX column). wind_ned is the (north, east, down) air
-    velocity [m/s], indexable like x (floats or symbols); None means still air. Returns backend.stack(...) of the 12 derivatives.
+    velocity [m/s], indexable like x (floats or symbols); None means still air. disturbance
+    (DISTURBANCE_SIZE, indexable like x) is added to the accelerations; None means none. Returns
+    backend.stack(...) of the 12 derivatives.
     """
     sin, cos, tan = backend.sin, backend.cos, backend.tan
     _n, _e, _d, vx, vy, vz, roll, pitch, yaw, p, q, r = (x[i] for i in range(STATE_SIZE))
@@ -145,6 +153,18 @@ def state_derivative(x, u, params: QuadParams, backend=MATH_BACKEND, wind_ned=No
     fx = r20 * g - kx * ax_rel / m
     fy = r21 * g - ky * ay_rel / m
     fz = r22 * g + (-thrust_n - kz * az_rel) / m
+    cx, cy_, cz = params.quadratic_drag_n_per_mps2
+    if cx or cy_ or cz:  # a python-level test: the default model's expression is unchanged
+        fabs = backend.fabs
+        fx = fx - cx * ax_rel * fabs(ax_rel) / m
+        fy = fy - cy_ * ay_rel * fabs(ay_rel) / m
+        fz = fz - cz * az_rel * fabs(az_rel) / m
+    if disturbance is not None:
+        # A world acceleration in the body: R^T a.
+        an, ae, ad = disturbance[0], disturbance[1], disturbance[2]
+        fx = fx + r00 * an + r10 * ae + r20 * ad
+        fy = fy + r01 * an + r11 * ae + r21 * ad
+        fz = fz + r02 * an + r12 * ae + r22 * ad
     # dv/dt = F/m - w x v
     du = fx - (q * vz - r * vy)
     dv = fy - (r * vx - p * vz)
@@ -154,6 +174,8 @@ def state_derivative(x, u, params: QuadParams, backend=MATH_BACKEND, wind_ned=No
     dp = (roll_nm - kp * p - (q * izz * r - r * iyy * q)) / ixx
     dq = (pitch_nm - kq * q - (r * ixx * p - p * izz * r)) / iyy
     dr = (yaw_nm - kr * r - (p * iyy * q - q * ixx * p)) / izz
+    if disturbance is not None:
+        dp, dq, dr = dp + disturbance[3], dq + disturbance[4], dr + disturbance[5]
 
     dn = r00 * vx + r01 * vy + r02 * vz
     de = r10 * vx + r11 * vy + r12 * vz
@@ -167,30 +189,36 @@ def state_derivative(x, u, params: QuadParams, backend=MATH_BACKEND, wind_ned=No
     return backend.stack(dn, de, dd, du, dv, dw, droll, dpitch, dyaw, dp, dq, dr)
 
 
-def numeric_dynamics(x, u, params: QuadParams, wind_ned=None) -> np.ndarray:
+def numeric_dynamics(x, u, params: QuadParams, wind_ned=None, disturbance=None) -> np.ndarray:
     """dx/dt (12,) of one state: the same equations on python floats (fastest for one state)."""
     x_list = np.asarray(x, dtype=float).tolist()
     u_list = np.asarray(u, dtype=float).tolist()
     wind_list = None if wind_ned is None else np.asarray(wind_ned, dtype=float).tolist()
-    return state_derivative(x_list, u_list, params, MATH_BACKEND, wind_list)
+    d_list = None if disturbance is None else np.asarray(disturbance, dtype=float).tolist()
+    return state_derivative(x_list, u_list, params, MATH_BACKEND, wind_list, d_list)
 
 
-def casadi_dynamics(params: QuadParams, with_wind: bool = False):
+def casadi_dynamics(params: QuadParams, with_wind: bool = False, with_disturbance: bool = False):
     """casadi.Function("quad_dynamics", [x (12), u (4)], [xdot (12)]), SX inside.
 
-    with_wind=True adds a third input wind_ned (3) for an MPC that estimates wind.
+    with_wind=True adds an input wind_ned (3) for an MPC that estimates wind; with_disturbance=True
+    an input disturbance (DISTURBANCE_SIZE) after it.
     """
     import casadi
 
     x = casadi.SX.sym("x", STATE_SIZE)
     u = casadi.SX.sym("u", CONTROL_SIZE)
     wind_ned = casadi.SX.sym("wind_ned", 3) if with_wind else None
-    xdot = state_derivative(x, u, params, _casadi_backend(), wind_ned)
-    if wind_ned is None:
-        return casadi.Function("quad_dynamics", [x, u], [xdot], ["x", "u"], ["xdot"])
-    return casadi.Function(
-        "quad_dynamics", [x, u, wind_ned], [xdot], ["x", "u", "wind_ned"], ["xdot"]
-    )
+    disturbance = casadi.SX.sym("disturbance", DISTURBANCE_SIZE) if with_disturbance else None
+    xdot = state_derivative(x, u, params, _casadi_backend(), wind_ned, disturbance)
+    inputs, names = [x, u], ["x", "u"]
+    if wind_ned is not None:
+        inputs.append(wind_ned)
+        names.append("wind_ned")
+    if disturbance is not None:
+        inputs.append(disturbance)
+        names.append("disturbance")
+    return casadi.Function("quad_dynamics", inputs, [xdot], names, ["xdot"])
 
 
 def casadi_step(params: QuadParams, dt_s: float, integrator: str = "rk4", substeps: int = 1):

@@ -26,7 +26,15 @@ from q2p_msgs_py import contract, convert, frames
 from . import dynamics, timing
 from .params import QuadParams, vehicle_params
 from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
-from .sim import DEFAULT_MOTOR_LAG_S, engage_state_from_target, integrate_plan, place_ground, sim_from_params
+from .sim import (
+    DEFAULT_MOTOR_LAG_S,
+    MOTOR_MODELS,
+    engage_offset_ned_m,
+    engage_state_from_target,
+    integrate_plan,
+    place_ground,
+    sim_from_params,
+)
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
@@ -43,6 +51,17 @@ SIM_PARAMS = [
     Param("substeps", 1, "integrator substeps per sim_dt_s step", 1, 100),
     Param("motor_lag", False, "first-order motor lag y = (1-a) y + a u, a = dt/(dt+T_lag) (not in the MPC model)"),
     Param("motor_lag_s", DEFAULT_MOTOR_LAG_S, "T_lag of the motor lag [s]", 1e-4, 5.0),
+    Param("motor_lag_model", "thrust", "what the motor lag filters: the thrust fraction (the paper's) or the "
+          "rotor speed (thrust ~ speed^2)", choices=MOTOR_MODELS),
+    # The plant against the MPC's model (the vehicle block is what the MPC believes): off at 1 / 0.
+    Param("plant_mass_scale", 1.0, "simulated mass / the vehicle's mass_kg", 0.1, 10.0),
+    Param("plant_inertia_scale", 1.0, "simulated inertia / the vehicle's inertia_kg_m2", 0.1, 10.0),
+    Param("plant_drag_scale", 1.0, "simulated linear drag / the vehicle's linear_drag_n_per_mps", 0.0, 10.0),
+    Param("thrust_loss_fraction", 0.0, "share of every motor's max_thrust_per_motor_n the plant lacks (battery)",
+          0.0, 0.9),
+    Param("gust_std_mps", 0.0, "Dryden-form gusts on the wind, std per NED axis (0: none) [m/s]", 0.0, 30.0),
+    Param("gust_length_m", 200.0, "the gusts' turbulence length scale L (tau = L / airspeed) [m]", 1.0, 5000.0),
+    Param("gust_seed", 0, "seed of the gusts", 0, 2**31 - 1),
     Param("noise_position_std_m", 0.0, "std of the noise on the published position [m]", 0.0, 100.0),
     Param("noise_velocity_std_mps", 0.0, "std of the noise on the published body velocity [m/s]", 0.0, 100.0),
     Param("noise_attitude_std_rad", 0.0, "std of the noise on the published Euler angles [rad]", 0.0, 3.0),
@@ -57,6 +76,7 @@ SIM_PARAMS = [
         False,
         "spawn at the target's first /q2p/target/odom: same position, heading, world velocity, level",
     ),
+    Param("engage_offset_enu_m", [0.0, 0.0, 0.0], "engage_from_target: spawn this far off the target, map ENU [m]"),
     Param(
         "ground_below_spawn_m",
         150.0,
@@ -185,7 +205,7 @@ class QuadSimNode(Q2pNode):
             self.rejections.reject("target odometry", exc)
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
-        self.sim.reset(engage_state_from_target(x_target))
+        self.sim.reset(engage_state_from_target(x_target, engage_offset_ned_m(self.cfg)))
         place_ground(self.sim, self.cfg["ground_below_spawn_m"])
         self._carried_stamp_ns = stamp_ns
         first = not self._engaged

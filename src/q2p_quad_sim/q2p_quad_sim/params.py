@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from q2p_msgs_py.frames import G_MPS2
 from q2p_msgs_py.params import Param, dataclass_param_names, dataclass_params, param_field
 
-_VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps")
+_VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps", "quadratic_drag_n_per_mps2")
 _DEFAULT_MASS_KG = 2.0
 _DEFAULT_GRAVITY_MPS2 = G_MPS2  # the vehicle's own value, standard by default
 _DEFAULT_THRUST_TO_WEIGHT = 2.0
@@ -57,6 +57,11 @@ class QuadParams:
         (0.01, 0.01, 0.01), "rate damping, body p q r [N m/(rad/s)]"
     )
     gravity_mps2: float = param_field(_DEFAULT_GRAVITY_MPS2, "gravity [m/s^2]", 0.1, 100.0)
+    # Parasitic drag -c_i v_i |v_i| on the air-relative body velocity; 0 (the default): none, the
+    # model is the linear drag alone. Set in quad_sim's own section it is a plant the MPC does not know.
+    quadratic_drag_n_per_mps2: tuple[float, float, float] = param_field(
+        (0.0, 0.0, 0.0), "quadratic (parasitic) drag, body FRD x y z [N/(m/s)^2]"
+    )
 
     def __post_init__(self):
         # Normalise vectors to float tuples (YAML and ROS give lists) and check ranges once here.
@@ -77,7 +82,7 @@ class QuadParams:
             raise ValueError(f"yaw_moment_per_thrust_m must be >= 0, got {self.yaw_moment_per_thrust_m}")
         if not all(math.isfinite(v) and v > 0.0 for v in self.inertia_kg_m2):
             raise ValueError(f"inertia_kg_m2 entries must be > 0, got {self.inertia_kg_m2}")
-        for name in ("linear_drag_n_per_mps", "angular_drag_nm_per_radps"):
+        for name in ("linear_drag_n_per_mps", "angular_drag_nm_per_radps", "quadratic_drag_n_per_mps2"):
             if not all(math.isfinite(v) and v >= 0.0 for v in getattr(self, name)):
                 raise ValueError(f"{name} entries must be >= 0, got {getattr(self, name)}")
 

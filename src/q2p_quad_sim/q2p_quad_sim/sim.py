@@ -4,6 +4,12 @@ What the simulator has and the MPC's model does not (the paper, "Experiments"): 
 lag, seeded sensor noise on what is published, and a constant wind. The equations themselves are
 dynamics.state_derivative, the same ones the MPC optimises.
 
+To fly the MPC against a quad it does not know (issue 14), each off by default: the lag on the
+rotor speed instead of the thrust (MOTOR_MODELS: thrust ~ speed^2, so the lag is slower on the way
+down than up), seeded Dryden-form gusts on top of the mean wind (gusts.py), and a plant whose
+constants differ from the vehicle's (plant_params: mass, inertia, drag, thrust loss; quadratic drag
+is a vehicle constant, set in quad_sim's own section to be unknown to the MPC).
+
 Ground: with `ground_altitude_m` set (map frame, up; None = no ground), a step that takes the quad
 below it is a crash: the state is frozen where it went through (the simulator stops
 integrating), `crashed` is set with the time, and every later step returns that state. A lost
@@ -12,6 +18,7 @@ platform then ends as a crash verdict instead of a fall of hundreds of metres.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -20,9 +27,40 @@ import numpy as np
 from q2p_msgs_py import frames
 
 from . import dynamics
+from .gusts import DrydenGusts
 from .params import QuadParams
 
 DEFAULT_MOTOR_LAG_S = 1.0 / 30.0  # the paper's T_lag
+# What the motor lag filters: "thrust" (the paper's: the thrust fraction) or "rotor_speed" (the
+# rotor speed fraction sqrt(u), the thrust its square: what a real ESC and propeller do).
+MOTOR_MODELS = ("thrust", "rotor_speed")
+
+
+def plant_params(
+    vehicle: QuadParams,
+    mass_scale: float = 1.0,
+    inertia_scale: float = 1.0,
+    drag_scale: float = 1.0,
+    thrust_loss_fraction: float = 0.0,
+) -> QuadParams:
+    """The simulated quad's constants: the vehicle's (what the MPC believes) with its mass, inertia
+    and linear drag scaled and its motors' thrust reduced by thrust_loss_fraction (a sagging
+    battery). All at their defaults, the vehicle itself (the same object: bit-identical runs)."""
+    for name, value, low, high in (
+        ("plant_mass_scale", mass_scale, 0.1, 10.0), ("plant_inertia_scale", inertia_scale, 0.1, 10.0),
+        ("plant_drag_scale", drag_scale, 0.0, 10.0), ("thrust_loss_fraction", thrust_loss_fraction, 0.0, 0.9),
+    ):
+        if not (np.isfinite(value) and low <= value <= high):
+            raise ValueError(f"{name} must be in [{low}, {high}], got {value}")
+    if (mass_scale, inertia_scale, drag_scale, thrust_loss_fraction) == (1.0, 1.0, 1.0, 0.0):
+        return vehicle
+    return dataclasses.replace(
+        vehicle,
+        mass_kg=vehicle.mass_kg * mass_scale,
+        inertia_kg_m2=tuple(i * inertia_scale for i in vehicle.inertia_kg_m2),
+        linear_drag_n_per_mps=tuple(k * drag_scale for k in vehicle.linear_drag_n_per_mps),
+        max_thrust_per_motor_n=vehicle.max_thrust_per_motor_n * (1.0 - thrust_loss_fraction),
+    )
 
 
 def lag_coefficient(dt_s: float, lag_s: float) -> float:
@@ -72,6 +110,8 @@ class QuadSim:
         seed: int = 0,
         x0_ned: Sequence[float] | None = None,
         ground_altitude_m: float | None = None,
+        motor_model: str = "thrust",
+        gusts: DrydenGusts | None = None,
     ):
         if integrator not in dynamics.INTEGRATORS:
             raise ValueError(f"integrator {integrator!r} is not one of {sorted(dynamics.INTEGRATORS)}")
@@ -85,6 +125,11 @@ class QuadSim:
         self.substeps = int(substeps)
         self.motor_lag = bool(motor_lag)
         self.motor_lag_s = float(motor_lag_s)
+        if motor_model not in MOTOR_MODELS:
+            raise ValueError(f"motor_model {motor_model!r} is not one of {MOTOR_MODELS}")
+        self.motor_model = motor_model
+        self._rotor_lag = self.motor_lag and motor_model == "rotor_speed"
+        self.gusts = gusts if gusts is not None and gusts.std_mps > 0.0 else None
         wind = np.asarray(wind_ned_mps, dtype=float)
         if wind.shape != (3,) or not np.all(np.isfinite(wind)):
             raise ValueError(f"wind_ned_mps must be 3 finite values, got {wind_ned_mps}")
@@ -108,6 +153,10 @@ class QuadSim:
             if motor_output is None
             else np.array(motor_output, dtype=float)
         )
+        self._rotor_speed = np.sqrt(np.clip(self._y, 0.0, None))  # the rotor-speed lag's state
+        if self.gusts is not None:
+            self.gusts.reset()
+        self._wind_now = self.wind_ned_mps
         self.time_s = 0.0
         self.crashed = False
         self.crash_time_s: float | None = None
@@ -136,8 +185,18 @@ class QuadSim:
         """What the motors produce now: the lagged command (= the last command with the lag off)."""
         return self._y.copy()
 
+    @property
+    def wind_now_ned_mps(self) -> np.ndarray:
+        """The air velocity the last substep flew in: mean wind plus gust (zeros in still air)."""
+        return np.zeros(3) if self._wind_now is None else np.array(self._wind_now)
+
     def _f(self, x, u):
-        return dynamics.numeric_dynamics(x, u, self.params, self.wind_ned_mps)
+        return dynamics.numeric_dynamics(x, u, self.params, self._wind_now)
+
+    def _advance_gust(self, x, h_s: float) -> None:
+        mean = np.zeros(3) if self.wind_ned_mps is None else self.wind_ned_mps
+        airspeed = float(np.linalg.norm(frames.velocity_world_from_state_ned(x) - mean))
+        self._wind_now = mean + self.gusts.step(h_s, airspeed)
 
     def step(self, u: Sequence[float], dt_s: float) -> np.ndarray:
         """Advances by dt_s holding command u (4 thrust fractions, clipped to [0, 1]); returns the state.
@@ -150,7 +209,13 @@ class QuadSim:
         a = lag_coefficient(h, self.motor_lag_s) if self.motor_lag else 1.0
         x = self._x
         for i in range(self.substeps):
-            self._y = (1.0 - a) * self._y + a * u
+            if self._rotor_lag:
+                self._rotor_speed = (1.0 - a) * self._rotor_speed + a * np.sqrt(u)
+                self._y = self._rotor_speed * self._rotor_speed
+            else:
+                self._y = (1.0 - a) * self._y + a * u
+            if self.gusts is not None:
+                self._advance_gust(x, h)
             x = self._step_fn(self._f, x, self._y, h)
             if self.below_ground(x):
                 self.crashed = True
@@ -219,8 +284,14 @@ def sim_from_params(params: QuadParams, p: Mapping) -> QuadSim:
     noise = OdomNoise(
         p["noise_position_std_m"], p["noise_velocity_std_mps"], p["noise_attitude_std_rad"], p["noise_rate_std_radps"]
     )
+    plant = plant_params(
+        params, p.get("plant_mass_scale", 1.0), p.get("plant_inertia_scale", 1.0),
+        p.get("plant_drag_scale", 1.0), p.get("thrust_loss_fraction", 0.0),
+    )
+    gust_std = float(p.get("gust_std_mps", 0.0))
+    gusts = DrydenGusts(gust_std, p.get("gust_length_m", 200.0), p.get("gust_seed", 0)) if gust_std > 0.0 else None
     return QuadSim(
-        params,
+        plant,
         integrator=p["integrator"],
         substeps=p["substeps"],
         motor_lag=p["motor_lag"],
@@ -229,6 +300,8 @@ def sim_from_params(params: QuadParams, p: Mapping) -> QuadSim:
         noise=noise,
         seed=p["noise_seed"],
         x0_ned=initial_state_from_params(p),
+        motor_model=p.get("motor_lag_model", "thrust"),
+        gusts=gusts,
     )
 
 
@@ -239,7 +312,16 @@ def place_ground(sim: QuadSim, ground_below_spawn_m: float) -> None:
     sim.ground_altitude_m = -float(sim.state[frames.DOWN]) - below if below > 0.0 else None
 
 
-def engage_state_from_target(x_target_ned) -> np.ndarray:
-    """engage_from_target: the platform at the target's position, heading and world velocity, level."""
+def engage_state_from_target(x_target_ned, offset_ned_m=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """engage_from_target: the platform at the target's position (plus offset_ned_m), heading and
+    world velocity, level."""
     x = np.asarray(x_target_ned, dtype=float)
-    return level_state_from_world_velocity(x[frames.POS], x[frames.YAW], frames.velocity_world_from_state_ned(x))
+    position = x[frames.POS] + np.asarray(offset_ned_m, dtype=float)
+    return level_state_from_world_velocity(position, x[frames.YAW], frames.velocity_world_from_state_ned(x))
+
+
+def engage_offset_ned_m(p: Mapping) -> np.ndarray:
+    """The quad_sim node's engage_offset_enu_m in NED (the offset start: 0 = on the target)."""
+    if "engage_offset_enu_m" not in p:
+        return np.zeros(3)
+    return frames.enu_to_ned_position(vector3(p, "engage_offset_enu_m"))
