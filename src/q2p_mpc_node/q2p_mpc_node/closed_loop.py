@@ -42,7 +42,7 @@ def solve_at(controller: SafeController, inputs, t_ns: int):
     (without it, the next solve prepares first: the same numbers, a longer latency)."""
     cfg = controller.ocp.config
     reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
-    return controller.step(inputs.state_ned, reference)
+    return controller.step(inputs.state_ned, reference, t_ns * 1e-9)
 
 
 @dataclass
@@ -122,7 +122,7 @@ def run_closed_loop(
     for k in range(steps):
         horizon = reference.horizon(times[k], ocp.N, dt_s)
         cpu_start = time.thread_time()
-        solution = controller.step(states[-1], horizon)
+        solution = controller.step(states[-1], horizon, times[k])
         cpu_feedback = time.thread_time()
         u = solution.u_plan[0]  # the command is out; the preparation of the next step follows
         controller.prepare()

@@ -77,6 +77,30 @@ class MpcConfig:
     slsqp_max_iter: int = param_field(100, "SLSQP iteration cap", 1, 10000)
     slsqp_ftol: float = param_field(1e-6, "SLSQP tolerance", 1e-14, 1.0)
     slsqp_backend: str = param_field("numpy_fd", "numpy_fd (as the paper) or casadi_exact", choices=SLSQP_BACKENDS)
+    # Offset-free tracking (issue 14): a Kalman filter estimates the force and moment the model
+    # misses from the measured motion against the model's prediction (disturbance.py), and the OCP
+    # predicts with the estimate (a parameter of the problem). Off: the problem is the paper's.
+    estimate_disturbance: bool = param_field(
+        False, "estimate a force and moment disturbance and predict with it (offset-free tracking)"
+    )
+    disturbance_force_rw_mps2: float = param_field(
+        0.3, "estimator: random walk of the force disturbance, per sqrt(s) [m/s^2/sqrt(s)]", 1e-6, 1e3
+    )
+    disturbance_moment_rw_radps2: float = param_field(
+        1.0, "estimator: random walk of the moment disturbance, per sqrt(s) [rad/s^2/sqrt(s)]", 1e-6, 1e4
+    )
+    disturbance_velocity_std_mps: float = param_field(
+        0.01, "estimator: error of a one-step velocity prediction (odometry noise, model) [m/s]", 1e-6, 10.0
+    )
+    disturbance_rate_std_radps: float = param_field(
+        0.01, "estimator: error of a one-step body-rate prediction [rad/s]", 1e-6, 10.0
+    )
+    disturbance_max_mps2: float = param_field(
+        5.0, "estimator: bound on each force disturbance component [m/s^2]", 0.0, 100.0
+    )
+    disturbance_max_radps2: float = param_field(
+        20.0, "estimator: bound on each moment disturbance component [rad/s^2]", 0.0, 1000.0
+    )
     codegen: bool = param_field(True, "compile the problem with the system C compiler (cached); false: interpreted")
     cache_dir: str = param_field("", "cache of compiled problems ('' = $Q2P_CACHE_DIR or ~/.cache/q2p)")
 

@@ -3,6 +3,10 @@
 Order of fallbacks (docs/architecture.md, "Bad input and faults"): the solver's plan; if the solve failed,
 raised, or returned something non-finite, the last good plan shifted by the control steps elapsed
 since it was computed (while it still has points left); then hover thrust.
+
+With estimate_disturbance the controller also owns the disturbance estimator (disturbance.py): each
+step updates it with the measured state, hands the estimate to the solver, and tells it the plan
+that went out (whichever produced it).
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from collections import Counter
 
 import numpy as np
 
+from .disturbance import DisturbanceEstimator
 from .ocp import U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
@@ -29,11 +34,20 @@ class SafeController:
         self.last_error = ""
         self._good: MpcSolution | None = None
         self._steps_since_good = 0
+        self.estimator = DisturbanceEstimator.from_ocp(self.ocp) if self.ocp.nd else None
 
     def reset(self) -> None:
         self.solver.reset()
         self._good = None
         self._steps_since_good = 0
+        if self.estimator is not None:
+            self.estimator.reset()
+            self.solver.set_disturbance(None)
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """The estimate the last solve predicted with (empty without the estimator)."""
+        return self.solver.disturbance.copy()
 
     def prepare(self) -> None:
         """The solver's preparation of the next step (after this step's command is out). A solver
@@ -44,12 +58,23 @@ class SafeController:
             self.last_error = f"{type(exc).__name__} in the preparation: {exc}"
             self.solver.reset()
 
-    def step(self, x0_ned, reference_ned) -> MpcSolution:
-        """One control step: a plan whose u_plan is finite and bounded, whatever happens."""
+    def step(self, x0_ned, reference_ned, t_s: float | None = None) -> MpcSolution:
+        """One control step: a plan whose u_plan is finite and bounded, whatever happens. t_s: the
+        time of x0 (for the estimator; None: one shooting interval after the last step)."""
+        solution = self._step(x0_ned, reference_ned, t_s)
+        if self.estimator is not None:
+            self.estimator.commanded(self._t_s, solution.u_plan)
+        return solution
+
+    def _step(self, x0_ned, reference_ned, t_s: float | None) -> MpcSolution:
         start = time.perf_counter()
         solution = None
         x0 = np.asarray(x0_ned, dtype=float)
         reference = np.asarray(reference_ned, dtype=float)
+        if self.estimator is not None:
+            last = self.estimator.last_time_s
+            self._t_s = float(t_s) if t_s is not None else (0.0 if last is None else last + self.ocp.dt_s)
+            self.solver.set_disturbance(self.estimator.update(self._t_s, x0))
         if np.all(np.isfinite(x0)) and np.all(np.isfinite(reference)):
             try:
                 solution = self.solver.solve(x0, reference)

@@ -54,13 +54,13 @@ class IpoptSolver(Solver):
         ocp = self.ocp
         start = time.perf_counter()
         x0 = np.asarray(x0_ned, dtype=float).ravel()
-        p = ocp.parameters(x0, reference_ned)
+        p = ocp.parameters(x0, reference_ned, self.disturbance)
         lbw, ubw = ocp.bounds(x0)
         if self._w is None:
-            solver, w0 = self._cold, ocp.cold_guess(x0)
+            solver, w0 = self._cold, ocp.cold_guess(x0, self.disturbance)
             lam_g, lam_x = np.zeros(ocp.ng), np.zeros(ocp.nw)
         else:
-            solver, w0 = self._warm, ocp.shift(self._w)
+            solver, w0 = self._warm, ocp.shift(self._w, self.disturbance)
             lam_g = ocp.shift_stagewise(self._lam_g, ocp.nx)
             lam_x = ocp.shift_stagewise(
                 np.concatenate([self._lam_x, np.zeros(ocp.nu)]), ocp.nx + ocp.nu

@@ -3,7 +3,9 @@
 Multiple shooting over N intervals of dt = T/N with RK4 on the platform dynamics of q2p_quad_sim
 (NED/FRD 12-state, u = 4 motor thrust fractions). Decision vector w interleaves the stages the way
 a structure-exploiting QP solver (HPIPM) expects: w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N].
-Parameter vector p = [x0 (12), reference x_ref_0..x_ref_N ((N+1)*12, row-major)].
+Parameter vector p = [x0 (12), reference x_ref_0..x_ref_N ((N+1)*12, row-major), d (nd)], d the
+estimated disturbance the model predicts with (q2p_mpc_node.disturbance; nd = 6 with
+estimate_disturbance, else 0: the block is empty and the problem the paper's), held over the horizon.
 
 The cost is a sum of squares ||r(w, p)||^2 (so Gauss-Newton is exact up to curvature of r):
   - state:  sqrt(w_x) * (x_k - x_ref_k), k = 1..N (x_0 is fixed), angle errors wrapped;
@@ -27,7 +29,7 @@ ROLL, PITCH = frames.ROLL, frames.PITCH
 U_MIN, U_MAX = 0.0, 1.0
 
 
-def _load_platform(params, dynamics):
+def _load_platform(params, dynamics, with_disturbance: bool):
     """The platform model: casadi_dynamics from q2p_quad_sim unless one is injected (tests of the
     solver plumbing), and the generic RK4 step."""
     from q2p_quad_sim.dynamics import rk4_step
@@ -35,7 +37,7 @@ def _load_platform(params, dynamics):
     if dynamics is None:
         from q2p_quad_sim.dynamics import casadi_dynamics
 
-        dynamics = casadi_dynamics(params)
+        dynamics = casadi_dynamics(params, with_disturbance=with_disturbance)
     return dynamics, rk4_step
 
 
@@ -55,33 +57,40 @@ class Ocp:
         self.params = params
         self.nx, self.nu, self.N = STATE_SIZE, CONTROL_SIZE, int(config.nodes)
         self.dt_s = config.dt_s
-        self.dynamics, rk4_step = _load_platform(params, dynamics)
+        from q2p_quad_sim.dynamics import DISTURBANCE_SIZE
+
+        self.nd = DISTURBANCE_SIZE if config.estimate_disturbance else 0
+        self.dynamics, rk4_step = _load_platform(params, dynamics, self.nd > 0)
         self.u_hover = float(params.hover_fraction)
         self.u_ref = self.u_hover if config.thrust_cost == "hover" else 0.0
 
         nx, nu, N = self.nx, self.nu, self.N
         stride = nx + nu
         self.nw = (N + 1) * nx + N * nu
-        self.np = nx + (N + 1) * nx
+        self.np = nx + (N + 1) * nx + self.nd
         self.ng = N * nx
         self.x_index = np.array([[k * stride + i for i in range(nx)] for k in range(N + 1)])
         self.u_index = np.array([[k * stride + nx + i for i in range(nu)] for k in range(N)])
 
-        # One shooting interval: rk4_substeps RK4 steps under a zero-order-hold control.
-        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
+        # One shooting interval: rk4_substeps RK4 steps under a zero-order-hold control (and the
+        # disturbance held: d is empty without the estimator).
+        x, u, d = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("d", self.nd)
         h = self.dt_s / config.rk4_substeps
+        f = self.dynamics if self.nd == 0 else (lambda x_, u_: self.dynamics(x_, u_, d))
         x_next = x
         for _ in range(config.rk4_substeps):
-            x_next = rk4_step(self.dynamics, x_next, u, h)
-        self.interval = ca.Function("rk4_interval", [x, u], [x_next], ["x", "u"], ["x_next"])
+            x_next = rk4_step(f, x_next, u, h)
+        self.interval = ca.Function("rk4_interval", [x, u, d], [x_next], ["x", "u", "d"], ["x_next"])
 
         w, p = ca.SX.sym("w", self.nw), ca.SX.sym("p", self.np)
         xs = [w[self.x_index[k]] for k in range(N + 1)]
         us = [w[self.u_index[k]] for k in range(N)]
         x0 = p[:nx]
         refs = [p[nx + k * nx : nx + (k + 1) * nx] for k in range(N + 1)]
+        # The disturbance block, the last of p (an SX slice of p is itself a valid function input).
+        self.d_sym = p[self.np - self.nd :]
         residual = self._residual(xs, us, refs)
-        gaps = ca.vertcat(*[self.interval(xs[k], us[k]) - xs[k + 1] for k in range(N)])
+        gaps = ca.vertcat(*[self.interval(xs[k], us[k], self.d_sym) - xs[k + 1] for k in range(N)])
         self.w_sym, self.p_sym = w, p
         self.residual_sym, self.gaps_sym = residual, gaps
         # The residual in two parts, for a real-time iteration split into preparation and feedback:
@@ -99,9 +108,11 @@ class Ocp:
         us_ss = [u_flat[k * nu : (k + 1) * nu] for k in range(N)]
         xs_ss = [x0]
         for k in range(N):
-            xs_ss.append(self.interval(xs_ss[-1], us_ss[k]))
+            xs_ss.append(self.interval(xs_ss[-1], us_ss[k], self.d_sym))
         cost_ss = ca.sumsqr(self._residual(xs_ss, us_ss, refs))
-        self.rollout = ca.Function("rollout", [x0, u_flat], [ca.horzcat(*xs_ss).T], ["x0", "u"], ["x"])
+        self.rollout = ca.Function(
+            "rollout", [x0, u_flat, self.d_sym], [ca.horzcat(*xs_ss).T], ["x0", "u", "d"], ["x"]
+        )
         self.single_shooting_cost = ca.Function(
             "ss_cost", [u_flat, p], [cost_ss, ca.gradient(cost_ss, u_flat)], ["u", "p"], ["cost", "grad"]
         )
@@ -145,12 +156,22 @@ class Ocp:
         return ca.vertcat(*parts)
 
     # --- numeric helpers ------------------------------------------------------------------------
-    def parameters(self, x0_ned: np.ndarray, reference_ned: np.ndarray) -> np.ndarray:
+    def disturbance(self, disturbance=None) -> np.ndarray:
+        """The (nd,) disturbance block of p: the given estimate, zeros when there is none."""
+        if self.nd == 0 or disturbance is None:
+            return np.zeros(self.nd)
+        d = np.asarray(disturbance, dtype=float).reshape(self.nd)
+        if not np.all(np.isfinite(d)):
+            raise ValueError("the disturbance estimate is not finite")
+        return d
+
+    def parameters(self, x0_ned: np.ndarray, reference_ned: np.ndarray, disturbance=None) -> np.ndarray:
+        """p (the one place it is laid out): [x0, reference rows, disturbance]."""
         x0 = np.asarray(x0_ned, dtype=float).reshape(self.nx)
         ref = np.asarray(reference_ned, dtype=float)
         if ref.shape != (self.N + 1, self.nx):
             raise ValueError(f"reference must be ({self.N + 1}, {self.nx}), got {ref.shape}")
-        return np.concatenate([x0, ref.ravel()])
+        return np.concatenate([x0, ref.ravel(), self.disturbance(disturbance)])
 
     def pack(self, x_plan: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
         w = np.empty(self.nw)
@@ -165,21 +186,22 @@ class Ocp:
     def hover_controls(self) -> np.ndarray:
         return np.full((self.N, self.nu), self.u_hover)
 
-    def simulate(self, x0_ned: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
+    def simulate(self, x0_ned: np.ndarray, u_plan: np.ndarray, disturbance=None) -> np.ndarray:
         """(N+1, 12) states of the model under u_plan from x0."""
-        return np.asarray(self.rollout(x0_ned, np.asarray(u_plan, dtype=float).ravel()))
+        d = self.disturbance(disturbance)
+        return np.asarray(self.rollout(x0_ned, np.asarray(u_plan, dtype=float).ravel(), d))
 
-    def cold_guess(self, x0_ned: np.ndarray) -> np.ndarray:
+    def cold_guess(self, x0_ned: np.ndarray, disturbance=None) -> np.ndarray:
         """w from hover thrust rolled out from x0: gap-free, so the first QP only has to steer."""
         u = self.hover_controls()
-        return self.pack(self.simulate(x0_ned, u), u)
+        return self.pack(self.simulate(x0_ned, u, disturbance), u)
 
-    def shift(self, w: np.ndarray) -> np.ndarray:
+    def shift(self, w: np.ndarray, disturbance=None) -> np.ndarray:
         """The previous solution moved one interval ahead (the last control held, the last state
         extended by the model) as the warm start of the next control step."""
         x_plan, u_plan = self.unpack(w)
         u_new = np.vstack([u_plan[1:], u_plan[-1:]])
-        x_last = np.asarray(self.interval(x_plan[-1], u_plan[-1])).ravel()
+        x_last = np.asarray(self.interval(x_plan[-1], u_plan[-1], self.disturbance(disturbance))).ravel()
         x_new = np.vstack([x_plan[1:], x_last])
         return self.pack(x_new, u_new)
 

@@ -111,7 +111,7 @@ class RtiSolver(Solver):
     def __init__(self, ocp):
         super().__init__(ocp)
         cfg = ocp.config
-        gaps, w, p = ocp.gaps_sym, ocp.w_sym, ocp.p_sym
+        gaps, w, p, d = ocp.gaps_sym, ocp.w_sym, ocp.p_sym, ocp.d_sym
         tracking, own = ocp.tracking_sym, ocp.own_residual_sym
         # Gauss-Newton: J_r = [J_tracking; J_own]. J_tracking is a constant selection (ocp.py), so
         # neither the Hessian nor the constraint Jacobian sees the reference or the measured state:
@@ -129,11 +129,13 @@ class RtiSolver(Solver):
         for j in ocp.u_index.ravel():
             lbw[j], ubw[j] = U_MIN, U_MAX
         own_gradient = ca.mtimes(ca.jacobian(own, w).T, own)
+        # The preparation linearizes with the disturbance estimate it is given (the OCP's parameter
+        # block d, empty without the estimator): the one of the last solve, a control step old.
         prep = ca.Function(
             "t2p_rti_preparation",
-            [w],
+            [w, d],
             [hessian, j_g, -gaps, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w, own_gradient, ca.sumsqr(own)],
-            ["w"],
+            ["w", "d"],
             ["h", "a", "lba", "lbx", "ubx", "g_own", "cost_own"],
             {"cse": True},
         )
@@ -172,13 +174,13 @@ class RtiSolver(Solver):
         self._zero_w = ca.DM.zeros(ocp.nw)
         check = ca.Function(
             "t2p_rti_check",
-            [w],
+            [w, d],
             [
                 ca.mmax(ca.fabs(gaps)),
                 ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)]))),
                 ca.mmax(w[ocp.u_index[0].tolist()]),
             ],
-            ["w"],
+            ["w", "d"],
             ["max_gap", "max_angle", "max_first_thrust"],
         )
         self._check = codegen.maybe_compile(check, cfg) if cfg.codegen else check
@@ -186,6 +188,7 @@ class RtiSolver(Solver):
 
         self._rescuer = IpoptSolver(ocp)
         self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
+        self._d = ca.DM(self.disturbance)
         self.last_divergence = ""
         self.reset()
 
@@ -207,8 +210,12 @@ class RtiSolver(Solver):
             return
         start = time.perf_counter()
         w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
-        self._prepared = (w, lam_x, lam_a, self._prep(w))
+        self._prepared = (w, lam_x, lam_a, self._prep(w, self._d))
         self._prepare_time_s = time.perf_counter() - start
+
+    def set_disturbance(self, disturbance) -> None:
+        super().set_disturbance(disturbance)
+        self._d = ca.DM(self.disturbance)
 
     @property
     def warm(self) -> bool:
@@ -217,7 +224,7 @@ class RtiSolver(Solver):
     def diverged(self, w) -> str:
         """Why the iterate w is not a plan of the model ("" when it is one). Called once per
         accepted iterate: it counts the steps in a row whose first control is a free fall."""
-        max_gap, max_angle, max_thrust = (float(v) for v in self._check(w))
+        max_gap, max_angle, max_thrust = (float(v) for v in self._check(w, self._d))
         if not (np.isfinite(max_gap) and np.isfinite(max_angle) and np.isfinite(max_thrust)):
             return "non-finite plan"
         if max_gap > DIVERGED_GAP:
@@ -235,6 +242,7 @@ class RtiSolver(Solver):
         self.last_divergence = why
         self._stalled_steps = 0
         self._rescuer.reset()
+        self._rescuer.set_disturbance(self.disturbance)
         solution = self._rescuer.solve(x0, reference_ned)
         if solution.success:
             self._w = ca.DM(self.ocp.pack(solution.x_plan, solution.u_plan))
@@ -260,7 +268,7 @@ class RtiSolver(Solver):
             # A cold start has no previous solution to stay close to: converge it (SQP) once, so
             # the real-time iterations that follow start from an optimum, not from hover.
             iterations = max(iterations, cfg.rti_cold_iterations)
-            w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
+            w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0, self.disturbance)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
             prepared, prepare_time_s = None, 0.0
         else:
             if self._prepared is None:
@@ -278,11 +286,11 @@ class RtiSolver(Solver):
                 np.sin(x0[YAW] - self._guess_yaw_rad), np.cos(x0[YAW] - self._guess_yaw_rad)
             )
         self._prepared = None  # used now: the next step needs a preparation of its own
-        p = ca.DM(ocp.parameters(x0, reference_ned))
+        p = ca.DM(ocp.parameters(x0, reference_ned, self.disturbance))
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for i in range(iterations):
-            h, a, lba, lbx, ubx, g_own, cost_own = prepared if i == 0 and prepared is not None else self._prep(w)
+            h, a, lba, lbx, ubx, g_own, cost_own = prepared if i == 0 and prepared is not None else self._prep(w, self._d)
             g, lbx, ubx, cost_dm = self._feedback(w, p, g_own, lbx, ubx, cost_own)
             qp = self._qp if prepared is not None else self._qp_cold
             sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a)

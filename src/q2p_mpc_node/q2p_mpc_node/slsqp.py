@@ -36,7 +36,8 @@ class NumpyCost:
         self.ocp = ocp
         params = ocp.params
         cfg = ocp.config
-        self._f = lambda x, u: numeric_dynamics(x, u, params)
+        self.disturbance = None  # the estimate the rollout predicts with (None: none)
+        self._f = lambda x, u: numeric_dynamics(x, u, params, None, self.disturbance)
         self._rk4 = rk4_step
         self._h = ocp.dt_s / cfg.rk4_substeps
         self._substeps = cfg.rk4_substeps
@@ -88,7 +89,9 @@ class SlsqpSolver(Solver):
         start = time.perf_counter()
         x0 = np.asarray(x0_ned, dtype=float).ravel()
         reference = np.asarray(reference_ned, dtype=float)
-        p = ocp.parameters(x0, reference)
+        p = ocp.parameters(x0, reference, self.disturbance)
+        if self._numpy_cost is not None:
+            self._numpy_cost.disturbance = self.disturbance if ocp.nd else None
         if self._u is None:
             u0 = ocp.hover_controls()
         else:
@@ -108,7 +111,7 @@ class SlsqpSolver(Solver):
         # Exit mode 9 (iteration limit) still returns a usable, bounded plan, as the paper used it.
         success = result.status in (0, 9) and bool(np.all(np.isfinite(u_plan)))
         self._u = u_plan if success else None
-        x_plan = ocp.simulate(x0, u_plan)
+        x_plan = ocp.simulate(x0, u_plan, self.disturbance)
         return MpcSolution(
             u_plan=u_plan,
             x_plan=x_plan,

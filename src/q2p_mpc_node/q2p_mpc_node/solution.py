@@ -36,6 +36,13 @@ class Solver(abc.ABC):
 
     def __init__(self, ocp):
         self.ocp = ocp
+        # The disturbance the model predicts with (ocp.nd values; the OCP's parameter), set by the
+        # controller's estimator before each solve (set_disturbance); zeros without one.
+        self.disturbance = ocp.disturbance(None)
+
+    def set_disturbance(self, disturbance) -> None:
+        """The estimate the next solves (and preparations) predict with (ocp.nd values)."""
+        self.disturbance = self.ocp.disturbance(disturbance)
 
     @abc.abstractmethod
     def solve(self, x0_ned: np.ndarray, reference_ned: np.ndarray) -> MpcSolution:
