@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench bench-realtime envelope lint clean
+.PHONY: setup test test-fast demo bench bench-realtime bench-robust envelope lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -45,6 +45,11 @@ bench: setup
 bench-realtime: setup
 	$(PY) -m q2p_mpc_node.prebuild config/sim.yaml
 	$(PY) scripts/bench_realtime.py $(ARGS)
+
+# The sim profile's MPC against plants it does not know (drag, mass, thrust, lag, wind, gusts):
+# runs/bench/robust.json and a Markdown table; fails if a cell diverges.
+bench-robust: setup
+	$(PY) scripts/bench_robust.py $(ARGS)
 
 # The mimicry envelope on the in-process loop (no ROS), over the cores: runs/envelope/.
 envelope: setup

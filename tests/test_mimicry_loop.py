@@ -190,3 +190,20 @@ def test_a_state_feedback_policy_sees_the_same_target_state_in_the_graph(tmp_pat
     JSBSim step at or before t_k (at 0.1 s ticks a step falls exactly on the tick)."""
     _res, _run, diffs = _graph_and_loop(tmp_path, "climbing_turn", 1.0, {})
     assert all(d == 0.0 for d in diffs.values()), diffs
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_offset_start_with_a_50_ms_rotor_lag_is_recovered_the_same_in_the_graph(tmp_path):
+    """Issue 14: 5 m off the X8 at engagement, a 50 ms rotor-speed lag the MPC does not model, the
+    sim profile's MPC (disturbance estimate on): no failed solve, recovered, and the estimator
+    and everything else tick by tick the loop's."""
+    overrides = {"quad_sim": {"engage_offset_enu_m": [3.0, 0.0, -4.0], "motor_lag": True, "motor_lag_s": 0.05,
+                              "motor_lag_model": "rotor_speed"}}
+    res, run, diffs = _graph_and_loop(tmp_path, "pitch_disturbance", 3.0, overrides)
+    assert all(d == 0.0 for d in diffs.values()), diffs
+    assert ml.node_params("sim", "pitch_disturbance", overrides)["mpc"]["estimate_disturbance"] is True
+    assert [t.fallback for t in run.ticks] == [""] * len(run.ticks)
+    assert res.report["max_position_error_m"] == pytest.approx(5.0, abs=0.05)  # the offset was flown
+    err = np.linalg.norm(run.platform_ned[-1, :3] - run.reference_ned[-1, 0, :3])
+    assert err < 0.3, err

@@ -110,12 +110,16 @@ class ClosedLoopResult:
 
 
 def run_closed_loop(
-    controller: SafeController, sim, reference: SampledTrajectory, duration_s: float, t0_s: float = 0.0
+    controller: SafeController, sim, reference: SampledTrajectory, duration_s: float, t0_s: float = 0.0,
+    control_period_s: float | None = None,
 ) -> ClosedLoopResult:
+    """One solve per control period (default: the shooting interval T/N; the sim profile's graph
+    solves at 50 Hz, 0.02 s), its first command held by the platform over the period."""
     ocp = controller.ocp
     dt_s = ocp.dt_s
-    steps = int(round(duration_s / dt_s))
-    times = t0_s + dt_s * np.arange(steps + 1)
+    period_s = dt_s if control_period_s is None else float(control_period_s)
+    steps = int(round(duration_s / period_s))
+    times = t0_s + period_s * np.arange(steps + 1)
     states = [sim.state]
     commands, solve_times, iterations, fallbacks, cpu_times = [], [], [], [], []
     feedback_times, feedback_cpu = [], []
@@ -129,7 +133,7 @@ def run_closed_loop(
         cpu_times.append(time.thread_time() - cpu_start)
         feedback_cpu.append(cpu_feedback - cpu_start)
         feedback_times.append(solution.feedback_time_s)
-        states.append(sim.step(u, dt_s))
+        states.append(sim.step(u, period_s))
         commands.append(u)
         solve_times.append(solution.solve_time_s)
         iterations.append(solution.iterations)

@@ -86,8 +86,10 @@ class MpcConfig:
     disturbance_force_rw_mps2: float = param_field(
         0.3, "estimator: random walk of the force disturbance, per sqrt(s) [m/s^2/sqrt(s)]", 1e-6, 1e3
     )
+    # Moments: slow (0.1). Steady flight has none to find (inertia errors only act in transients);
+    # at 1.0 the lag of 50 ms from the 5 m offset start made it chase transients (4 failed solves).
     disturbance_moment_rw_radps2: float = param_field(
-        1.0, "estimator: random walk of the moment disturbance, per sqrt(s) [rad/s^2/sqrt(s)]", 1e-6, 1e4
+        0.1, "estimator: random walk of the moment disturbance, per sqrt(s) [rad/s^2/sqrt(s)]", 1e-6, 1e4
     )
     disturbance_velocity_std_mps: float = param_field(
         0.01, "estimator: error of a one-step velocity prediction (odometry noise, model) [m/s]", 1e-6, 10.0

@@ -1,0 +1,188 @@
+"""`make bench-robust`: the MPC of the sim profile against quads it does not know (issue 14).
+
+The closed loop (MPC core + platform core, no ROS, deterministic) at the sim profile's rate (50 Hz,
+the platform integrated in 5 ms RK4 steps) on the benchmark's three X8 references (the pitch
+disturbance, the climbing turn, the pitch disturbance from 5 m off: scripts/bench_mpc_scenarios.py)
+against a grid of plants: linear drag x0.5-2, mass +-20 %, thrust -10 %, rotor-speed lag 0-50 ms
+(and the paper's thrust lag of 1/30 s), a steady wind of 5 m/s, 8 m/s with seeded gusts, and "the
+other quad" of the issue (quadratic drag of 45 % of the model's at 18 m/s and a 30 ms rotor lag).
+The MPC is the sim profile's (config/sim.yaml: its weights and estimate_disturbance), its model
+the vehicle's; only the plant changes.
+
+Per cell: position RMSE over the run, steady error (RMS of |error| from STEADY_FROM_S to the end),
+max error, failed solves (fallbacks), RTI rescues, and a divergence verdict (error past
+DIVERGED_M or a non-finite state). Writes runs/bench/robust.json and prints a Markdown table.
+
+Usage: .venv/bin/python scripts/bench_robust.py [--duration 20] [--jobs 2] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+REPO = Path(__file__).resolve().parents[1]
+OUT = REPO / "runs" / "bench" / "robust.json"
+CONTROL_PERIOD_S = 0.02  # the sim profile's 50 Hz
+SIM_DT_S = 0.005
+STEADY_FROM_S = 15.0
+DIVERGED_M = 20.0
+QUADRATIC_OTHER_QUAD = (0.01, 0.01, 0.015)  # 45 % of the linear drag's 7.2 N (x) at 18 m/s
+
+# name -> QuadSim / plant_params arguments (what changes from the MPC's model)
+CELLS: dict[str, dict] = {
+    "nominal": {},
+    "drag x0.5": {"plant": {"drag_scale": 0.5}},
+    "drag x1.5": {"plant": {"drag_scale": 1.5}},
+    "drag x2": {"plant": {"drag_scale": 2.0}},
+    "mass -20 %": {"plant": {"mass_scale": 0.8}},
+    "mass +20 %": {"plant": {"mass_scale": 1.2}},
+    "inertia +30 %": {"plant": {"inertia_scale": 1.3}},
+    "thrust -10 %": {"plant": {"thrust_loss_fraction": 0.1}},
+    "rotor lag 10 ms": {"lag_s": 0.010, "motor_model": "rotor_speed"},
+    "rotor lag 20 ms": {"lag_s": 0.020, "motor_model": "rotor_speed"},
+    "rotor lag 33 ms": {"lag_s": 0.0333333333, "motor_model": "rotor_speed"},
+    "rotor lag 50 ms": {"lag_s": 0.050, "motor_model": "rotor_speed"},
+    "thrust lag 33 ms": {"lag_s": 0.0333333333, "motor_model": "thrust"},
+    "wind 5 m/s": {"wind_ned_mps": (0.0, 5.0, 0.0)},
+    "wind 8 m/s + gusts": {"wind_ned_mps": (-8.0, 0.0, 0.0), "gust_std_mps": 1.5},
+    "other quad": {"quadratic_drag": QUADRATIC_OTHER_QUAD, "lag_s": 0.030, "motor_model": "rotor_speed"},
+    "worst": {"plant": {"drag_scale": 2.0, "mass_scale": 1.2, "thrust_loss_fraction": 0.1},
+              "lag_s": 0.050, "motor_model": "rotor_speed", "wind_ned_mps": (-8.0, 0.0, 0.0), "gust_std_mps": 1.5},
+}
+QUICK_CELLS = ("nominal", "drag x2", "rotor lag 50 ms", "wind 8 m/s + gusts")
+
+
+def profile_config():
+    """The sim profile's MPC configuration and vehicle (as its mpc node gets them)."""
+    from q2p_bringup.mimicry_loop import node_params
+    from q2p_mpc_node.config import MpcConfig
+    from q2p_quad_sim.params import QuadParams
+
+    p = node_params("sim", "pitch_disturbance")["mpc"]
+    return MpcConfig.from_mapping({k: p[k] for k in MpcConfig().to_dict()}), QuadParams.from_values(p)
+
+
+def build_sim(vehicle, cell: dict, x0):
+    import dataclasses
+
+    from q2p_quad_sim.gusts import DrydenGusts
+    from q2p_quad_sim.sim import QuadSim, plant_params
+
+    plant = plant_params(vehicle, **cell.get("plant", {}))
+    if "quadratic_drag" in cell:
+        plant = dataclasses.replace(plant, quadratic_drag_n_per_mps2=cell["quadratic_drag"])
+    lag = cell.get("lag_s", 0.0)
+    gust = cell.get("gust_std_mps", 0.0)
+    return QuadSim(
+        plant, substeps=int(round(CONTROL_PERIOD_S / SIM_DT_S)), motor_lag=lag > 0.0, motor_lag_s=lag or 0.03,
+        motor_model=cell.get("motor_model", "thrust"), wind_ned_mps=cell.get("wind_ned_mps", (0.0, 0.0, 0.0)),
+        gusts=DrydenGusts(gust, 200.0, seed=1) if gust > 0.0 else None, x0_ned=x0,
+    )
+
+
+def run_reference(args) -> list[dict]:
+    """Every cell on one reference (one controller, built once, reset per cell)."""
+    reference_name, cell_names, duration_s = args
+    from bench_mpc_scenarios import x8_scenarios
+    from q2p_mpc_node.closed_loop import run_closed_loop
+    from q2p_mpc_node.guard import SafeController
+    from q2p_mpc_node.solvers import make_solver
+
+    config, vehicle = profile_config()
+    scenario = {s.name: s for s in x8_scenarios(duration_s)}[reference_name]
+    controller = SafeController(make_solver(config, vehicle))
+    rows = []
+    for name in cell_names:
+        controller.reset()
+        rescues0 = getattr(controller.solver, "rescues", 0)
+        sim = build_sim(vehicle, CELLS[name], scenario.x0_ned)
+        diverged = ""
+        try:
+            r = run_closed_loop(controller, sim, scenario.reference, duration_s, control_period_s=CONTROL_PERIOD_S)
+        except FloatingPointError as exc:
+            rows.append({"reference": reference_name, "cell": name, "diverged": True, "why": str(exc)})
+            continue
+        err = np.linalg.norm(r.position_error_m, axis=1)
+        steady_from = min(STEADY_FROM_S, duration_s - 5.0)  # a shorter run: its last 5 s
+        steady = err[r.times_s >= steady_from]
+        yaw_err = np.degrees(np.abs(np.angle(np.exp(1j * (r.states_ned[:, 8] - r.reference_ned[:, 8])))))
+        if not np.all(np.isfinite(err)) or err.max() > DIVERGED_M:
+            diverged = f"error {np.nanmax(err):.1f} m"
+        rows.append({
+            "reference": reference_name, "cell": name,
+            "rmse_m": float(np.sqrt(np.mean(err**2))),
+            "steady_error_m": float(np.sqrt(np.mean(steady**2))),
+            "max_error_m": float(err.max()),
+            "failed_solves": int(r.failures),
+            "rescues": int(getattr(controller.solver, "rescues", 0) - rescues0),
+            "steady_yaw_error_max_deg": float(yaw_err[r.times_s >= steady_from].max()),
+            "diverged": bool(diverged), "why": diverged,
+            "disturbance_estimate": controller.disturbance.tolist(),
+        })
+        print(f"  {reference_name:18s} {name:20s} steady {rows[-1]['steady_error_m']:.4f} m, max "
+              f"{rows[-1]['max_error_m']:.3f} m, failed {r.failures}, rescues {rows[-1]['rescues']}", flush=True)
+    return rows
+
+
+def table(rows: list[dict]) -> str:
+    refs = list(dict.fromkeys(r["reference"] for r in rows))
+    head = "| plant | " + " | ".join(f"{ref}: steady / max [cm], failed" for ref in refs) + " |"
+    lines = [head, "| --- |" + " --- |" * len(refs)]
+    for cell in dict.fromkeys(r["cell"] for r in rows):
+        parts = []
+        for ref in refs:
+            r = next(x for x in rows if x["cell"] == cell and x["reference"] == ref)
+            if r["diverged"]:
+                parts.append(f"DIVERGED ({r['why']})")
+            else:
+                parts.append(f"{100 * r['steady_error_m']:.1f} / {100 * r['max_error_m']:.0f}, {r['failed_solves']}")
+        lines.append(f"| {cell} | " + " | ".join(parts) + " |")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=20.0)
+    parser.add_argument("--jobs", type=int, default=min(3, os.cpu_count() or 1))
+    parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK_CELLS)}")
+    parser.add_argument("--out", default=str(OUT))
+    args = parser.parse_args(argv)
+    cells = list(QUICK_CELLS if args.quick else CELLS)
+    refs = ("pitch_disturbance", "climbing_turn", "offset_5m")
+    config, vehicle = profile_config()
+    print(f"bench-robust: {len(cells)} plants x {len(refs)} references, {args.duration:g} s each, "
+          f"estimate_disturbance {config.estimate_disturbance}, state weights {list(config.state_weights)}")
+    started = time.time()
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        per_ref = list(pool.map(run_reference, [(ref, cells, args.duration) for ref in refs]))
+    rows = [r for rs in per_ref for r in rs]
+    out = {
+        "config": {"mpc": config.to_dict(), "control_period_s": CONTROL_PERIOD_S, "sim_dt_s": SIM_DT_S,
+                   "steady_from_s": STEADY_FROM_S, "diverged_m": DIVERGED_M, "duration_s": args.duration},
+        "cells": {name: {k: list(v) if isinstance(v, tuple) else v for k, v in CELLS[name].items()} for name in cells},
+        "rows": rows,
+        "diverged_cells": sum(r["diverged"] for r in rows),
+        "failed_solves": sum(r.get("failed_solves", 0) for r in rows),
+        "max_steady_error_m": max(r.get("steady_error_m", float("inf")) for r in rows),
+        "wall_s": time.time() - started,
+    }
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    with open(args.out, "w") as handle:
+        json.dump(out, handle, indent=1)
+    print(table(rows))
+    print(f"diverged cells {out['diverged_cells']}, failed solves {out['failed_solves']}, wrote {args.out}")
+    return 1 if out["diverged_cells"] else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
