@@ -37,9 +37,11 @@ mpc:
     # m^2, the pitch step's max error from 0.31 to 0.14 m; weight 100 makes the one-iteration RTI
     # diverge on the ALFA reference, 30 is no better than 10. (Those ALFA figures are with the
     # former Hermite reference; with the smoothing fit, 0-60 s: [0.00015, 0.00011, 0.00012] m^2.)
-    # Yaw weight 1 (issue 14): heading follows the aircraft's (unweighted, the quad's yaw drifted
-    # 30-90 deg after the 5 m offset start; weighted, within 3 deg: make bench-robust).
-    state_weights: [10.0, 10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    # Yaw unweighted: a yaw weight of 1 holds the heading within 3 deg of the aircraft's after the
+    # 5 m offset start (unweighted it drifts to 90 deg) but cost the full-aileron edge case 8.0 m of
+    # altitude (3.8 m unweighted) and the real flight 0.062 m of altitude departure (0.046 m):
+    # src/q2p_mpc_node/README.md, "Robustness".
+    state_weights: [10.0, 10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # Rate weight 0.1 (= the node's default; explicit because it was measured with weight 10): real_flight
     # 0-60 s MSE [0.00015, 0.00011, 0.00012] m^2, 0 failed solves; 1.0 gave [0.0020, 0.0018, 0.0010]
     # (x above the paper's 0.00182). The MPC README's failed solves with 0.1 are from 5 m offset starts.
