@@ -62,13 +62,18 @@ CELLS: dict[str, dict] = {
 QUICK_CELLS = ("nominal", "drag x2", "rotor lag 50 ms", "wind 8 m/s + gusts")
 
 
-def profile_config():
-    """The sim profile's MPC configuration and vehicle (as its mpc node gets them)."""
+def profile_config(yaw_weight: float | None = None):
+    """The sim profile's MPC configuration and vehicle (as its mpc node gets them); yaw_weight
+    replaces the yaw entry of its state_weights (the heading trade-off of the README)."""
     from q2p_bringup.mimicry_loop import node_params
     from q2p_mpc_node.config import MpcConfig
     from q2p_quad_sim.params import QuadParams
 
-    p = node_params("sim", "pitch_disturbance")["mpc"]
+    p = dict(node_params("sim", "pitch_disturbance")["mpc"])
+    if yaw_weight is not None:
+        weights = list(p["state_weights"])
+        weights[8] = float(yaw_weight)
+        p["state_weights"] = weights
     return MpcConfig.from_mapping({k: p[k] for k in MpcConfig().to_dict()}), QuadParams.from_values(p)
 
 
@@ -92,13 +97,13 @@ def build_sim(vehicle, cell: dict, x0):
 
 def run_reference(args) -> list[dict]:
     """Every cell on one reference (one controller, built once, reset per cell)."""
-    reference_name, cell_names, duration_s = args
+    reference_name, cell_names, duration_s, yaw_weight = args
     from bench_mpc_scenarios import x8_scenarios
     from q2p_mpc_node.closed_loop import run_closed_loop
     from q2p_mpc_node.guard import SafeController
     from q2p_mpc_node.solvers import make_solver
 
-    config, vehicle = profile_config()
+    config, vehicle = profile_config(yaw_weight)
     scenario = {s.name: s for s in x8_scenarios(duration_s)}[reference_name]
     controller = SafeController(make_solver(config, vehicle))
     rows = []
@@ -156,15 +161,16 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=min(3, os.cpu_count() or 1))
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK_CELLS)}")
     parser.add_argument("--out", default=str(OUT))
+    parser.add_argument("--yaw-weight", type=float, help="the MPC's yaw weight instead of the profile's")
     args = parser.parse_args(argv)
     cells = list(QUICK_CELLS if args.quick else CELLS)
     refs = ("pitch_disturbance", "climbing_turn", "offset_5m")
-    config, vehicle = profile_config()
+    config, vehicle = profile_config(args.yaw_weight)
     print(f"bench-robust: {len(cells)} plants x {len(refs)} references, {args.duration:g} s each, "
           f"estimate_disturbance {config.estimate_disturbance}, state weights {list(config.state_weights)}")
     started = time.time()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        per_ref = list(pool.map(run_reference, [(ref, cells, args.duration) for ref in refs]))
+        per_ref = list(pool.map(run_reference, [(ref, cells, args.duration, args.yaw_weight) for ref in refs]))
     rows = [r for rs in per_ref for r in rs]
     out = {
         "config": {"mpc": config.to_dict(), "control_period_s": CONTROL_PERIOD_S, "sim_dt_s": SIM_DT_S,
