@@ -56,8 +56,12 @@ CELLS: dict[str, dict] = {
     "wind 5 m/s": {"wind_ned_mps": (0.0, 5.0, 0.0)},
     "wind 8 m/s + gusts": {"wind_ned_mps": (-8.0, 0.0, 0.0), "gust_std_mps": 1.5},
     "other quad": {"quadratic_drag": QUADRATIC_OTHER_QUAD, "lag_s": 0.030, "motor_model": "rotor_speed"},
-    "worst": {"plant": {"drag_scale": 2.0, "mass_scale": 1.2, "thrust_loss_fraction": 0.1},
-              "lag_s": 0.050, "motor_model": "rotor_speed", "wind_ned_mps": (-8.0, 0.0, 0.0), "gust_std_mps": 1.5},
+    # Every worst case at once: thrust-to-weight 1.5, and at 26 m/s of air speed the drag (20.8 N)
+    # needs 31.4 N of the 35.3 N the motors have, at 42 deg of tilt. Beyond the grid the issue
+    # names (one mismatch at a time): reported, not part of the verdict.
+    "all worst at once": {"plant": {"drag_scale": 2.0, "mass_scale": 1.2, "thrust_loss_fraction": 0.1},
+                          "lag_s": 0.050, "motor_model": "rotor_speed", "wind_ned_mps": (-8.0, 0.0, 0.0),
+                          "gust_std_mps": 1.5, "beyond_grid": True},
 }
 QUICK_CELLS = ("nominal", "drag x2", "rotor lag 50 ms", "wind 8 m/s + gusts")
 
@@ -115,7 +119,8 @@ def run_reference(args) -> list[dict]:
         try:
             r = run_closed_loop(controller, sim, scenario.reference, duration_s, control_period_s=CONTROL_PERIOD_S)
         except FloatingPointError as exc:
-            rows.append({"reference": reference_name, "cell": name, "diverged": True, "why": str(exc)})
+            rows.append({"reference": reference_name, "cell": name, "diverged": True, "why": str(exc),
+                         "beyond_grid": bool(CELLS[name].get("beyond_grid"))})
             continue
         err = np.linalg.norm(r.position_error_m, axis=1)
         steady_from = min(STEADY_FROM_S, duration_s - 5.0)  # a shorter run: its last 5 s
@@ -131,7 +136,7 @@ def run_reference(args) -> list[dict]:
             "failed_solves": int(r.failures),
             "rescues": int(getattr(controller.solver, "rescues", 0) - rescues0),
             "steady_yaw_error_max_deg": float(yaw_err[r.times_s >= steady_from].max()),
-            "diverged": bool(diverged), "why": diverged,
+            "diverged": bool(diverged), "why": diverged, "beyond_grid": bool(CELLS[name].get("beyond_grid")),
             "disturbance_estimate": controller.disturbance.tolist(),
         })
         print(f"  {reference_name:18s} {name:20s} steady {rows[-1]['steady_error_m']:.4f} m, max "
@@ -151,7 +156,8 @@ def table(rows: list[dict]) -> str:
                 parts.append(f"DIVERGED ({r['why']})")
             else:
                 parts.append(f"{100 * r['steady_error_m']:.1f} / {100 * r['max_error_m']:.0f}, {r['failed_solves']}")
-        lines.append(f"| {cell} | " + " | ".join(parts) + " |")
+        beyond = any(x.get("beyond_grid") for x in rows if x["cell"] == cell)
+        lines.append(f"| {cell}{' (beyond the grid)' if beyond else ''} | " + " | ".join(parts) + " |")
     return "\n".join(lines)
 
 
@@ -160,10 +166,16 @@ def main(argv=None) -> int:
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--jobs", type=int, default=min(3, os.cpu_count() or 1))
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK_CELLS)}")
+    parser.add_argument("--cells", help="comma-separated cell names (default: all)")
     parser.add_argument("--out", default=str(OUT))
     parser.add_argument("--yaw-weight", type=float, help="the MPC's yaw weight instead of the profile's")
     args = parser.parse_args(argv)
     cells = list(QUICK_CELLS if args.quick else CELLS)
+    if args.cells:
+        cells = [c.strip() for c in args.cells.split(",")]
+        unknown = [c for c in cells if c not in CELLS]
+        if unknown:
+            parser.error(f"unknown cells {unknown} (known: {', '.join(CELLS)})")
     refs = ("pitch_disturbance", "climbing_turn", "offset_5m")
     config, vehicle = profile_config(args.yaw_weight)
     print(f"bench-robust: {len(cells)} plants x {len(refs)} references, {args.duration:g} s each, "
@@ -177,9 +189,10 @@ def main(argv=None) -> int:
                    "steady_from_s": STEADY_FROM_S, "diverged_m": DIVERGED_M, "duration_s": args.duration},
         "cells": {name: {k: list(v) if isinstance(v, tuple) else v for k, v in CELLS[name].items()} for name in cells},
         "rows": rows,
-        "diverged_cells": sum(r["diverged"] for r in rows),
-        "failed_solves": sum(r.get("failed_solves", 0) for r in rows),
-        "max_steady_error_m": max(r.get("steady_error_m", float("inf")) for r in rows),
+        # The verdict is the grid's (beyond_grid cells are reported beside it).
+        "diverged_cells": sum(r["diverged"] for r in rows if not r.get("beyond_grid")),
+        "failed_solves": sum(r.get("failed_solves", 0) for r in rows if not r.get("beyond_grid")),
+        "max_steady_error_m": max(r.get("steady_error_m", float("inf")) for r in rows if not r.get("beyond_grid")),
         "wall_s": time.time() - started,
     }
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
