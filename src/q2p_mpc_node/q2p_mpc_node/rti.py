@@ -189,6 +189,10 @@ class RtiSolver(Solver):
         self._rescuer = IpoptSolver(ocp)
         self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
         self._d = ca.DM(self.disturbance)
+        # The estimate the next preparation linearizes with: the one of the last solve, whether
+        # prepare() runs after that solve (the node) or inside the next one (a caller that never
+        # calls it): the same numbers either way.
+        self._d_prepare = self._d
         self.last_divergence = ""
         self.reset()
 
@@ -210,7 +214,7 @@ class RtiSolver(Solver):
             return
         start = time.perf_counter()
         w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
-        self._prepared = (w, lam_x, lam_a, self._prep(w, self._d))
+        self._prepared = (w, lam_x, lam_a, self._prep(w, self._d_prepare))
         self._prepare_time_s = time.perf_counter() - start
 
     def set_disturbance(self, disturbance) -> None:
@@ -260,6 +264,12 @@ class RtiSolver(Solver):
     def solve(self, x0_ned, reference_ned) -> MpcSolution:
         """The feedback: the prepared QP with the new x0 and reference, solved; the plan from x0.
         Unprepared (a cold start, or nobody called prepare), it prepares first."""
+        try:
+            return self._solve(x0_ned, reference_ned)
+        finally:
+            self._d_prepare = self._d  # this solve's estimate: the next preparation's
+
+    def _solve(self, x0_ned, reference_ned) -> MpcSolution:
         ocp, cfg = self.ocp, self.ocp.config
         start = time.perf_counter()
         x0 = np.array(x0_ned, dtype=float).ravel()  # a copy: its yaw may be re-branched below
