@@ -58,8 +58,8 @@ from q2p_quad_sim.sim import (
     place_ground,
     sim_from_params,
 )
+from q2p_target_model.aircraft import load_aircraft
 from q2p_target_model.target import Target, engagement_from_platform
-from q2p_target_model.x8 import X8
 
 from q2p_msgs_py import wire
 from q2p_quad_sim import dynamics
@@ -73,20 +73,12 @@ PHASES = ("odometry", "target_step", "policy", "predictor", "mpc", "sim")
 
 
 # --- parameters -----------------------------------------------------------------------------
-def declared_defaults() -> dict[str, dict]:
-    """{node: {parameter: default}} as each node declares them."""
-    from q2p_mpc_node.node import NODE_PARAMS, config_params, vehicle_params
-    from q2p_quad_sim.node import SIM_PARAMS, VEHICLE_PARAMS
-    from q2p_target_model.node import PARAMS as TARGET_PARAMS
-    from q2p_target_model.scenario_node import PARAMS as PLAYER_PARAMS
+def declared_defaults(profile: str = "sim") -> dict[str, dict]:
+    """{node: {parameter: default}} as each node of the profile declares them."""
+    from .declared import declared_by_node
 
-    lists = {
-        "quad_sim": VEHICLE_PARAMS + SIM_PARAMS,
-        "mpc": config_params() + vehicle_params() + NODE_PARAMS,
-        "target_model": TARGET_PARAMS,
-        "scenario_player": PLAYER_PARAMS,
-    }
-    return {node: {p.name: p.default for p in params} for node, params in lists.items()}
+    declared = declared_by_node(cfg.load_profile(profile))
+    return {node: {p.name: p.default for p in declared[node].values()} for node in NODES}
 
 
 def node_params(
@@ -109,7 +101,7 @@ def node_params(
                       out_dir=Path(tempfile.gettempdir()) / "q2p-mimicry-loop-plan")
     plan = plan_run(opts, env={})
     lockstep = mode == "lockstep"
-    out = declared_defaults()
+    out = declared_defaults(profile)
     for node in NODES:
         out[node].update(plan.params.get(node, {}))
         out[node]["use_sim_time"] = lockstep
@@ -277,7 +269,8 @@ class MimicryLoop:
             # The scenario player's policy, trimmed on an X8 of its own as the node does. Built once:
             # a scenario is immutable, and a trim on an X8 that trimmed before differs in the last
             # bits (JSBSim keeps state: 5e-15 in the controls), so it is never trimmed again.
-            self._policy, _trim = scenarios.build_policy(self.params["scenario_player"], X8.load())
+            self._policy, _trim = scenarios.build_policy(
+                self.params["scenario_player"], load_aircraft(self.params["scenario_player"]["aircraft"]))
         self.reset()
 
     @classmethod
