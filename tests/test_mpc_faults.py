@@ -128,18 +128,25 @@ def test_real_rti_qp_failure_falls_back_and_recovers():
     x0, reference = _inputs()
     good = controller.step(x0, reference)
     assert good.fallback == ""
-    healthy_qp = rti._qp
-    import casadi as ca
+    backend = rti._backend
+    if hasattr(backend, "set_iter_max"):  # HPIPM through its C API (qp_backend.HpipmBackend)
+        backend.set_iter_max(1)
+    else:  # CasADi's conic interface
+        import casadi as ca
 
-    rti._qp = ca.conic(
-        "capped", "hpipm", {"h": rti._h_sp, "a": rti._a_sp},
-        {"inf": 1e6, "error_on_fail": False, "hpipm": {"iter_max": 1}},
-    )
+        healthy_qp = backend.qp
+        backend.qp = ca.conic(
+            "capped", "hpipm", {"h": backend.h_sp, "a": backend.a_sp},
+            {"inf": 1e6, "error_on_fail": False, "hpipm": {"iter_max": 1}},
+        )
     x_far = x0.copy()
     x_far[2] += 4.0
     failed = controller.step(x_far, reference)
     _assert_safe(failed)
     assert failed.fallback == SHIFTED_PLAN and not failed.success
-    rti._qp = healthy_qp
+    if hasattr(backend, "set_iter_max"):
+        backend.set_iter_max(100)
+    else:
+        backend.qp = healthy_qp
     recovered = controller.step(x0, reference)
     assert recovered.fallback == "" and recovered.success

@@ -3,9 +3,12 @@ former one-shot step, whenever the preparation runs, and a feedback that never l
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
+from q2p_mpc_node import rti
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.ocp import U_MAX, U_MIN
@@ -77,6 +80,12 @@ class _OneShotRti:
             lbw[j] = ubw[j] = p[i]
         for j in ocp.u_index.ravel():
             lbw[j], ubw[j] = U_MIN, U_MAX
+        # Its QP through CasADi's conic interface with the warm steps' options (the former path).
+        opts = dict(rti._QP_OPTIONS["hpipm"], error_on_fail=False, **rti._WARM_QP_OPTIONS["hpipm"])
+        sp = {"h": (ca.mtimes(j_r.T, j_r) + ca.SX.eye(ocp.nw)).sparsity(),
+              "a": ca.jacobian(ocp.gaps_sym, w).sparsity()}
+        self.qp = ca.conic("one_shot_qp", "hpipm", sp, opts)
+        self.zero_w = ca.DM.zeros(ocp.nw)
         self.lin = ca.Function("one_shot_lin", [w, p], [
             ca.mtimes(j_r.T, j_r) + ocp.config.rti_damping * ca.SX.eye(ocp.nw), ca.mtimes(j_r.T, ocp.residual_sym),
             ca.jacobian(ocp.gaps_sym, w), -ocp.gaps_sym, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w,
@@ -89,17 +98,19 @@ class _OneShotRti:
         guess_yaw = float(w[self.ocp.x_index[0][8]])  # the shifted guess's x_0: the last plan's x_1
         x0[8] = guess_yaw + np.arctan2(np.sin(x0[8] - guess_yaw), np.cos(x0[8] - guess_yaw))
         h, g, a, lba, lbx, ubx = self.lin(w, ca.DM(self.ocp.parameters(x0, horizon)))
-        qp = s._qp  # the warm steps' QP solver, as in the solver
-        sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=s._zero_w, lam_x0=lam_x, lam_a0=lam_a)
+        qp = self.qp
+        sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self.zero_w, lam_x0=lam_x, lam_a0=lam_a)
         assert qp.stats()["success"]
-        return np.asarray(w + sol["x"]).ravel()
+        return np.asarray(w).ravel() + np.asarray(sol["x"]).ravel()
 
 
 def test_split_step_matches_the_former_one_shot_step(problems):
     """On each problem of the sequence, from the same previous solution: the split step's plan is
     the one-shot step's to rounding (the constant tracking Jacobian and the gradient's summation
     order differ in the last bits only)."""
-    solver = make_solver(CONFIG, PARAMS)
+    # Through CasADi's conic interface, as the one-shot step: this compares the linearizations;
+    # the direct HPIPM interface is compared with that one in test_mpc_qp_backend.py.
+    solver = make_solver(dataclasses.replace(CONFIG, qp_direct=False), PARAMS)
     one_shot = _OneShotRti(solver)
     compared = 0
     for x0, horizon in problems:
@@ -123,13 +134,14 @@ def test_the_feedback_does_not_linearize(problems):
     calls = {"prep": 0, "feedback": 0}
 
     def counting(name, fn):
-        def call(*args):
+        def call(*args, **kwargs):
             calls[name] += 1
-            return fn(*args)
+            return fn(*args, **kwargs)
         return call
 
-    solver._prep = counting("prep", solver._prep)
-    solver._feedback = counting("feedback", solver._feedback)
+    backend = solver._backend  # the QP layer: linearize (the preparation), solve (the feedback's QP)
+    backend.linearize = counting("prep", backend.linearize)
+    backend.solve = counting("feedback", backend.solve)
     (x0, horizon), rest = problems[0], problems[1:6]
     solver.solve(x0, horizon)  # the cold start: an SQP, linearizing at every iteration
     for x0, horizon in rest:

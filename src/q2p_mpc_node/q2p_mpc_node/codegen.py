@@ -7,6 +7,7 @@ build fails, the interpreted function is returned: slower, same numbers.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import logging
 import os
@@ -16,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 LOG = logging.getLogger("q2p_mpc_node.codegen")
 # -O1 builds in a fraction of -O3's time; the generated code is straight-line and gains little more.
@@ -47,16 +49,23 @@ def library_path(fn: ca.Function, configured_dir: str = "") -> Path:
 
 def maybe_compile(fn: ca.Function, config) -> ca.Function:
     """The compiled twin of fn (built now or loaded from the cache), or fn itself."""
+    lib = compiled_library(fn, config)
+    return fn if lib is None else ca.external(fn.name(), str(lib))
+
+
+def compiled_library(fn: ca.Function, config) -> Path | None:
+    """The shared library of fn (built now or found in the cache), or None (no compiler, or the
+    build failed: last_outcome says which)."""
     global last_outcome
     lib = library_path(fn, getattr(config, "cache_dir", ""))
     if lib.exists():
         last_outcome = "cached"
-        return ca.external(fn.name(), str(lib))
+        return lib
     cc = compiler()
     if cc is None:
         last_outcome = "no C compiler: interpreted"
         LOG.warning("no C compiler found; using the interpreted %s", fn.name())
-        return fn
+        return None
     lib.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
         # CodeGenerator writes into the given directory (fn.generate would write into the cwd).
@@ -73,8 +82,74 @@ def maybe_compile(fn: ca.Function, config) -> ca.Function:
         if result.returncode != 0:
             last_outcome = "compile failed: interpreted"
             LOG.warning("compiling %s failed, using the interpreted one: %s", fn.name(), result.stderr[-500:])
-            return fn
+            return None
         # Atomic: a concurrent build of the same key just replaces an identical file.
         os.replace(built, lib)
     last_outcome = "compiled"
-    return ca.external(fn.name(), str(lib))
+    return lib
+
+
+class DirectCall:
+    """fn called on preallocated NumPy buffers: through its generated C entry point (ctypes, when
+    compiled) or, interpreted, through CasADi with the results copied into the same buffers.
+
+    A CasADi call from Python converts every argument and result (NumPy <-> DM, tens of us for the
+    RTI's vectors); here the caller writes into `inputs[i]` (or shares another call's output array
+    as an input: `inputs[i] = other.outputs[j]` before the first call) and reads `outputs[j]`.
+    Every input and output must be dense (densify them when building fn)."""
+
+    def __init__(self, fn: ca.Function, config, compiled: bool | None = None):
+        for i in range(fn.n_in()):
+            if not fn.sparsity_in(i).is_dense():
+                raise ValueError(f"{fn.name()}: input {fn.name_in(i)} is not dense")
+        for i in range(fn.n_out()):
+            if not fn.sparsity_out(i).is_dense():
+                raise ValueError(f"{fn.name()}: output {fn.name_out(i)} is not dense")
+        self.fn = fn
+        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
+        lib = compiled_library(fn, config) if (config.codegen if compiled is None else compiled) else None
+        self._c = None
+        if lib is not None:
+            self._lib = ctypes.CDLL(str(lib))
+            sizes = [ctypes.c_longlong(0) for _ in range(4)]  # casadi_int: long long
+            getattr(self._lib, f"{fn.name()}_work")(*(ctypes.byref(v) for v in sizes))
+            n_arg, n_res, n_iw, n_w = (v.value for v in sizes)
+            self._arg = (ctypes.c_void_p * max(n_arg, fn.n_in()))()
+            self._res = (ctypes.c_void_p * max(n_res, fn.n_out()))()
+            self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
+            self._w = np.zeros(max(n_w, 1))
+            self._c = getattr(self._lib, fn.name())
+            self._c.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+            self._c.restype = ctypes.c_int
+        self._bind()
+
+    def _bind(self) -> None:
+        if self._c is None:
+            return
+        for i, a in enumerate(self.inputs):
+            self._arg[i] = a.ctypes.data
+        for i, r in enumerate(self.outputs):
+            self._res[i] = r.ctypes.data
+        self._call_args = (ctypes.addressof(self._arg), ctypes.addressof(self._res),
+                           self._iw.ctypes.data, self._w.ctypes.data, 0)
+
+    @property
+    def compiled(self) -> bool:
+        return self._c is not None
+
+    def share_input(self, i: int, array: np.ndarray) -> None:
+        """Input i reads `array` itself (another call's output, say): no copy per call."""
+        if array.dtype != np.float64 or array.shape != self.inputs[i].shape or not array.flags.c_contiguous:
+            raise ValueError(f"{self.fn.name()}: input {i} needs a contiguous float64 array of {self.inputs[i].shape}")
+        self.inputs[i] = array
+        self._bind()
+
+    def __call__(self) -> list[np.ndarray]:
+        if self._c is not None:
+            if self._c(*self._call_args) != 0:
+                raise RuntimeError(f"{self.fn.name()} failed")
+        else:
+            for out, value in zip(self.outputs, self.fn.call(self.inputs), strict=True):
+                out[:] = np.asarray(value).ravel(order="F")
+        return self.outputs

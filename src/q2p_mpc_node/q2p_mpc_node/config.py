@@ -63,6 +63,9 @@ class MpcConfig:
         "rti", "rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", choices=SOLVERS
     )
     qp_solver: str = param_field("hpipm", "QP solver of the RTI", choices=QP_SOLVERS)
+    # HPIPM through its own C API (qp_backend.HpipmBackend: workspace kept, no state boxes), built
+    # once into the cache; false (or no C compiler): through CasADi's conic interface.
+    qp_direct: bool = param_field(True, "hpipm: call HPIPM's C API directly; false: CasADi's conic interface")
     # RTI: 1 = one QP per control step (real-time iteration); more = SQP (Gauss-Newton) to tolerance.
     rti_iterations: int = param_field(1, "Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000)
     rti_cold_iterations: int = param_field(30, "SQP iterations on a cold start", 1, 1000)  # first solve, after a failure

@@ -43,7 +43,7 @@ import casadi as ca
 import numpy as np
 from q2p_msgs_py.frames import YAW
 
-from . import codegen
+from . import codegen, qp_backend
 from .ocp import PITCH, ROLL, U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
@@ -85,24 +85,26 @@ _QP_OPTIONS = {
 _WARM_QP_OPTIONS = {"hpipm": {"hpipm": {"iter_max": 100, "mode": "speed"}}}
 
 
-def _shift_function(ocp) -> ca.Function:
-    """(w, lam_x, lam_a) one interval ahead: stage k takes stage k+1's values, the last control and
-    state are held (the last gap then opens; multiple shooting closes it in the next QP), the
-    multipliers of the new last stage start at 0."""
+def _shift_function(ocp):
+    """(w, lam_x, lam_a) -> the same one interval ahead (NumPy): stage k takes stage k+1's values,
+    the last control and state are held (the last gap then opens; multiple shooting closes it in
+    the next QP), the multipliers of the new last stage start at 0."""
     nx, nu, N = ocp.nx, ocp.nu, ocp.N
-    w, lam_x, lam_a = ca.SX.sym("w", ocp.nw), ca.SX.sym("lam_x", ocp.nw), ca.SX.sym("lam_a", ocp.ng)
     src = np.empty(ocp.nw, dtype=int)
     src[ocp.x_index[:N].ravel()] = ocp.x_index[1:].ravel()
     src[ocp.x_index[N]] = ocp.x_index[N]
     src[ocp.u_index[: N - 1].ravel()] = ocp.u_index[1:].ravel()
     src[ocp.u_index[N - 1]] = ocp.u_index[N - 1]
     stride = nx + nu
-    lam_x_new = ca.vertcat(lam_x[stride:], ca.SX.zeros(stride))
-    lam_a_new = ca.vertcat(lam_a[nx:], ca.SX.zeros(nx))
-    return ca.Function(
-        "t2p_rti_shift", [w, lam_x, lam_a], [w[src.tolist()], lam_x_new, lam_a_new],
-        ["w", "lam_x", "lam_a"], ["w_shifted", "lam_x_shifted", "lam_a_shifted"],
-    )
+
+    def shift(w, lam_x, lam_a):
+        lam_x_new = np.zeros_like(lam_x)
+        lam_x_new[:-stride] = lam_x[stride:]
+        lam_a_new = np.zeros_like(lam_a)
+        lam_a_new[:-nx] = lam_a[nx:]
+        return w[src], lam_x_new, lam_a_new
+
+    return shift
 
 
 class RtiSolver(Solver):
@@ -156,20 +158,17 @@ class RtiSolver(Solver):
             ["g", "lbx", "ubx", "cost"],
             {"cse": True},
         )
-        self._prep = codegen.maybe_compile(prep, cfg) if cfg.codegen else prep
-        self._feedback = codegen.maybe_compile(feedback, cfg) if cfg.codegen else feedback
         self._shift = _shift_function(ocp)
         self._h_sp, self._a_sp = hessian.sparsity(), j_g.sparsity()
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
         opts.setdefault("error_on_fail", False)
         # The cold SQP's QP (large steps from hover) keeps the robust options; the real-time steps'
-        # (_qp: warm, a small step from the shifted optimum) take HPIPM's faster mode.
-        self._qp_cold = ca.conic("t2p_rti_qp_cold", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, opts)
+        # (warm: a small step from the shifted optimum) take HPIPM's faster mode.
         warm_opts = dict(opts)
         if cfg.qp_solver in _WARM_QP_OPTIONS:
             warm_opts.update(_WARM_QP_OPTIONS[cfg.qp_solver])
-        self._qp = ca.conic("t2p_rti_qp", cfg.qp_solver, {"h": self._h_sp, "a": self._a_sp}, warm_opts)
-        self._zero_w = ca.DM.zeros(ocp.nw)
+        # The QP layer (qp_backend): HPIPM's C API on NumPy buffers, or CasADi's conic interface.
+        self._backend = qp_backend.make_backend(ocp, prep, feedback, self._h_sp, self._a_sp, opts, warm_opts)
         check = ca.Function(
             "t2p_rti_check",
             [w],
@@ -181,7 +180,7 @@ class RtiSolver(Solver):
             ["w"],
             ["max_gap", "max_angle", "max_first_thrust"],
         )
-        self._check = codegen.maybe_compile(check, cfg) if cfg.codegen else check
+        self._check = codegen.DirectCall(check, cfg)
         from .ipopt_solver import IpoptSolver
 
         self._rescuer = IpoptSolver(ocp)
@@ -192,9 +191,9 @@ class RtiSolver(Solver):
     def reset(self) -> None:
         self._failures_in_row = 0
         self._stalled_steps = 0
-        self._w = None  # DM: the last accepted solution
-        self._lam_x = ca.DM.zeros(self.ocp.nw)
-        self._lam_a = ca.DM.zeros(self.ocp.ng)
+        self._w = None  # NumPy: the last accepted solution
+        self._lam_x = np.zeros(self.ocp.nw)
+        self._lam_a = np.zeros(self.ocp.ng)
         self._guess_yaw_rad = 0.0  # yaw of the shifted guess's first state (the last plan's x_1)
         self._prepared = None  # (shifted guess, its multipliers, its QP data) for the next feedback
         self._prepare_time_s = 0.0
@@ -207,7 +206,7 @@ class RtiSolver(Solver):
             return
         start = time.perf_counter()
         w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
-        self._prepared = (w, lam_x, lam_a, self._prep(w))
+        self._prepared = (w, lam_x, lam_a, self._backend.linearize(w))
         self._prepare_time_s = time.perf_counter() - start
 
     @property
@@ -217,7 +216,8 @@ class RtiSolver(Solver):
     def diverged(self, w) -> str:
         """Why the iterate w is not a plan of the model ("" when it is one). Called once per
         accepted iterate: it counts the steps in a row whose first control is a free fall."""
-        max_gap, max_angle, max_thrust = (float(v) for v in self._check(w))
+        self._check.inputs[0][:] = w
+        max_gap, max_angle, max_thrust = (float(v[0]) for v in self._check())
         if not (np.isfinite(max_gap) and np.isfinite(max_angle) and np.isfinite(max_thrust)):
             return "non-finite plan"
         if max_gap > DIVERGED_GAP:
@@ -237,9 +237,9 @@ class RtiSolver(Solver):
         self._rescuer.reset()
         solution = self._rescuer.solve(x0, reference_ned)
         if solution.success:
-            self._w = ca.DM(self.ocp.pack(solution.x_plan, solution.u_plan))
-            self._lam_x = ca.DM.zeros(self.ocp.nw)
-            self._lam_a = ca.DM.zeros(self.ocp.ng)
+            self._w = self.ocp.pack(solution.x_plan, solution.u_plan)
+            self._lam_x = np.zeros(self.ocp.nw)
+            self._lam_a = np.zeros(self.ocp.ng)
             self._guess_yaw_rad = float(solution.x_plan[1, YAW])  # the next x0 on this plan's branch
             self._failures_in_row = 0
         else:
@@ -260,7 +260,7 @@ class RtiSolver(Solver):
             # A cold start has no previous solution to stay close to: converge it (SQP) once, so
             # the real-time iterations that follow start from an optimum, not from hover.
             iterations = max(iterations, cfg.rti_cold_iterations)
-            w, lam_x, lam_a = ca.DM(ocp.cold_guess(x0)), ca.DM.zeros(ocp.nw), ca.DM.zeros(ocp.ng)
+            w, lam_x, lam_a = ocp.cold_guess(x0), np.zeros(ocp.nw), np.zeros(ocp.ng)
             prepared, prepare_time_s = None, 0.0
         else:
             if self._prepared is None:
@@ -278,28 +278,24 @@ class RtiSolver(Solver):
                 np.sin(x0[YAW] - self._guess_yaw_rad), np.cos(x0[YAW] - self._guess_yaw_rad)
             )
         self._prepared = None  # used now: the next step needs a preparation of its own
-        p = ca.DM(ocp.parameters(x0, reference_ned))
+        p = ocp.parameters(x0, reference_ned)
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for i in range(iterations):
-            h, a, lba, lbx, ubx, g_own, cost_own = prepared if i == 0 and prepared is not None else self._prep(w)
-            g, lbx, ubx, cost_dm = self._feedback(w, p, g_own, lbx, ubx, cost_own)
-            qp = self._qp if prepared is not None else self._qp_cold
-            sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a)
-            stats = qp.stats()
-            status = str(stats.get("return_status", ""))
-            qp_iterations += int(stats.get("iter_count", 0) or 0)
-            if not stats.get("success", False):
+            linearized = prepared if i == 0 and prepared is not None else self._backend.linearize(w)
+            step = self._backend.solve(linearized, w, p, lam_x, lam_a, warm=prepared is not None)
+            status = step.status
+            qp_iterations += step.iterations
+            if not step.success:
                 if accepted:
                     # An SQP (cold start) keeps the iterate of its last good QP: a valid plan.
                     status = f"{accepted} of {iterations} SQP iterations, then QP status {status}"
                 break
             accepted += 1
-            dw = sol["x"]
-            w = w + dw
-            lam_x, lam_a = sol["lam_x"], sol["lam_a"]
-            cost = float(cost_dm)  # at the linearization point (acados reports the same)
-            if iterations > 1 and float(ca.mmax(ca.fabs(dw))) < cfg.rti_step_tol:
+            w = w + step.dw
+            lam_x, lam_a = step.lam_x, step.lam_a
+            cost = step.cost  # at the linearization point (acados reports the same)
+            if iterations > 1 and float(np.max(np.abs(step.dw))) < cfg.rti_step_tol:
                 break
         if accepted > 0:
             # Before the command goes out: a diverged iterate's first control is no command to
@@ -307,7 +303,7 @@ class RtiSolver(Solver):
             why = self.diverged(w)
             if why:
                 return self._rescue(x0, reference_ned, why, start, prepare_time_s)
-        w_np = np.asarray(w).ravel()
+        w_np = np.array(w, dtype=float).ravel()  # a copy: the clip below must not touch the warm start
         success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).
         w_np[ocp.u_index] = np.clip(w_np[ocp.u_index], U_MIN, U_MAX)

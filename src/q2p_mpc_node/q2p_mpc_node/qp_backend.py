@@ -1,0 +1,273 @@
+"""The QP layer of the real-time iteration: the Gauss-Newton QP in the step dw, linearized once per
+step (the preparation) and solved with the new x0 and reference (the feedback).
+
+Both backends take the same two CasADi functions from the RTI (rti.py), generic in the state,
+input and parameter sizes:
+  prep(w) -> (H, A, lba, lbx, ubx, g_own, cost_own)   H = J^T J + damping, A = d gaps / dw, lba = -gaps,
+                                                     lbx/ubx = bounds of dw, the own-cost gradient
+  feedback(w, p, g_own, lbx, ubx, cost_own) -> (g, lbx, ubx, cost)   (x0 bounds, tracking gradient)
+and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
+
+- HpipmBackend (qp_solver hpipm, qp_direct true, a C compiler): HPIPM through its own C API
+  (csrc/q2p_hpipm.c, built once into the cache like the generated code). The stage blocks
+  (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function evaluated into NumPy
+  buffers, the QP data structures and IPM workspaces are created once, states carry no bound but
+  x_0's (CasADi's interface boxes every free state at +-1e6), and the feedback is one generated
+  call plus one solver call on preallocated buffers (no NumPy <-> DM conversion).
+- ConicBackend: CasADi's conic interface (every qp_solver of config.QP_SOLVERS; codegen off, or
+  no compiler: the same problem, slower).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from . import codegen
+
+LOG = logging.getLogger("q2p_mpc_node.qp_backend")
+
+SOURCE = Path(__file__).resolve().parent / "csrc" / "q2p_hpipm.c"
+SHIM_CFLAGS = ("-O2", "-fPIC", "-shared")
+# enum hpipm_mode
+HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
+HPIPM_STATUS = ("SUCCESS", "MAX_ITER", "MIN_STEP", "NAN_SOL", "INCONS_EQ")
+# HPIPM minimizes 0.5 x'Qx + q'x with Q, q given as half of H and g here (CasADi's interface does
+# the same): the interior-point path (its mu0 and tolerances are absolute) then matches the one the
+# RTI was tuned on, and the multipliers come back in CasADi's scale.
+HPIPM_HSCALE = 0.5
+
+
+@dataclass
+class QpStep:
+    dw: np.ndarray
+    lam_x: np.ndarray
+    lam_a: np.ndarray
+    cost: float  # the OCP cost at the linearization point
+    status: str
+    iterations: int
+    success: bool
+
+
+class ConicBackend:
+    """The QP through ca.conic (DMs in, DMs out)."""
+
+    name = "conic"
+
+    def __init__(self, prep: ca.Function, feedback: ca.Function, h_sp, a_sp, qp_solver: str, cold_opts, warm_opts):
+        self._prep, self._feedback = prep, feedback
+        self.h_sp, self.a_sp = h_sp, a_sp
+        self.qp_cold = ca.conic("t2p_rti_qp_cold", qp_solver, {"h": h_sp, "a": a_sp}, cold_opts)
+        self.qp = ca.conic("t2p_rti_qp", qp_solver, {"h": h_sp, "a": a_sp}, warm_opts)
+        self._zero_w = ca.DM.zeros(h_sp.size1())
+
+    def linearize(self, w: np.ndarray):
+        return self._prep(w)
+
+    def solve(self, prepared, w, p, lam_x, lam_a, warm: bool) -> QpStep:
+        h, a, lba, lbx, ubx, g_own, cost_own = prepared
+        g, lbx, ubx, cost = self._feedback(w, p, g_own, lbx, ubx, cost_own)
+        qp = self.qp if warm else self.qp_cold
+        sol = qp(h=h, g=g, a=a, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=self._zero_w, lam_x0=lam_x, lam_a0=lam_a)
+        stats = qp.stats()
+        return QpStep(
+            dw=np.asarray(sol["x"]).ravel(),
+            lam_x=np.asarray(sol["lam_x"]).ravel(),
+            lam_a=np.asarray(sol["lam_a"]).ravel(),
+            cost=float(cost),
+            status=str(stats.get("return_status", "")),
+            iterations=int(stats.get("iter_count", 0) or 0),
+            success=bool(stats.get("success", False)),
+        )
+
+
+def shim_library(config) -> Path | None:
+    """csrc/q2p_hpipm.c built against the casadi wheel's HPIPM and BLASFEO, cached like the
+    generated code (key: the source, the casadi version, the flags); None without a compiler."""
+    casadi_dir = Path(ca.__file__).resolve().parent
+    digest = hashlib.sha256()
+    digest.update(SOURCE.read_bytes())
+    digest.update(ca.__version__.encode())
+    digest.update(" ".join(SHIM_CFLAGS).encode())
+    lib = codegen.cache_dir(getattr(config, "cache_dir", "")) / f"q2p_hpipm_{digest.hexdigest()[:16]}.so"
+    if lib.exists():
+        return lib
+    cc = codegen.compiler()
+    if cc is None:
+        return None
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+        built = Path(tmp) / lib.name
+        cmd = [cc, *SHIM_CFLAGS, f"-I{casadi_dir / 'include'}", str(SOURCE), "-o", str(built),
+               f"-L{casadi_dir}", "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{casadi_dir}", "-lm"]
+        result = subprocess.run(cmd, capture_output=True, text=True)
+        if result.returncode != 0:
+            LOG.warning("building the HPIPM shim failed: %s", result.stderr[-500:])
+            return None
+        os.replace(built, lib)
+    return lib
+
+
+def _blocks_of(prep: ca.Function, ocp):
+    """The stage blocks of prep's H and A, or why the QP is not a stage-wise OCP QP."""
+    nx, N = ocp.nx, ocp.N
+    ins = prep.sx_in()
+    h, a, lba, lbx, ubx, g_own, cost_own = prep.call(ins)
+    xi = [list(map(int, ocp.x_index[k])) for k in range(N + 1)]
+    ui = [list(map(int, ocp.u_index[k])) for k in range(N)]
+    A, B, Q, S, R = [], [], [], [], []
+    nnz_a = nnz_h = 0
+    for k in range(N):
+        rows = list(range(k * nx, (k + 1) * nx))
+        A.append(a[rows, xi[k]])
+        B.append(a[rows, ui[k]])
+        eye = a[rows, xi[k + 1]]
+        if ca.depends_on(eye, ca.vertcat(*ins)) or not np.array_equal(np.array(ca.DM(eye)), -np.eye(nx)):
+            return None, f"gap Jacobian of x_{k + 1} is not -I"
+        nnz_a += A[-1].nnz() + B[-1].nnz() + eye.nnz()
+        Q.append(h[xi[k], xi[k]])
+        S.append(h[ui[k], xi[k]])
+        R.append(h[ui[k], ui[k]])
+        nnz_h += Q[-1].nnz() + 2 * S[-1].nnz() + R[-1].nnz()
+    Q.append(h[xi[N], xi[N]])
+    nnz_h += Q[-1].nnz()
+    if nnz_a != a.nnz():
+        return None, "the gap Jacobian couples more than neighbouring stages"
+    if nnz_h != h.nnz():
+        return None, "the Hessian is not block-diagonal by stage"
+    d = ca.densify
+    outputs = [d(ca.horzcat(*A)), d(ca.horzcat(*B)), d(-lba), d(ca.horzcat(*Q)), d(ca.horzcat(*S)),
+               d(ca.horzcat(*R)), d(lbx), d(ubx), d(g_own), d(cost_own)]
+    names = ["A", "B", "b", "Q", "S", "R", "lbx", "ubx", "g_own", "cost_own"]
+    return ca.Function(f"{prep.name()}_stages", ins, outputs, prep.name_in(), names, {"cse": True}), ""
+
+
+def _bounded(lbx: np.ndarray, ubx: np.ndarray, ocp):
+    """Indices of bounded states (stages 1..N) and inputs (0..N-1), the same at every stage, or None."""
+    finite = np.isfinite(lbx) | np.isfinite(ubx)
+    xs = [tuple(np.nonzero(finite[ocp.x_index[k]])[0]) for k in range(1, ocp.N + 1)]
+    us = [tuple(np.nonzero(finite[ocp.u_index[k]])[0]) for k in range(ocp.N)]
+    if len(set(xs)) != 1 or len(set(us)) != 1:
+        return None
+    return np.array(xs[0], dtype=np.int32), np.array(us[0], dtype=np.int32)
+
+
+class HpipmBackend:
+    """HPIPM's OCP QP through its C API (see the module docstring). One QP in memory: a solve uses
+    the last linearization (the RTI always solves what it just prepared)."""
+
+    name = "hpipm_direct"
+
+    def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config, lib: Path,
+                 cold_mode: str, warm_mode: str, iter_max: int = 100):
+        stages, why = _blocks_of(prep, ocp)
+        if stages is None:
+            raise ValueError(why)
+        self.ocp = ocp
+        self._lin = codegen.DirectCall(stages, config)
+        fb_ins = feedback.sx_in()
+        fb = ca.Function(f"{feedback.name()}_dense", fb_ins, [ca.densify(v) for v in feedback.call(fb_ins)],
+                         feedback.name_in(), feedback.name_out(), {"cse": True})
+        self._fb = codegen.DirectCall(fb, config)
+        lin_out = dict(zip(stages.name_out(), self._lin.outputs, strict=True))
+        # The feedback reads the linearization's own buffers: w, and g_own, lbx, ubx, cost_own.
+        self._fb.share_input(0, self._lin.inputs[0])
+        for i, name in ((2, "g_own"), (3, "lbx"), (4, "ubx"), (5, "cost_own")):
+            self._fb.share_input(i, lin_out[name])
+        self._lin.inputs[0][:] = 0.0
+        self._lin()
+        bounded = _bounded(lin_out["lbx"], lin_out["ubx"], ocp)
+        if bounded is None:
+            raise ValueError("the bounds differ between stages")
+        self._idxbx, self._idxbu = bounded
+        self._model = [lin_out[n] for n in ("A", "B", "b", "Q", "S", "R")]
+        self._g, self._lbx, self._ubx, self._cost = self._fb.outputs
+        self._dw = np.zeros(ocp.nw)
+        self._lam_x = np.zeros(ocp.nw)
+        self._lam_a = np.zeros(ocp.ng)
+        self._out = np.zeros(2, dtype=np.int32)
+
+        self._so = ctypes.CDLL(str(lib))
+        self._so.q2p_qp_new.restype = ctypes.c_void_p
+        self._so.q2p_qp_new.argtypes = [ctypes.c_int] * 4 + [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p] + \
+            [ctypes.c_int] * 3 + [ctypes.c_double]
+        self._so.q2p_qp_free.argtypes = [ctypes.c_void_p]
+        self._so.q2p_qp_set_model.argtypes = [ctypes.c_void_p] * 7
+        self._so.q2p_qp_solve.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 7
+        self._so.q2p_qp_set_iter_max.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
+        handle = self._so.q2p_qp_new(
+            ocp.N, ocp.nx, ocp.nu, len(self._idxbx), self._idxbx.ctypes.data, len(self._idxbu),
+            self._idxbu.ctypes.data, HPIPM_MODES[cold_mode], HPIPM_MODES[warm_mode], int(iter_max), HPIPM_HSCALE,
+        )
+        if not handle:
+            raise MemoryError("HPIPM workspace allocation failed")
+        self._handle = ctypes.c_void_p(handle)
+        self._free = self._so.q2p_qp_free
+        self._model_args = (self._handle, *(m.ctypes.data for m in self._model))
+        self._solve_args = [self._g, self._lbx, self._ubx, self._dw, self._lam_x, self._lam_a, self._out]
+        self._solve_args = tuple(a.ctypes.data for a in self._solve_args)
+        self._linearized = 0  # a counter: which linearization the QP holds
+
+    def __del__(self):
+        handle = getattr(self, "_handle", None)
+        if handle is not None and handle.value:
+            self._free(handle)
+            self._handle = None
+
+    def set_iter_max(self, iter_max: int, warm: bool = True) -> None:
+        """The IPM's iteration cap of the warm (or cold) setting (tests provoke failures with it)."""
+        self._so.q2p_qp_set_iter_max(self._handle, 1 if warm else 0, int(iter_max))
+
+    def linearize(self, w: np.ndarray) -> int:
+        self._lin.inputs[0][:] = w
+        self._lin()
+        self._so.q2p_qp_set_model(*self._model_args)
+        self._linearized += 1
+        return self._linearized
+
+    def solve(self, prepared, w, p, lam_x, lam_a, warm: bool) -> QpStep:
+        if prepared != self._linearized:
+            raise RuntimeError("the QP holds another linearization than the one to solve")
+        self._fb.inputs[1][:] = p
+        self._fb()
+        self._so.q2p_qp_solve(self._handle, 1 if warm else 0, *self._solve_args)
+        status, iterations = int(self._out[0]), int(self._out[1])
+        return QpStep(
+            dw=self._dw,
+            lam_x=self._lam_x.copy(),
+            lam_a=self._lam_a.copy(),
+            cost=float(self._cost[0]),
+            status=HPIPM_STATUS[status] if 0 <= status < len(HPIPM_STATUS) else str(status),
+            iterations=iterations,
+            success=status == 0,
+        )
+
+
+def make_backend(ocp, prep, feedback, h_sp, a_sp, cold_opts: dict, warm_opts: dict):
+    """HpipmBackend where it applies (qp_solver hpipm, qp_direct, a compiler, a stage-wise QP),
+    else ConicBackend (logged when the direct one was asked for and could not be built)."""
+    cfg = ocp.config
+    if cfg.qp_solver == "hpipm" and getattr(cfg, "qp_direct", True):
+        lib = shim_library(cfg)
+        if lib is None:
+            LOG.warning("no C compiler for the HPIPM shim: HPIPM through CasADi's conic interface")
+        else:
+            try:
+                return HpipmBackend(ocp, prep, feedback, cfg, lib,
+                                    cold_mode=cold_opts.get("hpipm", {}).get("mode", "robust"),
+                                    warm_mode=warm_opts.get("hpipm", {}).get("mode", "robust"),
+                                    iter_max=warm_opts.get("hpipm", {}).get("iter_max", 100))
+            except ValueError as exc:
+                LOG.warning("HPIPM direct interface not applicable (%s): CasADi's conic interface", exc)
+    prep_c = codegen.maybe_compile(prep, cfg) if cfg.codegen else prep
+    feedback_c = codegen.maybe_compile(feedback, cfg) if cfg.codegen else feedback
+    return ConicBackend(prep_c, feedback_c, h_sp, a_sp, cfg.qp_solver, cold_opts, warm_opts)
