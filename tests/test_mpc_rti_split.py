@@ -8,7 +8,6 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
-from q2p_mpc_node import rti
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.ocp import U_MAX, U_MIN
@@ -16,7 +15,7 @@ from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
 
-from q2p_mpc_node import references
+from q2p_mpc_node import references, rti
 
 PARAMS = QuadParams()
 # Interpreted CasADi (no compile on a cold cache, same numbers); angles weighted too, so the
