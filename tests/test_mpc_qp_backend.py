@@ -1,0 +1,143 @@
+"""The RTI's QP layer (qp_backend): HPIPM through its C API against CasADi's conic interface on
+the same QPs, the structure checks that send a problem it cannot take to the conic path, and the
+build's fallbacks."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+from q2p_mpc_node import codegen, qp_backend, references
+from q2p_mpc_node.config import MpcConfig
+from q2p_mpc_node.guard import SafeController
+from q2p_mpc_node.ocp import Ocp
+from q2p_mpc_node.solvers import make_solver
+from q2p_quad_sim.params import QuadParams
+from q2p_quad_sim.sim import QuadSim
+
+PARAMS = QuadParams()
+CONFIG = MpcConfig(codegen=False)
+STEPS = 20
+
+needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+
+
+def _closed_loop(config, steps=STEPS):
+    """Plans of a closed loop from a 5 m offset of a climbing turn, and its solver."""
+    reference = references.climbing_turn(speed_mps=18.0, duration_s=5.0)
+    x0 = reference.at(0.0).copy()
+    x0[:3] += (0.0, 3.0, 4.0)
+    controller = SafeController(make_solver(config, PARAMS))
+    sim = QuadSim(PARAMS, x0_ned=x0)
+    plans = []
+    for k in range(steps):
+        solution = controller.step(sim.state, reference.horizon(k * config.dt_s, config.nodes, config.dt_s))
+        controller.prepare()
+        assert solution.fallback == ""
+        plans.append(solution)
+        sim.step(solution.u_plan[0], config.dt_s)
+    return plans, controller.solver
+
+
+@needs_cc
+def test_direct_hpipm_flies_the_conic_interfaces_plans():
+    """Same closed loop, HPIPM called directly vs through CasADi: the plans agree to the IPM's
+    tolerance (the QPs differ only in CasADi's +-1e6 boxes on the free states)."""
+    direct, solver = _closed_loop(CONFIG)
+    assert isinstance(solver._backend, qp_backend.HpipmBackend)
+    conic, other = _closed_loop(dataclasses.replace(CONFIG, qp_direct=False))
+    assert isinstance(other._backend, qp_backend.ConicBackend)
+    for a, b in zip(direct, conic, strict=True):
+        np.testing.assert_allclose(a.u_plan, b.u_plan, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(a.x_plan, b.x_plan, rtol=0, atol=1e-4)
+        # the same interior-point path (the cold start's 30-iteration SQP: within one iteration)
+        assert abs(a.iterations - b.iterations) <= 1
+
+
+@needs_cc
+def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active():
+    """A QP with the controls' bounds far away (hover, on the reference): the step HPIPM returns
+    solves the equality-constrained KKT system of H, g, A written out densely."""
+    solver = make_solver(CONFIG, PARAMS)
+    ocp = solver.ocp
+    x0 = np.zeros(ocp.nx)
+    reference = np.zeros((ocp.N + 1, ocp.nx))
+    reference[:, 2] = 0.3  # 0.3 m down: a small step, thrust stays well inside (0, 1)
+    w = ocp.cold_guess(x0)
+    backend = solver._backend
+    token = backend.linearize(w)
+    p = ocp.parameters(x0, reference)
+    step = backend.solve(token, w, p, np.zeros(ocp.nw), np.zeros(ocp.ng), warm=False)
+    assert step.success
+    u = (w + step.dw)[ocp.u_index]
+    assert np.all((u > 0.05) & (u < 0.95))  # no bound active: the KKT system is linear
+    # The dense KKT system of the same stage blocks, evaluated by CasADi and solved by NumPy.
+    A, B, b, Q, S, R = (np.asarray(v) for v in backend._lin.fn(w)[:6])
+    nx, nu, N = ocp.nx, ocp.nu, ocp.N
+    H = np.zeros((ocp.nw, ocp.nw))
+    Aeq = np.zeros((ocp.ng + nx, ocp.nw))
+    for k in range(N + 1):
+        xi = ocp.x_index[k]
+        H[np.ix_(xi, xi)] = Q[:, k * nx:(k + 1) * nx]
+        if k < N:
+            ui = ocp.u_index[k]
+            H[np.ix_(ui, ui)] = R[:, k * nu:(k + 1) * nu]
+            H[np.ix_(ui, xi)] = S[:, k * nx:(k + 1) * nx]
+            H[np.ix_(xi, ui)] = S[:, k * nx:(k + 1) * nx].T
+            rows = slice(k * nx, (k + 1) * nx)
+            Aeq[rows, xi] = A[:, k * nx:(k + 1) * nx]
+            Aeq[rows, ui] = B[:, k * nu:(k + 1) * nu]
+            Aeq[rows, ocp.x_index[k + 1]] = -np.eye(nx)
+    Aeq[ocp.ng:, ocp.x_index[0]] = np.eye(nx)  # dx_0 = x0 - w_0 = 0 here
+    g = backend._g.copy()
+    rhs_eq = np.concatenate([-b.ravel(order="F"), x0 - w[ocp.x_index[0]]])
+    kkt = np.block([[H, Aeq.T], [Aeq, np.zeros((Aeq.shape[0], Aeq.shape[0]))]])
+    dw = np.linalg.solve(kkt, np.concatenate([-g, rhs_eq]))[: ocp.nw]
+    np.testing.assert_allclose(step.dw, dw, rtol=0, atol=1e-6)
+
+
+def test_a_qp_that_is_not_stagewise_is_refused_with_its_reason():
+    """A Hessian that couples two stages is no OCP QP: the direct backend refuses it (and
+    make_backend then takes the conic interface)."""
+    ocp = Ocp(CONFIG, PARAMS)
+    w = ocp.w_sym
+    coupled = ca.sumsqr(w[ocp.x_index[0][0]] - w[ocp.x_index[2][0]])  # x_0 and x_2 in one term
+    h = ca.hessian(coupled, w)[0] + ca.SX.eye(ocp.nw)
+    j_g = ca.jacobian(ocp.gaps_sym, w)
+    zeros = ca.SX.zeros(ocp.nw)
+    prep = ca.Function("p", [w], [h, j_g, -ocp.gaps_sym, zeros, zeros, zeros, ca.SX(0)])
+    stages, why = qp_backend._blocks_of(prep, ocp)
+    assert stages is None and "block-diagonal" in why
+
+
+def test_bounds_that_differ_between_stages_are_refused():
+    ocp = Ocp(CONFIG, PARAMS)
+    lbx = np.full(ocp.nw, -np.inf)
+    ubx = np.full(ocp.nw, np.inf)
+    lbx[ocp.u_index] = 0.0
+    ubx[ocp.u_index] = 1.0
+    assert qp_backend._bounded(lbx, ubx, ocp) is not None
+    idxbx, idxbu = qp_backend._bounded(lbx, ubx, ocp)
+    assert idxbx.size == 0 and list(idxbu) == [0, 1, 2, 3]  # no state is boxed
+    lbx[ocp.x_index[3][2]] = -1.0  # one state bounded at one stage only
+    assert qp_backend._bounded(lbx, ubx, ocp) is None
+
+
+def test_without_a_compiler_the_conic_interface_solves(monkeypatch, tmp_path):
+    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    config = dataclasses.replace(CONFIG, cache_dir=str(tmp_path))  # nothing cached there
+    solver = make_solver(config, PARAMS)
+    assert isinstance(solver._backend, qp_backend.ConicBackend)
+    plans, _ = _closed_loop(config, steps=3)
+    assert all(p.success for p in plans)
+
+
+@needs_cc
+def test_the_shim_is_built_once_into_the_cache(tmp_path):
+    config = dataclasses.replace(CONFIG, cache_dir=str(tmp_path))
+    lib = qp_backend.shim_library(config)
+    assert lib is not None and lib.exists() and lib.parent == tmp_path
+    stamp = lib.stat().st_mtime_ns
+    assert qp_backend.shim_library(config) == lib and lib.stat().st_mtime_ns == stamp
