@@ -44,7 +44,8 @@ def _closed_loop(config, steps=STEPS):
 @needs_cc
 def test_direct_hpipm_flies_the_conic_interfaces_plans():
     """Same closed loop, HPIPM called directly vs through CasADi: the plans agree to the IPM's
-    tolerance (the QPs differ only in CasADi's +-1e6 boxes on the free states)."""
+    tolerance (the same QP; CasADi's boxes the free states at +-1e6 and keeps x_0 as a variable
+    fixed by bounds, the direct one eliminates x_0), in no more interior-point iterations."""
     direct, solver = _closed_loop(CONFIG)
     assert isinstance(solver._backend, qp_backend.HpipmBackend)
     conic, other = _closed_loop(dataclasses.replace(CONFIG, qp_direct=False))
@@ -52,8 +53,7 @@ def test_direct_hpipm_flies_the_conic_interfaces_plans():
     for a, b in zip(direct, conic, strict=True):
         np.testing.assert_allclose(a.u_plan, b.u_plan, rtol=0, atol=1e-5)
         np.testing.assert_allclose(a.x_plan, b.x_plan, rtol=0, atol=1e-4)
-        # the same interior-point path (the cold start's 30-iteration SQP: within one iteration)
-        assert abs(a.iterations - b.iterations) <= 1
+        assert a.iterations <= b.iterations
 
 
 @needs_cc

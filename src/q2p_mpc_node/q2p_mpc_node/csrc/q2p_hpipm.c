@@ -10,8 +10,11 @@
  * Layout of the decision vector w (the Ocp's): w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N].
  * The QP in the step dw is CasADi's conic convention: min 0.5 dw'H dw + g'dw, A dw = -gaps,
  * lb <= dw <= ub; its multipliers come back in the same convention (lam_x in w order, lam_a per
- * gap row). Bounds: x_0 all fixed (stage 0), states idxbx of stages 1..N, inputs idxbu of stages
- * 0..N-1; every other bound is absent (not boxed). */
+ * gap row). Bounds: states idxbx of stages 1..N, inputs idxbu of stages 0..N-1; every other bound
+ * is absent (not boxed). x_0 is fixed (lb = ub on dx_0): it is no QP variable at all but
+ * eliminated (stage 0 has no state, as acados does it): b_0 = gaps_0 + A_0 dx_0 and
+ * r_0 = g_u0 + S_0 dx_0 are the feedback's only data of the model. Its bound multipliers come back
+ * as 0 (the RTI's shift drops stage 0's). */
 #include <stdlib.h>
 #include <string.h>
 
@@ -24,7 +27,7 @@
 
 typedef struct {
     int N, nx, nu, nbx, nbu;
-    int *idxbx0, *idxbx, *idxbu;
+    int *idxbx, *idxbu;
     double hscale; /* HPIPM sees H and g times hscale; its multipliers are divided by it */
     void *mem[Q2P_NMEM];
     struct d_ocp_qp_dim dim;
@@ -33,6 +36,7 @@ typedef struct {
     struct d_ocp_qp_ipm_arg arg[2];
     struct d_ocp_qp_ipm_ws ws[2];
     double *tmp;
+    double *A0, *S0, *b0; /* stage 0's blocks, kept for the elimination of x_0 */
 } q2p_qp;
 
 static void *aligned(size_t size) {
@@ -46,7 +50,8 @@ void q2p_qp_free(q2p_qp *s) {
     int i;
     if (!s) return;
     for (i = 0; i < Q2P_NMEM; ++i) free(s->mem[i]);
-    free(s->idxbx0); free(s->idxbx); free(s->idxbu); free(s->tmp);
+    free(s->idxbx); free(s->idxbu); free(s->tmp);
+    free(s->A0); free(s->S0); free(s->b0);
     free(s);
 }
 
@@ -58,12 +63,16 @@ q2p_qp *q2p_qp_new(int N, int nx, int nu, int nbx, const int *idxbx, int nbu, co
     q2p_qp *s = calloc(1, sizeof(q2p_qp));
     if (!s) return NULL;
     s->N = N; s->nx = nx; s->nu = nu; s->nbx = nbx; s->nbu = nbu; s->hscale = hscale;
-    s->idxbx0 = malloc(sizeof(int) * (nx + 1));
     s->idxbx = malloc(sizeof(int) * (nbx + 1));
     s->idxbu = malloc(sizeof(int) * (nbu + 1));
     s->tmp = malloc(sizeof(double) * 2 * (nx + nu + 1));
-    if (!s->idxbx0 || !s->idxbx || !s->idxbu || !s->tmp) { q2p_qp_free(s); return NULL; }
-    for (i = 0; i < nx; ++i) s->idxbx0[i] = i;
+    s->A0 = malloc(sizeof(double) * (nx * nx + 1));
+    s->S0 = malloc(sizeof(double) * (nu * nx + 1));
+    s->b0 = malloc(sizeof(double) * (nx + 1));
+    if (!s->idxbx || !s->idxbu || !s->tmp || !s->A0 || !s->S0 || !s->b0) {
+        q2p_qp_free(s);
+        return NULL;
+    }
     for (i = 0; i < nbx; ++i) s->idxbx[i] = idxbx[i];
     for (i = 0; i < nbu; ++i) s->idxbu[i] = idxbu[i];
 
@@ -71,9 +80,9 @@ q2p_qp *q2p_qp_new(int N, int nx, int nu, int nbx, const int *idxbx, int nbu, co
     if (!s->mem[0]) { q2p_qp_free(s); return NULL; }
     d_ocp_qp_dim_create(N, &s->dim, s->mem[0]);
     for (k = 0; k <= N; ++k) {
-        d_ocp_qp_dim_set_nx(k, nx, &s->dim);
+        d_ocp_qp_dim_set_nx(k, k == 0 ? 0 : nx, &s->dim);
         d_ocp_qp_dim_set_nu(k, k < N ? nu : 0, &s->dim);
-        d_ocp_qp_dim_set_nbx(k, k == 0 ? nx : nbx, &s->dim);
+        d_ocp_qp_dim_set_nbx(k, k == 0 ? 0 : nbx, &s->dim);
         d_ocp_qp_dim_set_nbu(k, k < N ? nbu : 0, &s->dim);
         d_ocp_qp_dim_set_ng(k, 0, &s->dim);
         d_ocp_qp_dim_set_ns(k, 0, &s->dim);
@@ -83,7 +92,6 @@ q2p_qp *q2p_qp_new(int N, int nx, int nu, int nbx, const int *idxbx, int nbu, co
     if (!s->mem[1] || !s->mem[2]) { q2p_qp_free(s); return NULL; }
     d_ocp_qp_create(&s->dim, &s->qp, s->mem[1]);
     d_ocp_qp_sol_create(&s->dim, &s->sol, s->mem[2]);
-    d_ocp_qp_set_idxbx(0, s->idxbx0, &s->qp);
     if (nbx > 0) for (k = 1; k <= N; ++k) d_ocp_qp_set_idxbx(k, s->idxbx, &s->qp);
     if (nbu > 0) for (k = 0; k < N; ++k) d_ocp_qp_set_idxbu(k, s->idxbu, &s->qp);
     for (i = 0; i < 2; ++i) {
@@ -107,36 +115,34 @@ void q2p_qp_set_model(q2p_qp *s, const double *A, const double *B, const double 
                       const double *Q, const double *S, const double *R) {
     int k, i;
     const int N = s->N, nx = s->nx, nu = s->nu;
+    const double h = s->hscale;
+    size_t big = (size_t) (nx > nu ? nx : nu);
+    double *m = malloc(sizeof(double) * big * big);
+    if (!m) return;
+    memcpy(s->A0, A, sizeof(double) * nx * nx);
+    memcpy(s->b0, b, sizeof(double) * nx);
+    memcpy(s->S0, S, sizeof(double) * nu * nx);
     for (k = 0; k < N; ++k) {
-        d_ocp_qp_set_A(k, (double *) A + (size_t) k * nx * nx, &s->qp);
+        /* stage 0: x_0 eliminated, its A_0 and b_0 enter through b_0 at the solve */
+        if (k > 0) {
+            d_ocp_qp_set_A(k, (double *) A + (size_t) k * nx * nx, &s->qp);
+            d_ocp_qp_set_b(k, (double *) b + (size_t) k * nx, &s->qp);
+        }
         d_ocp_qp_set_B(k, (double *) B + (size_t) k * nx * nu, &s->qp);
-        d_ocp_qp_set_b(k, (double *) b + (size_t) k * nx, &s->qp);
     }
-    if (s->hscale == 1.0) {
-        for (k = 0; k <= N; ++k) d_ocp_qp_set_Q(k, (double *) Q + (size_t) k * nx * nx, &s->qp);
-        for (k = 0; k < N; ++k) {
-            d_ocp_qp_set_S(k, (double *) S + (size_t) k * nu * nx, &s->qp);
-            d_ocp_qp_set_R(k, (double *) R + (size_t) k * nu * nu, &s->qp);
-        }
-        return;
+    for (k = 1; k <= N; ++k) {
+        for (i = 0; i < nx * nx; ++i) m[i] = h * Q[(size_t) k * nx * nx + i];
+        d_ocp_qp_set_Q(k, m, &s->qp);
     }
-    {
-        /* scaled copies, one block at a time */
-        size_t big = (size_t) (nx > nu ? nx : nu);
-        double *m = malloc(sizeof(double) * big * big);
-        if (!m) return;
-        for (k = 0; k <= N; ++k) {
-            for (i = 0; i < nx * nx; ++i) m[i] = s->hscale * Q[(size_t) k * nx * nx + i];
-            d_ocp_qp_set_Q(k, m, &s->qp);
-        }
-        for (k = 0; k < N; ++k) {
-            for (i = 0; i < nu * nx; ++i) m[i] = s->hscale * S[(size_t) k * nu * nx + i];
+    for (k = 0; k < N; ++k) {
+        if (k > 0) {
+            for (i = 0; i < nu * nx; ++i) m[i] = h * S[(size_t) k * nu * nx + i];
             d_ocp_qp_set_S(k, m, &s->qp);
-            for (i = 0; i < nu * nu; ++i) m[i] = s->hscale * R[(size_t) k * nu * nu + i];
-            d_ocp_qp_set_R(k, m, &s->qp);
         }
-        free(m);
+        for (i = 0; i < nu * nu; ++i) m[i] = h * R[(size_t) k * nu * nu + i];
+        d_ocp_qp_set_R(k, m, &s->qp);
     }
+    free(m);
 }
 
 /* One QP with setting `which` (0 or 1) from the gradient g and the bounds lb, ub of dw (all in w
@@ -145,24 +151,36 @@ void q2p_qp_set_model(q2p_qp *s, const double *A, const double *B, const double 
  * (0 = success), out[1] iterations. */
 void q2p_qp_solve(q2p_qp *s, int which, const double *g, const double *lb, const double *ub,
                   double *dw, double *lam_x, double *lam_a, int *out) {
-    int k, i;
+    int k, i, j;
     const int N = s->N, nx = s->nx, nu = s->nu, stride = nx + nu;
     const double h = s->hscale;
     double *t = s->tmp, *t2 = s->tmp + (nx + nu + 1);
+    const double *dx0 = lb; /* lb = ub on x_0: the fixed initial step */
+    (void) ub;
+    /* stage 0: b_0 = gaps_0 + A_0 dx_0 (A_0 column-major nx x nx), r_0 = g_u0 + S_0 dx_0 */
+    for (i = 0; i < nx; ++i) t[i] = s->b0[i];
+    for (j = 0; j < nx; ++j) for (i = 0; i < nx; ++i) t[i] += s->A0[i + (size_t) j * nx] * dx0[j];
+    d_ocp_qp_set_b(0, t, &s->qp);
+    for (i = 0; i < nu; ++i) t[i] = g[nx + i];
+    for (j = 0; j < nx; ++j) for (i = 0; i < nu; ++i) t[i] += s->S0[i + (size_t) j * nu] * dx0[j];
+    for (i = 0; i < nu; ++i) t[i] *= h;
+    d_ocp_qp_set_r(0, t, &s->qp);
     for (k = 0; k <= N; ++k) {
         const size_t base = (size_t) k * stride;
-        const int nbx = k == 0 ? nx : s->nbx;
-        const int *idxbx = k == 0 ? s->idxbx0 : s->idxbx;
-        for (i = 0; i < nx; ++i) t[i] = h * g[base + i];
-        d_ocp_qp_set_q(k, t, &s->qp);
-        if (nbx > 0) {
-            for (i = 0; i < nbx; ++i) { t[i] = lb[base + idxbx[i]]; t2[i] = ub[base + idxbx[i]]; }
-            d_ocp_qp_set_lbx(k, t, &s->qp);
-            d_ocp_qp_set_ubx(k, t2, &s->qp);
+        if (k > 0) {
+            for (i = 0; i < nx; ++i) t[i] = h * g[base + i];
+            d_ocp_qp_set_q(k, t, &s->qp);
+            if (s->nbx > 0) {
+                for (i = 0; i < s->nbx; ++i) { t[i] = lb[base + s->idxbx[i]]; t2[i] = ub[base + s->idxbx[i]]; }
+                d_ocp_qp_set_lbx(k, t, &s->qp);
+                d_ocp_qp_set_ubx(k, t2, &s->qp);
+            }
         }
         if (k < N) {
-            for (i = 0; i < nu; ++i) t[i] = h * g[base + nx + i];
-            d_ocp_qp_set_r(k, t, &s->qp);
+            if (k > 0) {
+                for (i = 0; i < nu; ++i) t[i] = h * g[base + nx + i];
+                d_ocp_qp_set_r(k, t, &s->qp);
+            }
             if (s->nbu > 0) {
                 for (i = 0; i < s->nbu; ++i) {
                     t[i] = lb[base + nx + s->idxbu[i]];
@@ -177,15 +195,16 @@ void q2p_qp_solve(q2p_qp *s, int which, const double *g, const double *lb, const
     d_ocp_qp_ipm_get_status(&s->ws[which], &out[0]);
     d_ocp_qp_ipm_get_iter(&s->ws[which], &out[1]);
     memset(lam_x, 0, sizeof(double) * ((size_t) N * stride + nx));
+    memcpy(dw, dx0, sizeof(double) * nx);
     for (k = 0; k <= N; ++k) {
         const size_t base = (size_t) k * stride;
-        const int nbx = k == 0 ? nx : s->nbx;
-        const int *idxbx = k == 0 ? s->idxbx0 : s->idxbx;
-        d_ocp_qp_sol_get_x(k, &s->sol, dw + base);
-        if (nbx > 0) {
-            d_ocp_qp_sol_get_lam_lbx(k, &s->sol, t);
-            d_ocp_qp_sol_get_lam_ubx(k, &s->sol, t2);
-            for (i = 0; i < nbx; ++i) lam_x[base + idxbx[i]] = (t2[i] - t[i]) / h;
+        if (k > 0) {
+            d_ocp_qp_sol_get_x(k, &s->sol, dw + base);
+            if (s->nbx > 0) {
+                d_ocp_qp_sol_get_lam_lbx(k, &s->sol, t);
+                d_ocp_qp_sol_get_lam_ubx(k, &s->sol, t2);
+                for (i = 0; i < s->nbx; ++i) lam_x[base + s->idxbx[i]] = (t2[i] - t[i]) / h;
+            }
         }
         if (k < N) {
             d_ocp_qp_sol_get_u(k, &s->sol, dw + base + nx);
