@@ -9,13 +9,14 @@ import dataclasses
 import casadi as ca
 import numpy as np
 import pytest
-from q2p_mpc_node import codegen, qp_backend, references
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
+
+from q2p_mpc_node import codegen, qp_backend, references
 
 PARAMS = QuadParams()
 CONFIG = MpcConfig(codegen=False)
