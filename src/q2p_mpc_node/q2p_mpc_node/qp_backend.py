@@ -11,9 +11,10 @@ and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
 - HpipmBackend (qp_solver hpipm, qp_direct true, a C compiler): HPIPM through its own C API
   (csrc/q2p_hpipm.c, built once into the cache like the generated code). The stage blocks
   (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function evaluated into NumPy
-  buffers, the QP data structures and IPM workspaces are created once, states carry no bound but
-  x_0's (CasADi's interface boxes every free state at +-1e6), and the feedback is one generated
-  call plus one solver call on preallocated buffers (no NumPy <-> DM conversion).
+  buffers, the QP data structures and IPM workspaces are created once, no state carries a bound
+  (CasADi's interface boxes every free state at +-1e6; x_0, fixed, is eliminated: stage 0 has no
+  state), and the feedback is one generated call plus one solver call on preallocated buffers (no
+  NumPy <-> DM conversion).
 - ConicBackend: CasADi's conic interface (every qp_solver of config.QP_SOLVERS; codegen off, or
   no compiler: the same problem, slower).
 """

@@ -30,9 +30,10 @@ plan returned. The latency that matters, state in -> command out, is the feedbac
 (`MpcSolution.feedback_time_s`); `solve_time_s` is both phases. A solve without a prepare() before
 it prepares first (same numbers: the preparation depends on the last solution only).
 
-Speed: everything between two solves stays in CasADi DMs (a NumPy <-> DM conversion of a vector of
-this size costs ~50 us in Python, more than the whole linearization); the shift, the linearization
-and the QP bounds are CasADi functions, compiled when codegen is on.
+Speed: the QP layer is qp_backend's: by default HPIPM through its own C API on NumPy buffers that
+the generated linearization writes into (no NumPy <-> DM conversion per step, workspaces kept, no
+state boxes, x_0 eliminated); CasADi's conic interface for the other QP solvers. The iterate and
+its multipliers are NumPy arrays, the shift an index array.
 """
 
 from __future__ import annotations
