@@ -30,6 +30,7 @@ from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_msgs_py import contract, convert, lockstep
 
 from . import scenarios
+from .aircraft import load_aircraft
 from .x8 import X8
 
 NODE_NAME = "scenario_player"
@@ -48,7 +49,8 @@ PARAMS = [
     Param("disturbance_fraction", 0.5, "pulse size as a fraction of full nose-up elevator / left aileron", 0.0, 1.0),
     Param("horizon_s", 1.0, "length of each published command window [s]", 0.01, 30.0),
     Param("control_rate_hz", 50.0, "publishing rate in real time [Hz] (lock-step: every /clock tick)", 0.1, 1000.0),
-    Param("initial_airspeed_mps", 18.0, "trim airspeed [m/s] (as the target's)", 10.0, 40.0),
+    Param("aircraft", "x8", "the aircraft trimmed for the commands (as the target's)"),
+    Param("initial_airspeed_mps", 18.0, "trim airspeed [m/s] (as the target's)", 1.0, 300.0),
     Param("initial_altitude_m", 200.0, "trim altitude above sea level [m] (as the target's)", 0.0, 10000.0),
     Param("climbing_turn_bank_deg", 20.0, "bank of the climbing turn, positive right [deg]", -45.0, 45.0),
     Param("climbing_turn_flight_path_deg", 3.0, "flight path angle of the climbing turn [deg]", -10.0, 15.0),
@@ -69,15 +71,24 @@ def build_policy(p: dict, x8: X8):
         raise ParameterError(str(exc)) from exc
 
 
+def declared_params() -> list[Param]:
+    """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
+    return list(PARAMS)
+
+
 class ScenarioPlayerNode(Q2pNode):
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        p = declare_parameters(self, PARAMS)
+        p = declare_parameters(self, declared_params())
         self.cfg = p
         try:
-            self.policy, self.trim = build_policy(p, X8.load())
+            aircraft = load_aircraft(p["aircraft"])
+        except ValueError as exc:  # no such aircraft
+            raise ParameterError(f"parameter 'aircraft': {exc}") from exc
+        try:
+            self.policy, self.trim = build_policy(p, aircraft)
         except RuntimeError as exc:
             raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
         self.lockstep = uses_sim_time(self)
