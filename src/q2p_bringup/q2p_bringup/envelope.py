@@ -50,7 +50,8 @@ TRACKED_WITHIN_M = 1.0  # the sizing question's bar
 LOST_ERROR_M = 50.0
 TILT_MARGIN_RAD = math.radians(20.0)
 MARGIN_NOTE = "margin_warning_s: the report's margin_warning_time_s (null: no error above 1 m to warn of)"
-METRICS = ("max_position_error_m", "altitude_departure_m", "saturated_time_s", "recapture_time_s", "margin_warning_s")
+METRICS = ("max_position_error_m", "altitude_departure_m", "saturated_time_s", "recapture_time_s", "margin_warning_s",
+           "chatter_fraction")
 
 # The pulses the paper flew (Experiments, "Disturbance Tracking"): 50 % for 0.2 s, elevator and
 # aileron. Its aileron was the public X8 file's, twice our faithful X8's authority: the same
@@ -173,12 +174,29 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "recapture_time_s": recapture_time_s(err_t_s, err_m, cell.pulse_end_s),
         "margin_warning_s": _finite_or_none(report.get("margin_warning_time_s")),
         "max_tilt_deg": float(np.degrees(tilt.max())),
+        "final_tilt_deg": float(np.degrees(tilt[-1])),
+        "chatter_fraction": chatter_fraction(data.motor_values),
+        "stood_in_at_end": report.get("stood_in_at_end"),
+        "not_standing_in_intervals_s": report.get("not_standing_in_intervals_s"),
+        "mpc_rescues": report.get("mpc_rescues"),
         "final_error_m": float(err_m[-1]),
         "crashed": crashed,
         "tracked_within_1m": max_error < TRACKED_WITHIN_M,
         "verdict": state,
         "lost_reasons": reasons,
     }
+
+
+def chatter_fraction(motor_values) -> float:
+    """Bang-bang chatter (issue 11): the share of control steps at which some motor jumps from
+    below CHATTER_LOW to above CHATTER_HIGH or back (q2p_mpc_node.closed_loop's definition)."""
+    from q2p_mpc_node.closed_loop import CHATTER_HIGH, CHATTER_LOW
+
+    u = np.asarray(motor_values, dtype=float)
+    if len(u) < 2:
+        return 0.0
+    jump = ((u[:-1] < CHATTER_LOW) & (u[1:] > CHATTER_HIGH)) | ((u[:-1] > CHATTER_HIGH) & (u[1:] < CHATTER_LOW))
+    return float(np.mean(np.any(jump, axis=1)))
 
 
 # --- the loop side ----------------------------------------------------------------------------

@@ -198,6 +198,26 @@ def margin_report(run: RunData, err_t: np.ndarray, err: np.ndarray, t0_ns: int) 
     return metrics.margin_warning(t, margin, err_t, np.linalg.norm(err, axis=1) if len(err) else np.zeros(0), t0_ns)
 
 
+def stand_in_report(run: RunData, t0_ns: int) -> dict:
+    """The MPC's online stand-in verdict (q2p_mpc_node.standin) over the run: whether the quad
+    still stood in for the aircraft at the end, and the intervals it did not; {} without it."""
+    values = run.statuses.get("mpc", [])
+    stamps = run.status_stamps_ns.get("mpc", [])
+    flags = [(t, v["standing_in"]) for v, t in zip(values, stamps, strict=True) if isinstance(v.get("standing_in"), bool)]
+    if not flags:
+        return {}
+    intervals, start = [], None
+    for t, ok in flags:
+        if not ok and start is None:
+            start = t
+        elif ok and start is not None:
+            intervals.append([(start - t0_ns) / metrics.NS_PER_S, (t - t0_ns) / metrics.NS_PER_S])
+            start = None
+    if start is not None:
+        intervals.append([(start - t0_ns) / metrics.NS_PER_S, None])  # not back by the end
+    return {"stood_in_at_end": bool(flags[-1][1]), "not_standing_in_intervals_s": intervals}
+
+
 def compute_report(
     run: RunData,
     scenario: str = "",
@@ -253,6 +273,7 @@ def compute_report(
     rescues = _last_counter(run.statuses.get("mpc", []), RESCUES_KEY)
     if rescues is not None:
         report["mpc_rescues"] = rescues
+    report.update(stand_in_report(run, t0))
     report["loop_latency_ms"] = dict(run.loop_latency_ms)
     report["topic_counts"] = dict(run.topic_counts)
     report["unreadable_messages"] = dict(run.unreadable)
@@ -301,6 +322,7 @@ MD_KEYS = (
     "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
     "margin_min", "margin_warning_time_s", "margin_warning_times_s", "margin_alarms", "margin_false_alarms",
     "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
+    "stood_in_at_end", "not_standing_in_intervals_s",
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
 )

@@ -42,6 +42,9 @@ def solve_at(controller: SafeController, inputs, t_ns: int):
     (without it, the next solve prepares first: the same numbers, a longer latency)."""
     cfg = controller.ocp.config
     reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
+    governor = getattr(controller, "governor", None)
+    if governor is not None:
+        reference = governor.shaped(inputs.state_ned, reference, t_ns)
     return controller.step(inputs.state_ned, reference)
 
 

@@ -27,6 +27,7 @@ QP_SOLVERS = ("hpipm", "qrqp", "osqp", "piqp", "daqp", "qpoases", "proxqp", "hig
 # "numpy_fd": the paper's method literally (numeric model in NumPy, finite-difference gradients);
 # "casadi_exact": the same SLSQP with a compiled cost and its exact gradient (a stronger baseline).
 SLSQP_BACKENDS = ("numpy_fd", "casadi_exact")
+RTI_RESCUES = ("deferred", "inline")
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,10 @@ class MpcConfig:
     # failed solves at 0.01, 80 at 0.03, none at 0.1; the X8 tracking RMSE moves from 0.051 to
     # 0.062 m (pitch disturbance). Every solver optimises the same cost.
     rate_weight: float = param_field(0.1, "weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3)
+    # The reference governor (governor.py, issue 11): past ENGAGE_ERROR_M of error the MPC gets a
+    # reference the quad can fly, altitude first, converging onto the target's. Off: the target's
+    # reference as it is at every step.
+    reference_governor: bool = param_field(False, "shape the reference to the platform's limits when the error is large")
     solver: str = param_field(
         "rti", "rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", choices=SOLVERS
     )
@@ -70,6 +75,11 @@ class MpcConfig:
     # climbing turn and one of a straight line: 1e-4 left the line's RTI at a spurious steady
     # error of 0.12 m, 1e-5 and 1e-8 had failed solves, 3e-5 neither.
     rti_damping: float = param_field(3e-5, "Levenberg-Marquardt term on the Gauss-Newton Hessian", 1e-12, 1e3)
+    # Where the divergence rescue (rti.py, an IPOPT solve of 30-350 ms) runs: "deferred" (rescue.py)
+    # sends the last accepted plan, shifted, as this step's command and runs the rescue after the
+    # command is out, in the preparation of the next step; "inline" solves the step itself by the
+    # rescue before its command goes out (over the control period in real time).
+    rti_rescue: str = param_field("deferred", "deferred: hold the last plan, rescue after the command; inline", choices=RTI_RESCUES)
     rti_step_tol: float = param_field(1e-6, "SQP stops when max |dw| is below this", 1e-14, 1.0)
     ipopt_max_iter: int = param_field(200, "IPOPT iteration cap", 1, 10000)
     ipopt_max_time_s: float = param_field(5.0, "IPOPT wall-time cap [s]", 1e-3, 600.0)
@@ -111,6 +121,7 @@ class MpcConfig:
             "solver": SOLVERS,
             "qp_solver": QP_SOLVERS,
             "slsqp_backend": SLSQP_BACKENDS,
+            "rti_rescue": RTI_RESCUES,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

@@ -29,9 +29,21 @@ class SafeController:
         self.last_error = ""
         self._good: MpcSolution | None = None
         self._steps_since_good = 0
+        # The reference governor (closed_loop.solve_at applies it before step()), when configured.
+        self.governor = None
+        from .standin import StandInMonitor
+
+        self.stand_in = StandInMonitor()  # updated per solve by margin.solve_status
+        if self.ocp.config.reference_governor:
+            from .governor import ReferenceGovernor
+
+            self.governor = ReferenceGovernor(self.ocp.params, self.ocp.config)
 
     def reset(self) -> None:
         self.solver.reset()
+        if self.governor is not None:
+            self.governor.reset()
+        self.stand_in.reset()
         self._good = None
         self._steps_since_good = 0
 

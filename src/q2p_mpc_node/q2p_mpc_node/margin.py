@@ -191,9 +191,18 @@ class MarginMonitor:
 
 def solve_status(monitor: MarginMonitor, controller, inputs, t_ns: int, solution) -> dict:
     """The status values the mpc node adds after each solve (and mimicry_loop records per tick):
-    the margin and its components; with the RTI, its rescues so far and the last divergence."""
-    out = monitor.of_solve(inputs, t_ns, solution).as_status()
+    the margin and its components, the stand-in verdict (standin.py); with the RTI, its rescues so
+    far, the last divergence and the last rescue's time; with the reference governor, its state."""
+    cfg = monitor.config
+    reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
+    out = monitor.evaluate(reference, solution).as_status()
+    stand_in = getattr(controller, "stand_in", None)
+    if stand_in is not None:
+        out.update(stand_in.update(inputs.state_ned, reference[0], t_ns))
     solver = controller.solver
     if hasattr(solver, "rescues"):
-        out.update(rescues=int(solver.rescues), last_divergence=solver.last_divergence)
+        out.update(rescues=int(solver.rescues), last_divergence=solver.last_divergence,
+                   rescue_time_ms=1e3 * float(getattr(solver, "last_rescue_time_s", 0.0)))
+    if getattr(controller, "governor", None) is not None:
+        out.update(controller.governor.status())
     return out

@@ -43,7 +43,7 @@ import casadi as ca
 import numpy as np
 from q2p_msgs_py.frames import YAW
 
-from . import codegen
+from . import codegen, rescue
 from .ocp import PITCH, ROLL, U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
@@ -187,6 +187,7 @@ class RtiSolver(Solver):
         self._rescuer = IpoptSolver(ocp)
         self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
         self.last_divergence = ""
+        self.last_rescue_time_s = 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -198,14 +199,17 @@ class RtiSolver(Solver):
         self._guess_yaw_rad = 0.0  # yaw of the shifted guess's first state (the last plan's x_1)
         self._prepared = None  # (shifted guess, its multipliers, its QP data) for the next feedback
         self._prepare_time_s = 0.0
+        self._pending_rescue = None  # (x0, reference, why): a divergence whose rescue is deferred
 
     def prepare(self) -> None:
         """The preparation of the next control step, from the last accepted solution alone (no new
         state, no new reference): shift it one interval, linearize there. Runs right after the
         previous command is out; a cold solver has nothing to prepare (its first solve is an SQP)."""
+        start = time.perf_counter()
+        if self._pending_rescue is not None:
+            self._run_deferred_rescue()
         if self._w is None or self._prepared is not None:
             return
-        start = time.perf_counter()
         w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
         self._prepared = (w, lam_x, lam_a, self._prep(w))
         self._prepare_time_s = time.perf_counter() - start
@@ -229,6 +233,13 @@ class RtiSolver(Solver):
             return f"every motor below {STALLED_THRUST} for {self._stalled_steps} steps (zero-thrust trap)"
         return ""
 
+    def _run_deferred_rescue(self) -> None:
+        """The rescue of the divergence the last feedback held its plan for (rescue.py)."""
+        x0, reference_ned, why = self._pending_rescue
+        self._pending_rescue = None
+        self._prepared = None
+        self._rescue(x0, reference_ned, why, time.perf_counter(), 0.0)
+
     def _rescue(self, x0, reference_ned, why: str, start: float, prepare_time_s: float) -> MpcSolution:
         """The step re-solved to convergence from the hover rollout of x0 (a feasible guess)."""
         self.rescues += 1
@@ -246,6 +257,7 @@ class RtiSolver(Solver):
             self.reset()
         solution.status = f"{RESCUE} ({why}): {solution.status}"
         solution.feedback_time_s = time.perf_counter() - start
+        self.last_rescue_time_s = solution.feedback_time_s
         solution.solve_time_s = prepare_time_s + solution.feedback_time_s
         return solution
 
@@ -255,6 +267,8 @@ class RtiSolver(Solver):
         ocp, cfg = self.ocp, self.ocp.config
         start = time.perf_counter()
         x0 = np.array(x0_ned, dtype=float).ravel()  # a copy: its yaw may be re-branched below
+        if self._pending_rescue is not None:
+            self._run_deferred_rescue()  # nobody prepared since the divergence: here, then
         iterations = cfg.rti_iterations
         if self._w is None:
             # A cold start has no previous solution to stay close to: converge it (SQP) once, so
@@ -306,7 +320,9 @@ class RtiSolver(Solver):
             # fly, and the check is one compiled function of the iterate (~10 us).
             why = self.diverged(w)
             if why:
-                return self._rescue(x0, reference_ned, why, start, prepare_time_s)
+                if cfg.rti_rescue == "inline":
+                    return self._rescue(x0, reference_ned, why, start, prepare_time_s)
+                return rescue.hold_and_defer(self, start_point[0], x0, reference_ned, why, start, prepare_time_s)
         w_np = np.asarray(w).ravel()
         success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).

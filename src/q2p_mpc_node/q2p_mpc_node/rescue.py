@@ -1,0 +1,49 @@
+"""The divergence rescue off the control deadline (issue 11): the RTI's IPOPT rescue costs 30-350 ms,
+over a 20 ms control period, so the diverged step does not wait for it.
+
+When the real-time iterate of step k fails rti.py's divergence check, step k's command is the
+last accepted plan shifted one interval (the warm start the iterate was computed from: a plan of
+the model that passed the check one step earlier, held by the platform's plan follower as any
+plan), and the rescue (IPOPT from the hover rollout of step k's measured state) is deferred: it
+runs in the next preparation, after step k's command is out (the node calls prepare() right after
+publishing; a solve without a prepare runs it first). Its optimum, shifted, is step k+1's warm
+start. In real time the platform flies the held plan, 1 s long, while the rescue runs; in
+lock-step the numbers do not depend on how long it takes.
+
+No ROS import; the RtiSolver's state is touched through its own attributes only.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .ocp import U_MAX, U_MIN
+from .solution import MpcSolution
+
+DEFERRED = "rescue_deferred"
+
+
+def hold_and_defer(solver, held_w, x0, reference_ned, why: str, start: float, prepare_time_s: float) -> MpcSolution:
+    """Step k's solution when its iterate diverged: the held plan (held_w, the shifted last
+    accepted solution), the rescue queued for the next preparation."""
+    solver.last_divergence = why
+    solver._stalled_steps = 0
+    solver._pending_rescue = (np.array(x0, dtype=float), np.array(reference_ned, dtype=float), why)
+    solver._prepared = None
+    w_np = np.asarray(ca.DM(held_w)).ravel().copy()
+    w_np[solver.ocp.u_index] = np.clip(w_np[solver.ocp.u_index], U_MIN, U_MAX)
+    x_plan, u_plan = solver.ocp.unpack(w_np)
+    feedback_time_s = time.perf_counter() - start
+    return MpcSolution(
+        u_plan=u_plan,
+        x_plan=x_plan,
+        solve_time_s=prepare_time_s + feedback_time_s,
+        iterations=0,
+        status=f"{DEFERRED} ({why}): the last plan held",
+        cost=float("nan"),
+        success=bool(np.all(np.isfinite(w_np))),
+        feedback_time_s=feedback_time_s,
+    )
