@@ -43,6 +43,9 @@ mpc:
     # (x above the paper's 0.00182). The MPC README's failed solves with 0.1 are from 5 m offset starts.
     rate_weight: 0.1
     solver: rti
+    # Past the envelope's edge: no descent faster than the quad can stop from, a 3 m horizontal
+    # leash (q2p_mpc_node/governor.py; untouched inside the envelope).
+    reference_governor: true
 
 target_model:
   ros__parameters:

@@ -20,7 +20,8 @@ CasADi code is built once, then loaded from its cache). Writes runs/envelope/env
 heat-map PNG per metric and surface, and prints the answer to the paper's sizing question: the
 smallest thrust-to-weight at which every pulse the paper flew is tracked within 1 m.
 
-    q2p-envelope [--quick] [--jobs N] [--out DIR]
+    q2p-envelope [--quick] [--jobs N] [--out DIR] [--thrust-to-weight TW ...] [--amplitudes A ...]
+                 [--durations S ...] [--surfaces aileron elevator]   (the last four: a sub-grid)
 """
 
 from __future__ import annotations
@@ -410,6 +411,13 @@ def summary_lines(doc: dict) -> Iterable[str]:
         not_back = sum(r["recapture_time_s"] is None for r in at)
         yield (f"  T/W {tw:g}: {within}/{len(at)} cells within 1 m, worst error {worst:.3g} m, "
                f"{not_back} not back under 1 m by the end")
+    dropped = [r for r in rows if r.get("stood_in_at_end") is False]
+    yield (f"  not standing in at the end (the MPC's online verdict): {len(dropped)}" + "".join(
+        f"\n    {r['surface']} {100 * r['amplitude']:.0f} % {r['duration_s']:g} s, T/W {r['thrust_to_weight']:g}: "
+        f"error {r['final_error_m']:.3g} m at the end, tilt {r['final_tilt_deg']:.0f} deg" for r in dropped))
+    chatter = [r.get("chatter_fraction") for r in rows if r.get("chatter_fraction") is not None]
+    if chatter:
+        yield f"  chatter (share of steps with a motor jumping 0.05 <-> 0.95): worst {100 * max(chatter):.2g} %"
     s = doc["sizing"]
     for name, tw in s["per_paper_pulse"].items():
         yield f"  {name}: tracked within 1 m from T/W {tw if tw is not None else 'none of the grid'}"
@@ -429,10 +437,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, help="worker processes (default: the cores)")
     parser.add_argument("--out", type=Path, help="default runs/envelope")
     parser.add_argument("--profile", default="sim")
+    parser.add_argument("--thrust-to-weight", type=float, nargs="+", metavar="TW", help="a sub-grid: these sizes only")
+    parser.add_argument("--amplitudes", type=float, nargs="+", metavar="A", help="a sub-grid: these fractions only")
+    parser.add_argument("--durations", type=float, nargs="+", metavar="S", help="a sub-grid: these pulse lengths only")
+    parser.add_argument("--surfaces", nargs="+", choices=sorted(SURFACE_SCENARIOS), help="a sub-grid: these surfaces only")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     grid = QUICK_GRID if args.quick else FULL_GRID
+    grid = Grid(
+        tuple(args.thrust_to_weight or grid.thrust_to_weight), tuple(args.amplitudes or grid.amplitudes),
+        tuple(args.durations or grid.durations_s), tuple(args.surfaces or grid.surfaces),
+    )
     cells = grid.cells()
     out = args.out or default_out_dir()
     out.mkdir(parents=True, exist_ok=True)

@@ -1,172 +1,98 @@
-"""Reference governor (issue 11): past the envelope's edge, the MPC is given a reference the quad
-can fly, altitude first, that converges back onto the target's own.
+"""Reference governor (issue 11): past the envelope's edge the MPC is shown a reference that puts
+altitude first: it never asks a descent faster than the quad can stop from, and never more than
+LEASH_M of horizontal distance.
 
-No ROS, no CasADi. Why: the MPC's cost is position only, all axes alike, over a 1 s horizon. When
-the X8 leaves the envelope (a 1 s full-aileron pulse at thrust-to-weight 1.5: a spiral dive at
-16 m/s down and 28 m/s across, then a climb at 10 m/s) the real-time iteration chases the
-horizontal error at 50-60 deg of roll and pitch with every motor at 1, so too little thrust is
-left vertical, and the quad overshoots the target's altitude by 40-57 m (measured, max error 61 m;
-the elevator pulse 128 m). No weight schedule is needed to put altitude first: the reference
-itself is reshaped.
+No ROS, no CasADi. Why: a quad that follows a dive at the aircraft's rate cannot stop when the
+aircraft pulls out. After a 1 s full-aileron pulse the X8 spirals down at 16-17 m/s and then pulls
+up at near 2 g; the quad's net upward authority at thrust-to-weight 1.5 is 0.5 g, so a quad that
+tracks the dive (it does, to 1 m, with the altitude weighted 10x) is still falling at 15 m/s when
+the X8 is already climbing, and overshoots its altitude by 37-57 m (measured, 1 s full aileron,
+T/W 1.5: position weights equal 57.7 m, altitude weighted 10x 37 m; the real-time iteration at
+the bound then needs 50-150 rescues).
 
-The shaped reference is the trajectory of a point mass with the quad's own thrust limits and drag,
-started at the quad's measured position and velocity, that tracks the target's reference with a
-PD law plus the reference's own acceleration (critically damped at GOVERNOR_OMEGA_RADPS, the
-closing speed bounded by CLOSING_SPEED_MPS), over the
-same nodes at the same times (the target's timing is kept: node k is still the target's state at
-t + k dt, only the path to it is shaped). Its thrust vector per node is limited, vertical first:
-  - specific thrust f (thrust / m, NED) = a - g + drag v / m, drag the vehicle's linear drag;
-  - |f| <= f_max (THRUST_CEILING_FRACTION of the full thrust: the attitude control keeps its
-    differential thrust), the vertical part >= f_min (THRUST_FLOOR_FRACTION: away from the
-    zero-thrust trap of the real-time iteration);
-  - the horizontal part keeps up to f_max sin(HORIZONTAL_RESERVE_RAD), the vertical part gets
-    what it needs of the rest, the horizontal part what is left after it, tilt <= max_tilt_rad.
-Altitude comes before horizontal position beyond a reserve of horizontal authority.
+Two bounds, node by node, on the target's reference (N+1 nodes at T/N):
+- descent: d_ref'(t_k) = min(d_ref(t_k), d_quad + DEPTH_ALLOWANCE_M + v_stop t_k)   (NED: d down),
+  v_stop = sqrt(2 a_up STOP_DISTANCE_M), a_up = THRUST_CEILING_FRACTION x full thrust / m - g:
+  from v_stop the quad stops within STOP_DISTANCE_M, its attitude control keeping the rest of the
+  thrust (12.5 m/s at thrust-to-weight 2, 8.3 m/s at 1.5);
+- leash: the whole horizon moved horizontally towards the quad so that its first node is at most
+  LEASH_M away. The position-only cost weighs all axes alike, so a horizontal error of 20-60 m
+  took the thrust a descent needed to stop (50-60 deg of tilt at full thrust); on the leash the
+  horizontal part of the cost stays bounded, the altitude error comes first, and the quad still
+  closes the distance (the leashed reference keeps the target's velocities: its shape is moved,
+  not changed).
+The timing is kept: node k is still the target at t + k dt. Inside the envelope nothing binds
+(normal tracking errors are centimetres; the ALFA real flight descends at 3.6 m/s at most), and
+the reference goes to the MPC as it is, bit for bit. Position only: the reference's velocities
+and attitude are the target's (the MPC's cost weighs position only: config/sim.yaml).
 
-Engaged when the position error (measured state against the target's reference now) passes
-ENGAGE_ERROR_M; released when the error is under RELEASE_ERROR_M and the shaped trajectory does
-not touch a limit over the horizon (then it is the PD's path onto a target the quad can fly, and
-the raw reference differs from it by less than RELEASE_ERROR_M). Inside the envelope it is not
-engaged: the reference goes to the MPC untouched (normal tracking is bit-identical).
+Measured (1 s full-aileron and -elevator pulses at thrust-to-weight 1.5, the envelope's two lost
+cells, in-process loop, lock-step): max error 61.4 -> 36.6 m and 128 -> 31.8 m, altitude departure
+57.7 -> 30.1 m and 47 -> 24.9 m. Either bound alone did not hold: the descent bound alone 57.0 m,
+the leash alone (2 m; the rescue then inline) 50.7 m and 99 m; the altitude weighted 10x (no
+shaping) 58.9 m.
 
-Its status (reference_shaped, shaped_steps, shaped_s, engagements) is in the mpc status; whether
-the quad still stands in for the aircraft is standin.py's verdict.
+Tried first and dropped (measured, same case, the rescue inline): a point-mass reference with the quad's thrust
+limits, altitude first, converging onto the target by a PD law: the altitude departure went from
+57.7 to 36 m but the horizontal error from 61 to 75 m, and at thrust-to-weight 2 from 28 to 64 m.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-from q2p_msgs_py.frames import EULER, POS, VEL_BODY, euler_to_rotation, velocity_world_from_state_ned
 
-ENGAGE_ERROR_M = 1.0
-RELEASE_ERROR_M = 0.5
-GOVERNOR_OMEGA_RADPS = 1.5  # natural frequency of the PD onto the target (critically damped)
+STOP_DISTANCE_M = 10.0
+DEPTH_ALLOWANCE_M = 1.0  # the reference may be this far below the quad now (normal tracking: < 0.2 m)
+LEASH_M = 3.0  # the horizontal distance to the reference the MPC is shown at most
 THRUST_CEILING_FRACTION = 0.9
-THRUST_FLOOR_FRACTION = 0.15
-# The horizontal part keeps up to this tilt's share of the largest thrust whatever the vertical
-# needs: with altitude strictly first, a target climbing away left the quad level, its horizontal
-# error growing to 120 m (1 s full aileron at thrust-to-weight 1.5, measured).
-HORIZONTAL_RESERVE_RAD = math.radians(30.0)
-# The PD's closing speed onto the target (on top of the target's velocity) is bounded: a PD with
-# a saturated acceleration and no such bound overshoots large errors.
-CLOSING_SPEED_MPS = 8.0
+_D = 2  # NED down
 
 
-@dataclass(frozen=True)
-class GovernorLimits:
-    gravity_mps2: float
-    f_max_mps2: float  # largest specific thrust the shaped reference may use
-    f_min_mps2: float  # smallest
-    max_tilt_rad: float
-    drag_per_s: np.ndarray  # (3,) linear drag / mass, world axes approximated by the body's (x, y, z)
-
-    @classmethod
-    def from_params(cls, params, max_tilt_rad: float) -> GovernorLimits:
-        """params: QuadParams (the MPC's model)."""
-        f_full = 4.0 * params.max_thrust_per_motor_n / params.mass_kg
-        return cls(
-            gravity_mps2=params.gravity_mps2,
-            f_max_mps2=THRUST_CEILING_FRACTION * f_full,
-            f_min_mps2=THRUST_FLOOR_FRACTION * f_full,
-            max_tilt_rad=max_tilt_rad,
-            drag_per_s=np.asarray(params.linear_drag_n_per_mps, dtype=float) / params.mass_kg,
-        )
+def stopping_speed_mps(params, stop_distance_m: float = STOP_DISTANCE_M) -> float:
+    """The descent rate from which the quad (QuadParams) stops within stop_distance_m."""
+    a_up = THRUST_CEILING_FRACTION * 4.0 * params.max_thrust_per_motor_n / params.mass_kg - params.gravity_mps2
+    return math.sqrt(2.0 * max(a_up, 0.0) * stop_distance_m)
 
 
-def limit_thrust(f_des: np.ndarray, limits: GovernorLimits) -> np.ndarray:
-    """The specific thrust (NED, up is -z) closest to f_des within the limits: the horizontal part
-    first up to the reserve tilt (HORIZONTAL_RESERVE_RAD of the largest thrust), then the vertical
-    part, then the horizontal part what is left (within the tilt bound)."""
-    f_max = limits.f_max_mps2
-    h = np.asarray(f_des[:2], dtype=float)
-    h_norm = float(np.hypot(h[0], h[1]))
-    h_reserved = min(h_norm, f_max * math.sin(HORIZONTAL_RESERVE_RAD))
-    up_max = math.sqrt(max(f_max**2 - h_reserved**2, 0.0))
-    up = float(np.clip(-f_des[2], min(limits.f_min_mps2, up_max), up_max))
-    h_max = min(math.sqrt(max(f_max**2 - up**2, 0.0)), up * math.tan(limits.max_tilt_rad))
-    if h_norm > h_max:
-        h = h * (h_max / h_norm)
-    return np.array([h[0], h[1], -up])
-
-
-def shaped_trajectory(x0_ned, reference_ned, dt_s: float, limits: GovernorLimits,
-                      omega_radps: float = GOVERNOR_OMEGA_RADPS,
-                      closing_speed_mps: float = CLOSING_SPEED_MPS) -> tuple[np.ndarray, np.ndarray, bool]:
-    """(positions (N+1, 3), world velocities (N+1, 3), whether a limit was touched): the point mass
-    from x0 tracking the reference's positions within the limits."""
+def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
+                    leash_m: float = LEASH_M) -> tuple[np.ndarray, bool]:
+    """(reference, whether it was shaped): no node deeper below the quad than
+    DEPTH_ALLOWANCE_M + v_stop t_k; the whole horizon moved horizontally towards the quad so that
+    its first node is at most leash_m away (its shape, hence its velocities, kept)."""
     ref = np.asarray(reference_ned, dtype=float)
-    v_ref = velocity_world_from_state_ned(ref)
-    a_ref = np.zeros_like(v_ref)
-    a_ref[:-1] = np.diff(v_ref, axis=0) / dt_s
-    a_ref[-1] = a_ref[-2]
-    kp, kd = omega_radps**2, 2.0 * omega_radps
-    g = np.array([0.0, 0.0, limits.gravity_mps2])
-    p = np.asarray(x0_ned, dtype=float)[POS].copy()
-    v = velocity_world_from_state_ned(np.asarray(x0_ned, dtype=float))
-    positions, velocities = [p.copy()], [v.copy()]
-    touched = False
-    for k in range(len(ref) - 1):
-        closing = (kp / kd) * (ref[k, POS] - p)
-        speed = float(np.linalg.norm(closing))
-        if speed > closing_speed_mps:
-            closing *= closing_speed_mps / speed
-        a_des = a_ref[k] + kd * (v_ref[k] + closing - v)
-        f_des = a_des - g + limits.drag_per_s * v
-        f = limit_thrust(f_des, limits)
-        touched |= bool(np.any(np.abs(f - f_des) > 1e-9))
-        v = v + (f + g - limits.drag_per_s * v) * dt_s
-        p = p + v * dt_s
-        positions.append(p.copy())
-        velocities.append(v.copy())
-    return np.array(positions), np.array(velocities), touched
+    x0 = np.asarray(x0_ned, dtype=float)
+    floor = float(x0[_D]) + DEPTH_ALLOWANCE_M + v_stop_mps * dt_s * np.arange(len(ref))
+    deeper = ref[:, _D] > floor
+    offset = ref[0, :2] - x0[:2]
+    distance = float(np.hypot(offset[0], offset[1]))
+    far = distance > leash_m
+    if not (far or np.any(deeper)):
+        return ref, False
+    out = ref.copy()
+    out[deeper, _D] = floor[deeper]
+    if far:
+        out[:, :2] -= offset * (1.0 - leash_m / distance)
+    return out, True
 
 
 class ReferenceGovernor:
-    """Per control step: the reference the MPC is given (shaped() or the target's own)."""
+    """Per control step: the reference the MPC is given."""
 
     def __init__(self, params, config):
-        self.limits = GovernorLimits.from_params(params, config.max_tilt_rad)
+        self.v_stop_mps = stopping_speed_mps(params)
         self.dt_s = config.dt_s
         self.reset()
 
     def reset(self) -> None:
         self.engaged = False
-        self.shaped_steps = 0  # control steps shaped so far (the run's total)
-        self.engaged_since_ns: int | None = None
-        self.shaped_s = 0.0  # time engaged in a row
-        self.engagements = 0
+        self.shaped_steps = 0  # control steps whose reference was bounded (the run's total)
 
     def shaped(self, x0_ned, reference_ned, t_ns: int) -> np.ndarray:
-        """The reference for the step at t_ns: the target's own, or (engaged) its shaped path."""
-        x0 = np.asarray(x0_ned, dtype=float)
-        ref = np.asarray(reference_ned, dtype=float)
-        error_m = float(np.linalg.norm(ref[0, POS] - x0[POS]))
-        if not self.engaged and error_m <= ENGAGE_ERROR_M:
-            return ref
-        positions, velocities, touched = shaped_trajectory(x0, ref, self.dt_s, self.limits)
-        if self.engaged and error_m < RELEASE_ERROR_M and not touched:
-            self.engaged, self.shaped_s, self.engaged_since_ns = False, 0.0, None
-            return ref
-        if not self.engaged:
-            self.engaged, self.engaged_since_ns = True, int(t_ns)
-            self.engagements += 1
-        self.shaped_steps += 1
-        self.shaped_s = 1e-9 * (int(t_ns) - self.engaged_since_ns)
-        out = ref.copy()
-        out[:, POS] = positions
-        # Body velocities consistent with the shaped path (in the reference's attitude): a cost
-        # with velocity weights sees the same path.
-        rot = euler_to_rotation(ref[:, EULER][:, 0], ref[:, EULER][:, 1], ref[:, EULER][:, 2])
-        out[:, VEL_BODY] = np.einsum("kji,kj->ki", rot, velocities)
+        out, self.engaged = shape_reference(x0_ned, reference_ned, self.dt_s, self.v_stop_mps)
+        self.shaped_steps += int(self.engaged)
         return out
 
     def status(self) -> dict:
-        return {
-            "reference_shaped": bool(self.engaged),
-            "shaped_steps": int(self.shaped_steps),
-            "shaped_s": float(self.shaped_s),
-            "engagements": int(self.engagements),
-        }
+        return {"reference_shaped": bool(self.engaged), "shaped_steps": int(self.shaped_steps)}

@@ -305,6 +305,11 @@ class MpcNode(Q2pNode):
             level, message = convert.LEVEL_WARN, waiting or "no solve yet"
         elif solution.fallback:
             level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.controller.last_error}"
+        elif self.last_solve_status.get("standing_in") is False:
+            # standin.py: flown safely, but too far from the aircraft to stand in for it.
+            level = convert.LEVEL_WARN
+            message = (f"not standing in for the aircraft: {self.last_solve_status['stand_in_error_m']:.1f} m "
+                       f"away for {self.last_solve_status['not_standing_in_s']:.1f} s")
         else:
             level, message = convert.LEVEL_OK, waiting or "ok"
         message = final or message

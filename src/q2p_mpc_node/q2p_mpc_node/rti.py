@@ -188,6 +188,7 @@ class RtiSolver(Solver):
         self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
         self.last_divergence = ""
         self.last_rescue_time_s = 0.0
+        self.rescue_mode = cfg.rti_rescue  # "deferred" (rescue.py) or "inline"
         self.reset()
 
     def reset(self) -> None:
@@ -320,7 +321,7 @@ class RtiSolver(Solver):
             # fly, and the check is one compiled function of the iterate (~10 us).
             why = self.diverged(w)
             if why:
-                if cfg.rti_rescue == "inline":
+                if self.rescue_mode == "inline":
                     return self._rescue(x0, reference_ned, why, start, prepare_time_s)
                 return rescue.hold_and_defer(self, start_point[0], x0, reference_ned, why, start, prepare_time_s)
         w_np = np.asarray(w).ravel()
