@@ -125,6 +125,8 @@ def run_closed_loop(
     for k in range(steps):
         horizon = reference.horizon(times[k], ocp.N, dt_s)
         cpu_start = time.thread_time()
+        if getattr(controller, "governor", None) is not None:  # as solve_at does
+            horizon = controller.governor.shaped(states[-1], horizon, int(round(times[k] * 1e9)))
         solution = controller.step(states[-1], horizon)
         cpu_feedback = time.thread_time()
         u = solution.u_plan[0]  # the command is out; the preparation of the next step follows
