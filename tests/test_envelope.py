@@ -103,3 +103,29 @@ def test_a_cell_equals_the_same_case_through_the_graph(tmp_path):
         a, b = graph[key], loop[key]
         assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)), (key, a, b)
     assert graph["max_position_error_m"] > 0.01  # the pulse was flown
+
+
+def test_chatter_is_a_motor_jumping_across_the_range_between_two_steps():
+    import numpy as np
+
+    u = np.full((5, 4), 0.5)
+    u[1, 2], u[2, 2] = 0.01, 0.99  # one jump up (steps 1 -> 2)
+    u[3, 0], u[4, 0] = 0.9, 0.04  # 0.9 is not above 0.95: no jump
+    assert envelope.chatter_fraction(u) == pytest.approx(1 / 4)
+    assert envelope.chatter_fraction(u[:1]) == 0.0
+
+
+def test_a_sub_grid_from_the_command_line(monkeypatch, tmp_path):
+    seen = {}
+
+    def fake_sweep(cells, jobs, profile, progress, extra):
+        seen.update(cells=cells, extra=extra)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(envelope, "sweep", fake_sweep)
+    with pytest.raises(SystemExit):
+        envelope.main(["--thrust-to-weight", "1.5", "--amplitudes", "1.0", "--durations", "0.6", "1.0",
+                       "--surfaces", "elevator", "--set", "mpc.reference_governor=false", "--out", str(tmp_path)])
+    assert [(c.surface, c.amplitude, c.duration_s, c.thrust_to_weight) for c in seen["cells"]] == [
+        ("elevator", 1.0, 0.6, 1.5), ("elevator", 1.0, 1.0, 1.5)]
+    assert seen["extra"] == {"mpc": {"reference_governor": False}}

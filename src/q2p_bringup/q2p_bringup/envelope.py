@@ -216,7 +216,14 @@ class CellPolicy:
 _WORKER: dict = {}  # per process: thrust-to-weight -> (loop, policy)
 
 
-def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_M) -> dict:
+def _merged(overrides: dict, extra: dict | None) -> dict:
+    out = {node: dict(values) for node, values in overrides.items()}
+    for node, values in (extra or {}).items():
+        out.setdefault(node, {}).update(values)
+    return out
+
+
+def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_M, extra: dict | None = None) -> dict:
     """One cell on the in-process loop. The loop of a vehicle is built once per process (its MPC
     compiled or loaded once); each cell gets its policy as the scenario player builds it (trimmed
     on a fresh X8), so a cell equals the same run through the graph."""
@@ -227,7 +234,7 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
     from .mimicry_loop import MimicryLoop, node_params
 
     started = time.perf_counter()
-    params = node_params(profile, cell.scenario, cell.overrides(profile))
+    params = node_params(profile, cell.scenario, _merged(cell.overrides(profile), extra))
     key = (profile, cell.thrust_to_weight)
     if key not in _WORKER:
         policy = CellPolicy()
@@ -294,7 +301,7 @@ def sizing_answer(rows: Sequence[dict], pulses=PAPER_PULSES) -> dict:
 
 
 def sweep(cells: Sequence[Cell], jobs: int | None = None, profile: str = "sim", progress: bool = True,
-          lost_error_m: float = LOST_ERROR_M) -> list[dict]:
+          lost_error_m: float = LOST_ERROR_M, extra: dict | None = None) -> list[dict]:
     """The rows of `cells`, in their order, run over `jobs` processes (default: the cores)."""
     from tqdm import tqdm
 
@@ -303,14 +310,14 @@ def sweep(cells: Sequence[Cell], jobs: int | None = None, profile: str = "sim", 
     bar = tqdm(total=len(cells), desc="envelope", unit="cell", disable=not progress, file=sys.stderr)
     if jobs == 1:
         for i, cell in enumerate(cells):
-            rows[i] = run_cell(cell, profile, lost_error_m)
+            rows[i] = run_cell(cell, profile, lost_error_m, extra)
             bar.update()
     else:
         import multiprocessing
 
         # spawn: a fresh interpreter per worker (no forked CasADi/JSBSim state).
         with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_run_cell_args, (cell, profile, lost_error_m)): i for i, cell in enumerate(cells)}
+            futures = {pool.submit(_run_cell_args, (cell, profile, lost_error_m, extra)): i for i, cell in enumerate(cells)}
             for future in as_completed(futures):
                 rows[futures[future]] = future.result()
                 bar.update()
@@ -441,6 +448,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--amplitudes", type=float, nargs="+", metavar="A", help="a sub-grid: these fractions only")
     parser.add_argument("--durations", type=float, nargs="+", metavar="S", help="a sub-grid: these pulse lengths only")
     parser.add_argument("--surfaces", nargs="+", choices=sorted(SURFACE_SCENARIOS), help="a sub-grid: these surfaces only")
+    parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                        help="parameters on top of every cell's (e.g. mpc.reference_governor=false)")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
@@ -454,8 +463,12 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(cells)))
     started = time.perf_counter()
-    rows = sweep(cells, jobs, args.profile, progress=not args.no_progress)
+    from .launch import parse_set
+
+    extra = parse_set(args.set)
+    rows = sweep(cells, jobs, args.profile, progress=not args.no_progress, extra=extra)
     doc = result_document(grid, rows, time.perf_counter() - started, jobs)
+    doc["overrides"] = extra
     from .report import _clean
 
     doc = _clean(doc)  # NaN -> null: strict JSON
