@@ -47,3 +47,34 @@ def hold_and_defer(solver, held_w, x0, reference_ned, why: str, start: float, pr
         success=bool(np.all(np.isfinite(w_np))),
         feedback_time_s=feedback_time_s,
     )
+
+
+# Bang-bang chatter of the real-time iteration (closed_loop.CHATTER_*: a motor jumping from below
+# 0.05 to above 0.95 or back between two steps) in CHATTER_STEPS steps of the last CHATTER_WINDOW
+# is no plan either: every QP succeeds and the gaps stay small, but the iterate flips between the
+# bounds (measured: elevator 50 % 1 s at thrust-to-weight 2, 0.9 s of it, 4.2 % of the run).
+CHATTER_LOW, CHATTER_HIGH = 0.05, 0.95
+CHATTER_STEPS, CHATTER_WINDOW = 3, 5
+
+
+class ChatterWatch:
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self._last = None
+        self._jumps: list[bool] = []
+
+    def update(self, first_control) -> str:
+        """Why the iterate whose first control this is chatters ("" if it does not)."""
+        u = np.asarray(first_control, dtype=float).ravel()
+        jump = False
+        if self._last is not None:
+            last = self._last
+            jump = bool(np.any(((last < CHATTER_LOW) & (u > CHATTER_HIGH)) | ((last > CHATTER_HIGH) & (u < CHATTER_LOW))))
+        self._last = u
+        self._jumps = (self._jumps + [jump])[-CHATTER_WINDOW:]
+        if sum(self._jumps) >= CHATTER_STEPS:
+            self.reset()
+            return f"bang-bang chatter: a motor jumped across [{CHATTER_LOW}, {CHATTER_HIGH}] in {CHATTER_STEPS} of {CHATTER_WINDOW} steps"
+        return ""

@@ -189,6 +189,8 @@ class RtiSolver(Solver):
         self.last_divergence = ""
         self.last_rescue_time_s = 0.0
         self.rescue_mode = cfg.rti_rescue  # "deferred" (rescue.py) or "inline"
+        self._chatter = rescue.ChatterWatch()
+        self._u0_index = ocp.u_index[0].tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -201,6 +203,8 @@ class RtiSolver(Solver):
         self._prepared = None  # (shifted guess, its multipliers, its QP data) for the next feedback
         self._prepare_time_s = 0.0
         self._pending_rescue = None  # (x0, reference, why): a divergence whose rescue is deferred
+        if hasattr(self, "_chatter"):
+            self._chatter.reset()
 
     def prepare(self) -> None:
         """The preparation of the next control step, from the last accepted solution alone (no new
@@ -232,7 +236,7 @@ class RtiSolver(Solver):
         self._stalled_steps = self._stalled_steps + 1 if max_thrust < STALLED_THRUST else 0
         if self._stalled_steps >= STALLED_STEPS:
             return f"every motor below {STALLED_THRUST} for {self._stalled_steps} steps (zero-thrust trap)"
-        return ""
+        return self._chatter.update(np.asarray(w[self._u0_index]))
 
     def _run_deferred_rescue(self) -> None:
         """The rescue of the divergence the last feedback held its plan for (rescue.py)."""
