@@ -211,3 +211,16 @@ def test_governor_leash_moves_the_horizon_keeping_its_shape():
     assert np.hypot(*(out[0, :2] - x0[:2])) == pytest.approx(LEASH_M)
     np.testing.assert_allclose(np.diff(out[:, :2], axis=0), np.diff(ref[:, :2], axis=0))  # same path shape
     np.testing.assert_array_equal(out[:, 2:], ref[:, 2:])  # altitude and the rest untouched
+
+
+def test_chatter_watch_fires_on_bang_bang_not_on_a_saturated_plan():
+    from q2p_mpc_node.rescue import CHATTER_STEPS, ChatterWatch
+
+    watch = ChatterWatch()
+    full = np.ones(4)
+    assert all(watch.update(full) == "" for _ in range(20))  # at the bound for long: not chatter
+    watch.reset()
+    lo, hi = np.array([0.0, 0.5, 0.5, 0.5]), np.array([1.0, 0.5, 0.5, 0.5])
+    reasons = [watch.update(u) for u in (lo, hi, lo, hi)]
+    assert reasons[:CHATTER_STEPS] == [""] * CHATTER_STEPS and "chatter" in reasons[CHATTER_STEPS]
+    assert watch.update(lo) == ""  # reset after it fired
