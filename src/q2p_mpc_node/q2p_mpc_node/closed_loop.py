@@ -42,6 +42,9 @@ def solve_at(controller: SafeController, inputs, t_ns: int):
     (without it, the next solve prepares first: the same numbers, a longer latency)."""
     cfg = controller.ocp.config
     reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
+    governor = getattr(controller, "governor", None)
+    if governor is not None:
+        reference = governor.shaped(inputs.state_ned, reference, t_ns)
     return controller.step(inputs.state_ned, reference)
 
 
@@ -122,6 +125,8 @@ def run_closed_loop(
     for k in range(steps):
         horizon = reference.horizon(times[k], ocp.N, dt_s)
         cpu_start = time.thread_time()
+        if getattr(controller, "governor", None) is not None:  # as solve_at does
+            horizon = controller.governor.shaped(states[-1], horizon, int(round(times[k] * 1e9)))
         solution = controller.step(states[-1], horizon)
         cpu_feedback = time.thread_time()
         u = solution.u_plan[0]  # the command is out; the preparation of the next step follows
