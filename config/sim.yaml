@@ -53,6 +53,9 @@ mpc:
     # goes from 3-17 cm to under 1.2 cm (src/q2p_mpc_node/README.md, "Robustness"; make bench-robust).
     estimate_disturbance: true
     solver: rti
+    # Past the envelope's edge: no descent faster than the quad can stop from, a 3 m horizontal
+    # leash (q2p_mpc_node/governor.py; untouched inside the envelope).
+    reference_governor: true
 
 target_model:
   ros__parameters:

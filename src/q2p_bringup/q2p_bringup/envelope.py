@@ -20,7 +20,8 @@ CasADi code is built once, then loaded from its cache). Writes runs/envelope/env
 heat-map PNG per metric and surface, and prints the answer to the paper's sizing question: the
 smallest thrust-to-weight at which every pulse the paper flew is tracked within 1 m.
 
-    q2p-envelope [--quick] [--jobs N] [--out DIR]
+    q2p-envelope [--quick] [--jobs N] [--out DIR] [--thrust-to-weight TW ...] [--amplitudes A ...]
+                 [--durations S ...] [--surfaces aileron elevator]   (the last four: a sub-grid)
 """
 
 from __future__ import annotations
@@ -50,7 +51,8 @@ TRACKED_WITHIN_M = 1.0  # the sizing question's bar
 LOST_ERROR_M = 50.0
 TILT_MARGIN_RAD = math.radians(20.0)
 MARGIN_NOTE = "margin_warning_s: the report's margin_warning_time_s (null: no error above 1 m to warn of)"
-METRICS = ("max_position_error_m", "altitude_departure_m", "saturated_time_s", "recapture_time_s", "margin_warning_s")
+METRICS = ("max_position_error_m", "altitude_departure_m", "saturated_time_s", "recapture_time_s", "margin_warning_s",
+           "chatter_fraction")
 
 # The pulses the paper flew (Experiments, "Disturbance Tracking"): 50 % for 0.2 s, elevator and
 # aileron. Its aileron was the public X8 file's, twice our faithful X8's authority: the same
@@ -173,12 +175,29 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "recapture_time_s": recapture_time_s(err_t_s, err_m, cell.pulse_end_s),
         "margin_warning_s": _finite_or_none(report.get("margin_warning_time_s")),
         "max_tilt_deg": float(np.degrees(tilt.max())),
+        "final_tilt_deg": float(np.degrees(tilt[-1])),
+        "chatter_fraction": chatter_fraction(data.motor_values),
+        "stood_in_at_end": report.get("stood_in_at_end"),
+        "not_standing_in_intervals_s": report.get("not_standing_in_intervals_s"),
+        "mpc_rescues": report.get("mpc_rescues"),
         "final_error_m": float(err_m[-1]),
         "crashed": crashed,
         "tracked_within_1m": max_error < TRACKED_WITHIN_M,
         "verdict": state,
         "lost_reasons": reasons,
     }
+
+
+def chatter_fraction(motor_values) -> float:
+    """Bang-bang chatter (issue 11): the share of control steps at which some motor jumps from
+    below CHATTER_LOW to above CHATTER_HIGH or back (q2p_mpc_node.closed_loop's definition)."""
+    from q2p_mpc_node.closed_loop import CHATTER_HIGH, CHATTER_LOW
+
+    u = np.asarray(motor_values, dtype=float)
+    if len(u) < 2:
+        return 0.0
+    jump = ((u[:-1] < CHATTER_LOW) & (u[1:] > CHATTER_HIGH)) | ((u[:-1] > CHATTER_HIGH) & (u[1:] < CHATTER_LOW))
+    return float(np.mean(np.any(jump, axis=1)))
 
 
 # --- the loop side ----------------------------------------------------------------------------
@@ -197,7 +216,14 @@ class CellPolicy:
 _WORKER: dict = {}  # per process: thrust-to-weight -> (loop, policy)
 
 
-def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_M) -> dict:
+def _merged(overrides: dict, extra: dict | None) -> dict:
+    out = {node: dict(values) for node, values in overrides.items()}
+    for node, values in (extra or {}).items():
+        out.setdefault(node, {}).update(values)
+    return out
+
+
+def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_M, extra: dict | None = None) -> dict:
     """One cell on the in-process loop. The loop of a vehicle is built once per process (its MPC
     compiled or loaded once); each cell gets its policy as the scenario player builds it (trimmed
     on a fresh X8), so a cell equals the same run through the graph."""
@@ -208,7 +234,7 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
     from .mimicry_loop import MimicryLoop, node_params
 
     started = time.perf_counter()
-    params = node_params(profile, cell.scenario, cell.overrides(profile))
+    params = node_params(profile, cell.scenario, _merged(cell.overrides(profile), extra))
     key = (profile, cell.thrust_to_weight)
     if key not in _WORKER:
         policy = CellPolicy()
@@ -275,7 +301,7 @@ def sizing_answer(rows: Sequence[dict], pulses=PAPER_PULSES) -> dict:
 
 
 def sweep(cells: Sequence[Cell], jobs: int | None = None, profile: str = "sim", progress: bool = True,
-          lost_error_m: float = LOST_ERROR_M) -> list[dict]:
+          lost_error_m: float = LOST_ERROR_M, extra: dict | None = None) -> list[dict]:
     """The rows of `cells`, in their order, run over `jobs` processes (default: the cores)."""
     from tqdm import tqdm
 
@@ -284,14 +310,14 @@ def sweep(cells: Sequence[Cell], jobs: int | None = None, profile: str = "sim", 
     bar = tqdm(total=len(cells), desc="envelope", unit="cell", disable=not progress, file=sys.stderr)
     if jobs == 1:
         for i, cell in enumerate(cells):
-            rows[i] = run_cell(cell, profile, lost_error_m)
+            rows[i] = run_cell(cell, profile, lost_error_m, extra)
             bar.update()
     else:
         import multiprocessing
 
         # spawn: a fresh interpreter per worker (no forked CasADi/JSBSim state).
         with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_run_cell_args, (cell, profile, lost_error_m)): i for i, cell in enumerate(cells)}
+            futures = {pool.submit(_run_cell_args, (cell, profile, lost_error_m, extra)): i for i, cell in enumerate(cells)}
             for future in as_completed(futures):
                 rows[futures[future]] = future.result()
                 bar.update()
@@ -392,6 +418,13 @@ def summary_lines(doc: dict) -> Iterable[str]:
         not_back = sum(r["recapture_time_s"] is None for r in at)
         yield (f"  T/W {tw:g}: {within}/{len(at)} cells within 1 m, worst error {worst:.3g} m, "
                f"{not_back} not back under 1 m by the end")
+    dropped = [r for r in rows if r.get("stood_in_at_end") is False]
+    yield (f"  not standing in at the end (the MPC's online verdict): {len(dropped)}" + "".join(
+        f"\n    {r['surface']} {100 * r['amplitude']:.0f} % {r['duration_s']:g} s, T/W {r['thrust_to_weight']:g}: "
+        f"error {r['final_error_m']:.3g} m at the end, tilt {r['final_tilt_deg']:.0f} deg" for r in dropped))
+    chatter = [r.get("chatter_fraction") for r in rows if r.get("chatter_fraction") is not None]
+    if chatter:
+        yield f"  chatter (share of steps with a motor jumping 0.05 <-> 0.95): worst {100 * max(chatter):.2g} %"
     s = doc["sizing"]
     for name, tw in s["per_paper_pulse"].items():
         yield f"  {name}: tracked within 1 m from T/W {tw if tw is not None else 'none of the grid'}"
@@ -411,17 +444,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, help="worker processes (default: the cores)")
     parser.add_argument("--out", type=Path, help="default runs/envelope")
     parser.add_argument("--profile", default="sim")
+    parser.add_argument("--thrust-to-weight", type=float, nargs="+", metavar="TW", help="a sub-grid: these sizes only")
+    parser.add_argument("--amplitudes", type=float, nargs="+", metavar="A", help="a sub-grid: these fractions only")
+    parser.add_argument("--durations", type=float, nargs="+", metavar="S", help="a sub-grid: these pulse lengths only")
+    parser.add_argument("--surfaces", nargs="+", choices=sorted(SURFACE_SCENARIOS), help="a sub-grid: these surfaces only")
+    parser.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                        help="parameters on top of every cell's (e.g. mpc.reference_governor=false)")
     parser.add_argument("--no-plots", action="store_true")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     grid = QUICK_GRID if args.quick else FULL_GRID
+    grid = Grid(
+        tuple(args.thrust_to_weight or grid.thrust_to_weight), tuple(args.amplitudes or grid.amplitudes),
+        tuple(args.durations or grid.durations_s), tuple(args.surfaces or grid.surfaces),
+    )
     cells = grid.cells()
     out = args.out or default_out_dir()
     out.mkdir(parents=True, exist_ok=True)
     jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(cells)))
     started = time.perf_counter()
-    rows = sweep(cells, jobs, args.profile, progress=not args.no_progress)
+    from .launch import parse_set
+
+    extra = parse_set(args.set)
+    rows = sweep(cells, jobs, args.profile, progress=not args.no_progress, extra=extra)
     doc = result_document(grid, rows, time.perf_counter() - started, jobs)
+    doc["overrides"] = extra
     from .report import _clean
 
     doc = _clean(doc)  # NaN -> null: strict JSON

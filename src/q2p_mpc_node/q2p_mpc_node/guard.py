@@ -35,9 +35,21 @@ class SafeController:
         self._good: MpcSolution | None = None
         self._steps_since_good = 0
         self.estimator = DisturbanceEstimator.from_ocp(self.ocp) if self.ocp.nd else None
+        # The reference governor (closed_loop.solve_at applies it before step()), when configured.
+        self.governor = None
+        from .standin import StandInMonitor
+
+        self.stand_in = StandInMonitor()  # updated per solve by margin.solve_status
+        if self.ocp.config.reference_governor:
+            from .governor import ReferenceGovernor
+
+            self.governor = ReferenceGovernor(self.ocp.params, self.ocp.config)
 
     def reset(self) -> None:
         self.solver.reset()
+        if self.governor is not None:
+            self.governor.reset()
+        self.stand_in.reset()
         self._good = None
         self._steps_since_good = 0
         if self.estimator is not None:
