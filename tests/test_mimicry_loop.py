@@ -194,8 +194,6 @@ def test_a_state_feedback_policy_sees_the_same_target_state_in_the_graph(tmp_pat
 
 @pytest.mark.ros
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="since the merge of the deferred RTI rescue (issue 11) the loop and the graph "
-                   "differ after the offset start's rescue at tick 0 (passed bit for bit before it): open, issue 14 report")
 def test_the_offset_start_with_a_50_ms_rotor_lag_is_recovered_the_same_in_the_graph(tmp_path):
     """Issue 14: 5 m off the X8 at engagement, a 50 ms rotor-speed lag the MPC does not model, the
     sim profile's MPC (disturbance estimate on): no failed solve, recovered, and the estimator

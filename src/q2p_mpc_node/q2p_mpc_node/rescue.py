@@ -31,7 +31,12 @@ def hold_and_defer(solver, held_w, x0, reference_ned, why: str, start: float, pr
     accepted solution), the rescue queued for the next preparation."""
     solver.last_divergence = why
     solver._stalled_steps = 0
-    solver._pending_rescue = (np.array(x0, dtype=float), np.array(reference_ned, dtype=float), why)
+    # The step's own disturbance estimate goes with it: the rescue must solve step k's problem
+    # wherever it runs (the next preparation in a node, the next solve where nobody prepares, after
+    # the estimator has moved on), so graph and in-process loop stay the same computation.
+    solver._pending_rescue = (
+        np.array(x0, dtype=float), np.array(reference_ned, dtype=float), why, np.array(solver.disturbance, dtype=float)
+    )
     solver._prepared = None
     w_np = np.asarray(ca.DM(held_w)).ravel().copy()
     w_np[solver.ocp.u_index] = np.clip(w_np[solver.ocp.u_index], U_MIN, U_MAX)

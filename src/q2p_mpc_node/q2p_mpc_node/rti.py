@@ -253,18 +253,20 @@ class RtiSolver(Solver):
 
     def _run_deferred_rescue(self) -> None:
         """The rescue of the divergence the last feedback held its plan for (rescue.py)."""
-        x0, reference_ned, why = self._pending_rescue
+        x0, reference_ned, why, disturbance = self._pending_rescue
         self._pending_rescue = None
         self._prepared = None
-        self._rescue(x0, reference_ned, why, time.perf_counter(), 0.0)
+        self._rescue(x0, reference_ned, why, time.perf_counter(), 0.0, disturbance)
 
-    def _rescue(self, x0, reference_ned, why: str, start: float, prepare_time_s: float) -> MpcSolution:
-        """The step re-solved to convergence from the hover rollout of x0 (a feasible guess)."""
+    def _rescue(self, x0, reference_ned, why: str, start: float, prepare_time_s: float,
+                disturbance=None) -> MpcSolution:
+        """The step re-solved to convergence from the hover rollout of x0 (a feasible guess), with
+        the disturbance estimate of the step that diverged (default: the current one)."""
         self.rescues += 1
         self.last_divergence = why
         self._stalled_steps = 0
         self._rescuer.reset()
-        self._rescuer.set_disturbance(self.disturbance)
+        self._rescuer.set_disturbance(self.disturbance if disturbance is None else disturbance)
         solution = self._rescuer.solve(x0, reference_ned)
         if solution.success:
             self._w = self.ocp.pack(solution.x_plan, solution.u_plan)
