@@ -46,6 +46,9 @@ class _CountingRescuer:
     def reset(self):
         self.inner.reset()
 
+    def set_disturbance(self, disturbance):
+        self.inner.set_disturbance(disturbance)
+
     def solve(self, x0, reference):
         self.calls += 1
         return self.inner.solve(x0, reference)
