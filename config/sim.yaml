@@ -39,12 +39,23 @@ mpc:
     # m^2, the pitch step's max error from 0.31 to 0.14 m; weight 100 makes the one-iteration RTI
     # diverge on the ALFA reference, 30 is no better than 10. (Those ALFA figures are with the
     # former Hermite reference; with the smoothing fit, 0-60 s: [0.00015, 0.00011, 0.00012] m^2.)
+    # Yaw unweighted: a yaw weight of 1 holds the heading within 3 deg of the aircraft's after the
+    # 5 m offset start (unweighted it drifts to 90 deg) but cost the full-aileron edge case 8.0 m of
+    # altitude (3.8 m unweighted) and the real flight 0.062 m of altitude departure (0.046 m):
+    # src/q2p_mpc_node/README.md, "Robustness".
     state_weights: [10.0, 10.0, 10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # Rate weight 0.1 (= the node's default; explicit because it was measured with weight 10): real_flight
     # 0-60 s MSE [0.00015, 0.00011, 0.00012] m^2, 0 failed solves; 1.0 gave [0.0020, 0.0018, 0.0010]
     # (x above the paper's 0.00182). The MPC README's failed solves with 0.1 are from 5 m offset starts.
     rate_weight: 0.1
+    # Offset-free tracking (issue 14): the MPC estimates the force and moment its model misses and
+    # predicts with it; the steady error under drag x1.5, mass +-20 %, thrust -10 % or 5 m/s of wind
+    # goes from 3-17 cm to under 1.2 cm (src/q2p_mpc_node/README.md, "Robustness"; make bench-robust).
+    estimate_disturbance: true
     solver: rti
+    # Past the envelope's edge: no descent faster than the quad can stop from, a 3 m horizontal
+    # leash (q2p_mpc_node/governor.py; untouched inside the envelope).
+    reference_governor: true
 
 target_model:
   ros__parameters:

@@ -42,7 +42,10 @@ def solve_at(controller: SafeController, inputs, t_ns: int):
     (without it, the next solve prepares first: the same numbers, a longer latency)."""
     cfg = controller.ocp.config
     reference = inputs.horizon_at(t_ns, cfg.nodes, cfg.dt_s)
-    return controller.step(inputs.state_ned, reference)
+    governor = getattr(controller, "governor", None)
+    if governor is not None:
+        reference = governor.shaped(inputs.state_ned, reference, t_ns)
+    return controller.step(inputs.state_ned, reference, t_ns * 1e-9)
 
 
 @dataclass
@@ -110,26 +113,32 @@ class ClosedLoopResult:
 
 
 def run_closed_loop(
-    controller: SafeController, sim, reference: SampledTrajectory, duration_s: float, t0_s: float = 0.0
+    controller: SafeController, sim, reference: SampledTrajectory, duration_s: float, t0_s: float = 0.0,
+    control_period_s: float | None = None,
 ) -> ClosedLoopResult:
+    """One solve per control period (default: the shooting interval T/N; the sim profile's graph
+    solves at 50 Hz, 0.02 s), its first command held by the platform over the period."""
     ocp = controller.ocp
     dt_s = ocp.dt_s
-    steps = int(round(duration_s / dt_s))
-    times = t0_s + dt_s * np.arange(steps + 1)
+    period_s = dt_s if control_period_s is None else float(control_period_s)
+    steps = int(round(duration_s / period_s))
+    times = t0_s + period_s * np.arange(steps + 1)
     states = [sim.state]
     commands, solve_times, iterations, fallbacks, cpu_times = [], [], [], [], []
     feedback_times, feedback_cpu = [], []
     for k in range(steps):
         horizon = reference.horizon(times[k], ocp.N, dt_s)
         cpu_start = time.thread_time()
-        solution = controller.step(states[-1], horizon)
+        if getattr(controller, "governor", None) is not None:  # as solve_at does
+            horizon = controller.governor.shaped(states[-1], horizon, int(round(times[k] * 1e9)))
+        solution = controller.step(states[-1], horizon, times[k])
         cpu_feedback = time.thread_time()
         u = solution.u_plan[0]  # the command is out; the preparation of the next step follows
         controller.prepare()
         cpu_times.append(time.thread_time() - cpu_start)
         feedback_cpu.append(cpu_feedback - cpu_start)
         feedback_times.append(solution.feedback_time_s)
-        states.append(sim.step(u, dt_s))
+        states.append(sim.step(u, period_s))
         commands.append(u)
         solve_times.append(solution.solve_time_s)
         iterations.append(solution.iterations)

@@ -27,6 +27,7 @@ QP_SOLVERS = ("hpipm", "qrqp", "osqp", "piqp", "daqp", "qpoases", "proxqp", "hig
 # "numpy_fd": the paper's method literally (numeric model in NumPy, finite-difference gradients);
 # "casadi_exact": the same SLSQP with a compiled cost and its exact gradient (a stronger baseline).
 SLSQP_BACKENDS = ("numpy_fd", "casadi_exact")
+RTI_RESCUES = ("deferred", "inline")
 
 
 @dataclass(frozen=True)
@@ -59,10 +60,17 @@ class MpcConfig:
     # failed solves at 0.01, 80 at 0.03, none at 0.1; the X8 tracking RMSE moves from 0.051 to
     # 0.062 m (pitch disturbance). Every solver optimises the same cost.
     rate_weight: float = param_field(0.1, "weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3)
+    # The reference governor (governor.py, issue 11): past ENGAGE_ERROR_M of error the MPC gets a
+    # reference the quad can fly, altitude first, converging onto the target's. Off: the target's
+    # reference as it is at every step.
+    reference_governor: bool = param_field(False, "shape the reference to the platform's limits when the error is large")
     solver: str = param_field(
         "rti", "rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", choices=SOLVERS
     )
     qp_solver: str = param_field("hpipm", "QP solver of the RTI", choices=QP_SOLVERS)
+    # HPIPM through its own C API (qp_backend.HpipmBackend: workspace kept, no state boxes), built
+    # once into the cache; false (or no C compiler): through CasADi's conic interface.
+    qp_direct: bool = param_field(True, "hpipm: call HPIPM's C API directly; false: CasADi's conic interface")
     # RTI: 1 = one QP per control step (real-time iteration); more = SQP (Gauss-Newton) to tolerance.
     rti_iterations: int = param_field(1, "Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000)
     rti_cold_iterations: int = param_field(30, "SQP iterations on a cold start", 1, 1000)  # first solve, after a failure
@@ -70,6 +78,11 @@ class MpcConfig:
     # climbing turn and one of a straight line: 1e-4 left the line's RTI at a spurious steady
     # error of 0.12 m, 1e-5 and 1e-8 had failed solves, 3e-5 neither.
     rti_damping: float = param_field(3e-5, "Levenberg-Marquardt term on the Gauss-Newton Hessian", 1e-12, 1e3)
+    # Where the divergence rescue (rti.py, an IPOPT solve of 30-350 ms) runs: "deferred" (rescue.py)
+    # sends the last accepted plan, shifted, as this step's command and runs the rescue after the
+    # command is out, in the preparation of the next step; "inline" solves the step itself by the
+    # rescue before its command goes out (over the control period in real time).
+    rti_rescue: str = param_field("deferred", "deferred: hold the last plan, rescue after the command; inline", choices=RTI_RESCUES)
     rti_step_tol: float = param_field(1e-6, "SQP stops when max |dw| is below this", 1e-14, 1.0)
     ipopt_max_iter: int = param_field(200, "IPOPT iteration cap", 1, 10000)
     ipopt_max_time_s: float = param_field(5.0, "IPOPT wall-time cap [s]", 1e-3, 600.0)
@@ -77,6 +90,32 @@ class MpcConfig:
     slsqp_max_iter: int = param_field(100, "SLSQP iteration cap", 1, 10000)
     slsqp_ftol: float = param_field(1e-6, "SLSQP tolerance", 1e-14, 1.0)
     slsqp_backend: str = param_field("numpy_fd", "numpy_fd (as the paper) or casadi_exact", choices=SLSQP_BACKENDS)
+    # Offset-free tracking (issue 14): a Kalman filter estimates the force and moment the model
+    # misses from the measured motion against the model's prediction (disturbance.py), and the OCP
+    # predicts with the estimate (a parameter of the problem). Off: the problem is the paper's.
+    estimate_disturbance: bool = param_field(
+        False, "estimate a force and moment disturbance and predict with it (offset-free tracking)"
+    )
+    disturbance_force_rw_mps2: float = param_field(
+        0.3, "estimator: random walk of the force disturbance, per sqrt(s) [m/s^2/sqrt(s)]", 1e-6, 1e3
+    )
+    # Moments: slow (0.1). Steady flight has none to find (inertia errors only act in transients);
+    # at 1.0 the lag of 50 ms from the 5 m offset start made it chase transients (4 failed solves).
+    disturbance_moment_rw_radps2: float = param_field(
+        0.1, "estimator: random walk of the moment disturbance, per sqrt(s) [rad/s^2/sqrt(s)]", 1e-6, 1e4
+    )
+    disturbance_velocity_std_mps: float = param_field(
+        0.01, "estimator: error of a one-step velocity prediction (odometry noise, model) [m/s]", 1e-6, 10.0
+    )
+    disturbance_rate_std_radps: float = param_field(
+        0.01, "estimator: error of a one-step body-rate prediction [rad/s]", 1e-6, 10.0
+    )
+    disturbance_max_mps2: float = param_field(
+        5.0, "estimator: bound on each force disturbance component [m/s^2]", 0.0, 100.0
+    )
+    disturbance_max_radps2: float = param_field(
+        20.0, "estimator: bound on each moment disturbance component [rad/s^2]", 0.0, 1000.0
+    )
     codegen: bool = param_field(True, "compile the problem with the system C compiler (cached); false: interpreted")
     cache_dir: str = param_field("", "cache of compiled problems ('' = $Q2P_CACHE_DIR or ~/.cache/q2p)")
 
@@ -111,6 +150,7 @@ class MpcConfig:
             "solver": SOLVERS,
             "qp_solver": QP_SOLVERS,
             "slsqp_backend": SLSQP_BACKENDS,
+            "rti_rescue": RTI_RESCUES,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
