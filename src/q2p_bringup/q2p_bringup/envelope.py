@@ -463,9 +463,16 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     jobs = max(1, min(args.jobs or os.cpu_count() or 1, len(cells)))
     started = time.perf_counter()
+    from . import config as cfg
+    from .declared import typed_overrides
     from .launch import parse_set
 
-    extra = parse_set(args.set)
+    # The launcher's own checks and conversions: a typo or a value of the wrong type is refused
+    # before the sweep starts, and `false` reaches the nodes as a bool, as from q2p-launch --set.
+    try:
+        extra = typed_overrides(cfg.load_profile(args.profile), parse_set(args.set))
+    except cfg.ConfigError as exc:
+        parser.exit(2, f"q2p-envelope: {exc}\n")
     rows = sweep(cells, jobs, args.profile, progress=not args.no_progress, extra=extra)
     doc = result_document(grid, rows, time.perf_counter() - started, jobs)
     doc["overrides"] = extra
