@@ -75,7 +75,8 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
     u = (w + step.dw)[ocp.u_index]
     assert np.all((u > 0.05) & (u < 0.95))  # no bound active: the KKT system is linear
     # The dense KKT system of the same stage blocks, evaluated by CasADi and solved by NumPy.
-    A, B, b, Q, S, R = (np.asarray(v) for v in backend._lin.fn(w)[:6])
+    d = ocp.disturbance(None)  # the disturbance block the stage function also takes (none here)
+    A, B, b, Q, S, R = (np.asarray(v) for v in backend._lin.fn(w, d)[:6])
     nx, nu, N = ocp.nx, ocp.nu, ocp.N
     H = np.zeros((ocp.nw, ocp.nw))
     Aeq = np.zeros((ocp.ng + nx, ocp.nw))
