@@ -18,26 +18,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from q2p_msgs_py.node_utils import (
-    Param,
-    ParameterError,
-    Q2pNode,
-    declare_parameters,
-    run_node,
-    steady_clock,
-    uses_sim_time,
-    watchdog_period_s,
-)
-from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, uses_sim_time
 from q2p_target_model.scenario_node import PARAMS as PLAYER_PARAMS
+from q2p_target_model.scenario_node import CommandSourceNode
 
-from q2p_msgs_py import contract, convert, lockstep
 from q2p_target_model import scenarios
 
 from . import policy as policy_core
 
 NODE_NAME = "scenario_player"  # the slot it takes (launch.py --policy)
-_STATUS_PERIOD_S = 0.5
 
 PARAMS = [p for p in PLAYER_PARAMS] + [
     Param("policy_path", "", "the exported policy (.onnx with q2p_gym metadata, scripts/train_policy.py)"),
@@ -63,17 +52,14 @@ def targets_from_params(task_name: str, p: dict) -> dict:
     return {"waypoints_enu_m": flat.reshape(-1, 3), "index": 0}
 
 
-class PolicyNode(Q2pNode):
-    use_events_executor = True
-
+class PolicyNode(CommandSourceNode):
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         p = declare_parameters(self, PARAMS)
         self.cfg = p
-        self.lockstep = uses_sim_time(self)
         if not p["policy_path"]:
             raise ParameterError("parameter 'policy_path' is required (an .onnx from scripts/train_policy.py)")
-        tick_s = p["tick_period_s"] if self.lockstep else 1.0 / p["control_rate_hz"]
+        tick_s = p["tick_period_s"] if uses_sim_time(self) else 1.0 / p["control_rate_hz"]
         try:
             model = policy_core.OnnxPolicy(p["policy_path"])
             targets = targets_from_params(model.env["task"], p)
@@ -81,28 +67,7 @@ class PolicyNode(Q2pNode):
         except policy_core.PolicyError as exc:
             raise ParameterError(f"parameter 'policy_path' = {p['policy_path']!r}: {exc}") from exc
         self.player = scenarios.PolicyPlayer(self.pilot, p["horizon_s"])
-        self.rejections = RejectionCounter(log=self.get_logger().warning)
-        self.ticks = lockstep.TickResponder(
-            p["lockstep_timeout_s"], held=self._state_current, answer=self._send,
-            resend=lambda msg: self.pub.publish(msg), wall_s=self._wall_s,
-        )
-        self._x_ned = None
-        self._x_stamp_ns = None
-        self.sent = 0
-        self._steady = steady_clock()
-
-        qos = lambda t: t.qos.to_ros()  # noqa: E731
-        self.pub = self.create_publisher(contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name, qos(contract.POLICY_COMMAND))
-        self.status_pub = self.create_publisher(
-            contract.SCENARIO_STATUS.msg_type, contract.SCENARIO_STATUS.name, qos(contract.SCENARIO_STATUS)
-        )
-        self.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_odom, qos(contract.TARGET_ODOM))
-        if self.lockstep:
-            self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self.ticks.poll, clock=self._steady)
-        else:
-            self.create_timer(1.0 / p["control_rate_hz"], self._on_timer)
-        self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
+        self._start_source(p, held=self._state_current, needs_state=True)
         self.get_logger().info(
             f"policy_node: {p['policy_path']} ({model.env['task']}, action every {self.pilot.action_period_s} s), "
             f"{'lock-step' if self.lockstep else 'real time'}, targets {targets}"
@@ -111,50 +76,17 @@ class PolicyNode(Q2pNode):
     def _send(self, t_ns: int):
         if self._x_ned is None:  # real time before the first odometry: nothing to decide on yet
             return None
-        offsets, values = self.player.command(t_ns, self._x_ned)
-        msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
-        self.pub.publish(msg)
-        self.sent += 1
-        return msg
+        return super()._send(t_ns)
 
-    def _on_odom(self, msg) -> None:
-        try:
-            self._x_ned, self._x_stamp_ns = convert.state_ned_from_odometry(msg)
-        except MessageRejected as exc:
-            self.rejections.reject("target odometry", exc)
-            return
-        self.ticks.on_input()
-
-    def _state_current(self, t_ns: int) -> bool:
-        return scenarios.state_is_current(t_ns, self._x_stamp_ns, self.cfg["state_rate_hz"])
-
-    def _on_clock(self, msg) -> None:
-        self.ticks.on_tick(convert.stamp_to_ns(msg.clock))
-
-    def _wall_s(self) -> float:
-        return self._steady.now().nanoseconds * 1e-9
-
-    def _on_timer(self) -> None:
-        self._send(self.get_clock().now().nanoseconds)
-
-    def publish_final_status(self, reason: str) -> None:
-        self._publish_status(message=f"stopped: {reason}")
-
-    def _publish_status(self, message: str = "") -> None:
+    def _status_values(self) -> dict:
         d = self.pilot.decisions
-        values = {
+        return {
             "scenario": "policy",
             "policy_path": self.cfg["policy_path"],
-            "commands_sent": self.sent,
             "decisions": len(d),
             "task_return": self.pilot.task_return(),
             "task_terminated": any(x.terminated for x in d),
-            "deadline_misses": self.ticks.deadline_misses,
-            **self.rejections.as_dict(),
         }
-        self.status_pub.publish(
-            convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
-        )
 
 
 def main(args=None) -> int:

@@ -76,28 +76,21 @@ def declared_params() -> list[Param]:
     return list(PARAMS)
 
 
-class ScenarioPlayerNode(Q2pNode):
+class CommandSourceNode(Q2pNode):
+    """The wiring every source of /q2p/policy/command shares (this player, q2p_gym's policy_node):
+    the lock-step tick answer (bounded wait for `held`), the real-time timer, the X8 odometry
+    latch, the re-send, the status. A subclass builds `self.player` (scenarios.PolicyPlayer) and
+    gives `_status_values()`."""
+
     use_events_executor = True
 
-    def __init__(self, node_name: str = NODE_NAME):
-        super().__init__(node_name)
-        p = declare_parameters(self, declared_params())
-        self.cfg = p
-        try:
-            aircraft = load_aircraft(p["aircraft"])
-        except ValueError as exc:  # no such aircraft
-            raise ParameterError(f"parameter 'aircraft': {exc}") from exc
-        try:
-            self.policy, self.trim = build_policy(p, aircraft)
-        except RuntimeError as exc:
-            raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
+    def _start_source(self, p: dict, held, needs_state: bool) -> None:
         self.lockstep = uses_sim_time(self)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
-        self.player = scenarios.PolicyPlayer(self.policy, p["horizon_s"])  # the per-tick computation
-        # Lock-step: the command answers a tick at once, or (climbing turn) once the target's
-        # odometry of the tick is held (bounded wait).
+        # Lock-step: the command answers a tick at once, or once `held(t_k)` (the target's
+        # odometry of the tick, for a policy that needs it: bounded wait).
         self.ticks = lockstep.TickResponder(
-            p["lockstep_timeout_s"], held=self._state_held, answer=self._send,
+            p["lockstep_timeout_s"], held=held, answer=self._send,
             resend=lambda msg: self.pub.publish(msg), wall_s=self._wall_s,
         )
         self._x_ned = None
@@ -110,7 +103,7 @@ class ScenarioPlayerNode(Q2pNode):
         self.status_pub = self.create_publisher(
             contract.SCENARIO_STATUS.msg_type, contract.SCENARIO_STATUS.name, qos(contract.SCENARIO_STATUS)
         )
-        if self.policy.needs_state:
+        if needs_state:
             self.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, self._on_odom, qos(contract.TARGET_ODOM))
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
@@ -118,10 +111,6 @@ class ScenarioPlayerNode(Q2pNode):
         else:
             self.create_timer(1.0 / p["control_rate_hz"], self._on_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
-        self.get_logger().info(
-            f"scenario_player: {p['scenario']}, {'lock-step' if self.lockstep else 'real time'}, trim "
-            f"elevator {self.trim.controls[1]:.4f} throttle {self.trim.controls[2]:.4f}"
-        )
 
     @property
     def start_ns(self) -> int | None:
@@ -145,9 +134,6 @@ class ScenarioPlayerNode(Q2pNode):
     def _state_current(self, t_ns: int) -> bool:
         return scenarios.state_is_current(t_ns, self._x_stamp_ns, self.cfg["state_rate_hz"])
 
-    def _state_held(self, t_ns: int) -> bool:
-        return not self.policy.needs_state or self._state_current(t_ns)
-
     def _on_clock(self, msg) -> None:
         self.ticks.on_tick(convert.stamp_to_ns(msg.clock))
 
@@ -160,18 +146,46 @@ class ScenarioPlayerNode(Q2pNode):
     def publish_final_status(self, reason: str) -> None:
         self._publish_status(message=f"stopped: {reason}")
 
+    def _status_values(self) -> dict:
+        raise NotImplementedError
+
     def _publish_status(self, message: str = "") -> None:
-        values = {
-            "scenario": self.cfg["scenario"],
-            "commands_sent": self.sent,
-            "deadline_misses": self.ticks.deadline_misses,
-            "trim_elevator": float(self.trim.controls[1]),
-            "trim_throttle": float(self.trim.controls[2]),
-            **self.rejections.as_dict(),
-        }
+        values = {**self._status_values(), "commands_sent": self.sent,
+                  "deadline_misses": self.ticks.deadline_misses, **self.rejections.as_dict()}
         self.status_pub.publish(
             convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
         )
+
+
+class ScenarioPlayerNode(CommandSourceNode):
+    def __init__(self, node_name: str = NODE_NAME):
+        super().__init__(node_name)
+        p = declare_parameters(self, declared_params())
+        self.cfg = p
+        try:
+            aircraft = load_aircraft(p["aircraft"])
+        except ValueError as exc:  # no such aircraft
+            raise ParameterError(f"parameter 'aircraft': {exc}") from exc
+        try:
+            self.policy, self.trim = build_policy(p, aircraft)
+        except RuntimeError as exc:
+            raise ParameterError(f"trim at initial_airspeed_mps/initial_altitude_m: {exc}") from exc
+        self.player = scenarios.PolicyPlayer(self.policy, p["horizon_s"])  # the per-tick computation
+        self._start_source(p, held=self._state_held, needs_state=self.policy.needs_state)
+        self.get_logger().info(
+            f"scenario_player: {p['scenario']}, {'lock-step' if self.lockstep else 'real time'}, trim "
+            f"elevator {self.trim.controls[1]:.4f} throttle {self.trim.controls[2]:.4f}"
+        )
+
+    def _state_held(self, t_ns: int) -> bool:
+        return not self.policy.needs_state or self._state_current(t_ns)
+
+    def _status_values(self) -> dict:
+        return {
+            "scenario": self.cfg["scenario"],
+            "trim_elevator": float(self.trim.controls[1]),
+            "trim_throttle": float(self.trim.controls[2]),
+        }
 
 
 def main(args=None) -> int:
