@@ -13,6 +13,10 @@
 # MPC, the platform link (it flies the MPC's plan and streams the odometry the MPC answers), the
 # target model (the reference), the policy. The MPC and the platform link share CPU 1: they take
 # turns (odometry -> solve -> command), and CPU 0 takes the rest; any computer with 2 or more CPUs.
+# The sim profile's quad_sim is the vehicle (PX4 has a processor of its own): it runs on CPU 0.
+# Below the MPC on CPU 1 it took each command only once the MPC's step was over (plan, status,
+# preparation: 1-5 ms after the command went out), which the MPC's disturbance estimator read as
+# a disturbance.
 # Measured with `make bench-realtime`: src/q2p_bringup/README.md, "Real time on a busy computer".
 
 profiles:
@@ -25,7 +29,7 @@ profiles:
     lockstep_params: [quad_sim.lockstep, target_model.lockstep_wait_for_policy]
     params_files: [sim.yaml, vehicles/quad_2kg_tw2.yaml]
     processes:
-      quad_sim: {executable: quad_sim_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 70, nice: -10}
+      quad_sim: {executable: quad_sim_node, cpu_affinity: [0], sched_policy: fifo, sched_priority: 70, nice: -10}
       mpc: {executable: mpc_node, cpu_affinity: [1], sched_policy: fifo, sched_priority: 80, nice: -15}
       target_model: {executable: target_model_node, sched_policy: fifo, sched_priority: 60, nice: -5}
       scenario_player: {executable: scenario_player, sched_policy: fifo, sched_priority: 50, nice: -5}

@@ -446,10 +446,12 @@ def test_the_profiles_schedule_the_control_chain_first():
         mpc, platform = procs["mpc"], procs[link]
         assert mpc.sched_policy == "fifo" and platform.sched_policy == "fifo"
         # The MPC above the platform link above the reference above the policy; the MPC and the
-        # link share a CPU; each real-time entry has a niceness to fall back to.
+        # bridge share the control CPU, the simulated vehicle has the other (as PX4 has its own);
+        # each real-time entry has a niceness to fall back to.
         order = [mpc, platform, procs["target_model"], procs["scenario_player"]]
         assert [s.sched_priority for s in order] == sorted((s.sched_priority for s in order), reverse=True)
-        assert mpc.cpu_affinity == platform.cpu_affinity == (1,)
+        assert mpc.cpu_affinity == (1,)
+        assert platform.cpu_affinity == ((0,) if link == "quad_sim" else (1,))
         assert all(s.nice is not None and s.nice < 0 for s in procs.values())
 
 

@@ -77,3 +77,16 @@ def test_a_default_scheduling_leaves_the_child_alone(sup, tmp_path):
     proc = _start(sup, tmp_path, cfg.Scheduling())
     assert proc.scheduling is None
     assert os.sched_getaffinity(proc.pid) == os.sched_getaffinity(0)
+
+
+def test_a_deferred_class_waits_for_raise_priority_the_affinity_does_not(sup, tmp_path):
+    """The launcher raises a node's class once it has started (its start-up is no real-time work)."""
+    cpu = min(os.sched_getaffinity(0))
+    proc = sup.start("probe", PYTHON, SLEEPER, tmp_path / "probe.log", cfg.Scheduling(cpu_affinity=(cpu,), nice=6),
+                     defer_priority=True)
+    assert os.sched_getaffinity(proc.pid) == {cpu}
+    assert os.getpriority(os.PRIO_PROCESS, proc.pid) == os.getpriority(os.PRIO_PROCESS, 0)
+    assert proc.scheduling.policy == "default"
+    assert proc.raise_priority() == []
+    assert os.getpriority(os.PRIO_PROCESS, proc.pid) == 6 and proc.scheduling.policy == "nice 6"
+    assert proc.raise_priority() == []  # once

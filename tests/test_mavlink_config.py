@@ -7,6 +7,7 @@ import pytest
 import yaml
 from q2p_mavlink_bridge.px4_like import Px4LikeConfig
 from q2p_mavlink_bridge.thrust_map import ThrustMap
+from q2p_mpc_node.config import MpcConfig
 from q2p_quad_sim.params import QuadParams, vehicle_params
 from ros_harness import CONFIG_DIR
 
@@ -21,6 +22,11 @@ def test_profile_names_only_declared_parameters(profile):
     data = yaml.safe_load((CONFIG_DIR / profile).read_text())
     assert "mavlink_bridge" in data
     for node_name, section in data.items():
+        if node_name == "mpc":  # the MPC's settings for a PX4 vehicle (its estimator off)
+            fields = MpcConfig().to_dict()
+            for key, value in section["ros__parameters"].items():
+                assert key in fields and type(value) is type(fields[key]), f"{profile}: mpc.{key}"
+            continue
         module = NODES[node_name]
         declared = {p.name: p for p in module.PARAMS}
         values = {name: p.default for name, p in declared.items()}

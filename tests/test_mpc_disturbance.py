@@ -87,6 +87,62 @@ def test_the_prediction_follows_the_plan_by_time_across_its_points():
     np.testing.assert_allclose(x_pred, sim.state, atol=1e-7)
 
 
+@pytest.mark.parametrize("t0_s", [1797725433.174835357, 1797725433.17483536 + 0.02 * 17])
+def test_real_time_epoch_stamps_predict_as_time_zero_does(t0_s):
+    """Real-time stamps are epoch seconds (a float step of 2.4e-7 s there): the prediction
+    ends (it once looped for ever: the MPC hung) and is the one from t = 0 to float precision."""
+    u_plan = np.array([[0.9] * 4, [0.1] * 4] + [[0.5] * 4] * 18)
+    x0 = np.zeros(12)
+    predictions = []
+    for t_start in (0.0, t0_s):
+        est = DisturbanceEstimator(VEHICLE, MpcConfig(estimate_disturbance=True))
+        est.update(t_start, x0)
+        est.commanded(t_start, u_plan)
+        predictions.append(est.predict(t_start + 0.0312345)[0])
+        for gap_s in (0.02, 0.0199999999, 0.0400000001, 0.4):  # on, just off and across plan points
+            assert np.all(np.isfinite(est.predict(t_start + gap_s)[0]))
+    np.testing.assert_allclose(predictions[1], predictions[0], atol=1e-5)
+
+
+def test_a_plan_that_did_not_go_out_predicts_nothing():
+    """The real-time cold start converges unpublished while the platform is held: the measurement
+    after it starts the prediction again (under the unsent plan the held platform read as a
+    disturbance and the next iterate diverged)."""
+    est = DisturbanceEstimator(VEHICLE, MpcConfig(estimate_disturbance=True))
+    held = np.zeros(12)
+    held[frames.VEL_U] = 18.0  # carried with the target: moving, but not by the model
+    est.update(0.0, held)
+    est.commanded(0.0, np.tile(dynamics.hover_command(VEHICLE), (20, 1)))
+    est.forget_command()
+    assert np.array_equal(est.update(0.015, held), np.zeros(6)) and est.updates == 0
+    est.commanded(0.015, np.tile(dynamics.hover_command(VEHICLE), (20, 1)))
+    est.update(0.035, held)
+    assert est.updates == 1  # from the measurement after it on, it predicts again
+
+
+def test_a_plan_published_late_is_predicted_from_its_publication():
+    """Real time: the platform flies the previous plan until the new one reaches it (applied_from),
+    and the prediction does the same: the platform simulated so is predicted exactly."""
+    est = DisturbanceEstimator(VEHICLE, MpcConfig(estimate_disturbance=True))
+    hover = dynamics.hover_command(VEHICLE)
+    first, second = np.tile(hover * 1.2, (20, 1)), np.tile(hover * 0.8, (20, 1))
+    x0 = np.zeros(12)
+    est.update(0.0, x0)
+    est.commanded(0.0, first)
+    sim = QuadSim(VEHICLE, x0_ned=x0)
+    for _ in range(4):
+        sim.step(first[0], 0.005)
+    est.update(0.02, sim.state)
+    est.commanded(0.02, second)
+    est.applied_from(0.03)  # 10 ms of feedback latency: the first plan flown until then
+    for k in range(4):
+        sim.step(first[0] if k < 2 else second[0], 0.005)
+    x_pred, _ = est.predict(0.04)
+    np.testing.assert_allclose(x_pred, sim.state, atol=1e-7)
+    est.applied_from(0.02)  # at its stamp (as in lock-step): a different prediction
+    assert np.max(np.abs(est.predict(0.04)[0] - sim.state)) > 1e-4
+
+
 def test_bad_measurements_and_long_gaps_do_not_move_the_estimate():
     est = DisturbanceEstimator(VEHICLE, MpcConfig(estimate_disturbance=True))
     est.update(0.0, np.zeros(12))

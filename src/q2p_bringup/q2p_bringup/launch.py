@@ -47,6 +47,12 @@ EXIT_CONFIG = 2
 DISCOVERY_RANGE_ENV = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 EXIT_CRASH = 4  # the platform hit the ground (quad_sim's status, the report's crash verdict)
 END_GRACE_S = 0.5  # recording goes on this long after the end of a run
+EXIT_STALLED = 5  # real time: a stream of the loop stopped while its nodes lived
+# Real time: the loop has stalled when one of these streams has been silent this long while the
+# run goes on (the platform's odometry at 50 Hz; the MPC's commands, which may pause for a
+# divergence rescue, ~1.2 s at most measured). A hung node is still alive: without this the run
+# "completed" with 0.05 s of flight in the bag.
+STALL_S = {"/q2p/platform/odom": 1.0, "/q2p/platform/motor_command": 2.5}
 
 
 @dataclass
@@ -430,6 +436,7 @@ class Graph:
         self.say = say
         self.supervisor = Supervisor(plan.env)
         self.recorder = None
+        self._managed: dict = {}
         self.t_start = time.monotonic()
         self.run_info = {
             "profile": plan.profile,
@@ -442,20 +449,30 @@ class Graph:
             "processes": [],
         }
 
-    def _write_run_info(self) -> None:
-        (self.plan.out_dir / "run.json").write_text(json.dumps(self.run_info, indent=2) + "\n")
-
-    def start_process(self, proc: ProcessPlan) -> None:
+    def start_process(self, proc: ProcessPlan, defer_priority: bool = False) -> None:
+        """defer_priority: its real-time class once it has started (raise_priorities)."""
         log = self.plan.out_dir / "logs" / f"{proc.node_name}.log"
-        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log, proc.scheduling)
-        applied = managed.scheduling
-        for note in applied.notes if applied is not None else ():
+        managed = self.supervisor.start(proc.node_name, proc.executable, list(proc.args), log, proc.scheduling,
+                                        defer_priority)
+        self._managed[proc.node_name] = managed
+        for note in managed.scheduling.notes if managed.scheduling is not None else ():
             self.say(f"q2p-launch: {note}")
         self.run_info["processes"].append(
-            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv,
-             "scheduling": applied.as_dict() if applied is not None else None}
+            {"node": proc.node_name, "executable": proc.executable, "pid": managed.pid, "argv": managed.argv}
         )
         self._write_run_info()
+
+    def raise_priorities(self, node_names) -> None:
+        for name in node_names:
+            for note in self._managed[name].raise_priority():
+                self.say(f"q2p-launch: {note}")
+        self._write_run_info()
+
+    def _write_run_info(self) -> None:
+        for entry in self.run_info["processes"]:
+            applied = self._managed[entry["node"]].scheduling
+            entry["scheduling"] = applied.as_dict() if applied is not None else None
+        (self.plan.out_dir / "run.json").write_text(json.dumps(self.run_info, indent=2) + "\n")
 
     def stop(self, timeout_s: float) -> tuple[dict[str, int], float]:
         """Stops the nodes, then closes the bag; returns the exit codes and when the nodes were gone."""
@@ -494,13 +511,15 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
     for proc in plan.processes:
         if proc.node_name not in last:
-            graph.start_process(proc)
+            graph.start_process(proc, defer_priority=bool(last))
     if not last:
         return
     others = [p.node_name for p in plan.processes if p.node_name not in last]
     pending = _wait_until_recorded(graph.recorder, graph.supervisor, others, opts.startup_timeout_s)
     if pending:
         say(f"q2p-launch: warning: recorder not matched with {pending} before {', '.join(last)} start")
+    # Matched: their publishers exist, so their start-up (which creates them last) is over.
+    graph.raise_priorities(others)
     if owner is None:
         # Real time: the platform link last, so the flight starts at the MPC's answer to its first
         # odometry with every other stream already recorded.
@@ -517,6 +536,16 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
             f"the bag misses the first tick of {missed}: the clock owner started before the recorder "
             f"received it (subscriptions waited for: {dict(zip(_OWNER_START_TOPICS, counts, strict=True))})"
         )
+
+
+def _stalled_stream(recorder, now: float) -> str | None:
+    """Real time: why the loop has stalled (a stream of STALL_S silent too long), else None."""
+    for topic, limit_s in STALL_S.items():
+        last = recorder.last_seen_wall_s.get(topic)
+        if last is not None and now - last > limit_s:
+            return (f"the loop stalled: no {topic} for {now - last:.1f} s (limit {limit_s:g} s) while its nodes run; "
+                    f"message counts: {recorder.counts()}")
+    return None
 
 
 @dataclass
@@ -567,6 +596,11 @@ def monitor(plan: RunPlan, graph: Graph, opts: RunOptions, say, stop_signal: lis
             continue
         if out.t_stepping is None:
             out.t_stepping = started
+        if plan.mode != "lockstep" and sim_ns < duration_ns:
+            stalled = _stalled_stream(recorder, now)
+            if stalled:
+                out.failure, out.exit_code = stalled, EXIT_STALLED
+                break
         if not checked:
             checked = True
             out.unknown_parameters = _check_parameters(recorder.node, plan)

@@ -71,6 +71,7 @@ class Recorder:
         self._first_clock_ns: int | None = None
         self.last_message_wall_s: float | None = None
         self.first_seen_wall_s: dict[str, float] = {}  # topic -> when its first message came
+        self.last_seen_wall_s: dict[str, float] = {}  # topic -> when its newest message came
         self.first_stamp_ns: dict[str, int] = {}  # topic -> stamp of its first message
         self._platform_raw: bytes | None = None
         # The newest target odometry only: at 120 Hz 16 messages span 133 ms, enough to bracket the
@@ -99,7 +100,7 @@ class Recorder:
             now_ns = time.time_ns()
             with self._lock:
                 self.bag.write(name, now_ns, data)
-                self.last_message_wall_s = time.monotonic()
+                self.last_message_wall_s = self.last_seen_wall_s[name] = time.monotonic()
                 if name not in self.first_stamp_ns:  # one deserialization per topic
                     self.first_seen_wall_s[name] = self.last_message_wall_s
                     first = deserialize_message(data, msg_type)

@@ -66,7 +66,10 @@ class RunData:
     loop_latency_ms: dict = field(default_factory=dict)  # lock-step: wall time per hop of a tick
 
 
-def _track(messages, unreadable: dict, topic: str, until_ns: int | None) -> metrics.Track:
+def _track(messages, unreadable: dict, topic: str, until_ns: int | None,
+           flying_from_ns: int | None = None) -> metrics.Track:
+    """flying_from_ns: the platform flies from there (the first command's stamp): odometry of it
+    held that is stamped later was sent while that command was on its way (not flown)."""
     t, x = [], []
     for m in messages:
         try:
@@ -75,6 +78,8 @@ def _track(messages, unreadable: dict, topic: str, until_ns: int | None) -> metr
             unreadable[topic] = unreadable.get(topic, 0) + 1
             continue
         if until_ns is not None and stamp > until_ns:
+            continue
+        if flying_from_ns is not None and stamp > flying_from_ns and convert.odometry_is_held(m.msg):
             continue
         t.append(stamp)
         x.append(state)
@@ -86,10 +91,6 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
     cut at its duration, so the ticks taken while the graph was stopping do not count)."""
     msgs = bag.read_bag(bag_dir, REPORT_TOPICS)
     unreadable: dict[str, int] = {}
-    platform = _track(
-        msgs.get(contract.PLATFORM_ODOM.name, []), unreadable, contract.PLATFORM_ODOM.name, until_ns
-    )
-    target = _track(msgs.get(contract.TARGET_ODOM.name, []), unreadable, contract.TARGET_ODOM.name, until_ns)
     mt, mv = [], []
     for m in msgs.get(contract.MOTOR_COMMAND.name, []):
         try:
@@ -102,6 +103,11 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
         mt.append(stamp)
         mv.append(values[0])
     motor_t, motor_v = metrics.unique_by_stamp(np.array(mt, dtype=np.int64), np.array(mv).reshape(-1, 4))
+    platform = _track(
+        msgs.get(contract.PLATFORM_ODOM.name, []), unreadable, contract.PLATFORM_ODOM.name, until_ns,
+        flying_from_ns=int(motor_t[0]) if len(motor_t) else None,
+    )
+    target = _track(msgs.get(contract.TARGET_ODOM.name, []), unreadable, contract.TARGET_ODOM.name, until_ns)
     clock = [
         m for m in msgs.get(contract.CLOCK.name, [])
         if until_ns is None or convert.stamp_to_ns(m.msg.clock) <= until_ns

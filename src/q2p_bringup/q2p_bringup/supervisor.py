@@ -96,19 +96,23 @@ def _rlimit(name: str) -> str:
         return "?"
 
 
-def apply_scheduling(pid: int, sched: Scheduling, who: str = "") -> AppliedScheduling:
-    """Applies sched to every thread of pid; a refused request leaves a note (never raises for a
-    permission: a computer without CAP_SYS_NICE still runs, at the fallback)."""
+def apply_scheduling(pid: int, sched: Scheduling, who: str = "", affinity: bool = True,
+                     priority: bool = True) -> AppliedScheduling:
+    """Applies sched (its CPU affinity, its class and niceness, or both) to every thread of pid; a
+    refused request leaves a note (never raises for a permission: a computer without CAP_SYS_NICE
+    still runs, at the fallback)."""
     who = who or f"pid {pid}"
     out = AppliedScheduling(sched.describe())
     tids = _threads(pid)
-    if sched.cpu_affinity is not None:
+    if affinity and sched.cpu_affinity is not None:
         try:
             for tid in tids:
                 os.sched_setaffinity(tid, sched.cpu_affinity)
             out.cpu_affinity = sorted(os.sched_getaffinity(pid))
         except OSError as exc:  # EINVAL: none of the CPUs is usable here
             out.notes.append(f"{who}: CPU affinity {list(sched.cpu_affinity)} refused ({exc}): runs on any CPU")
+    if not priority:
+        return out
     nice = sched.nice
     if sched.realtime:
         name = _POLICIES[sched.sched_policy]
@@ -142,7 +146,7 @@ def apply_scheduling(pid: int, sched: Scheduling, who: str = "") -> AppliedSched
 
 class ManagedProcess:
     def __init__(self, node_name: str, executable: str, argv: list[str], env: dict, log_path: Path,
-                 scheduling: Scheduling | None = None):
+                 scheduling: Scheduling | None = None, defer_priority: bool = False):
         self.node_name = node_name
         self.executable = executable
         self.argv = argv
@@ -156,9 +160,25 @@ class ManagedProcess:
         )
         # Not a preexec_fn: the launcher has threads (the recorder's rclpy), and a preexec_fn
         # can deadlock a child forked from a threaded process.
+        # defer_priority: the CPU affinity now, the class and niceness at raise_priority(), once the
+        # node has started: its start-up (the MPC's CasADi build, seconds) is no real-time work,
+        # and in SCHED_FIFO it held its CPU against every other process there.
         self.scheduling = None
+        self._deferred: Scheduling | None = None
         if scheduling is not None and not scheduling.is_default():
-            self.scheduling = apply_scheduling(self.proc.pid, scheduling, node_name)
+            self.scheduling = apply_scheduling(self.proc.pid, scheduling, node_name, priority=not defer_priority)
+            if defer_priority:
+                self._deferred = scheduling
+
+    def raise_priority(self) -> list[str]:
+        """The deferred class and niceness, applied now to every thread; returns the new notes."""
+        if self._deferred is None or self.proc.poll() is not None:
+            return []
+        applied = apply_scheduling(self.proc.pid, self._deferred, self.node_name, affinity=False)
+        self._deferred = None
+        self.scheduling.policy = applied.policy
+        self.scheduling.notes.extend(applied.notes)
+        return applied.notes
 
     @property
     def pid(self) -> int:
@@ -185,9 +205,9 @@ class Supervisor:
         self.stopping = False
 
     def start(self, node_name: str, executable: str, args: list[str], log_path: Path,
-              scheduling: Scheduling | None = None) -> ManagedProcess:
+              scheduling: Scheduling | None = None, defer_priority: bool = False) -> ManagedProcess:
         argv = [executable_path(executable), *args]
-        proc = ManagedProcess(node_name, executable, argv, self.env, log_path, scheduling)
+        proc = ManagedProcess(node_name, executable, argv, self.env, log_path, scheduling, defer_priority)
         self.processes.append(proc)
         return proc
 

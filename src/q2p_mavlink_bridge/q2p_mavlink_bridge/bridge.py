@@ -246,6 +246,12 @@ class BridgeCore:
         self.handshake.setpoint_sent(now_s)
         return out
 
+    @property
+    def flying_mpc_commands(self) -> bool:
+        """The vehicle flies the MPC's setpoints (in OFFBOARD, mimicking: no hover failsafe). Its
+        odometry otherwise is marked held (contract.PLATFORM_HELD_FRAME): no motion of the plans."""
+        return self.handshake.engaged and self.decision.action == MIMIC
+
     def heartbeat(self):
         return mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3

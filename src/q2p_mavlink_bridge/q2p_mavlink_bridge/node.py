@@ -199,8 +199,9 @@ class MavlinkBridgeNode(Q2pNode):
                     continue
                 if x is not None:
                     states.append((x, self.core.last_state_stamp_ns))
+        frame = contract.PLATFORM_BODY_FRAME if self.core.flying_mpc_commands else contract.PLATFORM_HELD_FRAME
         for x, stamp_ns in states:
-            self.odom_pub.publish(convert.odometry_from_state_ned(x, stamp_ns))
+            self.odom_pub.publish(convert.odometry_from_state_ned(x, stamp_ns, frame))
 
     def _check_startup(self, now_s: float) -> None:
         timeout_s = self._values["startup_heartbeat_timeout_s"]

@@ -78,6 +78,25 @@ class SafeController:
             self.estimator.commanded(self._t_s, solution.u_plan)
         return solution
 
+    def sent_at(self, t_s: float) -> None:
+        """Real time: the last step's plan went out at t_s (the platform flew the one before it
+        until then; the estimator predicts so)."""
+        if self.estimator is not None:
+            self.estimator.applied_from(t_s)
+
+    def not_flown(self) -> None:
+        """The platform did not fly the last plan up to the next measurement (it was held, or its
+        autopilot was not taking the commands): the estimator predicts nothing up to it."""
+        if self.estimator is not None:
+            self.estimator.forget_command()
+
+    def not_sent(self) -> None:
+        """The last step's plan was not published (the node's real-time cold start): the estimator
+        predicts nothing from it and the next solve converges from it."""
+        if self.estimator is not None:
+            self.estimator.forget_command()
+        self.solver.converge_next()
+
     def _step(self, x0_ned, reference_ned, t_s: float | None) -> MpcSolution:
         start = time.perf_counter()
         solution = None

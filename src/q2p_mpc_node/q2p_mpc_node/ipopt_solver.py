@@ -18,7 +18,9 @@ _USABLE_STATUSES = {"Solved_To_Acceptable_Level", "Maximum_Iterations_Exceeded",
 class IpoptSolver(Solver):
     name = "ipopt"
 
-    def __init__(self, ocp):
+    def __init__(self, ocp, max_wall_time_s: float | None = None, warm: bool = True):
+        """max_wall_time_s: the cap (default ipopt_max_time_s); warm=False: every solve is cold
+        (the RTI's rescue), and the warm-start NLP (0.6 s to build) is not built."""
         super().__init__(ocp)
         cfg = ocp.config
         nlp = {"x": ocp.w_sym, "p": ocp.p_sym, "f": ocp.cost_sym, "g": ocp.gaps_sym}
@@ -30,10 +32,14 @@ class IpoptSolver(Solver):
                 "sb": "yes",
                 "tol": cfg.ipopt_tol,
                 "max_iter": int(cfg.ipopt_max_iter),
-                "max_wall_time": float(cfg.ipopt_max_time_s),
+                "max_wall_time": float(cfg.ipopt_max_time_s if max_wall_time_s is None else max_wall_time_s),
             },
         }
         self._cold = ca.nlpsol("t2p_ipopt_cold", "ipopt", nlp, self._opts)
+        self._warm = None
+        self.reset()
+        if not warm:
+            return
         warm_opts = {**self._opts, "ipopt": {
             **self._opts["ipopt"],
             # Start from the given point and multipliers with little push into the interior.
@@ -43,7 +49,6 @@ class IpoptSolver(Solver):
             "mu_init": 1e-6,
         }}
         self._warm = ca.nlpsol("t2p_ipopt_warm", "ipopt", nlp, warm_opts)
-        self.reset()
 
     def reset(self) -> None:
         self._w = None
@@ -56,7 +61,7 @@ class IpoptSolver(Solver):
         x0 = np.asarray(x0_ned, dtype=float).ravel()
         p = ocp.parameters(x0, reference_ned, self.disturbance)
         lbw, ubw = ocp.bounds(x0)
-        if self._w is None:
+        if self._w is None or self._warm is None:
             solver, w0 = self._cold, ocp.cold_guess(x0, self.disturbance)
             lam_g, lam_x = np.zeros(ocp.ng), np.zeros(ocp.nw)
         else:

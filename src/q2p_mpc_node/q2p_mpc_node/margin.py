@@ -205,4 +205,8 @@ def solve_status(monitor: MarginMonitor, controller, inputs, t_ns: int, solution
                    rescue_time_ms=1e3 * float(getattr(solver, "last_rescue_time_s", 0.0)))
     if getattr(controller, "governor", None) is not None:
         out.update(controller.governor.status())
+    if getattr(controller, "estimator", None) is not None:
+        d = controller.estimator.estimate  # disturbance.py: world NED force, body FRD moment
+        out.update(disturbance_force_ned_mps2=[float(v) for v in d[:3]],
+                   disturbance_moment_frd_radps2=[float(v) for v in d[3:]])
     return out

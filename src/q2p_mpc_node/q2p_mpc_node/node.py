@@ -80,6 +80,7 @@ class MpcNode(Q2pNode):
         if len(self.config.state_weights) != 12:
             raise ParameterError("parameter 'state_weights' needs 12 entries")
         self.period_s = 1.0 / values["control_rate_hz"]
+        self.period_ns = convert.s_to_ns(self.period_s)
         self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
         self.lockstep = uses_sim_time(self)
         # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
@@ -88,7 +89,7 @@ class MpcNode(Q2pNode):
         self.use_events_executor = self.lockstep
 
         started = time.perf_counter()
-        self.controller = SafeController(make_solver(self.config, self.params))
+        self.controller = SafeController(make_solver(self.config, self.params, realtime=not self.lockstep))
         self.build_s = time.perf_counter() - started
         self.codegen_outcome = codegen.last_outcome if self.config.codegen else "off"
         self.inputs = InputLatch()
@@ -106,6 +107,9 @@ class MpcNode(Q2pNode):
         # inputs and is not published; the first command comes from a warm solve of an odometry
         # stamped after it. (IPOPT's and SLSQP's first solve costs what every solve does.)
         self.cold_start_ms = float("nan")
+        self.held_odometry_skipped = 0  # held platform odometry after the first command
+        self._first_command_ns: int | None = None  # real time: the first published command's stamp
+        self._odometry_held = False  # the latched odometry is of a platform not flying the commands
         self.feedback_ms = float("nan")  # the last solve: input handled -> motor command published
         self.prepare_ms = float("nan")  # the last preparation of the next step (after publishing)
         self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
@@ -167,6 +171,16 @@ class MpcNode(Q2pNode):
             if self._odom_sequence is not None and sequence > self._odom_sequence + 1:
                 self.odometry_skipped += sequence - self._odom_sequence - 1
             self._odom_sequence = sequence
+        held = convert.odometry_is_held(msg)
+        if held and self._first_command_ns is not None:
+            stamp_ns = convert.stamp_to_ns(msg.header.stamp)
+            if self._first_command_ns < stamp_ns <= self._first_command_ns + self.period_ns:
+                # Sent while the first command was on its way to quad_sim, which then flies from
+                # the state that command answered (docs/lockstep.md, "Real time"): no state of
+                # the platform at its stamp.
+                self.held_odometry_skipped += 1
+                return
+        self._odometry_held = held
         if self._latch_odometry(msg):
             self._realtime_step()
 
@@ -217,6 +231,7 @@ class MpcNode(Q2pNode):
         motors. The odometry queued meanwhile is passed over: the first command is ~2 ms old."""
         started = time.perf_counter()
         solve_at(self.controller, self.inputs, odom_ns)
+        self.controller.not_sent()
         self.controller.prepare()
         self.cold_start_ms = 1e3 * (time.perf_counter() - started)
         self._fresh_after_ns = self._now_ns()
@@ -226,6 +241,8 @@ class MpcNode(Q2pNode):
         then prepares the next step (real time and lock-step alike: the preparation depends on
         this solution only, so lock-step stays deterministic); returns (command, plan)."""
         started = time.perf_counter()
+        if self._odometry_held:
+            self.controller.not_flown()  # what it did since the last command is not the plan's
         solution = solve_at(self.controller, self.inputs, t_ns)
         times_s = plan_times_s(self.config)
         command = convert.controls_to_joint_trajectory(
@@ -236,7 +253,11 @@ class MpcNode(Q2pNode):
         self.feedback_ms = 1e3 * (time.perf_counter() - started)
         self.solves += 1
         if not self.lockstep:
-            self.command_age_ms = 1e-6 * (self._now_ns() - t_ns)
+            if self._first_command_ns is None:
+                self._first_command_ns = t_ns
+            sent_ns = self._now_ns()
+            self.command_age_ms = 1e-6 * (sent_ns - t_ns)
+            self.controller.sent_at(sent_ns * 1e-9)
         # The plan is built after the command is out: the platform's next step waits for the
         # command only (lock-step), not for this ~0.3 ms message build.
         plan = convert.states_to_multidof_trajectory(
@@ -288,6 +309,7 @@ class MpcNode(Q2pNode):
             values.update(
                 state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
                 odometry_skipped=self.odometry_skipped, cold_start_ms=self.cold_start_ms,
+                held_odometry_skipped=self.held_odometry_skipped,
             )
         if solution is not None:
             u = solution.u_plan

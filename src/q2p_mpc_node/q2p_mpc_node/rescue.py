@@ -7,8 +7,13 @@ the model that passed the check one step earlier, held by the platform's plan fo
 plan), and the rescue (IPOPT from the hover rollout of step k's measured state) is deferred: it
 runs in the next preparation, after step k's command is out (the node calls prepare() right after
 publishing; a solve without a prepare runs it first). Its optimum, shifted, is step k+1's warm
-start. In real time the platform flies the held plan, 1 s long, while the rescue runs; in
-lock-step the numbers do not depend on how long it takes.
+start. In lock-step the numbers do not depend on how long it takes.
+
+In real time the rescue is a cold restart instead (restart_cold): the next step is the cold start's
+converged SQP from the hover rollout of its own, fresh state (10-50 ms, one or two periods). An
+IPOPT rescue took 80 ms-2.9 s there (1.2 s at the MPC's real-time priority, which starved the
+platform link on its CPU), and its optimum, of a state that old, diverged the next iterates: rescue
+after rescue while the quad fell (real_flight in real time, 5 runs of 5 lost).
 
 No ROS import; the RtiSolver's state is touched through its own attributes only.
 """
@@ -52,6 +57,15 @@ def hold_and_defer(solver, held_w, x0, reference_ned, why: str, start: float, pr
         success=bool(np.all(np.isfinite(w_np))),
         feedback_time_s=feedback_time_s,
     )
+
+
+def restart_cold(solver, why: str) -> None:
+    """Real time: the divergence's rescue is the next step's cold start (from its own state)."""
+    rescues = solver.rescues
+    solver.reset()
+    solver.rescues = rescues + 1
+    solver.last_divergence = why
+    solver.last_rescue_time_s = 0.0
 
 
 # Bang-bang chatter of the real-time iteration (closed_loop.CHATTER_*: a motor jumping from below

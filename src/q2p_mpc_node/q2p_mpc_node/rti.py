@@ -62,6 +62,7 @@ DIVERGED_ANGLE_RAD = 0.5 * np.pi
 STALLED_THRUST = 0.01
 STALLED_STEPS = 10
 RESCUE = "ipopt_rescue"
+CONVERGE_ITERATIONS = 3  # SQP iterations of a solve after converge_next()
 
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
@@ -111,7 +112,8 @@ def _shift_function(ocp):
 class RtiSolver(Solver):
     name = "rti"
 
-    def __init__(self, ocp):
+    def __init__(self, ocp, realtime: bool = False):
+        """realtime: on the wall clock, a divergence restarts the iteration cold (rescue.py)."""
         super().__init__(ocp)
         cfg = ocp.config
         gaps, w, p, d = ocp.gaps_sym, ocp.w_sym, ocp.p_sym, ocp.d_sym
@@ -186,7 +188,9 @@ class RtiSolver(Solver):
         self._check = codegen.DirectCall(check, cfg)
         from .ipopt_solver import IpoptSolver
 
-        self._rescuer = IpoptSolver(ocp)
+        # Every rescue starts cold (from the hover rollout): no warm-start NLP.
+        self._rescuer = IpoptSolver(ocp, warm=False)
+        self.realtime = realtime
         self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
         self._d = self.disturbance
         # The estimate the next preparation linearizes with: the one of the last solve, whether
@@ -206,10 +210,10 @@ class RtiSolver(Solver):
         self._w = None  # NumPy: the last accepted solution
         self._lam_x = np.zeros(self.ocp.nw)
         self._lam_a = np.zeros(self.ocp.ng)
-        self._guess_yaw_rad = 0.0  # yaw of the shifted guess's first state (the last plan's x_1)
         self._prepared = None  # (shifted guess, its multipliers, its QP data) for the next feedback
         self._prepare_time_s = 0.0
         self._pending_rescue = None  # (x0, reference, why): a divergence whose rescue is deferred
+        self._converge_next = False
         if hasattr(self, "_chatter"):
             self._chatter.reset()
 
@@ -225,6 +229,9 @@ class RtiSolver(Solver):
         w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
         self._prepared = (w, lam_x, lam_a, self._backend.linearize(w, self._d_prepare))
         self._prepare_time_s = time.perf_counter() - start
+
+    def converge_next(self) -> None:
+        self._converge_next = True
 
     def set_disturbance(self, disturbance) -> None:
         super().set_disturbance(disturbance)
@@ -256,6 +263,9 @@ class RtiSolver(Solver):
         x0, reference_ned, why, disturbance = self._pending_rescue
         self._pending_rescue = None
         self._prepared = None
+        if self.realtime:
+            rescue.restart_cold(self, why)
+            return
         self._rescue(x0, reference_ned, why, time.perf_counter(), 0.0, disturbance)
 
     def _rescue(self, x0, reference_ned, why: str, start: float, prepare_time_s: float,
@@ -272,7 +282,6 @@ class RtiSolver(Solver):
             self._w = self.ocp.pack(solution.x_plan, solution.u_plan)
             self._lam_x = np.zeros(self.ocp.nw)
             self._lam_a = np.zeros(self.ocp.ng)
-            self._guess_yaw_rad = float(solution.x_plan[1, YAW])  # the next x0 on this plan's branch
             self._failures_in_row = 0
         else:
             self.reset()
@@ -297,6 +306,14 @@ class RtiSolver(Solver):
         if self._pending_rescue is not None:
             self._run_deferred_rescue()  # nobody prepared since the divergence: here, then
         iterations = cfg.rti_iterations
+        if self._converge_next:
+            # After a plan that did not go out (the node's real-time cold start): one real-time
+            # iterate from that plan shifted by an interval the held platform never flew left
+            # shooting gaps of 1-3 (real_flight in real time), a divergence; a few SQP iterations
+            # close them. Few: this command starts the platform and the replay, and the target's
+            # reference stays held until it arrives (30 iterations made it 50-70 ms old).
+            iterations = max(iterations, CONVERGE_ITERATIONS)
+            self._converge_next = False
         if self._w is None:
             # A cold start has no previous solution to stay close to: converge it (SQP) once, so
             # the real-time iterations that follow start from an optimum, not from hover.
@@ -315,9 +332,8 @@ class RtiSolver(Solver):
             # turn the quad once around in one interval (it flipped the quad 25 s into a real-time
             # real_flight run). The model and the wrapped cost are 2 pi-periodic in yaw: x0's yaw is
             # taken on the guess's branch, exactly the same problem.
-            x0[YAW] = self._guess_yaw_rad + np.arctan2(
-                np.sin(x0[YAW] - self._guess_yaw_rad), np.cos(x0[YAW] - self._guess_yaw_rad)
-            )
+            guess_yaw = float(w[YAW])  # the guess's x_0 (x_0 leads w)
+            x0[YAW] = guess_yaw + np.arctan2(np.sin(x0[YAW] - guess_yaw), np.cos(x0[YAW] - guess_yaw))
         self._prepared = None  # used now: the next step needs a preparation of its own
         p = ocp.parameters(x0, reference_ned, self.disturbance)
         start_point = (w, lam_x, lam_a)
@@ -353,7 +369,6 @@ class RtiSolver(Solver):
         x_plan, u_plan = ocp.unpack(w_np)
         if success:
             self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
-            self._guess_yaw_rad = float(x_plan[1, YAW])
             self._failures_in_row = 0
         elif self._w is not None and self._failures_in_row == 0:
             # One failed QP: keep the shifted previous solution (so the next shift stays aligned

@@ -53,6 +53,12 @@ class Solver(abc.ABC):
         (right after the previous command is out). A no-op for solvers without such a phase."""
         return None
 
+    def converge_next(self) -> None:
+        """The next solve iterates to convergence from its warm start (the last plan did not go
+        out: the platform may not have flown the interval the warm start was shifted by). A no-op
+        for solvers that always converge."""
+        return None
+
     @abc.abstractmethod
     def reset(self) -> None:
         """Forgets the warm start: the next solve is a cold start."""

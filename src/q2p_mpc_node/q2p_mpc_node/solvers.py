@@ -7,12 +7,13 @@ from .ocp import Ocp
 from .solution import Solver
 
 
-def make_solver(config: MpcConfig, params, dynamics=None) -> Solver:
+def make_solver(config: MpcConfig, params, dynamics=None, realtime: bool = False) -> Solver:
+    """realtime: the solver runs on the wall clock (the RTI's rescue is capped in time)."""
     ocp = Ocp(config, params, dynamics)
     if config.solver == "rti":
         from .rti import RtiSolver
 
-        return RtiSolver(ocp)
+        return RtiSolver(ocp, realtime=realtime)
     if config.solver == "ipopt":
         from .ipopt_solver import IpoptSolver
 

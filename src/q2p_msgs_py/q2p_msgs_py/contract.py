@@ -13,6 +13,11 @@ from dataclasses import dataclass
 # --- frames (REP-103/105) --------------------------------------------------------------------
 WORLD_FRAME = "map"  # ENU, the mimicry frame shared by target and platform
 PLATFORM_BODY_FRAME = "base_link"  # FLU body of the multirotor
+# child_frame_id of platform odometry while the platform does not fly the controller's commands:
+# quad_sim holding it before the first command reaches it (real time), the MAVLink bridge before
+# OFFBOARD is engaged or in its hover failsafe. The MPC's disturbance estimator learns nothing from
+# it (fed to it, such motion read as a disturbance of 3-5 m/s^2 and 20 rad/s^2).
+PLATFORM_HELD_FRAME = "base_link_held"
 TARGET_BODY_FRAME = "x8/base_link"  # FLU body of the X8 target (its own id, so TF never mixes them)
 
 # --- joint names -----------------------------------------------------------------------------

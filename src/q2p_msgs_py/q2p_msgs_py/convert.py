@@ -101,6 +101,11 @@ def odometry_from_state_ned(
     return msg
 
 
+def odometry_is_held(msg: Odometry) -> bool:
+    """Odometry of a platform that is held, not flying (contract.PLATFORM_HELD_FRAME)."""
+    return msg.child_frame_id == contract.PLATFORM_HELD_FRAME
+
+
 def state_ned_from_odometry(msg: Odometry) -> tuple[np.ndarray, int]:
     """(12-state NED/FRD, stamp_ns), or MessageRejected naming the field."""
     if msg.header.frame_id not in ("", contract.WORLD_FRAME):

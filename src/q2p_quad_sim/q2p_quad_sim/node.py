@@ -9,6 +9,8 @@ the plan logic PlanFollower (plan.py), the tick bookkeeping timing.py.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 from q2p_msgs_py.node_utils import (
     Param,
@@ -39,6 +41,8 @@ from .sim import (
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
 _STATUS_PERIOD_S = 0.5  # wall time between latched status messages
+# Odometry kept before the first command: a cold start of up to 2 s at 50 Hz (it takes 10-200 ms).
+_HELD_ODOMETRY_KEPT = 100
 
 
 
@@ -146,6 +150,9 @@ class QuadSimNode(Q2pNode):
         self._startup_wall_s = self._wall_s()
         self._engaged = not p["engage_from_target"]
         self._carried_stamp_ns: int | None = None  # real time: stamp of the target state carried to
+        # Real time, before the first command: (stamp, true state) of the odometry sent, the newest
+        # last, so the platform starts from the one the first command answers.
+        self._held_odometry: deque[tuple[int, np.ndarray]] = deque(maxlen=_HELD_ODOMETRY_KEPT)
 
         self.odom_pub = self.create_publisher(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
@@ -241,6 +248,12 @@ class QuadSimNode(Q2pNode):
     def _on_motor_command(self, msg) -> None:
         try:
             stamp_ns, times_s, values = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
+            if not self.lockstep and self.commands_received > 0 and self.sim_time_ns is not None:
+                # A vehicle takes a command when it arrives: what it flew until now was the last
+                # plan. (Integrated on the next timer instead, the new plan also flew the part of
+                # the interval before its arrival: a platform better than a real one, and not
+                # what the MPC's disturbance estimator predicts, applied_from.)
+                self._integrate_to(self.get_clock().now().nanoseconds, whole_steps=False)
             self.follower.accept(stamp_ns, times_s, values)
         except MessageRejected as exc:
             self.rejections.reject("motor command", exc)
@@ -315,17 +328,26 @@ class QuadSimNode(Q2pNode):
 
     # --- real time ------------------------------------------------------------------------------
     def _start_realtime(self, command_stamp_ns: int) -> None:
-        """The first command: the held state starts flying from the time it belongs to, the later
-        of the command's stamp (the state it was solved from; a flight-log target starts its replay
-        at this stamp too) and the stamp of the target state it was last carried to (a moving
-        target: that part of the plan is past). The next timer integrates from there to now."""
-        start_ns = int(command_stamp_ns)
-        if self._carried_stamp_ns is not None:
-            start_ns = max(start_ns, self._carried_stamp_ns)
+        """The first command: the platform starts flying from the odometry it answers, at that
+        odometry's stamp (the state the MPC solved from; a flight-log target starts its replay at
+        this stamp too). Carried on to a later target state instead (up to a solve's time later),
+        it flew the plan 5-12 ms short of what the MPC and its disturbance estimator predicted,
+        which the estimator read as a 5 m/s^2 disturbance (real_flight in real time). A stamp the
+        node did not send (older than it keeps) starts from the state held now, at the later of
+        the command's stamp and that state's."""
+        stamp_ns = int(command_stamp_ns)
+        answered = next((x for t, x in self._held_odometry if t == stamp_ns), None)
+        if answered is not None:
+            self.sim.reset(answered)
+            place_ground(self.sim, self.cfg["ground_below_spawn_m"])
+            start_ns = stamp_ns
+        else:
+            start_ns = stamp_ns if self._carried_stamp_ns is None else max(stamp_ns, self._carried_stamp_ns)
+        self._held_odometry.clear()
         self.sim_time_ns = start_ns
         self.get_logger().info(
             f"controller live: flying from t = {start_ns * 1e-9:.3f} s (the first command's stamp "
-            f"{int(command_stamp_ns) * 1e-9:.3f} s)"
+            f"{stamp_ns * 1e-9:.3f} s{'' if answered is not None else ', not an odometry sent'})"
         )
 
     def _on_realtime_timer(self) -> None:
@@ -337,9 +359,15 @@ class QuadSimNode(Q2pNode):
             # Nothing integrates before the first command: the platform is held (or carried with
             # the target, above) and its odometry goes out so the MPC can start.
             self.sim_time_ns = now_ns
-            self._publish_odom()
+            self._publish_odom(held=True)
+            self._held_odometry.append((now_ns, self.sim.state))
             return
-        # Integrate in sim_dt steps up to now; a stall longer than 0.5 s is skipped, not replayed.
+        self._integrate_to(now_ns)
+        self._publish_odom()
+
+    def _integrate_to(self, now_ns: int, whole_steps: bool = True) -> None:
+        """Integrates in sim_dt steps up to now (whole_steps=False: the rest as a shorter last
+        step, so the platform is at now); a stall longer than 0.5 s is skipped, not replayed."""
         if now_ns - self.sim_time_ns > 500_000_000:
             self.sim_time_ns = now_ns - self.dt_ns
         target_ns = self.sim_time_ns + ((now_ns - self.sim_time_ns) // self.dt_ns) * self.dt_ns
@@ -348,12 +376,16 @@ class QuadSimNode(Q2pNode):
             self.sim.step(self.follower.command_at(t_ns), self.dt_ns * 1e-9)
             t_ns += self.dt_ns
             self.late.on_time(t_ns)
+        if not whole_steps and now_ns > t_ns:
+            self.sim.step(self.follower.command_at(t_ns), (now_ns - t_ns) * 1e-9)
+            t_ns = now_ns
+            self.late.on_time(t_ns)
         self.sim_time_ns = t_ns
-        self._publish_odom()
 
     # --- outputs -----------------------------------------------------------------------------
-    def _publish_odom(self) -> None:
-        self._last_odom = convert.odometry_from_state_ned(self.sim.measured_state(), self.sim_time_ns)
+    def _publish_odom(self, held: bool = False) -> None:
+        frame = contract.PLATFORM_HELD_FRAME if held else contract.PLATFORM_BODY_FRAME
+        self._last_odom = convert.odometry_from_state_ned(self.sim.measured_state(), self.sim_time_ns, frame)
         self.odom_pub.publish(self._last_odom)
 
     def status_values(self) -> dict:
