@@ -27,8 +27,10 @@ $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/packa
 
 setup: $(STAMP)
 
+# Two workers: the ROS graph tests one after another on one, the unit tests on the other
+# (tests/conftest.py); `$(PY) -m pytest` alone runs everything in one process.
 test: setup
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2 --dist loadgroup
 
 # Unit tests only (no ROS processes): the quick inner loop.
 test-fast: setup

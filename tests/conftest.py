@@ -43,3 +43,16 @@ def alfa_dir() -> Path:
     if not ALFA_DIR.is_dir():
         raise FileNotFoundError(f"the ALFA flight is expected in {ALFA_DIR} (the repository's data/)")
     return ALFA_DIR
+
+
+def pytest_collection_modifyitems(config, items):
+    """`make test` runs two workers (pytest-xdist, --dist loadgroup): every test that starts ROS
+    processes in one group, on one worker, one graph at a time (two graphs at once on two cores
+    halved each other's pace); the unit tests on the other worker meanwhile."""
+    for item in items:
+        if item.get_closest_marker("ros") is not None:
+            item.add_marker(pytest.mark.xdist_group("ros_graphs"))
+            # A lock-step start the launcher refuses (the bag missed the first /clock tick: a
+            # DDS matching race, about 1 start in 40 with the unit tests on the other core) is
+            # run once more; any other failure is not.
+            item.add_marker(pytest.mark.flaky(reruns=1, only_rerun=["start refused"]))

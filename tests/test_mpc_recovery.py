@@ -124,6 +124,24 @@ def test_inline_rescue_solves_the_step_itself(warm):
     assert rescued.status.startswith(RESCUE) and solver._rescuer.calls == 1 and solver.rescues == 1
 
 
+def test_in_real_time_a_divergence_restarts_cold_from_the_next_state(warm):
+    """Real time: no IPOPT solve (0.1-3 s there, of a state long gone when it ends): the plan is
+    held and the next step is a cold start from its own state."""
+    solver, x0, ref, _first = warm
+    solver.realtime = True  # as make_solver(..., realtime=True) builds it for a real-time node
+    try:
+        solver.prepare()
+        _inject_divergence(solver)
+        assert solver.solve(x0, ref).status.startswith(DEFERRED)
+        solver.prepare()
+        assert solver.rescues == 1 and solver._rescuer.calls == 0 and not solver.warm
+        assert solver.last_divergence == "injected divergence"
+        nxt = solver.solve(x0, ref)
+        assert nxt.success and solver.warm and solver._rescuer.calls == 0
+    finally:
+        solver.realtime = False
+
+
 def test_rti_rescue_is_checked():
     with pytest.raises(ValueError, match="rti_rescue"):
         MpcConfig(rti_rescue="later")

@@ -606,7 +606,9 @@ def monitor(plan: RunPlan, graph: Graph, opts: RunOptions, say, stop_signal: lis
             out.unknown_parameters = _check_parameters(recorder.node, plan)
             for node, keys in out.unknown_parameters.items():
                 say(f"\nq2p-launch: warning: {node} does not declare {keys} (set in the config files)")
-        if sim_ns >= duration_ns:
+        if sim_ns >= duration_ns or recorder.platform_crashed:
+            # A crash ends the run too (its report says so, exit 4): nothing flies after it, and
+            # the MPC's rescues of a quad on the ground took 30 s of a lock-step run of 8.
             if t_reached is None:
                 t_reached = now
             # Messages stamped at the last tick may still be on their way to the recorder

@@ -72,6 +72,7 @@ class Recorder:
         self.last_message_wall_s: float | None = None
         self.first_seen_wall_s: dict[str, float] = {}  # topic -> when its first message came
         self.last_seen_wall_s: dict[str, float] = {}  # topic -> when its newest message came
+        self.platform_crashed = False  # quad_sim's status said crashed (its ground)
         self.first_stamp_ns: dict[str, int] = {}  # topic -> stamp of its first message
         self._platform_raw: bytes | None = None
         # The newest target odometry only: at 120 Hz 16 messages span 133 ms, enough to bracket the
@@ -117,6 +118,10 @@ class Recorder:
                     self._platform_raw = data
                 elif name == contract.TARGET_ODOM.name:
                     self._target_raw.append(data)
+                elif name == contract.PLATFORM_STATUS.name and not self.platform_crashed:
+                    # A few per second: the crash verdict ends the run (launch.monitor).
+                    status = convert.status_values(deserialize_message(data, msg_type))
+                    self.platform_crashed = status.get("crashed") is True
 
         return on_message
 

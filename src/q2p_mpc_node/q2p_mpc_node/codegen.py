@@ -31,7 +31,20 @@ def cache_dir(configured: str = "") -> Path:
     return Path(path).expanduser()
 
 
+_KEYS: dict[int, tuple] = {}  # id(fn) -> (fn, key): fn held, so its id stays its own
+
+
 def function_key(fn: ca.Function) -> str:
+    """The cache key of fn's generated code (0.13 s to serialize an RTI function: once per fn)."""
+    known = _KEYS.get(id(fn))
+    if known is not None and known[0] is fn:
+        return known[1]
+    key = _function_key(fn)
+    _KEYS[id(fn)] = (fn, key)
+    return key
+
+
+def _function_key(fn: ca.Function) -> str:
     digest = hashlib.sha256()
     digest.update(fn.serialize().encode())
     digest.update(ca.__version__.encode())

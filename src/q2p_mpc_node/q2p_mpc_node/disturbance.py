@@ -29,6 +29,8 @@ from q2p_quad_sim.dynamics import DISTURBANCE_SIZE, casadi_dynamics, rk4_step
 
 from q2p_msgs_py import frames
 
+from . import codegen
+
 # The measured states the innovation compares: body velocity and body rates.
 DYNAMIC = (frames.VEL_U, frames.VEL_V, frames.VEL_W, frames.RATE_P, frames.RATE_Q, frames.RATE_R)
 # A gap between two solves longer than this (a pause, a reset) is no prediction: the filter
@@ -37,26 +39,41 @@ MAX_PREDICTION_S = 0.5
 _PREDICTION_SUBSTEP_S = 0.01  # RK4 steps of at most this inside one prediction
 
 
+_PREDICTIONS: dict = {}
+
+
+def _prediction_function(params) -> ca.Function:
+    """(x, u, d, h) -> (x after h under u and d, d(v, omega)/dd): two RK4 steps of the MPC's model."""
+    f = casadi_dynamics(params, with_disturbance=True)
+    x = ca.SX.sym("x", frames.STATE_SIZE)
+    u = ca.SX.sym("u", 4)
+    d = ca.SX.sym("d", DISTURBANCE_SIZE)
+    h = ca.SX.sym("h")
+    x_next = x
+    substeps = 2
+    for _ in range(substeps):
+        x_next = rk4_step(lambda x_, u_: f(x_, u_, d), x_next, u, h / substeps)
+    dyn_next = x_next[list(DYNAMIC)]
+    predict = ca.Function(
+        "t2p_disturbance_predict", [x, u, d, h], [x_next, ca.densify(ca.jacobian(dyn_next, d))],
+        ["x", "u", "d", "h"], ["x_next", "H"],
+    )
+    return predict
+
+
 class DisturbanceEstimator:
     """update(t_s, x_meas) -> d (6,); commanded(t_s, u_plan) after each solve (what went out)."""
 
     def __init__(self, params, config):
         self.config = config
         self.dt_s = config.dt_s  # the command plan's point spacing
-        f = casadi_dynamics(params, with_disturbance=True)
-        x = ca.SX.sym("x", frames.STATE_SIZE)
-        u = ca.SX.sym("u", 4)
-        d = ca.SX.sym("d", DISTURBANCE_SIZE)
-        h = ca.SX.sym("h")
-        x_next = x
-        substeps = 2
-        for _ in range(substeps):
-            x_next = rk4_step(lambda x_, u_: f(x_, u_, d), x_next, u, h / substeps)
-        dyn_next = x_next[list(DYNAMIC)]
-        self._predict = ca.Function(
-            "t2p_disturbance_predict", [x, u, d, h], [x_next, ca.jacobian(dyn_next, d)],
-            ["x", "u", "d", "h"], ["x_next", "H"],
-        )
+        key = repr(params)
+        if key not in _PREDICTIONS:  # one per vehicle in a process (built in ~0.2 s, hashed once)
+            _PREDICTIONS[key] = _prediction_function(params)
+        predict = _PREDICTIONS[key]
+        # Compiled, on NumPy buffers (codegen.DirectCall): called from Python, CasADi's argument
+        # conversion made the estimator 10 % of the lock-step MPC node's time.
+        self._predict = codegen.DirectCall(predict, config)
         q = np.array([config.disturbance_force_rw_mps2] * 3 + [config.disturbance_moment_rw_radps2] * 3)
         self._q_per_s = np.diag(q**2)
         r = np.array([config.disturbance_velocity_std_mps] * 3 + [config.disturbance_rate_std_radps] * 3)
@@ -136,14 +153,21 @@ class DisturbanceEstimator:
         """(x^-, H) at t_s from the last measurement under the last plan and the estimate."""
         x = self._x
         jac = np.zeros((len(DYNAMIC), DISTURBANCE_SIZE))
+        call = self._predict
+        x_in, u_in, d_in, h_in = call.inputs
+        x_next, h_jac = call.outputs
+        d_in[:] = self.estimate
         for u, h in self._segments(self._t_s, t_s):
             n = max(1, int(np.ceil(h / _PREDICTION_SUBSTEP_S - 1e-9)))
+            u_in[:] = u
+            h_in[0] = h / n
             for _ in range(n):
-                x_next, h_jac = self._predict(x, u, self.estimate, h / n)
+                x_in[:] = x
+                call()
                 # The pieces' direct sensitivities add up; what d does through the state within one
                 # prediction (20 ms) is second order and left out.
-                jac += np.asarray(h_jac)
-                x = np.asarray(x_next).ravel()
+                jac += h_jac.reshape(jac.shape, order="F")
+                x = x_next.copy()
         return x, jac
 
     def update(self, t_s: float, x_meas_ned) -> np.ndarray:

@@ -35,7 +35,7 @@ class IpoptSolver(Solver):
                 "max_wall_time": float(cfg.ipopt_max_time_s if max_wall_time_s is None else max_wall_time_s),
             },
         }
-        self._cold = ca.nlpsol("t2p_ipopt_cold", "ipopt", nlp, self._opts)
+        self._cold = ocp.memo(("ipopt_cold", repr(self._opts)), lambda: ca.nlpsol("t2p_ipopt_cold", "ipopt", nlp, self._opts))
         self._warm = None
         self.reset()
         if not warm:
@@ -48,7 +48,7 @@ class IpoptSolver(Solver):
             "warm_start_mult_bound_push": 1e-9,
             "mu_init": 1e-6,
         }}
-        self._warm = ca.nlpsol("t2p_ipopt_warm", "ipopt", nlp, warm_opts)
+        self._warm = ocp.memo(("ipopt_warm", repr(warm_opts)), lambda: ca.nlpsol("t2p_ipopt_warm", "ipopt", nlp, warm_opts))
 
     def reset(self) -> None:
         self._w = None

@@ -55,6 +55,7 @@ class Ocp:
     def __init__(self, config: MpcConfig, params, dynamics: ca.Function | None = None):
         self.config = config
         self.params = params
+        self._memo: dict = {}
         self.nx, self.nu, self.N = STATE_SIZE, CONTROL_SIZE, int(config.nodes)
         self.dt_s = config.dt_s
         from q2p_quad_sim.dynamics import DISTURBANCE_SIZE
@@ -119,6 +120,14 @@ class Ocp:
         self.cost_fn = ca.Function("cost", [w, p], [self.cost_sym], ["w", "p"], ["cost"])
 
     # --- the cost, once ---------------------------------------------------------------------
+
+    def memo(self, key, build):
+        """What build() makes of this problem alone (a solver's CasADi functions), built once:
+        solvers on one Ocp share it. Building them costs seconds (an RTI solver 4-5 s); the
+        functions are pure, so sharing them changes no number."""
+        if key not in self._memo:
+            self._memo[key] = build()
+        return self._memo[key]
     def _residual(self, xs, us, refs):
         return ca.vertcat(self._tracking_residual(xs, refs), self._own_residual(xs, us))
 

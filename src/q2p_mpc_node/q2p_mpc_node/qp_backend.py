@@ -153,6 +153,12 @@ def _blocks_of(prep: ca.Function, ocp):
     return ca.Function(f"{prep.name()}_stages", ins, outputs, prep.name_in(), names, {"cse": True}), ""
 
 
+def _dense(fn: ca.Function) -> ca.Function:
+    ins = fn.sx_in()
+    return ca.Function(f"{fn.name()}_dense", ins, [ca.densify(v) for v in fn.call(ins)], fn.name_in(),
+                       fn.name_out(), {"cse": True})
+
+
 def _bounded(lbx: np.ndarray, ubx: np.ndarray, ocp):
     """Indices of bounded states (stages 1..N) and inputs (0..N-1), the same at every stage, or None."""
     finite = np.isfinite(lbx) | np.isfinite(ubx)
@@ -171,14 +177,12 @@ class HpipmBackend:
 
     def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config, lib: Path,
                  cold_mode: str, warm_mode: str, iter_max: int = 100):
-        stages, why = _blocks_of(prep, ocp)
+        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: _blocks_of(prep, ocp))
         if stages is None:
             raise ValueError(why)
         self.ocp = ocp
         self._lin = codegen.DirectCall(stages, config)
-        fb_ins = feedback.sx_in()
-        fb = ca.Function(f"{feedback.name()}_dense", fb_ins, [ca.densify(v) for v in feedback.call(fb_ins)],
-                         feedback.name_in(), feedback.name_out(), {"cse": True})
+        fb = ocp.memo(("hpipm_feedback", feedback.name()), lambda: _dense(feedback))
         self._fb = codegen.DirectCall(fb, config)
         lin_out = dict(zip(stages.name_out(), self._lin.outputs, strict=True))
         # The feedback reads the linearization's own buffers: w, and g_own, lbx, ubx, cost_own.

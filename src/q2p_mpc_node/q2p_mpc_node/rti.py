@@ -109,6 +109,71 @@ def _shift_function(ocp):
     return shift
 
 
+def _rti_functions(ocp) -> tuple:
+    """(preparation, feedback, divergence check, Hessian and gap Jacobian sparsity) of the RTI on
+    ocp: symbolic, built once per problem (Ocp.memo)."""
+    cfg = ocp.config
+    gaps, w, p, d = ocp.gaps_sym, ocp.w_sym, ocp.p_sym, ocp.d_sym
+    tracking, own = ocp.tracking_sym, ocp.own_residual_sym
+    # Gauss-Newton: J_r = [J_tracking; J_own]. J_tracking is a constant selection (ocp.py), so
+    # neither the Hessian nor the constraint Jacobian sees the reference or the measured state:
+    # they are the preparation's. The reference enters the gradient only, through
+    # J_tracking^T r_tracking(w, p); x0 enters the bounds of the first node only.
+    j_r = ca.vertcat(ocp.tracking_jacobian, ca.jacobian(own, w))
+    # Levenberg-Marquardt damping: the position-only cost leaves attitude and rates nearly
+    # free, so an undamped Gauss-Newton step trusts the linearization over large attitude
+    # changes. The damping only shapes the steps: a fixed point (dw = 0) is the same optimum.
+    hessian = ca.mtimes(j_r.T, j_r) + cfg.rti_damping * ca.SX.eye(ocp.nw)
+    j_g = ca.jacobian(gaps, w)
+    # Bounds of the step dw: 0 <= u + du <= 1, states free; x_0 + dx_0 = x0 (the feedback's).
+    lbw = [-ca.inf] * ocp.nw
+    ubw = [ca.inf] * ocp.nw
+    for j in ocp.u_index.ravel():
+        lbw[j], ubw[j] = U_MIN, U_MAX
+    own_gradient = ca.mtimes(ca.jacobian(own, w).T, own)
+    # The preparation linearizes with the disturbance estimate it is given (the OCP's parameter
+    # block d, empty without the estimator): the one of the last solve, a control step old.
+    prep = ca.Function(
+        "t2p_rti_preparation",
+        [w, d],
+        [hessian, j_g, -gaps, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w, own_gradient, ca.sumsqr(own)],
+        ["w", "d"],
+        ["h", "a", "lba", "lbx", "ubx", "g_own", "cost_own"],
+        {"cse": True},
+    )
+    # The feedback: what the new x0 and reference change. Tiny (no derivative of the model).
+    g_own, lbx_in, ubx_in, cost_own = (ca.SX.sym(n, m) for n, m in (
+        ("g_own", ocp.nw), ("lbx", ocp.nw), ("ubx", ocp.nw), ("cost_own", 1)))
+    x0_idx = ocp.x_index[0]
+    assert list(x0_idx) == list(range(ocp.nx))  # x_0 leads w (HPIPM's stage order)
+    dx0 = ocp.x0_sym - w[: ocp.nx]
+    feedback = ca.Function(
+        "t2p_rti_feedback",
+        [w, p, g_own, lbx_in, ubx_in, cost_own],
+        [
+            g_own + ca.mtimes(ocp.tracking_jacobian.T, tracking),
+            ca.vertcat(dx0, lbx_in[ocp.nx :]),
+            ca.vertcat(dx0, ubx_in[ocp.nx :]),
+            cost_own + ca.sumsqr(tracking),
+        ],
+        ["w", "p", "g_own", "lbx_u", "ubx_u", "cost_own"],
+        ["g", "lbx", "ubx", "cost"],
+        {"cse": True},
+    )
+    check = ca.Function(
+        "t2p_rti_check",
+        [w, d],
+        [
+            ca.mmax(ca.fabs(gaps)),
+            ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)]))),
+            ca.mmax(w[ocp.u_index[0].tolist()]),
+        ],
+        ["w", "d"],
+        ["max_gap", "max_angle", "max_first_thrust"],
+    )
+    return prep, feedback, check, hessian.sparsity(), j_g.sparsity()
+
+
 class RtiSolver(Solver):
     name = "rti"
 
@@ -116,55 +181,9 @@ class RtiSolver(Solver):
         """realtime: on the wall clock, a divergence restarts the iteration cold (rescue.py)."""
         super().__init__(ocp)
         cfg = ocp.config
-        gaps, w, p, d = ocp.gaps_sym, ocp.w_sym, ocp.p_sym, ocp.d_sym
-        tracking, own = ocp.tracking_sym, ocp.own_residual_sym
-        # Gauss-Newton: J_r = [J_tracking; J_own]. J_tracking is a constant selection (ocp.py), so
-        # neither the Hessian nor the constraint Jacobian sees the reference or the measured state:
-        # they are the preparation's. The reference enters the gradient only, through
-        # J_tracking^T r_tracking(w, p); x0 enters the bounds of the first node only.
-        j_r = ca.vertcat(ocp.tracking_jacobian, ca.jacobian(own, w))
-        # Levenberg-Marquardt damping: the position-only cost leaves attitude and rates nearly
-        # free, so an undamped Gauss-Newton step trusts the linearization over large attitude
-        # changes. The damping only shapes the steps: a fixed point (dw = 0) is the same optimum.
-        hessian = ca.mtimes(j_r.T, j_r) + cfg.rti_damping * ca.SX.eye(ocp.nw)
-        j_g = ca.jacobian(gaps, w)
-        # Bounds of the step dw: 0 <= u + du <= 1, states free; x_0 + dx_0 = x0 (the feedback's).
-        lbw = [-ca.inf] * ocp.nw
-        ubw = [ca.inf] * ocp.nw
-        for j in ocp.u_index.ravel():
-            lbw[j], ubw[j] = U_MIN, U_MAX
-        own_gradient = ca.mtimes(ca.jacobian(own, w).T, own)
-        # The preparation linearizes with the disturbance estimate it is given (the OCP's parameter
-        # block d, empty without the estimator): the one of the last solve, a control step old.
-        prep = ca.Function(
-            "t2p_rti_preparation",
-            [w, d],
-            [hessian, j_g, -gaps, ca.vertcat(*lbw) - w, ca.vertcat(*ubw) - w, own_gradient, ca.sumsqr(own)],
-            ["w", "d"],
-            ["h", "a", "lba", "lbx", "ubx", "g_own", "cost_own"],
-            {"cse": True},
-        )
-        # The feedback: what the new x0 and reference change. Tiny (no derivative of the model).
-        g_own, lbx_in, ubx_in, cost_own = (ca.SX.sym(n, m) for n, m in (
-            ("g_own", ocp.nw), ("lbx", ocp.nw), ("ubx", ocp.nw), ("cost_own", 1)))
-        x0_idx = ocp.x_index[0]
-        assert list(x0_idx) == list(range(ocp.nx))  # x_0 leads w (HPIPM's stage order)
-        dx0 = ocp.x0_sym - w[: ocp.nx]
-        feedback = ca.Function(
-            "t2p_rti_feedback",
-            [w, p, g_own, lbx_in, ubx_in, cost_own],
-            [
-                g_own + ca.mtimes(ocp.tracking_jacobian.T, tracking),
-                ca.vertcat(dx0, lbx_in[ocp.nx :]),
-                ca.vertcat(dx0, ubx_in[ocp.nx :]),
-                cost_own + ca.sumsqr(tracking),
-            ],
-            ["w", "p", "g_own", "lbx_u", "ubx_u", "cost_own"],
-            ["g", "lbx", "ubx", "cost"],
-            {"cse": True},
-        )
+        prep, feedback, check, h_sp, a_sp = ocp.memo("rti_functions", lambda: _rti_functions(ocp))
         self._shift = _shift_function(ocp)
-        self._h_sp, self._a_sp = hessian.sparsity(), j_g.sparsity()
+        self._h_sp, self._a_sp = h_sp, a_sp
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
         opts.setdefault("error_on_fail", False)
         # The cold SQP's QP (large steps from hover) keeps the robust options; the real-time steps'
@@ -174,17 +193,6 @@ class RtiSolver(Solver):
             warm_opts.update(_WARM_QP_OPTIONS[cfg.qp_solver])
         # The QP layer (qp_backend): HPIPM's C API on NumPy buffers, or CasADi's conic interface.
         self._backend = qp_backend.make_backend(ocp, prep, feedback, self._h_sp, self._a_sp, opts, warm_opts)
-        check = ca.Function(
-            "t2p_rti_check",
-            [w, d],
-            [
-                ca.mmax(ca.fabs(gaps)),
-                ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)]))),
-                ca.mmax(w[ocp.u_index[0].tolist()]),
-            ],
-            ["w", "d"],
-            ["max_gap", "max_angle", "max_first_thrust"],
-        )
         self._check = codegen.DirectCall(check, cfg)
         from .ipopt_solver import IpoptSolver
 

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import json
+
 from .config import MpcConfig
 from .ocp import Ocp
 from .solution import Solver
 
 
 def make_solver(config: MpcConfig, params, dynamics=None, realtime: bool = False) -> Solver:
-    """realtime: the solver runs on the wall clock (the RTI's rescue is capped in time)."""
-    ocp = Ocp(config, params, dynamics)
+    """realtime: the solver runs on the wall clock (a divergence restarts it cold, rescue.py)."""
+    ocp = shared_ocp(config, params) if dynamics is None else Ocp(config, params, dynamics)
     if config.solver == "rti":
         from .rti import RtiSolver
 
@@ -21,3 +23,15 @@ def make_solver(config: MpcConfig, params, dynamics=None, realtime: bool = False
     from .slsqp import SlsqpSolver
 
     return SlsqpSolver(ocp)
+
+
+_OCPS: dict[str, Ocp] = {}
+
+
+def shared_ocp(config: MpcConfig, params) -> Ocp:
+    """One Ocp per problem (config and vehicle) in a process, so that solvers on equal problems
+    (an envelope sweep's cells, episodes, tests) share its built functions (Ocp.memo)."""
+    key = json.dumps(config.to_dict(), sort_keys=True, default=str) + repr(params)
+    if key not in _OCPS:
+        _OCPS[key] = Ocp(config, params)
+    return _OCPS[key]
