@@ -508,3 +508,26 @@ def test_the_platform_link_starts_last_in_real_time(tmp_path, monkeypatch):
     assert cfg.load_profile("field").platform == ("mavlink_bridge",)
     with pytest.raises(cfg.ConfigError, match="names a node that is not one of the processes"):
         cfg.load_profile(_profile_file(tmp_path, {"processes": {"mpc": {"executable": "mpc_node"}}, "platform": ["nope"]}))
+
+
+class _SilentRecorder:
+    def __init__(self, last_seen_wall_s):
+        self.last_seen_wall_s = last_seen_wall_s
+
+    def counts(self):
+        return {t: 1 for t in self.last_seen_wall_s}
+
+
+def test_a_real_time_stream_silent_past_its_limit_is_a_stall():
+    """A hung node is alive: the run ends as stalled (exit 5) instead of "completing" without flight."""
+    odom, command = "/q2p/platform/odom", "/q2p/platform/motor_command"
+    now = 100.0
+    fresh = _SilentRecorder({odom: now - 0.02, command: now - 0.02})
+    assert launch._stalled_stream(fresh, now) is None
+    assert launch._stalled_stream(_SilentRecorder({}), now) is None  # nothing seen yet: the start-up's business
+    rescue_pause = _SilentRecorder({odom: now - 0.02, command: now - 1.2})  # a cold restart: within its limit
+    assert launch._stalled_stream(rescue_pause, now) is None
+    hung = _SilentRecorder({odom: now - 0.02, command: now - launch.STALL_S[command] - 0.1})
+    why = launch._stalled_stream(hung, now)
+    assert why.startswith(f"the loop stalled: no {command} for 2.6 s (limit 2.5 s)")
+    assert "stalled: no /q2p/platform/odom" in launch._stalled_stream(_SilentRecorder({odom: now - 1.5}), now)
