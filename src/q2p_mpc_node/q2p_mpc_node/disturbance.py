@@ -39,9 +39,6 @@ MAX_PREDICTION_S = 0.5
 _PREDICTION_SUBSTEP_S = 0.01  # RK4 steps of at most this inside one prediction
 
 
-_PREDICTIONS: dict = {}
-
-
 def _prediction_function(params) -> ca.Function:
     """(x, u, d, h) -> (x after h under u and d, d(v, omega)/dd): two RK4 steps of the MPC's model."""
     f = casadi_dynamics(params, with_disturbance=True)
@@ -64,13 +61,11 @@ def _prediction_function(params) -> ca.Function:
 class DisturbanceEstimator:
     """update(t_s, x_meas) -> d (6,); commanded(t_s, u_plan) after each solve (what went out)."""
 
-    def __init__(self, params, config):
+    def __init__(self, params, config, predict: ca.Function | None = None):
+        """predict: _prediction_function(params), when the caller has it built (from_ocp)."""
         self.config = config
         self.dt_s = config.dt_s  # the command plan's point spacing
-        key = repr(params)
-        if key not in _PREDICTIONS:  # one per vehicle in a process (built in ~0.2 s, hashed once)
-            _PREDICTIONS[key] = _prediction_function(params)
-        predict = _PREDICTIONS[key]
+        predict = _prediction_function(params) if predict is None else predict
         # Compiled, on NumPy buffers (codegen.DirectCall): called from Python, CasADi's argument
         # conversion made the estimator 10 % of the lock-step MPC node's time.
         self._predict = codegen.DirectCall(predict, config)
@@ -85,7 +80,8 @@ class DisturbanceEstimator:
 
     @classmethod
     def from_ocp(cls, ocp) -> DisturbanceEstimator:
-        return cls(ocp.params, ocp.config)
+        """On the MPC's problem: its prediction function built once per problem (Ocp.memo)."""
+        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", lambda: _prediction_function(ocp.params)))
 
     def reset(self) -> None:
         self.estimate = np.zeros(DISTURBANCE_SIZE)
@@ -151,24 +147,22 @@ class DisturbanceEstimator:
 
     def predict(self, t_s: float):
         """(x^-, H) at t_s from the last measurement under the last plan and the estimate."""
-        x = self._x
         jac = np.zeros((len(DYNAMIC), DISTURBANCE_SIZE))
         call = self._predict
         x_in, u_in, d_in, h_in = call.inputs
         x_next, h_jac = call.outputs
-        d_in[:] = self.estimate
+        x_in[:], d_in[:] = self._x, self.estimate
         for u, h in self._segments(self._t_s, t_s):
             n = max(1, int(np.ceil(h / _PREDICTION_SUBSTEP_S - 1e-9)))
             u_in[:] = u
             h_in[0] = h / n
             for _ in range(n):
-                x_in[:] = x
                 call()
                 # The pieces' direct sensitivities add up; what d does through the state within one
                 # prediction (20 ms) is second order and left out.
                 jac += h_jac.reshape(jac.shape, order="F")
-                x = x_next.copy()
-        return x, jac
+                x_in[:] = x_next
+        return x_in.copy(), jac
 
     def update(self, t_s: float, x_meas_ned) -> np.ndarray:
         """The estimate after the measurement x_meas_ned (12,) at t_s."""

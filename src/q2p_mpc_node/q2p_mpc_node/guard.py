@@ -93,8 +93,7 @@ class SafeController:
     def not_sent(self) -> None:
         """The last step's plan was not published (the node's real-time cold start): the estimator
         predicts nothing from it and the next solve converges from it."""
-        if self.estimator is not None:
-            self.estimator.forget_command()
+        self.not_flown()
         self.solver.converge_next()
 
     def _step(self, x0_ned, reference_ned, t_s: float | None) -> MpcSolution:

@@ -18,9 +18,9 @@ _USABLE_STATUSES = {"Solved_To_Acceptable_Level", "Maximum_Iterations_Exceeded",
 class IpoptSolver(Solver):
     name = "ipopt"
 
-    def __init__(self, ocp, max_wall_time_s: float | None = None, warm: bool = True):
-        """max_wall_time_s: the cap (default ipopt_max_time_s); warm=False: every solve is cold
-        (the RTI's rescue), and the warm-start NLP (0.6 s to build) is not built."""
+    def __init__(self, ocp, warm: bool = True):
+        """warm=False: every solve is cold (the RTI's rescue), and the warm-start NLP (0.6 s to
+        build) is not built."""
         super().__init__(ocp)
         cfg = ocp.config
         nlp = {"x": ocp.w_sym, "p": ocp.p_sym, "f": ocp.cost_sym, "g": ocp.gaps_sym}
@@ -32,7 +32,7 @@ class IpoptSolver(Solver):
                 "sb": "yes",
                 "tol": cfg.ipopt_tol,
                 "max_iter": int(cfg.ipopt_max_iter),
-                "max_wall_time": float(cfg.ipopt_max_time_s if max_wall_time_s is None else max_wall_time_s),
+                "max_wall_time": float(cfg.ipopt_max_time_s),
             },
         }
         self._cold = ocp.memo(("ipopt_cold", repr(self._opts)), lambda: ca.nlpsol("t2p_ipopt_cold", "ipopt", nlp, self._opts))
