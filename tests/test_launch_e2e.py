@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from q2p_msgs_py.node_utils import call_service
 from ros_harness import NodeProcess, Probe
 
 from q2p_bringup import bag, launch
@@ -188,14 +189,11 @@ def test_every_config_key_is_a_declared_parameter(ros_env, tmp_path):
     try:
         with Probe(env=ros_env) as probe:
             for name, proc in procs.items():
-                client = probe.node.create_client(ListParameters, f"/{name}/list_parameters")
-                assert client.wait_for_service(timeout_sec=60.0), proc.output()[-2000:]
-                future = client.call_async(ListParameters.Request())
-                deadline = time.monotonic() + 60  # answered once the node spins (the MPC builds first)
-                while not future.done() and time.monotonic() < deadline:
-                    time.sleep(0.02)
-                assert future.done(), f"/{name}/list_parameters not answered: " + proc.output()[-2000:]
-                declared = set(future.result().result.names)
+                # answered once the node spins (the MPC builds first)
+                response = call_service(probe.node, ListParameters, f"/{name}/list_parameters",
+                                        ListParameters.Request(), timeout_s=120.0)
+                assert response is not None, f"/{name}/list_parameters not answered: " + proc.output()[-2000:]
+                declared = set(response.result.names)
                 declared_by_any |= declared
                 keys = cfg.flatten_params(merged.get(name, {}))
                 assert [k for k in keys if k not in declared] == [], name

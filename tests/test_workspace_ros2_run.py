@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from q2p_msgs_py.node_utils import call_service
 
 from q2p_bringup import config as cfg
 
@@ -173,19 +174,11 @@ def _expected(files: list[Path], rules, node_name: str) -> tuple[dict, set[str]]
 
 
 def _call(node, srv_type, service: str, request, timeout_s: float):
-    client = node.create_client(srv_type, service)
-    try:
-        assert client.wait_for_service(timeout_sec=timeout_s), f"{service} never came up"
-        future = client.call_async(request)
-        # The service is up once the node exists; it answers once the node spins, which a node that
-        # builds its solver first (the MPC) does later on a loaded machine: the same bound.
-        deadline = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        assert future.done(), f"{service} not answered"
-        return future.result()
-    finally:
-        node.destroy_client(client)
+    # The service is up once the node exists; it answers once the node spins, which a node that
+    # builds its solver first (the MPC) does later on a loaded machine: the same bound.
+    response = call_service(node, srv_type, service, request, timeout_s)
+    assert response is not None, f"{service} not answered in {timeout_s} s"
+    return response
 
 
 def _get_parameters(node, node_name: str, names: list[str], timeout_s: float) -> dict:

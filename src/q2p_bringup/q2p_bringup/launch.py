@@ -354,19 +354,11 @@ class _Progress:
 
 
 def _list_parameters(recorder_node, name: str, timeout_s: float) -> set[str] | None:
+    from q2p_msgs_py.node_utils import call_service
     from rcl_interfaces.srv import ListParameters
 
-    client = recorder_node.create_client(ListParameters, f"/{name}/list_parameters")
-    try:
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            return None
-        future = client.call_async(ListParameters.Request())
-        deadline = time.monotonic() + timeout_s
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        return set(future.result().result.names) if future.done() else None
-    finally:
-        recorder_node.destroy_client(client)
+    response = call_service(recorder_node, ListParameters, f"/{name}/list_parameters", ListParameters.Request(), timeout_s)
+    return None if response is None else set(response.result.names)
 
 
 def _check_parameters(recorder_node, plan: RunPlan, timeout_s: float = 5.0) -> dict:

@@ -70,6 +70,29 @@ def watchdog_period_s(timeout_s: float) -> float:
     return min(MAX_WATCHDOG_PERIOD_S, max(MIN_WATCHDOG_PERIOD_S, 0.1 * float(timeout_s)))
 
 
+def call_service(node: Node, srv_type, service: str, request, timeout_s: float, resend_s: float = 2.0):
+    """The response to `request` on `service`, or None if none came within `timeout_s` (wall).
+    `node` must be spun by another thread. The request is sent again every `resend_s` without an
+    answer: Fast DDS drops a response when the server has not matched the client's response reader
+    100 ms after the request (ros2/rmw_fastrtps#390), which happens on a loaded machine."""
+    client = node.create_client(srv_type, service)
+    try:
+        deadline = time.monotonic() + timeout_s
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            return None
+        while time.monotonic() < deadline:
+            future = client.call_async(request)
+            resend_at = min(deadline, time.monotonic() + resend_s)
+            while not future.done() and time.monotonic() < resend_at:
+                time.sleep(0.02)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+        return None
+    finally:
+        node.destroy_client(client)
+
+
 class Q2pNode(Node):
     """The skeleton every q2p node follows under run_node. A node asks to end the process with
     `request_exit(code, reason)` (from any callback: run_node ends the spin once it returns), sends
