@@ -1,6 +1,7 @@
 """Lock-step start-up: the clock owner starts the clock only once its /clock and odometry
-publishers are matched with every subscription the launcher counted (its recorder's among them),
-so each bag has the first tick of every loop stream and no start is repeated.
+publishers are matched with every subscription the launcher counted (its recorder's among them)
+and the launcher has released it (lockstep_start_held) once its recorder's side of the match is
+there too, so each bag has the first tick of every loop stream and no start is repeated.
 
 The suite starts the graph Q2P_LOCKSTEP_STARTS times (default 5, ~5 s each on an idle machine);
 the issue's proof is 20 in a row: `Q2P_LOCKSTEP_STARTS=20 .venv/bin/python -m pytest

@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 import pytest
+from q2p_msgs_py.node_utils import call_service
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
 from q2p_quad_sim.sim import QuadSim, integrate_plan
@@ -133,6 +134,27 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
     assert drift_m < 1e-3
     assert status["deadline_misses"] == 0 and status["late_commands"] == 0
     assert status["rejected_total"] == 0 and status["lockstep"] is True and status["motor_lag"] is False
+
+
+def test_lockstep_held_start_waits_for_its_release(ros_env):
+    """lockstep_start_held: no tick until the parameter is set false at run time (the launcher's
+    release once its recorder is matched), then t_0."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    with _node(ros_env, lockstep=True, lockstep_start_held=True) as node, Probe("quad_probe_held", env=ros_env) as probe:
+        probe.listen(contract.CLOCK)
+        probe.listen(contract.PLATFORM_STATUS)
+        _wait_status(probe, lambda v: True, timeout_s=30.0)  # up and publishing its status
+        time.sleep(1.5)  # more than the 0.5 s t_0 re-send period
+        assert probe.received(contract.CLOCK) == [], "a held clock owner ticked"
+        value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=False)
+        response = call_service(probe.node, SetParameters, "/quad_sim/set_parameters",
+                                SetParameters.Request(parameters=[Parameter(name="lockstep_start_held", value=value)]), 10.0)
+        assert response is not None and response.results[0].successful
+        probe.wait_for(contract.CLOCK, count=1, timeout_s=10.0)
+        assert convert.stamp_to_ns(probe.received(contract.CLOCK)[0].clock) == 0
+        assert node.alive(), node.output()[-2000:]
 
 
 def _expected_states(x0, plans_by_stamp, ticks, motor_lag=False):

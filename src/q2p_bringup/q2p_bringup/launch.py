@@ -485,12 +485,25 @@ class StartRefused(RuntimeError):
 _OWNER_START_TOPICS = ("/clock", "/q2p/platform/odom")
 
 
+def _release_start(recorder_node, owner: str, timeout_s: float) -> bool:
+    """Sets the clock owner's lockstep_start_held to false; True once it has taken it."""
+    from q2p_msgs_py.node_utils import call_service
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    value = ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=False)
+    request = SetParameters.Request(parameters=[Parameter(name="lockstep_start_held", value=value)])
+    response = call_service(recorder_node, SetParameters, f"/{owner}/set_parameters", request, timeout_s)
+    return response is not None and all(r.successful for r in response.results)
+
+
 def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     """Writes the run's files, starts the recorder and every process; in lock-step the clock owner
     last, once the recorder is matched with every other node's publishers, told how many
-    subscriptions its /clock and odometry have in the graph then (the recorder's among them): it
-    starts the clock only when its publishers are matched with all of them (docs/lockstep.md,
-    start-up), so the bag has the first tick. A bag that misses it anyway is refused (StartRefused)."""
+    subscriptions its /clock and odometry have in the graph then (the recorder's among them) and
+    held (lockstep_start_held) until the recorder is matched with its publishers: it starts the
+    clock only when both sides of those matches exist (docs/lockstep.md, start-up), so the bag has
+    the first tick. A bag that misses it anyway is refused (StartRefused)."""
     from .bag import BagWriter
     from .recorder import Recorder
 
@@ -521,7 +534,15 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     counts = [graph.recorder.node.count_subscribers(t) for t in _OWNER_START_TOPICS]
     proc = next(p for p in plan.processes if p.node_name == owner)
     arg = f"{owner}:lockstep_start_subscriptions:=[{', '.join(str(c) for c in counts)}]"
-    graph.start_process(replace(proc, args=(*proc.args, "-p", arg)))
+    graph.start_process(replace(proc, args=(*proc.args, "-p", arg, "-p", f"{owner}:lockstep_start_held:=true")))
+    # The owner's counts are of its own side of each match; the recorder's side can come later,
+    # and a volatile reader gets only what is published after it matched: the owner holds the
+    # first tick until the recorder is matched with its publishers too.
+    pending = _wait_until_recorded(graph.recorder, graph.supervisor, [owner], opts.startup_timeout_s)
+    if pending or not _release_start(graph.recorder.node, owner, opts.startup_timeout_s):
+        if graph.supervisor.first_death() is not None:
+            return  # the main loop reports the death
+        raise StartRefused(f"{owner} could not be released to start the clock (recorder not matched with {pending})")
     missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
     if missed:
         raise StartRefused(

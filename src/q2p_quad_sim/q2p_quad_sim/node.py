@@ -97,6 +97,12 @@ SIM_PARAMS = [
         "lock-step: the first tick waits until /clock and /q2p/platform/odom have at least this many "
         "matched subscriptions (the launcher's count, its recorder's among them; 0: no wait)",
     ),
+    Param(
+        "lockstep_start_held",
+        False,
+        "lock-step: the first tick also waits until this is set false at run time (the launcher does, "
+        "once its recorder is matched with this node's publishers: a subscriber matched later misses it)",
+    ),
     Param("tick_period_s", 0.02, "lock-step tick = the MPC control period [s]", 0.001, 1.0),
     Param("odom_rate_hz", 50.0, "odometry rate in real time [Hz]", 1.0, 1000.0),
     Param(
@@ -198,6 +204,8 @@ class QuadSimNode(Q2pNode):
         if len(start_subs) != 2 or min(start_subs) < 0:
             raise ParameterError(f"parameter 'lockstep_start_subscriptions' needs 2 counts >= 0, got {start_subs}")
         self._start_subscriptions = start_subs
+        self._start_held = bool(p["lockstep_start_held"])
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         if self._engaged and self.lockstep:
             self._start_lockstep_when_matched()
 
@@ -274,7 +282,16 @@ class QuadSimNode(Q2pNode):
             self.late.on_command(self.sim_time_ns)
 
     # --- lock-step ----------------------------------------------------------------------------
+    def _on_parameters_set(self, parameters) -> None:
+        for parameter in parameters:
+            if parameter.name == "lockstep_start_held" and not parameter.value and self._start_held:
+                self._start_held = False
+                if self._engaged and self.lockstep:
+                    self._start_lockstep_when_matched()
+
     def _subscriptions_matched(self) -> bool:
+        if self._start_held:
+            return False
         n_clock, n_odom = self._start_subscriptions
         return self.clock_pub.get_subscription_count() >= n_clock and self.odom_pub.get_subscription_count() >= n_odom
 
@@ -314,6 +331,7 @@ class QuadSimNode(Q2pNode):
                 counts = [self.clock_pub.get_subscription_count(), self.odom_pub.get_subscription_count()]
                 self._check_startup_timeout(
                     f"match of {self._start_subscriptions} subscriptions on /clock, odom (have {counts})"
+                    + (" and the release of lockstep_start_held" if self._start_held else "")
                 )
             return
         action = self.loop.poll(self._wall_s())
