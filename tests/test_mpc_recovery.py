@@ -16,7 +16,13 @@ import math
 import numpy as np
 import pytest
 from q2p_mpc_node.config import MpcConfig
-from q2p_mpc_node.governor import DEPTH_ALLOWANCE_M, LEASH_M, ReferenceGovernor, stopping_speed_mps
+from q2p_mpc_node.governor import (
+    DEPTH_ALLOWANCE_M,
+    HEADING_ERROR_MAX_RAD,
+    LEASH_M,
+    ReferenceGovernor,
+    stopping_speed_mps,
+)
 from q2p_mpc_node.rescue import DEFERRED
 from q2p_mpc_node.rti import RESCUE
 from q2p_mpc_node.solvers import make_solver
@@ -24,11 +30,13 @@ from q2p_mpc_node.standin import STAND_IN_ERROR_M, StandInMonitor
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import level_state_from_world_velocity
 
+from q2p_msgs_py import frames
+
 PARAMS = QuadParams()
 
 
 def _config(**extra) -> MpcConfig:
-    return MpcConfig(state_weights=(10.0, 10.0, 10.0) + (0.0,) * 9, codegen=False, **extra)
+    return MpcConfig(**{"state_weights": (10.0, 10.0, 10.0) + (0.0,) * 9, "codegen": False, **extra})
 
 
 def _line_reference(x0, dt_s, nodes, speed_mps=5.0):
@@ -232,6 +240,52 @@ def test_governor_leash_moves_the_horizon_keeping_its_shape():
     assert np.hypot(*(out[0, :2] - x0[:2])) == pytest.approx(LEASH_M)
     np.testing.assert_allclose(np.diff(out[:, :2], axis=0), np.diff(ref[:, :2], axis=0))  # same path shape
     np.testing.assert_array_equal(out[:, 2:], ref[:, 2:])  # altitude and the rest untouched
+
+
+def _yaw_weighted(weight: float = 1.0, **extra):
+    weights = list(_config().state_weights)
+    weights[frames.YAW] = weight
+    return _config(state_weights=weights, **extra)
+
+
+def test_heading_fade_leaves_a_mild_turn_untouched():
+    cfg = _yaw_weighted()
+    governor = ReferenceGovernor(PARAMS, cfg)
+    assert governor.fades_heading and not governor.bound_position
+    x0 = level_state_from_world_velocity(np.zeros(3), 0.3, np.array([18.0, 0.0, 0.0]))
+    ref = np.tile(x0, (cfg.nodes + 1, 1))
+    ref[:, frames.ROLL] = math.radians(30.0)  # a 30 deg banked turn, yaw rate 0.3 rad/s
+    ref[:, frames.YAW] = 0.3 + 0.3 * cfg.dt_s * np.arange(cfg.nodes + 1)
+    assert governor.shaped(x0, ref, 0) is ref and not governor.heading_faded
+    # The yaw unweighted (the profile's): no heading fade at all.
+    assert not ReferenceGovernor(PARAMS, _config()).fades_heading
+
+
+def test_heading_fade_holds_the_heading_through_a_knife_edge():
+    """The aircraft's yaw swings while it is past 60 deg of bank: the quad is asked to hold its
+    heading there; the yaw increments of the mild nodes before it are passed on as they are."""
+    cfg = _yaw_weighted()
+    governor = ReferenceGovernor(PARAMS, cfg)
+    x0 = level_state_from_world_velocity(np.zeros(3), 0.0, np.array([18.0, 0.0, 0.0]))
+    n = cfg.nodes + 1
+    ref = np.tile(x0, (n, 1))
+    ref[:, frames.ROLL] = np.where(np.arange(n) < 5, 0.0, math.radians(85.0))
+    ref[:, frames.YAW] = np.linspace(0.0, 3.0, n)  # 3 rad over the horizon: the Euler yaw swinging
+    out = governor.shaped(x0, ref, 0)
+    assert governor.heading_faded and governor.status()["heading_faded_steps"] == 1
+    np.testing.assert_allclose(out[:5, frames.YAW], ref[:5, frames.YAW])
+    np.testing.assert_allclose(out[5:, frames.YAW], ref[4, frames.YAW])  # held from the knife-edge on
+    np.testing.assert_array_equal(np.delete(out, frames.YAW, axis=1), np.delete(ref, frames.YAW, axis=1))
+
+
+def test_heading_error_the_quad_is_shown_is_bounded():
+    cfg = _yaw_weighted()
+    governor = ReferenceGovernor(PARAMS, cfg)
+    x0 = level_state_from_world_velocity(np.zeros(3), 0.0, np.zeros(3))
+    ref = np.tile(x0, (cfg.nodes + 1, 1))
+    ref[:, frames.YAW] = math.radians(170.0)  # the aircraft pointing the other way
+    out = governor.shaped(x0, ref, 0)
+    np.testing.assert_allclose(out[:, frames.YAW], HEADING_ERROR_MAX_RAD)
 
 
 def test_chatter_watch_fires_on_bang_bang_not_on_a_saturated_plan():

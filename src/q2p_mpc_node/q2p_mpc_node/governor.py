@@ -43,11 +43,13 @@ import math
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 STOP_DISTANCE_M = 10.0
 DEPTH_ALLOWANCE_M = 1.0  # the reference may be this far below the quad now (normal tracking: < 0.2 m)
 LEASH_M = 3.0  # the horizontal distance to the reference the MPC is shown at most
 THRUST_CEILING_FRACTION = 0.9
-_D = 2  # NED down
+_D = frames.DOWN
 
 
 def stopping_speed_mps(params, stop_distance_m: float = STOP_DISTANCE_M) -> float:
@@ -77,22 +79,72 @@ def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
     return out, True
 
 
+# Heading (when the MPC weighs yaw): the aircraft's yaw is followed while its attitude is one a
+# quad's heading can sensibly copy; towards a knife-edge bank or a steep dive it fades out (Euler
+# yaw swings there, and a quad that chases it spends the differential thrust its altitude needs).
+HEADING_FADE_ROLL_RAD = (math.radians(35.0), math.radians(60.0))  # full weight below, none above
+HEADING_FADE_PITCH_RAD = (math.radians(30.0), math.radians(50.0))
+HEADING_ERROR_MAX_RAD = math.radians(20.0)
+QUAD_FADE_TILT_RAD = (math.radians(35.0), math.radians(55.0))
+_ROLL, _PITCH, _YAW = frames.ROLL, frames.PITCH, frames.YAW
+
+
+def _fade(angle_rad, band) -> np.ndarray:
+    start, end = band
+    return np.clip((end - np.abs(angle_rad)) / (end - start), 0.0, 1.0)
+
+
+def fade_heading(x0_ned, reference_ned) -> tuple[np.ndarray, bool]:
+    """(reference, whether its heading was faded): node k's yaw increment on the reference is
+    scaled by a fade of node k's roll and pitch (1 in the mild band, 0 beyond it), starting from
+    the quad's yaw pulled towards node 0's by node 0's fade; the increments of a knife-edge or a
+    dive are not passed on, the quad holds its heading through them. All fades 1: the reference as
+    it is, bit for bit."""
+    ref = np.asarray(reference_ned, dtype=float)
+    x0 = np.asarray(x0_ned, dtype=float)
+    fade = _fade(ref[:, _ROLL], HEADING_FADE_ROLL_RAD) * _fade(ref[:, _PITCH], HEADING_FADE_PITCH_RAD)
+    fade = fade * float(_fade(x0[_ROLL], QUAD_FADE_TILT_RAD) * _fade(x0[_PITCH], QUAD_FADE_TILT_RAD))
+    yaw = ref[:, _YAW]
+    yaw0_quad = float(x0[_YAW])
+    error0 = float(np.angle(np.exp(1j * (yaw[0] - yaw0_quad))))
+    if np.all(fade == 1.0) and abs(error0) <= HEADING_ERROR_MAX_RAD:
+        return ref, False
+    steps = np.angle(np.exp(1j * np.diff(yaw)))
+    start = yaw0_quad + float(np.clip(fade[0] * error0, -HEADING_ERROR_MAX_RAD, HEADING_ERROR_MAX_RAD))
+    out = ref.copy()
+    out[:, _YAW] = start + np.concatenate([[0.0], np.cumsum(fade[1:] * steps)])
+    return out, True
+
+
 class ReferenceGovernor:
-    """Per control step: the reference the MPC is given."""
+    """Per control step: the reference the MPC is given (the position bounds when configured,
+    reference_governor; the heading fade when the MPC weighs yaw)."""
 
     def __init__(self, params, config):
         self.v_stop_mps = stopping_speed_mps(params)
         self.dt_s = config.dt_s
+        self.bound_position = bool(config.reference_governor)
+        self.fades_heading = float(config.state_weights[_YAW]) > 0.0
         self.reset()
 
     def reset(self) -> None:
         self.engaged = False
         self.shaped_steps = 0  # control steps whose reference was bounded (the run's total)
+        self.heading_faded = False
+        self.heading_faded_steps = 0
 
     def shaped(self, x0_ned, reference_ned, t_ns: int) -> np.ndarray:
-        out, self.engaged = shape_reference(x0_ned, reference_ned, self.dt_s, self.v_stop_mps)
-        self.shaped_steps += int(self.engaged)
+        out = reference_ned
+        if self.bound_position:
+            out, self.engaged = shape_reference(x0_ned, out, self.dt_s, self.v_stop_mps)
+            self.shaped_steps += int(self.engaged)
+        if self.fades_heading:
+            out, self.heading_faded = fade_heading(x0_ned, out)
+            self.heading_faded_steps += int(self.heading_faded)
         return out
 
     def status(self) -> dict:
-        return {"reference_shaped": bool(self.engaged), "shaped_steps": int(self.shaped_steps)}
+        out = {"reference_shaped": bool(self.engaged), "shaped_steps": int(self.shaped_steps)}
+        if self.fades_heading:
+            out.update(heading_faded=bool(self.heading_faded), heading_faded_steps=int(self.heading_faded_steps))
+        return out

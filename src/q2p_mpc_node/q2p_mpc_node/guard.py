@@ -16,6 +16,8 @@ from collections import Counter
 
 import numpy as np
 
+from q2p_msgs_py import frames
+
 from .disturbance import DisturbanceEstimator
 from .ocp import U_MAX, U_MIN
 from .solution import MpcSolution, Solver
@@ -40,7 +42,7 @@ class SafeController:
         from .standin import StandInMonitor
 
         self.stand_in = StandInMonitor()  # updated per solve by margin.solve_status
-        if self.ocp.config.reference_governor:
+        if self.ocp.config.reference_governor or self.ocp.config.state_weights[frames.YAW] > 0.0:
             from .governor import ReferenceGovernor
 
             self.governor = ReferenceGovernor(self.ocp.params, self.ocp.config)
