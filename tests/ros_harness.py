@@ -177,6 +177,7 @@ class Probe:
         self._thread.join(2.0)
         self.node.destroy_node()
         self._rclpy.shutdown(context=self._context)
+        self._context.destroy()  # the participant now, not at garbage collection
 
     def __enter__(self):
         return self

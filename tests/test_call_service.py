@@ -45,9 +45,10 @@ def slow_first_server(ros_env):
     if requests:  # let the slow answer go out before its node goes
         time.sleep(max(0.0, requests[0] + 3.2 - time.monotonic()))
     executor.shutdown()
+    thread.join(5.0)
     node.destroy_node()
     rclpy.shutdown(context=context)
-    thread.join(5.0)
+    context.destroy()
 
 
 def test_an_unanswered_request_is_sent_again(slow_first_server, ros_env):

@@ -111,6 +111,7 @@ class GraphProbe:
         self._thread.join(2.0)
         self.node.destroy_node()
         self._rclpy.shutdown(context=self.context)
+        self.context.destroy()
 
 
 class Run:

@@ -82,6 +82,9 @@ def test_every_package_is_in_the_ament_index(install_space):
         prefix = resolve_like_ros2_run(package, "", env).parent.parent
         assert prefix.parent == install, f"{package} resolved to {prefix}, not the install space"
         assert (prefix / "share" / package / "package.xml").is_file()
+    # The package data the processes' environment names (ros_env.FASTDDS_PROFILE) is installed.
+    (profile,) = (install / "q2p_msgs_py").glob("lib/python3*/site-packages/q2p_msgs_py/fastdds_profile.xml")
+    assert "USER_DATA_ONLY" in profile.read_text()
 
 
 @pytest.mark.ros

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-from q2p_msgs_py.ros_env import DomainLease
+from q2p_msgs_py.ros_env import DomainLease, use_q2p_fastdds_profile
 from q2p_msgs_py.wire import NS_PER_S
 
 from . import config as cfg
@@ -327,6 +327,7 @@ def ensure_localhost_discovery() -> None:
         raise cfg.ConfigError(f"{DISCOVERY_RANGE_ENV}={value}: q2p keeps DDS on this host (LOCALHOST)")
     if os.environ.get("ROS_STATIC_PEERS"):
         raise cfg.ConfigError("ROS_STATIC_PEERS is set: q2p keeps DDS on this host")
+    use_q2p_fastdds_profile()  # the recorder's participant, and a gym env's beside it
 
 
 # --- start, monitor, finish ----------------------------------------------------------------------

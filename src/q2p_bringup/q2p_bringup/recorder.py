@@ -187,3 +187,6 @@ class Recorder:
             self.bag.close()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self._context)
+        # Its participant goes now, not when the context is collected: two participants of one
+        # process tearing down discovery together is where Fast DDS can deadlock (ros_env).
+        self._context.destroy()

@@ -61,8 +61,10 @@ class _EnvNode:
 
     def __init__(self, domain_id: int, target_rate_hz: float):
         import rclpy
+        from q2p_msgs_py.ros_env import use_q2p_fastdds_profile
         from rclpy.executors import SingleThreadedExecutor
 
+        use_q2p_fastdds_profile()  # before this process's first participant (ros_env says why)
         self._rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
@@ -176,6 +178,7 @@ class _EnvNode:
         finally:
             if self.context.ok():
                 self._rclpy.shutdown(context=self.context)
+            self.context.destroy()  # the participant now, not at garbage collection
 
 
 class _Clock:

@@ -14,6 +14,16 @@ from pathlib import Path
 # Fast DDS maps domain ids to UDP ports; 0..101 stay clear of the ephemeral port range on Linux.
 DOMAIN_ID_RANGE = range(1, 101)
 LOCK_DIR = Path(tempfile.gettempdir()) / "q2p-ros-domains"
+# Fast DDS's settings for q2p processes (the file says why); read once, when a process creates its
+# first participant, so it is set in the environment before that.
+FASTDDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
+FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+
+
+def use_q2p_fastdds_profile(environ=None) -> None:
+    """Points `environ` (default os.environ) at q2p's Fast DDS profile unless it names one."""
+    environ = os.environ if environ is None else environ
+    environ.setdefault(FASTDDS_PROFILE_ENV, str(FASTDDS_PROFILE))
 
 
 def localhost_ros_env(domain_id: int, base: dict | None = None) -> dict:
@@ -23,6 +33,7 @@ def localhost_ros_env(domain_id: int, base: dict | None = None) -> dict:
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_STATIC_PEERS", None)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    use_q2p_fastdds_profile(env)
     # Unbuffered output so a supervisor sees a dying node's last lines.
     env["PYTHONUNBUFFERED"] = "1"
     return env
