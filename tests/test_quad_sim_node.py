@@ -364,6 +364,34 @@ def test_realtime_platform_held_at_a_still_target_flies_from_the_first_commands_
     assert "controller live: flying from" in node.output()
 
 
+def test_realtime_a_command_applies_when_it_arrives_not_from_its_stamp(ros_env):
+    """A vehicle takes a command when it arrives: what it flew until then was the last plan. A
+    full-thrust command stamped 300 ms before it is sent must not fly those 300 ms retroactively
+    (that would be 2.9 m/s of climb already at arrival, T/W 2: 1 g up)."""
+    g = PARAMS.gravity_mps2
+    with _node(ros_env, linear_drag_n_per_mps=[0.0, 0.0, 0.0]) as node, Probe("quad_probe_arrival", env=ros_env) as probe:
+        probe.listen(contract.PLATFORM_ODOM)
+        motor_pub = probe.publisher(contract.MOTOR_COMMAND, matched=1)
+        now_ns = probe.node.get_clock().now().nanoseconds
+        motor_pub.publish(_command(now_ns, [0.0, 10.0], [HOVER, HOVER]))  # live: hover for 10 s
+        time.sleep(0.5)
+        sent_ns = probe.node.get_clock().now().nanoseconds
+        motor_pub.publish(_command(sent_ns - 300_000_000, [0.0, 5.0], [np.ones(4), np.ones(4)]))
+        time.sleep(0.5)
+        assert node.alive(), node.output()[-2000:]
+    odometry = [convert.state_ned_from_odometry(m) for m in probe.received(contract.PLATFORM_ODOM)]
+    flying = [(x, t_ns) for x, t_ns in odometry if t_ns >= sent_ns - 300_000_000]
+    climbing = [(x, t_ns) for x, t_ns in flying if -x[frames.VEL_W] > 0.05]
+    assert climbing, "the full-thrust command never flew"
+    for x, t_ns in flying:
+        v_up_mps = -x[frames.VEL_W]
+        # No faster than 1 g from when it was sent (it arrives after; 2 ms for rounding). Taken on
+        # the next odometry step instead, it also flew back to the step before: up to 20 ms more.
+        assert v_up_mps <= g * max(0.0, (t_ns - sent_ns) * 1e-9 + 0.002), (v_up_mps, (t_ns - sent_ns) * 1e-9)
+    x_last, t_last = flying[-1]
+    assert -x_last[frames.VEL_W] == pytest.approx(g * (t_last - sent_ns) * 1e-9, abs=0.3)
+
+
 def test_bad_parameter_exits_naming_it(ros_env):
     node = _node(ros_env, integrator="euler")
     node.proc.wait(20.0)
