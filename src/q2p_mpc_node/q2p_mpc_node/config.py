@@ -116,6 +116,12 @@ class MpcConfig:
     disturbance_max_radps2: float = param_field(
         20.0, "estimator: bound on each moment disturbance component [rad/s^2]", 0.0, 1000.0
     )
+    # First-order motor dynamics (issue 14): > 0 adds the 4 achieved thrust fractions y to the
+    # model's state, dy/dt = (u - y) / tau, u the commanded fraction; x0's y is the controller's
+    # filter of the commands it sent (motor.py), not measured. 0: the 12-state problem as before.
+    motor_time_constant_s: float = param_field(
+        0.0, "first-order thrust lag of the MPC's model [s] (0: no motor model)", 0.0, 1.0
+    )
     codegen: bool = param_field(True, "compile the problem with the system C compiler (cached); false: interpreted")
     cache_dir: str = param_field("", "cache of compiled problems ('' = $Q2P_CACHE_DIR or ~/.cache/q2p)")
 
@@ -141,6 +147,7 @@ class MpcConfig:
             "ipopt_tol": self.ipopt_tol > 0.0,
             "slsqp_max_iter": int(self.slsqp_max_iter) >= 1,
             "slsqp_ftol": self.slsqp_ftol > 0.0,
+            "motor_time_constant_s": math.isfinite(self.motor_time_constant_s) and self.motor_time_constant_s >= 0.0,
         }
         for name, ok in checks.items():
             if not ok:

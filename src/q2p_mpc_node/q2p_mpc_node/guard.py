@@ -6,7 +6,9 @@ since it was computed (while it still has points left); then hover thrust.
 
 With estimate_disturbance the controller also owns the disturbance estimator (disturbance.py): each
 step updates it with the measured state, hands the estimate to the solver, and tells it the plan
-that went out (whichever produced it).
+that went out (whichever produced it). With the motor model (motor_time_constant_s > 0) it
+likewise owns the motor estimate (motor.py): x0's achieved thrust fractions, the filter of the
+plans that went out up to the step's time.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import numpy as np
 from q2p_msgs_py import frames
 
 from .disturbance import DisturbanceEstimator
+from .motor import MotorEstimator
 from .ocp import U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
@@ -37,6 +40,8 @@ class SafeController:
         self._good: MpcSolution | None = None
         self._steps_since_good = 0
         self.estimator = DisturbanceEstimator.from_ocp(self.ocp) if self.ocp.nd else None
+        self.motors = MotorEstimator.from_ocp(self.ocp) if self.ocp.nm else None
+        self._t_s = 0.0
         # The reference governor (closed_loop.solve_at applies it before step()), when configured.
         self.governor = None
         from .standin import StandInMonitor
@@ -57,6 +62,9 @@ class SafeController:
         if self.estimator is not None:
             self.estimator.reset()
             self.solver.set_disturbance(None)
+        if self.motors is not None:
+            self.motors.reset()
+            self.solver.set_motor_state(None)
 
     @property
     def disturbance(self) -> np.ndarray:
@@ -76,21 +84,24 @@ class SafeController:
         """One control step: a plan whose u_plan is finite and bounded, whatever happens. t_s: the
         time of x0 (for the estimator; None: one shooting interval after the last step)."""
         solution = self._step(x0_ned, reference_ned, t_s)
-        if self.estimator is not None:
-            self.estimator.commanded(self._t_s, solution.u_plan)
+        for history in (self.estimator, self.motors):
+            if history is not None:
+                history.commanded(self._t_s, solution.u_plan)
         return solution
 
     def sent_at(self, t_s: float) -> None:
         """Real time: the last step's plan went out at t_s (the platform flew the one before it
         until then; the estimator predicts so)."""
-        if self.estimator is not None:
-            self.estimator.applied_from(t_s)
+        for history in (self.estimator, self.motors):
+            if history is not None:
+                history.applied_from(t_s)
 
     def not_flown(self) -> None:
         """The platform did not fly the last plan up to the next measurement (it was held, or its
         autopilot was not taking the commands): the estimator predicts nothing up to it."""
-        if self.estimator is not None:
-            self.estimator.forget_command()
+        for history in (self.estimator, self.motors):
+            if history is not None:
+                history.forget_command()
 
     def not_sent(self) -> None:
         """The last step's plan was not published (the node's real-time cold start): the estimator
@@ -103,10 +114,14 @@ class SafeController:
         solution = None
         x0 = np.asarray(x0_ned, dtype=float)
         reference = np.asarray(reference_ned, dtype=float)
-        if self.estimator is not None:
-            last = self.estimator.last_time_s
+        history = self.estimator if self.estimator is not None else self.motors
+        if history is not None:
+            last = history.last_time_s
             self._t_s = float(t_s) if t_s is not None else (0.0 if last is None else last + self.ocp.dt_s)
+        if self.estimator is not None:
             self.solver.set_disturbance(self.estimator.update(self._t_s, x0))
+        if self.motors is not None:
+            self.solver.set_motor_state(self.motors.update(self._t_s))
         if np.all(np.isfinite(x0)) and np.all(np.isfinite(reference)):
             try:
                 solution = self.solver.solve(x0, reference)
@@ -157,7 +172,7 @@ class SafeController:
             self.fallbacks[SHIFTED_PLAN] += 1
             return MpcSolution(u_plan=u_plan, x_plan=x_plan, fallback=SHIFTED_PLAN, **base)
         self.fallbacks[HOVER] += 1
-        x_hold = x0 if np.all(np.isfinite(x0)) else np.zeros(ocp.nx)
+        x_hold = x0 if np.all(np.isfinite(x0)) else np.zeros(ocp.nx_ref)
         return MpcSolution(
             u_plan=ocp.hover_controls(), x_plan=np.tile(x_hold, (ocp.N + 1, 1)), fallback=HOVER, **base
         )

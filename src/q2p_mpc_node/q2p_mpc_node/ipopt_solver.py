@@ -58,7 +58,7 @@ class IpoptSolver(Solver):
     def solve(self, x0_ned, reference_ned) -> MpcSolution:
         ocp = self.ocp
         start = time.perf_counter()
-        x0 = np.asarray(x0_ned, dtype=float).ravel()
+        x0 = ocp.model_state(x0_ned, self.motor_state)  # with the motor estimate (motor model)
         p = ocp.parameters(x0, reference_ned, self.disturbance)
         lbw, ubw = ocp.bounds(x0)
         if self._w is None or self._warm is None:
@@ -84,7 +84,8 @@ class IpoptSolver(Solver):
             self._lam_x = np.asarray(sol["lam_x"]).ravel()
         else:
             self.reset()
-        x_plan, u_plan = ocp.unpack(w)
+        x_model, u_plan = ocp.unpack(w)
+        x_plan, motor_plan = ocp.split(x_model)
         return MpcSolution(
             u_plan=u_plan,
             x_plan=x_plan,
@@ -93,4 +94,5 @@ class IpoptSolver(Solver):
             status=status,
             cost=float(sol["f"]),
             success=success,
+            motor_plan=motor_plan,
         )

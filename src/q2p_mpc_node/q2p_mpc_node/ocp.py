@@ -1,9 +1,13 @@
 """The optimal control problem of the t2p-MPC, described once; the solvers only consume it.
 
 Multiple shooting over N intervals of dt = T/N with RK4 on the platform dynamics of q2p_quad_sim
-(NED/FRD 12-state, u = 4 motor thrust fractions). Decision vector w interleaves the stages the way
+(NED/FRD 12-state, u = 4 motor thrust fractions). With motor_time_constant_s > 0 the model state
+is the 12-state followed by the 4 achieved thrust fractions y (dy/dt = (u - y) / tau, the platform
+flying y), u the commanded fractions: nx = nx_ref + nm, nx_ref = 12 the state of the reference,
+the cost and the plan that goes out, nm = 4 (0 without the motor model: the problem as before).
+Decision vector w interleaves the stages the way
 a structure-exploiting QP solver (HPIPM) expects: w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N].
-Parameter vector p = [x0 (12), reference x_ref_0..x_ref_N ((N+1)*12, row-major), d (nd)], d the
+Parameter vector p = [x0 (nx), reference x_ref_0..x_ref_N ((N+1)*12, row-major), d (nd)], d the
 estimated disturbance the model predicts with (q2p_mpc_node.disturbance; nd = 6 with
 estimate_disturbance, else 0: the block is empty and the problem the paper's), held over the horizon.
 
@@ -41,6 +45,17 @@ def _load_platform(params, dynamics, with_disturbance: bool):
     return dynamics, rk4_step
 
 
+def _with_motors(dynamics: ca.Function, tau_s: float, nd: int) -> ca.Function:
+    """The platform dynamics with a first-order lag on each motor: state [x (12), y (4)], the
+    platform flies the achieved fractions y, and dy/dt = (u - y) / tau (the sim's thrust lag)."""
+    x = ca.SX.sym("x", STATE_SIZE + CONTROL_SIZE)
+    u = ca.SX.sym("u", CONTROL_SIZE)
+    d = [ca.SX.sym("d", nd)] if nd else []
+    y = x[STATE_SIZE:]
+    xdot = ca.vertcat(dynamics(x[:STATE_SIZE], y, *d), (u - y) / tau_s)
+    return ca.Function("quad_motor_dynamics", [x, u, *d], [xdot])
+
+
 def _wrap(angle):
     return ca.atan2(ca.sin(angle), ca.cos(angle))
 
@@ -56,19 +71,28 @@ class Ocp:
         self.config = config
         self.params = params
         self._memo: dict = {}
-        self.nx, self.nu, self.N = STATE_SIZE, CONTROL_SIZE, int(config.nodes)
+        self.nu, self.N = CONTROL_SIZE, int(config.nodes)
+        self.motor_time_constant_s = float(config.motor_time_constant_s)
+        # The model state: the 12-state of the reference and the plan, then nm motor states.
+        self.nx_ref = STATE_SIZE
+        self.nm = CONTROL_SIZE if self.motor_time_constant_s > 0.0 else 0
+        self.nx = self.nx_ref + self.nm
         self.dt_s = config.dt_s
         from q2p_quad_sim.dynamics import DISTURBANCE_SIZE
 
         self.nd = DISTURBANCE_SIZE if config.estimate_disturbance else 0
-        self.dynamics, rk4_step = _load_platform(params, dynamics, self.nd > 0)
+        self.platform_dynamics, rk4_step = _load_platform(params, dynamics, self.nd > 0)
+        self.dynamics = self.platform_dynamics
+        if self.nm:
+            self.dynamics = _with_motors(self.platform_dynamics, self.motor_time_constant_s, self.nd)
         self.u_hover = float(params.hover_fraction)
         self.u_ref = self.u_hover if config.thrust_cost == "hover" else 0.0
 
         nx, nu, N = self.nx, self.nu, self.N
+        nr = self.nx_ref
         stride = nx + nu
         self.nw = (N + 1) * nx + N * nu
-        self.np = nx + (N + 1) * nx + self.nd
+        self.np = nx + (N + 1) * nr + self.nd
         self.ng = N * nx
         self.x_index = np.array([[k * stride + i for i in range(nx)] for k in range(N + 1)])
         self.u_index = np.array([[k * stride + nx + i for i in range(nu)] for k in range(N)])
@@ -87,7 +111,7 @@ class Ocp:
         xs = [w[self.x_index[k]] for k in range(N + 1)]
         us = [w[self.u_index[k]] for k in range(N)]
         x0 = p[:nx]
-        refs = [p[nx + k * nx : nx + (k + 1) * nx] for k in range(N + 1)]
+        refs = [p[nx + k * nr : nx + (k + 1) * nr] for k in range(N + 1)]
         # The disturbance block, the last of p (an SX slice of p is itself a valid function input).
         self.d_sym = p[self.np - self.nd :]
         residual = self._residual(xs, us, refs)
@@ -136,13 +160,13 @@ class Ocp:
         (the same Jacobian in the states: wrap(e) has slope 1)."""
         parts = []
         weights = np.asarray(self.config.state_weights)
-        active = [i for i in range(self.nx) if weights[i] > 0.0]
+        active = [i for i in range(self.nx_ref) if weights[i] > 0.0]
         sqrt_w = np.sqrt(weights)
         for k in range(1, self.N + 1):
             if refs is None:
                 parts.extend(sqrt_w[i] * xs[k][i] for i in active)
                 continue
-            err = xs[k] - refs[k]
+            err = xs[k][: self.nx_ref] - refs[k]
             for i in active:
                 e = _wrap(err[i]) if i in ANGLE_INDICES else err[i]
                 parts.append(sqrt_w[i] * e)
@@ -175,12 +199,37 @@ class Ocp:
         return d
 
     def parameters(self, x0_ned: np.ndarray, reference_ned: np.ndarray, disturbance=None) -> np.ndarray:
-        """p (the one place it is laid out): [x0, reference rows, disturbance]."""
+        """p (the one place it is laid out): [x0 (model state, nx), reference rows, disturbance]."""
         x0 = np.asarray(x0_ned, dtype=float).reshape(self.nx)
         ref = np.asarray(reference_ned, dtype=float)
-        if ref.shape != (self.N + 1, self.nx):
-            raise ValueError(f"reference must be ({self.N + 1}, {self.nx}), got {ref.shape}")
+        if ref.shape != (self.N + 1, self.nx_ref):
+            raise ValueError(f"reference must be ({self.N + 1}, {self.nx_ref}), got {ref.shape}")
         return np.concatenate([x0, ref.ravel(), self.disturbance(disturbance)])
+
+    def hover_motors(self) -> np.ndarray:
+        """(nm,) motor states at hover thrust (the seed of the motor estimate)."""
+        return np.full(self.nm, self.u_hover)
+
+    def model_state(self, x0_ned, motor_state=None) -> np.ndarray:
+        """The model's x0 (nx,): a measured 12-state with the motor states appended (the given
+        estimate, hover without one), or an x0 that is already a model state (a rescue's)."""
+        x0 = np.asarray(x0_ned, dtype=float).ravel()
+        if x0.size == self.nx:
+            return x0.copy()
+        if x0.size != self.nx_ref:
+            raise ValueError(f"x0 must have {self.nx_ref} or {self.nx} entries, got {x0.size}")
+        y = self.hover_motors() if motor_state is None else np.asarray(motor_state, dtype=float).reshape(self.nm)
+        return np.concatenate([x0, y])
+
+    def split(self, x_model: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(N+1, nx) model states -> the (N+1, 12) plan and the (N+1, nm) motor states (None
+        without the motor model)."""
+        x_model = np.asarray(x_model)
+        return x_model[:, : self.nx_ref], (x_model[:, self.nx_ref :] if self.nm else None)
+
+    def join(self, x_plan: np.ndarray, motor_plan: np.ndarray | None) -> np.ndarray:
+        """split's inverse."""
+        return np.asarray(x_plan) if not self.nm else np.hstack([x_plan, motor_plan])
 
     def pack(self, x_plan: np.ndarray, u_plan: np.ndarray) -> np.ndarray:
         w = np.empty(self.nw)
@@ -196,7 +245,7 @@ class Ocp:
         return np.full((self.N, self.nu), self.u_hover)
 
     def simulate(self, x0_ned: np.ndarray, u_plan: np.ndarray, disturbance=None) -> np.ndarray:
-        """(N+1, 12) states of the model under u_plan from x0."""
+        """(N+1, nx) states of the model under u_plan from the model state x0."""
         d = self.disturbance(disturbance)
         return np.asarray(self.rollout(x0_ned, np.asarray(u_plan, dtype=float).ravel(), d))
 

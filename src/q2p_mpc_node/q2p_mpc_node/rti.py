@@ -287,7 +287,7 @@ class RtiSolver(Solver):
         self._rescuer.set_disturbance(self.disturbance if disturbance is None else disturbance)
         solution = self._rescuer.solve(x0, reference_ned)
         if solution.success:
-            self._w = self.ocp.pack(solution.x_plan, solution.u_plan)
+            self._w = self.ocp.pack(self.ocp.join(solution.x_plan, solution.motor_plan), solution.u_plan)
             self._lam_x = np.zeros(self.ocp.nw)
             self._lam_a = np.zeros(self.ocp.ng)
             self._failures_in_row = 0
@@ -310,7 +310,9 @@ class RtiSolver(Solver):
     def _solve(self, x0_ned, reference_ned) -> MpcSolution:
         ocp, cfg = self.ocp, self.ocp.config
         start = time.perf_counter()
-        x0 = np.array(x0_ned, dtype=float).ravel()  # a copy: its yaw may be re-branched below
+        # The model's x0 (a copy: its yaw may be re-branched below): the measured 12-state and the
+        # motor estimate (the motor model's; a rescue's x0 is a model state already).
+        x0 = ocp.model_state(x0_ned, self.motor_state)
         if self._pending_rescue is not None:
             self._run_deferred_rescue()  # nobody prepared since the divergence: here, then
         iterations = cfg.rti_iterations
@@ -374,7 +376,8 @@ class RtiSolver(Solver):
         success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).
         w_np[ocp.u_index] = np.clip(w_np[ocp.u_index], U_MIN, U_MAX)
-        x_plan, u_plan = ocp.unpack(w_np)
+        x_model, u_plan = ocp.unpack(w_np)
+        x_plan, motor_plan = ocp.split(x_model)
         if success:
             self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
             self._failures_in_row = 0
@@ -395,4 +398,5 @@ class RtiSolver(Solver):
             cost=cost,
             success=success,
             feedback_time_s=feedback_time_s,
+            motor_plan=motor_plan,
         )

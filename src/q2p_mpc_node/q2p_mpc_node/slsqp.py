@@ -76,6 +76,9 @@ class SlsqpSolver(Solver):
     name = "slsqp"
 
     def __init__(self, ocp):
+        if ocp.nm:
+            # The paper's method on its own (12-state, NumPy) model: no motor states in it.
+            raise ValueError("solver slsqp has no motor model: set motor_time_constant_s to 0 or use rti/ipopt")
         super().__init__(ocp)
         self._numpy_cost = NumpyCost(ocp) if ocp.config.slsqp_backend == "numpy_fd" else None
         self._bounds = [(U_MIN, U_MAX)] * (ocp.N * ocp.nu)

@@ -23,6 +23,9 @@ class MpcSolution:
     # Wall time from the state in to the plan out (a real-time iteration's feedback phase; for a
     # solver without a preparation phase, None: the whole solve_time_s).
     feedback_time_s: float | None = None
+    # (N+1, 4) predicted achieved thrust fractions at the node times (the motor model's states,
+    # motor_time_constant_s > 0); None without the motor model.
+    motor_plan: np.ndarray | None = None
 
     def __post_init__(self):
         if self.feedback_time_s is None:
@@ -39,10 +42,21 @@ class Solver(abc.ABC):
         # The disturbance the model predicts with (ocp.nd values; the OCP's parameter), set by the
         # controller's estimator before each solve (set_disturbance); zeros without one.
         self.disturbance = ocp.disturbance(None)
+        # The motor states of x0 (ocp.nm values: not measured, the controller's estimate of what
+        # the motors produce, set before each solve by set_motor_state); hover without one.
+        self.motor_state = ocp.hover_motors()
 
     def set_disturbance(self, disturbance) -> None:
         """The estimate the next solves (and preparations) predict with (ocp.nd values)."""
         self.disturbance = self.ocp.disturbance(disturbance)
+
+    def set_motor_state(self, motor_state) -> None:
+        """The achieved thrust fractions of the next solve's x0 (ocp.nm values; None: hover)."""
+        ocp = self.ocp
+        y = ocp.hover_motors() if motor_state is None else np.asarray(motor_state, dtype=float).reshape(ocp.nm)
+        if not np.all(np.isfinite(y)):
+            raise ValueError("the motor state estimate is not finite")
+        self.motor_state = y
 
     @abc.abstractmethod
     def solve(self, x0_ned: np.ndarray, reference_ned: np.ndarray) -> MpcSolution:
