@@ -1,0 +1,153 @@
+"""The MPC's first-order motor model (issue 14, motor_time_constant_s): off, the problem as before;
+on, the 12-state plus 4 achieved thrust fractions, x0's motor states estimated from the commands
+sent, against QuadSim's thrust lag."""
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from q2p_mpc_node.config import MpcConfig
+from q2p_mpc_node.guard import SafeController
+from q2p_mpc_node.motor import MotorEstimator
+from q2p_mpc_node.solvers import make_solver
+from q2p_quad_sim.params import QuadParams
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+from bench_motor_model import fly  # noqa: E402
+from bench_mpc_scenarios import x8_scenarios  # noqa: E402
+from bench_robust import build_sim, profile_config  # noqa: E402
+
+VEHICLE = QuadParams()
+WEIGHTS = (10.0,) * 3 + (0.0,) * 9
+TAU_S = 1.0 / 30.0
+
+
+def _hover_state(altitude_m=10.0):
+    x = np.zeros(12)
+    x[2] = -altitude_m
+    return x
+
+
+def test_off_the_problem_is_the_one_before_bit_for_bit():
+    """motor_time_constant_s 0 (the default): 12-state OCP, and the sim profile's MPC from the 5 m
+    offset against a 33 ms lag for 25 steps gives the numbers of the code before the option
+    (b79c785, the same loop: the last command, the last plan's sum, the sim's final state's sum)."""
+    assert MpcConfig().motor_time_constant_s == 0.0
+    cfg, vehicle = profile_config()
+    cfg = dataclasses.replace(cfg, codegen=False)
+    controller = SafeController(make_solver(cfg, vehicle))
+    ocp = controller.ocp
+    assert (ocp.nx, ocp.nx_ref, ocp.nm) == (12, 12, 0) and controller.motors is None
+    assert ocp.np == 12 * (ocp.N + 2) + ocp.nd
+    scenario = {s.name: s for s in x8_scenarios(2.0)}["offset_5m"]
+    sim = build_sim(vehicle, {"lag_s": 0.033, "motor_model": "thrust"}, scenario.x0_ned)
+    x = sim.state
+    for k in range(25):
+        t = 0.02 * k
+        solution = controller.step(x, scenario.reference.horizon(t, cfg.nodes, cfg.dt_s), t)
+        controller.prepare()
+        x = sim.step(solution.u_plan[0], 0.02)
+    assert solution.motor_plan is None and solution.x_plan.shape == (ocp.N + 1, 12)
+    before = [0.9999999999999873, 0.9999999999999953, 0.9070482605981527, 0.9999999999999968]
+    np.testing.assert_allclose(solution.u_plan[0], before, rtol=0, atol=1e-12)
+    assert float(solution.x_plan.sum()) == pytest.approx(-3927.506905887097, rel=1e-12)
+    assert float(x.sum()) == pytest.approx(-177.94585100700755, rel=1e-12)
+
+
+@pytest.mark.parametrize("qp_direct", [True, False], ids=["hpipm_direct", "conic"])
+def test_on_hover_holds_with_the_motor_states_at_hover(qp_direct):
+    cfg = MpcConfig(state_weights=WEIGHTS, motor_time_constant_s=TAU_S, codegen=False, qp_direct=qp_direct)
+    controller = SafeController(make_solver(cfg, VEHICLE))
+    ocp = controller.ocp
+    assert (ocp.nx, ocp.nx_ref, ocp.nm) == (16, 12, 4)
+    assert ocp.np == 16 + 12 * (ocp.N + 1)
+    x = _hover_state()
+    reference = np.tile(x, (ocp.N + 1, 1))
+    for k in range(5):
+        solution = controller.step(x, reference, 0.05 * k)
+        controller.prepare()
+        assert solution.success and not solution.fallback
+    assert solution.x_plan.shape == (ocp.N + 1, 12) and solution.motor_plan.shape == (ocp.N + 1, 4)
+    np.testing.assert_allclose(solution.u_plan, ocp.u_hover, atol=1e-6)
+    np.testing.assert_allclose(solution.motor_plan, ocp.u_hover, atol=1e-6)
+    np.testing.assert_allclose(solution.x_plan, reference, atol=1e-6)
+    np.testing.assert_allclose(controller.motors.estimate, ocp.u_hover, atol=1e-9)
+
+
+def test_the_plan_starts_from_the_motor_estimate_and_ipopt_solves_the_same_problem():
+    """x0's motor states are the given estimate (low thrust): the plan's first motor state is it,
+    and the motors are planned back up through the lag; IPOPT converges on the augmented problem."""
+    rti_cfg = MpcConfig(state_weights=WEIGHTS, motor_time_constant_s=TAU_S, codegen=False)
+    x = _hover_state()
+    low = np.full(4, 0.3)
+    plans = {}
+    for solver_name in ("rti", "ipopt"):
+        solver = make_solver(dataclasses.replace(rti_cfg, solver=solver_name), VEHICLE)
+        solver.set_motor_state(low)
+        solution = solver.solve(x, np.tile(x, (solver.ocp.N + 1, 1)))
+        assert solution.success, solution.status
+        np.testing.assert_allclose(solution.motor_plan[0], low, atol=1e-9)
+        # The motors lag the commands: the first command is above what they produce.
+        assert np.all(solution.u_plan[0] > low + 0.1)
+        plans[solver_name] = solution
+    # The cold RTI is a converged Gauss-Newton SQP: the same optimum as IPOPT's.
+    np.testing.assert_allclose(plans["rti"].u_plan, plans["ipopt"].u_plan, atol=2e-3)
+
+
+def test_slsqp_refuses_the_motor_model():
+    with pytest.raises(ValueError, match="motor"):
+        make_solver(MpcConfig(solver="slsqp", motor_time_constant_s=TAU_S, codegen=False), VEHICLE)
+
+
+def test_the_motor_estimate_is_the_first_order_filter_of_the_commands_by_time():
+    est = MotorEstimator(TAU_S, 0.05, 0.5)
+    np.testing.assert_array_equal(est.update(0.0), np.full(4, 0.5))  # seeded at hover
+    u_plan = np.array([[0.9] * 4, [0.1] * 4] + [[0.5] * 4] * 18)
+    est.commanded(0.0, u_plan)
+    y = est.update(0.08)  # 50 ms of 0.9, then 30 ms of 0.1
+    y_50 = 0.9 + (0.5 - 0.9) * math.exp(-0.05 / TAU_S)
+    np.testing.assert_allclose(y, 0.1 + (y_50 - 0.1) * math.exp(-0.03 / TAU_S), atol=1e-12)
+    est.forget_command()  # a plan that did not go out: nothing flown, the estimate held
+    np.testing.assert_array_equal(est.update(0.1), y)
+    est.reset()
+    np.testing.assert_array_equal(est.estimate, np.full(4, 0.5))
+
+
+def test_the_controller_resets_its_motor_estimate():
+    cfg = MpcConfig(state_weights=WEIGHTS, motor_time_constant_s=TAU_S, codegen=False)
+    controller = SafeController(make_solver(cfg, VEHICLE))
+    x = _hover_state()
+    x[2] += 2.0  # 2 m below the reference (NED): thrust up
+    reference = np.tile(_hover_state(), (cfg.nodes + 1, 1))
+    controller.step(x, reference, 0.0)
+    controller.step(x, reference, 0.02)
+    assert np.all(controller.solver.motor_state > controller.ocp.u_hover + 0.05)
+    controller.reset()
+    np.testing.assert_array_equal(controller.solver.motor_state, np.full(4, controller.ocp.u_hover))
+    np.testing.assert_array_equal(controller.motors.estimate, np.full(4, controller.ocp.u_hover))
+
+
+# The sim filters its thrust per 5 ms substep (backward Euler, a = h / (h + tau)), the estimate
+# exactly (exp(-h / tau)) per command piece: measured 0.017 (50 ms) from the 5 m offset start.
+MOTOR_ESTIMATE_BOUND = 0.03
+
+
+@pytest.fixture(scope="module")
+def offset_runs():
+    """The sim profile's MPC (codegen: 1000 steps) from the 5 m offset, 20 s, lag 33 and 50 ms,
+    the motor model off and on (tau = the lag)."""
+    return {(lag, tau > 0): fly("offset_5m", lag, tau, 20.0) for lag in (1.0 / 30.0, 0.05) for tau in (0.0, lag)}
+
+
+@pytest.mark.parametrize("lag_s", [1.0 / 30.0, 0.05], ids=["lag33ms", "lag50ms"])
+def test_against_the_sims_thrust_lag_from_the_5m_offset(offset_runs, lag_s):
+    off, on = offset_runs[(lag_s, False)], offset_runs[(lag_s, True)]
+    for run in (off, on):
+        assert run["failed_solves"] == 0 and not run["diverged"], run
+    assert on["motor_estimate_max_error"] < MOTOR_ESTIMATE_BOUND
+    # The model on is no worse than off (the 5 m start: the max error is the start's 5 m).
+    assert on["max_error_m"] <= off["max_error_m"] + 1e-6
+    assert on["steady_error_m"] <= off["steady_error_m"] + 0.01
