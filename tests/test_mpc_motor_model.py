@@ -151,3 +151,31 @@ def test_against_the_sims_thrust_lag_from_the_5m_offset(offset_runs, lag_s):
     # The model on is no worse than off (the 5 m start: the max error is the start's 5 m).
     assert on["max_error_m"] <= off["max_error_m"] + 1e-6
     assert on["steady_error_m"] <= off["steady_error_m"] + 0.01
+
+
+def test_the_estimator_predicts_with_the_motor_model_so_the_lag_is_no_disturbance():
+    """Thrust stepped 0.8 <-> 1.3 x hover every 0.2 s against a 50 ms thrust lag, open loop: the
+    estimator without the motor model reads the lag as a force of 1.1 m/s^2; with it, from the
+    motor estimate, under 0.3 m/s^2 (measured 0.17: the sim's backward-Euler lag)."""
+    from q2p_mpc_node.disturbance import DisturbanceEstimator
+    from q2p_quad_sim.sim import QuadSim
+
+    from q2p_quad_sim import dynamics
+
+    lag_s, worst = 0.05, {}
+    for on in (False, True):
+        cfg = MpcConfig(estimate_disturbance=True, motor_time_constant_s=lag_s if on else 0.0, codegen=False)
+        est, motors = DisturbanceEstimator(VEHICLE, cfg), MotorEstimator(lag_s, cfg.dt_s, VEHICLE.hover_fraction)
+        sim = QuadSim(VEHICLE, motor_lag=True, motor_lag_s=lag_s, x0_ned=_hover_state(50.0))
+        hover, worst[on] = dynamics.hover_command(VEHICLE), 0.0
+        for k in range(100):
+            t = 0.02 * k
+            plan = np.tile(hover * (1.3 if (k // 10) % 2 else 0.8), (20, 1))
+            y = motors.update(t)
+            assert np.abs(y - sim.motor_output).max() < 0.02  # the sim's backward-Euler lag: 0.014
+            d = est.update(t, sim.state, y if on else None)
+            worst[on] = max(worst[on], float(np.abs(d[:3]).max()))
+            est.commanded(t, plan)
+            motors.commanded(t, plan)
+            sim.step(plan[0], 0.02)
+    assert worst[False] > 0.8 and worst[True] < 0.3

@@ -18,7 +18,10 @@ half a second. Deterministic: no random numbers; the same measurements give the 
 Everything a model with the wrong constants does wrong in steady flight is such a constant
 acceleration: a wrong mass (thrust and drag per kg), weak motors, drag, wind (its drag), a centre
 of gravity off the thrust axis (a moment). It is not a model of motor lag (a transient: it shows
-as a short-lived estimate) nor of noise (R keeps the estimate from following it).
+as a short-lived estimate) nor of noise (R keeps the estimate from following it). With the MPC's
+motor model on (motor_time_constant_s > 0) the prediction is the augmented model's, from the
+controller's motor estimate at the previous measurement (motor.py): the lag the MPC models is no
+disturbance to find.
 """
 
 from __future__ import annotations
@@ -40,10 +43,17 @@ MAX_PREDICTION_S = 0.5
 _PREDICTION_SUBSTEP_S = 0.01  # RK4 steps of at most this inside one prediction
 
 
-def _prediction_function(params) -> ca.Function:
-    """(x, u, d, h) -> (x after h under u and d, d(v, omega)/dd): two RK4 steps of the MPC's model."""
+def _prediction_function(params, motor_time_constant_s: float = 0.0) -> ca.Function:
+    """(x, u, d, h) -> (x after h under u and d, d(v, omega)/dd): two RK4 steps of the MPC's model
+    (x: the 12-state, and the 4 motor states with the motor model)."""
     f = casadi_dynamics(params, with_disturbance=True)
-    x = ca.SX.sym("x", frames.STATE_SIZE)
+    size = frames.STATE_SIZE
+    if motor_time_constant_s > 0.0:
+        from .ocp import with_motors
+
+        f = with_motors(f, motor_time_constant_s, DISTURBANCE_SIZE)
+        size += 4
+    x = ca.SX.sym("x", size)
     u = ca.SX.sym("u", 4)
     d = ca.SX.sym("d", DISTURBANCE_SIZE)
     h = ca.SX.sym("h")
@@ -66,7 +76,9 @@ class DisturbanceEstimator(CommandHistory):
         """predict: _prediction_function(params), when the caller has it built (from_ocp)."""
         self.config = config
         self.dt_s = config.dt_s  # the command plan's point spacing
-        predict = _prediction_function(params) if predict is None else predict
+        self._hover = params.hover_fraction
+        self._tau_s = float(getattr(config, "motor_time_constant_s", 0.0))
+        predict = _prediction_function(params, self._tau_s) if predict is None else predict
         # Compiled, on NumPy buffers (codegen.DirectCall): called from Python, CasADi's argument
         # conversion made the estimator 10 % of the lock-step MPC node's time.
         self._predict = codegen.DirectCall(predict, config)
@@ -82,13 +94,15 @@ class DisturbanceEstimator(CommandHistory):
     @classmethod
     def from_ocp(cls, ocp) -> DisturbanceEstimator:
         """On the MPC's problem: its prediction function built once per problem (Ocp.memo)."""
-        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", lambda: _prediction_function(ocp.params)))
+        build = lambda: _prediction_function(ocp.params, ocp.motor_time_constant_s)  # noqa: E731
+        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", build))
 
     def reset(self) -> None:
         self.estimate = np.zeros(DISTURBANCE_SIZE)
         self.covariance = self._p0.copy()
         self._t_s: float | None = None
         self._x: np.ndarray | None = None
+        self._motors: np.ndarray | None = None  # the motor estimate at _t_s (motor model)
         self.reset_commands()
         self.innovation = np.zeros(len(DYNAMIC))
         self.updates = 0
@@ -103,7 +117,11 @@ class DisturbanceEstimator(CommandHistory):
         call = self._predict
         x_in, u_in, d_in, h_in = call.inputs
         x_next, h_jac = call.outputs
-        x_in[:], d_in[:] = self._x, self.estimate
+        if self._tau_s > 0.0:
+            x_in[: frames.STATE_SIZE], x_in[frames.STATE_SIZE :] = self._x, self._motors
+        else:
+            x_in[:] = self._x
+        d_in[:] = self.estimate
         for u, h in self._segments(self._t_s, t_s):
             n = max(1, int(np.ceil(h / _PREDICTION_SUBSTEP_S - 1e-9)))
             u_in[:] = u
@@ -114,10 +132,11 @@ class DisturbanceEstimator(CommandHistory):
                 # prediction (20 ms) is second order and left out.
                 jac += h_jac.reshape(jac.shape, order="F")
                 x_in[:] = x_next
-        return x_in.copy(), jac
+        return x_in[: frames.STATE_SIZE].copy(), jac
 
-    def update(self, t_s: float, x_meas_ned) -> np.ndarray:
-        """The estimate after the measurement x_meas_ned (12,) at t_s."""
+    def update(self, t_s: float, x_meas_ned, motor_state=None) -> np.ndarray:
+        """The estimate after the measurement x_meas_ned (12,) at t_s; motor_state: the motor
+        estimate at t_s (with the motor model: where the next prediction starts; None: hover)."""
         x_meas = np.asarray(x_meas_ned, dtype=float).ravel()
         if not np.all(np.isfinite(x_meas)):
             return self.estimate.copy()
@@ -135,4 +154,7 @@ class DisturbanceEstimator(CommandHistory):
                 self.innovation = y
                 self.updates += 1
         self._t_s, self._x = float(t_s), x_meas
+        if self._tau_s > 0.0:
+            hover = np.full(4, float(self._hover))
+            self._motors = hover if motor_state is None else np.asarray(motor_state, dtype=float).reshape(4)
         return self.estimate.copy()

@@ -118,10 +118,13 @@ class SafeController:
         if history is not None:
             last = history.last_time_s
             self._t_s = float(t_s) if t_s is not None else (0.0 if last is None else last + self.ocp.dt_s)
-        if self.estimator is not None:
-            self.solver.set_disturbance(self.estimator.update(self._t_s, x0))
+        motor_state = None
         if self.motors is not None:
-            self.solver.set_motor_state(self.motors.update(self._t_s))
+            motor_state = self.motors.update(self._t_s)
+            self.solver.set_motor_state(motor_state)
+        if self.estimator is not None:
+            # With the motor model the estimator predicts from the motors at this time, too.
+            self.solver.set_disturbance(self.estimator.update(self._t_s, x0, motor_state))
         if np.all(np.isfinite(x0)) and np.all(np.isfinite(reference)):
             try:
                 solution = self.solver.solve(x0, reference)

@@ -45,7 +45,7 @@ def _load_platform(params, dynamics, with_disturbance: bool):
     return dynamics, rk4_step
 
 
-def _with_motors(dynamics: ca.Function, tau_s: float, nd: int) -> ca.Function:
+def with_motors(dynamics: ca.Function, tau_s: float, nd: int) -> ca.Function:
     """The platform dynamics with a first-order lag on each motor: state [x (12), y (4)], the
     platform flies the achieved fractions y, and dy/dt = (u - y) / tau (the sim's thrust lag)."""
     x = ca.SX.sym("x", STATE_SIZE + CONTROL_SIZE)
@@ -84,7 +84,7 @@ class Ocp:
         self.platform_dynamics, rk4_step = _load_platform(params, dynamics, self.nd > 0)
         self.dynamics = self.platform_dynamics
         if self.nm:
-            self.dynamics = _with_motors(self.platform_dynamics, self.motor_time_constant_s, self.nd)
+            self.dynamics = with_motors(self.platform_dynamics, self.motor_time_constant_s, self.nd)
         self.u_hover = float(params.hover_fraction)
         self.u_ref = self.u_hover if config.thrust_cost == "hover" else 0.0
 
