@@ -5,7 +5,8 @@ paper's thrust lag of 0, 33 and 50 ms, on the three references of bench_robust.p
 model off and on (tau = the plant's lag; on at lag 0: tau 33 ms against a lag-free plant, what a
 default of 33 ms would cost there). Per run: steady error (RMS of |error| over 15-20 s), max
 error, failed solves, RTI rescues, solve time (median and p99 of both phases, lock-step), and the
-motor estimate against the sim's true lagged thrust (max |y_est - y_true| over the run).
+motor estimate against the sim's true lagged thrust (max |y_est - y_true| over the run). Max
+error from 5 s on as well: from the 5 m offset the max error is the start's.
 
 Usage: .venv/bin/python scripts/bench_motor_model.py [--duration 20] [--jobs 2] [--out runs/bench/motor.json]
 """
@@ -30,7 +31,7 @@ LAGS_S = (0.0, 1.0 / 30.0, 0.050)
 DEFAULT_TAU_S = 1.0 / 30.0  # the model's tau against the lag-free plant
 
 
-def fly(reference_name: str, lag_s: float, tau_s: float, duration_s: float) -> dict:
+def fly(reference_name: str, lag_s: float, tau_s: float, duration_s: float, **overrides) -> dict:
     """One closed loop (bench_robust's plant and loop), the motor estimate checked each step."""
     from bench_mpc_scenarios import x8_scenarios
     from bench_robust import CONTROL_PERIOD_S, STEADY_FROM_S, build_sim, profile_config
@@ -38,7 +39,7 @@ def fly(reference_name: str, lag_s: float, tau_s: float, duration_s: float) -> d
     from q2p_mpc_node.solvers import make_solver
 
     config, vehicle = profile_config()
-    config = dataclasses.replace(config, motor_time_constant_s=tau_s)
+    config = dataclasses.replace(config, motor_time_constant_s=tau_s, **overrides)
     scenario = {s.name: s for s in x8_scenarios(duration_s)}[reference_name]
     controller = SafeController(make_solver(config, vehicle))
     cell = {"lag_s": lag_s, "motor_model": "thrust"} if lag_s > 0.0 else {}
@@ -63,6 +64,8 @@ def fly(reference_name: str, lag_s: float, tau_s: float, duration_s: float) -> d
     return {
         "reference": reference_name, "lag_s": lag_s, "tau_s": tau_s,
         "steady_error_m": float(np.sqrt(np.mean(steady**2))), "max_error_m": float(np.max(err)),
+        # From 5 s on: the offset start's recapture is over (its max error is the start's 5 m).
+        "max_error_after_5s_m": float(np.max(err[times >= 5.0])),
         "failed_solves": int(fallbacks), "rescues": int(getattr(controller.solver, "rescues", 0)),
         "solve_median_ms": 1e3 * float(np.median(solve_s)), "solve_p99_ms": 1e3 * float(np.percentile(solve_s, 99)),
         "feedback_median_ms": 1e3 * float(np.median(feedback_s)),
@@ -97,11 +100,12 @@ def main(argv=None) -> int:
         rows = [r for rs in pool.map(run_reference, [(ref, args.duration) for ref in refs]) for r in rs]
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(rows, indent=1))
-    print("| reference | lag [ms] | model tau [ms] | steady [cm] | max [m] | failed | rescues | solve median / p99 [ms] |")
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| reference | lag [ms] | model tau [ms] | steady [cm] | max [m] | max from 5 s [m] | failed | rescues "
+          "| solve median / p99 [ms] |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(f"| {r['reference']} | {1e3 * r['lag_s']:.0f} | {1e3 * r['tau_s']:.0f} | {100 * r['steady_error_m']:.2f} | "
-              f"{r['max_error_m']:.3f} | {r['failed_solves']} | {r['rescues']} | "
+              f"{r['max_error_m']:.3f} | {r['max_error_after_5s_m']:.3f} | {r['failed_solves']} | {r['rescues']} | "
               f"{r['solve_median_ms']:.2f} / {r['solve_p99_ms']:.2f} |")
     return 1 if any(r["diverged"] for r in rows) else 0
 
