@@ -52,6 +52,9 @@ mpc:
     # predicts with it; the steady error under drag x1.5, mass +-20 %, thrust -10 % or 5 m/s of wind
     # goes from 3-17 cm to under 1.2 cm (src/q2p_mpc_node/README.md, "Robustness"; make bench-robust).
     estimate_disturbance: true
+    # The motor model (motor_time_constant_s) stays off (0): against the thrust lag it models the
+    # steady error is unchanged and the max error 1-3 cm larger, and a lag-free plant pays 1 cm of
+    # max error (src/q2p_mpc_node/README.md, "Robustness"; scripts/bench_motor_model.py).
     solver: rti
     # Past the envelope's edge: no descent faster than the quad can stop from, a 3 m horizontal
     # leash (q2p_mpc_node/governor.py; untouched inside the envelope).
