@@ -18,7 +18,10 @@ half a second. Deterministic: no random numbers; the same measurements give the 
 Everything a model with the wrong constants does wrong in steady flight is such a constant
 acceleration: a wrong mass (thrust and drag per kg), weak motors, drag, wind (its drag), a centre
 of gravity off the thrust axis (a moment). It is not a model of motor lag (a transient: it shows
-as a short-lived estimate) nor of noise (R keeps the estimate from following it).
+as a short-lived estimate) nor of noise (R keeps the estimate from following it). With the MPC's
+motor model on (motor_time_constant_s > 0) the prediction is the augmented model's, from the
+controller's motor estimate at the previous measurement (motor.py): the lag the MPC models is no
+disturbance to find.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from q2p_quad_sim.dynamics import DISTURBANCE_SIZE, casadi_dynamics, rk4_step
 from q2p_msgs_py import frames
 
 from . import codegen
+from .commands import CommandHistory
 
 # The measured states the innovation compares: body velocity and body rates.
 DYNAMIC = (frames.VEL_U, frames.VEL_V, frames.VEL_W, frames.RATE_P, frames.RATE_Q, frames.RATE_R)
@@ -39,10 +43,17 @@ MAX_PREDICTION_S = 0.5
 _PREDICTION_SUBSTEP_S = 0.01  # RK4 steps of at most this inside one prediction
 
 
-def _prediction_function(params) -> ca.Function:
-    """(x, u, d, h) -> (x after h under u and d, d(v, omega)/dd): two RK4 steps of the MPC's model."""
+def _prediction_function(params, motor_time_constant_s: float = 0.0) -> ca.Function:
+    """(x, u, d, h) -> (x after h under u and d, d(v, omega)/dd): two RK4 steps of the MPC's model
+    (x: the 12-state, and the 4 motor states with the motor model)."""
     f = casadi_dynamics(params, with_disturbance=True)
-    x = ca.SX.sym("x", frames.STATE_SIZE)
+    size = frames.STATE_SIZE
+    if motor_time_constant_s > 0.0:
+        from .ocp import with_motors
+
+        f = with_motors(f, motor_time_constant_s, DISTURBANCE_SIZE)
+        size += 4
+    x = ca.SX.sym("x", size)
     u = ca.SX.sym("u", 4)
     d = ca.SX.sym("d", DISTURBANCE_SIZE)
     h = ca.SX.sym("h")
@@ -58,14 +69,16 @@ def _prediction_function(params) -> ca.Function:
     return predict
 
 
-class DisturbanceEstimator:
+class DisturbanceEstimator(CommandHistory):
     """update(t_s, x_meas) -> d (6,); commanded(t_s, u_plan) after each solve (what went out)."""
 
     def __init__(self, params, config, predict: ca.Function | None = None):
         """predict: _prediction_function(params), when the caller has it built (from_ocp)."""
         self.config = config
         self.dt_s = config.dt_s  # the command plan's point spacing
-        predict = _prediction_function(params) if predict is None else predict
+        self._hover = params.hover_fraction
+        self._tau_s = float(getattr(config, "motor_time_constant_s", 0.0))
+        predict = _prediction_function(params, self._tau_s) if predict is None else predict
         # Compiled, on NumPy buffers (codegen.DirectCall): called from Python, CasADi's argument
         # conversion made the estimator 10 % of the lock-step MPC node's time.
         self._predict = codegen.DirectCall(predict, config)
@@ -81,16 +94,16 @@ class DisturbanceEstimator:
     @classmethod
     def from_ocp(cls, ocp) -> DisturbanceEstimator:
         """On the MPC's problem: its prediction function built once per problem (Ocp.memo)."""
-        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", lambda: _prediction_function(ocp.params)))
+        build = lambda: _prediction_function(ocp.params, ocp.motor_time_constant_s)  # noqa: E731
+        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", build))
 
     def reset(self) -> None:
         self.estimate = np.zeros(DISTURBANCE_SIZE)
         self.covariance = self._p0.copy()
         self._t_s: float | None = None
         self._x: np.ndarray | None = None
-        self._plan: tuple[float, np.ndarray] | None = None  # (stamp, u_plan) of the last command
-        self._applied_from_s: float | None = None  # when the platform took it (None: at its stamp)
-        self._previous: tuple[float, np.ndarray] | None = None  # the plan flown until then
+        self._motors: np.ndarray | None = None  # the motor estimate at _t_s (motor model)
+        self.reset_commands()
         self.innovation = np.zeros(len(DYNAMIC))
         self.updates = 0
 
@@ -98,60 +111,17 @@ class DisturbanceEstimator:
     def last_time_s(self) -> float | None:
         return self._t_s
 
-    def commanded(self, t_s: float, u_plan) -> None:
-        """The command plan sent at t_s (N points at the plan spacing, held by time)."""
-        self._previous = self._plan
-        self._plan = (float(t_s), np.asarray(u_plan, dtype=float).copy())
-        self._applied_from_s = None
-
-    def applied_from(self, t_s: float) -> None:
-        """Real time: the platform took the last plan at t_s (its publication), not at its stamp:
-        until then it flew the previous plan. Predicted under the new plan from its stamp, a
-        feedback latency of 3-10 ms in which the two plans differ read as a disturbance of up to
-        3 m/s^2 (real_flight in real time). Lock-step: the platform waits for it, never called."""
-        self._applied_from_s = float(t_s)
-
-    def forget_command(self) -> None:
-        """The last plan did not go out (a real-time cold start converges unpublished while the
-        platform is held): the next measurement starts a prediction, it is no innovation. Predicted
-        under the unsent plan, the held platform read as a disturbance of several m/s^2, and the
-        next real-time iterate diverged (real_flight in real time, 3 runs in 5)."""
-        self._plan = self._previous = self._applied_from_s = None
-
-    def _segments(self, t_from_s: float, t_to_s: float):
-        """(u, h) pieces of what the platform flew over [t_from, t_to]: the previous plan until
-        the last one was applied (applied_from), the last one from there."""
-        switch_s = self._applied_from_s
-        if switch_s is not None and self._previous is not None and switch_s > t_from_s:
-            switch_s = min(switch_s, t_to_s)
-            yield from self._plan_segments(self._previous, t_from_s, switch_s)
-            t_from_s = switch_s
-        yield from self._plan_segments(self._plan, t_from_s, t_to_s)
-
-    def _plan_segments(self, plan, t_from_s: float, t_to_s: float):
-        """(u, h) pieces of the zero-order hold of one plan over [t_from, t_to]. Worked in
-        offsets from the plan's stamp, piece by piece of the plan: real-time stamps are epoch
-        seconds (~1.8e9 s, a float step of 2.4e-7 s), where stepping a time forward by 1e-9 s
-        does not move it (that loop never ended: the MPC hung in real time)."""
-        stamp, u_plan = plan
-        start_s, end_s = t_from_s - stamp, t_to_s - stamp
-        last = len(u_plan) - 1
-        first = min(max(int(np.floor(start_s / self.dt_s + 1e-9)), 0), last)
-        for j in range(first, last + 1):
-            lo = start_s if j == first else j * self.dt_s
-            hi = end_s if j == last else min(end_s, (j + 1) * self.dt_s)
-            if hi > lo:
-                yield u_plan[j], hi - lo
-            if hi >= end_s:
-                return
-
     def predict(self, t_s: float):
         """(x^-, H) at t_s from the last measurement under the last plan and the estimate."""
         jac = np.zeros((len(DYNAMIC), DISTURBANCE_SIZE))
         call = self._predict
         x_in, u_in, d_in, h_in = call.inputs
         x_next, h_jac = call.outputs
-        x_in[:], d_in[:] = self._x, self.estimate
+        if self._tau_s > 0.0:
+            x_in[: frames.STATE_SIZE], x_in[frames.STATE_SIZE :] = self._x, self._motors
+        else:
+            x_in[:] = self._x
+        d_in[:] = self.estimate
         for u, h in self._segments(self._t_s, t_s):
             n = max(1, int(np.ceil(h / _PREDICTION_SUBSTEP_S - 1e-9)))
             u_in[:] = u
@@ -162,10 +132,11 @@ class DisturbanceEstimator:
                 # prediction (20 ms) is second order and left out.
                 jac += h_jac.reshape(jac.shape, order="F")
                 x_in[:] = x_next
-        return x_in.copy(), jac
+        return x_in[: frames.STATE_SIZE].copy(), jac
 
-    def update(self, t_s: float, x_meas_ned) -> np.ndarray:
-        """The estimate after the measurement x_meas_ned (12,) at t_s."""
+    def update(self, t_s: float, x_meas_ned, motor_state=None) -> np.ndarray:
+        """The estimate after the measurement x_meas_ned (12,) at t_s; motor_state: the motor
+        estimate at t_s (with the motor model: where the next prediction starts; None: hover)."""
         x_meas = np.asarray(x_meas_ned, dtype=float).ravel()
         if not np.all(np.isfinite(x_meas)):
             return self.estimate.copy()
@@ -183,4 +154,7 @@ class DisturbanceEstimator:
                 self.innovation = y
                 self.updates += 1
         self._t_s, self._x = float(t_s), x_meas
+        if self._tau_s > 0.0:
+            hover = np.full(4, float(self._hover))
+            self._motors = hover if motor_state is None else np.asarray(motor_state, dtype=float).reshape(4)
         return self.estimate.copy()
