@@ -52,7 +52,9 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("ros") is not None:
             item.add_marker(pytest.mark.xdist_group("ros_graphs"))
-            # A lock-step start the launcher refuses (the bag missed the first /clock tick: a
-            # DDS matching race, about 1 start in 40 with the unit tests on the other core) is
-            # run once more; any other failure is not.
-            item.add_marker(pytest.mark.flaky(reruns=1, only_rerun=["start refused"]))
+            # A lock-step start the launcher refuses (the bag missed the first /clock tick: the
+            # matching race the held start removed, docs/lockstep.md; none in 20 starts in a row
+            # nor in the suite since) is run once more, as a net; any other failure is not. Not
+            # in test_lockstep_start.py, whose point is to catch a refused start.
+            if item.module.__name__ != "test_lockstep_start":
+                item.add_marker(pytest.mark.flaky(reruns=1, only_rerun=["start refused"]))

@@ -280,7 +280,7 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
 # a lock shared by the processes that use it, so a real-time writer (the MPC, quad_sim) can wait on
 # an ordinary, starved reader (the recorder) that holds it: measured on real_flight with one core
 # busy, 2 of 5 60-s runs missed deadlines in bursts that matched the recorder's starvation (7 and
-# 1 periods, solves up to 28 ms); over UDP 0 of 3. The kernel's socket buffers have no such lock.
+# 1 periods, solves up to 28 ms); over UDP 0 of 4. The kernel's socket buffers have no such lock.
 # A user's own FASTDDS_BUILTIN_TRANSPORTS wins; lock-step keeps shared memory (its hops are faster).
 DDS_TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
 REALTIME_DDS_TRANSPORTS = "UDPv4"
