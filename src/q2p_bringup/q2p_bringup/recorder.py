@@ -185,6 +185,10 @@ class Recorder:
         self._thread.join(5.0)
         with self._lock:
             self.bag.close()
+        # The executor lets go of the node before the node and the context go (the events
+        # executor's C++ side still holds its entities otherwise).
+        self._executor.remove_node(self.node)
+        self._executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self._context)
         # Its participant goes now, not when the context is collected: two participants of one
