@@ -96,9 +96,10 @@ def _fade(angle_rad, band) -> np.ndarray:
 
 def fade_heading(x0_ned, reference_ned) -> tuple[np.ndarray, bool]:
     """(reference, whether its heading was faded): node k's yaw increment on the reference is
-    scaled by a fade of node k's roll and pitch (1 in the mild band, 0 beyond it), starting from
-    the quad's yaw pulled towards node 0's by node 0's fade; the increments of a knife-edge or a
-    dive are not passed on, the quad holds its heading through them. All fades 1: the reference as
+    scaled by a fade of node k's roll and pitch (1 in the mild band, 0 beyond it) and of the quad's
+    own tilt now, starting from the quad's yaw pulled towards node 0's by node 0's fade, at most
+    HEADING_ERROR_MAX_RAD away; the increments of a knife-edge or a dive are not passed on, the
+    quad holds its heading through them. All fades 1 and a small heading error: the reference as
     it is, bit for bit."""
     ref = np.asarray(reference_ned, dtype=float)
     x0 = np.asarray(x0_ned, dtype=float)
