@@ -9,7 +9,7 @@ from q2p_msgs_py.ros_env import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, DomainLeas
 
 
 def test_the_env_is_loopback_in_its_domain_with_the_q2p_profile():
-    env = localhost_ros_env(42, base={"ROS_STATIC_PEERS": "10.0.0.1"})
+    env = localhost_ros_env(42, base={"ROS_STATIC_PEERS": "127.0.0.1"})
     assert env["ROS_DOMAIN_ID"] == "42" and env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert "ROS_STATIC_PEERS" not in env
     assert env[FASTDDS_PROFILE_ENV] == str(FASTDDS_PROFILE)

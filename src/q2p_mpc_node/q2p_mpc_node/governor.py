@@ -121,6 +121,11 @@ class ReferenceGovernor:
     """Per control step: the reference the MPC is given (the position bounds when configured,
     reference_governor; the heading fade when the MPC weighs yaw)."""
 
+    @staticmethod
+    def shapes(config) -> bool:
+        """Whether a governor has anything to do for this MPC configuration."""
+        return bool(config.reference_governor) or float(config.state_weights[_YAW]) > 0.0
+
     def __init__(self, params, config):
         self.v_stop_mps = stopping_speed_mps(params)
         self.dt_s = config.dt_s

@@ -18,8 +18,6 @@ from collections import Counter
 
 import numpy as np
 
-from q2p_msgs_py import frames
-
 from .disturbance import DisturbanceEstimator
 from .motor import MotorEstimator
 from .ocp import U_MAX, U_MIN
@@ -47,9 +45,9 @@ class SafeController:
         from .standin import StandInMonitor
 
         self.stand_in = StandInMonitor()  # updated per solve by margin.solve_status
-        if self.ocp.config.reference_governor or self.ocp.config.state_weights[frames.YAW] > 0.0:
-            from .governor import ReferenceGovernor
+        from .governor import ReferenceGovernor
 
+        if ReferenceGovernor.shapes(self.ocp.config):
             self.governor = ReferenceGovernor(self.ocp.params, self.ocp.config)
 
     def reset(self) -> None:

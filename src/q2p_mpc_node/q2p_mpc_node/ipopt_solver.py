@@ -84,8 +84,7 @@ class IpoptSolver(Solver):
             self._lam_x = np.asarray(sol["lam_x"]).ravel()
         else:
             self.reset()
-        x_model, u_plan = ocp.unpack(w)
-        x_plan, motor_plan = ocp.split(x_model)
+        x_plan, u_plan, motor_plan = ocp.unpack_plan(w)
         return MpcSolution(
             u_plan=u_plan,
             x_plan=x_plan,

@@ -241,6 +241,12 @@ class Ocp:
         w = np.asarray(w, dtype=float).ravel()
         return w[self.x_index], w[self.u_index]
 
+    def unpack_plan(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(x_plan (N+1, 12), u_plan (N, 4), motor_plan (N+1, nm) or None) of a solution w."""
+        x_model, u_plan = self.unpack(w)
+        x_plan, motor_plan = self.split(x_model)
+        return x_plan, u_plan, motor_plan
+
     def hover_controls(self) -> np.ndarray:
         return np.full((self.N, self.nu), self.u_hover)
 

@@ -45,8 +45,7 @@ def hold_and_defer(solver, held_w, x0, reference_ned, why: str, start: float, pr
     solver._prepared = None
     w_np = np.asarray(ca.DM(held_w)).ravel().copy()
     w_np[solver.ocp.u_index] = np.clip(w_np[solver.ocp.u_index], U_MIN, U_MAX)
-    x_model, u_plan = solver.ocp.unpack(w_np)
-    x_plan, motor_plan = solver.ocp.split(x_model)
+    x_plan, u_plan, motor_plan = solver.ocp.unpack_plan(w_np)
     feedback_time_s = time.perf_counter() - start
     return MpcSolution(
         u_plan=u_plan,

@@ -376,8 +376,7 @@ class RtiSolver(Solver):
         success = accepted > 0 and bool(np.all(np.isfinite(w_np)))
         # Clip the tiny bound violations an interior-point QP leaves (1e-9 and such).
         w_np[ocp.u_index] = np.clip(w_np[ocp.u_index], U_MIN, U_MAX)
-        x_model, u_plan = ocp.unpack(w_np)
-        x_plan, motor_plan = ocp.split(x_model)
+        x_plan, u_plan, motor_plan = ocp.unpack_plan(w_np)
         if success:
             self._w, self._lam_x, self._lam_a = w, lam_x, lam_a
             self._failures_in_row = 0
