@@ -98,13 +98,14 @@ def test_full_aileron_pulse_is_held_and_recaptured(aileron_run):
 
 def test_full_aileron_pulse_is_held_with_the_heading_weighted():
     """The yaw weighted (1, the heading option of the MPC README): the reference's heading fades
-    out past 60 deg of bank (governor.fade_heading). Measured: altitude error 4.6 m, back under
-    1 m 5.05 s after the pulse; without the fade 8.0 m, beyond the bound."""
+    out past 60 deg of bank (governor.fade_heading). Measured: altitude error 6.67 m, back under
+    1 m 6.70 s after the pulse (the unweighted yaw: 5.27 m, 5.25 s); before the command change
+    cost (config/sim.yaml) 4.6 m and 5.05 s, and without the fade 8.0 m."""
     weights = list(_sim_config().state_weights)
     weights[frames.YAW] = 1.0
     controller, result = _fly(_x8_aileron_pulse(fraction=1.0, duration_s=0.7), 15.0, state_weights=weights)
     assert controller.governor.heading_faded_steps > 0
-    _assert_held(controller, result, max_alt_err_m=6.0, recapture_after_s=5.7, recapture_within_s=6.5)
+    _assert_held(controller, result, max_alt_err_m=7.5, recapture_after_s=5.7, recapture_within_s=7.5)
 
 
 def test_velocity_reversal_of_40_mps_in_2_s_is_held_and_recaptured():

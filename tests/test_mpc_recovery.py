@@ -57,6 +57,9 @@ class _CountingRescuer:
     def set_disturbance(self, disturbance):
         self.inner.set_disturbance(disturbance)
 
+    def set_command_flown(self, command):
+        self.inner.set_command_flown(command)
+
     def solve(self, x0, reference):
         self.calls += 1
         return self.inner.solve(x0, reference)

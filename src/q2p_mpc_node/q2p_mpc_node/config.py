@@ -60,6 +60,13 @@ class MpcConfig:
     # failed solves at 0.01, 80 at 0.03, none at 0.1; the X8 tracking RMSE moves from 0.051 to
     # 0.062 m (pitch disturbance). Every solver optimises the same cost.
     rate_weight: float = param_field(0.1, "weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3)
+    # Issue 11: at the envelope's edge the real-time iteration's first control jumped between the
+    # motor bounds from one step to the next (bang-bang chatter). This weighs the change of the
+    # first control from the command flown now (a parameter of the problem, stage 0 only: the
+    # structure of the QP is unchanged). 0: the problem without it.
+    command_change_weight: float = param_field(
+        0.0, "weight of |u_0 - the command flown now|^2 (damps step-to-step jumps of the motors)", 0.0, 1e3
+    )
     # The reference governor (governor.py, issue 11): past ENGAGE_ERROR_M of error the MPC gets a
     # reference the quad can fly, altitude first, converging onto the target's. Off: the target's
     # reference as it is at every step.
@@ -138,6 +145,7 @@ class MpcConfig:
             "max_tilt_rad": 0.0 < self.max_tilt_rad < 0.5 * math.pi,
             "tilt_weight": self.tilt_weight >= 0.0,
             "rate_weight": self.rate_weight >= 0.0,
+            "command_change_weight": math.isfinite(self.command_change_weight) and self.command_change_weight >= 0.0,
             "rti_iterations": int(self.rti_iterations) >= 1,
             "rti_cold_iterations": int(self.rti_cold_iterations) >= 1,
             "rti_damping": self.rti_damping > 0.0,

@@ -57,6 +57,7 @@ class SafeController:
         self.stand_in.reset()
         self._good = None
         self._steps_since_good = 0
+        self.solver.set_command_flown(None)
         if self.estimator is not None:
             self.estimator.reset()
             self.solver.set_disturbance(None)
@@ -85,6 +86,9 @@ class SafeController:
         for history in (self.estimator, self.motors):
             if history is not None:
                 history.commanded(self._t_s, solution.u_plan)
+        if self.ocp.nc:
+            # Whichever produced it, this command is what the platform flies until the next one.
+            self.solver.set_command_flown(solution.u_plan[0])
         return solution
 
     def sent_at(self, t_s: float) -> None:

@@ -59,7 +59,7 @@ class IpoptSolver(Solver):
         ocp = self.ocp
         start = time.perf_counter()
         x0 = ocp.model_state(x0_ned, self.motor_state)  # with the motor estimate (motor model)
-        p = ocp.parameters(x0, reference_ned, self.disturbance)
+        p = ocp.parameters(x0, reference_ned, self.disturbance, self.command_flown)
         lbw, ubw = ocp.bounds(x0)
         if self._w is None or self._warm is None:
             solver, w0 = self._cold, ocp.cold_guess(x0, self.disturbance)

@@ -91,8 +91,10 @@ class Ocp:
         nx, nu, N = self.nx, self.nu, self.N
         nr = self.nx_ref
         stride = nx + nu
+        # The command flown now, when its change is weighed (config.command_change_weight).
+        self.nc = nu if config.command_change_weight > 0.0 else 0
         self.nw = (N + 1) * nx + N * nu
-        self.np = nx + (N + 1) * nr + self.nd
+        self.np = nx + (N + 1) * nr + self.nc + self.nd
         self.ng = N * nx
         self.x_index = np.array([[k * stride + i for i in range(nx)] for k in range(N + 1)])
         self.u_index = np.array([[k * stride + nx + i for i in range(nu)] for k in range(N)])
@@ -112,19 +114,21 @@ class Ocp:
         us = [w[self.u_index[k]] for k in range(N)]
         x0 = p[:nx]
         refs = [p[nx + k * nr : nx + (k + 1) * nr] for k in range(N + 1)]
+        u_now = p[nx + (N + 1) * nr : nx + (N + 1) * nr + self.nc]
         # The disturbance block, the last of p (an SX slice of p is itself a valid function input).
         self.d_sym = p[self.np - self.nd :]
-        residual = self._residual(xs, us, refs)
+        residual = self._residual(xs, us, refs, u_now)
         gaps = ca.vertcat(*[self.interval(xs[k], us[k], self.d_sym) - xs[k + 1] for k in range(N)])
         self.w_sym, self.p_sym = w, p
         self.residual_sym, self.gaps_sym = residual, gaps
         # The residual in two parts, for a real-time iteration split into preparation and feedback:
-        # the tracking part (the only one that sees the reference) and the rest (of w alone).
-        # tracking_sym = sqrt(w_x) (x_k - x_ref_k), angles wrapped; its Jacobian in w is the
-        # constant selection tracking_jacobian (d wrap(e) / de = 1).
-        self.tracking_sym = self._tracking_residual(xs, refs)
+        # the tracking part (the only one that sees the reference and the command flown now) and
+        # the rest (of w alone). tracking_sym = sqrt(w_x) (x_k - x_ref_k), angles wrapped, and
+        # sqrt(w_c) (u_0 - u_now); its Jacobian in w is the constant selection tracking_jacobian
+        # (d wrap(e) / de = 1).
+        self.tracking_sym = self._tracking_residual(xs, us, refs, u_now)
         self.own_residual_sym = self._own_residual(xs, us)
-        self.tracking_jacobian = ca.jacobian(self._tracking_residual(xs, None), w)
+        self.tracking_jacobian = ca.jacobian(self._tracking_residual(xs, us, None, None), w)
         self.cost_sym = ca.sumsqr(residual)
         self.x0_sym = x0
 
@@ -134,7 +138,7 @@ class Ocp:
         xs_ss = [x0]
         for k in range(N):
             xs_ss.append(self.interval(xs_ss[-1], us_ss[k], self.d_sym))
-        cost_ss = ca.sumsqr(self._residual(xs_ss, us_ss, refs))
+        cost_ss = ca.sumsqr(self._residual(xs_ss, us_ss, refs, u_now))
         self.rollout = ca.Function(
             "rollout", [x0, u_flat, self.d_sym], [ca.horzcat(*xs_ss).T], ["x0", "u", "d"], ["x"]
         )
@@ -152,12 +156,13 @@ class Ocp:
         if key not in self._memo:
             self._memo[key] = build()
         return self._memo[key]
-    def _residual(self, xs, us, refs):
-        return ca.vertcat(self._tracking_residual(xs, refs), self._own_residual(xs, us))
+    def _residual(self, xs, us, refs, u_now):
+        return ca.vertcat(self._tracking_residual(xs, us, refs, u_now), self._own_residual(xs, us))
 
-    def _tracking_residual(self, xs, refs):
-        """sqrt(w_x) (x_k - x_ref_k), k = 1..N, angle errors wrapped; refs None: sqrt(w_x) x_k
-        (the same Jacobian in the states: wrap(e) has slope 1)."""
+    def _tracking_residual(self, xs, us, refs, u_now):
+        """sqrt(w_x) (x_k - x_ref_k), k = 1..N, angle errors wrapped, then sqrt(w_c) (u_0 - u_now)
+        with the command change weighed; refs None: sqrt(w_x) x_k and sqrt(w_c) u_0 (the same
+        Jacobian in w: wrap(e) has slope 1)."""
         parts = []
         weights = np.asarray(self.config.state_weights)
         active = [i for i in range(self.nx_ref) if weights[i] > 0.0]
@@ -170,6 +175,9 @@ class Ocp:
             for i in active:
                 e = _wrap(err[i]) if i in ANGLE_INDICES else err[i]
                 parts.append(sqrt_w[i] * e)
+        if self.nc:
+            change = us[0] if refs is None else us[0] - u_now
+            parts.append(np.sqrt(self.config.command_change_weight) * change)
         return ca.vertcat(*parts)
 
     def _own_residual(self, xs, us):
@@ -198,13 +206,24 @@ class Ocp:
             raise ValueError("the disturbance estimate is not finite")
         return d
 
-    def parameters(self, x0_ned: np.ndarray, reference_ned: np.ndarray, disturbance=None) -> np.ndarray:
-        """p (the one place it is laid out): [x0 (model state, nx), reference rows, disturbance]."""
+    def parameters(self, x0_ned: np.ndarray, reference_ned: np.ndarray, disturbance=None,
+                   command_now=None) -> np.ndarray:
+        """p (the one place it is laid out): [x0 (model state, nx), reference rows, the command
+        flown now (nc: with the command change weighed; None: hover), disturbance]."""
         x0 = np.asarray(x0_ned, dtype=float).reshape(self.nx)
         ref = np.asarray(reference_ned, dtype=float)
         if ref.shape != (self.N + 1, self.nx_ref):
             raise ValueError(f"reference must be ({self.N + 1}, {self.nx_ref}), got {ref.shape}")
-        return np.concatenate([x0, ref.ravel(), self.disturbance(disturbance)])
+        return np.concatenate([x0, ref.ravel(), self.command_now(command_now), self.disturbance(disturbance)])
+
+    def command_now(self, command=None) -> np.ndarray:
+        """The (nc,) command block of p: the command flown now, hover when there is none."""
+        if self.nc == 0:
+            return np.zeros(0)
+        u = np.full(self.nc, self.u_hover) if command is None else np.asarray(command, dtype=float).reshape(self.nc)
+        if not np.all(np.isfinite(u)):
+            raise ValueError("the command flown now is not finite")
+        return u
 
     def hover_motors(self) -> np.ndarray:
         """(nm,) motor states at hover thrust (the seed of the motor estimate)."""

@@ -285,6 +285,7 @@ class RtiSolver(Solver):
         self._stalled_steps = 0
         self._rescuer.reset()
         self._rescuer.set_disturbance(self.disturbance if disturbance is None else disturbance)
+        self._rescuer.set_command_flown(self.command_flown)
         solution = self._rescuer.solve(x0, reference_ned)
         if solution.success:
             self._w = self.ocp.pack(self.ocp.join(solution.x_plan, solution.motor_plan), solution.u_plan)
@@ -345,7 +346,7 @@ class RtiSolver(Solver):
             guess_yaw = float(w[YAW])  # the guess's x_0 (x_0 leads w)
             x0[YAW] = guess_yaw + np.arctan2(np.sin(x0[YAW] - guess_yaw), np.cos(x0[YAW] - guess_yaw))
         self._prepared = None  # used now: the next step needs a preparation of its own
-        p = ocp.parameters(x0, reference_ned, self.disturbance)
+        p = ocp.parameters(x0, reference_ned, self.disturbance, self.command_flown)
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for i in range(iterations):

@@ -79,6 +79,10 @@ class SlsqpSolver(Solver):
         if ocp.nm:
             # The paper's method on its own (12-state, NumPy) model: no motor states in it.
             raise ValueError("solver slsqp has no motor model: set motor_time_constant_s to 0 or use rti/ipopt")
+        if ocp.nc and ocp.config.slsqp_backend == "numpy_fd":
+            # The paper's NumPy cost is the paper's: it has no command change term.
+            raise ValueError("slsqp_backend numpy_fd has no command change cost: set command_change_weight "
+                             "to 0 or use slsqp_backend casadi_exact")
         super().__init__(ocp)
         self._numpy_cost = NumpyCost(ocp) if ocp.config.slsqp_backend == "numpy_fd" else None
         self._bounds = [(U_MIN, U_MAX)] * (ocp.N * ocp.nu)
@@ -92,7 +96,7 @@ class SlsqpSolver(Solver):
         start = time.perf_counter()
         x0 = np.asarray(x0_ned, dtype=float).ravel()
         reference = np.asarray(reference_ned, dtype=float)
-        p = ocp.parameters(x0, reference, self.disturbance)
+        p = ocp.parameters(x0, reference, self.disturbance, self.command_flown)
         if self._numpy_cost is not None:
             self._numpy_cost.disturbance = self.disturbance if ocp.nd else None
         if self._u is None:

@@ -45,6 +45,13 @@ class Solver(abc.ABC):
         # The motor states of x0 (ocp.nm values: not measured, the controller's estimate of what
         # the motors produce, set before each solve by set_motor_state); hover without one.
         self.motor_state = ocp.hover_motors()
+        # The command the platform flies now (ocp.nc values: only with the command change weighed),
+        # set by the controller after each step (set_command_flown); hover without one.
+        self.command_flown = ocp.command_now(None)
+
+    def set_command_flown(self, command) -> None:
+        """The command flown until the next solve's control starts (None: hover)."""
+        self.command_flown = self.ocp.command_now(command)
 
     def set_disturbance(self, disturbance) -> None:
         """The estimate the next solves (and preparations) predict with (ocp.nd values)."""
