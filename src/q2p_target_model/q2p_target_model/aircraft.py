@@ -167,7 +167,9 @@ class Aircraft(X8):
         self.origin = origin or GeodeticOrigin()
         self._live = AircraftFdm(spec, dt_s, self.origin)
         self._scratch = AircraftFdm(spec, dt_s, self.origin)
+        self._new_fdm = lambda: AircraftFdm(spec, dt_s, self.origin)
         self.steps = 0
+        self.epoch = 0
 
     def set_state_ned(self, x_ned, controls=None, actuators=None) -> None:
         controls = self._live.controls() if controls is None else np.asarray(controls, dtype=float)

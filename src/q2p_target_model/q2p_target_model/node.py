@@ -64,6 +64,8 @@ PARAMS = [
     Param("initial_position_enu_m", [0.0, 0.0, 200.0], "spawn position in map ENU [m] (flight log: where its start goes)"),
     Param("flight_log_keep_position", False, "flight log only: replay at the logged positions, ignore initial_position_enu_m"),
     Param("engage_from_platform", False, "spawn at the first /q2p/platform/odom: position, heading, velocity"),
+    Param("predictor_reuse", True, "carry the reference's prediction on between ticks while the commands agree "
+          "(false: a fresh JSBSim prediction per reference)"),
     Param("command_timeout_s", 0.5, "a policy command older than this: fly the trim controls [s]", 0.0, 3600.0),
     Param("lockstep_wait_for_policy", True, "lock-step: wait for the tick's policy command before the reference"),
     Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the policy command (wall) [s]", 0.0, 600.0),
@@ -319,6 +321,9 @@ class TargetModelNode(Q2pNode):
             values.update(
                 trim_elevator=float(trim.controls[1]), trim_throttle=float(trim.controls[2]), trim_pitch_rad=trim.pitch_rad
             )
+        lookahead = getattr(self.source, "lookahead", None)
+        if lookahead is not None:  # how often the reference's prediction was carried on (lookahead.py)
+            values.update(predictor_restarts=lookahead.restarts, predictor_carried=lookahead.carried)
         if self.source.name == "flight_log":
             values["log_ended"] = self.source.ended if self.source.engaged else False
         level = convert.LEVEL_OK

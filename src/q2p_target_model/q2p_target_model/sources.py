@@ -28,6 +28,7 @@ from .aircraft import load_aircraft
 from .flight_log import FlightLogTrajectory, Placement
 from .geodesy import GeodeticOrigin
 from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER
+from .lookahead import Lookahead
 from .x8 import X8, X8Trim
 from .zoh import TIME_EPS_S, zoh_values
 
@@ -81,8 +82,10 @@ class JsbsimTarget:
 
     def __init__(self, dt_s: float, airspeed_mps: float, altitude_asl_m: float,
                  command_timeout_s: float = 0.5, origin_lat_deg: float = 0.0, origin_lon_deg: float = 0.0,
-                 actuator: dict | None = None, aircraft: str = "x8"):
+                 actuator: dict | None = None, aircraft: str = "x8", predictor_reuse: bool = True):
         self.dt_s = float(dt_s)
+        self.predictor_reuse = bool(predictor_reuse)  # carry the prediction on between ticks (lookahead.py)
+        self.lookahead: Lookahead | None = None
         self.aircraft = str(aircraft)
         self.airspeed_mps = float(airspeed_mps)
         self.altitude_asl_m = float(altitude_asl_m)
@@ -108,6 +111,7 @@ class JsbsimTarget:
         self.x8 = load_aircraft(self.aircraft, self.dt_s, origin, self._actuator)
         self.trim = self.x8.trim(self.airspeed_mps if speed_mps is None else speed_mps, self.altitude_asl_m)
         self.x8.set_state_ned(self.trim.state_ned(position, yaw_rad), self.trim.controls)
+        self.lookahead = Lookahead(self.x8) if self.predictor_reuse else None
         self.command = self.previous = None
         return self.x8.state_ned()
 
@@ -178,7 +182,8 @@ class JsbsimTarget:
         already stale at t_s."""
         lead_s = t_s - self.x8.time_s
         schedule = _FlownSchedule(self, t_s)
-        return self.x8.predict_at(schedule, lead_s + np.asarray(offsets_s, dtype=float))
+        predictor = self.lookahead if self.lookahead is not None else self.x8
+        return predictor.predict_at(schedule, lead_s + np.asarray(offsets_s, dtype=float))
 
 
 class FlightLogTarget:

@@ -38,6 +38,7 @@ def make_source(p: Mapping) -> JsbsimTarget | FlightLogTarget:
         return JsbsimTarget(
             dt_s, p["initial_airspeed_mps"], p["initial_altitude_m"], p["command_timeout_s"],
             p["map_origin_lat_deg"], p["map_origin_lon_deg"], aircraft=p.get("aircraft", "x8"),
+            predictor_reuse=p.get("predictor_reuse", True),
         )
     if not p["flight_log_path"]:
         raise ValueError("parameter 'flight_log_path' is required with source 'flight_log'")

@@ -81,6 +81,54 @@ class X8Trim:
         )
 
 
+@dataclass(frozen=True)
+class StepGrid:
+    """Where offsets times_s from now fall on the integration steps of dt_s: the step below and
+    above each, its fractional step, and the steps a prediction must record."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    steps_f: np.ndarray
+    needed: tuple[int, ...]
+
+    @classmethod
+    def of(cls, times_s, dt_s: float) -> StepGrid:
+        steps_f = np.asarray(times_s, dtype=float) / dt_s
+        lower = np.floor(steps_f + 1e-9).astype(int)
+        upper = np.maximum(np.ceil(steps_f - 1e-9).astype(int), lower)
+        return cls(lower, upper, steps_f, tuple(sorted(set(lower.tolist()) | set(upper.tolist()))))
+
+    @property
+    def n_steps(self) -> int:
+        return self.needed[-1]
+
+    def interpolate(self, recorded: dict) -> np.ndarray:
+        """States (m, 12) at the offsets from the states recorded at the needed steps (step -> x)."""
+        states = np.empty((len(self.steps_f), frames.STATE_SIZE))
+        for i, (lo, hi, sf) in enumerate(zip(self.lower, self.upper, self.steps_f, strict=True)):
+            if lo == hi:
+                states[i] = recorded[lo]
+            else:
+                a, b = recorded[lo], recorded[hi].copy()
+                b[frames.EULER] = a[frames.EULER] + frames.wrap_angle_rad(b[frames.EULER] - a[frames.EULER])
+                states[i] = a + (sf - lo) * (b - a)
+                states[i, frames.EULER] = frames.wrap_angle_rad(states[i, frames.EULER])
+        return states
+
+
+def schedule_controls(schedule, t0_s: float, n_steps: int, dt_s: float) -> np.ndarray:
+    """The controls (n_steps, 4) a schedule gives the steps from t0_s on: an object with
+    `value_at(t_abs_s)` (optionally `values_at(times_abs_s)`, the same over an array), or a tuple
+    (times_s, values (n, 4)) of offsets from t0_s (zero-order hold)."""
+    step_starts = np.arange(n_steps) * dt_s
+    if isinstance(schedule, tuple):
+        offsets, values = schedule
+        return zoh_values(np.asarray(offsets, float), np.asarray(values, float), step_starts)
+    if hasattr(schedule, "values_at"):  # vectorised over the steps: the same values
+        return np.asarray(schedule.values_at(t0_s + step_starts), float).reshape(n_steps, N_CONTROLS)
+    return np.array([schedule.value_at(t0_s + t) for t in step_starts]).reshape(n_steps, N_CONTROLS)
+
+
 class X8:
     """The live X8 plus a private second instance for trim and prediction."""
 
@@ -89,7 +137,9 @@ class X8:
         self.origin = origin or GeodeticOrigin()
         self._live = X8Fdm(dt_s, self.origin, actuator)
         self._scratch = X8Fdm(dt_s, self.origin, actuator)
+        self._new_fdm = lambda: X8Fdm(dt_s, self.origin, actuator)
         self.steps = 0  # live steps taken since the last set_state
+        self.epoch = 0  # set_state calls: a step count is of one epoch
 
     @classmethod
     def load(cls, dt_s: float = DEFAULT_DT_S, origin: GeodeticOrigin | None = None, actuator=None) -> X8:
@@ -116,6 +166,11 @@ class X8:
     def set_full_state(self, state: FullState) -> None:
         self._live.set_full_state(state)
         self.steps = 0
+        self.epoch += 1
+
+    def new_instance(self):
+        """Another JSBSim instance of this aircraft (the same model, step and map origin)."""
+        return self._new_fdm()
 
     def state_ned(self) -> np.ndarray:
         return self._live.x_ned()
@@ -146,47 +201,23 @@ class X8:
     def predict_at(self, schedule, times_s, start: FullState | None = None) -> np.ndarray:
         """States (m, 12) at the offsets times_s (m,) >= 0 from now (see `predict`). Offsets that fall
         between integration steps are interpolated linearly (Euler angles along the short way)."""
-        times_out = np.asarray(times_s, dtype=float)
-        n_out = len(times_out)
-        steps_f = times_out / self.dt_s
-        lower = np.floor(steps_f + 1e-9).astype(int)
-        upper = np.maximum(np.ceil(steps_f - 1e-9).astype(int), lower)
-        needed = sorted(set(lower.tolist()) | set(upper.tolist()))
-        n_steps = needed[-1]
-        step_starts = np.arange(n_steps) * self.dt_s
-        if isinstance(schedule, tuple):
-            offsets, values = schedule
-            u_steps = zoh_values(np.asarray(offsets, float), np.asarray(values, float), step_starts)
-        elif hasattr(schedule, "values_at"):  # vectorised over the steps: the same values
-            u_steps = np.asarray(schedule.values_at(self.time_s + step_starts), float).reshape(n_steps, N_CONTROLS)
-        else:
-            t0 = self.time_s
-            u_steps = np.array([schedule.value_at(t0 + t) for t in step_starts]).reshape(n_steps, N_CONTROLS)
-
+        grid = StepGrid.of(times_s, self.dt_s)
+        u_steps = schedule_controls(schedule, self.time_s, grid.n_steps, self.dt_s)
         fdm = self._scratch
         fdm.set_full_state(self._live.full_state() if start is None else start)
         recorded = {0: fdm.x_ned()}
-        wanted = set(needed)
+        wanted = set(grid.needed)
         # The commands change every few steps (zero-order hold): setting JSBSim's four command
         # properties again with the same values does nothing, so only changes are set.
-        changed = np.ones(n_steps, dtype=bool)
+        changed = np.ones(grid.n_steps, dtype=bool)
         changed[1:] = np.any(u_steps[1:] != u_steps[:-1], axis=1)
-        for k in range(n_steps):
+        for k in range(grid.n_steps):
             if changed[k]:
                 fdm.set_controls(u_steps[k])
             fdm.run(1)
             if k + 1 in wanted:
                 recorded[k + 1] = fdm.x_ned()
-        states = np.empty((n_out, frames.STATE_SIZE))
-        for i, (lo, hi, sf) in enumerate(zip(lower, upper, steps_f, strict=True)):
-            if lo == hi:
-                states[i] = recorded[lo]
-            else:
-                a, b = recorded[lo], recorded[hi].copy()
-                b[frames.EULER] = a[frames.EULER] + frames.wrap_angle_rad(b[frames.EULER] - a[frames.EULER])
-                states[i] = a + (sf - lo) * (b - a)
-                states[i, frames.EULER] = frames.wrap_angle_rad(states[i, frames.EULER])
-        return states
+        return grid.interpolate(recorded)
 
     # --- trim --------------------------------------------------------------------------------
     def trim(

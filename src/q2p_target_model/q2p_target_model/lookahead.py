@@ -1,0 +1,104 @@
+"""The reference predictor carried on from one tick to the next (issue 15), no ROS.
+
+X8.predict_at restarts a second JSBSim instance from the live aircraft at every reference and flies
+it the whole horizon: 120 steps per reference at 120 Hz and T = 1 s, the largest share of a lock-step
+tick's CPU. Between two policy commands that agree, the next reference is the last one a control
+period on: the same aircraft, flown the same controls. Lookahead keeps its instance where the last
+prediction ended and flies it only the steps the new horizon adds (2-3 per 20 ms tick).
+
+It starts again from the live aircraft as X8.predict_at does (and then gives its answer to 1e-6 m:
+its JSBSim instance is another one, X8.predict_at's also serves the trim), when
+- the controls the new schedule gives a step it already flew differ from those it flew (a new
+  command, or one gone stale: any difference, compared exactly),
+- its state at the live aircraft's step has drifted from the live state by more than DRIFT_TOLERANCE
+  (an instance started mid-flight integrates with a fresh derivative history, and differs from the
+  live one by ~1e-3 m/s after one step; carried on for 20 s, by 6 mm),
+- the live aircraft was set to another state (X8.epoch), or moved back.
+So a reference differs from X8.predict_at's by at most DRIFT_TOLERANCE at its first point plus what
+the two instances' integration histories make of it over the horizon (measured: tests/test_lookahead.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from q2p_msgs_py import frames
+
+from .x8 import X8, StepGrid, schedule_controls
+
+# Per state component [n e d (m), u v w (m/s), roll pitch yaw (rad), p q r (rad/s)]: how far the
+# carried instance may be from the live aircraft at the live step. Well under the MPC's tracking
+# error (cm) and of the order of a fresh prediction's own first-step difference (~1e-3).
+DRIFT_TOLERANCE = np.array([2e-3] * 3 + [5e-3] * 3 + [1e-3] * 3 + [5e-3] * 3)
+
+
+class Lookahead:
+    def __init__(self, aircraft: X8):
+        self.aircraft = aircraft
+        self._fdm = None  # its own JSBSim instance, made at the first prediction
+        self._epoch: int | None = None
+        self._states: dict[int, np.ndarray] = {}  # live step index -> the instance's state there
+        self._controls = np.zeros((0, 4))  # the controls flown from steps _first.._end - 1
+        self._first = 0
+        self._end: int | None = None  # the step the instance is at
+        self._last_u: np.ndarray | None = None
+        self.restarts = 0
+        self.carried = 0  # predictions that carried the last one on
+        self.last_restart_reason = ""
+
+    def predict_at(self, schedule, times_s) -> np.ndarray:
+        """X8.predict_at(schedule, times_s) of the live aircraft, carried on where it can be."""
+        x8 = self.aircraft
+        grid = StepGrid.of(times_s, x8.dt_s)
+        now = x8.steps
+        u_steps = schedule_controls(schedule, x8.time_s, grid.n_steps, x8.dt_s)
+        why = self._why_restart(now, u_steps)
+        if why:
+            self._restart(now)
+            self.restarts += 1
+            self.last_restart_reason = why
+        else:
+            self.carried += 1
+        fdm = self._fdm
+        new_steps = range(self._end, now + grid.n_steps)
+        for step in new_steps:
+            u = u_steps[step - now]
+            # Only changes are set (as X8.predict_at: the first step's always).
+            if self._last_u is None or np.any(u != self._last_u):
+                fdm.set_controls(u)
+                self._last_u = u
+            fdm.run(1)
+            self._states[step + 1] = fdm.x_ned()
+        if len(new_steps):
+            self._controls = np.concatenate([self._controls[now - self._first:], u_steps[self._end - now:]])
+            self._first, self._end = now, now + grid.n_steps
+        for step in [s for s in self._states if s < now]:
+            del self._states[step]
+        return grid.interpolate({k: self._states[now + k] for k in grid.needed})
+
+    def _why_restart(self, now: int, u_steps: np.ndarray) -> str:
+        x8 = self.aircraft
+        if self._fdm is None or self._epoch != x8.epoch:
+            return "the live aircraft was set"
+        if now not in self._states:
+            return "the live aircraft is not on the carried steps"
+        n_flown = min(self._end, now + len(u_steps)) - now
+        flown = self._controls[now - self._first: now - self._first + n_flown]
+        if np.any(flown != u_steps[:n_flown]):
+            return "the controls changed"
+        error = self._states[now] - x8.state_ned()
+        error[frames.EULER] = frames.wrap_angle_rad(error[frames.EULER])
+        if np.any(np.abs(error) > DRIFT_TOLERANCE):
+            return "drifted from the live aircraft"
+        return ""
+
+    def _restart(self, now: int) -> None:
+        x8 = self.aircraft
+        if self._fdm is None:
+            self._fdm = x8.new_instance()
+        self._fdm.set_full_state(x8.full_state())
+        self._epoch = x8.epoch
+        self._states = {now: self._fdm.x_ned()}
+        self._controls = np.zeros((0, 4))
+        self._first = self._end = now
+        self._last_u = None

@@ -1,0 +1,123 @@
+"""The reference predictor carried on between ticks (q2p_target_model.lookahead, issue 15): X8.predict_at
+whenever it starts again (to 1e-6: its own JSBSim instance, where X8.predict_at's also served the
+trim), within its drift tolerance of it while carried on, and it starts again whenever the controls,
+the live aircraft or the drift say so."""
+
+import numpy as np
+import pytest
+from q2p_target_model.sources import JsbsimTarget
+from q2p_target_model.target import reference_offsets_s
+
+from q2p_target_model import lookahead
+
+OFFSETS_S = reference_offsets_s(1.0, 20)
+TICK_S = 0.02
+RESTART_ATOL = 1e-5  # measured 9.4e-7 m (down), the other components below 1e-9
+
+
+def _same(a, b):
+    np.testing.assert_allclose(a, b, rtol=0.0, atol=RESTART_ATOL)
+
+
+def _target(reuse=True):
+    target = JsbsimTarget(1.0 / 120.0, 18.0, 200.0, predictor_reuse=reuse)
+    target.engage(np.zeros(3), 0.0)
+    return target
+
+
+def _window(t_s, trim, pulse=(2.0, 2.5), elevator=-0.3):
+    """The scenario player's command at t_s: one schedule (a 0.5 s elevator pulse), seen over 1 s."""
+    offsets = np.arange(51) * TICK_S
+    values = np.tile(trim, (offsets.size, 1))
+    values[(t_s + offsets >= pulse[0]) & (t_s + offsets < pulse[1]), 1] += elevator
+    return offsets, values
+
+
+def _fly(target, ticks, command=_window):
+    """References of `ticks` lock-step ticks, each beside X8.predict_at's fresh one."""
+    carried, fresh = [], []
+    for k in range(ticks):
+        t_s = k * TICK_S
+        target.advance_to(t_s)
+        target.set_command(t_s, *command(t_s, target.trim.controls))
+        carried.append(target.reference(t_s, OFFSETS_S))
+        lookahead_of = target.lookahead
+        target.lookahead = None  # the same reference from a fresh prediction
+        fresh.append(target.reference(t_s, OFFSETS_S))
+        target.lookahead = lookahead_of
+    return np.array(carried), np.array(fresh)
+
+
+def test_one_schedule_is_carried_on_within_the_tolerance_of_fresh_predictions():
+    target = _target()
+    carried, fresh = _fly(target, 400)
+    la = target.lookahead
+    assert (la.restarts, la.carried) == (1, 399)  # started once, at the first reference
+    _same(carried[0], fresh[0])
+    error = np.abs(carried - fresh).max(axis=(0, 1))
+    # Measured 2e-3 m/s at most over 8 s (the pulse included): the fresh instance's derivative
+    # history against the carried one's.
+    assert np.all(error <= lookahead.DRIFT_TOLERANCE), error
+    assert 0.0 < error.max()  # carried on indeed, not restarted
+
+
+def test_a_restart_is_x8_predict_at():
+    """A command that changes at every tick (a policy exploring) restarts every reference: each
+    equals the fresh prediction exactly."""
+    target = _target()
+    rng = np.random.default_rng(3)
+
+    def exploring(t_s, trim):
+        offsets = np.array([0.0])
+        return offsets, (trim + rng.uniform(-0.05, 0.05, 4))[None, :]
+
+    carried, fresh = _fly(target, 30, exploring)
+    assert target.lookahead.restarts == 30 and target.lookahead.carried == 0
+    assert target.lookahead.last_restart_reason == "the controls changed"
+    _same(carried, fresh)
+
+
+def test_drift_beyond_the_tolerance_restarts(monkeypatch):
+    monkeypatch.setattr(lookahead, "DRIFT_TOLERANCE", np.full(12, 1e-15))
+    target = _target()
+    carried, fresh = _fly(target, 60)
+    la = target.lookahead
+    assert la.restarts > 30 and la.last_restart_reason == "drifted from the live aircraft"
+    _same(carried, fresh)
+
+
+def test_the_live_aircraft_set_elsewhere_restarts():
+    target = _target()
+    _fly(target, 5)
+    target.engage(np.array([100.0, 0.0, -200.0]), 1.0)  # a new episode: the same X8, set again
+    target.lookahead = lookahead.Lookahead(target.x8) if target.lookahead is None else target.lookahead
+    assert target.lookahead.restarts == 0  # a new engagement brings a new lookahead
+    carried, fresh = _fly(target, 3)
+    _same(carried[0], fresh[0])
+
+    la = lookahead.Lookahead(target.x8)
+    schedule = _window(0.0, target.trim.controls)
+    la.predict_at(schedule, OFFSETS_S)
+    target.x8.set_state_ned(target.x8.state_ned())  # the same aircraft put back: another epoch
+    la.predict_at(schedule, OFFSETS_S)
+    assert la.restarts == 2 and la.last_restart_reason == "the live aircraft was set"
+
+
+def test_off_no_lookahead():
+    target = _target(reuse=False)
+    assert target.lookahead is None
+    carried, fresh = _fly(target, 3)
+    _same(carried, fresh)  # both fresh (a reused JSBSim instance repeats itself to ~1e-16)
+
+
+@pytest.mark.parametrize("reuse", [True, False])
+def test_the_node_parameter_reaches_the_source(reuse):
+    from q2p_target_model.node import PARAMS
+    from q2p_target_model.target import Target
+
+    p = {param.name: param.default for param in PARAMS}
+    assert p["predictor_reuse"] is True
+    p["predictor_reuse"] = reuse
+    target = Target.from_params(p)
+    target.engage_from_params(p)
+    assert (target.source.lookahead is not None) == reuse
