@@ -120,9 +120,11 @@ class MpcNode(Q2pNode):
         self.command_pub = pub(contract.MOTOR_COMMAND)
         self.plan_pub = pub(contract.MPC_PLAN)
         self.status_pub = pub(contract.MPC_STATUS)
+        # The reference and the command travel as bytes (convert.*_bytes): no Python message objects
+        # on the loop's critical path.
         self.create_subscription(
             contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, self._on_reference,
-            contract.TARGET_REFERENCE.qos.to_ros(),
+            contract.TARGET_REFERENCE.qos.to_ros(), raw=True,
         )
         odom_qos = contract.PLATFORM_ODOM.qos.to_ros()
         on_odometry = self._on_odometry
@@ -149,9 +151,9 @@ class MpcNode(Q2pNode):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_reference(self, msg) -> None:
+    def _on_reference(self, data: bytes) -> None:
         try:
-            stamp_ns, times_s, states = convert.multidof_trajectory_to_states(msg, contract.TARGET_STATE_JOINT)
+            stamp_ns, times_s, states = convert.state_trajectory_from_bytes(data, contract.TARGET_STATE_JOINT)
             self.inputs.set_reference(stamp_ns, times_s, states, self._now_ns())
         except MessageRejected as exc:
             self.rejections.reject("reference", exc)
@@ -245,9 +247,7 @@ class MpcNode(Q2pNode):
             self.controller.not_flown()  # what it did since the last command is not the plan's
         solution = solve_at(self.controller, self.inputs, t_ns)
         times_s = plan_times_s(self.config)
-        command = convert.controls_to_joint_trajectory(
-            times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns
-        )
+        command = convert.control_trajectory_bytes(times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns)
         self.command_pub.publish(command)
         # Input handled -> command published: the latency the platform sees (plus transport).
         self.feedback_ms = 1e3 * (time.perf_counter() - started)
@@ -260,9 +260,7 @@ class MpcNode(Q2pNode):
             self.controller.sent_at(sent_ns * 1e-9)
         # The plan is built after the command is out: the platform's next step waits for the
         # command only (lock-step), not for this ~0.3 ms message build.
-        plan = convert.states_to_multidof_trajectory(
-            times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT
-        )
+        plan = convert.state_trajectory_bytes(times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT)
         self.plan_pub.publish(plan)
         # After the command is out (no latency for the platform): the margin of this solve.
         self.last_solve_status = solve_status(self.margin, self.controller, self.inputs, t_ns, solution)

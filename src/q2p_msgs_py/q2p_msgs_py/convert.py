@@ -27,7 +27,7 @@ from trajectory_msgs.msg import (
     MultiDOFJointTrajectoryPoint,
 )
 
-from . import contract, wire
+from . import cdr, contract, wire
 from .validation import (
     EMPTY,
     FRAME_ID,
@@ -153,6 +153,13 @@ def controls_to_joint_trajectory(
     return msg
 
 
+def _joint_order(names: list[str], joint_names: Sequence[str]) -> list[int]:
+    """Where each expected joint is in names; MessageRejected unless they are exactly that set."""
+    if sorted(names) != sorted(joint_names) or len(set(names)) != len(names):
+        raise MessageRejected(JOINT_NAMES, "joint_names", f"{names}, expected {list(joint_names)}")
+    return [names.index(n) for n in joint_names]
+
+
 def joint_trajectory_to_controls(
     msg: JointTrajectory, joint_names: Sequence[str]
 ) -> tuple[int, np.ndarray, np.ndarray]:
@@ -160,11 +167,9 @@ def joint_trajectory_to_controls(
 
     Joints may arrive in any order but must be exactly the expected set."""
     names = list(msg.joint_names)
-    if sorted(names) != sorted(joint_names) or len(set(names)) != len(names):
-        raise MessageRejected(JOINT_NAMES, "joint_names", f"{names}, expected {list(joint_names)}")
+    order = _joint_order(names, joint_names)
     if not msg.points:
         raise MessageRejected(EMPTY, "points", "no points")
-    order = [names.index(n) for n in joint_names]
     values = np.empty((len(msg.points), len(joint_names)))
     times = np.empty(len(msg.points))
     for i, point in enumerate(msg.points):
@@ -180,6 +185,12 @@ def joint_trajectory_to_controls(
 
 
 # --- state trajectories: MultiDOFJointTrajectory --------------------------------------------
+def _multidof_field(i: int, part: str) -> str:
+    """The field of point i that holds a wire part (wire.states_from_wire's errors)."""
+    name = {"position": "translation", "orientation": "rotation"}.get(part)
+    return f"points[{i}].transforms[0].{name}" if name else f"points[{i}].velocities[0].{part}"
+
+
 def states_to_multidof_trajectory(
     times_s: Sequence[float], states_ned: np.ndarray, stamp_ns: int, joint_name: str
 ) -> MultiDOFJointTrajectory:
@@ -228,13 +239,64 @@ def multidof_trajectory_to_states(
         wire[i] = _pose_twist_values(transform.translation, transform.rotation, point.velocities[0])
         times[i] = duration_to_s(point.time_from_start)
 
-    def field_of(i, part):
-        name = {"position": "translation", "orientation": "rotation"}.get(part)
-        return f"points[{i}].transforms[0].{name}" if name else f"points[{i}].velocities[0].{part}"
-
-    states = _states_from_wire(wire, field_of)
+    states = _states_from_wire(wire, _multidof_field)
     _check_times(times)
     return stamp_to_ns(msg.header.stamp), times, states
+
+
+# --- the hot messages as bytes (cdr.py): the same messages, without Python message objects -------
+def _offsets_ns(times_s) -> np.ndarray:
+    """Offsets as s_to_duration sends them: each rounded to integer ns."""
+    return np.array([s_to_ns(t) for t in np.asarray(times_s, dtype=float).ravel()], dtype=np.int64)
+
+
+def state_trajectory_bytes(times_s: Sequence[float], states_ned: np.ndarray, stamp_ns: int, joint_name: str) -> bytes:
+    """The serialized states_to_multidof_trajectory(times_s, states_ned, stamp_ns, joint_name)."""
+    return cdr.encode_state_trajectory(
+        contract.WORLD_FRAME, joint_name, stamp_ns, _offsets_ns(times_s), _wire_from_states(states_ned)
+    )
+
+
+def state_trajectory_from_bytes(data: bytes, joint_name: str | None = None) -> tuple[int, np.ndarray, np.ndarray]:
+    """multidof_trajectory_to_states of a serialized MultiDOFJointTrajectory: the same values and
+    the same MessageRejected (a shape q2p does not send goes through rclpy and that function)."""
+    fast = cdr.decode_state_trajectory(data)
+    if fast is None:
+        from rclpy.serialization import deserialize_message
+
+        return multidof_trajectory_to_states(deserialize_message(data, MultiDOFJointTrajectory), joint_name)
+    frame_id, joint, stamp_ns, times, wire_values = fast
+    if frame_id not in ("", contract.WORLD_FRAME):
+        raise MessageRejected(FRAME_ID, "header.frame_id", f"{frame_id!r}, expected {contract.WORLD_FRAME!r}")
+    if joint_name is not None and joint != joint_name:
+        raise MessageRejected(JOINT_NAMES, "joint_names", f"{[joint]}, expected [{joint_name!r}]")
+    states = _states_from_wire(wire_values, _multidof_field)
+    _check_times(times)
+    return stamp_ns, times, states
+
+
+def control_trajectory_bytes(times_s: Sequence[float], values: np.ndarray, joint_names: Sequence[str],
+                             stamp_ns: int, frame_id: str = "") -> bytes:
+    """The serialized controls_to_joint_trajectory(times_s, values, joint_names, stamp_ns, frame_id)."""
+    return cdr.encode_control_trajectory(frame_id, tuple(joint_names), stamp_ns, _offsets_ns(times_s), values)
+
+
+def control_trajectory_from_bytes(data: bytes, joint_names: Sequence[str]) -> tuple[int, np.ndarray, np.ndarray]:
+    """joint_trajectory_to_controls of a serialized JointTrajectory: the same values and the same
+    MessageRejected (a shape q2p does not send goes through rclpy and that function)."""
+    fast = cdr.decode_control_trajectory(data)
+    if fast is None:
+        from rclpy.serialization import deserialize_message
+
+        return joint_trajectory_to_controls(deserialize_message(data, JointTrajectory), joint_names)
+    _frame_id, names, stamp_ns, times, values = fast
+    order = _joint_order(list(names), joint_names)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argwhere(bad)[0][0])
+        require_finite(values[i], f"points[{i}].positions")  # raises, naming the point
+    _check_times(times)
+    return stamp_ns, times, values[:, order]
 
 
 # --- status ---------------------------------------------------------------------------------

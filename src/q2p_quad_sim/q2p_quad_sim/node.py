@@ -176,6 +176,7 @@ class QuadSimNode(Q2pNode):
             contract.MOTOR_COMMAND.name,
             self._on_motor_command,
             contract.MOTOR_COMMAND.qos.to_ros(),
+            raw=True,  # read as bytes (convert.control_trajectory_from_bytes): the loop's critical path
         )
         self._target_sub = None
         if not self._engaged:
@@ -253,9 +254,9 @@ class QuadSimNode(Q2pNode):
         self.request_exit(EXIT_STARTUP_TIMEOUT, reason)  # the final status says it, at level error
 
     # --- commands ---------------------------------------------------------------------------
-    def _on_motor_command(self, msg) -> None:
+    def _on_motor_command(self, data: bytes) -> None:
         try:
-            stamp_ns, times_s, values = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
+            stamp_ns, times_s, values = convert.control_trajectory_from_bytes(data, contract.MOTOR_JOINTS)
             if not self.lockstep and self.commands_received > 0 and self.sim_time_ns is not None:
                 # A vehicle takes a command when it arrives: what it flew until now was the last
                 # plan. (Integrated on the next timer instead, the new plan also flew the part of

@@ -225,7 +225,8 @@ class TargetModelNode(Q2pNode):
 
     def _publish_reference(self, t_ns: int):
         states = self.target.reference(t_ns)
-        reference = convert.states_to_multidof_trajectory(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
+        # Its serialized bytes (convert.state_trajectory_bytes: the same message, ~6x cheaper).
+        reference = convert.state_trajectory_bytes(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
         self.ref_pub.publish(reference)
         self.references_sent += 1
         return reference
