@@ -5,10 +5,12 @@ every bad input is rejected as convert.py rejects it (the same kind, the same fi
 import numpy as np
 import pytest
 from geometry_msgs.msg import Transform, Twist
-from q2p_msgs_py import cdr, contract, convert
+from nav_msgs.msg import Odometry
 from q2p_msgs_py.validation import MessageRejected
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory, MultiDOFJointTrajectory
+
+from q2p_msgs_py import cdr, contract, convert
 
 RNG = np.random.default_rng(11)
 JOINT = contract.TARGET_STATE_JOINT
@@ -154,3 +156,37 @@ def test_a_bad_control_trajectory_is_rejected_as_convert_rejects_it(corrupt):
 def test_garbage_is_not_taken_for_the_fast_path(data):
     assert cdr.decode_state_trajectory(data) is None
     assert cdr.decode_control_trajectory(data) is None
+
+
+@pytest.mark.parametrize("child", [contract.PLATFORM_BODY_FRAME, contract.PLATFORM_HELD_FRAME, ""])
+def test_odometry_bytes_are_the_message(child):
+    x = _states(1)[0]
+    data = convert.odometry_bytes(x, 5_000_000_123, child)
+    msg = convert.odometry_from_state_ned(x, 5_000_000_123, child)
+    assert deserialize_message(data, Odometry) == msg
+    expected = convert.state_ned_from_odometry(msg)
+    for theirs in (convert.odometry_from_bytes(data), convert.odometry_from_bytes(serialize_message(msg))):
+        np.testing.assert_array_equal(theirs[0], expected[0])
+        assert theirs[1] == expected[1] and theirs[2] == child
+    assert convert.frame_is_held(child) == convert.odometry_is_held(msg)
+
+
+def _odometry_cases():
+    def nan_velocity(m):
+        m.twist.twist.linear.z = float("nan")
+
+    def bad_quaternion(m):
+        m.pose.pose.orientation.w, m.pose.pose.orientation.z = 0.1, 0.0
+
+    def frame(m):
+        m.header.frame_id = "odom"
+
+    return [nan_velocity, bad_quaternion, frame]
+
+
+@pytest.mark.parametrize("corrupt", _odometry_cases(), ids=lambda f: f.__name__)
+def test_a_bad_odometry_is_rejected_as_convert_rejects_it(corrupt):
+    msg = convert.odometry_from_state_ned(_states(1)[0], 1)
+    corrupt(msg)
+    expected = _rejection(lambda: convert.state_ned_from_odometry(msg))
+    assert _rejection(lambda: convert.odometry_from_bytes(serialize_message(msg))) == expected

@@ -134,7 +134,7 @@ class MpcNode(Q2pNode):
             odom_qos.depth = 1
             on_odometry = self._on_realtime_odometry
         self.create_subscription(
-            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, on_odometry, odom_qos
+            contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, on_odometry, odom_qos, raw=True
         )
         self.odometry_skipped = 0  # real time: odometry sent but replaced by a newer one before a solve
         self._odom_sequence: int | None = None  # the publisher's sequence number of the last one
@@ -161,11 +161,11 @@ class MpcNode(Q2pNode):
         if self.lockstep:
             self._lockstep_step()
 
-    def _on_odometry(self, msg) -> None:
-        if self._latch_odometry(msg):
+    def _on_odometry(self, data: bytes) -> None:
+        if self._latch_odometry(data) is not None:
             self._lockstep_step()
 
-    def _on_realtime_odometry(self, msg, info) -> None:
+    def _on_realtime_odometry(self, data: bytes, info) -> None:
         """Real time: solve for this odometry (the newest: the queue is one deep). The publisher's
         sequence numbers count what the queue replaced while a solve ran."""
         sequence = info.get("publication_sequence_number")
@@ -173,9 +173,13 @@ class MpcNode(Q2pNode):
             if self._odom_sequence is not None and sequence > self._odom_sequence + 1:
                 self.odometry_skipped += sequence - self._odom_sequence - 1
             self._odom_sequence = sequence
-        held = convert.odometry_is_held(msg)
+        try:
+            state_ned, stamp_ns, child_frame_id = convert.odometry_from_bytes(data)
+        except MessageRejected as exc:
+            self.rejections.reject("odometry", exc)
+            return
+        held = convert.frame_is_held(child_frame_id)
         if held and self._first_command_ns is not None:
-            stamp_ns = convert.stamp_to_ns(msg.header.stamp)
             if self._first_command_ns < stamp_ns <= self._first_command_ns + self.period_ns:
                 # Sent while the first command was on its way to quad_sim, which then flies from
                 # the state that command answered (docs/lockstep.md, "Real time"): no state of
@@ -183,12 +187,21 @@ class MpcNode(Q2pNode):
                 self.held_odometry_skipped += 1
                 return
         self._odometry_held = held
-        if self._latch_odometry(msg):
+        if self._hold_odometry(stamp_ns, state_ned):
             self._realtime_step()
 
-    def _latch_odometry(self, msg) -> bool:
+    def _latch_odometry(self, data: bytes) -> str | None:
+        """Holds the odometry (bytes, convert.odometry_from_bytes); its child frame, or None when it
+        was rejected."""
         try:
-            state_ned, stamp_ns = convert.state_ned_from_odometry(msg)
+            state_ned, stamp_ns, child_frame_id = convert.odometry_from_bytes(data)
+        except MessageRejected as exc:
+            self.rejections.reject("odometry", exc)
+            return None
+        return child_frame_id if self._hold_odometry(stamp_ns, state_ned) else None
+
+    def _hold_odometry(self, stamp_ns: int, state_ned) -> bool:
+        try:
             self.inputs.set_odometry(stamp_ns, state_ned, self._now_ns())
         except MessageRejected as exc:
             self.rejections.reject("odometry", exc)

@@ -256,3 +256,63 @@ def decode_control_trajectory(data: bytes) -> tuple[str, tuple[str, ...], int, n
         return None
     stamp_ns, offsets_s, values = out
     return frame_id, joints, stamp_ns, offsets_s, values
+
+
+# --- Odometry: pose and twist, their covariances zero --------------------------------------------
+@dataclass(frozen=True)
+class _OdometryLayout:
+    template: bytes
+    stamp: tuple[int, int]
+    values: np.ndarray  # (13,) float64 indices: position, orientation x y z w, linear, angular
+
+    def encode(self, stamp_ns: int, values) -> bytes:
+        buf = bytearray(self.template)
+        n = (len(buf) - _HEADER) // 4
+        np.frombuffer(buf, dtype="<f8", count=(len(buf) - _HEADER) // 8, offset=_HEADER)[self.values] = values
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        np.frombuffer(buf, dtype="<i4", count=n, offset=_HEADER)[self.stamp[0]] = sec
+        np.frombuffer(buf, dtype="<u4", count=n, offset=_HEADER)[self.stamp[1]] = nsec
+        return bytes(buf)
+
+
+@lru_cache(maxsize=16)
+def odometry_layout(frame_id: str, child_frame_id: str) -> _OdometryLayout:
+    w = _Writer()
+    stamp = w.stamp()
+    w.string(frame_id)
+    w.string(child_frame_id)
+    pose = w.f64s(7)
+    w.f64s(36)  # pose covariance
+    twist = w.f64s(6)
+    w.f64s(36)  # twist covariance
+    payload = bytes(w.buf)
+    return _OdometryLayout(
+        ENCAPSULATION_CDR_LE + payload + b"\x00" * ((-len(payload)) % 4),
+        (stamp[0] // 4, stamp[1] // 4),
+        np.array(pose + twist, dtype=np.intp) // 8,
+    )
+
+
+def encode_odometry(frame_id: str, child_frame_id: str, stamp_ns: int, wire_value) -> bytes:
+    """The bytes of convert.odometry_from_state_ned's message: wire_value (13,) in wire.py's order."""
+    return odometry_layout(frame_id, child_frame_id).encode(stamp_ns, np.asarray(wire_value, dtype=float)[_WIRE_TO_MSG])
+
+
+def decode_odometry(data: bytes) -> tuple[str, str, int, np.ndarray] | None:
+    """(frame_id, child_frame_id, stamp_ns, wire value (13,)), or None if the bytes are no Odometry."""
+    try:
+        r = _Reader(data)
+        r.u32(), r.u32()
+        frame_id, child = r.string(), r.string()
+    except (ValueError, struct.error, UnicodeDecodeError):
+        return None
+    layout = odometry_layout(frame_id, child)
+    if len(data) < len(layout.template) or data[:_HEADER] != ENCAPSULATION_CDR_LE:
+        return None
+    data = data[: len(layout.template)]
+    n = (len(data) - _HEADER) // 4
+    i32 = np.frombuffer(data, dtype="<i4", count=n, offset=_HEADER)
+    u32 = np.frombuffer(data, dtype="<u4", count=n, offset=_HEADER)
+    stamp_ns = int(i32[layout.stamp[0]]) * 1_000_000_000 + int(u32[layout.stamp[1]])
+    f64 = np.frombuffer(data, dtype="<f8", count=(len(data) - _HEADER) // 8, offset=_HEADER)
+    return frame_id, child, stamp_ns, f64[layout.values][_MSG_TO_WIRE]

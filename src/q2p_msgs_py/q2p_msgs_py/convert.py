@@ -103,19 +103,49 @@ def odometry_from_state_ned(
 
 def odometry_is_held(msg: Odometry) -> bool:
     """Odometry of a platform that is held, not flying (contract.PLATFORM_HELD_FRAME)."""
-    return msg.child_frame_id == contract.PLATFORM_HELD_FRAME
+    return frame_is_held(msg.child_frame_id)
+
+
+def frame_is_held(child_frame_id: str) -> bool:
+    """An odometry's child frame that says the platform is held, not flying."""
+    return child_frame_id == contract.PLATFORM_HELD_FRAME
 
 
 def state_ned_from_odometry(msg: Odometry) -> tuple[np.ndarray, int]:
     """(12-state NED/FRD, stamp_ns), or MessageRejected naming the field."""
-    if msg.header.frame_id not in ("", contract.WORLD_FRAME):
-        raise MessageRejected(
-            FRAME_ID, "header.frame_id", f"{msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}"
-        )
+    _check_world_frame(msg.header.frame_id)
     pose = msg.pose.pose
     wire = np.array([_pose_twist_values(pose.position, pose.orientation, msg.twist.twist)])
-    x = _states_from_wire(wire, lambda i, part: f"pose.pose.{part}" if part in ("position", "orientation") else f"twist.{part}")
+    x = _states_from_wire(wire, _odometry_field)
     return x[0], stamp_to_ns(msg.header.stamp)
+
+
+def _odometry_field(i: int, part: str) -> str:
+    return f"pose.pose.{part}" if part in ("position", "orientation") else f"twist.{part}"
+
+
+def odometry_bytes(x_ned: Sequence[float], stamp_ns: int, child_frame_id: str = contract.PLATFORM_BODY_FRAME) -> bytes:
+    """The serialized odometry_from_state_ned(x_ned, stamp_ns, child_frame_id) (cdr.py)."""
+    return cdr.encode_odometry(contract.WORLD_FRAME, child_frame_id, stamp_ns, _wire_from_states(x_ned)[0])
+
+
+def odometry_from_bytes(data: bytes) -> tuple[np.ndarray, int, str]:
+    """(state_ned_from_odometry of a serialized Odometry, its child_frame_id): the same values and
+    the same MessageRejected."""
+    fast = cdr.decode_odometry(data)
+    if fast is None:
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, Odometry)
+        return (*state_ned_from_odometry(msg), msg.child_frame_id)
+    frame_id, child, stamp_ns, wire_value = fast
+    _check_world_frame(frame_id)
+    return _states_from_wire(wire_value[None, :], _odometry_field)[0], stamp_ns, child
+
+
+def _check_world_frame(frame_id: str) -> None:
+    if frame_id not in ("", contract.WORLD_FRAME):
+        raise MessageRejected(FRAME_ID, "header.frame_id", f"{frame_id!r}, expected {contract.WORLD_FRAME!r}")
 
 
 # --- sequences: shared checks ----------------------------------------------------------------
@@ -216,10 +246,7 @@ def multidof_trajectory_to_states(
     msg: MultiDOFJointTrajectory, joint_name: str | None = None
 ) -> tuple[int, np.ndarray, np.ndarray]:
     """(stamp_ns, times_s (N,), states_ned (N, 12)), or MessageRejected naming the field."""
-    if msg.header.frame_id not in ("", contract.WORLD_FRAME):
-        raise MessageRejected(
-            FRAME_ID, "header.frame_id", f"{msg.header.frame_id!r}, expected {contract.WORLD_FRAME!r}"
-        )
+    _check_world_frame(msg.header.frame_id)
     if len(msg.joint_names) != 1 or (joint_name is not None and msg.joint_names[0] != joint_name):
         raise MessageRejected(
             JOINT_NAMES, "joint_names", f"{list(msg.joint_names)}, expected [{joint_name!r}]"
@@ -266,8 +293,7 @@ def state_trajectory_from_bytes(data: bytes, joint_name: str | None = None) -> t
 
         return multidof_trajectory_to_states(deserialize_message(data, MultiDOFJointTrajectory), joint_name)
     frame_id, joint, stamp_ns, times, wire_values = fast
-    if frame_id not in ("", contract.WORLD_FRAME):
-        raise MessageRejected(FRAME_ID, "header.frame_id", f"{frame_id!r}, expected {contract.WORLD_FRAME!r}")
+    _check_world_frame(frame_id)
     if joint_name is not None and joint != joint_name:
         raise MessageRejected(JOINT_NAMES, "joint_names", f"{[joint]}, expected [{joint_name!r}]")
     states = _states_from_wire(wire_values, _multidof_field)

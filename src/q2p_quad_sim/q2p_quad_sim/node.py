@@ -404,7 +404,7 @@ class QuadSimNode(Q2pNode):
     # --- outputs -----------------------------------------------------------------------------
     def _publish_odom(self, held: bool = False) -> None:
         frame = contract.PLATFORM_HELD_FRAME if held else contract.PLATFORM_BODY_FRAME
-        self._last_odom = convert.odometry_from_state_ned(self.sim.measured_state(), self.sim_time_ns, frame)
+        self._last_odom = convert.odometry_bytes(self.sim.measured_state(), self.sim_time_ns, frame)
         self.odom_pub.publish(self._last_odom)
 
     def status_values(self) -> dict:

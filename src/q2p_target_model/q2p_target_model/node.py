@@ -104,6 +104,7 @@ class TargetModelNode(Q2pNode):
             resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
         )
         self._last_odom = None
+        self._last_odom_ns: int | None = None  # its stamp
         self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
         # Real time: a replay waits for the controller (sources.py, starts_with_controller).
@@ -198,8 +199,10 @@ class TargetModelNode(Q2pNode):
         self._platform_sub = None
 
     # --- messages -----------------------------------------------------------------------------
-    def _odom(self, x_ned, stamp_ns: int):
-        return convert.odometry_from_state_ned(x_ned, stamp_ns, contract.TARGET_BODY_FRAME)
+    def _odom(self, x_ned, stamp_ns: int) -> bytes:
+        """The odometry's bytes (convert.odometry_bytes: the same message, built with NumPy)."""
+        self._last_odom_ns = stamp_ns
+        return convert.odometry_bytes(x_ned, stamp_ns, contract.TARGET_BODY_FRAME)
 
     def _on_command(self, msg) -> None:
         try:
@@ -264,7 +267,7 @@ class TargetModelNode(Q2pNode):
         except MessageRejected as exc:
             self.rejections.reject("motor command", exc)
             return
-        held_ns = convert.stamp_to_ns(self._last_odom.header.stamp)
+        held_ns = self._last_odom_ns
         self.target.engage_ns = max(stamp_ns, held_ns)  # never before the held odometry already published
         self.destroy_subscription(self._motor_sub)
         self._motor_sub = None
