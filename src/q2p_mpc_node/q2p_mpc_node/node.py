@@ -120,8 +120,8 @@ class MpcNode(Q2pNode):
         self.command_pub = pub(contract.MOTOR_COMMAND)
         self.plan_pub = pub(contract.MPC_PLAN)
         self.status_pub = pub(contract.MPC_STATUS)
-        # The reference and the command travel as bytes (convert.*_bytes): no Python message objects
-        # on the loop's critical path.
+        # The reference, the odometry, the command and the plan travel as bytes (convert.*_bytes):
+        # no Python message objects on the loop's critical path.
         self.create_subscription(
             contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, self._on_reference,
             contract.TARGET_REFERENCE.qos.to_ros(), raw=True,
