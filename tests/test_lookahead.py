@@ -90,7 +90,6 @@ def test_the_live_aircraft_set_elsewhere_restarts():
     target = _target()
     _fly(target, 5)
     target.engage(np.array([100.0, 0.0, -200.0]), 1.0)  # a new episode: the same X8, set again
-    target.lookahead = lookahead.Lookahead(target.x8) if target.lookahead is None else target.lookahead
     assert target.lookahead.restarts == 0  # a new engagement brings a new lookahead
     carried, fresh = _fly(target, 3)
     _same(carried[0], fresh[0])

@@ -162,7 +162,8 @@ class MpcNode(Q2pNode):
             self._lockstep_step()
 
     def _on_odometry(self, data: bytes) -> None:
-        if self._latch_odometry(data) is not None:
+        odometry = self._read_odometry(data)
+        if odometry is not None and self._hold_odometry(*odometry[:2]):
             self._lockstep_step()
 
     def _on_realtime_odometry(self, data: bytes, info) -> None:
@@ -173,11 +174,10 @@ class MpcNode(Q2pNode):
             if self._odom_sequence is not None and sequence > self._odom_sequence + 1:
                 self.odometry_skipped += sequence - self._odom_sequence - 1
             self._odom_sequence = sequence
-        try:
-            state_ned, stamp_ns, child_frame_id = convert.odometry_from_bytes(data)
-        except MessageRejected as exc:
-            self.rejections.reject("odometry", exc)
+        odometry = self._read_odometry(data)
+        if odometry is None:
             return
+        state_ned, stamp_ns, child_frame_id = odometry
         held = convert.frame_is_held(child_frame_id)
         if held and self._first_command_ns is not None:
             if self._first_command_ns < stamp_ns <= self._first_command_ns + self.period_ns:
@@ -187,20 +187,18 @@ class MpcNode(Q2pNode):
                 self.held_odometry_skipped += 1
                 return
         self._odometry_held = held
-        if self._hold_odometry(stamp_ns, state_ned):
+        if self._hold_odometry(state_ned, stamp_ns):
             self._realtime_step()
 
-    def _latch_odometry(self, data: bytes) -> str | None:
-        """Holds the odometry (bytes, convert.odometry_from_bytes); its child frame, or None when it
-        was rejected."""
+    def _read_odometry(self, data: bytes):
+        """(state_ned, stamp_ns, child_frame_id) of the odometry's bytes, or None (rejected)."""
         try:
-            state_ned, stamp_ns, child_frame_id = convert.odometry_from_bytes(data)
+            return convert.odometry_from_bytes(data)
         except MessageRejected as exc:
             self.rejections.reject("odometry", exc)
             return None
-        return child_frame_id if self._hold_odometry(stamp_ns, state_ned) else None
 
-    def _hold_odometry(self, stamp_ns: int, state_ned) -> bool:
+    def _hold_odometry(self, state_ned, stamp_ns: int) -> bool:
         try:
             self.inputs.set_odometry(stamp_ns, state_ned, self._now_ns())
         except MessageRejected as exc:

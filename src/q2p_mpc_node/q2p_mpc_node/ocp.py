@@ -7,7 +7,8 @@ flying y), u the commanded fractions: nx = nx_ref + nm, nx_ref = 12 the state of
 the cost and the plan that goes out, nm = 4 (0 without the motor model: the problem as before).
 Decision vector w interleaves the stages the way
 a structure-exploiting QP solver (HPIPM) expects: w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N].
-Parameter vector p = [x0 (nx), reference x_ref_0..x_ref_N ((N+1)*12, row-major), d (nd)], d the
+Parameter vector p = [x0 (nx), reference x_ref_0..x_ref_N ((N+1)*12, row-major), the command flown
+now (nc: 4 with command_change_weight > 0, else 0), d (nd)], d the
 estimated disturbance the model predicts with (q2p_mpc_node.disturbance; nd = 6 with
 estimate_disturbance, else 0: the block is empty and the problem the paper's), held over the horizon.
 

@@ -84,6 +84,11 @@ class _Reader:
         self.pos += 4
         return value
 
+    def header(self) -> str:
+        """Past header.stamp; header.frame_id."""
+        self.u32(), self.u32()
+        return self.string()
+
     def string(self) -> str:
         n = self.u32()
         if n == 0 or self.pos + n > len(self.data):
@@ -144,7 +149,7 @@ def _finish(w: _Writer, stamp, values, times, counts, expected) -> _Layout:
         ENCAPSULATION_CDR_LE + payload + b"\x00" * pad,
         (stamp[0] // 4, stamp[1] // 4),
         np.array(values, dtype=np.intp) // 8,
-        np.array(times, dtype=np.intp) // 4,
+        np.array(times, dtype=np.intp).reshape(-1, 2) // 4,
         np.array(counts, dtype=np.intp) // 4,
         np.array(expected, dtype=np.uint32),
     )
@@ -192,8 +197,7 @@ def decode_state_trajectory(data: bytes) -> tuple[str, str, int, np.ndarray, np.
     of the shape q2p sends (then deserialize them and use convert.py)."""
     try:
         r = _Reader(data)
-        r.u32(), r.u32()  # stamp
-        frame_id = r.string()
+        frame_id = r.header()
         if r.u32() != 1:
             return None
         joint = r.string()
@@ -240,8 +244,7 @@ def decode_control_trajectory(data: bytes) -> tuple[str, tuple[str, ...], int, n
     """(frame_id, joint names, stamp_ns, offsets_s, values (n, m)), or None if not of q2p's shape."""
     try:
         r = _Reader(data)
-        r.u32(), r.u32()
-        frame_id = r.string()
+        frame_id = r.header()
         n_joints = r.u32()
         if n_joints == 0 or n_joints > 64:
             return None
@@ -258,25 +261,9 @@ def decode_control_trajectory(data: bytes) -> tuple[str, tuple[str, ...], int, n
     return frame_id, joints, stamp_ns, offsets_s, values
 
 
-# --- Odometry: pose and twist, their covariances zero --------------------------------------------
-@dataclass(frozen=True)
-class _OdometryLayout:
-    template: bytes
-    stamp: tuple[int, int]
-    values: np.ndarray  # (13,) float64 indices: position, orientation x y z w, linear, angular
-
-    def encode(self, stamp_ns: int, values) -> bytes:
-        buf = bytearray(self.template)
-        n = (len(buf) - _HEADER) // 4
-        np.frombuffer(buf, dtype="<f8", count=(len(buf) - _HEADER) // 8, offset=_HEADER)[self.values] = values
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        np.frombuffer(buf, dtype="<i4", count=n, offset=_HEADER)[self.stamp[0]] = sec
-        np.frombuffer(buf, dtype="<u4", count=n, offset=_HEADER)[self.stamp[1]] = nsec
-        return bytes(buf)
-
-
+# --- Odometry: pose and twist, their covariances zero (one "point", no sequences) --------------
 @lru_cache(maxsize=16)
-def odometry_layout(frame_id: str, child_frame_id: str) -> _OdometryLayout:
+def odometry_layout(frame_id: str, child_frame_id: str) -> _Layout:
     w = _Writer()
     stamp = w.stamp()
     w.string(frame_id)
@@ -285,34 +272,25 @@ def odometry_layout(frame_id: str, child_frame_id: str) -> _OdometryLayout:
     w.f64s(36)  # pose covariance
     twist = w.f64s(6)
     w.f64s(36)  # twist covariance
-    payload = bytes(w.buf)
-    return _OdometryLayout(
-        ENCAPSULATION_CDR_LE + payload + b"\x00" * ((-len(payload)) % 4),
-        (stamp[0] // 4, stamp[1] // 4),
-        np.array(pose + twist, dtype=np.intp) // 8,
-    )
+    return _finish(w, stamp, [pose + twist], [], [], [])
 
 
 def encode_odometry(frame_id: str, child_frame_id: str, stamp_ns: int, wire_value) -> bytes:
     """The bytes of convert.odometry_from_state_ned's message: wire_value (13,) in wire.py's order."""
-    return odometry_layout(frame_id, child_frame_id).encode(stamp_ns, np.asarray(wire_value, dtype=float)[_WIRE_TO_MSG])
+    values = np.asarray(wire_value, dtype=float)[None, _WIRE_TO_MSG]
+    return odometry_layout(frame_id, child_frame_id).encode(stamp_ns, np.zeros(0, dtype=np.int64), values)
 
 
 def decode_odometry(data: bytes) -> tuple[str, str, int, np.ndarray] | None:
     """(frame_id, child_frame_id, stamp_ns, wire value (13,)), or None if the bytes are no Odometry."""
     try:
         r = _Reader(data)
-        r.u32(), r.u32()
-        frame_id, child = r.string(), r.string()
+        frame_id = r.header()
+        child = r.string()
     except (ValueError, struct.error, UnicodeDecodeError):
         return None
-    layout = odometry_layout(frame_id, child)
-    if len(data) < len(layout.template) or data[:_HEADER] != ENCAPSULATION_CDR_LE:
+    out = odometry_layout(frame_id, child).decode(data)
+    if out is None:
         return None
-    data = data[: len(layout.template)]
-    n = (len(data) - _HEADER) // 4
-    i32 = np.frombuffer(data, dtype="<i4", count=n, offset=_HEADER)
-    u32 = np.frombuffer(data, dtype="<u4", count=n, offset=_HEADER)
-    stamp_ns = int(i32[layout.stamp[0]]) * 1_000_000_000 + int(u32[layout.stamp[1]])
-    f64 = np.frombuffer(data, dtype="<f8", count=(len(data) - _HEADER) // 8, offset=_HEADER)
-    return frame_id, child, stamp_ns, f64[layout.values][_MSG_TO_WIRE]
+    stamp_ns, _, values = out
+    return frame_id, child, stamp_ns, values[0, _MSG_TO_WIRE]
