@@ -186,3 +186,36 @@ def test_attitude_error_is_sin_angle_times_axis_of_the_relative_rotation():
     # one pair at a time gives the same numbers as the batch
     np.testing.assert_array_equal(frames.attitude_error(rot.as_matrix()[0], rot_desired.as_matrix()[0]), got[0])
     assert np.allclose(frames.attitude_error(np.eye(3), np.eye(3)), 0.0)
+
+
+def test_rotation_vector_maps_agree_with_scipy_down_to_tiny_angles():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(19)
+    axes = rng.normal(size=(400, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    # Angles from 1e-9 rad (the series) through the series' edge to pi.
+    angles = np.concatenate([np.geomspace(1e-9, 2e-3, 200), rng.uniform(2e-3, np.pi, 200)])
+    rotvec = axes * angles[:, None]
+    q = frames.quat_from_rotvec(rotvec)
+    assert same_quaternion(q, Rotation.from_rotvec(rotvec).as_quat(scalar_first=True))
+    np.testing.assert_allclose(frames.quat_to_rotvec(q), rotvec, atol=1e-12)
+    # Either sign of a quaternion is one rotation: the same rotation vector.
+    np.testing.assert_allclose(frames.quat_to_rotvec(-q), rotvec, atol=1e-12)
+    np.testing.assert_allclose(frames.quat_multiply(q, frames.quat_conjugate(q)), np.tile([1.0, 0, 0, 0], (400, 1)), atol=1e-15)
+
+
+def test_quat_slerp_equals_scipy_slerp_and_holds_the_samples():
+    from scipy.spatial.transform import Slerp
+
+    rot = scipy_random(60, seed=20)
+    times = np.cumsum(np.random.default_rng(21).uniform(0.01, 0.3, len(rot)))
+    q = rot.as_quat(scalar_first=True)
+    slerp = frames.QuatSlerp(times, q)
+    t = np.concatenate([times, np.random.default_rng(22).uniform(times[0], times[-1], 500)])
+    assert same_quaternion(slerp(t), Slerp(times, rot)(t).as_quat(scalar_first=True))
+    assert same_quaternion(slerp(times), q)
+    with pytest.raises(ValueError, match="increase"):
+        frames.QuatSlerp(times[::-1], q)
+    with pytest.raises(ValueError, match="one quaternion each"):
+        frames.QuatSlerp(times, q[:-1])

@@ -178,6 +178,62 @@ def quat_multiply(a_wxyz, b_wxyz):
     )
 
 
+def quat_conjugate(q_wxyz):
+    q = np.asarray(q_wxyz, dtype=float)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+# Below this angle [rad] the rotation-vector maps use their series (sin(a/2)/a loses digits).
+_SMALL_ANGLE_RAD = 1e-3
+
+
+def quat_from_rotvec(rotvec):
+    """Unit quaternion (..., 4) (w, x, y, z) of rotation vectors (..., 3) [rad]."""
+    v = np.asarray(rotvec, dtype=float)
+    angle = np.linalg.norm(v, axis=-1, keepdims=True)
+    small = angle < _SMALL_ANGLE_RAD
+    scale = np.where(small, 0.5 - angle**2 / 48.0 + angle**4 / 3840.0, np.sin(0.5 * angle) / np.where(small, 1.0, angle))
+    return np.concatenate([np.cos(0.5 * angle), scale * v], axis=-1)
+
+
+def quat_to_rotvec(q_wxyz):
+    """Rotation vectors (..., 3) [rad], angle in [0, pi], of quaternions (..., 4) (w, x, y, z)."""
+    q = np.asarray(q_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.where(q[..., :1] < 0.0, -q, q)  # q and -q are one rotation: the shorter way round
+    sin_half = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(sin_half, q[..., :1])
+    small = angle < _SMALL_ANGLE_RAD
+    scale = np.where(small, 2.0 + angle**2 / 12.0 + 7.0 * angle**4 / 2880.0, angle / np.where(small, 1.0, sin_half))
+    return scale * q[..., 1:]
+
+
+class QuatSlerp:
+    """Spherical linear interpolation of attitudes (scipy's Slerp, as quaternion arithmetic in
+    NumPy: one evaluation costs a few NumPy calls, not the ~0.1 ms each scipy Rotation call
+    takes whatever its size; a flight log's reference is evaluated per tick). Times outside
+    [times_s[0], times_s[-1]] extrapolate the end interval's rotation, as scipy's would not:
+    callers clip."""
+
+    def __init__(self, times_s, q_wxyz):
+        self.times_s = np.asarray(times_s, dtype=float)
+        q = np.asarray(q_wxyz, dtype=float)
+        if self.times_s.ndim != 1 or len(self.times_s) < 2 or q.shape != (len(self.times_s), 4):
+            raise ValueError(f"need >= 2 times and one quaternion each, got {self.times_s.shape} and {q.shape}")
+        if np.any(np.diff(self.times_s) <= 0.0):
+            raise ValueError("times must increase strictly")
+        self._q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        self._rotvecs = quat_to_rotvec(quat_multiply(quat_conjugate(self._q[:-1]), self._q[1:]))
+        self._dt_s = np.diff(self.times_s)
+
+    def __call__(self, t_s) -> np.ndarray:
+        """Quaternions (m, 4) at times t_s (m,)."""
+        t = np.atleast_1d(np.asarray(t_s, dtype=float))
+        idx = np.clip(np.searchsorted(self.times_s, t, side="right") - 1, 0, len(self.times_s) - 2)
+        alpha = (t - self.times_s[idx]) / self._dt_s[idx]
+        return quat_multiply(self._q[idx], quat_from_rotvec(self._rotvecs[idx] * alpha[:, None]))
+
+
 def quat_ned_frd_to_enu_flu(q_ned_frd_wxyz):
     """Attitude quaternion (body FRD -> world NED) to (body FLU -> world ENU): q_en * q * q_fl."""
     q = quat_multiply(quat_multiply(Q_ENU_FROM_NED_WXYZ, q_ned_frd_wxyz), Q_FRD_FROM_FLU_WXYZ)

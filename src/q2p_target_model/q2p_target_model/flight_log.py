@@ -49,7 +49,6 @@ from pathlib import Path
 
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
-from scipy.spatial.transform import Slerp
 
 from q2p_msgs_py import frames
 
@@ -305,7 +304,7 @@ class FlightLogTrajectory:
         self._acceleration = self._spline.derivative(2)
         if attitude == "data":
             q_ned_frd = frames.quat_enu_flu_to_ned_frd(log.q_enu_flu_wxyz)
-            self._slerp = Slerp(log.time_s, frames.scipy_rotation(q_ned_frd))
+            self._slerp = frames.QuatSlerp(log.time_s, q_ned_frd)
         self._h = float(rate_step_s)
         self.placement = Placement(self.start_s)
         self._r_place = np.eye(3)
@@ -319,10 +318,10 @@ class FlightLogTrajectory:
         target = anchor if placement.position_ned_m is None else np.asarray(placement.position_ned_m, float)
         self._offset = target - self._r_place @ anchor
 
-    def _rotation(self, t: np.ndarray) -> np.ndarray:
-        """R (m, 3, 3) body FRD -> NED of the log (before placement)."""
+    def _attitudes(self, t: np.ndarray) -> np.ndarray:
+        """Attitude quaternions (m, 4) body FRD -> NED of the log (before placement)."""
         if self.attitude == "data":
-            return self._slerp(np.clip(t, self.log.time_s[0], self.log.time_s[-1])).as_matrix()
+            return self._slerp(np.clip(t, self.log.time_s[0], self.log.time_s[-1]))
         v = self._velocity(t)
         a = self._acceleration(t)
         horizontal = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-6)
@@ -330,7 +329,7 @@ class FlightLogTrajectory:
         pitch = np.arctan2(-v[:, 2], horizontal)
         yaw_rate = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / horizontal**2
         roll = np.arctan(horizontal * yaw_rate / frames.G_MPS2)
-        return frames.euler_to_rotation(roll, pitch, yaw)
+        return frames.euler_to_quat_wxyz(roll, pitch, yaw)
 
     def states_ned(self, t_s) -> np.ndarray:
         """12-states (m, 12) at log times t_s (clamped into [start_s, end_s]; past the end the last
@@ -341,13 +340,16 @@ class FlightLogTrajectory:
         p = self._spline(t)
         v = self._velocity(t)
         p = p + beyond[:, None] * v
-        rot = self._rotation(t)
-        # Body rates from the attitude's time derivative: R(t-h)^T R(t+h) = exp([w] 2h).
+        # Body rates from the attitude's time derivative: q(t-h)^-1 q(t+h) = exp(w 2h). The three
+        # times in one evaluation: this runs per reference and per odometry.
         h = self._h
         t_lo = np.clip(t - h, self.log.time_s[0], self.log.time_s[-1])
         t_hi = np.clip(t + h, self.log.time_s[0], self.log.time_s[-1])
-        rel = np.einsum("mji,mjk->mik", self._rotation(t_lo), self._rotation(t_hi))
-        rates = frames.rotation_vector(rel) / np.maximum(t_hi - t_lo, 1e-9)[:, None]
+        m = len(t)
+        q = self._attitudes(np.concatenate([t, t_lo, t_hi]))
+        rot = frames.quat_to_rotation(q[:m])
+        rel = frames.quat_multiply(frames.quat_conjugate(q[m : 2 * m]), q[2 * m :])
+        rates = frames.quat_to_rotvec(rel) / np.maximum(t_hi - t_lo, 1e-9)[:, None]
         rot_placed = self._r_place @ rot
         x = np.empty((len(t), frames.STATE_SIZE))
         x[:, frames.POS] = (self._r_place @ p.T).T + self._offset
