@@ -147,6 +147,9 @@ def test_ned_frd_to_enu_flu_agrees_with_scipy_both_ways():
     # quaternions, both directions; w >= 0 as the module promises
     got_enu = frames.quat_ned_frd_to_enu_flu(q_ned)
     assert same_quaternion(got_enu, q_enu) and np.all(got_enu[:, 0] >= 0.0)
+    # the written-out form is the two products with the fixed quaternions
+    products = frames.quat_multiply(frames.quat_multiply(frames.Q_ENU_FROM_NED_WXYZ, q_ned), frames.Q_FRD_FROM_FLU_WXYZ)
+    assert same_quaternion(got_enu, products, atol=1e-15)
     assert same_quaternion(frames.quat_enu_flu_to_ned_frd(q_enu), q_ned)
     # Euler angles, both directions
     ned = rot_ned_frd.as_euler("ZYX")

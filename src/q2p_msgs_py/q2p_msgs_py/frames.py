@@ -236,9 +236,16 @@ class QuatSlerp:
 
 def quat_ned_frd_to_enu_flu(q_ned_frd_wxyz):
     """Attitude quaternion (body FRD -> world NED) to (body FLU -> world ENU): q_en * q * q_fl."""
-    q = quat_multiply(quat_multiply(Q_ENU_FROM_NED_WXYZ, q_ned_frd_wxyz), Q_FRD_FROM_FLU_WXYZ)
+    # The two products with the fixed quaternions, written out (per odometry and per reference on
+    # both sides of every topic: quat_multiply's general form costs ~4x): with s = sqrt(1/2),
+    # q_en * q * q_fl = s (-(w + z), -(x + y), y - x, z - w); tests check it against the products.
+    q = np.asarray(q_ned_frd_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(np.broadcast_shapes(q.shape, (4,)))
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = -(w + z), -(x + y), y - x, z - w
+    out *= _SQRT_HALF
     # Keep w >= 0 so equal attitudes give equal quaternions.
-    return np.where(q[..., :1] < 0.0, -q, q)
+    return np.where(out[..., :1] < 0.0, -out, out)
 
 
 def quat_enu_flu_to_ned_frd(q_enu_flu_wxyz):
