@@ -27,6 +27,8 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import yaml
+from q2p_mpc_node.config import MpcConfig
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -66,11 +68,11 @@ CELLS: dict[str, dict] = {
 QUICK_CELLS = ("nominal", "drag x2", "rotor lag 50 ms", "wind 8 m/s + gusts")
 
 
-def profile_config(yaw_weight: float | None = None):
+def profile_config(yaw_weight: float | None = None, overrides: dict | None = None):
     """The sim profile's MPC configuration and vehicle (as its mpc node gets them); yaw_weight
-    replaces the yaw entry of its state_weights (the heading trade-off of the README)."""
+    replaces the yaw entry of its state_weights (the heading trade-off of the README), overrides
+    set MPC parameters (--set)."""
     from q2p_bringup.mimicry_loop import node_params
-    from q2p_mpc_node.config import MpcConfig
     from q2p_quad_sim.params import QuadParams
 
     p = dict(node_params("sim", "pitch_disturbance")["mpc"])
@@ -78,6 +80,7 @@ def profile_config(yaw_weight: float | None = None):
         weights = list(p["state_weights"])
         weights[8] = float(yaw_weight)
         p["state_weights"] = weights
+    p.update(overrides or {})
     return MpcConfig.from_mapping({k: p[k] for k in MpcConfig().to_dict()}), QuadParams.from_values(p)
 
 
@@ -101,13 +104,13 @@ def build_sim(vehicle, cell: dict, x0):
 
 def run_reference(args) -> list[dict]:
     """Every cell on one reference (one controller, built once, reset per cell)."""
-    reference_name, cell_names, duration_s, yaw_weight = args
+    reference_name, cell_names, duration_s, yaw_weight, overrides = args
     from bench_mpc_scenarios import x8_scenarios
     from q2p_mpc_node.closed_loop import run_closed_loop
     from q2p_mpc_node.guard import SafeController
     from q2p_mpc_node.solvers import make_solver
 
-    config, vehicle = profile_config(yaw_weight)
+    config, vehicle = profile_config(yaw_weight, overrides)
     scenario = {s.name: s for s in x8_scenarios(duration_s)}[reference_name]
     controller = SafeController(make_solver(config, vehicle))
     rows = []
@@ -169,6 +172,8 @@ def main(argv=None) -> int:
     parser.add_argument("--cells", help="comma-separated cell names (default: all)")
     parser.add_argument("--out", default=str(OUT))
     parser.add_argument("--yaw-weight", type=float, help="the MPC's yaw weight instead of the profile's")
+    parser.add_argument("--set", action="append", default=[], metavar="PARAM=VALUE",
+                        help="an MPC parameter instead of the profile's (YAML value), e.g. rti_prepare_iterations=1")
     args = parser.parse_args(argv)
     cells = list(QUICK_CELLS if args.quick else CELLS)
     if args.cells:
@@ -177,12 +182,18 @@ def main(argv=None) -> int:
         if unknown:
             parser.error(f"unknown cells {unknown} (known: {', '.join(CELLS)})")
     refs = ("pitch_disturbance", "climbing_turn", "offset_5m")
-    config, vehicle = profile_config(args.yaw_weight)
+    overrides = {}
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep or name not in MpcConfig().to_dict():
+            parser.error(f"--set {item!r}: give PARAM=VALUE with an MPC parameter")
+        overrides[name] = yaml.safe_load(value)
+    config, vehicle = profile_config(args.yaw_weight, overrides)
     print(f"bench-robust: {len(cells)} plants x {len(refs)} references, {args.duration:g} s each, "
           f"estimate_disturbance {config.estimate_disturbance}, state weights {list(config.state_weights)}")
     started = time.time()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        per_ref = list(pool.map(run_reference, [(ref, cells, args.duration, args.yaw_weight) for ref in refs]))
+        per_ref = list(pool.map(run_reference, [(ref, cells, args.duration, args.yaw_weight, overrides) for ref in refs]))
     rows = [r for rs in per_ref for r in rs]
     out = {
         "config": {"mpc": config.to_dict(), "control_period_s": CONTROL_PERIOD_S, "sim_dt_s": SIM_DT_S,

@@ -251,3 +251,24 @@ def test_live_tracking_error_interpolates_the_target_between_its_samples():
     assert tracking_error_at([0.99, 0.0, 0.0], t_p, iter(targets)) == pytest.approx(0.0, abs=1e-9)
     assert tracking_error_at([0.0, 0.0, 0.0], 200_000_000, targets) is None  # not there yet
     assert tracking_error_at([0.0, 0.0, 0.0], 1_000_000, targets) is None  # older than all held
+
+
+def test_heading_error_wraps_and_interpolates_the_targets_yaw_unwrapped():
+    """The target turns through +-pi between its 120 Hz samples; the platform, 50 Hz, is 5 deg
+    behind it: 5 deg everywhere, not 355 deg where the target's yaw wraps."""
+    from q2p_msgs_py import frames
+
+    rate_rps = 0.5
+    t_target = np.arange(0, 1_000_000_000 * 8, 8_333_333, dtype=np.int64)
+    t_platform = np.arange(0, 1_000_000_000 * 8, 20_000_000, dtype=np.int64)
+    x_target = np.zeros((t_target.size, 12))
+    x_target[:, frames.YAW] = frames.wrap_angle_rad(2.5 + rate_rps * t_target * 1e-9)
+    x_platform = np.zeros((t_platform.size, 12))
+    x_platform[:, frames.YAW] = frames.wrap_angle_rad(2.5 + rate_rps * t_platform * 1e-9 - np.radians(5.0))
+    t, err = metrics.heading_error_rad(
+        metrics.Track.from_samples(t_platform, x_platform), metrics.Track.from_samples(t_target, x_target)
+    )
+    assert t.size == np.count_nonzero(t_platform <= t_target[-1])
+    np.testing.assert_allclose(np.degrees(err), -5.0, atol=1e-6)
+    # The report carries it as percentiles of its size.
+    assert metrics.percentile_stats(np.degrees(np.abs(err)))["max"] == pytest.approx(5.0, abs=1e-6)

@@ -70,6 +70,21 @@ def tracking_error(platform: Track, target: Track) -> tuple[np.ndarray, np.ndarr
     return platform.t_ns[valid], platform.x_ned[valid, frames.POS] - p_target[valid]
 
 
+def heading_error_rad(platform: Track, target: Track) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps (K,), yaw error (K,) = platform's yaw - target's, wrapped to [-pi, pi)) at the
+    platform's stamps the target covers; the target's yaw interpolated unwrapped (its 120 Hz
+    stamps are not the platform's 50 Hz ones)."""
+    t_ns = np.asarray(platform.t_ns, dtype=np.int64)
+    if len(target) == 0 or len(platform) == 0:
+        return t_ns[:0], np.zeros(0)
+    valid = (t_ns >= target.t_ns[0]) & (t_ns <= target.t_ns[-1])
+    base = target.t_ns[0]
+    yaw_target = np.interp(
+        (t_ns[valid] - base).astype(float), (target.t_ns - base).astype(float), np.unwrap(target.x_ned[:, frames.YAW])
+    )
+    return t_ns[valid], frames.wrap_angle_rad(platform.x_ned[valid, frames.YAW] - yaw_target)
+
+
 def position_metrics(error_ned: np.ndarray) -> dict:
     """The paper's per-axis position MSE and the error's size; x, y, z = north, east, down."""
     e = np.asarray(error_ned, dtype=float).reshape(-1, 3)

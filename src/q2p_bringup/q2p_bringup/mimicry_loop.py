@@ -368,7 +368,7 @@ class MimicryLoop:
 
 # --- command line ---------------------------------------------------------------------------
 SUMMARY_KEYS = (
-    "max_position_error_m", "position_rmse_m", "position_mse_m2", "altitude_departure_m",
+    "max_position_error_m", "position_rmse_m", "position_mse_m2", "altitude_departure_m", "heading_error_deg",
     "saturation_fraction", "saturation_intervals_s", "control_steps",
 )
 

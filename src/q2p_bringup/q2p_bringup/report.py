@@ -254,6 +254,12 @@ def compute_report(
         "max_position_error_whole_run_m": whole_run_max_m,
         **crash_verdict(run),
     }
+    # The quad's nose against the aircraft's (issue 14: a camera on the quad looks where the
+    # aircraft's nose does only where the MPC weighs yaw; unweighted it drifts), in the same window.
+    yaw_t, yaw_err = metrics.heading_error_rad(run.platform, run.target)
+    if window is not None:
+        yaw_err = yaw_err[(yaw_t >= window[0]) & (yaw_t <= window[1])]
+    report["heading_error_deg"] = metrics.percentile_stats(np.degrees(np.abs(yaw_err)))
     report.update(
         metrics.saturation(
             run.motor_t_ns, run.motor_values, contract.MOTOR_LOWER, contract.MOTOR_UPPER, t0_ns=t0
@@ -334,7 +340,7 @@ MD_KEYS = (
     "scenario", "profile", "mode", "complete", "failure", "crashed", "crash", "sim_time_s", "wall_time_s",
     "realtime_factor", "tracking_window", "position_mse_m2", "position_rmse_m", "max_position_error_m",
     "max_position_error_whole_run_m",
-    "altitude_departure_m", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
+    "altitude_departure_m", "heading_error_deg", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
     "margin_min", "margin_warning_time_s", "margin_warning_times_s", "margin_alarms", "margin_false_alarms",
     "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
     "stood_in_at_end", "not_standing_in_intervals_s",

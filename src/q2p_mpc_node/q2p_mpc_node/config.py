@@ -81,6 +81,13 @@ class MpcConfig:
     # RTI: 1 = one QP per control step (real-time iteration); more = SQP (Gauss-Newton) to tolerance.
     rti_iterations: int = param_field(1, "Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000)
     rti_cold_iterations: int = param_field(30, "SQP iterations on a cold start", 1, 1000)  # first solve, after a failure
+    # Gauss-Newton iterations in the preparation, on the problem the next step is predicted to be
+    # (the shifted plan's first state, the reference one interval on): the feedback's one QP then
+    # starts near that problem's optimum, at no feedback latency (the preparation runs after the
+    # command is out). 0 = the plain RTI. Measured: src/q2p_mpc_node/README.md, "Preparation iterations".
+    rti_prepare_iterations: int = param_field(
+        0, "Gauss-Newton iterations in the preparation, on the predicted next problem (0: plain RTI)", 0, 100
+    )
     # Levenberg-Marquardt term added to the Gauss-Newton Hessian. Measured on five 5 m offsets of a
     # climbing turn and one of a straight line: 1e-4 left the line's RTI at a spurious steady
     # error of 0.12 m, 1e-5 and 1e-8 had failed solves, 3e-5 neither.
@@ -148,6 +155,7 @@ class MpcConfig:
             "command_change_weight": math.isfinite(self.command_change_weight) and self.command_change_weight >= 0.0,
             "rti_iterations": int(self.rti_iterations) >= 1,
             "rti_cold_iterations": int(self.rti_cold_iterations) >= 1,
+            "rti_prepare_iterations": int(self.rti_prepare_iterations) >= 0,
             "rti_damping": self.rti_damping > 0.0,
             "rti_step_tol": self.rti_step_tol > 0.0,
             "ipopt_max_iter": int(self.ipopt_max_iter) >= 1,

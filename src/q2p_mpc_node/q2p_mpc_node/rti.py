@@ -5,7 +5,9 @@ The cost is a sum of squares ||r(w)||^2, so H = J_r^T J_r is positive semi-defin
 shift the previous solution (states, controls, multipliers) one interval, linearize the gaps and the
 residual there, solve the QP in the step dw, take the full step. `rti_iterations > 1` repeats the
 linearization until max|dw| < rti_step_tol (a Gauss-Newton SQP, used to measure convergence); a cold
-start runs `rti_cold_iterations` of them.
+start runs `rti_cold_iterations` of them. `rti_prepare_iterations > 0` iterates in the preparation
+instead, on the problem the next step is predicted to be (the shifted plan's first state, the
+reference one interval on): the feedback stays one QP, from a guess near that problem's optimum.
 
 Divergence and rescue: a real-time iteration takes one full Gauss-Newton step per sample with no
 globalization. From a target beyond the platform's envelope (a 40 m/s velocity reversal in 2 s,
@@ -222,6 +224,7 @@ class RtiSolver(Solver):
         self._prepare_time_s = 0.0
         self._pending_rescue = None  # (x0, reference, why): a divergence whose rescue is deferred
         self._converge_next = False
+        self._last_reference = None  # the last feedback's reference (the preparation's prediction)
         if hasattr(self, "_chatter"):
             self._chatter.reset()
 
@@ -234,9 +237,30 @@ class RtiSolver(Solver):
             self._run_deferred_rescue()
         if self._w is None or self._prepared is not None:
             return
-        w, lam_x, lam_a = self._shift(self._w, self._lam_x, self._lam_a)
+        w, lam_x, lam_a = self._pre_iterate(*self._shift(self._w, self._lam_x, self._lam_a))
         self._prepared = (w, lam_x, lam_a, self._backend.linearize(w, self._d_prepare))
         self._prepare_time_s = time.perf_counter() - start
+
+    def _pre_iterate(self, w, lam_x, lam_a):
+        """rti_prepare_iterations Gauss-Newton steps from the shifted guess on the problem the next
+        feedback is predicted to solve: x0 the guess's first state (the plan's next state), the
+        last reference one interval on (its last node held), this command as the one flown. The
+        feedback then fixes x0 and the reference that do arrive. A failed or non-finite step is
+        dropped (the preparation linearizes where the last good iterate is, as the plain RTI)."""
+        ocp = self.ocp
+        iterations = int(ocp.config.rti_prepare_iterations)
+        if iterations == 0 or self._last_reference is None:
+            return w, lam_x, lam_a
+        reference = np.vstack([self._last_reference[1:], self._last_reference[-1:]])
+        p = ocp.parameters(w[ocp.x_index[0]], reference, self._d_prepare, self.command_flown)
+        for _ in range(iterations):
+            step = self._backend.solve(self._backend.linearize(w, self._d_prepare), w, p, lam_x, lam_a, warm=True)
+            if not step.success or not np.all(np.isfinite(step.dw)):
+                break
+            w, lam_x, lam_a = w + step.dw, step.lam_x, step.lam_a
+            if float(np.max(np.abs(step.dw))) < ocp.config.rti_step_tol:
+                break
+        return w, lam_x, lam_a
 
     def converge_next(self) -> None:
         self._converge_next = True
@@ -347,6 +371,7 @@ class RtiSolver(Solver):
             x0[YAW] = guess_yaw + np.arctan2(np.sin(x0[YAW] - guess_yaw), np.cos(x0[YAW] - guess_yaw))
         self._prepared = None  # used now: the next step needs a preparation of its own
         p = ocp.parameters(x0, reference_ned, self.disturbance, self.command_flown)
+        self._last_reference = np.asarray(reference_ned, dtype=float)  # the preparation's prediction
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for i in range(iterations):
