@@ -21,8 +21,8 @@ PARAMS = QuadParams()
 # The sim profile's position weights, interpreted CasADi (no compile on a cold cache).
 CONFIG = MpcConfig(codegen=False, state_weights=(10.0, 10.0, 10.0) + (0.0,) * 9)
 OFFSET_M = (0.0, 3.0, 4.0)  # 5 m
-DURATION_S = 8.0
-STEADY_FROM_S = 6.0
+DURATION_S = 6.0
+STEADY_FROM_S = 4.0
 
 
 @pytest.mark.parametrize("bad", [-1, -100])
@@ -48,7 +48,7 @@ def flights():
 
 
 def test_from_a_5m_offset_the_steady_error_goes_where_the_plain_rti_leaves_one(flights):
-    """Measured: plain RTI 2.2 cm at most over 6-8 s, one preparation iteration 0.28 cm."""
+    """Measured: plain RTI 2.1 cm at most over 4-6 s, one preparation iteration 0.36 cm."""
     steady = {}
     for n, (controller, result, error_m) in flights.items():
         assert controller.failures == 0 and not any(result.fallbacks)

@@ -1,0 +1,73 @@
+"""`q2p-launch --policy PATH.onnx` (issue 12): the exported policy flown by policy_node in the
+scenario player's slot, through the lock-step graph, is the core env's episode: the same decisions
+give the same task return (the policy node's status, `policy_task_return` in the report)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from policy_fixtures import tiny_layers, tiny_metadata, tiny_normaliser
+
+from q2p_bringup import launch
+from q2p_gym import actions, onnx_export, policy
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+DURATION_S = 3.0
+TARGET_HEADING_DEG = 40.0
+TARGET_ALTITUDE_M = 210.0
+
+
+def _gentle_policy(path):
+    """A tiny MLP as a residual on the X8's level trim (as scripts/train_policy.py exports one):
+    it manoeuvres, and the quad follows it."""
+    import onnx
+
+    meta = tiny_metadata()
+    n_obs = len(meta["obs_names"])
+    mean, var = tiny_normaliser(n_obs)
+    from q2p_target_model.x8 import X8
+
+    trim = actions.from_controls(X8.load().trim(18.0, 200.0).controls)
+    model = onnx_export.mlp_policy_onnx(
+        tiny_layers(n_obs, 7), mean, var, squash="tanh", action_offset=trim, action_scale=np.full(4, 0.2),
+        metadata={policy.METADATA_KEY: json.dumps(meta)},
+    )
+    onnx.save(model, str(path))
+    return path
+
+
+def test_the_graph_flies_the_policy_as_the_core_env_does(tmp_path):
+    import gymnasium
+
+    import q2p_gym  # noqa: F401
+
+    path = _gentle_policy(tmp_path / "policy.onnx")
+    res = launch.run(launch.RunOptions(
+        mode="lockstep", out_dir=tmp_path / "graph", duration_s=DURATION_S, policy=path, plots=False, quiet=True,
+        overrides={"scenario_player": {"target_heading_deg": TARGET_HEADING_DEG, "target_altitude_m": TARGET_ALTITUDE_M}},
+    ))
+    assert res.exit_code == 0, res.failure
+    decisions = int(res.report["policy_decisions"])
+    assert decisions >= int(DURATION_S / 0.1) - 1
+    graph_return = float(res.report["policy_task_return"])
+
+    # The same episode on the core backend: the graph's spawn (the sim profile's X8 at 18 m/s,
+    # heading north, 200 m up), no wind, the same targets; mimicry never cut short.
+    env = gymnasium.make("q2p/X8HeadingAltitude-v0", episode_s=30.0, mimicry_lost_timeout_s=1000.0)
+    pol = policy.OnnxPolicy(path)
+    obs, _ = env.reset(seed=0, options={
+        "heading_deg": 0.0, "airspeed_mps": 18.0, "initial_position_enu_m": (0.0, 0.0, 200.0),
+        "wind_enu_mps": (0.0, 0.0, 0.0),
+        "target_heading_rad": float(np.radians(TARGET_HEADING_DEG)), "target_altitude_m": TARGET_ALTITUDE_M,
+    })
+    core_return = 0.0
+    for _ in range(decisions - 1):  # a decision's reward is scored at the next one
+        obs, reward, terminated, truncated, _info = env.step(pol.act(obs).astype(np.float32))
+        core_return += reward
+        assert not (terminated or truncated)
+    env.close()
+    assert graph_return == pytest.approx(core_return, rel=0, abs=1e-9)
+    assert res.report["max_position_error_m"] < 1.0  # the quad flew it
