@@ -5,7 +5,7 @@ between 0 and 1 at 10-30 % of the steps); with it the quad stays flyable and rec
 
 Criteria (stated in src/q2p_mpc_node/README.md, "Held at the edge"): tilt below 80 deg (the MPC's
 soft bound is 46 deg; the rescue's converged plans go up to ~73 deg at the envelope's edge, never
-towards the inverted flip of a lost platform), chatter (closed_loop.CHATTER_*) below 2 % of the
+towards the inverted flip of a lost platform), chatter (rescue.CHATTER_*) below 2 % of the
 steps, altitude error bounded, position error back under 1 m within a stated time of the target
 being flyable again, no fallback plan.
 """

@@ -190,14 +190,10 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
 
 def chatter_fraction(motor_values) -> float:
     """Bang-bang chatter (issue 11): the share of control steps at which some motor jumps from
-    below CHATTER_LOW to above CHATTER_HIGH or back (q2p_mpc_node.closed_loop's definition)."""
-    from q2p_mpc_node.closed_loop import CHATTER_HIGH, CHATTER_LOW
+    below CHATTER_LOW to above CHATTER_HIGH or back (q2p_mpc_node.rescue's definition)."""
+    from q2p_mpc_node.rescue import chatter_fraction as fraction
 
-    u = np.asarray(motor_values, dtype=float)
-    if len(u) < 2:
-        return 0.0
-    jump = ((u[:-1] < CHATTER_LOW) & (u[1:] > CHATTER_HIGH)) | ((u[:-1] > CHATTER_HIGH) & (u[1:] < CHATTER_LOW))
-    return float(np.mean(np.any(jump, axis=1)))
+    return fraction(motor_values)
 
 
 # --- the loop side ----------------------------------------------------------------------------

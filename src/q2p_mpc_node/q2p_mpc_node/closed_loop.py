@@ -12,14 +12,11 @@ import numpy as np
 
 from q2p_msgs_py import frames
 
+from . import rescue
 from .guard import SafeController
 from .references import SampledTrajectory
 
 SATURATION_MARGIN = 1e-3  # a motor within this of 0 or 1 counts as saturated
-# Bang-bang chatter: a motor command jumping from below CHATTER_LOW to above CHATTER_HIGH (or back)
-# between two consecutive control steps. A lost real-time iteration does it at most steps
-# (10-30 % of all steps measured); a held one almost never (< 1 %).
-CHATTER_LOW, CHATTER_HIGH = 0.05, 0.95
 
 
 def saturated_fraction(u_plan) -> float:
@@ -84,14 +81,8 @@ class ClosedLoopResult:
 
     @property
     def chatter_fraction(self) -> float:
-        """Share of control steps (after the first) at which any motor jumps between below
-        CHATTER_LOW and above CHATTER_HIGH."""
-        u = self.commands
-        if len(u) < 2:
-            return 0.0
-        low, high = u < CHATTER_LOW, u > CHATTER_HIGH
-        jump = (low[1:] & high[:-1]) | (high[1:] & low[:-1])
-        return float(np.mean(np.any(jump, axis=1)))
+        """Share of control steps (after the first) with a motor's bang-bang jump (rescue.py)."""
+        return rescue.chatter_fraction(self.commands)
 
     @property
     def tilt_rad(self) -> np.ndarray:

@@ -69,12 +69,29 @@ def restart_cold(solver, why: str) -> None:
     solver.last_rescue_time_s = 0.0
 
 
-# Bang-bang chatter of the real-time iteration (closed_loop.CHATTER_*: a motor jumping from below
-# 0.05 to above 0.95 or back between two steps) in CHATTER_STEPS steps of the last CHATTER_WINDOW
-# is no plan either: every QP succeeds and the gaps stay small, but the iterate flips between the
-# bounds (measured: elevator 50 % 1 s at thrust-to-weight 2, 0.9 s of it, 4.2 % of the run).
+# Bang-bang chatter (issue 11): a motor command jumping from below CHATTER_LOW to above
+# CHATTER_HIGH (or back) between two consecutive control steps. A lost real-time iteration does it
+# at most steps (10-30 % of all steps measured); a held one almost never (< 1 %). This is the one
+# definition: the watch below, ClosedLoopResult.chatter_fraction and the envelope's use it.
 CHATTER_LOW, CHATTER_HIGH = 0.05, 0.95
+# In CHATTER_STEPS steps of the last CHATTER_WINDOW it is no plan either: every QP succeeds and the
+# gaps stay small, but the iterate flips between the bounds (measured: elevator 50 % 1 s at
+# thrust-to-weight 2, 0.9 s of it, 4.2 % of the run).
 CHATTER_STEPS, CHATTER_WINDOW = 3, 5
+
+
+def motor_jumps(commands) -> np.ndarray:
+    """(K-1,) bools for commands (K, motors): at step k >= 1, did some motor jump across
+    [CHATTER_LOW, CHATTER_HIGH] from step k-1."""
+    u = np.asarray(commands, dtype=float)
+    low, high = u < CHATTER_LOW, u > CHATTER_HIGH
+    return np.any((low[:-1] & high[1:]) | (high[:-1] & low[1:]), axis=-1)
+
+
+def chatter_fraction(commands) -> float:
+    """Share of control steps (after the first) with a motor jump (motor_jumps); 0 below 2 steps."""
+    u = np.asarray(commands, dtype=float)
+    return float(np.mean(motor_jumps(u))) if len(u) >= 2 else 0.0
 
 
 class ChatterWatch:
@@ -90,8 +107,7 @@ class ChatterWatch:
         u = np.asarray(first_control, dtype=float).ravel()
         jump = False
         if self._last is not None:
-            last = self._last
-            jump = bool(np.any(((last < CHATTER_LOW) & (u > CHATTER_HIGH)) | ((last > CHATTER_HIGH) & (u < CHATTER_LOW))))
+            jump = bool(motor_jumps(np.stack([self._last, u]))[0])
         self._last = u
         self._jumps = (self._jumps + [jump])[-CHATTER_WINDOW:]
         if sum(self._jumps) >= CHATTER_STEPS:
