@@ -155,6 +155,17 @@ def _finish(w: _Writer, stamp, values, times, counts, expected) -> _Layout:
     )
 
 
+MAX_POINTS = 10_000  # more points than any trajectory q2p sends: not a shape to lay out
+
+
+def _decode_points(data: bytes, n_points: int, layout_of) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """A trajectory's (stamp_ns, offsets_s, values) through the layout of its point count, or None
+    (no points, too many, or another shape)."""
+    if n_points == 0 or n_points > MAX_POINTS:
+        return None
+    return layout_of(n_points).decode(data)
+
+
 # --- MultiDOFJointTrajectory: one joint, per point one transform and one velocity ----------------
 @lru_cache(maxsize=64)
 def state_trajectory_layout(frame_id: str, joint: str, n_points: int) -> _Layout:
@@ -204,9 +215,7 @@ def decode_state_trajectory(data: bytes) -> tuple[str, str, int, np.ndarray, np.
         n_points = r.u32()
     except (ValueError, struct.error, UnicodeDecodeError):
         return None
-    if n_points == 0 or n_points > 10_000:
-        return None
-    out = state_trajectory_layout(frame_id, joint, n_points).decode(data)
+    out = _decode_points(data, n_points, lambda n: state_trajectory_layout(frame_id, joint, n))
     if out is None:
         return None
     stamp_ns, offsets_s, values = out
@@ -252,13 +261,10 @@ def decode_control_trajectory(data: bytes) -> tuple[str, tuple[str, ...], int, n
         n_points = r.u32()
     except (ValueError, struct.error, UnicodeDecodeError):
         return None
-    if n_points == 0 or n_points > 10_000:
-        return None
-    out = control_trajectory_layout(frame_id, joints, n_points).decode(data)
+    out = _decode_points(data, n_points, lambda n: control_trajectory_layout(frame_id, joints, n))
     if out is None:
         return None
-    stamp_ns, offsets_s, values = out
-    return frame_id, joints, stamp_ns, offsets_s, values
+    return (frame_id, joints, *out)
 
 
 # --- Odometry: pose and twist, their covariances zero (one "point", no sequences) --------------

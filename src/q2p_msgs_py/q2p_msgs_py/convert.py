@@ -273,8 +273,9 @@ def multidof_trajectory_to_states(
 
 # --- the hot messages as bytes (cdr.py): the same messages, without Python message objects -------
 def _offsets_ns(times_s) -> np.ndarray:
-    """Offsets as s_to_duration sends them: each rounded to integer ns."""
-    return np.array([s_to_ns(t) for t in np.asarray(times_s, dtype=float).ravel()], dtype=np.int64)
+    """Offsets as s_to_duration sends them: each rounded to integer ns (np.rint rounds the same
+    float64 product half to even, as s_to_ns's round() does)."""
+    return np.rint(np.asarray(times_s, dtype=float).ravel() * NS_PER_S).astype(np.int64)
 
 
 def state_trajectory_bytes(times_s: Sequence[float], states_ned: np.ndarray, stamp_ns: int, joint_name: str) -> bytes:
