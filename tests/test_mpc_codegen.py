@@ -43,3 +43,78 @@ def test_failed_compile_falls_back(tmp_path, monkeypatch):
     fn = _function(2.0)
     assert codegen.maybe_compile(fn, MpcConfig(cache_dir=str(tmp_path))) is fn
     assert codegen.last_outcome.startswith("compile failed")
+
+
+# --- IPOPT's NLP, compiled in the background (codegen.BackgroundNlpBuild) ---------------------------
+def _ipopt_problem(tmp_path, **config):
+    """A small problem (4 nodes: its NLP compiles in seconds) and a state 2 m off a hover reference."""
+    from q2p_mpc_node.ipopt_solver import IpoptSolver
+    from q2p_mpc_node.ocp import Ocp
+    from q2p_quad_sim.params import QuadParams
+
+    ocp = Ocp(MpcConfig(nodes=4, solver="ipopt", cache_dir=str(tmp_path), **config), QuadParams())
+    x0 = np.zeros(12)
+    x0[:3] = [2.0, -1.0, -9.0]
+    reference = np.zeros((ocp.N + 1, 12))
+    reference[:, 2] = -10.0
+    return ocp, IpoptSolver(ocp, warm=False), x0, reference
+
+
+def _wait_for_build(build, timeout_s: float = 300.0):
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while build.process.poll() is None:
+        assert time.monotonic() < deadline, "the NLP build did not finish"
+        time.sleep(0.2)
+
+
+@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(tmp_path):
+    ocp, solver, x0, reference = _ipopt_problem(tmp_path)
+    interpreted = solver.solve(x0, reference)  # the first solve starts the build, and does not wait
+    build = solver._cold
+    assert build.outcome == "building: interpreted meanwhile"
+    assert build.lock.exists()
+    _wait_for_build(build)
+    assert build.process.returncode == 0, build._log_path().read_text()
+    assert build.library.exists() and not build.lock.exists()
+    assert not build.library.with_suffix(".casadi").exists()  # the serialized solver is removed
+    solver.reset()
+    compiled = solver.solve(x0, reference)
+    assert build.outcome == "compiled"
+    assert compiled.success and interpreted.success
+    assert compiled.iterations == interpreted.iterations
+    np.testing.assert_array_equal(compiled.u_plan, interpreted.u_plan)  # bit for bit
+    np.testing.assert_array_equal(compiled.x_plan, interpreted.x_plan)
+    # Another solver on the same problem (another process, say) loads the cached library at once.
+    _, other, _, _ = _ipopt_problem(tmp_path)
+    other.solve(x0, reference)
+    assert other._cold.outcome == "compiled"
+
+
+def test_ipopt_nlp_build_failure_keeps_the_interpreted_solver(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "false")  # the child's compiler: /bin/false exits 1
+    _, solver, x0, reference = _ipopt_problem(tmp_path)
+    first = solver.solve(x0, reference)
+    _wait_for_build(solver._cold)
+    second = solver.solve(x0, reference)
+    assert solver._cold.outcome.startswith("build failed")
+    assert first.success and second.success
+    assert not solver._cold.library.exists() and not solver._cold.lock.exists()
+
+
+def test_ipopt_nlp_build_is_not_run_twice_at_once(tmp_path):
+    _, solver, x0, reference = _ipopt_problem(tmp_path)
+    solver._cold.lock.parent.mkdir(parents=True, exist_ok=True)
+    solver._cold.lock.touch()  # another process is building this problem
+    assert solver.solve(x0, reference).success
+    assert solver._cold.outcome == "another process builds it: interpreted meanwhile"
+    assert not solver._cold.library.with_suffix(".casadi").exists()
+
+
+def test_ipopt_nlp_not_compiled_when_codegen_is_off(tmp_path):
+    _, solver, x0, reference = _ipopt_problem(tmp_path, codegen=False)
+    assert solver.solve(x0, reference).success
+    assert solver._cold.outcome == "disabled: interpreted"
+    assert not list(tmp_path.iterdir())

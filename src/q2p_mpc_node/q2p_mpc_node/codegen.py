@@ -166,3 +166,94 @@ class DirectCall:
             for out, value in zip(self.outputs, self.fn.call(self.inputs), strict=True):
                 out[:] = np.asarray(value).ravel(order="F")
         return self.outputs
+
+
+# --- an nlpsol's functions, compiled off the caller's thread ------------------------------------
+# IPOPT spends 95 % of a rescue in CasADi's interpreter evaluating the NLP's Hessian and Jacobian
+# (2.2 + 1.0 ms per iteration, 20-40 iterations). Compiled they take a third of that, and give the
+# same numbers bit for bit (the generated C is the interpreter's algorithm). But their source is
+# 11 MB of C: 66 s of gcc -O1 at N = 20, far too long to wait for at start-up. So the build runs in
+# a child process (niced: it only takes CPU the control loop leaves) and the interpreted solver
+# serves until the library is in the cache; from then on every process loads it at once.
+NLP_BUILD_STALE_S = 30 * 60.0  # a lock older than this is a build that died
+
+
+def nlp_library_path(nlp_key_fn: ca.Function, solver_name: str, options_repr: str, configured_dir: str = "") -> Path:
+    """Where the compiled NLP of an nlpsol lives: keyed by its problem (nlp_key_fn: the cost and
+    constraints as one function, quick to serialize, unlike the nlpsol itself), its options and
+    the casadi version and flags (function_key)."""
+    digest = hashlib.sha256(f"{function_key(nlp_key_fn)}|{solver_name}|{options_repr}".encode()).hexdigest()[:16]
+    return cache_dir(configured_dir) / f"{solver_name}_nlp_{digest}.so"
+
+
+class BackgroundNlpBuild:
+    """The compiled twin of an nlpsol (ca.nlpsol(name, plugin, library)), built by a child process
+    (python -m q2p_mpc_node.nlp_build) the first time it is asked for, loaded once it is cached."""
+
+    def __init__(self, solver: ca.Function, plugin: str, options: dict, library: Path, enabled: bool = True):
+        self.solver, self.plugin, self.options, self.library = solver, plugin, options, Path(library)
+        self.enabled = enabled and compiler() is not None
+        self.compiled: ca.Function | None = None
+        self.process: subprocess.Popen | None = None
+        self.outcome = "not asked" if self.enabled else "disabled: interpreted"
+
+    @property
+    def lock(self) -> Path:
+        return self.library.with_suffix(".building")
+
+    def get(self) -> ca.Function:
+        """The compiled solver when its library is cached; otherwise the interpreted one, and a
+        build started (once) unless another process is building it."""
+        if self.compiled is not None:
+            return self.compiled
+        if not self.enabled:
+            return self.solver
+        if self.library.exists():
+            self.compiled = ca.nlpsol(self.solver.name(), self.plugin, str(self.library), self.options)
+            self.outcome = "compiled"
+            return self.compiled
+        if self.process is None:
+            self._start()
+        elif self.process.poll() not in (None, 0):
+            self.enabled = False  # the build failed: interpreted from now on (its log says why)
+            self.outcome = f"build failed (exit {self.process.returncode}): interpreted"
+            LOG.warning("compiling %s failed; using the interpreted NLP (see %s)", self.solver.name(), self._log_path())
+        return self.solver
+
+    def _log_path(self) -> Path:
+        return self.library.with_suffix(".log")
+
+    def _start(self) -> None:
+        import sys
+        import time
+
+        self.library.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            if self.lock.exists() and time.time() - self.lock.stat().st_mtime > NLP_BUILD_STALE_S:
+                self.lock.unlink()
+            fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            self.outcome = "another process builds it: interpreted meanwhile"
+            self.process = _NO_PROCESS
+            return
+        os.close(fd)
+        source = self.library.with_suffix(".casadi")
+        source.write_text(self.solver.serialize())  # ~1.5 s at N = 20, once per problem
+        with open(self._log_path(), "w") as log:
+            self.process = subprocess.Popen(
+                [sys.executable, "-m", "q2p_mpc_node.nlp_build", str(source), str(self.library), str(self.lock)],
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True,  # it may finish after this process: the next one loads it
+                preexec_fn=lambda: os.nice(19),
+            )
+        self.outcome = "building: interpreted meanwhile"
+
+
+class _NoProcess:
+    returncode = None
+
+    def poll(self):
+        return None
+
+
+_NO_PROCESS = _NoProcess()

@@ -9,6 +9,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from . import codegen
 from .solution import MpcSolution, Solver
 
 # Not converged, but a finite plan from an iterate that is as good as the cap allowed.
@@ -35,7 +36,7 @@ class IpoptSolver(Solver):
                 "max_wall_time": float(cfg.ipopt_max_time_s),
             },
         }
-        self._cold = ocp.memo(("ipopt_cold", repr(self._opts)), lambda: ca.nlpsol("t2p_ipopt_cold", "ipopt", nlp, self._opts))
+        self._cold = self._built("t2p_ipopt_cold", nlp, self._opts)
         self._warm = None
         self.reset()
         if not warm:
@@ -48,7 +49,19 @@ class IpoptSolver(Solver):
             "warm_start_mult_bound_push": 1e-9,
             "mu_init": 1e-6,
         }}
-        self._warm = ocp.memo(("ipopt_warm", repr(warm_opts)), lambda: ca.nlpsol("t2p_ipopt_warm", "ipopt", nlp, warm_opts))
+        self._warm = self._built("t2p_ipopt_warm", nlp, warm_opts)
+
+    def _built(self, name: str, nlp: dict, opts: dict) -> codegen.BackgroundNlpBuild:
+        """The nlpsol (one per problem and options), its compiled twin built in the background
+        (codegen.BackgroundNlpBuild: the same numbers, a third of the time, once cached)."""
+        ocp, cfg = self.ocp, self.ocp.config
+
+        def build():
+            key_fn = ocp.memo("nlp_key_function", lambda: ca.Function("t2p_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]))
+            library = codegen.nlp_library_path(key_fn, name, repr(opts), cfg.cache_dir)
+            return codegen.BackgroundNlpBuild(ca.nlpsol(name, "ipopt", nlp, opts), "ipopt", opts, library, cfg.codegen)
+
+        return ocp.memo((name, repr(opts)), build)
 
     def reset(self) -> None:
         self._w = None
@@ -62,10 +75,10 @@ class IpoptSolver(Solver):
         p = ocp.parameters(x0, reference_ned, self.disturbance, self.command_flown)
         lbw, ubw = ocp.bounds(x0)
         if self._w is None or self._warm is None:
-            solver, w0 = self._cold, ocp.cold_guess(x0, self.disturbance)
+            solver, w0 = self._cold.get(), ocp.cold_guess(x0, self.disturbance)
             lam_g, lam_x = np.zeros(ocp.ng), np.zeros(ocp.nw)
         else:
-            solver, w0 = self._warm, ocp.shift(self._w, self.disturbance)
+            solver, w0 = self._warm.get(), ocp.shift(self._w, self.disturbance)
             lam_g = ocp.shift_stagewise(self._lam_g, ocp.nx)
             lam_x = ocp.shift_stagewise(
                 np.concatenate([self._lam_x, np.zeros(ocp.nu)]), ocp.nx + ocp.nu
