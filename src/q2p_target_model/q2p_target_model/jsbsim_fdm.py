@@ -85,6 +85,7 @@ class X8Fdm:
         # JSBSim's Euler angles, relative to the local NED (tangent to the ellipsoid at the geodetic
         # latitude) under the aircraft.
         self._euler = [get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")]
+        self._raw_nodes = (self._lat, self._lon, self._h, *self._euler, *self._uvw, *self._pqr)
         # The origin as plain floats: x_ned() runs for every recorded step (the predictor reads ~40
         # states per reference), and scalar math is ~10x cheaper than numpy on 3-vectors.
         origin = self.frame.origin
@@ -120,7 +121,18 @@ class X8Fdm:
     def x_ned(self) -> np.ndarray:
         """The 12-state in the origin's NED, from JSBSim's geodetic position, Euler angles (local
         NED) and body velocities and rates (property nodes, scalar math: no numpy per element)."""
-        lat, lon, h_m = self._lat.get_double_value(), self._lon.get_double_value(), self._h.get_double_value() * M_PER_FT
+        return self.x_ned_from_raw(self.raw_state())
+
+    def raw_state(self) -> tuple[float, ...]:
+        """The properties x_ned is computed from, as read (lat, lon [rad], h [ft], phi, theta, psi
+        [rad], u, v, w [ft/s], p, q, r [rad/s]): a tenth of x_ned's cost, for a caller that may
+        not need the state of every step (the reference predictor)."""
+        return tuple(n.get_double_value() for n in self._raw_nodes)
+
+    def x_ned_from_raw(self, raw: tuple[float, ...]) -> np.ndarray:
+        """x_ned() of the properties raw_state() read."""
+        lat, lon, h_ft, phi, theta, psi, u_fps, v_fps, w_fps, p, q, r = raw
+        h_m = h_ft * M_PER_FT
         sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
         n_m = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
         (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._r0  # origin NED <- ECEF
@@ -135,7 +147,6 @@ class X8Fdm:
         m10, m11, m12 = a10 * e00 + a11 * e10 + a12 * e20, a10 * e01 + a11 * e11 + a12 * e21, a10 * e02 + a11 * e12 + a12 * e22
         m20, m21, m22 = a20 * e00 + a21 * e10 + a22 * e20, a20 * e01 + a21 * e11 + a22 * e21, a20 * e02 + a21 * e12 + a22 * e22
         # local NED <- body, ZYX (frames.euler_to_rotation); only the columns rotation_to_euler needs.
-        phi, theta, psi = (n.get_double_value() for n in self._euler)
         cr, sr, cp, sp, cy, sy = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
         b00, b10, b20 = cp * cy, cp * sy, -sp
         b01, b11, b21 = sr * sp * cy - cr * sy, sr * sp * sy + cr * cy, sr * cp
@@ -143,8 +154,7 @@ class X8Fdm:
         r00, r10 = m00 * b00 + m01 * b10 + m02 * b20, m10 * b00 + m11 * b10 + m12 * b20
         r20 = m20 * b00 + m21 * b10 + m22 * b20
         r21, r22 = m20 * b01 + m21 * b11 + m22 * b21, m20 * b02 + m21 * b12 + m22 * b22
-        u, v, w = (n.get_double_value() * M_PER_FT for n in self._uvw)
-        p, q, r = (n.get_double_value() for n in self._pqr)
+        u, v, w = u_fps * M_PER_FT, v_fps * M_PER_FT, w_fps * M_PER_FT
         return np.array([
             a00 * dx + a01 * dy + a02 * dz, a10 * dx + a11 * dy + a12 * dz, a20 * dx + a21 * dy + a22 * dz,
             u, v, w,

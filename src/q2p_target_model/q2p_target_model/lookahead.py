@@ -37,7 +37,8 @@ class Lookahead:
         self.aircraft = aircraft
         self._fdm = None  # its own JSBSim instance, made at the first prediction
         self._epoch: int | None = None
-        self._states: dict[int, np.ndarray] = {}  # live step index -> the instance's state there
+        self._raw: dict[int, tuple] = {}  # live step index -> the instance's properties there
+        self._states: dict[int, np.ndarray] = {}  # ... and those converted (_state)
         self._controls = np.zeros((0, 4))  # the controls flown from steps _first.._end - 1
         self._first = 0
         self._end: int | None = None  # the step the instance is at
@@ -61,32 +62,45 @@ class Lookahead:
             self.carried += 1
         fdm = self._fdm
         new_steps = range(self._end, now + grid.n_steps)
-        for step in new_steps:
-            u = u_steps[step - now]
-            # Only changes are set (as X8.predict_at: the first step's always).
-            if self._last_u is None or np.any(u != self._last_u):
-                fdm.set_controls(u)
-                self._last_u = u
-            fdm.run(1)
-            self._states[step + 1] = fdm.x_ned()
         if len(new_steps):
-            self._controls = np.concatenate([self._controls[now - self._first:], u_steps[self._end - now:]])
+            flown = u_steps[self._end - now:]
+            # Only changes are set (as X8.predict_at: the first step's always).
+            changed = np.ones(len(flown), dtype=bool)
+            changed[1:] = np.any(flown[1:] != flown[:-1], axis=1)
+            if self._last_u is not None:
+                changed[0] = bool(np.any(flown[0] != self._last_u))
+            for i, step in enumerate(new_steps):
+                if changed[i]:
+                    fdm.set_controls(flown[i])
+                fdm.run(1)
+                # The properties only: most steps' states are never asked for (_state converts).
+                self._raw[step + 1] = fdm.raw_state()
+            self._last_u = flown[-1].copy()
+            self._controls = np.concatenate([self._controls[now - self._first:], flown])
             self._first, self._end = now, now + grid.n_steps
-        for step in [s for s in self._states if s < now]:
-            del self._states[step]
-        return grid.interpolate({k: self._states[now + k] for k in grid.needed})
+        for store in (self._raw, self._states):
+            for step in [s for s in store if s < now]:
+                del store[step]
+        return grid.interpolate({k: self._state(now + k) for k in grid.needed})
+
+    def _state(self, step: int) -> np.ndarray:
+        """The instance's 12-state at a recorded step (converted once, when first asked for)."""
+        x = self._states.get(step)
+        if x is None:
+            x = self._states[step] = self._fdm.x_ned_from_raw(self._raw[step])
+        return x
 
     def _why_restart(self, now: int, u_steps: np.ndarray) -> str:
         x8 = self.aircraft
         if self._fdm is None or self._epoch != x8.epoch:
             return "the live aircraft was set"
-        if now not in self._states:
+        if now not in self._raw:
             return "the live aircraft is not on the carried steps"
         n_flown = min(self._end, now + len(u_steps)) - now
         flown = self._controls[now - self._first: now - self._first + n_flown]
         if np.any(flown != u_steps[:n_flown]):
             return "the controls changed"
-        error = self._states[now] - x8.state_ned()
+        error = self._state(now) - x8.state_ned()
         error[frames.EULER] = frames.wrap_angle_rad(error[frames.EULER])
         if np.any(np.abs(error) > DRIFT_TOLERANCE):
             return "drifted from the live aircraft"
@@ -98,7 +112,8 @@ class Lookahead:
             self._fdm = x8.new_instance()
         self._fdm.set_full_state(x8.full_state())
         self._epoch = x8.epoch
-        self._states = {now: self._fdm.x_ned()}
+        self._raw = {now: self._fdm.raw_state()}
+        self._states = {}
         self._controls = np.zeros((0, 4))
         self._first = self._end = now
         self._last_u = None
