@@ -101,7 +101,7 @@ def main(argv=None) -> int:
     vec["scaling_vs_one"] = vec["env_steps_per_s"] / core["steps_per_s"]
     out["results"].append(vec)
     if not args.skip_ros:
-        out["results"].append(bench_single("ros", args.steps, resets=1))
+        out["results"].append(bench_single("ros", args.steps, resets=3))  # in place: the graph kept
     out["load_average_end"] = _load()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")

@@ -1,15 +1,16 @@
-"""make train: SAC on q2p/X8HeadingAltitude-v0 over the core backend (both cores), seeded; the
-model, its ONNX export, the learning curve and the comparison with baselines under runs/train/.
+"""make train: PPO (or SAC) on q2p/X8HeadingAltitude-v0 over the core backend (both cores), seeded;
+the model, its ONNX export, the learning curve and the comparison with baselines under runs/train/.
 
-    .venv/bin/python scripts/train_policy.py [--timesteps 8000] [--envs 2] [--seed 0] [--out runs/train/NAME]
+    .venv/bin/python scripts/train_policy.py [--algo ppo|sac] [--timesteps N] [--envs 2] [--seed 0]
+        [--max-wall-s S] [--out runs/train/NAME]
 
 Writes in --out: model.zip and vecnormalize.pkl (stable-baselines3), policy.onnx (q2p_gym.onnx_export:
 the observation normaliser, the actor's MLP and its tanh in one graph, with the env's metadata),
 monitor-*.csv (each episode's return), train.json (settings, the ONNX-vs-torch check, times) and
 learning_curve.png. Then scripts/eval_policy.py scores the ONNX policy beside the baselines.
 
-SAC rather than PPO: on this shared 2-core machine the env gives a few thousand steps in the
-20-minute budget, where an off-policy learner still learns and PPO does not.
+PPO is the default (the issue's learner; on-policy, no gradient step per env step, so nearly all
+of the budget goes to the envs). SAC (--algo sac) learns from fewer steps, at a gradient step each.
 """
 
 from __future__ import annotations
@@ -63,22 +64,27 @@ def make_env(rank: int, seed: int, out: Path, env_kwargs: dict, offset: np.ndarr
     return thunk
 
 
-def actor_layers(model) -> list:
-    """stable-baselines3 SAC's actor as (W, b, activation) layers: latent_pi then mu."""
+def _linear_layers(modules) -> list:
     import torch.nn as nn
 
-    layers, modules = [], list(model.actor.latent_pi)
+    layers, modules = [], list(modules)
     for i, m in enumerate(modules):
         if isinstance(m, nn.Linear):
             nxt = modules[i + 1] if i + 1 < len(modules) else None
             act = "relu" if isinstance(nxt, nn.ReLU) else ("tanh" if isinstance(nxt, nn.Tanh) else "identity")
             layers.append((m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy(), act))
-    mu = model.actor.mu
-    layers.append((mu.weight.detach().numpy().T.copy(), mu.bias.detach().numpy().copy(), "identity"))
     return layers
 
 
-def plot_curve(out: Path, monitors: list[Path]) -> dict:
+def actor_layers(model, algo: str) -> list:
+    """The deterministic actor as (W, b, activation) layers: SAC's latent_pi then mu (squashed by
+    tanh), PPO's policy_net then action_net (its mean, clipped to the action space)."""
+    if algo == "sac":
+        return _linear_layers(model.actor.latent_pi) + _linear_layers([model.actor.mu])
+    return _linear_layers(model.policy.mlp_extractor.policy_net) + _linear_layers([model.policy.action_net])
+
+
+def plot_curve(out: Path, monitors: list[Path], algo: str) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -101,7 +107,7 @@ def plot_curve(out: Path, monitors: list[Path]) -> dict:
         ax.plot(steps[k - 1:], np.convolve(ret, np.ones(k) / k, mode="valid"), "-", label=f"mean of {k}")
     ax.set_xlabel("env steps (0.1 s each, both envs)")
     ax.set_ylabel("episode return (reward per step in [0, 1])")
-    ax.set_title(f"SAC on {ENV_ID}, core backend")
+    ax.set_title(f"{algo.upper()} on {ENV_ID}, core backend")
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -112,7 +118,8 @@ def plot_curve(out: Path, monitors: list[Path]) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--timesteps", type=int, default=20000, help="env steps in total (all envs)")
+    ap.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    ap.add_argument("--timesteps", type=int, default=1_000_000, help="env steps in total (all envs; the wall budget ends it first)")
     ap.add_argument("--envs", type=int, default=2, help="AsyncVectorEnv-like subprocess envs (one per core)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episode-s", type=float, default=20.0)
@@ -123,13 +130,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     import torch
-    from stable_baselines3 import SAC
+    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecNormalize
 
     from q2p_gym import onnx_export, policy
 
     torch.set_num_threads(1)  # the envs take the cores; the small nets do not need a pool
-    out = (args.out or Path("runs/train") / time.strftime("%Y%m%d-%H%M%S_sac")).resolve()
+    out = (args.out or Path("runs/train") / time.strftime(f"%Y%m%d-%H%M%S_{args.algo}")).resolve()
     out.mkdir(parents=True, exist_ok=True)
     # The MPC's IPOPT rescue capped for training: the policy sees only the X8 (its observation and
     # reward do not depend on the quad), while an uncapped rescue of a wild exploratory step costs
@@ -141,10 +148,19 @@ def main(argv=None) -> int:
                          start_method="forkserver")
     venv.seed(args.seed)
     venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0, gamma=0.98)
-    model = SAC("MlpPolicy", venv, seed=args.seed, learning_rate=1e-3, buffer_size=50_000, learning_starts=200,
-                batch_size=128, tau=0.01, gamma=0.98, train_freq=1, gradient_steps=1, ent_coef="auto",
-                policy_kwargs={"net_arch": [64, 64]}, verbose=0)
-    print(f"train: SAC, {args.timesteps} steps over {args.envs} core envs, seed {args.seed} -> {out}", flush=True)
+    if args.algo == "sac":
+        model = SAC("MlpPolicy", venv, seed=args.seed, learning_rate=1e-3, buffer_size=50_000, learning_starts=200,
+                    batch_size=128, tau=0.01, gamma=0.98, train_freq=1, gradient_steps=1, ent_coef="auto",
+                    policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    else:
+        # 512 steps per env per update (1024 in all: ~5 episodes of 20 s), 10 epochs of 128-step
+        # batches; gamma 0.98 (a horizon of ~5 s, the heading task's turn); an initial action std
+        # of 0.37 in the residual's units (std 1 would clip most actions at the residual's bounds).
+        model = PPO("MlpPolicy", venv, seed=args.seed, learning_rate=3e-4, n_steps=512, batch_size=128, n_epochs=10,
+                    gamma=0.98, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
+                    policy_kwargs={"net_arch": [64, 64], "log_std_init": -1.0}, verbose=0)
+    print(f"train: {args.algo.upper()}, up to {args.timesteps} steps or {args.max_wall_s:.0f} s over {args.envs} core envs, "
+          f"seed {args.seed} -> {out}", flush=True)
     from stable_baselines3.common.callbacks import BaseCallback
 
     class WallBudget(BaseCallback):
@@ -167,7 +183,8 @@ def main(argv=None) -> int:
     meta = policy.env_metadata(probe)
     probe.close()
     rms = venv.obs_rms
-    onnx_model = onnx_export.mlp_policy_onnx(actor_layers(model), rms.mean, rms.var, squash="tanh",
+    onnx_model = onnx_export.mlp_policy_onnx(actor_layers(model, args.algo), rms.mean, rms.var,
+                                             squash="tanh" if args.algo == "sac" else "clip",
                                              eps=venv.epsilon, clip_obs=venv.clip_obs, action_offset=offset,
                                              action_scale=np.full(4, args.residual_scale),
                                              metadata={policy.METADATA_KEY: json.dumps(meta)})
@@ -181,10 +198,10 @@ def main(argv=None) -> int:
     pol = policy.OnnxPolicy(out / "policy.onnx")
     onnx_action = np.vstack([pol.act(o) for o in obs])
     diff = float(np.max(np.abs(onnx_action - torch_action)))
-    curve = plot_curve(out, sorted(out.glob("monitor-*.csv")))
+    curve = plot_curve(out, sorted(out.glob("monitor-*.csv")), args.algo)
     venv.close()
     summary = {
-        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": "SAC", "trim_action": offset.tolist(),
+        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": args.algo.upper(), "trim_action": offset.tolist(),
         "residual_scale": args.residual_scale, "timesteps": args.timesteps, "envs": args.envs,
         "steps_done": int(model.num_timesteps), "max_wall_s": args.max_wall_s, "seed": args.seed, "torch": torch.__version__, "train_wall_s_loaded_machine": train_s,
         "onnx_vs_torch_max_abs": diff, "curve": curve, "env_metadata": meta,

@@ -220,21 +220,8 @@ def _episode(env, seed: int, actions_seq):
     return out
 
 
-@pytest.mark.ros
-def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
-    """A whole episode (1 s, 10 steps) of random actions about the trim, seeded: bit-identical
-    observations, rewards, flags and infos (the loop equals the graph: tests/test_mimicry_loop.py)."""
-    rng = np.random.default_rng(12)
-    seq = [np.clip(TRIM + rng.uniform(-0.4, 0.4, 4), -1, 1).astype(np.float32) for _ in range(12)]
-    kwargs = {"episode_s": 1.0, "wind_max_mps": 3.0}
-    ros = gymnasium.make(HEADING, backend="ros", **kwargs)
-    try:
-        a = _episode(ros, 3, seq)
-    finally:
-        ros.close()
-    with _Options(heading_env, **kwargs):  # the module's core env (its MPC built once)
-        b = _episode(heading_env, 3, seq)
-    assert len(a) == len(b) == 11 and a[-1][4] and b[-1][4]  # truncated by time, both
+def _assert_same_episode(a, b):
+    assert len(a) == len(b)
     for ra, rb in zip(a, b, strict=True):
         assert np.array_equal(ra[1], rb[1])
         if ra[0] == "step":
@@ -244,6 +231,36 @@ def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
                 va, vb = np.asarray(ra[5][key]), np.asarray(rb[5][key])
                 same = np.array_equal(va, vb, equal_nan=va.dtype.kind == "f")
                 assert same, (key, ra[5][key], rb[5][key])
+
+
+@pytest.mark.ros
+def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
+    """Whole episodes (1 s, 10 steps) of random actions about the trim, seeded: bit-identical
+    observations, rewards, flags and infos (the loop equals the graph: tests/test_mimicry_loop.py);
+    the second and third episodes after resets that keep the graph's processes (each node started
+    its episode from the new parameters: another spawn, another wind), the third one's seed the
+    first's, so an episode after resets equals the one from fresh processes."""
+    rng = np.random.default_rng(12)
+    seqs = [[np.clip(TRIM + rng.uniform(-0.4, 0.4, 4), -1, 1).astype(np.float32) for _ in range(12)] for _ in range(2)]
+    runs = ((3, seqs[0]), (8, seqs[1]), (3, seqs[0]))
+    kwargs = {"episode_s": 1.0, "wind_max_mps": 3.0}
+    ros = gymnasium.make(HEADING, backend="ros", **kwargs)
+    try:
+        a = [_episode(ros, seed, seq) for seed, seq in runs]
+        backend = ros.unwrapped.backend
+        assert backend.restarts == 1  # the first reset started the graph, no other
+        from q2p_gym.ros_backend import GraphError
+
+        with pytest.raises(GraphError, match="mpc refused the episode's parameters"):
+            backend.node.set_parameters("mpc", {"episode": -1}, 10.0)  # below the declared range
+    finally:
+        ros.close()
+    with _Options(heading_env, **kwargs):  # the module's core env (its MPC built once)
+        b = [_episode(heading_env, seed, seq) for seed, seq in runs]
+    for ea, eb in zip(a, b, strict=True):
+        assert len(ea) == 11 and ea[-1][4]  # truncated by time
+        _assert_same_episode(ea, eb)
+    assert not np.array_equal(a[0][0][1], a[1][0][1])  # another spawn
 
 
 # Out of make test's 10 minutes (Q2P_GYM_SLOW=1 runs them): minutes of graph starts, or two more

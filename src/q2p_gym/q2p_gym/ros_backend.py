@@ -22,9 +22,15 @@ Between steps the graph waits for the env (target_model waits for the policy com
 the motor command): their lock-step timeouts are set to the maximum (600 s), so an agent that
 thinks for less than that never changes the run.
 
-Reset restarts the graph's processes with the episode's parameters (a few seconds): the nodes have
-no reset request yet. Everything the env reads crossed a topic: the numbers equal the core
-backend's (tests/test_gym_env.py).
+Reset, once the graph runs, keeps its processes (reset_in_place, the default): one
+set_parameters_atomically call to each node with the episode's parameters and a new `episode`
+(q2p_msgs_py.node_utils.EPISODE), which starts the node's episode inside the call, its state as a
+fresh process's. The order: the MPC (it then drops what the last episode still has in flight), the
+clock owner (stops, waits to engage at the target), the target model (spawns; its odometry engages
+the platform, whose tick 0 starts the episode). The first reset, a dead graph, or
+reset_in_place=False start the processes (a few seconds). Everything the env reads crossed a
+topic: the numbers equal the core backend's, after either reset (tests/test_gym_env.py,
+tests/test_ros_env.py).
 """
 
 from __future__ import annotations
@@ -77,6 +83,7 @@ class _EnvNode:
         self.status: dict[int, dict] = {}
         self._plan = None  # (k0_ns, n_ticks, tick_ns, controls, offsets, horizon_s)
         self._sent: dict[int, object] = {}
+        self._clients: dict[str, object] = {}
         qos = lambda t: t.qos.to_ros()  # noqa: E731
         self.pub = self.node.create_publisher(contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name,
                                               qos(contract.POLICY_COMMAND))
@@ -136,6 +143,31 @@ class _EnvNode:
             self.pub.publish(command)
 
     # --- the env's side -----------------------------------------------------------------------
+    def begin_episode(self) -> None:
+        """Forgets the last episode: its plan, its re-sends, its clock and what the topics carried."""
+        with self.cond:
+            self._plan, self._sent, self.clock_ns = None, {}, None
+            for store in (self.platform, self.target, self.status):
+                store.clear()
+
+    def set_parameters(self, node_name: str, values: Mapping, timeout_s: float) -> None:
+        """Sets values ({name: value}) on the node atomically (one client per node, kept)."""
+        from q2p_msgs_py.node_utils import call_service
+        from rcl_interfaces.srv import SetParametersAtomically
+        from rclpy.parameter import Parameter
+
+        service = f"/{node_name}/set_parameters_atomically"
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(SetParametersAtomically, service)
+        request = SetParametersAtomically.Request(
+            parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+        response = call_service(self.node, SetParametersAtomically, service, request, timeout_s, client=client)
+        if response is None:
+            raise GraphError(f"{node_name} did not answer set_parameters_atomically within {timeout_s:g} s")
+        if not response.result.successful:
+            raise GraphError(f"{node_name} refused the episode's parameters: {response.result.reason}")
+
     def set_step(self, k0_ns: int, n_ticks: int, tick_ns: int, controls, offsets, horizon_s: float) -> None:
         with self.cond:
             self._plan = (int(k0_ns), int(n_ticks), int(tick_ns), np.array(controls), np.array(offsets), float(horizon_s))
@@ -192,7 +224,8 @@ class RosBackend:
     name = "ros"
 
     def __init__(self, profile: str = "sim", overrides: Mapping[str, Mapping] | None = None,
-                 startup_timeout_s: float = 120.0, step_timeout_s: float = 60.0, keep_runs: Path | None = None):
+                 startup_timeout_s: float = 120.0, step_timeout_s: float = 60.0, keep_runs: Path | None = None,
+                 reset_in_place: bool = True):
         from q2p_msgs_py.ros_env import DomainLease
 
         from q2p_bringup import launch
@@ -203,6 +236,8 @@ class RosBackend:
         self.overrides = merge(overrides, {})
         self.startup_timeout_s = float(startup_timeout_s)
         self.step_timeout_s = float(step_timeout_s)
+        self.reset_in_place = bool(reset_in_place)
+        self.restarts = 0  # resets that started the graph's processes
         self.lease = DomainLease()
         self._own_dir = keep_runs is None
         self.runs_dir = Path(tempfile.mkdtemp(prefix="q2p-gym-ros-")) if keep_runs is None else Path(keep_runs)
@@ -276,15 +311,32 @@ class RosBackend:
         return float(self.plan.params["target_model"]["horizon_s"])
 
     # --- the backend API ------------------------------------------------------------------------
+    # The nodes an episode resets, in this order (the module's doc says why).
+    EPISODE_ORDER = ("mpc", "quad_sim", "target_model")
+
     def reset(self, episode: EpisodeParams) -> StepResult:
-        self._stop_graph()
-        self.plan = self._plan(episode)
-        self.tick_ns = wire.s_to_ns(self.plan.params["quad_sim"]["tick_period_s"])
-        self._start_graph(self.plan)
+        if self.reset_in_place and self.graph is not None and self._alive() is None:
+            self._reset_nodes(episode)
+        else:
+            self._stop_graph()
+            self.plan = self._plan(episode)
+            self.tick_ns = wire.s_to_ns(self.plan.params["quad_sim"]["tick_period_s"])
+            self._start_graph(self.plan)
+            self.restarts += 1
         self.t_ns = 0
         x = self.node.wait(lambda: self.node.target_at(0) if self.node.clock_ns == 0 else None,
                            self.startup_timeout_s, self._alive, "the first tick and the X8's engagement")
         return StepResult((), 0, x)
+
+    def _reset_nodes(self, episode: EpisodeParams) -> None:
+        """The next episode in the running graph: its parameters and a new episode number to each node."""
+        self.episodes += 1
+        values = episode.overrides()
+        in_graph = {p.node_name for p in self.plan.processes}
+        self.node.begin_episode()
+        for name in self.EPISODE_ORDER:
+            if name in in_graph:
+                self.node.set_parameters(name, {**values.get(name, {}), "episode": self.episodes}, self.step_timeout_s)
 
     def step(self, controls: np.ndarray, offsets_s: np.ndarray, n_ticks: int) -> StepResult:
         node, k0 = self.node, self.t_ns

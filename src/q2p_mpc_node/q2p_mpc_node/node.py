@@ -20,10 +20,12 @@ import time
 
 import numpy as np
 from q2p_msgs_py.node_utils import (
+    EPISODE,
     Param,
     ParameterError,
     Q2pNode,
     declare_parameters,
+    on_new_episode,
     run_node,
     steady_clock,
     uses_sim_time,
@@ -59,7 +61,7 @@ def config_params(defaults: MpcConfig | None = None) -> list[Param]:
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return config_params() + vehicle_params() + NODE_PARAMS
+    return config_params() + vehicle_params() + NODE_PARAMS + [EPISODE]
 
 
 class MpcNode(Q2pNode):
@@ -68,7 +70,8 @@ class MpcNode(Q2pNode):
         # The MPC's model of the vehicle: the vehicle's own list, the same names as quad_sim's, so one
         # YAML block feeds both.
         config_list = config_params()
-        values = declare_parameters(self, config_list + vehicle_params() + NODE_PARAMS)
+        values = declare_parameters(self, declared_params())
+        self.cfg = values
         try:
             self.config = MpcConfig.from_mapping({p.name: values[p.name] for p in config_list})
         except ValueError as exc:
@@ -92,27 +95,10 @@ class MpcNode(Q2pNode):
         self.controller = SafeController(make_solver(self.config, self.params, realtime=not self.lockstep))
         self.build_s = time.perf_counter() - started
         self.codegen_outcome = codegen.last_outcome if self.config.codegen else "off"
-        self.inputs = InputLatch()
-        self.rejections = RejectionCounter(log=self.get_logger().warning)
-        self.solves = 0
-        self.resends = 0
-        self.deadline_misses = 0
-        self.last_solution = None
         self.margin = MarginMonitor(self.params, self.config)  # the mimicry margin of each solve
-        self.last_solve_status: dict = {}  # its values and the RTI's rescues, in the status
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
-        self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
-        self.command_age_ms = float("nan")  # real time: ... at publication
-        # Real time, RTI: the cold start (a converged SQP, ~30 one-QP steps) runs once on the first
-        # inputs and is not published; the first command comes from a warm solve of an odometry
-        # stamped after it. (IPOPT's and SLSQP's first solve costs what every solve does.)
-        self.cold_start_ms = float("nan")
-        self.held_odometry_skipped = 0  # held platform odometry after the first command
-        self._first_command_ns: int | None = None  # real time: the first published command's stamp
-        self._odometry_held = False  # the latched odometry is of a platform not flying the commands
-        self.feedback_ms = float("nan")  # the last solve: input handled -> motor command published
-        self.prepare_ms = float("nan")  # the last preparation of the next step (after publishing)
-        self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
+        self._new_episode_state()
+        self._episode_reset = False  # a new episode began here (its first inputs are stamped 0)
 
         def pub(topic):
             return self.create_publisher(topic.msg_type, topic.name, topic.qos.to_ros())
@@ -145,7 +131,45 @@ class MpcNode(Q2pNode):
             f"T={self.config.horizon_s} s, {'lock-step' if self.lockstep else f'{1 / self.period_s:.0f} Hz'}, "
             f"codegen {self.codegen_outcome}, built in {self.build_s:.1f} s"
         )
+        on_new_episode(self, self.cfg, declared_params(), self._start_episode)
         self._publish_status(self._now_ns())
+
+    # --- episodes -------------------------------------------------------------------------------
+    def _new_episode_state(self) -> None:
+        """Everything an episode changes: a fresh process's state (the solver keeps its functions)."""
+        self.controller.reset()
+        self.inputs = InputLatch()
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        self.solves = 0
+        self.resends = 0
+        self.deadline_misses = 0
+        self.last_solution = None
+        self.last_solve_status: dict = {}  # its values and the RTI's rescues, in the status
+        self.state_age_ms = float("nan")  # real time: node clock at solve start minus the odometry stamp
+        self.command_age_ms = float("nan")  # real time: ... at publication
+        # Real time, RTI: the cold start (a converged SQP, ~30 one-QP steps) runs once on the first
+        # inputs and is not published; the first command comes from a warm solve of an odometry
+        # stamped after it. (IPOPT's and SLSQP's first solve costs what every solve does.)
+        self.cold_start_ms = float("nan")
+        self.held_odometry_skipped = 0  # held platform odometry after the first command
+        self._first_command_ns: int | None = None  # real time: the first published command's stamp
+        self._odometry_held = False  # the latched odometry is of a platform not flying the commands
+        self.feedback_ms = float("nan")  # the last solve: input handled -> motor command published
+        self.prepare_ms = float("nan")  # the last preparation of the next step (after publishing)
+        self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
+
+    def _start_episode(self) -> None:
+        """A new episode (node_utils.EPISODE): the controller cold, the inputs empty; until its first
+        solve, inputs stamped after tick 0 are the previous episode's, still in flight, and dropped."""
+        if not self.lockstep:
+            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
+            return
+        self._new_episode_state()
+        self._episode_reset = True
+        self.get_logger().info(f"episode {self.cfg['episode']}: the controller starts cold")
+
+    def _of_previous_episode(self, stamp_ns: int) -> bool:
+        return self._episode_reset and self.solves == 0 and stamp_ns != 0
 
     # --- inputs -------------------------------------------------------------------------------
     def _now_ns(self) -> int:
@@ -154,6 +178,8 @@ class MpcNode(Q2pNode):
     def _on_reference(self, data: bytes) -> None:
         try:
             stamp_ns, times_s, states = convert.state_trajectory_from_bytes(data, contract.TARGET_STATE_JOINT)
+            if self._of_previous_episode(stamp_ns):
+                return
             self.inputs.set_reference(stamp_ns, times_s, states, self._now_ns())
         except MessageRejected as exc:
             self.rejections.reject("reference", exc)
@@ -163,6 +189,8 @@ class MpcNode(Q2pNode):
 
     def _on_odometry(self, data: bytes) -> None:
         odometry = self._read_odometry(data)
+        if odometry is not None and self._of_previous_episode(odometry[1]):
+            return
         if odometry is not None and self._hold_odometry(*odometry[:2]):
             self._lockstep_step()
 

@@ -50,6 +50,40 @@ def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
     return values
 
 
+# A lock-step graph's episodes without process restarts (q2p_gym's ros backend): the parameters of
+# the next episode and a new `episode` in one set_parameters_atomically call to each node; the node
+# starts the episode inside that call (its response goes out after), its state as a fresh process's.
+EPISODE = Param(
+    "episode", 0, "a new value starts a new episode: the node's state as a fresh process's, from its current "
+    "parameters, sim time from 0 again (lock-step; q2p_gym's ros reset). Topics, rates and the mode stay.",
+    0, 2**31 - 1,
+)
+
+
+def on_new_episode(node: Node, cfg: dict[str, Any], params: Sequence[Param], start_episode: Callable[[], None]) -> None:
+    """Keeps cfg (declare_parameters' values) current on every parameter set and calls
+    start_episode() when a set gives `episode` a new value (after the set's other values are in cfg)."""
+    declared = {p.name: p for p in params}
+
+    def after_set(parameters) -> None:
+        new_episode = False
+        for parameter in parameters:
+            param = declared.get(parameter.name)
+            if param is None:
+                continue
+            value = parameter.value
+            if isinstance(value, Sequence) and not isinstance(value, str):
+                value = list(value)  # a ROS array (array.array) as the list declare_parameters gave
+            value = check_value(param, value)
+            if param.name == EPISODE.name and value != cfg.get(EPISODE.name):
+                new_episode = True
+            cfg[param.name] = value
+        if new_episode:
+            start_episode()
+
+    node.add_post_set_parameters_callback(after_set)
+
+
 def steady_clock() -> Clock:
     """A wall clock unaffected by sim time, for bounded waits and watchdogs in lock-step mode."""
     return Clock(clock_type=ClockType.STEADY_TIME)
@@ -70,12 +104,14 @@ def watchdog_period_s(timeout_s: float) -> float:
     return min(MAX_WATCHDOG_PERIOD_S, max(MIN_WATCHDOG_PERIOD_S, 0.1 * float(timeout_s)))
 
 
-def call_service(node: Node, srv_type, service: str, request, timeout_s: float, resend_s: float = 2.0):
+def call_service(node: Node, srv_type, service: str, request, timeout_s: float, resend_s: float = 2.0, client=None):
     """The response to `request` on `service`, or None if none came within `timeout_s` (wall).
     `node` must be spun by another thread. The request is sent again every `resend_s` without an
     answer: Fast DDS drops a response when the server has not matched the client's response reader
-    100 ms after the request (ros2/rmw_fastrtps#390), which happens on a loaded machine."""
-    client = node.create_client(srv_type, service)
+    100 ms after the request (ros2/rmw_fastrtps#390), which happens on a loaded machine. `client`:
+    one of node's clients of that service, kept (a caller that calls again saves its discovery)."""
+    own = client is None
+    client = node.create_client(srv_type, service) if own else client
     try:
         deadline = time.monotonic() + timeout_s
         if not client.wait_for_service(timeout_sec=timeout_s):
@@ -90,7 +126,8 @@ def call_service(node: Node, srv_type, service: str, request, timeout_s: float, 
             client.remove_pending_request(future)
         return None
     finally:
-        node.destroy_client(client)
+        if own:
+            node.destroy_client(client)
 
 
 class Q2pNode(Node):

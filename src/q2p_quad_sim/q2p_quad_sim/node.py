@@ -13,10 +13,12 @@ from collections import deque
 
 import numpy as np
 from q2p_msgs_py.node_utils import (
+    EPISODE,
     Param,
     ParameterError,
     Q2pNode,
     declare_parameters,
+    on_new_episode,
     run_node,
     steady_clock,
     watchdog_period_s,
@@ -117,7 +119,7 @@ SIM_PARAMS = [
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return VEHICLE_PARAMS + SIM_PARAMS
+    return VEHICLE_PARAMS + SIM_PARAMS + [EPISODE]
 
 
 class QuadSimNode(Q2pNode):
@@ -137,28 +139,10 @@ class QuadSimNode(Q2pNode):
             raise ParameterError(
                 f"parameter 'tick_period_s' = {p['tick_period_s']} is not a multiple of sim_dt_s = {p['sim_dt_s']}"
             )
-        try:
-            self.sim = sim_from_params(self.params, p)
-        except ValueError as exc:
-            raise ParameterError(str(exc)) from exc
-        place_ground(self.sim, self.cfg["ground_below_spawn_m"])
-        self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
-        self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.lockstep = bool(p["lockstep"])
-        self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"])
-        self.late = timing.LateCommandCounter(self.tick_ns)
-        self.sim_time_ns: int | None = None  # None until the clock starts (after engagement)
-        self.commands_received = 0
-        self._last_odom = None
-        self._last_clock = None
-        self._last_counts = None
         self._steady = steady_clock()
-        self._startup_wall_s = self._wall_s()
-        self._engaged = not p["engage_from_target"]
-        self._carried_stamp_ns: int | None = None  # real time: stamp of the target state carried to
-        # Real time, before the first command: (stamp, true state) of the odometry sent, the newest
-        # last, so the platform starts from the one the first command answers.
-        self._held_odometry: deque[tuple[int, np.ndarray]] = deque(maxlen=_HELD_ODOMETRY_KEPT)
+        self._target_sub = None
+        self._new_episode_state()
 
         self.odom_pub = self.create_publisher(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
@@ -178,14 +162,7 @@ class QuadSimNode(Q2pNode):
             contract.MOTOR_COMMAND.qos.to_ros(),
             raw=True,  # read as bytes (convert.control_trajectory_from_bytes): the loop's critical path
         )
-        self._target_sub = None
-        if not self._engaged:
-            self._target_sub = self.create_subscription(
-                contract.TARGET_ODOM.msg_type,
-                contract.TARGET_ODOM.name,
-                self._on_target_odom,
-                contract.TARGET_ODOM.qos.to_ros(),
-            )
+        self._subscribe_target_until_engaged()
         # Lock-step runs on the steady clock (sim time is what this node makes); real time on the
         # node clock, so odometry stamps are the node's now.
         if self.lockstep:
@@ -207,10 +184,59 @@ class QuadSimNode(Q2pNode):
         self._start_subscriptions = start_subs
         self._start_held = bool(p["lockstep_start_held"])
         self.add_post_set_parameters_callback(self._on_parameters_set)
+        on_new_episode(self, self.cfg, declared_params(), self._start_episode)
         if self._engaged and self.lockstep:
             self._start_lockstep_when_matched()
 
     # --- set-up -----------------------------------------------------------------------------
+    def _new_episode_state(self) -> None:
+        """Everything an episode changes, from the parameters (cfg): a fresh process's state."""
+        p = self.cfg
+        try:
+            self.sim = sim_from_params(self.params, p)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        place_ground(self.sim, self.cfg["ground_below_spawn_m"])
+        self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"])
+        self.late = timing.LateCommandCounter(self.tick_ns)
+        self.sim_time_ns: int | None = None  # None until the clock starts (after engagement)
+        self.commands_received = 0
+        self._last_odom = None
+        self._last_clock = None
+        self._last_counts = None
+        self._startup_wall_s = self._wall_s()
+        self._engaged = not p["engage_from_target"]
+        self._carried_stamp_ns: int | None = None  # real time: stamp of the target state carried to
+        # Real time, before the first command: (stamp, true state) of the odometry sent, the newest
+        # last, so the platform starts from the one the first command answers.
+        self._held_odometry: deque[tuple[int, np.ndarray]] = deque(maxlen=_HELD_ODOMETRY_KEPT)
+
+    def _subscribe_target_until_engaged(self) -> None:
+        if not self._engaged and self._target_sub is None:
+            self._target_sub = self.create_subscription(
+                contract.TARGET_ODOM.msg_type,
+                contract.TARGET_ODOM.name,
+                self._on_target_odom,
+                contract.TARGET_ODOM.qos.to_ros(),
+            )
+
+    def _start_episode(self) -> None:
+        """A new episode (node_utils.EPISODE): the clock stops, the platform engages again (at the
+        target's new odometry when it engages from the target) and the clock restarts at 0 once
+        the subscriptions are matched (they still are)."""
+        if not self.lockstep:
+            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
+            return
+        if self._target_sub is not None:
+            self.destroy_subscription(self._target_sub)
+            self._target_sub = None
+        self._new_episode_state()
+        self.get_logger().info(f"episode {self.cfg['episode']}: the platform engages again, sim time from 0")
+        self._subscribe_target_until_engaged()
+        if self._engaged:
+            self._start_lockstep_when_matched()
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
@@ -255,6 +281,10 @@ class QuadSimNode(Q2pNode):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_motor_command(self, data: bytes) -> None:
+        if self.lockstep and self.sim_time_ns is None:
+            # No tick is out, so no command answers one: one sent in the previous episode (a
+            # fresh process never sees a command before its first tick).
+            return
         try:
             stamp_ns, times_s, values = convert.control_trajectory_from_bytes(data, contract.MOTOR_JOINTS)
             if not self.lockstep and self.commands_received > 0 and self.sim_time_ns is not None:

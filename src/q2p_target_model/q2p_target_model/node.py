@@ -19,10 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 from q2p_msgs_py.node_utils import (
+    EPISODE,
     Param,
     ParameterError,
     Q2pNode,
     declare_parameters,
+    on_new_episode,
     run_node,
     steady_clock,
     uses_sim_time,
@@ -76,7 +78,7 @@ PARAMS = [
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return list(PARAMS)
+    return [*PARAMS, EPISODE]
 
 
 class TargetModelNode(Q2pNode):
@@ -89,24 +91,8 @@ class TargetModelNode(Q2pNode):
         self.lockstep = uses_sim_time(self)
         self.dt_s = 1.0 / p["rate_hz"]
         n = int(p["reference_nodes"])
-        self.rejections = RejectionCounter(log=self.get_logger().warning)
-        try:
-            self.target = Target.from_params(p)  # the per-tick computation (target.py)
-        except ValueError as exc:
-            raise ParameterError(str(exc)) from exc
-        self.source = self.target.source
-        self.offsets_s = self.target.offsets_s
-        self.references_sent = 0
-        # Lock-step: each tick steps the target, and the reference answers it once the policy
-        # command stamped t_k is held (bounded wait).
-        self.ticks = lockstep.TickResponder(
-            p["lockstep_timeout_s"], held=self._policy_held, answer=self._publish_reference,
-            resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
-        )
-        self._last_odom = None
-        self._last_odom_ns: int | None = None  # its stamp
-        self._command_stamp_ns: int | None = None
         self._steady = steady_clock()
+        self._new_episode_state()
         # Real time: a replay waits for the controller (sources.py, starts_with_controller).
         self.start_on_command = not self.lockstep and self.source.starts_with_controller
         self._motor_sub = None
@@ -124,16 +110,10 @@ class TargetModelNode(Q2pNode):
             contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name, self._on_command, qos(contract.POLICY_COMMAND)
         )
         self._platform_sub = None
-        if p["engage_from_platform"]:
-            self._platform_sub = self.create_subscription(
-                contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_platform_odom,
-                qos(contract.PLATFORM_ODOM),
-            )
-        else:
-            self._engage_from_params(p)
+        self._spawn()
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), self.ticks.poll, clock=self._steady)
+            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), lambda: self.ticks.poll(), clock=self._steady)
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
         else:
             if self.start_on_command:
@@ -145,6 +125,7 @@ class TargetModelNode(Q2pNode):
             self.create_timer(self.dt_s, self._on_step_timer)
             self.create_timer(1.0 / p["control_rate_hz"], self._on_reference_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
+        on_new_episode(self, self.cfg, declared_params(), self._start_episode)
         self.get_logger().info(
             f"target_model: source {self.source.name}"
             f"{' (aircraft ' + p['aircraft'] + ')' if self.source.name == 'jsbsim' else ''}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
@@ -152,6 +133,51 @@ class TargetModelNode(Q2pNode):
         )
 
     # --- set-up -------------------------------------------------------------------------------
+    def _new_episode_state(self) -> None:
+        """Everything an episode changes, from the parameters (cfg): a fresh process's state."""
+        p = self.cfg
+        self.rejections = RejectionCounter(log=self.get_logger().warning)
+        try:
+            self.target = Target.from_params(p)  # the per-tick computation (target.py)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+        self.source = self.target.source
+        self.offsets_s = self.target.offsets_s
+        self.references_sent = 0
+        # Lock-step: each tick steps the target, and the reference answers it once the policy
+        # command stamped t_k is held (bounded wait).
+        self.ticks = lockstep.TickResponder(
+            p["lockstep_timeout_s"], held=self._policy_held, answer=self._publish_reference,
+            resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
+        )
+        self._last_odom = None
+        self._last_odom_ns: int | None = None  # its stamp
+        self._command_stamp_ns: int | None = None
+
+    def _spawn(self) -> None:
+        """Engages at the spawn parameters, or at the platform's first odometry (engage_from_platform)."""
+        p = self.cfg
+        if p["engage_from_platform"]:
+            if self._platform_sub is None:
+                self._platform_sub = self.create_subscription(
+                    contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_platform_odom,
+                    contract.PLATFORM_ODOM.qos.to_ros(),
+                )
+        else:
+            self._engage_from_params(p)
+
+    def _start_episode(self) -> None:
+        """A new episode (node_utils.EPISODE): the X8 spawns again from the parameters and waits for
+        the clock's tick 0, its initial odometry re-sent until then (as at start-up)."""
+        if not self.lockstep:
+            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
+            return
+        self._new_episode_state()
+        self.get_logger().info(f"episode {self.cfg['episode']}")
+        self._spawn()
+        if self._engage_timer is None:
+            self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
+
     @property
     def engage_ns(self) -> int | None:
         """Node time (ns) of target time 0."""
