@@ -27,7 +27,8 @@ set_parameters_atomically call to each node with the episode's parameters and a 
 (q2p_msgs_py.node_utils.EPISODE), which starts the node's episode inside the call, its state as a
 fresh process's. The order: the MPC (it then drops what the last episode still has in flight), the
 clock owner (stops, waits to engage at the target), the target model (spawns; its odometry engages
-the platform, whose tick 0 starts the episode). The first reset, a dead graph, or
+the platform, whose tick 0 starts the episode); a platform that spawns from its parameters goes
+last instead. The first reset, a dead graph, or
 reset_in_place=False start the processes (a few seconds). Everything the env reads crossed a
 topic: the numbers equal the core backend's, after either reset (tests/test_gym_env.py,
 tests/test_ros_env.py).
@@ -311,8 +312,13 @@ class RosBackend:
         return float(self.plan.params["target_model"]["horizon_s"])
 
     # --- the backend API ------------------------------------------------------------------------
-    # The nodes an episode resets, in this order (the module's doc says why).
-    EPISODE_ORDER = ("mpc", "quad_sim", "target_model")
+    def _episode_order(self) -> tuple[str, ...]:
+        """The nodes an episode resets, in this order (the module's doc says why): the one that
+        engages at the other waits for it, so it goes first (a platform spawned from parameters
+        would start the clock before the target model had reset, and wait for its re-send)."""
+        if self.plan.params["quad_sim"].get("engage_from_target", True):
+            return ("mpc", "quad_sim", "target_model")
+        return ("mpc", "target_model", "quad_sim")
 
     def reset(self, episode: EpisodeParams) -> StepResult:
         if self.reset_in_place and self.graph is not None and self._alive() is None:
@@ -334,7 +340,7 @@ class RosBackend:
         values = episode.overrides()
         in_graph = {p.node_name for p in self.plan.processes}
         self.node.begin_episode()
-        for name in self.EPISODE_ORDER:
+        for name in self._episode_order():
             if name in in_graph:
                 self.node.set_parameters(name, {**values.get(name, {}), "episode": self.episodes}, self.step_timeout_s)
 
