@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench bench-realtime bench-robust bench-env envelope train lint clean
+.PHONY: setup test test-fast demo bench bench-realtime bench-robust bench-env envelope train rllib lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -72,6 +72,16 @@ TRAIN_OUT ?= runs/train/$(TRAIN_TIME)_sac
 train: $(TRAIN_STAMP)
 	nice -n 19 $(PY) scripts/train_policy.py --out $(TRAIN_OUT) $(ARGS)
 	nice -n 19 $(PY) scripts/eval_policy.py $(TRAIN_OUT)
+
+# RLlib (Ray) PPO over the core env with 1 and 2 env runners: the sample throughput of each
+# (runs/rllib/throughput.json). requirements-rllib.txt installs beside the training extras.
+RLLIB_STAMP := $(VENV)/.q2p-rllib-installed
+$(RLLIB_STAMP): requirements-rllib.txt $(TRAIN_STAMP)
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps -r requirements-rllib.txt
+	@touch $@
+
+rllib: $(RLLIB_STAMP)
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST $(PY) scripts/rllib_example.py $(ARGS)
 
 # The mimicry envelope on the in-process loop (no ROS), over the cores: runs/envelope/.
 envelope: setup

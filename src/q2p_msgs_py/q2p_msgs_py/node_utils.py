@@ -78,8 +78,16 @@ def on_new_episode(node: Node, cfg: dict[str, Any], params: Sequence[Param], sta
             if param.name == EPISODE.name and value != cfg.get(EPISODE.name):
                 new_episode = True
             cfg[param.name] = value
-        if new_episode:
+        if not new_episode:
+            return
+        try:
             start_episode()
+        except (ParameterError, ValueError, RuntimeError) as exc:
+            # The values are set by now: a node that cannot start the episode they describe ends,
+            # as it would have at start-up (exit code 2, the message naming the parameter).
+            node.get_logger().error(f"episode {cfg[EPISODE.name]}: {exc}")
+            if hasattr(node, "request_exit"):
+                node.request_exit(2, f"episode {cfg[EPISODE.name]}: {exc}")
 
     node.add_post_set_parameters_callback(after_set)
 

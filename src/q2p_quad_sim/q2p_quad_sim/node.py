@@ -237,6 +237,7 @@ class QuadSimNode(Q2pNode):
         self._subscribe_target_until_engaged()
         if self._engaged:
             self._start_lockstep_when_matched()
+
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
