@@ -64,11 +64,11 @@ $(TRAIN_STAMP): requirements-train.txt $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps -r requirements-train.txt
 	@touch $@
 
-# SAC on q2p/X8HeadingAltitude-v0 over the core backend, 2 envs, seeded, <= 18 min of learning:
-# runs/train/<time>_sac/ (model, policy.onnx, learning_curve.png, train.json), then the policy
-# beside the zero, trim and random baselines (eval.json, eval.png). Fly it: q2p-launch --policy.
+# PPO on q2p/X8HeadingAltitude-v0 over the core backend, 2 envs, seeded, 57344 steps (<= 25 min of
+# learning): runs/train/<time>_ppo/ (model, policy.onnx, learning_curve.png, train.json), then the
+# policy beside the zero, trim and random baselines (eval.json, eval.png). Fly it: q2p-launch --policy.
 TRAIN_TIME := $(shell date -u +%Y%m%d-%H%M%S)
-TRAIN_OUT ?= runs/train/$(TRAIN_TIME)_sac
+TRAIN_OUT ?= runs/train/$(TRAIN_TIME)_ppo
 train: $(TRAIN_STAMP)
 	nice -n 19 $(PY) scripts/train_policy.py --out $(TRAIN_OUT) $(ARGS)
 	nice -n 19 $(PY) scripts/eval_policy.py $(TRAIN_OUT)

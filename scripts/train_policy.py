@@ -119,12 +119,14 @@ def plot_curve(out: Path, monitors: list[Path], algo: str) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
-    ap.add_argument("--timesteps", type=int, default=1_000_000, help="env steps in total (all envs; the wall budget ends it first)")
+    ap.add_argument("--timesteps", type=int, default=57_344,
+                    help="env steps in total, all envs (56 PPO updates of 1024: a fixed count, so a run reproduces)")
     ap.add_argument("--envs", type=int, default=2, help="AsyncVectorEnv-like subprocess envs (one per core)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episode-s", type=float, default=20.0)
-    ap.add_argument("--max-wall-s", type=float, default=1080.0,
-                    help="stop learning after this much wall time (the 20-minute budget, export included)")
+    ap.add_argument("--max-wall-s", type=float, default=1500.0,
+                    help="stop learning after this much wall time, if the steps are not done by then (the 30-minute "
+                         "budget less the export and the evaluation)")
     ap.add_argument("--residual-scale", type=float, default=0.4, help="the learner's action range around the trim")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
