@@ -17,6 +17,9 @@ ALFA_DIR = DATA_DIR / "alfa-carbonz-2018-07-18-15-53-31"
 # Set before any test imports rclpy: the whole session is on loopback in a domain of its own.
 _SESSION_LEASE = DomainLease()
 os.environ.update(localhost_ros_env(_SESSION_LEASE.domain_id))
+# No background builds of IPOPT's compiled NLP (66 s of gcc each, one per problem the tests rescue
+# on): the interpreted NLP gives the same numbers; tests/test_mpc_codegen.py turns it on for its own.
+os.environ["Q2P_BACKGROUND_NLP_BUILD"] = "0"
 
 
 @pytest.fixture(scope="session")

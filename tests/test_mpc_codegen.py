@@ -46,6 +46,11 @@ def test_failed_compile_falls_back(tmp_path, monkeypatch):
 
 
 # --- IPOPT's NLP, compiled in the background (codegen.BackgroundNlpBuild) ---------------------------
+@pytest.fixture
+def background_builds(monkeypatch):
+    monkeypatch.setenv(codegen.NLP_BUILD_ENV, "1")  # conftest turns them off for the other tests
+
+
 def _ipopt_problem(tmp_path, **config):
     """A small problem (4 nodes: its NLP compiles in seconds) and a state 2 m off a hover reference."""
     from q2p_mpc_node.ipopt_solver import IpoptSolver
@@ -70,7 +75,7 @@ def _wait_for_build(build, timeout_s: float = 300.0):
 
 
 @pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
-def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(tmp_path):
+def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(background_builds, tmp_path):
     ocp, solver, x0, reference = _ipopt_problem(tmp_path)
     interpreted = solver.solve(x0, reference)  # the first solve starts the build, and does not wait
     build = solver._cold
@@ -93,7 +98,7 @@ def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(tmp_path):
     assert other._cold.outcome == "compiled"
 
 
-def test_ipopt_nlp_build_failure_keeps_the_interpreted_solver(tmp_path, monkeypatch):
+def test_ipopt_nlp_build_failure_keeps_the_interpreted_solver(background_builds, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "false")  # the child's compiler: /bin/false exits 1
     _, solver, x0, reference = _ipopt_problem(tmp_path)
     first = solver.solve(x0, reference)
@@ -104,7 +109,7 @@ def test_ipopt_nlp_build_failure_keeps_the_interpreted_solver(tmp_path, monkeypa
     assert not solver._cold.library.exists() and not solver._cold.lock.exists()
 
 
-def test_ipopt_nlp_build_is_not_run_twice_at_once(tmp_path):
+def test_ipopt_nlp_build_is_not_run_twice_at_once(background_builds, tmp_path):
     _, solver, x0, reference = _ipopt_problem(tmp_path)
     solver._cold.lock.parent.mkdir(parents=True, exist_ok=True)
     solver._cold.lock.touch()  # another process is building this problem
@@ -117,4 +122,12 @@ def test_ipopt_nlp_not_compiled_when_codegen_is_off(tmp_path):
     _, solver, x0, reference = _ipopt_problem(tmp_path, codegen=False)
     assert solver.solve(x0, reference).success
     assert solver._cold.outcome == "disabled: interpreted"
+    assert not list(tmp_path.iterdir())
+
+
+def test_ipopt_nlp_background_builds_can_be_turned_off(tmp_path, monkeypatch):
+    monkeypatch.setenv(codegen.NLP_BUILD_ENV, "0")
+    _, solver, x0, reference = _ipopt_problem(tmp_path)
+    assert solver.solve(x0, reference).success
+    assert solver._cold.outcome.startswith("not built")
     assert not list(tmp_path.iterdir())

@@ -176,6 +176,8 @@ class DirectCall:
 # a child process (niced: it only takes CPU the control loop leaves) and the interpreted solver
 # serves until the library is in the cache; from then on every process loads it at once.
 NLP_BUILD_STALE_S = 30 * 60.0  # a lock older than this is a build that died
+# Set to "0": no background builds (a cached library is still loaded). The test suite sets it.
+NLP_BUILD_ENV = "Q2P_BACKGROUND_NLP_BUILD"
 
 
 def nlp_library_path(nlp_key_fn: ca.Function, solver_name: str, options_repr: str, configured_dir: str = "") -> Path:
@@ -213,6 +215,10 @@ class BackgroundNlpBuild:
             self.outcome = "compiled"
             return self.compiled
         if self.process is None:
+            if os.environ.get(NLP_BUILD_ENV, "1") == "0":
+                self.outcome = f"not built ({NLP_BUILD_ENV}=0): interpreted"
+                self.process = _NO_PROCESS
+                return self.solver
             self._start()
         elif self.process.poll() not in (None, 0):
             self.enabled = False  # the build failed: interpreted from now on (its log says why)
