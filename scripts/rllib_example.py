@@ -39,12 +39,13 @@ def env_creator(env_config: dict):
 def ppo_config(runners: int, batch: int, backend: str, seed: int = 0):
     from ray.rllib.algorithms.ppo import PPOConfig
 
-    fragment = max(1, batch // max(1, runners))
     return (
         PPOConfig()
         .environment(ENV_NAME, env_config={"backend": backend, "episode_s": 20.0})
-        .env_runners(num_env_runners=runners, num_envs_per_env_runner=1, rollout_fragment_length=fragment,
-                     num_cpus_per_env_runner=1)
+        # Fragments of 100 steps (10 s of flight, 3-5 s of wall per runner), and a sample timeout
+        # that covers a runner's first reset (its MPC built) on a loaded machine.
+        .env_runners(num_env_runners=runners, num_envs_per_env_runner=1, rollout_fragment_length=100,
+                     num_cpus_per_env_runner=1, sample_timeout_s=600.0)
         .learners(num_learners=0)  # the learner in the driver (CPU torch)
         .training(train_batch_size_per_learner=batch, minibatch_size=min(128, batch), num_epochs=5, lr=3e-4,
                   gamma=0.98)
@@ -66,9 +67,10 @@ def measure(runners: int, iterations: int, batch: int, backend: str) -> dict:
             started = time.perf_counter()
             result = algo.train()
             wall = time.perf_counter() - started
-            steps = int(result["env_runners"]["num_env_steps_sampled"])
+            runner = result.get("env_runners", {})
+            steps = int(runner.get("num_env_steps_sampled", 0))
             rows.append({"iteration": i + 1, "wall_s": wall, "env_steps": steps,
-                         "episode_return_mean": result["env_runners"].get("episode_return_mean")})
+                         "episode_return_mean": runner.get("episode_return_mean")})
             print(f"  runners {runners}, iteration {i + 1}: {steps} env steps in {wall:.1f} s "
                   f"({steps / wall:.1f}/s), return mean {rows[-1]['episode_return_mean']}", flush=True)
         algo.stop()
