@@ -150,3 +150,26 @@ def test_real_rti_qp_failure_falls_back_and_recovers():
         backend.qp = healthy_qp
     recovered = controller.step(x0, reference)
     assert recovered.fallback == "" and recovered.success
+
+
+def test_a_reset_keeps_the_runs_counts_and_a_new_run_clears_them(scripted):
+    """reset() is a cold restart inside a run (its fallbacks still count); clear_counts() starts a
+    new run's counts, as a fresh process's (the in-process loop's reset, a node's new episode)."""
+    solver, controller = scripted
+    solver.script = ["ok", "fail", "fail"]
+    for k in range(3):
+        controller.step(*_inputs(k * CONFIG.dt_s))
+    assert controller.failures == 2 and sum(controller.fallbacks.values()) == 2 and controller.last_error
+    controller.reset()
+    assert controller.failures == 2 and sum(controller.fallbacks.values()) == 2
+    controller.clear_counts()
+    assert controller.failures == 0 and not controller.fallbacks and controller.last_error == ""
+
+
+def test_a_new_run_clears_the_rti_rescue_count():
+    controller = SafeController(RtiSolver(Ocp(CONFIG, PARAMS)))
+    controller.solver.rescues, controller.solver.last_divergence = 3, "shooting gap 2 > 1.0"
+    controller.reset()
+    assert controller.solver.rescues == 3
+    controller.clear_counts()
+    assert controller.solver.rescues == 0 and controller.solver.last_divergence == ""

@@ -286,6 +286,7 @@ class MimicryLoop:
         place_ground(self.sim, p_sim["ground_below_spawn_m"])
         self.follower = PlanFollower(dynamics.hover_command(self.vehicle), p_sim["command_clip_tolerance"])
         self.controller.reset()
+        self.controller.clear_counts()  # a run's rescues and fallbacks are its own (a sweep reuses the loop)
         self.inputs = InputLatch()
         self.target = Target.from_params(p_target)
         self.reference_times_s = wire.offsets_on_wire(self.target.offsets_s)

@@ -50,6 +50,17 @@ class SafeController:
         if ReferenceGovernor.shapes(self.ocp.config):
             self.governor = ReferenceGovernor(self.ocp.params, self.ocp.config)
 
+    def clear_counts(self) -> None:
+        """A new run's counters (reset() keeps them: a cold restart inside a run is one of its events):
+        failures, fallbacks, the last error, the RTI's rescues and last divergence."""
+        self.failures = 0
+        self.fallbacks.clear()
+        self.last_error = ""
+        if hasattr(self.solver, "rescues"):
+            self.solver.rescues = 0
+            self.solver.last_divergence = ""
+            self.solver.last_rescue_time_s = 0.0
+
     def reset(self) -> None:
         self.solver.reset()
         if self.governor is not None:

@@ -138,6 +138,7 @@ class MpcNode(Q2pNode):
     def _new_episode_state(self) -> None:
         """Everything an episode changes: a fresh process's state (the solver keeps its functions)."""
         self.controller.reset()
+        self.controller.clear_counts()
         self.inputs = InputLatch()
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.solves = 0
