@@ -41,10 +41,12 @@ def ppo_config(runners: int, batch: int, backend: str, seed: int = 0):
 
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"backend": backend, "episode_s": 20.0})
-        # Fragments of 100 steps (10 s of flight, 3-5 s of wall per runner), and a sample timeout
+        # The env as make train flies it: 20 s episodes, the MPC's IPOPT rescue capped for training.
+        .environment(ENV_NAME, env_config={"backend": backend, "episode_s": 20.0,
+                                           "overrides": {"mpc": {"ipopt_max_iter": 30}}})
+        # The batch split over the runners ("auto"), and a sample timeout
         # that covers a runner's first reset (its MPC built) on a loaded machine.
-        .env_runners(num_env_runners=runners, num_envs_per_env_runner=1, rollout_fragment_length=100,
+        .env_runners(num_env_runners=runners, num_envs_per_env_runner=1, rollout_fragment_length="auto",
                      num_cpus_per_env_runner=1, sample_timeout_s=600.0)
         .learners(num_learners=0)  # the learner in the driver (CPU torch)
         .training(train_batch_size_per_learner=batch, minibatch_size=min(128, batch), num_epochs=5, lr=3e-4,
