@@ -245,12 +245,14 @@ class BackgroundNlpBuild:
         os.close(fd)
         source = self.library.with_suffix(".casadi")
         source.write_text(self.solver.serialize())  # ~1.5 s at N = 20, once per problem
+        # Niced by nice(1), not a preexec_fn (not safe in a process with threads: a node's executor).
+        nice = shutil.which("nice")
+        command = [sys.executable, "-m", "q2p_mpc_node.nlp_build", str(source), str(self.library), str(self.lock)]
         with open(self._log_path(), "w") as log:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "q2p_mpc_node.nlp_build", str(source), str(self.library), str(self.lock)],
+                ([nice, "-n", "19"] if nice else []) + command,
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                 start_new_session=True,  # it may finish after this process: the next one loads it
-                preexec_fn=lambda: os.nice(19),
             )
         self.outcome = "building: interpreted meanwhile"
 

@@ -73,7 +73,8 @@ class Lookahead:
                 if changed[i]:
                     fdm.set_controls(flown[i])
                 fdm.run(1)
-                # The properties only: most steps' states are never asked for (_state converts).
+                # The properties only; _state converts a step when it is asked for (a reference
+                # asks for ~40 of its 120; the ticks after it for most of the rest).
                 self._raw[step + 1] = fdm.raw_state()
             self._last_u = flown[-1].copy()
             self._controls = np.concatenate([self._controls[now - self._first:], flown])
