@@ -30,8 +30,7 @@ clock owner (stops, waits to engage at the target), the target model (spawns; it
 the platform, whose tick 0 starts the episode); a platform that spawns from its parameters goes
 last instead. The first reset, a dead graph, or
 reset_in_place=False start the processes (a few seconds). Everything the env reads crossed a
-topic: the numbers equal the core backend's, after either reset (tests/test_gym_env.py,
-tests/test_ros_env.py).
+topic: the numbers equal the core backend's, after either reset (tests/test_gym_env.py).
 """
 
 from __future__ import annotations

@@ -85,21 +85,25 @@ def compiled_library(fn: ca.Function, config) -> Path | None:
         generator = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
         generator.add(fn)
         generator.generate(f"{tmp}/")
-        source = Path(tmp) / f"{fn.name()}.c"
-        built = Path(tmp) / lib.name
-        result = subprocess.run(
-            [cc, *CFLAGS, str(source), "-o", str(built), "-lm"],
-            capture_output=True,
-            text=True,
-        )
-        if result.returncode != 0:
+        error = compile_into(Path(tmp) / f"{fn.name()}.c", lib)
+        if error is not None:
             last_outcome = "compile failed: interpreted"
-            LOG.warning("compiling %s failed, using the interpreted one: %s", fn.name(), result.stderr[-500:])
+            LOG.warning("compiling %s failed, using the interpreted one: %s", fn.name(), error[-500:])
             return None
-        # Atomic: a concurrent build of the same key just replaces an identical file.
-        os.replace(built, lib)
     last_outcome = "compiled"
     return lib
+
+
+def compile_into(source: Path, library: Path) -> str | None:
+    """Compiles C source into the shared library `library` (built beside the source, then moved
+    in atomically: a concurrent build of the same key just replaces an identical file); None, or
+    the compiler's error output."""
+    built = source.parent / library.name
+    result = subprocess.run([compiler(), *CFLAGS, str(source), "-o", str(built), "-lm"], capture_output=True, text=True)
+    if result.returncode != 0:
+        return result.stderr or f"exit {result.returncode}"
+    os.replace(built, library)
+    return None
 
 
 class DirectCall:
@@ -196,7 +200,8 @@ class BackgroundNlpBuild:
         self.solver, self.plugin, self.options, self.library = solver, plugin, options, Path(library)
         self.enabled = enabled and compiler() is not None
         self.compiled: ca.Function | None = None
-        self.process: subprocess.Popen | None = None
+        self.process: subprocess.Popen | None = None  # the build this process started, if any
+        self._asked = False
         self.outcome = "not asked" if self.enabled else "disabled: interpreted"
 
     @property
@@ -214,13 +219,13 @@ class BackgroundNlpBuild:
             self.compiled = ca.nlpsol(self.solver.name(), self.plugin, str(self.library), self.options)
             self.outcome = "compiled"
             return self.compiled
-        if self.process is None:
+        if not self._asked:
+            self._asked = True
             if os.environ.get(NLP_BUILD_ENV, "1") == "0":
                 self.outcome = f"not built ({NLP_BUILD_ENV}=0): interpreted"
-                self.process = _NO_PROCESS
-                return self.solver
-            self._start()
-        elif self.process.poll() not in (None, 0):
+            else:
+                self._start()
+        elif self.process is not None and self.process.poll() not in (None, 0):
             self.enabled = False  # the build failed: interpreted from now on (its log says why)
             self.outcome = f"build failed (exit {self.process.returncode}): interpreted"
             LOG.warning("compiling %s failed; using the interpreted NLP (see %s)", self.solver.name(), self._log_path())
@@ -240,7 +245,6 @@ class BackgroundNlpBuild:
             fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
             self.outcome = "another process builds it: interpreted meanwhile"
-            self.process = _NO_PROCESS
             return
         os.close(fd)
         source = self.library.with_suffix(".casadi")
@@ -255,13 +259,3 @@ class BackgroundNlpBuild:
                 start_new_session=True,  # it may finish after this process: the next one loads it
             )
         self.outcome = "building: interpreted meanwhile"
-
-
-class _NoProcess:
-    returncode = None
-
-    def poll(self):
-        return None
-
-
-_NO_PROCESS = _NoProcess()

@@ -2,21 +2,20 @@
 
 The child process of codegen.BackgroundNlpBuild: it generates the C of the NLP's functions
 (nlpsol.generate_dependencies, which writes into the working directory: a temporary one here),
-compiles it with codegen's compiler and flags, and moves the library into the cache atomically.
+compiles it (codegen.compile_into: its compiler and flags, the library moved in atomically).
 It removes SOURCE and LOCK whatever happens.
 """
 
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 
-from .codegen import CFLAGS, compiler
+from .codegen import compile_into
 
 
 def build(source: Path, library: Path) -> int:
@@ -29,13 +28,10 @@ def build(source: Path, library: Path) -> int:
             solver.generate_dependencies(f"{name}.c", {"with_header": False})
         finally:
             os.chdir(cwd)
-        built = Path(tmp) / library.name
-        result = subprocess.run([compiler(), *CFLAGS, f"{tmp}/{name}.c", "-o", str(built), "-lm"],
-                                capture_output=True, text=True)
-        if result.returncode != 0:
-            print(result.stderr[-2000:], file=sys.stderr)
-            return result.returncode
-        os.replace(built, library)
+        error = compile_into(Path(tmp) / f"{name}.c", library)
+        if error is not None:
+            print(error[-2000:], file=sys.stderr)
+            return 1
     return 0
 
 

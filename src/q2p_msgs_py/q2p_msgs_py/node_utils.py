@@ -60,7 +60,7 @@ EPISODE = Param(
 )
 
 
-def on_new_episode(node: Node, cfg: dict[str, Any], params: Sequence[Param], start_episode: Callable[[], None]) -> None:
+def on_new_episode(node: Q2pNode, cfg: dict[str, Any], params: Sequence[Param], start_episode: Callable[[], None]) -> None:
     """Keeps cfg (declare_parameters' values) current on every parameter set and calls
     start_episode() when a set gives `episode` a new value (after the set's other values are in cfg)."""
     declared = {p.name: p for p in params}
@@ -86,8 +86,7 @@ def on_new_episode(node: Node, cfg: dict[str, Any], params: Sequence[Param], sta
             # The values are set by now: a node that cannot start the episode they describe ends,
             # as it would have at start-up (exit code 2, the message naming the parameter).
             node.get_logger().error(f"episode {cfg[EPISODE.name]}: {exc}")
-            if hasattr(node, "request_exit"):
-                node.request_exit(2, f"episode {cfg[EPISODE.name]}: {exc}")
+            node.request_exit(2, f"episode {cfg[EPISODE.name]}: {exc}")
 
     node.add_post_set_parameters_callback(after_set)
 
