@@ -190,3 +190,17 @@ def test_a_bad_odometry_is_rejected_as_convert_rejects_it(corrupt):
     corrupt(msg)
     expected = _rejection(lambda: convert.state_ned_from_odometry(msg))
     assert _rejection(lambda: convert.odometry_from_bytes(serialize_message(msg))) == expected
+
+
+@pytest.mark.parametrize("level,message,hardware_id", [(0, "", ""), (1, "fallback hover: qp failed", "fc"), (2, "ü", "")])
+def test_status_bytes_are_the_message(level, message, hardware_id):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    values = {"solver": "rti", "solve_time_ms": 0.8123, "solves": 12, "success": True, "nan": float("nan"),
+              "weights": [1.0, 2.5], "": "", "waiting_for": "reference"}
+    for name in ("mpc", "quad_sim_", "ab"):  # every padding after the level octet
+        data = convert.status_bytes(name, values, 1_234_567_890_123, level, message, hardware_id)
+        msg = convert.status_message(name, values, 1_234_567_890_123, level, message, hardware_id)
+        assert deserialize_message(data, DiagnosticArray) == msg
+        assert len(data) == len(serialize_message(msg))  # rclpy's padding bytes are unspecified
+        assert convert.status_values(deserialize_message(data, DiagnosticArray))["solves"] == 12

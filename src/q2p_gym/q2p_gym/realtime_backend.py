@@ -53,7 +53,7 @@ class _RealtimeEnvNode(_EnvNode):
             start, controls, offsets, horizon_s = self._rt
         t_ns = self.now_ns()
         times, values = actions.window_at(controls, offsets, (t_ns - start) / wire.NS_PER_S, horizon_s)
-        self.pub.publish(convert.controls_to_joint_trajectory(times, values, contract.X8_CONTROL_JOINTS, t_ns))
+        self.pub.publish(convert.control_trajectory_bytes(times, values, contract.X8_CONTROL_JOINTS, t_ns))
 
     def latest_target_at(self, t_ns: int):
         stamps = [s for s in self.target if s <= t_ns]

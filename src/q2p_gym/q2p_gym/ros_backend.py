@@ -138,7 +138,7 @@ class _EnvNode:
             if rest or not 0 <= j < n:
                 return  # not this step's tick: the graph waits for the next step
             times, values = actions.window_at(controls, offsets, j * (tick_ns / wire.NS_PER_S), horizon_s)
-            command = convert.controls_to_joint_trajectory(times, values, contract.X8_CONTROL_JOINTS, t_ns)
+            command = convert.control_trajectory_bytes(times, values, contract.X8_CONTROL_JOINTS, t_ns)
             self._sent = {t_ns: command}
             self.pub.publish(command)
 

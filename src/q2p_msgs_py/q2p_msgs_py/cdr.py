@@ -300,3 +300,36 @@ def decode_odometry(data: bytes) -> tuple[str, str, int, np.ndarray] | None:
         return None
     stamp_ns, _, values = out
     return frame_id, child, stamp_ns, values[0, _MSG_TO_WIRE]
+
+
+# --- DiagnosticArray: one status, its key-values as strings (a node's status, every solve) -------
+_ZEROS = (b"", b"\x00", b"\x00\x00", b"\x00\x00\x00")
+_U32 = struct.Struct("<I")
+
+
+def encode_diagnostic_array(stamp_ns: int, level: int, name: str, message: str, hardware_id: str,
+                            key_values: list[tuple[str, str]]) -> bytes:
+    """The bytes of convert.status_message's message (its alignment padding zero). Strings only,
+    so no template: written in one pass, ~3x cheaper than rclpy's conversion of the ~40 KeyValue
+    objects of the MPC's status, every solve."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    parts = [ENCAPSULATION_CDR_LE, struct.pack("<iI", sec, nsec)]
+    size = _strings(parts, 8, ("",))  # header.frame_id
+    parts += [_ZEROS[(-size) % 4], _U32.pack(1), bytes([level])]  # status[]: one; its level octet
+    size += (-size) % 4 + 5
+    size = _strings(parts, size, (name, message, hardware_id))
+    parts += [_ZEROS[(-size) % 4], _U32.pack(len(key_values))]
+    size += (-size) % 4 + 4
+    _strings(parts, size, [text for pair in key_values for text in pair])
+    return b"".join(parts)
+
+
+def _strings(parts: list, size: int, texts) -> int:
+    """Appends CDR strings (a 4-aligned uint32 length with the NUL, the bytes, the NUL) to parts,
+    the payload being size bytes long; returns its new size."""
+    for text in texts:
+        data = text.encode()
+        pad = (-size) % 4
+        parts += [_ZEROS[pad], _U32.pack(len(data) + 1), data, b"\x00"]
+        size += pad + len(data) + 5
+    return size

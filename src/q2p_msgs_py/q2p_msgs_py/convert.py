@@ -13,6 +13,7 @@ Numeric states are the cores' NED/FRD 12-states (frames.py). Times are integer n
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -335,7 +336,7 @@ LEVEL_ERROR = 2
 
 def _format_value(v) -> str:
     if isinstance(v, float):
-        return repr(v) if np.isfinite(v) else str(v)
+        return repr(v) if math.isfinite(v) else str(v)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_format_value(e) for e in v) + "]"
     return str(v)
@@ -352,9 +353,20 @@ def status_message(
     status.name = name
     status.message = message
     status.hardware_id = hardware_id
-    status.values = [KeyValue(key=str(k), value=_format_value(v)) for k, v in values.items()]
+    status.values = [KeyValue(key=key, value=value) for key, value in _status_key_values(values)]
     msg.status = [status]
     return msg
+
+
+def status_bytes(
+    name: str, values: dict, stamp_ns: int, level: int = LEVEL_OK, message: str = "", hardware_id: str = ""
+) -> bytes:
+    """The serialized status_message(...): what a node publishes (publish(bytes))."""
+    return cdr.encode_diagnostic_array(stamp_ns, level, name, message, hardware_id, _status_key_values(values))
+
+
+def _status_key_values(values: dict) -> list[tuple[str, str]]:
+    return [(str(k), _format_value(v)) for k, v in values.items()]
 
 
 def _parse_value(text: str):

@@ -107,7 +107,8 @@ class TargetModelNode(Q2pNode):
             contract.TARGET_STATUS.msg_type, contract.TARGET_STATUS.name, qos(contract.TARGET_STATUS)
         )
         self.create_subscription(
-            contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name, self._on_command, qos(contract.POLICY_COMMAND)
+            contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name, self._on_command, qos(contract.POLICY_COMMAND),
+            raw=True,  # read as bytes (convert.control_trajectory_from_bytes): every tick, on the critical path
         )
         self._platform_sub = None
         self._spawn()
@@ -230,9 +231,9 @@ class TargetModelNode(Q2pNode):
         self._last_odom_ns = stamp_ns
         return convert.odometry_bytes(x_ned, stamp_ns, contract.TARGET_BODY_FRAME)
 
-    def _on_command(self, msg) -> None:
+    def _on_command(self, data: bytes) -> None:
         try:
-            stamp_ns, offsets, values = convert.joint_trajectory_to_controls(msg, contract.X8_CONTROL_JOINTS)
+            stamp_ns, offsets, values = convert.control_trajectory_from_bytes(data, contract.X8_CONTROL_JOINTS)
         except MessageRejected as exc:
             self.rejections.reject("policy command", exc)
             return
@@ -360,7 +361,7 @@ class TargetModelNode(Q2pNode):
         if self.rejections.total or self.ticks.deadline_misses or counters.stale_holds:
             level = convert.LEVEL_WARN
         stamp_ns = self.get_clock().now().nanoseconds
-        self.status_pub.publish(convert.status_message(NODE_NAME, values, stamp_ns, level, message))
+        self.status_pub.publish(convert.status_bytes(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:

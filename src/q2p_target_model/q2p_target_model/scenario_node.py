@@ -118,7 +118,7 @@ class CommandSourceNode(Q2pNode):
 
     def _send(self, t_ns: int):
         offsets, values = self.player.command(t_ns, self._x_ned)
-        msg = convert.controls_to_joint_trajectory(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
+        msg = convert.control_trajectory_bytes(offsets, values, contract.X8_CONTROL_JOINTS, t_ns)
         self.pub.publish(msg)
         self.sent += 1
         return msg
@@ -153,7 +153,7 @@ class CommandSourceNode(Q2pNode):
         values = {**self._status_values(), "commands_sent": self.sent,
                   "deadline_misses": self.ticks.deadline_misses, **self.rejections.as_dict()}
         self.status_pub.publish(
-            convert.status_message(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
+            convert.status_bytes(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
         )
 
 
