@@ -204,3 +204,18 @@ def test_status_bytes_are_the_message(level, message, hardware_id):
         assert deserialize_message(data, DiagnosticArray) == msg
         assert len(data) == len(serialize_message(msg))  # rclpy's padding bytes are unspecified
         assert convert.status_values(deserialize_message(data, DiagnosticArray))["solves"] == 12
+
+
+def test_status_from_bytes_reads_what_status_values_reads():
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    values = {"solver": "rti", "saturated_fraction": 0.25, "solves": 3, "success": False, "x": float("inf")}
+    for data in (convert.status_bytes("mpc", values, 7_000_000_123, 1, "fallback"),
+                 serialize_message(convert.status_message("quad_sim", values, 5, 2, "crashed", "hw"))):
+        msg = deserialize_message(data, DiagnosticArray)
+        stamp_ns, read = convert.status_from_bytes(data)
+        assert stamp_ns == convert.stamp_to_ns(msg.header.stamp)
+        assert read == convert.status_values(msg) and read["solves"] == 3 and read["success"] is False
+    empty = serialize_message(DiagnosticArray())  # no status: rclpy's path, as status_values
+    assert convert.status_from_bytes(empty) == (0, {})
+    assert cdr.decode_diagnostic_array(b"\x00\x01\x00\x00\x01") is None  # truncated

@@ -14,8 +14,8 @@ from collections import deque
 
 import numpy as np
 import rclpy
+from q2p_msgs_py.node_utils import events_executor
 from q2p_msgs_py.validation import MessageRejected
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message
 
 from q2p_msgs_py import contract, convert, frames
@@ -25,18 +25,6 @@ from .bag import BagWriter
 # Deep queues: the recorder is not in the loop and must not drop what a fast lock-step run sends.
 RECORDER_DEPTH = 2000
 FLUSH_PERIOD_S = 1.0
-
-
-def _fast_executor(context):
-    """rclpy's C++ events executor: about 4x less CPU per message than the Python
-    SingleThreadedExecutor, CPU the graph's nodes need on a small machine (the recorder sits beside
-    them). Falls back to the Python executor where it is missing."""
-    try:
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context)
-    except ImportError:
-        return SingleThreadedExecutor(context=context)
 
 
 def tracking_error_at(position_p_ned, t_p_ns: int, targets_newest_first) -> float | None:
@@ -86,7 +74,7 @@ class Recorder:
                 topic.msg_type, topic.name, self._callback(topic), qos, raw=True
             )
         self.node.create_timer(FLUSH_PERIOD_S, self._flush)  # the node's clock is the wall clock
-        self._executor = _fast_executor(self._context)
+        self._executor = events_executor(self._context)  # CPU the graph's nodes need beside it
         self._executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="q2p-recorder", daemon=True)

@@ -67,8 +67,8 @@ class _EnvNode:
 
     def __init__(self, domain_id: int, target_rate_hz: float):
         import rclpy
+        from q2p_msgs_py.node_utils import events_executor
         from q2p_msgs_py.ros_env import use_q2p_fastdds_profile
-        from rclpy.executors import SingleThreadedExecutor
 
         use_q2p_fastdds_profile()  # before this process's first participant (ros_env says why)
         self._rclpy = rclpy
@@ -82,19 +82,21 @@ class _EnvNode:
         self.target: dict[int, np.ndarray] = {}
         self.status: dict[int, dict] = {}
         self._plan = None  # (k0_ns, n_ticks, tick_ns, controls, offsets, horizon_s)
+        self._plan_end_ns = 0
         self._sent: dict[int, object] = {}
         self._clients: dict[str, object] = {}
         qos = lambda t: t.qos.to_ros()  # noqa: E731
         self.pub = self.node.create_publisher(contract.POLICY_COMMAND.msg_type, contract.POLICY_COMMAND.name,
                                               qos(contract.POLICY_COMMAND))
         self.node.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
+        # The streams as bytes (convert's *_from_bytes: the same values, several per tick).
         self.node.create_subscription(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name,
-                                      self._on_odom(self.target), qos(contract.TARGET_ODOM))
+                                      self._on_odom(self.target), qos(contract.TARGET_ODOM), raw=True)
         self.node.create_subscription(contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name,
-                                      self._on_odom(self.platform), qos(contract.PLATFORM_ODOM))
+                                      self._on_odom(self.platform), qos(contract.PLATFORM_ODOM), raw=True)
         self.node.create_subscription(contract.MPC_STATUS.msg_type, contract.MPC_STATUS.name, self._on_status,
-                                      qos(contract.MPC_STATUS))
-        self.executor = SingleThreadedExecutor(context=self.context)
+                                      qos(contract.MPC_STATUS), raw=True)
+        self.executor = events_executor(self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="q2p-gym-env", daemon=True)
@@ -106,28 +108,33 @@ class _EnvNode:
 
     # --- callbacks (the executor's thread) ----------------------------------------------------
     def _on_odom(self, store: dict):
-        def on_message(msg):
-            x, stamp = convert.state_ned_from_odometry(msg)
+        def on_message(data: bytes):
+            x, stamp, _child = convert.odometry_from_bytes(data)
             with self.cond:
                 store.setdefault(stamp, x)  # a re-sent tick is a copy
-                self.cond.notify_all()
+                self._notify()
 
         return on_message
 
-    def _on_status(self, msg):
-        values = convert.status_values(msg)
+    def _on_status(self, data: bytes):
+        stamp, values = convert.status_from_bytes(data)
         if "saturated_fraction" not in values:  # a status before the first solve
             return
-        stamp = convert.stamp_to_ns(msg.header.stamp)
         with self.cond:
             self.status.setdefault(stamp, values)
+            self._notify()
+
+    def _notify(self) -> None:
+        """Wakes the env's thread (under the lock) when what came can end its wait: during a step,
+        once its last tick is out (before that the step cannot be complete); else always."""
+        if self._plan is None or self.clock_ns is None or self.clock_ns >= self._plan_end_ns:
             self.cond.notify_all()
 
     def _on_clock(self, msg):
         t_ns = convert.stamp_to_ns(msg.clock)
         with self.cond:
             self.clock_ns = t_ns if self.clock_ns is None else max(self.clock_ns, t_ns)
-            self.cond.notify_all()
+            self._notify()
             if t_ns in self._sent:  # a repeated tick: re-send what it got
                 self.pub.publish(self._sent[t_ns])
                 return
@@ -171,6 +178,7 @@ class _EnvNode:
     def set_step(self, k0_ns: int, n_ticks: int, tick_ns: int, controls, offsets, horizon_s: float) -> None:
         with self.cond:
             self._plan = (int(k0_ns), int(n_ticks), int(tick_ns), np.array(controls), np.array(offsets), float(horizon_s))
+            self._plan_end_ns = int(k0_ns) + int(n_ticks) * int(tick_ns)
         # The first tick of the step is already out (the graph waits on it): answer it now.
         if self.clock_ns is not None and self.clock_ns == k0_ns:
             self._on_clock(_Clock(k0_ns))
@@ -368,10 +376,13 @@ class RosBackend:
                        mimicry_margin=float(s.get("mimicry_margin", np.nan)))
             for t, x_p, x_t, s in rows
         )
-        with node.cond:  # what the next steps no longer need
+        with node.cond:  # what the next steps no longer need (the X8's: all but its odometry at `end`)
             for store in (node.platform, node.status):
                 for t in [s for s in store if s < k0]:
                     del store[t]
+            at_end = max(s for s in node.target if s <= end)
+            for t in [s for s in node.target if s < at_end]:
+                del node.target[t]
         self.t_ns = end
         return StepResult(records, end, x_next)
 

@@ -333,3 +333,25 @@ def _strings(parts: list, size: int, texts) -> int:
         parts += [_ZEROS[pad], _U32.pack(len(data) + 1), data, b"\x00"]
         size += pad + len(data) + 5
     return size
+
+
+def decode_diagnostic_array(data: bytes) -> tuple[int, int, str, str, str, list[tuple[str, str]]] | None:
+    """(stamp_ns, level, name, message, hardware_id, key-values) of the first status, or None if the
+    bytes are not a DiagnosticArray with a status (then deserialize them and use convert.py)."""
+    try:
+        r = _Reader(data)
+        sec, nsec = struct.unpack_from("<iI", data, r.pos)
+        r.pos += 8
+        r.string()  # header.frame_id
+        if r.u32() == 0:
+            return None
+        level = data[r.pos]
+        r.pos += 1
+        name, message, hardware_id = r.string(), r.string(), r.string()
+        n_values = r.u32()
+        if n_values > len(data):
+            return None
+        key_values = [(r.string(), r.string()) for _ in range(n_values)]
+    except (ValueError, IndexError, struct.error, UnicodeDecodeError):
+        return None
+    return sec * 1_000_000_000 + nsec, level, name, message, hardware_id, key_values

@@ -385,9 +385,24 @@ def status_values(msg: DiagnosticArray) -> dict:
     if not msg.status:
         return {}
     status = msg.status[0]
-    out = {kv.key: _parse_value(kv.value) for kv in status.values}
     level = status.level
-    out["level"] = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
-    out["name"] = status.name
-    out["message"] = status.message
+    level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+    return _status_dict([(kv.key, kv.value) for kv in status.values], level, status.name, status.message)
+
+
+def status_from_bytes(data: bytes) -> tuple[int, dict]:
+    """(header stamp in ns, status_values) of a serialized DiagnosticArray."""
+    fast = cdr.decode_diagnostic_array(data)
+    if fast is None:
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(data, DiagnosticArray)
+        return stamp_to_ns(msg.header.stamp), status_values(msg)
+    stamp_ns, level, name, message, _hardware_id, key_values = fast
+    return stamp_ns, _status_dict(key_values, level, name, message)
+
+
+def _status_dict(key_values, level: int, name: str, message: str) -> dict:
+    out = {key: _parse_value(value) for key, value in key_values}
+    out["level"], out["name"], out["message"] = level, name, message
     return out

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -125,9 +126,9 @@ def call_service(node: Node, srv_type, service: str, request, timeout_s: float, 
             return None
         while time.monotonic() < deadline:
             future = client.call_async(request)
-            resend_at = min(deadline, time.monotonic() + resend_s)
-            while not future.done() and time.monotonic() < resend_at:
-                time.sleep(0.02)
+            answered = threading.Event()  # set by the spinning thread: no polling latency
+            future.add_done_callback(lambda _future, event=answered: event.set())
+            answered.wait(max(0.0, min(deadline, time.monotonic() + resend_s) - time.monotonic()))
             if future.done():
                 return future.result()
             client.remove_pending_request(future)
@@ -197,17 +198,22 @@ class _StopSignals:
             signal.signal(sig, handler)
 
 
+def events_executor(context):
+    """rclpy's C++ events executor: dispatch without rebuilding a wait set in Python per wake-up,
+    about 4x less CPU per message than the Python SingleThreadedExecutor (the lock-step chain is
+    one callback per hop, and the recorder and the gym env take every stream). The Python one
+    where it is missing. Spin it with spin_once in a loop (_spin_until_stop says why)."""
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
 def _executor(node: Node):
-    """rclpy's C++ events executor when the node asks for it: dispatch without rebuilding a wait set
-    in Python per wake-up (the lock-step chain is one callback per hop); else rclpy's
-    single-threaded executor (also where the events executor is missing)."""
+    """events_executor when the node asks for it, else rclpy's single-threaded executor."""
     if getattr(node, "use_events_executor", False):
-        try:
-            from rclpy.experimental import EventsExecutor
-        except ImportError:
-            pass
-        else:
-            return EventsExecutor(context=node.context)
+        return events_executor(node.context)
     return SingleThreadedExecutor(context=node.context)
 
 
