@@ -70,3 +70,9 @@ target_model:
   ros__parameters:
     source: jsbsim
     rate_hz: 120.0
+    # The last resort (q2p_target_model/reengage.py): an X8 the quad has been more than 10 m from
+    # for 0.5 s is moved to the quad, and the report says so. Without it the envelope's worst cells
+    # (T/W 1.5, 100 % for 1 s) ended 25-29 m away; with 1 s, the X8 flew 20 m off again after some
+    # re-engagements (README, "Envelope"). q2p_gym turns it off.
+    reengage_error_m: 10.0
+    reengage_after_s: 0.5

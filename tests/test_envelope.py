@@ -129,3 +129,22 @@ def test_a_sub_grid_from_the_command_line(monkeypatch, tmp_path):
     assert [(c.surface, c.amplitude, c.duration_s, c.thrust_to_weight) for c in seen["cells"]] == [
         ("elevator", 1.0, 0.6, 1.5), ("elevator", 1.0, 1.0, 1.5)]
     assert seen["extra"] == {"mpc": {"reference_governor": False}}
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_reengagement_is_at_the_same_tick_in_the_loop_and_the_graph(tmp_path):
+    """The last resort (q2p_target_model/reengage.py), forced by a threshold under this pulse's
+    error (0.34 m): the graph's target model waits for the platform's odometry of each tick and
+    re-engages at the tick the loop does, so every metric after it is the loop's too."""
+    cell = envelope.Cell("aileron", 1.0, 0.2, 1.5)
+    extra = {"target_model": {"reengage_error_m": 0.2, "reengage_after_s": 0.2}}
+    graph, res = envelope.run_cell_in_graph(cell, tmp_path / "graph", extra=extra)
+    assert res.exit_code == 0, res.failure
+    loop = envelope.run_cell(cell, extra=extra)
+    assert loop["reengagements"] >= 1 and loop["last_reengage_s"] > envelope.PULSE_AT_S
+    for key in envelope.METRICS + ("final_error_m", "reengagements", "last_reengage_s", "verdict"):
+        a, b = graph[key], loop[key]
+        assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b)), (key, a, b)
+    assert res.report["target_reengagements"] == loop["reengagements"]
+    assert envelope.run_cell(cell)["reengagements"] == 0  # the profile's threshold (10 m): never here

@@ -341,3 +341,13 @@ def test_two_ros_copies_at_once_each_equal_a_lone_run(ros_env, heading_env):
             for a in seq:
                 lone, r, *_ = heading_env.step(a[i])
             assert np.array_equal(lone, obs[i]) and r == reward[i]
+
+
+def test_the_target_never_reengages_in_an_env_unless_asked():
+    """A truncated episode, not an X8 moved to the quad (q2p_target_model/reengage.py): off in
+    every backend by default, on when the env's overrides say so."""
+    from q2p_gym.env import make_backend
+
+    assert make_backend("core", None, None).overrides["target_model"]["reengage_after_s"] == 0.0
+    on = make_backend("core", None, {"target_model": {"reengage_after_s": 2.0}})
+    assert on.overrides["target_model"]["reengage_after_s"] == 2.0

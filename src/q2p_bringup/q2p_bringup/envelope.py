@@ -181,6 +181,8 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "not_standing_in_intervals_s": report.get("not_standing_in_intervals_s"),
         "mpc_rescues": report.get("mpc_rescues"),
         "final_error_m": float(err_m[-1]),
+        "reengagements": report.get("target_reengagements", 0),  # the last resort (reengage.py)
+        "last_reengage_s": report.get("target_last_reengage_s"),
         "crashed": crashed,
         "tracked_within_1m": max_error < TRACKED_WITHIN_M,
         "verdict": state,
@@ -231,7 +233,8 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
 
     started = time.perf_counter()
     params = node_params(profile, cell.scenario, _merged(cell.overrides(profile), extra))
-    key = (profile, cell.thrust_to_weight)
+    # One loop per vehicle and per set of extra overrides (the loop's parameters are fixed when built).
+    key = (profile, cell.thrust_to_weight, json.dumps(extra or {}, sort_keys=True))
     if key not in _WORKER:
         policy = CellPolicy()
         _WORKER[key] = (MimicryLoop(params, policy=policy), policy)
@@ -245,14 +248,15 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
     return row
 
 
-def run_cell_in_graph(cell: Cell, out_dir: Path, profile: str = "sim", lost_error_m: float = LOST_ERROR_M):
+def run_cell_in_graph(cell: Cell, out_dir: Path, profile: str = "sim", lost_error_m: float = LOST_ERROR_M,
+                      extra: dict | None = None):
     """The same cell through the ROS graph (the launcher, lock-step): (row, launcher result); the
     row from the run's bag, cut at the run's duration as the launcher's report is."""
     from . import launch
     from .mimicry_loop import node_params
     from .report import load_run
 
-    overrides = cell.overrides(profile)
+    overrides = _merged(cell.overrides(profile), extra)
     res = launch.run(launch.RunOptions(
         profile=profile, scenario=cell.scenario, mode="lockstep", out_dir=Path(out_dir), duration_s=cell.run_s,
         overrides=overrides, plots=False, quiet=True,

@@ -9,7 +9,8 @@ One tick k (t_k = k * tick_ns), as the graph runs it:
 1. quad_sim: the platform's odometry at t_k (QuadSim.measured_state).
 2. target_model: JSBSim stepped at its own rate up to t_k (target.Target.advance: the odometry).
 3. scenario_player (or the policy given): the X8 command for t_k (scenarios.PolicyPlayer), held by
-   the target (Target.set_command); the target's predicted reference at t_k (Target.reference).
+   the target (Target.set_command); the X8 re-engaged at the platform if that is due
+   (Target.reengage_if_lost); the target's predicted reference at t_k (Target.reference).
 4. mpc: reference and odometry latched (inputs.InputLatch), one solve (closed_loop.solve_at: the
    node's SafeController).
 5. quad_sim: the motor command taken as a plan (plan.PlanFollower) and the platform integrated to
@@ -151,6 +152,7 @@ class MimicryRun:
     wall_s: np.ndarray  # (K,) perf_counter after each tick
     timing_s: dict[str, float]  # phase -> CPU seconds (this thread) over the run
     tick_s: float
+    target_status: dict = field(default_factory=dict)  # the target model's at the end (its status topic's)
 
     @property
     def t_ns(self) -> np.ndarray:
@@ -191,8 +193,8 @@ class MimicryRun:
             motor_values=self.motor_commands,
             clock_ns=self.t_ns,
             clock_recv_ns=wall_ns,
-            statuses={"mpc": statuses},
-            status_stamps_ns={"mpc": self.t_ns.tolist()},
+            statuses={"mpc": statuses, "target_model": [self.target_status]},
+            status_stamps_ns={"mpc": self.t_ns.tolist(), "target_model": [int(self.t_ns[-1]) if len(self.ticks) else 0]},
         )
 
     def report(self, **info) -> dict:
@@ -323,6 +325,8 @@ class MimicryLoop:
         offsets, values = command if command is not None else self.player.command(t_ns, self.target_state)
         offsets, values = wire.offsets_on_wire(offsets), np.asarray(values, dtype=float)
         self.target.set_command(t_ns, offsets, values)
+        if self.target.needs_platform:  # the last resort, before the reference (reengage.py)
+            self.target.reengage_if_lost(t_ns, x_odom)
         t3 = clock()
         reference = wire.states_on_wire(self.target.reference(t_ns))
         t4 = clock()
@@ -364,6 +368,7 @@ class MimicryLoop:
             wall_s=np.array(wall),
             timing_s=dict(self.timing_s),
             tick_s=self.tick_ns / NS_PER_S,
+            target_status=self.target.reengage.status(self.target.engage_ns),
         )
 
 

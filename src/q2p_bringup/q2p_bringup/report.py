@@ -286,6 +286,13 @@ def compute_report(
     if rescues is not None:
         report["mpc_rescues"] = rescues
     report.update(stand_in_report(run, t0))
+    # The target model's last resort (q2p_target_model/reengage.py): the X8 moved to the quad.
+    target = run.statuses.get("target_model", [])
+    reengagements = _last_counter(target, "reengagements")
+    if reengagements is not None:
+        report["target_reengagements"] = reengagements
+        last_s = next((v["last_reengage_s"] for v in reversed(target) if "last_reengage_s" in v), -1.0)
+        report["target_last_reengage_s"] = float(last_s) if float(last_s) >= 0.0 else None
     # A trained policy in the player's slot (q2p_gym.policy_node): the X8's task as the env scores it.
     player = run.statuses.get("scenario_player", [])
     policy_status = [v for v in player if "task_return" in v]
@@ -343,7 +350,7 @@ MD_KEYS = (
     "altitude_departure_m", "heading_error_deg", "saturation_fraction", "saturated_time_s", "saturation_intervals_s",
     "margin_min", "margin_warning_time_s", "margin_warning_times_s", "margin_alarms", "margin_false_alarms",
     "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
-    "stood_in_at_end", "not_standing_in_intervals_s",
+    "stood_in_at_end", "not_standing_in_intervals_s", "target_reengagements", "target_last_reengage_s",
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
     "policy", "policy_task_return", "policy_decisions", "policy_task_terminated",

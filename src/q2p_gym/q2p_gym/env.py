@@ -44,12 +44,17 @@ from gymnasium import spaces
 from q2p_msgs_py import wire
 
 from . import actions, tasks
-from .backend import CoreBackend, EpisodeParams, StepResult
+from .backend import CoreBackend, EpisodeParams, StepResult, merge
 
 BACKENDS = ("core", "ros", "rehearsal", "field")
+# An episode ends (truncated) when the quad no longer stands in; the target model's last resort,
+# moving the X8 to the quad (q2p_target_model/reengage.py), would teleport the aircraft the policy
+# flies. Off unless the env's overrides turn it on.
+ENV_DEFAULTS = {"target_model": {"reengage_after_s": 0.0}}
 
 
 def make_backend(name: str, profile: str | None, overrides, **kwargs):
+    overrides = merge(ENV_DEFAULTS, overrides or {})
     if name == "core":
         return CoreBackend(profile or "sim", overrides)
     if name == "ros":

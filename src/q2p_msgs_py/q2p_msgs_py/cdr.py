@@ -355,3 +355,12 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, int, str, str, str, list[
     except (ValueError, IndexError, struct.error, UnicodeDecodeError):
         return None
     return sec * 1_000_000_000 + nsec, level, name, message, hardware_id, key_values
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """header.stamp in ns of a message that starts with a std_msgs/Header (None: too short, or not
+    little-endian CDR): a message kept by stamp is read only when it is used."""
+    if len(data) < _HEADER + 8 or data[:_HEADER] != ENCAPSULATION_CDR_LE:
+        return None
+    sec, nsec = struct.unpack_from("<iI", data, _HEADER)
+    return sec * 1_000_000_000 + nsec

@@ -32,7 +32,7 @@ from q2p_msgs_py.node_utils import (
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
-from q2p_msgs_py import contract, convert, frames, lockstep
+from q2p_msgs_py import cdr, contract, convert, frames, lockstep
 
 from .target import Target, engagement_from_platform
 
@@ -68,6 +68,8 @@ PARAMS = [
     Param("engage_from_platform", False, "spawn at the first /q2p/platform/odom: position, heading, velocity"),
     Param("predictor_reuse", True, "carry the reference's prediction on between ticks while the commands agree "
           "(false: a fresh JSBSim prediction per reference)"),
+    Param("reengage_error_m", 10.0, "re-engage the aircraft at the platform when farther than this (reengage.py) [m]", 0.1, 1e5),
+    Param("reengage_after_s", 0.0, "... for this long without a break; 0: never (a replay is never re-engaged) [s]", 0.0, 3600.0),
     Param("command_timeout_s", 0.5, "a policy command older than this: fly the trim controls [s]", 0.0, 3600.0),
     Param("lockstep_wait_for_policy", True, "lock-step: wait for the tick's policy command before the reference"),
     Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the policy command (wall) [s]", 0.0, 600.0),
@@ -111,6 +113,8 @@ class TargetModelNode(Q2pNode):
             raw=True,  # read as bytes (convert.control_trajectory_from_bytes): every tick, on the critical path
         )
         self._platform_sub = None
+        self._reengage_sub = None
+        self._watch_platform()
         self._spawn()
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
@@ -146,14 +150,49 @@ class TargetModelNode(Q2pNode):
         self.offsets_s = self.target.offsets_s
         self.references_sent = 0
         # Lock-step: each tick steps the target, and the reference answers it once the policy
-        # command stamped t_k is held (bounded wait).
+        # command stamped t_k (and the platform's odometry, _inputs_held) is held (bounded wait).
         self.ticks = lockstep.TickResponder(
-            p["lockstep_timeout_s"], held=self._policy_held, answer=self._publish_reference,
+            p["lockstep_timeout_s"], held=self._inputs_held, answer=self._publish_reference,
             resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
         )
         self._last_odom = None
         self._last_odom_ns: int | None = None  # its stamp
         self._command_stamp_ns: int | None = None
+        self._platform_raw: dict[int, bytes] = {}  # stamp -> the platform's odometry (re-engagement)
+
+    def _watch_platform(self) -> None:
+        """The platform's odometry, when the target re-engages at it (reengage.py): in lock-step
+        the reference of t_k waits for the one stamped t_k, in real time it takes the newest."""
+        if self.target.needs_platform and self._reengage_sub is None:
+            self._reengage_sub = self.create_subscription(
+                contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_platform_for_reengage,
+                contract.PLATFORM_ODOM.qos.to_ros(), raw=True,
+            )
+
+    def _on_platform_for_reengage(self, data: bytes) -> None:
+        stamp_ns = cdr.header_stamp_ns(data)
+        # Before this episode's first reference, a stamp after 0 is the last episode's, in flight.
+        if stamp_ns is None or (self.lockstep and self.references_sent == 0 and stamp_ns > 0):
+            return
+        self._platform_raw[stamp_ns] = data
+        if self.lockstep:
+            self.ticks.on_input()
+
+    def _platform_at(self, t_ns: int):
+        """The platform's odometry for the reference of t_ns (None: none held, or rejected)."""
+        if self.lockstep:
+            data = self._platform_raw.get(t_ns)
+        else:
+            data = self._platform_raw[max(self._platform_raw)] if self._platform_raw else None
+        for stamp in [s for s in self._platform_raw if s < (t_ns if self.lockstep else max(self._platform_raw))]:
+            del self._platform_raw[stamp]
+        if data is None:
+            return None
+        try:
+            return convert.odometry_from_bytes(data)[0]
+        except MessageRejected as exc:
+            self.rejections.reject("platform odometry", exc)
+            return None
 
     def _spawn(self) -> None:
         """Engages at the spawn parameters, or at the platform's first odometry (engage_from_platform)."""
@@ -174,6 +213,7 @@ class TargetModelNode(Q2pNode):
             self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
             return
         self._new_episode_state()
+        self._watch_platform()
         self.get_logger().info(f"episode {self.cfg['episode']}")
         self._spawn()
         if self._engage_timer is None:
@@ -254,6 +294,15 @@ class TargetModelNode(Q2pNode):
             self.odom_pub.publish(self._last_odom)
 
     def _publish_reference(self, t_ns: int):
+        if self.target.needs_platform:
+            x_platform = self._platform_at(t_ns)
+            if x_platform is not None and self.target.reengage_if_lost(t_ns, x_platform) is not None:
+                x = self.source.state_ned()
+                self.get_logger().warning(
+                    f"re-engaged the aircraft at the platform (the last resort: more than "
+                    f"{self.cfg['reengage_error_m']:g} m away for {self.cfg['reengage_after_s']:g} s): NED "
+                    f"{np.round(x[frames.POS], 1).tolist()} m, yaw {np.degrees(x[frames.YAW]):.0f} deg, "
+                    f"{self.target.reengage.count} so far")
         states = self.target.reference(t_ns)
         # Its serialized bytes (convert.state_trajectory_bytes: the same message, ~6x cheaper).
         reference = convert.state_trajectory_bytes(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
@@ -273,7 +322,11 @@ class TargetModelNode(Q2pNode):
             self.odom_pub.publish(self._last_odom)  # a repeated tick: its odometry again (and the reference)
         self.ticks.on_tick(t_ns)
 
-    def _policy_held(self, t_ns: int) -> bool:
+    def _inputs_held(self, t_ns: int) -> bool:
+        """The reference of t_ns waits for the policy's command of t_ns and, when the target may
+        re-engage, for the platform's odometry of t_ns."""
+        if self.target.needs_platform and t_ns not in self._platform_raw:
+            return False
         return not self.cfg["lockstep_wait_for_policy"] or self._command_stamp_ns == t_ns
 
     def _wall_s(self) -> float:
@@ -345,6 +398,7 @@ class TargetModelNode(Q2pNode):
             "holding_trim": self.source.holding_trim,
             "deadline_misses": self.ticks.deadline_misses,
             "references": self.references_sent,
+            **self.target.reengage.status(self.engage_ns),
             **self.rejections.as_dict(),
         }
         trim = getattr(self.source, "trim", None)

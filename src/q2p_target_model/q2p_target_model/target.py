@@ -6,6 +6,7 @@ in-process loop (q2p_bringup.mimicry_loop).
     target.advance(t_ns) -> [(stamp_ns, x_ned), ...]    # every step up to t_k: the odometry
     target.set_command(stamp_ns, offsets_s, values)     # the policy's command (validated)
     target.reference(t_ns) -> states (N+1, 12)          # at target.offsets_s after t_k
+    target.reengage_if_lost(t_ns, x_platform)           # before the reference (reengage.py)
 
 Node time t_ns (sim time in lock-step) maps to target time (seconds since engagement) through
 engage_ns; an odometry is stamped engage_ns + the step's time rounded to ns. engage_ns None: engaged
@@ -22,9 +23,11 @@ from q2p_msgs_py import frames, wire
 
 from .aircraft import resolve_aircraft
 from .flight_log import FlightLogTrajectory, load_flight_log
+from .reengage import ReengageMonitor
 from .sources import FlightLogTarget, JsbsimTarget
 
-MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
+MIN_ENGAGE_SPEED_MPS = 10.0
+MAX_REENGAGE_CLIMB_RAD = 0.3  # below this the platform's speed is no X8 airspeed: use the configured one
 
 
 def make_source(p: Mapping) -> JsbsimTarget | FlightLogTarget:
@@ -72,14 +75,39 @@ def engagement_from_platform(x_platform_ned) -> tuple[np.ndarray, float, float |
 
 
 class Target:
-    def __init__(self, source, horizon_s: float, nodes: int):
+    def __init__(self, source, horizon_s: float, nodes: int, reengage_error_m: float = 10.0, reengage_after_s: float = 0.0):
         self.source = source
         self.offsets_s = reference_offsets_s(horizon_s, nodes)
         self.engage_ns: int | None = None  # node time (ns) of target time 0
+        # A replay is a schedule fixed in advance: only a flown aircraft can be re-engaged.
+        self.reengage = ReengageMonitor(reengage_error_m, reengage_after_s if hasattr(source, "reengage") else 0.0)
 
     @classmethod
     def from_params(cls, p: Mapping) -> Target:
-        return cls(make_source(p), p["horizon_s"], p["reference_nodes"])
+        return cls(make_source(p), p["horizon_s"], p["reference_nodes"], p["reengage_error_m"], p["reengage_after_s"])
+
+    @property
+    def needs_platform(self) -> bool:
+        """Whether each tick's reference waits for the platform's odometry of that tick."""
+        return self.reengage.enabled
+
+    def reengage_if_lost(self, t_ns: int, x_platform_ned) -> np.ndarray | None:
+        """Re-engages the aircraft at the platform when reengage.py says it is due at t_ns (the
+        aircraft stepped to t_ns, x_platform_ned the platform's odometry of t_ns); its new state,
+        or None. No trim at the platform (RuntimeError): the aircraft flies on, due again after
+        reengage_after_s more."""
+        x_platform = np.asarray(x_platform_ned, dtype=float)
+        if not self.reengage.due(t_ns, self.source.state_ned()[frames.POS], x_platform[frames.POS]):
+            return None
+        position, yaw, speed = engagement_from_platform(x_platform)
+        v_ned = frames.velocity_world_from_state_ned(x_platform)
+        climb = 0.0 if speed is None else float(np.clip(np.arctan2(-v_ned[2], speed), -MAX_REENGAGE_CLIMB_RAD, MAX_REENGAGE_CLIMB_RAD))
+        for flight_path in dict.fromkeys((climb, 0.0)):  # the platform's climb, else level
+            try:
+                return self.source.reengage(position, yaw, speed, flight_path)
+            except RuntimeError:
+                pass
+        return None
 
     @property
     def engaged(self) -> bool:

@@ -168,6 +168,13 @@ class X8:
         self.steps = 0
         self.epoch += 1
 
+    def move_to(self, x_ned, controls) -> None:
+        """Puts the live aircraft in another state mid-flight, its clock running on (a re-engagement:
+        the held commands keep their times); the actuators at their steady state for `controls`."""
+        controls = np.asarray(controls, dtype=float)
+        self._live.set_full_state(FullState(np.asarray(x_ned, dtype=float), actuator_steady_state(controls), controls))
+        self.epoch += 1  # a carried prediction of the old state is void (lookahead.py)
+
     def new_instance(self):
         """Another JSBSim instance of this aircraft (the same model, step and map origin)."""
         return self._new_fdm()
