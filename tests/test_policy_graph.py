@@ -74,3 +74,28 @@ def test_the_graph_flies_the_policy_as_the_core_env_does(tmp_path):
     env.close()
     assert graph_return == pytest.approx(core_return, rel=0, abs=1e-9)
     assert res.report["max_position_error_m"] < 1.0  # the quad flew it
+
+
+def test_in_real_time_the_policy_starts_when_the_platform_flies(tmp_path):
+    """Real time (policy_node's doc): no command while the platform's odometry is held, so the
+    policy's episode starts where the platform is flown, not seconds before it in a turn."""
+    from q2p_bringup.bag import read_bag
+
+    from q2p_msgs_py import contract, convert
+
+    path = _gentle_policy(tmp_path / "policy.onnx")
+    res = launch.run(launch.RunOptions(
+        mode="realtime", out_dir=tmp_path / "rt", duration_s=4.0, policy=path, plots=False, quiet=True,
+        overrides={"scenario_player": {"target_heading_deg": TARGET_HEADING_DEG, "target_altitude_m": TARGET_ALTITUDE_M}},
+    ))
+    assert res.exit_code == 0, res.failure
+    bag = read_bag(res.out_dir / "bag", [contract.POLICY_COMMAND.name, contract.PLATFORM_ODOM.name])
+    flown = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.PLATFORM_ODOM.name]
+             if m.msg.child_frame_id != contract.PLATFORM_HELD_FRAME]
+    held = [m for m in bag[contract.PLATFORM_ODOM.name] if m.msg.child_frame_id == contract.PLATFORM_HELD_FRAME]
+    commands = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.POLICY_COMMAND.name]]
+    assert held and flown and commands  # held first (quad_sim before the first motor command), then flown
+    assert min(commands) >= min(flown)
+    assert int(res.report["policy_decisions"]) > 0 and res.report["max_position_error_m"] < 1.0
+    log = (res.out_dir / "logs" / "scenario_player.log").read_text()
+    assert "the policy's episode starts" in log

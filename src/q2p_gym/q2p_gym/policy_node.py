@@ -9,7 +9,12 @@ targets are its own parameters (the env draws them at reset; here they are given
 Time: with use_sim_time, on each /clock tick t_k it waits (bounded) for the X8's odometry of that
 tick, then publishes the command stamped t_k: every action_period_s (the model's metadata) a new
 action from the observation of that odometry, held between, as Q2pEnv.step holds it; a repeated
-tick re-sends. Otherwise a wall timer at control_rate_hz, which must divide the action period.
+tick re-sends. Otherwise a wall timer at control_rate_hz, which must divide the action period,
+and the episode starts once the platform flies the controller's commands (its odometry no longer
+held: contract.PLATFORM_HELD_FRAME): the X8 flies its trim until then, the platform carried with
+it. Started at once, the policy had turned the X8 hard for the 2-3 s the rehearsal's bridge takes
+to engage OFFBOARD; the vehicle joined it mid-turn, and the MPC diverged at every step (186 cold
+restarts in 20 s) until the vehicle left OFFBOARD for want of setpoints.
 Its status (/q2p/scenario/status, the player's) carries the task's return so far.
 """
 
@@ -19,9 +24,11 @@ import math
 
 import numpy as np
 from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, uses_sim_time
+from q2p_msgs_py.validation import MessageRejected
 from q2p_target_model.scenario_node import PARAMS as PLAYER_PARAMS
 from q2p_target_model.scenario_node import CommandSourceNode
 
+from q2p_msgs_py import contract, convert
 from q2p_target_model import scenarios
 
 from . import policy as policy_core
@@ -68,13 +75,33 @@ class PolicyNode(CommandSourceNode):
             raise ParameterError(f"parameter 'policy_path' = {p['policy_path']!r}: {exc}") from exc
         self.player = scenarios.PolicyPlayer(self.pilot, p["horizon_s"])
         self._start_source(p, held=self._state_current, needs_state=True)
+        self._platform_flying = self.lockstep  # lock-step: the platform flies from tick 0
+        self._platform_sub = None
+        if not self.lockstep:
+            self._platform_sub = self.create_subscription(
+                contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_platform_odom,
+                contract.PLATFORM_ODOM.qos.to_ros(), raw=True,
+            )
         self.get_logger().info(
             f"policy_node: {p['policy_path']} ({model.env['task']}, action every {self.pilot.action_period_s} s), "
             f"{'lock-step' if self.lockstep else 'real time'}, targets {targets}"
         )
 
+    def _on_platform_odom(self, data: bytes) -> None:
+        try:
+            child = convert.odometry_from_bytes(data)[2]
+        except MessageRejected as exc:
+            self.rejections.reject("platform odometry", exc)
+            return
+        if child != contract.PLATFORM_HELD_FRAME and not self._platform_flying:
+            self._platform_flying = True
+            self.destroy_subscription(self._platform_sub)
+            self._platform_sub = None
+            self.get_logger().info("the platform flies the controller's commands: the policy's episode starts")
+
     def _send(self, t_ns: int):
-        if self._x_ned is None:  # real time before the first odometry: nothing to decide on yet
+        # Real time before the first odometry, or while the platform is held: nothing to decide on.
+        if self._x_ned is None or not self._platform_flying:
             return None
         return super()._send(t_ns)
 
@@ -86,6 +113,7 @@ class PolicyNode(CommandSourceNode):
             "decisions": len(d),
             "task_return": self.pilot.task_return(),
             "task_terminated": any(x.terminated for x in d),
+            "waiting_for_platform": not self._platform_flying,
         }
 
 
