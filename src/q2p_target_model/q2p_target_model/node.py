@@ -189,10 +189,12 @@ class TargetModelNode(Q2pNode):
         if data is None:
             return None
         try:
-            return convert.odometry_from_bytes(data)[0]
+            x, _stamp, child = convert.odometry_from_bytes(data)
         except MessageRejected as exc:
             self.rejections.reject("platform odometry", exc)
             return None
+        # A held platform does not fly the controller's commands (real time, before engagement).
+        return None if child == contract.PLATFORM_HELD_FRAME else x
 
     def _spawn(self) -> None:
         """Engages at the spawn parameters, or at the platform's first odometry (engage_from_platform)."""

@@ -116,9 +116,10 @@ class JsbsimTarget:
         return self.x8.state_ned()
 
     def reengage(self, position_ned_m, yaw_rad: float, speed_mps: float | None = None, flight_path_rad: float = 0.0) -> np.ndarray:
-        """The aircraft moved to `position_ned_m` in trimmed level flight, heading yaw_rad, airspeed
-        speed_mps (default the configured one), its clock and held commands running on (reengage.py);
-        returns its state. RuntimeError when it has no trim there (the aircraft stays as it was)."""
+        """The aircraft moved to `position_ned_m` in trimmed flight, heading yaw_rad, airspeed
+        speed_mps (default the configured one), on the flight path angle flight_path_rad (climb
+        positive), its clock and held commands running on (reengage.py); returns its state.
+        RuntimeError when it has no trim there (the aircraft stays as it was)."""
         position = np.asarray(position_ned_m, dtype=float)
         altitude_asl_m = self.x8.origin.alt_m - float(position[2])
         trim = self.x8.trim(self.airspeed_mps if speed_mps is None else speed_mps, altitude_asl_m,

@@ -26,8 +26,8 @@ from .flight_log import FlightLogTrajectory, load_flight_log
 from .reengage import ReengageMonitor
 from .sources import FlightLogTarget, JsbsimTarget
 
-MIN_ENGAGE_SPEED_MPS = 10.0
-MAX_REENGAGE_CLIMB_RAD = 0.3  # below this the platform's speed is no X8 airspeed: use the configured one
+MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
+MAX_REENGAGE_CLIMB_RAD = 0.3  # a re-engaged X8 climbs (or descends) with the platform up to this
 
 
 def make_source(p: Mapping) -> JsbsimTarget | FlightLogTarget:
