@@ -249,6 +249,16 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
     return dict(out)
 
 
+def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, bytes]]]:
+    """{topic: [(log_time_ns, serialized CDR bytes), ...] in recording order}: for readers of the
+    loop's own shapes (q2p_msgs_py.convert's *_from_bytes, ~10x faster than decoding every field
+    into Python objects: the report of a failed run is due within 2 s of the failure)."""
+    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    for _schema, channel, message in _messages(path, topics):
+        out[channel.topic].append((message.log_time, bytes(message.data)))
+    return dict(out)
+
+
 # Every q2p message begins with its time (std_msgs/Header.stamp, or Clock.clock) and CDR lays the
 # fields out in order without framing, so decoding a message as a builtin_interfaces/Time reads its
 # stamp without the rest (the decoder ignores what follows the fields it reads).

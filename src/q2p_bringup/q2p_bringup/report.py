@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from q2p_msgs_py.validation import MessageRejected
 
-from q2p_msgs_py import contract, convert
+from q2p_msgs_py import cdr, contract, convert
 
 from . import bag, metrics
 
@@ -71,15 +71,15 @@ def _track(messages, unreadable: dict, topic: str, until_ns: int | None,
     """flying_from_ns: the platform flies from there (the first command's stamp): odometry of it
     held that is stamped later was sent while that command was on its way (not flown)."""
     t, x = [], []
-    for m in messages:
+    for _log_ns, data in messages:
         try:
-            state, stamp = convert.state_ned_from_odometry(m.msg)
+            state, stamp, child_frame_id = convert.odometry_from_bytes(data)
         except MessageRejected:
             unreadable[topic] = unreadable.get(topic, 0) + 1
             continue
         if until_ns is not None and stamp > until_ns:
             continue
-        if flying_from_ns is not None and stamp > flying_from_ns and convert.odometry_is_held(m.msg):
+        if flying_from_ns is not None and stamp > flying_from_ns and convert.frame_is_held(child_frame_id):
             continue
         t.append(stamp)
         x.append(state)
@@ -89,12 +89,14 @@ def _track(messages, unreadable: dict, topic: str, until_ns: int | None,
 def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
     """The bag as arrays; with until_ns, only what is stamped at or before it (a lock-step run is
     cut at its duration, so the ticks taken while the graph was stopping do not count)."""
-    msgs = bag.read_bag(bag_dir, REPORT_TOPICS)
+    # The bag's bytes, read as the nodes read them (convert's *_from_bytes: the same values and
+    # rejections as of the messages, tests/test_msgs_cdr.py).
+    msgs = bag.read_raw(bag_dir, REPORT_TOPICS)
     unreadable: dict[str, int] = {}
     mt, mv = [], []
-    for m in msgs.get(contract.MOTOR_COMMAND.name, []):
+    for _log_ns, data in msgs.get(contract.MOTOR_COMMAND.name, []):
         try:
-            stamp, _, values = convert.joint_trajectory_to_controls(m.msg, contract.MOTOR_JOINTS)
+            stamp, _, values = convert.control_trajectory_from_bytes(data, contract.MOTOR_JOINTS)
         except MessageRejected:
             unreadable[contract.MOTOR_COMMAND.name] = unreadable.get(contract.MOTOR_COMMAND.name, 0) + 1
             continue
@@ -108,26 +110,22 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
         flying_from_ns=int(motor_t[0]) if len(motor_t) else None,
     )
     target = _track(msgs.get(contract.TARGET_ODOM.name, []), unreadable, contract.TARGET_ODOM.name, until_ns)
-    clock = [
-        m for m in msgs.get(contract.CLOCK.name, [])
-        if until_ns is None or convert.stamp_to_ns(m.msg.clock) <= until_ns
-    ]
+    clock = [(cdr.header_stamp_ns(data), log_ns) for log_ns, data in msgs.get(contract.CLOCK.name, [])]
+    clock = [(t, log_ns) for t, log_ns in clock if t is not None and (until_ns is None or t <= until_ns)]
     statuses, status_stamps = {}, {}
     for topic, node in STATUS_TOPICS.items():
-        kept = [
-            m.msg for m in msgs.get(topic, [])
-            if until_ns is None or convert.stamp_to_ns(m.msg.header.stamp) <= until_ns
-        ]
+        kept = [convert.status_from_bytes(data) for _log_ns, data in msgs.get(topic, [])]
+        kept = [(stamp, values) for stamp, values in kept if until_ns is None or stamp <= until_ns]
         if kept:
-            statuses[node] = [convert.status_values(m) for m in kept]
-            status_stamps[node] = [convert.stamp_to_ns(m.header.stamp) for m in kept]
+            statuses[node] = [values for _stamp, values in kept]
+            status_stamps[node] = [stamp for stamp, _values in kept]
     return RunData(
         platform=platform,
         target=target,
         motor_t_ns=motor_t,
         motor_values=motor_v.reshape(-1, 4),
-        clock_ns=np.array([convert.stamp_to_ns(m.msg.clock) for m in clock], dtype=np.int64),
-        clock_recv_ns=np.array([m.log_time_ns for m in clock], dtype=np.int64),
+        clock_ns=np.array([t for t, _log_ns in clock], dtype=np.int64),
+        clock_recv_ns=np.array([log_ns for _t, log_ns in clock], dtype=np.int64),
         statuses=statuses,
         status_stamps_ns=status_stamps,
         topic_counts=bag.bag_topic_counts(bag_dir),

@@ -358,8 +358,9 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, int, str, str, str, list[
 
 
 def header_stamp_ns(data: bytes) -> int | None:
-    """header.stamp in ns of a message that starts with a std_msgs/Header (None: too short, or not
-    little-endian CDR): a message kept by stamp is read only when it is used."""
+    """header.stamp in ns of a message that starts with a std_msgs/Header, or the time of one that
+    starts with a builtin_interfaces/Time (rosgraph_msgs/Clock); None: too short, or not
+    little-endian CDR. A message kept by stamp is read only when it is used."""
     if len(data) < _HEADER + 8 or data[:_HEADER] != ENCAPSULATION_CDR_LE:
         return None
     sec, nsec = struct.unpack_from("<iI", data, _HEADER)
