@@ -251,8 +251,9 @@ def read_bag(path: str | Path, topics: Iterable[str] | None = None) -> dict[str,
 
 def read_raw(path: str | Path, topics: Iterable[str] | None = None) -> dict[str, list[tuple[int, bytes]]]:
     """{topic: [(log_time_ns, serialized CDR bytes), ...] in recording order}: for readers of the
-    loop's own shapes (q2p_msgs_py.convert's *_from_bytes, ~10x faster than decoding every field
-    into Python objects: the report of a failed run is due within 2 s of the failure)."""
+    loop's own shapes (q2p_msgs_py.convert's *_from_bytes; report.load_run took 1.4-2.6x less
+    time so than through read_bag's decoding of every field, and a failed run's report is due
+    within 2 s of the failure)."""
     out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
     for _schema, channel, message in _messages(path, topics):
         out[channel.topic].append((message.log_time, bytes(message.data)))
