@@ -18,7 +18,7 @@ from q2p_msgs_py.node_utils import events_executor
 from q2p_msgs_py.validation import MessageRejected
 from rclpy.serialization import deserialize_message
 
-from q2p_msgs_py import contract, convert, frames
+from q2p_msgs_py import cdr, contract, convert, frames
 
 from .bag import BagWriter
 
@@ -82,7 +82,6 @@ class Recorder:
 
     def _callback(self, topic):
         name = topic.name
-        clock_type = contract.CLOCK.msg_type
         msg_type = topic.msg_type
 
         def on_message(data: bytes):
@@ -96,7 +95,9 @@ class Recorder:
                     stamp = first.clock if name == contract.CLOCK.name else first.header.stamp
                     self.first_stamp_ns[name] = convert.stamp_to_ns(stamp)
                 if name == contract.CLOCK.name:
-                    t_ns = convert.stamp_to_ns(deserialize_message(data, clock_type).clock)
+                    t_ns = cdr.header_stamp_ns(data)  # every tick: its time only, not an rclpy message
+                    if t_ns is None:
+                        return
                     if self._first_clock_ns is None:
                         self._first_clock_ns = t_ns
                     elif self.first_step_wall_s is None and t_ns > self._first_clock_ns:

@@ -93,7 +93,7 @@ class PolicyNode(CommandSourceNode):
         except MessageRejected as exc:
             self.rejections.reject("platform odometry", exc)
             return
-        if child != contract.PLATFORM_HELD_FRAME and not self._platform_flying:
+        if not convert.frame_is_held(child) and not self._platform_flying:
             self._platform_flying = True
             self.destroy_subscription(self._platform_sub)
             self._platform_sub = None

@@ -339,11 +339,10 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, int, str, str, str, list[
     """(stamp_ns, level, name, message, hardware_id, key-values) of the first status, or None if the
     bytes are not a DiagnosticArray with a status (then deserialize them and use convert.py)."""
     try:
+        stamp_ns = header_stamp_ns(data)
         r = _Reader(data)
-        sec, nsec = struct.unpack_from("<iI", data, r.pos)
-        r.pos += 8
-        r.string()  # header.frame_id
-        if r.u32() == 0:
+        r.header()
+        if stamp_ns is None or r.u32() == 0:
             return None
         level = data[r.pos]
         r.pos += 1
@@ -354,7 +353,7 @@ def decode_diagnostic_array(data: bytes) -> tuple[int, int, str, str, str, list[
         key_values = [(r.string(), r.string()) for _ in range(n_values)]
     except (ValueError, IndexError, struct.error, UnicodeDecodeError):
         return None
-    return sec * 1_000_000_000 + nsec, level, name, message, hardware_id, key_values
+    return stamp_ns, level, name, message, hardware_id, key_values
 
 
 def header_stamp_ns(data: bytes) -> int | None:

@@ -180,11 +180,10 @@ class TargetModelNode(Q2pNode):
 
     def _platform_at(self, t_ns: int):
         """The platform's odometry for the reference of t_ns (None: none held, or rejected)."""
-        if self.lockstep:
-            data = self._platform_raw.get(t_ns)
-        else:
-            data = self._platform_raw[max(self._platform_raw)] if self._platform_raw else None
-        for stamp in [s for s in self._platform_raw if s < (t_ns if self.lockstep else max(self._platform_raw))]:
+        # Lock-step: the one stamped t_ns; real time: the newest. Older ones are no longer needed.
+        wanted_ns = t_ns if self.lockstep else max(self._platform_raw, default=t_ns)
+        data = self._platform_raw.get(wanted_ns)
+        for stamp in [s for s in self._platform_raw if s < wanted_ns]:
             del self._platform_raw[stamp]
         if data is None:
             return None
@@ -194,7 +193,7 @@ class TargetModelNode(Q2pNode):
             self.rejections.reject("platform odometry", exc)
             return None
         # A held platform does not fly the controller's commands (real time, before engagement).
-        return None if child == contract.PLATFORM_HELD_FRAME else x
+        return None if convert.frame_is_held(child) else x
 
     def _spawn(self) -> None:
         """Engages at the spawn parameters, or at the platform's first odometry (engage_from_platform)."""
