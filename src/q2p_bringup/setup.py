@@ -32,7 +32,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
-            "q2p-launch = q2p_bringup.launch:main",
+            "q2p-launch = q2p_bringup.launch:cli",
             "q2p-envelope = q2p_bringup.envelope:main",
             "q2p-flightlog = q2p_bringup.flightlog:main",
         ],

@@ -37,6 +37,7 @@ from q2p_msgs_py.wire import NS_PER_S
 
 from . import config as cfg
 from .declared import typed_overrides
+from .report import report_from_bag  # here, not after a failure: its import is part of the 2 s to end
 from .supervisor import NodeDeath, Supervisor
 from .target_check import check_plan_target
 
@@ -668,8 +669,6 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
     exit_code = out.exit_code
     report = None
     try:
-        from .report import report_from_bag
-
         until_ns = None
         if out.failure is None and plan.mode == "lockstep":
             until_ns = int(round(plan.duration_s * NS_PER_S))  # the nodes ran a few ticks on: cut them
@@ -814,5 +813,13 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
 
 
+def cli() -> None:
+    """The q2p-launch command: main(), then out of the process at once (end_process): the bag is
+    closed and the report written by then, and the teardown took 0.25 s of a failed run's 2 s."""
+    from q2p_msgs_py.node_utils import end_process
+
+    end_process(main())
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    cli()

@@ -7,12 +7,13 @@ Nodes stay thin: they declare their parameters with `declare_parameters`, check 
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NoReturn
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -250,11 +251,25 @@ def _finish(node: Node, reason: str) -> None:
             publisher.wait_for_all_acked(Duration(seconds=remaining))
 
 
-def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> int:
+def end_process(code: int) -> NoReturn:
+    """Ends the process at once with `code`, stdio flushed; for when everything of ours is closed
+    (rclpy shut down, files written). Python's finalisation and the C++ libraries' static teardown
+    (Fast DDS, CasADi, JSBSim) took another 0.2-0.4 s per process (measured): a failed run must end
+    within 2 s, and the launcher gives its nodes 0.5 s to stop before it kills them."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed or gone: nothing left to say
+            pass
+    os._exit(code)
+
+
+def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> NoReturn:
     """The whole life of a node process (every node's main() is `return run_node(Factory, args)`):
     init, build the node, spin until SIGINT/SIGTERM or the node's request_exit, publish the node's
-    final status, destroy it, shut down. Returns the exit code: 0 on a signal, the requested code,
-    or 2 with a one-line message naming the parameter on a ParameterError."""
+    final status, destroy it, shut down, end the process (end_process). Its exit code: 0 on a
+    signal, the requested code, or 2 with a one-line message naming the parameter on a
+    ParameterError. An unexpected exception propagates (its traceback, exit code 1)."""
     stop = _StopSignals()  # before init: a signal during start-up is a clean stop too
     node = None
     code = 0
@@ -284,4 +299,4 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
             node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
-    return code
+    end_process(code)
