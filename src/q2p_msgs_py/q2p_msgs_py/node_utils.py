@@ -7,6 +7,7 @@ Nodes stay thin: they declare their parameters with `declare_parameters`, check 
 
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
 import sys
@@ -252,15 +253,17 @@ def _finish(node: Node, reason: str) -> None:
 
 
 def end_process(code: int) -> NoReturn:
-    """Ends the process at once with `code`, stdio flushed; for when everything of ours is closed
-    (rclpy shut down, files written). Python's finalisation and the C++ libraries' static teardown
-    (Fast DDS, CasADi, JSBSim) took another 0.2-0.4 s per process (measured): a failed run must end
-    within 2 s, and the launcher gives its nodes 0.5 s to stop before it kills them."""
+    """Ends the process at once with `code`, stdio flushed (Python's and C's: a solver's printf); for
+    when everything of ours is closed (rclpy shut down, files written). Python's finalisation and the
+    C++ libraries' static teardown (Fast DDS, CasADi, JSBSim) took another 0.2-0.4 s per process
+    (measured): a failed run must end within 2 s, and the launcher gives its nodes 0.5 s to stop
+    before it kills them. No atexit handler runs: nothing of q2p's registers one."""
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):  # closed or gone: nothing left to say
             pass
+    ctypes.CDLL(None).fflush(None)
     os._exit(code)
 
 
