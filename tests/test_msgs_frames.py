@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from q2p_msgs_py import frames
+from q2p_msgs_py import frames, wire
 
 
 def random_states(n, seed=0):
@@ -222,3 +222,36 @@ def test_quat_slerp_equals_scipy_slerp_and_holds_the_samples():
         frames.QuatSlerp(times[::-1], q)
     with pytest.raises(ValueError, match="one quaternion each"):
         frames.QuatSlerp(times, q[:-1])
+
+
+def _states(n: int, seed: int = 3) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, frames.STATE_SIZE)) * 5.0
+    x[:, frames.EULER] = rng.uniform(-np.pi, np.pi, (n, 3))
+    x[:4, frames.PITCH] = [0.5 * np.pi, -0.5 * np.pi, 0.0, -0.0]
+    return x
+
+
+def test_quat_to_euler_is_the_rotation_matrix_route_to_the_last_bit():
+    q = np.random.default_rng(4).normal(size=(2000, 4))
+    q[:3] = [[1.0, 0.0, 0.0, 0.0], [0.5, 0.5, 0.5, 0.5], [np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0]]  # gimbal lock
+    for fast, full in zip(frames.quat_to_euler(q), frames.rotation_to_euler(frames.quat_to_rotation(q)), strict=True):
+        assert np.array_equal(fast, full)
+
+
+def test_wire_values_are_the_frames_maps_to_the_last_bit_one_state_or_many():
+    x = _states(500)
+    values = wire.wire_from_states(x)
+    x_enu = frames.state_ned_to_enu(x)
+    assert np.array_equal(values[:, 0:3], frames.ned_to_enu_position(x[:, frames.POS]))
+    assert np.array_equal(values[:, 7:10], x_enu[:, frames.VEL_BODY])
+    assert np.array_equal(values[:, 10:13], x_enu[:, frames.RATES_BODY])
+    assert np.array_equal(np.signbit(values[:, 7:13]), np.signbit(np.c_[x_enu[:, frames.VEL_BODY], x_enu[:, frames.RATES_BODY]]))
+    back = wire.states_from_wire(values)
+    assert np.array_equal(back[:, frames.POS], x[:, frames.POS])
+    assert np.array_equal(back[:, frames.VEL_BODY], x[:, frames.VEL_BODY])
+    assert np.array_equal(back[:, frames.RATES_BODY], x[:, frames.RATES_BODY])
+    # A batch is its rows: the loop converts a tick's target steps at once, the nodes one by one.
+    on_wire = wire.states_on_wire(x[:9])
+    for i in range(9):
+        assert np.array_equal(on_wire[i], wire.states_on_wire(x[i]))

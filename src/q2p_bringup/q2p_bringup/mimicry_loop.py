@@ -318,8 +318,10 @@ class MimicryLoop:
         t0 = clock()
         x_odom = wire.states_on_wire(self.sim.measured_state())
         t1 = clock()
-        steps = [(stamp, wire.states_on_wire(x)) for stamp, x in self.target.advance(t_ns)]
-        if steps:
+        steps = self.target.advance(t_ns)
+        if steps:  # one conversion for the tick's 2-3 JSBSim steps (each call costs ~0.17 ms)
+            on_wire = wire.states_on_wire(np.array([x for _, x in steps]))
+            steps = [(stamp, x) for (stamp, _), x in zip(steps, on_wire, strict=True)]
             self.target_state = steps[-1][1]
         t2 = clock()
         offsets, values = command if command is not None else self.player.command(t_ns, self.target_state)

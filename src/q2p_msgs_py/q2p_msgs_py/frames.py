@@ -159,7 +159,16 @@ def rotation_vector(rot):
 
 
 def quat_to_euler(q_wxyz):
-    return rotation_to_euler(quat_to_rotation(q_wxyz))
+    """ZYX Euler angles (roll, pitch, yaw) of a quaternion: rotation_to_euler(quat_to_rotation(q))
+    to the last bit, from the five entries of R it reads (per odometry and reference state on
+    every receiving side: the whole matrix cost twice as much)."""
+    q = np.asarray(q_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    roll = np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(-(2 * (x * z - w * y)), -1.0, 1.0))
+    yaw = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 def quat_multiply(a_wxyz, b_wxyz):

@@ -39,17 +39,24 @@ def offsets_on_wire(times_s) -> np.ndarray:
 # --- states ----------------------------------------------------------------------------------
 # Both directions are vectorised over N states: a 21-point reference is converted with one set of
 # numpy calls, not 21 (this runs at 50 Hz).
+# Position, body velocity and body rates between a 12-state NED/FRD and the wire's ENU/FLU values:
+# frames.ned_to_enu_position and frames.frd_to_flu_vector as one gather and one sign flip (each map
+# is its own inverse, so the same gather serves both ways; tests check it against those functions).
+_STATE_LINEAR = np.r_[1, 0, 2, 3, 4, 5, 9, 10, 11]  # state columns, in wire order
+_WIRE_LINEAR = np.r_[0:3, 7:13]  # the wire's position, linear and angular columns
+_LINEAR_SIGNS = np.array([1.0, 1.0, -1.0, 1.0, -1.0, -1.0, 1.0, -1.0, -1.0])
+
+
 def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
     """(N, 12) NED/FRD states -> (N, 13) wire values."""
     x_ned = np.atleast_2d(np.asarray(x_ned, dtype=float))
-    x_enu = frames.state_ned_to_enu(x_ned)
+    if x_ned.shape[-1] != frames.STATE_SIZE:
+        raise ValueError(f"state must have {frames.STATE_SIZE} entries, got shape {x_ned.shape}")
     wire = np.empty((x_ned.shape[0], 13))
-    wire[:, 0:3] = x_enu[:, frames.POS]
+    wire[:, _WIRE_LINEAR] = x_ned[:, _STATE_LINEAR] * _LINEAR_SIGNS
     wire[:, 3:7] = frames.quat_ned_frd_to_enu_flu(
         frames.euler_to_quat_wxyz(x_ned[:, frames.ROLL], x_ned[:, frames.PITCH], x_ned[:, frames.YAW])
     )
-    wire[:, 7:10] = x_enu[:, frames.VEL_BODY]
-    wire[:, 10:13] = x_enu[:, frames.RATES_BODY]
     return wire
 
 
@@ -72,10 +79,8 @@ def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}")
         )
     roll, pitch, yaw = frames.quat_to_euler(frames.quat_enu_flu_to_ned_frd(wire[:, 3:7] / norm[:, None]))
     x = np.empty((wire.shape[0], frames.STATE_SIZE))
-    x[:, frames.POS] = frames.enu_to_ned_position(wire[:, 0:3])
-    x[:, frames.VEL_BODY] = frames.flu_to_frd_vector(wire[:, 7:10])
+    x[:, _STATE_LINEAR] = wire[:, _WIRE_LINEAR] * _LINEAR_SIGNS
     x[:, frames.ROLL], x[:, frames.PITCH], x[:, frames.YAW] = roll, pitch, yaw
-    x[:, frames.RATES_BODY] = frames.flu_to_frd_vector(wire[:, 10:13])
     return x
 
 
