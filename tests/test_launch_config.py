@@ -542,3 +542,8 @@ def test_a_real_time_stream_silent_past_its_limit_is_a_stall():
     why = launch._stalled_stream(hung, now)
     assert why.startswith(f"the loop stalled: no {command} for 2.6 s (limit 2.5 s)")
     assert "stalled: no /q2p/platform/odom" in launch._stalled_stream(_SilentRecorder({odom: now - 1.5}), now)
+    # A command never seen: silent since the loop started (the platform's first odometry).
+    never = _SilentRecorder({odom: now - 0.02})
+    assert launch._stalled_stream(never, now, since=now - 1.0) is None  # the cold start's time
+    why = launch._stalled_stream(never, now, since=now - 3.0)
+    assert why.startswith(f"the loop stalled: no {command} since the loop started 3.0 s ago (limit 2.5 s)")

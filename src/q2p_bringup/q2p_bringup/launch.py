@@ -570,12 +570,16 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
         )
 
 
-def _stalled_stream(recorder, now: float) -> str | None:
-    """Real time: why the loop has stalled (a stream of STALL_S silent too long), else None."""
+def _stalled_stream(recorder, now: float, since: float | None = None) -> str | None:
+    """Real time: why the loop has stalled (a stream of STALL_S silent too long), else None. A
+    stream never seen is silent since `since`, when the loop started (None: not started yet): an
+    MPC hung before its first command left a run that "completed" with no command in its bag."""
     for topic, limit_s in STALL_S.items():
         last = recorder.last_seen_wall_s.get(topic)
-        if last is not None and now - last > limit_s:
-            return (f"the loop stalled: no {topic} for {now - last:.1f} s (limit {limit_s:g} s) while its nodes run; "
+        silent_since = last if last is not None else since
+        if silent_since is not None and now - silent_since > limit_s:
+            what = f"for {now - last:.1f} s" if last is not None else f"since the loop started {now - since:.1f} s ago"
+            return (f"the loop stalled: no {topic} {what} (limit {limit_s:g} s) while its nodes run; "
                     f"message counts: {recorder.counts()}")
     return None
 
@@ -629,7 +633,7 @@ def monitor(plan: RunPlan, graph: Graph, opts: RunOptions, say, stop_signal: lis
         if out.t_stepping is None:
             out.t_stepping = started
         if plan.mode != "lockstep" and sim_ns < duration_ns:
-            stalled = _stalled_stream(recorder, now)
+            stalled = _stalled_stream(recorder, now, out.t_stepping)
             if stalled:
                 out.failure, out.exit_code = stalled, EXIT_STALLED
                 break
