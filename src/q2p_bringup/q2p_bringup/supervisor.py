@@ -62,6 +62,7 @@ class NodeDeath:
 
 
 _POLICIES = {"other": "SCHED_OTHER", "fifo": "SCHED_FIFO", "rr": "SCHED_RR"}
+ABORT_WAIT_S = 0.5  # a node that did not stop: from SIGABRT (its stacks logged) to SIGKILL
 
 
 @dataclass
@@ -220,7 +221,8 @@ class Supervisor:
         return None
 
     def stop(self, timeout_s: float = 5.0) -> dict[str, int]:
-        """SIGINT to all (run_node leaves spin and shuts down), SIGKILL after timeout_s."""
+        """SIGINT to all (run_node leaves spin and shuts down); after timeout_s SIGABRT (the stacks
+        into the node's log), SIGKILL ABORT_WAIT_S later."""
         self.stopping = True
         for p in self.processes:
             p.signal(signal.SIGINT)
@@ -230,8 +232,13 @@ class Supervisor:
             try:
                 p.proc.wait(remaining)
             except subprocess.TimeoutExpired:
-                p.signal(signal.SIGKILL)
-                p.proc.wait()
+                # SIGABRT first: run_node's faulthandler writes where every thread is to its log.
+                p.signal(signal.SIGABRT)
+                try:
+                    p.proc.wait(ABORT_WAIT_S)
+                except subprocess.TimeoutExpired:
+                    p.signal(signal.SIGKILL)
+                    p.proc.wait()
         codes = {p.node_name: p.proc.returncode for p in self.processes}
         for p in self.processes:
             p.close_log()

@@ -8,6 +8,7 @@ Nodes stay thin: they declare their parameters with `declare_parameters`, check 
 from __future__ import annotations
 
 import ctypes
+import faulthandler
 import os
 import signal
 import sys
@@ -273,6 +274,9 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     final status, destroy it, shut down, end the process (end_process). Its exit code: 0 on a
     signal, the requested code, or 2 with a one-line message naming the parameter on a
     ParameterError. An unexpected exception propagates (its traceback, exit code 1)."""
+    # A node that does not stop gets SIGABRT from the launcher before SIGKILL: every thread's Python
+    # stack then goes to its log (a hung node is otherwise a log that just ends).
+    faulthandler.enable(all_threads=True)
     stop = _StopSignals()  # before init: a signal during start-up is a clean stop too
     node = None
     code = 0
