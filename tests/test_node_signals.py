@@ -6,7 +6,7 @@ The executables are the console scripts of the workspace's q2p packages (their s
 points, the ones `ros2 run` and the launcher start), so a new one is covered without editing this
 file. Each signal gets its own ROS domain and one run of every executable, all started at once;
 a run is up when its node is in the graph and, where it publishes a status topic, a first status
-arrived."""
+of its own arrived."""
 
 from __future__ import annotations
 
@@ -95,6 +95,13 @@ class GraphProbe:
         with self._lock:
             self.status[topic].append(msg)
 
+    def heard_from(self, topic, node_name: str) -> bool:
+        """A status on topic published by node_name (its hardware_id): on a shared topic (the
+        player's and the policy node's) another node's status says nothing of this one, which may
+        still be building itself (a signal then ends its start-up, with no final status)."""
+        with self._lock:
+            return any(m.status and m.status[0].hardware_id == "/" + node_name for m in self.status[topic])
+
     def statuses(self, topic) -> list[dict]:
         with self._lock:
             return [convert.status_values(m) for m in self.status[topic]]
@@ -126,7 +133,7 @@ def _up(run: Run, probe: GraphProbe) -> bool:
     """In the graph, and a status heard on each status topic it publishes (so far: a node's
     publishers join the graph one by one, hence asked again before the signal)."""
     run.status_topics = probe.status_topics_of(run.node_name)
-    return run.status_topics is not None and all(probe.statuses(t) for t in run.status_topics)
+    return run.status_topics is not None and all(probe.heard_from(t, run.node_name) for t in run.status_topics)
 
 
 def _wait_until(predicate, timeout_s: float = 5.0) -> None:

@@ -251,7 +251,9 @@ class MavlinkBridgeNode(Q2pNode):
             level, text = convert.LEVEL_OK, values["state"]
         text = message or text
         self.status_pub.publish(
-            convert.status_bytes("mavlink_bridge", values, self.get_clock().now().nanoseconds, level, text)
+            convert.status_bytes(
+                "mavlink_bridge", values, self.get_clock().now().nanoseconds, level, text, self.get_fully_qualified_name()
+            )
         )
 
     def destroy_node(self):

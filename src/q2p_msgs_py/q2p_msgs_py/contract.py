@@ -62,7 +62,9 @@ class QosSpec:
 # Streams the loop runs on are reliable: in lock-step a lost message would stall a step, and in
 # real time the rates are low enough (<= 200 Hz) that reliability costs nothing measurable.
 STREAM_QOS = QosSpec(depth=10, reliable=True)
-# Status is latched so a late subscriber (a test, the launcher) sees the last one.
+# Status is latched so a late subscriber (a test, the launcher) sees the last one. Its status's
+# hardware_id is the publishing node's fully qualified name (/q2p/scenario/status has two possible
+# publishers: the scenario player and the policy node in its slot).
 STATUS_QOS = QosSpec(depth=5, reliable=True, transient_local=True)
 # rclpy's own time source subscribes best-effort depth 1; a reliable publisher matches it.
 CLOCK_QOS = QosSpec(depth=10, reliable=True)

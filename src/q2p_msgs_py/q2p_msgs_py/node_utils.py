@@ -282,7 +282,15 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
     code = 0
     try:
         rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-        node = factory()
+        try:
+            node = factory()
+        except Exception:
+            if stop.signum is None:
+                raise
+            # The start-up interruption, turned into a library's own error on its way out: a signal
+            # during an extension module's init comes back as pybind11's "ImportError:
+            # initialization failed" (onnxruntime's import: tests/test_node_signals.py caught it).
+            raise _StartupInterrupted(stop.signum) from None
         stop.starting = False
         try:
             _spin_until_stop(node, stop)
