@@ -54,6 +54,11 @@ mpc:
     # flight MSE z 1.04e-4 -> 7.3e-5 m^2). Weight 5 chattered less at the edge but the pitch RMSE
     # and the real flight got worse (max 0.106 -> 0.124 m): src/q2p_mpc_node/README.md.
     command_change_weight: 2.0
+    # The first control's change bounded too (issue 11): 25 /s, 0.5 per 20 ms command (the period
+    # is mpc_node's control_rate_hz). The full envelope grid: cells with chatter above 2 % 5 -> 0
+    # (above 1 %: 17 -> 0, worst 3.5 -> 0.9 %), none lost, the demo scenarios unchanged (it never
+    # binds there): src/q2p_mpc_node/README.md, "First control change bound".
+    max_command_rate_per_s: 25.0
     # Offset-free tracking (issue 14): the MPC estimates the force and moment its model misses and
     # predicts with it; the steady error under drag x1.5, mass +-20 %, thrust -10 % or 5 m/s of wind
     # goes from 3-17 cm to under 1.2 cm (src/q2p_mpc_node/README.md, "Robustness"; make bench-robust).

@@ -81,7 +81,7 @@ def profile_config(yaw_weight: float | None = None, overrides: dict | None = Non
         weights[8] = float(yaw_weight)
         p["state_weights"] = weights
     p.update(overrides or {})
-    return MpcConfig.from_mapping({k: p[k] for k in MpcConfig().to_dict()}), QuadParams.from_values(p)
+    return MpcConfig.from_node_values(p), QuadParams.from_values(p)
 
 
 def build_sim(vehicle, cell: dict, x0):

@@ -231,7 +231,7 @@ def profile_controller():
     from q2p_bringup.mimicry_loop import node_params
 
     p = node_params("sim", "pitch_disturbance")["mpc"]
-    config = MpcConfig.from_mapping({k: p[k] for k in MpcConfig().to_dict()})
+    config = MpcConfig.from_node_values(p)
     assert config.estimate_disturbance
     return SafeController(make_solver(config, QuadParams.from_values(p)))
 

@@ -37,8 +37,8 @@ def test_off_the_problem_is_the_one_before_bit_for_bit():
     (b79c785, the same loop: the last command, the last plan's sum, the sim's final state's sum)."""
     assert MpcConfig().motor_time_constant_s == 0.0
     cfg, vehicle = profile_config()
-    # The command change cost (issue 11) came after b79c785: off here, the problem is that one.
-    cfg = dataclasses.replace(cfg, codegen=False, command_change_weight=0.0)
+    # The command change cost and bound (issue 11) came after b79c785: off here, the problem is that one.
+    cfg = dataclasses.replace(cfg, codegen=False, command_change_weight=0.0, max_command_rate_per_s=0.0)
     controller = SafeController(make_solver(cfg, vehicle))
     ocp = controller.ocp
     assert (ocp.nx, ocp.nx_ref, ocp.nm) == (12, 12, 0) and controller.motors is None

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import signal
 import socket
+import subprocess
 import threading
 import time
 from collections import defaultdict
@@ -187,7 +188,14 @@ def test_sigint_and_sigterm_stop_every_node_cleanly(tmp_path):
             name = signal.Signals(run.sig).name
             try:
                 code = run.proc.proc.wait(EXIT_TIMEOUT_S)
-            except Exception:  # noqa: BLE001 - said below with its log
+            except subprocess.TimeoutExpired:
+                # Hung (once in CI, quad_sim after "stopping: SIGTERM"): SIGABRT makes run_node's
+                # faulthandler write every thread's stack into the output said below.
+                run.proc.proc.send_signal(signal.SIGABRT)
+                try:
+                    run.proc.proc.wait(5.0)
+                except subprocess.TimeoutExpired:
+                    pass
                 code = None
             print(f"{run.executable} {name}: exit {code}, gone {time.monotonic() - t_signal:.2f} s after the signals")
             out = run.proc.output()

@@ -259,7 +259,7 @@ class MimicryLoop:
         if self.tick_ns % self.dt_ns:
             raise ValueError(f"tick_period_s = {p_sim['tick_period_s']} is not a multiple of sim_dt_s = {p_sim['sim_dt_s']}")
         self.vehicle = QuadParams.from_values(p_sim)
-        self.config = MpcConfig.from_mapping({k: p_mpc[k] for k in MpcConfig().to_dict()})
+        self.config = MpcConfig.from_node_values(p_mpc)
         mpc_vehicle = QuadParams.from_values(p_mpc)
         self.controller = SafeController(make_solver(self.config, mpc_vehicle))  # built once: reset() keeps it
         self.margin = MarginMonitor(mpc_vehicle, self.config)

@@ -28,6 +28,8 @@ QP_SOLVERS = ("hpipm", "qrqp", "osqp", "piqp", "daqp", "qpoases", "proxqp", "hig
 # "casadi_exact": the same SLSQP with a compiled cost and its exact gradient (a stronger baseline).
 SLSQP_BACKENDS = ("numpy_fd", "casadi_exact")
 RTI_RESCUES = ("deferred", "inline")
+# mpc_node's default control_rate_hz (the sim profile's 50 Hz: one command per 20 ms tick).
+CONTROL_RATE_HZ = 50.0
 
 
 @dataclass(frozen=True)
@@ -66,6 +68,19 @@ class MpcConfig:
     # structure of the QP is unchanged). 0: the problem without it.
     command_change_weight: float = param_field(
         0.0, "weight of |u_0 - the command flown now|^2 (damps step-to-step jumps of the motors)", 0.0, 1e3
+    )
+    # Issue 11: the weight alone left the first control jumping across the motor range at the
+    # envelope's edge (2-3.6 % of the steps in 5 cells). A bound on the first control's change
+    # from the command flown now (a box on u_0, from a parameter of the problem: the QP's structure
+    # is unchanged, and it is always feasible, the command flown being inside [0, 1]), taken over
+    # the time to the next command: 25 /s is about what a rotor of 30-50 ms follows anyway.
+    max_command_rate_per_s: float = param_field(
+        0.0, "largest rate of change of a motor command, from the one flown now to the next [1/s] (0: none)",
+        0.0, 1e4,
+    )
+    command_period_s: float = param_field(
+        0.0, "time from one command to the next, for max_command_rate_per_s [s] (0: mpc_node's "
+        "1/control_rate_hz; the shooting interval T/N where there is no node)", 0.0, 10.0,
     )
     # The reference governor (governor.py, issue 11): past ENGAGE_ERROR_M of error the MPC gets a
     # reference the quad can fly, altitude first, converging onto the target's. Off: the target's
@@ -153,6 +168,8 @@ class MpcConfig:
             "tilt_weight": self.tilt_weight >= 0.0,
             "rate_weight": self.rate_weight >= 0.0,
             "command_change_weight": math.isfinite(self.command_change_weight) and self.command_change_weight >= 0.0,
+            "max_command_rate_per_s": math.isfinite(self.max_command_rate_per_s) and self.max_command_rate_per_s >= 0.0,
+            "command_period_s": math.isfinite(self.command_period_s) and self.command_period_s >= 0.0,
             "rti_iterations": int(self.rti_iterations) >= 1,
             "rti_cold_iterations": int(self.rti_cold_iterations) >= 1,
             "rti_prepare_iterations": int(self.rti_prepare_iterations) >= 0,
@@ -180,6 +197,22 @@ class MpcConfig:
                 raise ValueError(f"{name} = {getattr(self, name)!r} is not one of {list(allowed)}")
 
     @property
+    def max_command_step(self) -> float | None:
+        """The largest change of a motor command from one command to the next (a fraction of full
+        thrust: max_command_rate_per_s over command_period_s, or T/N where that is 0); None: none."""
+        if self.max_command_rate_per_s <= 0.0:
+            return None
+        step = self.max_command_rate_per_s * (self.command_period_s or self.dt_s)
+        return step if step < 1.0 else None
+
+    def with_control_period(self, period_s: float) -> MpcConfig:
+        """This config with command_period_s the controller's period (1/control_rate_hz), unless
+        it was set: what mpc_node and the in-process loop solve."""
+        if self.command_period_s > 0.0:
+            return self
+        return dataclasses.replace(self, command_period_s=float(period_s))
+
+    @property
     def dt_s(self) -> float:
         """Node spacing T/N: the reference, the plan and the command share it."""
         return self.horizon_s / self.nodes
@@ -191,6 +224,15 @@ class MpcConfig:
         if unknown:
             raise ValueError(f"unknown MpcConfig keys {unknown} (known: {', '.join(sorted(known))})")
         return cls(**dict(values))
+
+    @classmethod
+    def from_node_values(cls, values: Mapping) -> MpcConfig:
+        """What mpc_node solves from its parameter values (every MpcConfig field, and its
+        control_rate_hz: the period of command_period_s 0); the in-process loop and the benches
+        build the profile's MPC so too."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        config = cls.from_mapping({k: v for k, v in values.items() if k in known})
+        return config.with_control_period(1.0 / float(values.get("control_rate_hz", CONTROL_RATE_HZ)))
 
     def to_dict(self) -> dict:
         out = {}

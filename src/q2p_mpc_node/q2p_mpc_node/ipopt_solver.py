@@ -73,7 +73,7 @@ class IpoptSolver(Solver):
         start = time.perf_counter()
         x0 = ocp.model_state(x0_ned, self.motor_state)  # with the motor estimate (motor model)
         p = ocp.parameters(x0, reference_ned, self.disturbance, self.command_flown)
-        lbw, ubw = ocp.bounds(x0)
+        lbw, ubw = ocp.bounds(x0, self.command_flown)
         if self._w is None or self._warm is None:
             solver, w0 = self._cold.get(), ocp.cold_guess(x0, self.disturbance)
             lam_g, lam_x = np.zeros(ocp.ng), np.zeros(ocp.nw)

@@ -38,7 +38,7 @@ from q2p_msgs_py import contract, convert
 
 from . import codegen
 from .closed_loop import plan_times_s, saturated_fraction, solve_at
-from .config import MpcConfig
+from .config import CONTROL_RATE_HZ, MpcConfig
 from .guard import HOVER, SHIFTED_PLAN, SafeController
 from .inputs import RESEND, SOLVE, InputLatch, RealtimeSchedule
 from .margin import MarginMonitor, solve_status
@@ -48,7 +48,7 @@ NODE_NAME = "mpc"
 _STATUS_PERIOD_S = 1.0  # steady-clock status while nothing is solved (says why)
 
 NODE_PARAMS = [
-    Param("control_rate_hz", 50.0, "real time: the most solves per second, one per new odometry (lock-step: one solve "
+    Param("control_rate_hz", CONTROL_RATE_HZ, "real time: the most solves per second, one per new odometry (lock-step: one solve "
           "per tick) [Hz]", 1.0, 1000.0),
     Param("input_timeout_s", 0.5, "real time: no solve when an input is older than this [s]", 0.001, 60.0),
 ]
@@ -69,11 +69,10 @@ class MpcNode(Q2pNode):
         super().__init__(node_name)
         # The MPC's model of the vehicle: the vehicle's own list, the same names as quad_sim's, so one
         # YAML block feeds both.
-        config_list = config_params()
         values = declare_parameters(self, declared_params())
         self.cfg = values
         try:
-            self.config = MpcConfig.from_mapping({p.name: values[p.name] for p in config_list})
+            self.config = MpcConfig.from_node_values(values)
         except ValueError as exc:
             raise ParameterError(f"MPC parameters: {exc}") from exc
         try:

@@ -8,7 +8,7 @@ the cost and the plan that goes out, nm = 4 (0 without the motor model: the prob
 Decision vector w interleaves the stages the way
 a structure-exploiting QP solver (HPIPM) expects: w = [x_0, u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N].
 Parameter vector p = [x0 (nx), reference x_ref_0..x_ref_N ((N+1)*12, row-major), the command flown
-now (nc: 4 with command_change_weight > 0, else 0), d (nd)], d the
+now (nc: 4 with command_change_weight > 0 or a max_command_step, else 0), d (nd)], d the
 estimated disturbance the model predicts with (q2p_mpc_node.disturbance; nd = 6 with
 estimate_disturbance, else 0: the block is empty and the problem the paper's), held over the horizon.
 
@@ -17,7 +17,9 @@ The cost is a sum of squares ||r(w, p)||^2 (so Gauss-Newton is exact up to curva
   - thrust: sqrt(w_T) * (u_k - u_ref), u_ref = T_hover ("hover") or 0 (the paper's literal cost);
   - rates:  sqrt(w_rate) * (p, q, r)_k: a small regularization of the free tail attitude;
   - tilt:   sqrt(w_tilt) * deadzone(roll_k, pitch_k; max_tilt): the soft Euler-singularity bound.
-Constraints: the shooting gaps F(x_k, u_k) - x_{k+1} = 0, x_0 = x0 (as bounds), 0 <= u <= 1.
+Constraints: the shooting gaps F(x_k, u_k) - x_{k+1} = 0, x_0 = x0 (as bounds), 0 <= u <= 1, and
+|u_0 - the command flown now| <= max_command_step (as bounds; config.max_command_step: the
+command rate bound over the time to the next command).
 """
 
 from __future__ import annotations
@@ -92,8 +94,11 @@ class Ocp:
         nx, nu, N = self.nx, self.nu, self.N
         nr = self.nx_ref
         stride = nx + nu
-        # The command flown now, when its change is weighed (config.command_change_weight).
-        self.nc = nu if config.command_change_weight > 0.0 else 0
+        # The command flown now, when its change is weighed (config.command_change_weight) or
+        # bounded (config.max_command_step).
+        self.max_command_step = config.max_command_step
+        self.bounds_first_change = self.max_command_step is not None
+        self.nc = nu if config.command_change_weight > 0.0 or self.bounds_first_change else 0
         self.nw = (N + 1) * nx + N * nu
         self.np = nx + (N + 1) * nr + self.nc + self.nd
         self.ng = N * nx
@@ -116,6 +121,7 @@ class Ocp:
         x0 = p[:nx]
         refs = [p[nx + k * nr : nx + (k + 1) * nr] for k in range(N + 1)]
         u_now = p[nx + (N + 1) * nr : nx + (N + 1) * nr + self.nc]
+        self.u_now_sym = u_now
         # The disturbance block, the last of p (an SX slice of p is itself a valid function input).
         self.d_sym = p[self.np - self.nd :]
         residual = self._residual(xs, us, refs, u_now)
@@ -176,7 +182,7 @@ class Ocp:
             for i in active:
                 e = _wrap(err[i]) if i in ANGLE_INDICES else err[i]
                 parts.append(sqrt_w[i] * e)
-        if self.nc:
+        if self.config.command_change_weight > 0.0:
             change = us[0] if refs is None else us[0] - u_now
             parts.append(np.sqrt(self.config.command_change_weight) * change)
         return ca.vertcat(*parts)
@@ -294,13 +300,23 @@ class Ocp:
         v = np.asarray(values, dtype=float).reshape(-1, stage_size)
         return np.vstack([v[1:], v[-1:]]).ravel()
 
-    def bounds(self, x0_ned: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on w: x_0 fixed to x0, controls in [0, 1], other states free."""
+    def first_control_bounds(self, command_now, fmax=np.maximum, fmin=np.minimum):
+        """(lower, upper) of u_0: the motor range, within max_command_step of command_now (the
+        command block of p, numbers or its CasADi symbol with fmax=ca.fmax, fmin=ca.fmin)."""
+        if not self.bounds_first_change:
+            return U_MIN, U_MAX
+        step = self.max_command_step
+        return fmax(command_now - step, U_MIN), fmin(command_now + step, U_MAX)
+
+    def bounds(self, x0_ned: np.ndarray, command_now=None) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on w: x_0 fixed to x0, controls in [0, 1] (u_0 within max_command_step of the
+        command flown now, None: hover), other states free."""
         lbw = np.full(self.nw, -np.inf)
         ubw = np.full(self.nw, np.inf)
         lbw[self.x_index[0]] = ubw[self.x_index[0]] = np.asarray(x0_ned, dtype=float)
         lbw[self.u_index] = U_MIN
         ubw[self.u_index] = U_MAX
+        lbw[self.u_index[0]], ubw[self.u_index[0]] = self.first_control_bounds(self.command_now(command_now))
         return lbw, ubw
 
     def position_rmse_m(self, x_plan: np.ndarray, reference_ned: np.ndarray) -> float:

@@ -32,8 +32,7 @@ def _ros_parameters(path: str) -> dict:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     values = _ros_parameters(argv[0]) if argv else {}
-    config_keys = set(MpcConfig().to_dict())
-    config = MpcConfig.from_mapping({k: v for k, v in values.items() if k in config_keys})
+    config = MpcConfig.from_node_values(values)  # the problem mpc_node builds from these values
     params = QuadParams.from_values(values)
     started = time.perf_counter()
     make_solver(config, params)

@@ -149,13 +149,21 @@ def _rti_functions(ocp) -> tuple:
     x0_idx = ocp.x_index[0]
     assert list(x0_idx) == list(range(ocp.nx))  # x_0 leads w (HPIPM's stage order)
     dx0 = ocp.x0_sym - w[: ocp.nx]
+    lbx_rest, ubx_rest = lbx_in[ocp.nx :], ubx_in[ocp.nx :]
+    if ocp.bounds_first_change:
+        # u_0 within max_command_step of the command flown now (a parameter: the feedback's).
+        assert list(ocp.u_index[0]) == list(range(ocp.nx, ocp.nx + ocp.nu))  # u_0 follows x_0
+        lb_u0, ub_u0 = ocp.first_control_bounds(ocp.u_now_sym, ca.fmax, ca.fmin)
+        u0 = w[ocp.nx : ocp.nx + ocp.nu]
+        lbx_rest = ca.vertcat(lb_u0 - u0, lbx_in[ocp.nx + ocp.nu :])
+        ubx_rest = ca.vertcat(ub_u0 - u0, ubx_in[ocp.nx + ocp.nu :])
     feedback = ca.Function(
         "t2p_rti_feedback",
         [w, p, g_own, lbx_in, ubx_in, cost_own],
         [
             g_own + ca.mtimes(ocp.tracking_jacobian.T, tracking),
-            ca.vertcat(dx0, lbx_in[ocp.nx :]),
-            ca.vertcat(dx0, ubx_in[ocp.nx :]),
+            ca.vertcat(dx0, lbx_rest),
+            ca.vertcat(dx0, ubx_rest),
             cost_own + ca.sumsqr(tracking),
         ],
         ["w", "p", "g_own", "lbx_u", "ubx_u", "cost_own"],

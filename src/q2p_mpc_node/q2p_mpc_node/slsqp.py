@@ -79,7 +79,7 @@ class SlsqpSolver(Solver):
         if ocp.nm:
             # The paper's method on its own (12-state, NumPy) model: no motor states in it.
             raise ValueError("solver slsqp has no motor model: set motor_time_constant_s to 0 or use rti/ipopt")
-        if ocp.nc and ocp.config.slsqp_backend == "numpy_fd":
+        if ocp.config.command_change_weight > 0.0 and ocp.config.slsqp_backend == "numpy_fd":
             # The paper's NumPy cost is the paper's: it has no command change term.
             raise ValueError("slsqp_backend numpy_fd has no command change cost: set command_change_weight "
                              "to 0 or use slsqp_backend casadi_exact")
@@ -110,8 +110,13 @@ class SlsqpSolver(Solver):
                 cost, grad = ocp.single_shooting_cost(u, p)
                 return float(cost), np.asarray(grad).ravel()
             jac = True
+        bounds = self._bounds
+        if ocp.bounds_first_change:
+            low, high = ocp.first_control_bounds(ocp.command_now(self.command_flown))
+            bounds = list(zip(low, high, strict=True)) + bounds[ocp.nu :]
+            u0[0] = np.clip(u0[0], low, high)
         result = minimize(
-            fun, u0.ravel(), jac=jac, method="SLSQP", bounds=self._bounds,
+            fun, u0.ravel(), jac=jac, method="SLSQP", bounds=bounds,
             options={"maxiter": int(cfg.slsqp_max_iter), "ftol": cfg.slsqp_ftol},
         )
         u_plan = np.clip(np.asarray(result.x).reshape(ocp.N, ocp.nu), U_MIN, U_MAX)
