@@ -63,6 +63,19 @@ def test_recapture_time():
     assert envelope.recapture_time_s(t, err, after_s=1.0) is None
 
 
+def test_the_target_is_flyable_from_the_last_time_the_margin_turned_positive():
+    import numpy as np
+
+    t = np.arange(0.0, 3.01, 0.5)
+    margin = np.array([0.2, -0.1, 0.3, 0.1, 0.0, 0.4, 0.5])
+    assert envelope.flyable_from_s(t, margin, after_s=1.0) == pytest.approx(2.5)  # > 0 from 2.5 s on
+    assert envelope.flyable_from_s(t, margin, after_s=2.8) == pytest.approx(2.8)  # not before the pulse's end
+    assert envelope.flyable_from_s(t, np.full(7, 0.5), after_s=1.0) == pytest.approx(1.0)
+    margin[-1] = -0.2
+    assert envelope.flyable_from_s(t, margin, after_s=1.0) is None  # beyond the quad at the end
+    assert envelope.flyable_from_s(t[:0], margin[:0], after_s=1.0) is None
+
+
 def test_the_sizing_answer_is_the_smallest_size_that_tracks_every_paper_pulse():
     def row(surface, amp, dur, tw, err):
         return {"surface": surface, "amplitude": amp, "duration_s": dur, "thrust_to_weight": tw,

@@ -92,9 +92,14 @@ def test_in_real_time_the_policy_starts_when_the_platform_flies(tmp_path):
     bag = read_bag(res.out_dir / "bag", [contract.POLICY_COMMAND.name, contract.PLATFORM_ODOM.name])
     flown = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.PLATFORM_ODOM.name]
              if m.msg.child_frame_id != contract.PLATFORM_HELD_FRAME]
-    held = [m for m in bag[contract.PLATFORM_ODOM.name] if m.msg.child_frame_id == contract.PLATFORM_HELD_FRAME]
+    held = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.PLATFORM_ODOM.name]
+            if m.msg.child_frame_id == contract.PLATFORM_HELD_FRAME]
     commands = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.POLICY_COMMAND.name]]
-    assert held and flown and commands  # held first (quad_sim before the first motor command), then flown
+    # quad_sim holds its odometry until the first motor command, 0.03-0.1 s in real time: the
+    # recorder, matched with quad_sim's stream only once quad_sim is up, can miss all of it (once in
+    # CI). The policy node's log below says it waited for the flown odometry.
+    assert flown and commands
+    assert all(t < min(flown) for t in held)  # held first, then flown
     assert min(commands) >= min(flown)
     assert int(res.report["policy_decisions"]) > 0 and res.report["max_position_error_m"] < 1.0
     log = (res.out_dir / "logs" / "scenario_player.log").read_text()

@@ -12,6 +12,9 @@ max_thrust_per_motor_n, for the simulated quad and the MPC's model alike. Per ce
   of the run (0: never over it after the pulse; null: not back by the end);
 - margin_warning_s: how long before the error first passed 1 m the MPC's `mimicry_margin` went to
   zero (the report's margin_warning_time_s; null where the error never passed 1 m);
+- flyable_from_s, recapture_after_flyable_s: when the target became flyable for good (the margin
+  positive from then to the end, not before the pulse's end; null: not flyable at the end: the
+  X8 is still beyond the quad), and the recapture time from then (null: not back by the end);
 - verdict "lost" if the platform crashed (quad_sim's ground), the error passed LOST_ERROR_M, or the
   tilt at the end is beyond the MPC's max_tilt_rad + TILT_MARGIN_RAD; else "held".
 
@@ -121,6 +124,17 @@ class Cell:
 
 
 # --- one cell's metrics (from a loop run or a graph run alike) ---------------------------------
+def flyable_from_s(margin_t_s: np.ndarray, margin: np.ndarray, after_s: float) -> float | None:
+    """When the target became flyable for good: the start of the run of mimicry margin > 0 that
+    lasts to the end, not before after_s; None if the margin is not positive at the end (or none)."""
+    m = np.asarray(margin, dtype=float)
+    if m.size == 0 or not m[-1] > 0.0:
+        return None
+    not_flyable = np.flatnonzero(~(m > 0.0))
+    start = margin_t_s[not_flyable[-1] + 1] if not_flyable.size else margin_t_s[0]
+    return max(float(start), float(after_s))
+
+
 def recapture_time_s(t_s: np.ndarray, error_m: np.ndarray, after_s: float, within_m: float = RECAPTURE_WITHIN_M):
     """Seconds from after_s until error_m stays under within_m to the end (0 if it never is at or
     over it from after_s on; None if it is still over it at the end)."""
@@ -158,6 +172,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
                  lost_error_m: float = LOST_ERROR_M) -> dict:
     """A cell's row from a run's RunData and its report (q2p_bringup.report), loop or graph."""
     from . import metrics
+    from .report import MARGIN_KEY
 
     err_t_ns, err = metrics.tracking_error(data.platform, data.target)
     err_t_s, err_m = err_t_ns * 1e-9, np.linalg.norm(err, axis=1)
@@ -166,6 +181,9 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
     crashed = bool(crashed or report.get("crashed"))
     max_error = float(report["max_position_error_m"])
     state, reasons = verdict(max_error, float(tilt[-1]), max_tilt_rad, crashed, lost_error_m)
+    margin_t_ns, margin = metrics.status_series(data.statuses.get("mpc", []), data.status_stamps_ns.get("mpc", []),
+                                                MARGIN_KEY)
+    flyable_s = flyable_from_s(margin_t_ns * 1e-9, margin, cell.pulse_end_s)
     return {
         **asdict(cell),
         "max_position_error_m": max_error,
@@ -174,6 +192,8 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "saturation_intervals_s": report["saturation_intervals_s"],
         "recapture_time_s": recapture_time_s(err_t_s, err_m, cell.pulse_end_s),
         "margin_warning_s": _finite_or_none(report.get("margin_warning_time_s")),
+        "flyable_from_s": flyable_s,
+        "recapture_after_flyable_s": None if flyable_s is None else recapture_time_s(err_t_s, err_m, flyable_s),
         "max_tilt_deg": float(np.degrees(tilt.max())),
         "final_tilt_deg": float(np.degrees(tilt[-1])),
         "chatter_fraction": chatter_fraction(data.motor_values),
@@ -415,9 +435,16 @@ def summary_lines(doc: dict) -> Iterable[str]:
         at = [r for r in rows if r["thrust_to_weight"] == tw]
         within = sum(r["tracked_within_1m"] for r in at)
         worst = max(r["max_position_error_m"] for r in at)
-        not_back = sum(r["recapture_time_s"] is None for r in at)
+        not_back = [r for r in at if r["recapture_time_s"] is None]
+        beyond = sum(r.get("flyable_from_s") is None for r in not_back)
         yield (f"  T/W {tw:g}: {within}/{len(at)} cells within 1 m, worst error {worst:.3g} m, "
-               f"{not_back} not back under 1 m by the end")
+               f"{len(not_back)} not back under 1 m by the end ({beyond} of them with the target not flyable "
+               "at the end: mimicry margin <= 0)")
+    flyable = [r for r in rows if r.get("flyable_from_s") is not None]
+    back = [r["recapture_after_flyable_s"] for r in flyable if r["recapture_after_flyable_s"] is not None]
+    if flyable:
+        yield (f"  target flyable at the end (margin > 0) in {len(flyable)} cells: back under 1 m in {len(back)}, "
+               f"at most {max(back, default=float('nan')):.2f} s after it became flyable for good")
     dropped = [r for r in rows if r.get("stood_in_at_end") is False]
     yield (f"  not standing in at the end (the MPC's online verdict): {len(dropped)}" + "".join(
         f"\n    {r['surface']} {100 * r['amplitude']:.0f} % {r['duration_s']:g} s, T/W {r['thrust_to_weight']:g}: "
