@@ -251,9 +251,7 @@ class MavlinkBridgeNode(Q2pNode):
             level, text = convert.LEVEL_OK, values["state"]
         text = message or text
         self.status_pub.publish(
-            convert.status_bytes(
-                "mavlink_bridge", values, self.get_clock().now().nanoseconds, level, text, self.get_fully_qualified_name()
-            )
+            self.status_bytes("mavlink_bridge", values, self.get_clock().now().nanoseconds, level, text)
         )
 
     def destroy_node(self):

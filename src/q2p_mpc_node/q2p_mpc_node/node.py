@@ -377,7 +377,7 @@ class MpcNode(Q2pNode):
         else:
             level, message = convert.LEVEL_OK, waiting or "ok"
         message = final or message
-        self.status_pub.publish(convert.status_bytes(NODE_NAME, values, stamp_ns, level, message, self.get_fully_qualified_name()))
+        self.status_pub.publish(self.status_bytes(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:

@@ -97,7 +97,6 @@ class Ocp:
         # The command flown now, when its change is weighed (config.command_change_weight) or
         # bounded (config.max_command_step).
         self.max_command_step = config.max_command_step
-        self.bounds_first_change = self.max_command_step is not None
         self.nc = nu if config.command_change_weight > 0.0 or self.bounds_first_change else 0
         self.nw = (N + 1) * nx + N * nu
         self.np = nx + (N + 1) * nr + self.nc + self.nd
@@ -299,6 +298,11 @@ class Ocp:
         """Shifts a per-stage vector (e.g. gap multipliers, N blocks of stage_size) by one block."""
         v = np.asarray(values, dtype=float).reshape(-1, stage_size)
         return np.vstack([v[1:], v[-1:]]).ravel()
+
+    @property
+    def bounds_first_change(self) -> bool:
+        """Whether u_0 is bounded to within max_command_step of the command flown now."""
+        return self.max_command_step is not None
 
     def first_control_bounds(self, command_now, fmax=np.maximum, fmin=np.minimum):
         """(lower, upper) of u_0: the motor range, within max_command_step of command_now (the

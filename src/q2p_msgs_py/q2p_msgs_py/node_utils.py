@@ -27,6 +27,7 @@ from rclpy.qos import DurabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 # Param and ParameterError live in the ROS-free params module; re-exported for the nodes.
+from . import convert
 from .params import Param, ParameterError, check_value  # noqa: F401
 
 
@@ -153,6 +154,13 @@ class Q2pNode(Node):
         super().__init__(node_name, **kwargs)
         self.exit_code: int | None = None  # None while the node runs
         self.exit_reason = ""
+        self._status_source = self.get_fully_qualified_name()
+
+    def status_bytes(self, name: str, values: dict, stamp_ns: int, level: int = convert.LEVEL_OK,
+                     message: str = "") -> bytes:
+        """convert.status_bytes of this node: its status's hardware_id is the node's fully
+        qualified name (contract.STATUS_QOS: a status topic may have more than one publisher)."""
+        return convert.status_bytes(name, values, stamp_ns, level, message, self._status_source)
 
     def request_exit(self, code: int, reason: str) -> None:
         """End the process with exit code `code` (the first request wins)."""

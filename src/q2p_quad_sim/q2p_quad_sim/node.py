@@ -491,7 +491,7 @@ class QuadSimNode(Q2pNode):
             message = message or (
                 f"crashed: below the ground at {self.sim.ground_altitude_m:.1f} m {self.sim.crash_time_s:.2f} s after engagement"
             )
-        self.status_pub.publish(convert.status_bytes(NODE_NAME, values, t_ns, level, message, self.get_fully_qualified_name()))
+        self.status_pub.publish(self.status_bytes(NODE_NAME, values, t_ns, level, message))
 
 
 def main(args=None) -> int:

@@ -416,7 +416,7 @@ class TargetModelNode(Q2pNode):
         if self.rejections.total or self.ticks.deadline_misses or counters.stale_holds:
             level = convert.LEVEL_WARN
         stamp_ns = self.get_clock().now().nanoseconds
-        self.status_pub.publish(convert.status_bytes(NODE_NAME, values, stamp_ns, level, message, self.get_fully_qualified_name()))
+        self.status_pub.publish(self.status_bytes(NODE_NAME, values, stamp_ns, level, message))
 
 
 def main(args=None) -> int:

@@ -153,8 +153,7 @@ class CommandSourceNode(Q2pNode):
         values = {**self._status_values(), "commands_sent": self.sent,
                   "deadline_misses": self.ticks.deadline_misses, **self.rejections.as_dict()}
         self.status_pub.publish(
-            convert.status_bytes(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message,
-                                 hardware_id=self.get_fully_qualified_name())
+            self.status_bytes(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
         )
 
 
