@@ -9,6 +9,7 @@ import pytest
 from q2p_mpc_node.config import MpcConfig
 
 from q2p_mpc_node import codegen
+from q2p_quad_sim import compiled
 
 
 def _function(scale: float) -> ca.Function:
@@ -16,33 +17,33 @@ def _function(scale: float) -> ca.Function:
     return ca.Function("q2p_codegen_probe", [x], [scale * ca.sin(x) * ca.sumsqr(x)])
 
 
-@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 def test_compiled_function_matches_and_is_cached(tmp_path):
     config = MpcConfig(cache_dir=str(tmp_path))
     fn = _function(2.0)
-    compiled = codegen.maybe_compile(fn, config)
-    assert codegen.last_outcome == "compiled"
+    built = compiled.maybe_compile(fn, config)
+    assert compiled.last_outcome == "compiled"
     x = np.array([0.3, -1.2, 2.0])
-    np.testing.assert_allclose(np.asarray(compiled(x)), np.asarray(fn(x)), rtol=1e-14)
-    codegen.maybe_compile(fn, config)
-    assert codegen.last_outcome == "cached"
+    np.testing.assert_allclose(np.asarray(built(x)), np.asarray(fn(x)), rtol=1e-14)
+    compiled.maybe_compile(fn, config)
+    assert compiled.last_outcome == "cached"
     # A different problem is a different key, never a stale library.
-    assert codegen.library_path(_function(3.0), str(tmp_path)) != codegen.library_path(fn, str(tmp_path))
+    assert compiled.library_path(_function(3.0), str(tmp_path)) != compiled.library_path(fn, str(tmp_path))
 
 
 def test_without_a_compiler_the_interpreted_function_is_used(tmp_path, monkeypatch):
-    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    monkeypatch.setattr(compiled, "compiler", lambda: None)
     fn = _function(2.0)
-    assert codegen.maybe_compile(fn, MpcConfig(cache_dir=str(tmp_path))) is fn
-    assert codegen.last_outcome.startswith("no C compiler")
+    assert compiled.maybe_compile(fn, MpcConfig(cache_dir=str(tmp_path))) is fn
+    assert compiled.last_outcome.startswith("no C compiler")
     assert not list(tmp_path.iterdir())
 
 
 def test_failed_compile_falls_back(tmp_path, monkeypatch):
-    monkeypatch.setattr(codegen, "compiler", lambda: "false")  # /bin/false: exits 1
+    monkeypatch.setattr(compiled, "compiler", lambda: "false")  # /bin/false: exits 1
     fn = _function(2.0)
-    assert codegen.maybe_compile(fn, MpcConfig(cache_dir=str(tmp_path))) is fn
-    assert codegen.last_outcome.startswith("compile failed")
+    assert compiled.maybe_compile(fn, MpcConfig(cache_dir=str(tmp_path))) is fn
+    assert compiled.last_outcome.startswith("compile failed")
 
 
 # --- IPOPT's NLP, compiled in the background (codegen.BackgroundNlpBuild) ---------------------------
@@ -74,7 +75,7 @@ def _wait_for_build(build, timeout_s: float = 300.0):
         time.sleep(0.2)
 
 
-@pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+@pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(background_builds, tmp_path):
     ocp, solver, x0, reference = _ipopt_problem(tmp_path)
     interpreted = solver.solve(x0, reference)  # the first solve starts the build, and does not wait

@@ -16,13 +16,14 @@ from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
 
-from q2p_mpc_node import codegen, qp_backend, references
+from q2p_mpc_node import qp_backend, references
+from q2p_quad_sim import compiled
 
 PARAMS = QuadParams()
 CONFIG = MpcConfig(codegen=False)
 STEPS = 20
 
-needs_cc = pytest.mark.skipif(codegen.compiler() is None, reason="no C compiler on this machine")
+needs_cc = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
 
 
 def _closed_loop(config, steps=STEPS):
@@ -128,7 +129,7 @@ def test_bounds_that_differ_between_stages_are_refused():
 
 
 def test_without_a_compiler_the_conic_interface_solves(monkeypatch, tmp_path):
-    monkeypatch.setattr(codegen, "compiler", lambda: None)
+    monkeypatch.setattr(compiled, "compiler", lambda: None)
     config = dataclasses.replace(CONFIG, cache_dir=str(tmp_path))  # nothing cached there
     solver = make_solver(config, PARAMS)
     assert isinstance(solver._backend, qp_backend.ConicBackend)

@@ -1,175 +1,24 @@
-"""Compile a CasADi function to C once, with the system compiler, and cache the shared library.
+"""IPOPT's NLP compiled in a background process, and the compiled MPC functions' cache.
 
-The cache key is a hash of the serialized function (so any change of problem, weights or vehicle
-gives a new library) plus the casadi version and the compiler flags. Without a compiler, or when the
-build fails, the interpreted function is returned: slower, same numbers.
+Compiling one CasADi function and calling it on NumPy buffers is q2p_quad_sim.compiled (shared with
+the simulator's integration step); this module adds what only the MPC needs: an nlpsol whose C
+source takes a minute of gcc, built off the control loop's thread.
 """
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import logging
 import os
 import shutil
 import subprocess
-import tempfile
 from pathlib import Path
 
 import casadi as ca
-import numpy as np
+
+from q2p_quad_sim import compiled
 
 LOG = logging.getLogger("q2p_mpc_node.codegen")
-# -O1 builds in a fraction of -O3's time; the generated code is straight-line and gains little more.
-CFLAGS = ("-O1", "-fPIC", "-shared")
-# Set by the last maybe_compile call: "compiled", "cached", or why the interpreted function is used.
-last_outcome = ""
-
-
-def cache_dir(configured: str = "") -> Path:
-    path = configured or os.environ.get("Q2P_CACHE_DIR") or str(Path.home() / ".cache" / "q2p")
-    return Path(path).expanduser()
-
-
-_KEYS: dict[int, tuple] = {}  # id(fn) -> (fn, key): fn held, so its id stays its own
-
-
-def function_key(fn: ca.Function) -> str:
-    """The cache key of fn's generated code (0.13 s to serialize an RTI function: once per fn)."""
-    known = _KEYS.get(id(fn))
-    if known is not None and known[0] is fn:
-        return known[1]
-    key = _function_key(fn)
-    _KEYS[id(fn)] = (fn, key)
-    return key
-
-
-def _function_key(fn: ca.Function) -> str:
-    digest = hashlib.sha256()
-    digest.update(fn.serialize().encode())
-    digest.update(ca.__version__.encode())
-    digest.update(" ".join(CFLAGS).encode())
-    return digest.hexdigest()[:16]
-
-
-def compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
-
-
-def library_path(fn: ca.Function, configured_dir: str = "") -> Path:
-    return cache_dir(configured_dir) / f"{fn.name()}_{function_key(fn)}.so"
-
-
-def maybe_compile(fn: ca.Function, config) -> ca.Function:
-    """The compiled twin of fn (built now or loaded from the cache), or fn itself."""
-    lib = compiled_library(fn, config)
-    return fn if lib is None else ca.external(fn.name(), str(lib))
-
-
-def compiled_library(fn: ca.Function, config) -> Path | None:
-    """The shared library of fn (built now or found in the cache), or None (no compiler, or the
-    build failed: last_outcome says which)."""
-    global last_outcome
-    lib = library_path(fn, getattr(config, "cache_dir", ""))
-    if lib.exists():
-        last_outcome = "cached"
-        return lib
-    cc = compiler()
-    if cc is None:
-        last_outcome = "no C compiler: interpreted"
-        LOG.warning("no C compiler found; using the interpreted %s", fn.name())
-        return None
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        # CodeGenerator writes into the given directory (fn.generate would write into the cwd).
-        generator = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
-        generator.add(fn)
-        generator.generate(f"{tmp}/")
-        error = compile_into(Path(tmp) / f"{fn.name()}.c", lib)
-        if error is not None:
-            last_outcome = "compile failed: interpreted"
-            LOG.warning("compiling %s failed, using the interpreted one: %s", fn.name(), error[-500:])
-            return None
-    last_outcome = "compiled"
-    return lib
-
-
-def compile_into(source: Path, library: Path) -> str | None:
-    """Compiles C source into the shared library `library` (built beside the source, then moved
-    in atomically: a concurrent build of the same key just replaces an identical file); None, or
-    the compiler's error output."""
-    built = source.parent / library.name
-    result = subprocess.run([compiler(), *CFLAGS, str(source), "-o", str(built), "-lm"], capture_output=True, text=True)
-    if result.returncode != 0:
-        return result.stderr or f"exit {result.returncode}"
-    os.replace(built, library)
-    return None
-
-
-class DirectCall:
-    """fn called on preallocated NumPy buffers: through its generated C entry point (ctypes, when
-    compiled) or, interpreted, through CasADi with the results copied into the same buffers.
-
-    A CasADi call from Python converts every argument and result (NumPy <-> DM, tens of us for the
-    RTI's vectors); here the caller writes into `inputs[i]` (or shares another call's output array
-    as an input: `inputs[i] = other.outputs[j]` before the first call) and reads `outputs[j]`.
-    Every input and output must be dense (densify them when building fn)."""
-
-    def __init__(self, fn: ca.Function, config, compiled: bool | None = None):
-        for i in range(fn.n_in()):
-            if not fn.sparsity_in(i).is_dense():
-                raise ValueError(f"{fn.name()}: input {fn.name_in(i)} is not dense")
-        for i in range(fn.n_out()):
-            if not fn.sparsity_out(i).is_dense():
-                raise ValueError(f"{fn.name()}: output {fn.name_out(i)} is not dense")
-        self.fn = fn
-        self.inputs = [np.zeros(fn.nnz_in(i)) for i in range(fn.n_in())]
-        self.outputs = [np.zeros(fn.nnz_out(i)) for i in range(fn.n_out())]
-        lib = compiled_library(fn, config) if (config.codegen if compiled is None else compiled) else None
-        self._c = None
-        if lib is not None:
-            self._lib = ctypes.CDLL(str(lib))
-            sizes = [ctypes.c_longlong(0) for _ in range(4)]  # casadi_int: long long
-            getattr(self._lib, f"{fn.name()}_work")(*(ctypes.byref(v) for v in sizes))
-            n_arg, n_res, n_iw, n_w = (v.value for v in sizes)
-            self._arg = (ctypes.c_void_p * max(n_arg, fn.n_in()))()
-            self._res = (ctypes.c_void_p * max(n_res, fn.n_out()))()
-            self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
-            self._w = np.zeros(max(n_w, 1))
-            self._c = getattr(self._lib, fn.name())
-            self._c.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
-            self._c.restype = ctypes.c_int
-        self._bind()
-
-    def _bind(self) -> None:
-        if self._c is None:
-            return
-        for i, a in enumerate(self.inputs):
-            self._arg[i] = a.ctypes.data
-        for i, r in enumerate(self.outputs):
-            self._res[i] = r.ctypes.data
-        self._call_args = (ctypes.addressof(self._arg), ctypes.addressof(self._res),
-                           self._iw.ctypes.data, self._w.ctypes.data, 0)
-
-    @property
-    def compiled(self) -> bool:
-        return self._c is not None
-
-    def share_input(self, i: int, array: np.ndarray) -> None:
-        """Input i reads `array` itself (another call's output, say): no copy per call."""
-        if array.dtype != np.float64 or array.shape != self.inputs[i].shape or not array.flags.c_contiguous:
-            raise ValueError(f"{self.fn.name()}: input {i} needs a contiguous float64 array of {self.inputs[i].shape}")
-        self.inputs[i] = array
-        self._bind()
-
-    def __call__(self) -> list[np.ndarray]:
-        if self._c is not None:
-            if self._c(*self._call_args) != 0:
-                raise RuntimeError(f"{self.fn.name()} failed")
-        else:
-            for out, value in zip(self.outputs, self.fn.call(self.inputs), strict=True):
-                out[:] = np.asarray(value).ravel(order="F")
-        return self.outputs
 
 
 # --- an nlpsol's functions, compiled off the caller's thread ------------------------------------
@@ -188,8 +37,8 @@ def nlp_library_path(nlp_key_fn: ca.Function, solver_name: str, options_repr: st
     """Where the compiled NLP of an nlpsol lives: keyed by its problem (nlp_key_fn: the cost and
     constraints as one function, quick to serialize, unlike the nlpsol itself), its options and
     the casadi version and flags (function_key)."""
-    digest = hashlib.sha256(f"{function_key(nlp_key_fn)}|{solver_name}|{options_repr}".encode()).hexdigest()[:16]
-    return cache_dir(configured_dir) / f"{solver_name}_nlp_{digest}.so"
+    digest = hashlib.sha256(f"{compiled.function_key(nlp_key_fn)}|{solver_name}|{options_repr}".encode()).hexdigest()[:16]
+    return compiled.cache_dir(configured_dir) / f"{solver_name}_nlp_{digest}.so"
 
 
 class BackgroundNlpBuild:
@@ -198,7 +47,7 @@ class BackgroundNlpBuild:
 
     def __init__(self, solver: ca.Function, plugin: str, options: dict, library: Path, enabled: bool = True):
         self.solver, self.plugin, self.options, self.library = solver, plugin, options, Path(library)
-        self.enabled = enabled and compiler() is not None
+        self.enabled = enabled and compiled.compiler() is not None
         self.compiled: ca.Function | None = None
         self.process: subprocess.Popen | None = None  # the build this process started, if any
         self._asked = False

@@ -31,8 +31,8 @@ import numpy as np
 from q2p_quad_sim.dynamics import DISTURBANCE_SIZE, casadi_dynamics, rk4_step
 
 from q2p_msgs_py import frames
+from q2p_quad_sim import compiled
 
-from . import codegen
 from .commands import CommandHistory
 
 # The measured states the innovation compares: body velocity and body rates.
@@ -79,9 +79,9 @@ class DisturbanceEstimator(CommandHistory):
         self._hover = params.hover_fraction
         self._tau_s = float(getattr(config, "motor_time_constant_s", 0.0))
         predict = _prediction_function(params, self._tau_s) if predict is None else predict
-        # Compiled, on NumPy buffers (codegen.DirectCall): called from Python, CasADi's argument
+        # Compiled, on NumPy buffers (compiled.DirectCall): called from Python, CasADi's argument
         # conversion made the estimator 10 % of the lock-step MPC node's time.
-        self._predict = codegen.DirectCall(predict, config)
+        self._predict = compiled.DirectCall(predict, config)
         q = np.array([config.disturbance_force_rw_mps2] * 3 + [config.disturbance_moment_rw_radps2] * 3)
         self._q_per_s = np.diag(q**2)
         r = np.array([config.disturbance_velocity_std_mps] * 3 + [config.disturbance_rate_std_radps] * 3)

@@ -35,8 +35,8 @@ from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import QuadParams, vehicle_params
 
 from q2p_msgs_py import contract, convert
+from q2p_quad_sim import compiled
 
-from . import codegen
 from .closed_loop import plan_times_s, saturated_fraction, solve_at
 from .config import CONTROL_RATE_HZ, MpcConfig
 from .guard import HOVER, SHIFTED_PLAN, SafeController
@@ -93,7 +93,7 @@ class MpcNode(Q2pNode):
         started = time.perf_counter()
         self.controller = SafeController(make_solver(self.config, self.params, realtime=not self.lockstep))
         self.build_s = time.perf_counter() - started
-        self.codegen_outcome = codegen.last_outcome if self.config.codegen else "off"
+        self.codegen_outcome = compiled.last_outcome if self.config.codegen else "off"
         self.margin = MarginMonitor(self.params, self.config)  # the mimicry margin of each solve
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
         self._new_episode_state()

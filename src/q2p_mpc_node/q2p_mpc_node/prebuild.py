@@ -13,7 +13,8 @@ import time
 import yaml
 from q2p_quad_sim.params import QuadParams
 
-from . import codegen
+from q2p_quad_sim import compiled
+
 from .config import MpcConfig
 from .solvers import make_solver
 
@@ -36,8 +37,8 @@ def main(argv=None) -> int:
     params = QuadParams.from_values(values)
     started = time.perf_counter()
     make_solver(config, params)
-    print(f"mpc problem ({config.solver}, N={config.nodes}): {codegen.last_outcome or 'no codegen'} "
-          f"in {time.perf_counter() - started:.1f} s, cache {codegen.cache_dir(config.cache_dir)}")
+    print(f"mpc problem ({config.solver}, N={config.nodes}): {compiled.last_outcome or 'no codegen'} "
+          f"in {time.perf_counter() - started:.1f} s, cache {compiled.cache_dir(config.cache_dir)}")
     return 0
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import codegen
+from q2p_quad_sim import compiled
 
 LOG = logging.getLogger("q2p_mpc_node.qp_backend")
 
@@ -100,10 +100,10 @@ def shim_library(config) -> Path | None:
     digest.update(SOURCE.read_bytes())
     digest.update(ca.__version__.encode())
     digest.update(" ".join(SHIM_CFLAGS).encode())
-    lib = codegen.cache_dir(getattr(config, "cache_dir", "")) / f"q2p_hpipm_{digest.hexdigest()[:16]}.so"
+    lib = compiled.cache_dir(getattr(config, "cache_dir", "")) / f"q2p_hpipm_{digest.hexdigest()[:16]}.so"
     if lib.exists():
         return lib
-    cc = codegen.compiler()
+    cc = compiled.compiler()
     if cc is None:
         return None
     lib.parent.mkdir(parents=True, exist_ok=True)
@@ -181,9 +181,9 @@ class HpipmBackend:
         if stages is None:
             raise ValueError(why)
         self.ocp = ocp
-        self._lin = codegen.DirectCall(stages, config)
+        self._lin = compiled.DirectCall(stages, config)
         fb = ocp.memo(("hpipm_feedback", feedback.name()), lambda: _dense(feedback))
-        self._fb = codegen.DirectCall(fb, config)
+        self._fb = compiled.DirectCall(fb, config)
         lin_out = dict(zip(stages.name_out(), self._lin.outputs, strict=True))
         # The feedback reads the linearization's own buffers: w, and g_own, lbx, ubx, cost_own.
         self._fb.share_input(0, self._lin.inputs[0])
@@ -276,6 +276,6 @@ def make_backend(ocp, prep, feedback, h_sp, a_sp, cold_opts: dict, warm_opts: di
                                     iter_max=warm_opts.get("hpipm", {}).get("iter_max", 100))
             except ValueError as exc:
                 LOG.warning("HPIPM direct interface not applicable (%s): CasADi's conic interface", exc)
-    prep_c = codegen.maybe_compile(prep, cfg) if cfg.codegen else prep
-    feedback_c = codegen.maybe_compile(feedback, cfg) if cfg.codegen else feedback
+    prep_c = compiled.maybe_compile(prep, cfg) if cfg.codegen else prep
+    feedback_c = compiled.maybe_compile(feedback, cfg) if cfg.codegen else feedback
     return ConicBackend(prep_c, feedback_c, h_sp, a_sp, cfg.qp_solver, cold_opts, warm_opts)

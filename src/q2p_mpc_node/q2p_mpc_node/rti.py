@@ -46,7 +46,9 @@ import casadi as ca
 import numpy as np
 from q2p_msgs_py.frames import YAW
 
-from . import codegen, qp_backend, rescue
+from q2p_quad_sim import compiled
+
+from . import qp_backend, rescue
 from .ocp import PITCH, ROLL, U_MAX, U_MIN
 from .solution import MpcSolution, Solver
 
@@ -203,7 +205,7 @@ class RtiSolver(Solver):
             warm_opts.update(_WARM_QP_OPTIONS[cfg.qp_solver])
         # The QP layer (qp_backend): HPIPM's C API on NumPy buffers, or CasADi's conic interface.
         self._backend = qp_backend.make_backend(ocp, prep, feedback, self._h_sp, self._a_sp, opts, warm_opts)
-        self._check = codegen.DirectCall(check, cfg)
+        self._check = compiled.DirectCall(check, cfg)
         from .ipopt_solver import IpoptSolver
 
         # Every rescue starts cold (from the hover rollout): no warm-start NLP.

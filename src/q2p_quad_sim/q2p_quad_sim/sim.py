@@ -26,7 +26,7 @@ import numpy as np
 
 from q2p_msgs_py import frames
 
-from . import dynamics
+from . import compiled_step, dynamics
 from .gusts import DrydenGusts
 from .params import QuadParams
 
@@ -121,7 +121,7 @@ class QuadSim:
             raise ValueError(f"motor_lag_s must be > 0, got {motor_lag_s}")
         self.params = params if params is not None else QuadParams()
         self.integrator = integrator
-        self._step_fn = dynamics.INTEGRATORS[integrator]
+        self._step = compiled_step.step_for(self.params, integrator)
         self.substeps = int(substeps)
         self.motor_lag = bool(motor_lag)
         self.motor_lag_s = float(motor_lag_s)
@@ -190,9 +190,6 @@ class QuadSim:
         """The air velocity the last substep flew in: mean wind plus gust (zeros in still air)."""
         return np.zeros(3) if self._wind_now is None else np.array(self._wind_now)
 
-    def _f(self, x, u):
-        return dynamics.numeric_dynamics(x, u, self.params, self._wind_now)
-
     def _advance_gust(self, x, h_s: float) -> None:
         mean = np.zeros(3) if self.wind_ned_mps is None else self.wind_ned_mps
         airspeed = float(np.linalg.norm(frames.velocity_world_from_state_ned(x) - mean))
@@ -216,7 +213,7 @@ class QuadSim:
                 self._y = (1.0 - a) * self._y + a * u
             if self.gusts is not None:
                 self._advance_gust(x, h)
-            x = self._step_fn(self._f, x, self._y, h)
+            x = self._step(x, self._y, self._wind_now, h)
             if self.below_ground(x):
                 self.crashed = True
                 self.crash_time_s = self.time_s + (i + 1) * h
