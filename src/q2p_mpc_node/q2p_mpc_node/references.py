@@ -35,9 +35,14 @@ class SampledTrajectory:
     def at(self, t_s) -> np.ndarray:
         """States (..., 12) at times t_s, linear in between, held constant outside the samples."""
         t = np.atleast_1d(np.asarray(t_s, dtype=float))
-        out = np.empty((t.size, frames.STATE_SIZE))
-        for i in range(frames.STATE_SIZE):
-            out[:, i] = np.interp(t, self.times_s, self._unwrapped[:, i])
+        if t.shape == self.times_s.shape and np.array_equal(t, self.times_s):
+            # At the samples themselves (a lock-step solve: its nodes are the reference's times),
+            # np.interp returns each sample as it is: the same numbers without 12 searches.
+            out = self._unwrapped.copy()
+        else:
+            out = np.empty((t.size, frames.STATE_SIZE))
+            for i in range(frames.STATE_SIZE):
+                out[:, i] = np.interp(t, self.times_s, self._unwrapped[:, i])
         out[:, frames.YAW] = (out[:, frames.YAW] + np.pi) % (2.0 * np.pi) - np.pi
         return out if np.ndim(t_s) else out[0]
 

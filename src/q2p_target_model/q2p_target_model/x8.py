@@ -104,15 +104,15 @@ class StepGrid:
 
     def interpolate(self, recorded: dict) -> np.ndarray:
         """States (m, 12) at the offsets from the states recorded at the needed steps (step -> x)."""
-        states = np.empty((len(self.steps_f), frames.STATE_SIZE))
-        for i, (lo, hi, sf) in enumerate(zip(self.lower, self.upper, self.steps_f, strict=True)):
-            if lo == hi:
-                states[i] = recorded[lo]
-            else:
-                a, b = recorded[lo], recorded[hi].copy()
-                b[frames.EULER] = a[frames.EULER] + frames.wrap_angle_rad(b[frames.EULER] - a[frames.EULER])
-                states[i] = a + (sf - lo) * (b - a)
-                states[i, frames.EULER] = frames.wrap_angle_rad(states[i, frames.EULER])
+        # All offsets at once (a reference is 21 of them, at 50 Hz): elementwise, the same
+        # operations as one offset at a time, so the same bits.
+        a = np.array([recorded[k] for k in self.lower.tolist()])
+        b = np.array([recorded[k] for k in self.upper.tolist()])
+        b[:, frames.EULER] = a[:, frames.EULER] + frames.wrap_angle_rad(b[:, frames.EULER] - a[:, frames.EULER])
+        states = a + (self.steps_f - self.lower)[:, None] * (b - a)
+        states[:, frames.EULER] = frames.wrap_angle_rad(states[:, frames.EULER])
+        on_step = self.lower == self.upper
+        states[on_step] = a[on_step]  # exactly the recorded state (no wrap of its angles)
         return states
 
 
