@@ -6,7 +6,12 @@ real-time factor) and reset times, with this process's CPU seconds beside the wa
 machine's load average (a shared machine's wall figures hold the other work too). The actions are
 seeded perturbations about the X8's trim, so every backend flies the same kind of episode.
 
-    python scripts/bench_env.py [--steps 100] [--skip-ros] [--out runs/bench/env.json]
+This machine's speed drifts by up to 2x within minutes (q2p_bringup.speed_probe), so the core
+backend and its AsyncVectorEnv run in alternating rounds (--rounds) of --steps each, the speed
+probe before each round: the figures are each case's best round and the median, and the vector
+env's scaling is the median over rounds of its rate against the lone env's rate of the same round.
+
+    python scripts/bench_env.py [--steps 100] [--rounds 3] [--skip-ros] [--out runs/bench/env.json]
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from pathlib import Path
 
 import gymnasium
 import numpy as np
+from q2p_bringup.speed_probe import probe_ms
 
 from q2p_gym import actions
 
@@ -35,83 +41,113 @@ def _load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
 
-def bench_single(backend: str, steps: int, resets: int = 3) -> dict:
-    env = gymnasium.make(ENV_ID, backend=backend, episode_s=1e6)
-    try:
+class _Case:
+    """One env (or vector env) built and reset once; `round()` steps it `steps` more times."""
+
+    def __init__(self, backend: str, copies: int, resets: int = 3):
+        self.backend, self.copies = backend, copies
+        if copies == 1:
+            self.env = gymnasium.make(ENV_ID, backend=backend, episode_s=1e6)
+        else:
+            self.env = gymnasium.vector.AsyncVectorEnv(
+                [lambda: gymnasium.make(ENV_ID, backend=backend, episode_s=1e6) for _ in range(copies)])
         t0 = time.perf_counter()
-        env.reset(seed=0)
-        first_reset_s = time.perf_counter() - t0
-        reset_s = []
+        self.env.reset(seed=0)
+        self.first_reset_s = time.perf_counter() - t0
+        self.reset_s = []
         for i in range(resets):
             t = time.perf_counter()
-            env.reset(seed=i + 1)
-            reset_s.append(time.perf_counter() - t)
-        seq = _actions(steps)
+            self.env.reset(seed=10 * (i + 1))
+            self.reset_s.append(time.perf_counter() - t)
+        self.period_s = 0.1 if copies > 1 else self.env.unwrapped.action_period_s
+        self.rounds: list[dict] = []
+        self._seed = 0
+
+    def round(self, steps: int) -> dict:
+        self._seed += 1
+        seq = _actions(steps, self.copies, seed=self._seed)
+        probe = probe_ms()
         wall0, cpu0 = time.perf_counter(), time.process_time()
         for a in seq:
-            env.step(a[0])
+            self.env.step(a[0] if self.copies == 1 else a)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-        period = env.unwrapped.action_period_s
-        return {
-            "backend": backend, "steps": steps, "action_period_s": period,
-            "first_reset_s": first_reset_s, "reset_s_median": float(np.median(reset_s)),
-            "wall_s": wall, "steps_per_s": steps / wall, "realtime_factor": steps * period / wall,
-            "process_cpu_s": cpu, "cpu_realtime_factor": steps * period / cpu if cpu > 0 else None,
-            "load_average": _load(),
-        }
-    finally:
-        env.close()
+        r = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * self.copies / wall,
+             "realtime_factor": steps * self.copies * self.period_s / wall, "process_cpu_s": cpu,
+             "speed_probe_ms": probe, "load_average": _load()}
+        self.rounds.append(r)
+        return r
 
-
-def bench_vector(steps: int, copies: int = 2) -> dict:
-    envs = gymnasium.vector.AsyncVectorEnv(
-        [lambda: gymnasium.make(ENV_ID, episode_s=1e6) for _ in range(copies)])
-    try:
-        t0 = time.perf_counter()
-        envs.reset(seed=0)
-        first_reset_s = time.perf_counter() - t0
-        t = time.perf_counter()
-        envs.reset(seed=10)
-        reset_s = time.perf_counter() - t
-        seq = _actions(steps, copies)
-        wall0 = time.perf_counter()
-        for a in seq:
-            envs.step(a)
-        wall = time.perf_counter() - wall0
-        return {
-            "backend": "core", "vector": f"AsyncVectorEnv x{copies}", "steps": steps, "copies": copies,
-            "first_reset_s": first_reset_s, "reset_s": reset_s, "wall_s": wall,
-            "env_steps_per_s": steps * copies / wall, "realtime_factor": steps * copies * 0.1 / wall,
-            "load_average": _load(),
+    def summary(self) -> dict:
+        rates = [r["env_steps_per_s"] for r in self.rounds]
+        best = max(self.rounds, key=lambda r: r["env_steps_per_s"])
+        out = {
+            "backend": self.backend, "copies": self.copies, "action_period_s": self.period_s,
+            "first_reset_s": self.first_reset_s, "reset_s_median": float(np.median(self.reset_s)),
+            "env_steps_per_s": best["env_steps_per_s"], "env_steps_per_s_median": float(np.median(rates)),
+            "realtime_factor": best["realtime_factor"],
+            "realtime_factor_median": float(np.median([r["realtime_factor"] for r in self.rounds])),
+            "speed_probe_ms_of_best": best["speed_probe_ms"], "load_average": best["load_average"],
+            "rounds": self.rounds,
         }
-    finally:
-        envs.close()
+        if self.copies > 1:
+            out["vector"] = f"AsyncVectorEnv x{self.copies}"
+        return out
+
+    def close(self) -> None:
+        self.env.close()
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--skip-ros", action="store_true")
     parser.add_argument("--out", type=Path, default=Path("runs/bench/env.json"))
     args = parser.parse_args(argv)
-    out = {"env_id": ENV_ID, "cpus": os.cpu_count(), "load_average_start": _load(), "results": []}
-    core = bench_single("core", args.steps)
-    out["results"].append(core)
-    vec = bench_vector(args.steps)
-    vec["scaling_vs_one"] = vec["env_steps_per_s"] / core["steps_per_s"]
-    out["results"].append(vec)
+    out = {"env_id": ENV_ID, "cpus": os.cpu_count(), "load_average_start": _load(),
+           "speed_probe_ms_start": probe_ms(), "results": []}
+    single, vector = _Case("core", 1), _Case("core", 2)
+    try:
+        scaling = []
+        for i in range(args.rounds):
+            # Alternating which goes first: a machine that speeds up or slows down during a round
+            # then favours neither.
+            if i % 2 == 0:
+                lone = single.round(args.steps)["env_steps_per_s"]
+                both = vector.round(args.steps)["env_steps_per_s"]
+            else:
+                both = vector.round(args.steps)["env_steps_per_s"]
+                lone = single.round(args.steps)["env_steps_per_s"]
+            scaling.append(both / lone)
+        vec = vector.summary()
+        vec["scaling_vs_one"] = float(np.median(scaling))
+        vec["scaling_vs_one_rounds"] = scaling
+        out["results"] += [single.summary(), vec]
+    finally:
+        single.close()
+        vector.close()
     if not args.skip_ros:
-        out["results"].append(bench_single("ros", args.steps, resets=3))  # in place: the graph kept
+        ros = _Case("ros", 1)  # resets in place: the graph kept
+        try:
+            ros.round(args.steps)
+            out["results"].append(ros.summary())
+        finally:
+            ros.close()
     out["load_average_end"] = _load()
+    out["speed_probe_ms_end"] = probe_ms()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     for r in out["results"]:
         name = r["backend"] + (f" ({r['vector']})" if "vector" in r else "")
-        rate = r.get("steps_per_s", r.get("env_steps_per_s"))
-        reset = r.get("reset_s_median", r.get("reset_s"))
-        print(f"{name:28s} {rate:7.1f} env steps/s, {r['realtime_factor']:6.2f}x real time, "
-              f"reset {1e3 * reset:8.1f} ms (first {r['first_reset_s']:.1f} s), load {r['load_average']}")
-    print(f"on {out['cpus']} CPUs; written {args.out}")
+        print(f"{name:28s} {r['env_steps_per_s']:7.1f} env steps/s, {r['realtime_factor']:6.2f}x real time "
+              f"(best of {len(r['rounds'])}; median {r['realtime_factor_median']:.2f}x), reset "
+              f"{1e3 * r['reset_s_median']:6.1f} ms (first {r['first_reset_s']:.1f} s), probe "
+              f"{r['speed_probe_ms_of_best']:.0f} ms, load {r['load_average']}")
+        if "scaling_vs_one" in r:
+            print(f"{'':28s} scaling vs one env: {r['scaling_vs_one']:.2f}x (median of rounds "
+                  f"{', '.join(f'{s:.2f}' for s in r['scaling_vs_one_rounds'])})")
+    print(f"on {out['cpus']} CPUs, speed probe {out['speed_probe_ms_start']:.0f} -> {out['speed_probe_ms_end']:.0f} ms "
+          f"(lower is faster); written {args.out}")
     return 0
 
 

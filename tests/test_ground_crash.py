@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from q2p_bringup.launch import EXIT_CRASH, EXIT_OK
+from q2p_bringup.metrics import Track
 from q2p_bringup.report import crash_verdict
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
@@ -63,8 +64,16 @@ def test_ground_must_be_finite():
 
 
 class _Run:
-    def __init__(self, statuses):
+    def __init__(self, statuses, platform_down_m=(), target_down_m=()):
         self.statuses = statuses
+        self.platform, self.target = (_track(d) for d in (platform_down_m, target_down_m))
+
+
+def _track(down_m) -> Track:
+    """A track at 1 s a sample, down (NED) as given."""
+    x = np.zeros((len(down_m), 12))
+    x[:, 2] = down_m
+    return Track.from_samples(np.arange(len(down_m), dtype=np.int64) * 1_000_000_000, x)
 
 
 def test_report_verdict_is_the_first_crashed_status():
@@ -74,5 +83,20 @@ def test_report_verdict_is_the_first_crashed_status():
     assert crash_verdict(_Run({})) == {"crashed": False}
     verdict = crash_verdict(_Run({"quad_sim": [ok, crash, dict(crash, sim_time_s=4.0)]}))
     assert verdict["crashed"] is True
-    assert verdict["crash"] == {"crash_after_s": 3.2, "ground_altitude_m": 50.0, "sim_time_s": 3.5}
+    assert {k: verdict["crash"][k] for k in ("crash_after_s", "ground_altitude_m", "sim_time_s")} == {
+        "crash_after_s": 3.2, "ground_altitude_m": 50.0, "sim_time_s": 3.5}
     assert EXIT_CRASH != EXIT_OK
+
+
+def test_the_verdict_says_whether_the_target_reached_the_ground_first():
+    crash = {"crashed": True, "crash_after_s": 4.0, "ground_altitude_m": 50.0, "sim_time_s": 4.5}
+    # The aircraft glides down through the ground at 3 s; the platform follows it through at 4 s.
+    followed = crash_verdict(_Run({"quad_sim": [crash]}, [-70, -60, -55, -51, -49], [-70, -58, -52, -49, -45]))
+    assert followed["crash"]["target_below_ground_s"] == 3.0
+    assert followed["crash"]["platform_below_ground_s"] == 4.0
+    assert followed["crash"]["target_below_ground_first"] is True
+    # The platform falls while the aircraft flies level: the platform's own loss.
+    fell = crash_verdict(_Run({"quad_sim": [crash]}, [-70, -60, -40], [-70, -70, -70]))
+    assert fell["crash"]["target_below_ground_s"] is None
+    assert fell["crash"]["platform_below_ground_s"] == 2.0
+    assert fell["crash"]["target_below_ground_first"] is False

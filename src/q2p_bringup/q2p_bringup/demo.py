@@ -19,6 +19,7 @@ from pathlib import Path
 
 from . import config as cfg
 from . import launch
+from .speed_probe import probe_ms
 
 DEFAULT_SCENARIOS = ("pitch_disturbance", "roll_disturbance", "roll_disturbance_paper", "real_flight")
 # The lock-step graph runs at about 0.6-0.7x real time on this 2-core machine, so the whole 116 s
@@ -101,6 +102,10 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
         "real-time factor (lock-step)", _num(rtf, "{:.2f}"), f">= {LOCKSTEP_RTF_BAR:g} (issue 15, 2 cores)",
         "yes" if rtf is not None and rtf >= LOCKSTEP_RTF_BAR else "NO",
     ))
+    if r.get("speed_probe_ms") is not None:
+        # The machine's speed when this run started (speed_probe.py): the same graph's factor
+        # moves with it on a shared machine, up to 2x within minutes.
+        rows.append(("machine speed probe [ms]", _num(r.get("speed_probe_ms"), "{:.0f}"), "lower is faster", ""))
     rows.append(("deadline misses", _num(r.get("deadline_misses"), "{:d}"), "-", ""))
     return rows
 
@@ -157,12 +162,13 @@ def main(argv: list[str] | None = None) -> int:
         if args.duration:
             duration = min(duration, args.duration)
         print(f"\n=== {name}: {scenario.description} ({duration:g} s)", flush=True)
+        probe = probe_ms()
         res = launch.run(
             launch.RunOptions(
                 scenario=name, mode="lockstep", out_dir=out / name, duration_s=duration, plots=not args.no_plots
             )
         )
-        results[name] = res.report or {"complete": False, "failure": res.failure}
+        results[name] = dict(res.report or {"complete": False, "failure": res.failure}, speed_probe_ms=probe)
         failed |= res.exit_code != 0
     text = table(results)
     (out / "demo.md").parent.mkdir(parents=True, exist_ok=True)

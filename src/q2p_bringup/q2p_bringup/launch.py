@@ -703,7 +703,12 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
         if exit_code == EXIT_OK:
             exit_code = EXIT_CONFIG
     if report is not None and report.get("crashed"):
-        print(f"q2p-launch: CRASH: the platform hit the ground ({report.get('crash')})", file=sys.stderr, flush=True)
+        crash = report.get("crash") or {}
+        whose = (
+            f": the target went below that ground first, at {crash['target_below_ground_s']:.2f} s (the aircraft's own "
+            "flight reached the ground: the platform followed it)" if crash.get("target_below_ground_first") else ""
+        )
+        print(f"q2p-launch: CRASH: the platform hit the ground{whose} ({crash})", file=sys.stderr, flush=True)
         if exit_code == EXIT_OK:
             exit_code = EXIT_CRASH
     if report is not None and not opts.quiet:

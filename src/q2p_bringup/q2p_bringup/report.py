@@ -181,15 +181,32 @@ def mimicry_window_ns(run: RunData) -> tuple[int, int] | None:
     return (min(engaged), max(engaged))
 
 
+def first_below_s(track: metrics.Track, altitude_m: float) -> float | None:
+    """Sim time [s] of the track's first sample below altitude_m (map frame, up), or None."""
+    below = np.nonzero(-track.x_ned[:, 2] < altitude_m)[0] if len(track) else np.zeros(0, dtype=int)
+    return float(track.t_ns[below[0]]) / metrics.NS_PER_S if below.size else None
+
+
 def crash_verdict(run: RunData) -> dict:
     """The platform simulator's crash (quad_sim status `crashed`: below its ground): the first
-    status that reports it. A crash is the run's verdict whatever the other metrics say."""
+    status that reports it. A crash is the run's verdict whatever the other metrics say.
+
+    Whose crash it is: the aircraft's own flight may reach that ground first (a long glide, a
+    dive), and a platform that follows it there has stood in faithfully. So the verdict says when
+    the platform and the target each first went below the ground (sim time, from their odometry)
+    and whether the target was there first."""
     for values in run.statuses.get("quad_sim", []):
         if values.get("crashed") is True:
-            return {
-                "crashed": True,
-                "crash": {k: values.get(k) for k in ("crash_after_s", "ground_altitude_m", "sim_time_s")},
-            }
+            crash = {k: values.get(k) for k in ("crash_after_s", "ground_altitude_m", "sim_time_s")}
+            ground = values.get("ground_altitude_m")
+            if isinstance(ground, (int, float)) and np.isfinite(ground):
+                platform_s = first_below_s(run.platform, float(ground))
+                target_s = first_below_s(run.target, float(ground))
+                crash.update(
+                    platform_below_ground_s=platform_s, target_below_ground_s=target_s,
+                    target_below_ground_first=target_s is not None and (platform_s is None or target_s <= platform_s),
+                )
+            return {"crashed": True, "crash": crash}
     return {"crashed": False}
 
 
