@@ -62,6 +62,6 @@ def test_the_ground_ends_the_run_as_a_crash(tmp_path):
     crash = res.report["crash"]
     assert 5.0 < crash["crash_after_s"] < 8.0
     # Whose crash: the aircraft's dive went through that ground first, the quad followed it.
-    assert crash["target_below_ground_first"] is True
+    assert crash["aircraft_reached_ground"] is True
     assert crash["target_below_ground_s"] <= crash["platform_below_ground_s"]
     assert (res.out_dir / "report.md").read_text().count("crash") >= 1

@@ -88,15 +88,22 @@ def test_report_verdict_is_the_first_crashed_status():
     assert EXIT_CRASH != EXIT_OK
 
 
-def test_the_verdict_says_whether_the_target_reached_the_ground_first():
+def test_the_verdict_says_whether_the_aircraft_took_the_platform_to_the_ground():
     crash = {"crashed": True, "crash_after_s": 4.0, "ground_altitude_m": 50.0, "sim_time_s": 4.5}
     # The aircraft glides down through the ground at 3 s; the platform follows it through at 4 s.
     followed = crash_verdict(_Run({"quad_sim": [crash]}, [-70, -60, -55, -51, -49], [-70, -58, -52, -49, -45]))
     assert followed["crash"]["target_below_ground_s"] == 3.0
     assert followed["crash"]["platform_below_ground_s"] == 4.0
-    assert followed["crash"]["target_below_ground_first"] is True
+    assert followed["crash"]["aircraft_reached_ground"] is True
     # The platform falls while the aircraft flies level: the platform's own loss.
     fell = crash_verdict(_Run({"quad_sim": [crash]}, [-70, -60, -40], [-70, -70, -70]))
     assert fell["crash"]["target_below_ground_s"] is None
     assert fell["crash"]["platform_below_ground_s"] == 2.0
-    assert fell["crash"]["target_below_ground_first"] is False
+    assert fell["crash"]["aircraft_reached_ground"] is False
+    assert fell["crash"]["target_height_at_crash_m"] == 20.0
+    # The platform a step ahead of a descending aircraft (the 600 s glide of pitch_disturbance: the
+    # target went through 17 ms later), 0.5 m above the ground then: the aircraft's descent.
+    ahead = crash_verdict(_Run({"quad_sim": [crash]}, [-70, -60, -49.9, -45], [-70, -60, -50.5, -49.5]))
+    assert ahead["crash"]["platform_below_ground_s"] == 2.0 and ahead["crash"]["target_below_ground_s"] == 3.0
+    assert ahead["crash"]["target_height_at_crash_m"] == 0.5
+    assert ahead["crash"]["aircraft_reached_ground"] is True

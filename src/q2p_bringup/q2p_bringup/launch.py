@@ -705,8 +705,8 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
     if report is not None and report.get("crashed"):
         crash = report.get("crash") or {}
         whose = (
-            f": the target went below that ground first, at {crash['target_below_ground_s']:.2f} s (the aircraft's own "
-            "flight reached the ground: the platform followed it)" if crash.get("target_below_ground_first") else ""
+            f" with the aircraft: the target went below it at {crash['target_below_ground_s']:.2f} s (its own flight "
+            "took it there; the platform followed)" if crash.get("aircraft_reached_ground") else ""
         )
         print(f"q2p-launch: CRASH: the platform hit the ground{whose} ({crash})", file=sys.stderr, flush=True)
         if exit_code == EXIT_OK:

@@ -181,6 +181,11 @@ def mimicry_window_ns(run: RunData) -> tuple[int, int] | None:
     return (min(engaged), max(engaged))
 
 
+# A platform that went through the ground with the aircraft this close above it (or already below
+# it) followed the aircraft's own descent: the stand-in tracks to ~0.1 m, its bars are 1 m.
+FOLLOWED_TO_GROUND_WITHIN_M = 1.0
+
+
 def first_below_s(track: metrics.Track, altitude_m: float) -> float | None:
     """Sim time [s] of the track's first sample below altitude_m (map frame, up), or None."""
     below = np.nonzero(-track.x_ned[:, 2] < altitude_m)[0] if len(track) else np.zeros(0, dtype=int)
@@ -191,23 +196,34 @@ def crash_verdict(run: RunData) -> dict:
     """The platform simulator's crash (quad_sim status `crashed`: below its ground): the first
     status that reports it. A crash is the run's verdict whatever the other metrics say.
 
-    Whose crash it is: the aircraft's own flight may reach that ground first (a long glide, a
-    dive), and a platform that follows it there has stood in faithfully. So the verdict says when
-    the platform and the target each first went below the ground (sim time, from their odometry)
-    and whether the target was there first."""
+    Whose crash it is: the aircraft's own flight may take it to that ground (a long glide, a
+    dive), and a platform that follows it there has stood in faithfully. So the verdict gives when
+    the platform and the target each first went below the ground (sim time, from their odometry),
+    the target's height above it when the platform went through, and `aircraft_reached_ground`:
+    the target below the ground first, or within FOLLOWED_TO_GROUND_WITHIN_M of it then."""
     for values in run.statuses.get("quad_sim", []):
         if values.get("crashed") is True:
             crash = {k: values.get(k) for k in ("crash_after_s", "ground_altitude_m", "sim_time_s")}
             ground = values.get("ground_altitude_m")
             if isinstance(ground, (int, float)) and np.isfinite(ground):
-                platform_s = first_below_s(run.platform, float(ground))
-                target_s = first_below_s(run.target, float(ground))
-                crash.update(
-                    platform_below_ground_s=platform_s, target_below_ground_s=target_s,
-                    target_below_ground_first=target_s is not None and (platform_s is None or target_s <= platform_s),
-                )
+                crash.update(_whose_crash(run, float(ground)))
             return {"crashed": True, "crash": crash}
     return {"crashed": False}
+
+
+def _whose_crash(run: RunData, ground_m: float) -> dict:
+    platform_s = first_below_s(run.platform, ground_m)
+    target_s = first_below_s(run.target, ground_m)
+    height_m = None
+    if platform_s is not None:
+        stamp = np.array([round(platform_s * metrics.NS_PER_S)], dtype=np.int64)
+        position, valid = metrics.positions_at(run.target, stamp)
+        height_m = float(-position[0, 2] - ground_m) if valid[0] else None
+    reached = target_s is not None and (
+        platform_s is None or target_s <= platform_s or (height_m is not None and height_m <= FOLLOWED_TO_GROUND_WITHIN_M)
+    )
+    return {"platform_below_ground_s": platform_s, "target_below_ground_s": target_s,
+            "target_height_at_crash_m": height_m, "aircraft_reached_ground": bool(reached)}
 
 
 def margin_report(run: RunData, err_t: np.ndarray, err: np.ndarray, t0_ns: int) -> dict:
