@@ -40,6 +40,7 @@ class SafeController:
         self.estimator = DisturbanceEstimator.from_ocp(self.ocp) if self.ocp.nd else None
         self.motors = MotorEstimator.from_ocp(self.ocp) if self.ocp.nm else None
         self._t_s = 0.0
+        self._observed: tuple[float, bytes] | None = None  # observe()'s measurement, not yet solved
         # The reference governor (closed_loop.solve_at applies it before step()), when configured.
         self.governor = None
         from .standin import StandInMonitor
@@ -62,6 +63,7 @@ class SafeController:
             self.solver.last_rescue_time_s = 0.0
 
     def reset(self) -> None:
+        self._observed = None
         self.solver.reset()
         if self.governor is not None:
             self.governor.reset()
@@ -102,9 +104,32 @@ class SafeController:
             self.solver.set_command_flown(solution.u_plan[0])
         return solution
 
+    def observe(self, x0_ned, t_s: float) -> None:
+        """The measurement x0_ned of t_s for the estimators (disturbance, motors), before the step
+        that solves for it: a lock-step MPC has the odometry ~2 ms before the reference, and this
+        part of the step (~0.2 ms) does not need the reference. step(x0_ned, ..., t_s) then uses
+        it as it is: the same numbers as a step that observes itself."""
+        x0 = np.asarray(x0_ned, dtype=float)
+        self._update_estimators(x0, float(t_s))
+        self._observed = (float(t_s), x0.tobytes())
+
+    def _update_estimators(self, x0: np.ndarray, t_s: float | None) -> None:
+        history = self.estimator if self.estimator is not None else self.motors
+        if history is not None:
+            last = history.last_time_s
+            self._t_s = float(t_s) if t_s is not None else (0.0 if last is None else last + self.ocp.dt_s)
+        motor_state = None
+        if self.motors is not None:
+            motor_state = self.motors.update(self._t_s)
+            self.solver.set_motor_state(motor_state)
+        if self.estimator is not None:
+            # With the motor model the estimator predicts from the motors at this time, too.
+            self.solver.set_disturbance(self.estimator.update(self._t_s, x0, motor_state))
+
     def sent_at(self, t_s: float) -> None:
         """Real time: the last step's plan went out at t_s (the platform flew the one before it
         until then; the estimator predicts so)."""
+        self._observed = None  # an observation predicted under the old timing is void
         for history in (self.estimator, self.motors):
             if history is not None:
                 history.applied_from(t_s)
@@ -112,6 +137,7 @@ class SafeController:
     def not_flown(self) -> None:
         """The platform did not fly the last plan up to the next measurement (it was held, or its
         autopilot was not taking the commands): the estimator predicts nothing up to it."""
+        self._observed = None
         for history in (self.estimator, self.motors):
             if history is not None:
                 history.forget_command()
@@ -127,17 +153,9 @@ class SafeController:
         solution = None
         x0 = np.asarray(x0_ned, dtype=float)
         reference = np.asarray(reference_ned, dtype=float)
-        history = self.estimator if self.estimator is not None else self.motors
-        if history is not None:
-            last = history.last_time_s
-            self._t_s = float(t_s) if t_s is not None else (0.0 if last is None else last + self.ocp.dt_s)
-        motor_state = None
-        if self.motors is not None:
-            motor_state = self.motors.update(self._t_s)
-            self.solver.set_motor_state(motor_state)
-        if self.estimator is not None:
-            # With the motor model the estimator predicts from the motors at this time, too.
-            self.solver.set_disturbance(self.estimator.update(self._t_s, x0, motor_state))
+        observed, self._observed = self._observed, None
+        if observed is None or t_s is None or observed != (float(t_s), x0.tobytes()):
+            self._update_estimators(x0, t_s)
         if np.all(np.isfinite(x0)) and np.all(np.isfinite(reference)):
             try:
                 solution = self.solver.solve(x0, reference)

@@ -192,7 +192,18 @@ class MpcNode(Q2pNode):
         if odometry is not None and self._of_previous_episode(odometry[1]):
             return
         if odometry is not None and self._hold_odometry(*odometry[:2]):
-            self._lockstep_step()
+            if self._reference_pending(odometry[1]):
+                # The odometry of a new tick comes ~2 ms before its reference (which waits for
+                # the policy and the X8): the estimators' part of the step is done now, off the
+                # path from the reference to the motor command (guard.SafeController.observe).
+                self.controller.observe(self.inputs.state_ned, odometry[1] * 1e-9)
+            else:
+                self._lockstep_step()
+
+    def _reference_pending(self, stamp_ns: int) -> bool:
+        """Lock-step: the odometry of a tick not solved yet whose reference has not come."""
+        reference, last = self.inputs.reference_held, self.inputs.ticks.last_tick_ns
+        return (reference is None or reference.stamp_ns < stamp_ns) and (last is None or stamp_ns > last)
 
     def _on_realtime_odometry(self, data: bytes, info) -> None:
         """Real time: solve for this odometry (the newest: the queue is one deep). The publisher's
