@@ -64,4 +64,6 @@ def test_a_node_aborted_logs_where_each_of_its_threads_is(tmp_path):
             supervisor.stop(timeout_s=1.0)
     text = log.read_text()
     assert "Fatal Python error: Aborted" in text
-    assert "_spin_until_stop" in text  # the main thread's stack, from run_node down
+    # The main thread's stack, from run_node down (in the spin, or still in the last lines of the
+    # node's construction after "mpc ready": the signal may come while it finishes on a busy machine).
+    assert "in run_node" in text
