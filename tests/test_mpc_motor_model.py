@@ -139,9 +139,17 @@ MOTOR_ESTIMATE_BOUND = 0.03
 
 @pytest.fixture(scope="module")
 def offset_runs():
-    """The sim profile's MPC (codegen: 1000 steps) from the 5 m offset, 20 s, lag 33 and 50 ms,
-    the motor model off and on (tau = the lag)."""
-    return {(lag, tau > 0): fly("offset_5m", lag, tau, 20.0) for lag in (1.0 / 30.0, 0.05) for tau in (0.0, lag)}
+    """The sim profile's MPC (codegen: 1000 steps) from the 5 m offset, 20 s, at a lag, the motor
+    model off and on (tau = the lag): flown when a test first asks (xdist may give the two lags'
+    tests to two workers: each flies its own two)."""
+    runs = {}
+
+    def run(lag_s: float, motor_model: bool) -> dict:
+        if (lag_s, motor_model) not in runs:
+            runs[lag_s, motor_model] = fly("offset_5m", lag_s, lag_s if motor_model else 0.0, 20.0)
+        return runs[lag_s, motor_model]
+
+    return run
 
 
 @pytest.mark.parametrize("lag_s", [1.0 / 30.0, 0.05], ids=["lag33ms", "lag50ms"])
@@ -150,7 +158,7 @@ def test_against_the_sims_thrust_lag_from_the_5m_offset(offset_runs, lag_s):
     (scripts/bench_motor_model.py): steady error (15-20 s) off 3.0 / 0.2 cm, on 7.5 / 9.2 cm (33 /
     50 ms): the one-iteration RTI's limit from this start (README, "Robustness"), which the model
     does not lift; max error from 5 s on off 0.136 / 0.125 m, on 0.156 / 0.199 m."""
-    off, on = offset_runs[(lag_s, False)], offset_runs[(lag_s, True)]
+    off, on = offset_runs(lag_s, False), offset_runs(lag_s, True)
     for run in (off, on):
         assert run["failed_solves"] == 0 and not run["diverged"], run
         assert run["max_error_m"] <= 5.0 + 1e-6  # the start's offset: no overshoot past it
