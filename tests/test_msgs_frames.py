@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from q2p_msgs_py import frames, wire
+from q2p_msgs_py.validation import MessageRejected
 
 
 def random_states(n, seed=0):
@@ -230,6 +231,34 @@ def _states(n: int, seed: int = 3) -> np.ndarray:
     x[:, frames.EULER] = rng.uniform(-np.pi, np.pi, (n, 3))
     x[:4, frames.PITCH] = [0.5 * np.pi, -0.5 * np.pi, 0.0, -0.0]
     return x
+
+
+def test_one_state_is_converted_to_the_same_bits_as_a_row_of_a_batch():
+    """wire.py's scalar path for one state (every odometry) against the vectorised one (a
+    reference's 21): the same values and signs of zero, both ways, off-unit quaternions too."""
+    x = _states(3000, seed=5)
+    x[4:10, frames.EULER] = [[0.0, -0.0, np.pi], [-np.pi, 0.5 * np.pi, 0.0], [0.0, 0.0, -0.0], [np.pi, np.pi, np.pi], [1e-300, -1e-300, 0.0], [0.0, 0.0, 0.0]]
+    batch = wire.wire_from_states(x)
+    scale = np.random.default_rng(6).uniform(0.6, 1.4, len(x))
+    scaled = batch.copy()
+    scaled[:, 3:7] *= scale[:, None]
+    back = wire.states_from_wire(scaled)
+    for i in range(len(x)):
+        one = wire.wire_from_states(x[i])
+        assert np.array_equal(one[0], batch[i]) and np.array_equal(np.signbit(one[0]), np.signbit(batch[i])), i
+        one_back = wire.states_from_wire(scaled[i : i + 1])
+        assert np.array_equal(one_back[0], back[i]) and np.array_equal(np.signbit(one_back[0]), np.signbit(back[i])), i
+
+
+@pytest.mark.parametrize("j, value, field", [(5, np.nan, "[0].orientation[2]"), (11, np.inf, "[0].angular[1]"), (3, 2.0, "[0].orientation")])
+def test_one_bad_state_is_rejected_as_in_a_batch(j, value, field):
+    values = wire.wire_from_states(_states(5)[4:])
+    values[0, j] = value
+    with pytest.raises(MessageRejected) as one:
+        wire.states_from_wire(values)
+    with pytest.raises(MessageRejected) as batch:
+        wire.states_from_wire(np.concatenate([wire.wire_from_states(_states(6, seed=8)[4:]), values]))
+    assert one.value.field == field and str(one.value).replace("[0]", "[2]") == str(batch.value)
 
 
 def test_quat_to_euler_is_the_rotation_matrix_route_to_the_last_bit():

@@ -9,6 +9,8 @@ the next is the number the receiving node would have read off the wire.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import frames
@@ -52,6 +54,8 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
     x_ned = np.atleast_2d(np.asarray(x_ned, dtype=float))
     if x_ned.shape[-1] != frames.STATE_SIZE:
         raise ValueError(f"state must have {frames.STATE_SIZE} entries, got shape {x_ned.shape}")
+    if x_ned.shape[0] == 1:
+        return np.array([_wire_from_one_state(x_ned[0].tolist())])
     wire = np.empty((x_ned.shape[0], 13))
     wire[:, _WIRE_LINEAR] = x_ned[:, _STATE_LINEAR] * _LINEAR_SIGNS
     wire[:, 3:7] = frames.quat_ned_frd_to_enu_flu(
@@ -63,8 +67,60 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
 _WIRE_FIELDS = ((0, "position"), (3, "orientation"), (7, "linear"), (10, "angular"))
 
 
+# --- one state (an odometry: ~2-4 per tick on every side of the loop) ------------------------
+# The functions above for N = 1 in scalar arithmetic, each operation in the same order, so the
+# same bits (tests/test_msgs_wire.py compares them over random states): numpy's per-call cost
+# on 1-element arrays made an odometry's conversion ~40 us each way, this ~5 us. The
+# transcendental functions stay numpy's (its arctan2 and arcsin are not libm's to the last bit).
+_SQRT_HALF = float(frames._SQRT_HALF)
+_np_sin, _np_cos, _np_arctan2, _np_arcsin = np.sin, np.cos, np.arctan2, np.arcsin
+
+
+def _wire_from_one_state(x: list) -> list:
+    n, e, d, u, v, w, roll, pitch, yaw, p, q, r = x
+    hr, hp, hy = 0.5 * roll, 0.5 * pitch, 0.5 * yaw
+    cr, sr = float(_np_cos(hr)), float(_np_sin(hr))
+    cp, sp = float(_np_cos(hp)), float(_np_sin(hp))
+    cy, sy = float(_np_cos(hy)), float(_np_sin(hy))
+    # frames.euler_to_quat_wxyz, then frames.quat_ned_frd_to_enu_flu
+    qw = cr * cp * cy + sr * sp * sy
+    qx = sr * cp * cy - cr * sp * sy
+    qy = cr * sp * cy + sr * cp * sy
+    qz = cr * cp * sy - sr * sp * cy
+    ow, ox, oy, oz = -(qw + qz) * _SQRT_HALF, -(qx + qy) * _SQRT_HALF, (qy - qx) * _SQRT_HALF, (qz - qw) * _SQRT_HALF
+    if ow < 0.0:
+        ow, ox, oy, oz = -ow, -ox, -oy, -oz
+    return [e * 1.0, n * 1.0, d * -1.0, ow, ox, oy, oz, u * 1.0, v * -1.0, w * -1.0, p * 1.0, q * -1.0, r * -1.0]
+
+
+def _state_from_one_wire(values: list) -> list | None:
+    """None when the wire values are not finite or the quaternion's norm is off (the vectorised
+    path then raises its MessageRejected, naming the field)."""
+    if not all(map(math.isfinite, values)):
+        return None
+    pe, pn, pu, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz = values
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if norm <= 0.5 or norm >= 1.5:
+        return None
+    qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+    # frames.quat_enu_flu_to_ned_frd, then frames.quat_to_euler (which normalises again)
+    w, x, y, z = -(qw + qz) * _SQRT_HALF, -(qx + qy) * _SQRT_HALF, (qy - qx) * _SQRT_HALF, (qz - qw) * _SQRT_HALF
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    roll = float(_np_arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    pitch = float(_np_arcsin(min(max(-(2 * (x * z - w * y)), -1.0), 1.0)))
+    yaw = float(_np_arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)))
+    return [pn * 1.0, pe * 1.0, pu * -1.0, vx * 1.0, vy * -1.0, vz * -1.0, roll, pitch, yaw, wx * 1.0, wy * -1.0, wz * -1.0]
+
+
 def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}") -> np.ndarray:
     """(N, 13) wire values -> (N, 12) NED/FRD states; `field_of(i, part)` names a field for errors."""
+    if wire.shape[0] == 1:
+        x = _state_from_one_wire(wire[0].tolist())
+        if x is not None:
+            return np.array([x])
     bad = ~np.isfinite(wire)
     if bad.any():
         i, j = (int(v) for v in np.argwhere(bad)[0])
