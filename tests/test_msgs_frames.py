@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from q2p_msgs_py.validation import MessageRejected
 
 from q2p_msgs_py import frames, wire
-from q2p_msgs_py.validation import MessageRejected
 
 
 def random_states(n, seed=0):
@@ -233,9 +233,9 @@ def _states(n: int, seed: int = 3) -> np.ndarray:
     return x
 
 
-def test_one_state_is_converted_to_the_same_bits_as_a_row_of_a_batch():
-    """wire.py's scalar path for one state (every odometry) against the vectorised one (a
-    reference's 21): the same values and signs of zero, both ways, off-unit quaternions too."""
+def test_one_state_or_a_few_are_converted_to_the_same_bits_as_rows_of_a_batch():
+    """wire.py's scalar path for one state (every odometry) or a few against the vectorised one
+    (a reference's 21): the same values and signs of zero, both ways, off-unit quaternions too."""
     x = _states(3000, seed=5)
     x[4:10, frames.EULER] = [[0.0, -0.0, np.pi], [-np.pi, 0.5 * np.pi, 0.0], [0.0, 0.0, -0.0], [np.pi, np.pi, np.pi], [1e-300, -1e-300, 0.0], [0.0, 0.0, 0.0]]
     batch = wire.wire_from_states(x)
@@ -248,6 +248,11 @@ def test_one_state_is_converted_to_the_same_bits_as_a_row_of_a_batch():
         assert np.array_equal(one[0], batch[i]) and np.array_equal(np.signbit(one[0]), np.signbit(batch[i])), i
         one_back = wire.states_from_wire(scaled[i : i + 1])
         assert np.array_equal(one_back[0], back[i]) and np.array_equal(np.signbit(one_back[0]), np.signbit(back[i])), i
+    for k in range(2, 9):  # a few states go the scalar way too (wire._SCALAR_ROWS_MAX), more vectorised
+        for start in range(0, 300, k):
+            rows = slice(start, start + k)
+            assert np.array_equal(wire.wire_from_states(x[rows]), batch[rows]), (k, start)
+            assert np.array_equal(wire.states_from_wire(scaled[rows]), back[rows]), (k, start)
 
 
 @pytest.mark.parametrize("j, value, field", [(5, np.nan, "[0].orientation[2]"), (11, np.inf, "[0].angular[1]"), (3, 2.0, "[0].orientation")])

@@ -54,8 +54,8 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
     x_ned = np.atleast_2d(np.asarray(x_ned, dtype=float))
     if x_ned.shape[-1] != frames.STATE_SIZE:
         raise ValueError(f"state must have {frames.STATE_SIZE} entries, got shape {x_ned.shape}")
-    if x_ned.shape[0] == 1:
-        return np.array([_wire_from_one_state(x_ned[0].tolist())])
+    if x_ned.shape[0] <= _SCALAR_ROWS_MAX:
+        return np.array([_wire_from_one_state(row) for row in x_ned.tolist()]).reshape(-1, 13)
     wire = np.empty((x_ned.shape[0], 13))
     wire[:, _WIRE_LINEAR] = x_ned[:, _STATE_LINEAR] * _LINEAR_SIGNS
     wire[:, 3:7] = frames.quat_ned_frd_to_enu_flu(
@@ -67,12 +67,14 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
 _WIRE_FIELDS = ((0, "position"), (3, "orientation"), (7, "linear"), (10, "angular"))
 
 
-# --- one state (an odometry: ~2-4 per tick on every side of the loop) ------------------------
-# The functions above for N = 1 in scalar arithmetic, each operation in the same order, so the
-# same bits (tests/test_msgs_wire.py compares them over random states): numpy's per-call cost
-# on 1-element arrays made an odometry's conversion ~40 us each way, this ~5 us. The
-# transcendental functions stay numpy's (its arctan2 and arcsin are not libm's to the last bit).
-_SQRT_HALF = float(frames._SQRT_HALF)
+# --- a few states, one at a time (an odometry: ~2-4 per tick on every side of the loop) -----
+# The functions above in scalar arithmetic, each operation in the same order, so the same bits
+# (tests/test_msgs_frames.py compares them over random states): numpy's per-call cost on
+# 1-element arrays made an odometry's conversion ~40 us each way, this ~5-9 us per state, so up
+# to _SCALAR_ROWS_MAX states (a 21-state reference is cheaper vectorised). The transcendental
+# functions stay numpy's (its arctan2 and arcsin are not libm's to the last bit).
+_SCALAR_ROWS_MAX = 6
+_SQRT_HALF = math.sqrt(0.5)  # frames' np.sqrt(0.5): both correctly rounded
 _np_sin, _np_cos, _np_arctan2, _np_arcsin = np.sin, np.cos, np.arctan2, np.arcsin
 
 
@@ -117,10 +119,10 @@ def _state_from_one_wire(values: list) -> list | None:
 
 def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}") -> np.ndarray:
     """(N, 13) wire values -> (N, 12) NED/FRD states; `field_of(i, part)` names a field for errors."""
-    if wire.shape[0] == 1:
-        x = _state_from_one_wire(wire[0].tolist())
-        if x is not None:
-            return np.array([x])
+    if 0 < wire.shape[0] <= _SCALAR_ROWS_MAX:
+        rows = [_state_from_one_wire(row) for row in wire.tolist()]
+        if None not in rows:
+            return np.array(rows)
     bad = ~np.isfinite(wire)
     if bad.any():
         i, j = (int(v) for v in np.argwhere(bad)[0])
