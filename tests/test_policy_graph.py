@@ -50,11 +50,11 @@ def test_the_graph_flies_the_policy_as_the_core_env_does(tmp_path):
         overrides={"scenario_player": {"target_heading_deg": TARGET_HEADING_DEG, "target_altitude_m": TARGET_ALTITUDE_M}},
     ))
     assert res.exit_code == 0, res.failure
-    # The report's last policy status: the run's 29-30 decisions, or a few fewer when the last
-    # status before the stop was a periodic one (27 under a loaded suite); its return is of the
-    # same message, so the comparison below holds for whichever it is.
+    # The report's last policy status within the run: in lock-step the node publishes one after
+    # each decision (every 0.1 s, stamped at its tick), so it holds the decisions up to the cut at
+    # 3 s, whatever the graph's speed (a periodic one, every 0.5 s of wall, had held 14 in a fast run).
     decisions = int(res.report["policy_decisions"])
-    assert decisions >= int(DURATION_S / 0.1) // 2
+    assert decisions >= int(round(DURATION_S / 0.1))
     graph_return = float(res.report["policy_task_return"])
 
     # The same episode on the core backend: the graph's spawn (the sim profile's X8 at 18 m/s,
