@@ -191,6 +191,27 @@ def test_lockstep_loop_protocol():
     assert not late.on_command(0)
 
 
+def test_lockstep_loop_stops_at_its_last_tick():
+    """stop_at_ns (the launcher's run duration): the tick at or after it is the last; its command
+    steps nothing, nor does a wait that runs out there (a miss, counted once), nor a later command."""
+    loop = timing.LockstepLoop(20 * MS, timeout_s=0.1, startup_timeout_s=2.0, stop_at_ns=50 * MS)
+    loop.start(0.0)
+    assert loop.on_command(0)
+    assert loop.advance(0.01) == 20 * MS and loop.on_command(20 * MS)
+    assert loop.advance(0.02) == 40 * MS and loop.on_command(40 * MS)
+    assert loop.advance(0.03) == 60 * MS  # the first tick at or after 50 ms: the last
+    assert not loop.on_command(60 * MS) and loop.phase == timing.STOPPED
+    assert loop.poll(10.0) is None and loop.deadline_misses == 0
+    assert not loop.on_command(80 * MS)
+    missed = timing.LockstepLoop(20 * MS, timeout_s=0.1, startup_timeout_s=2.0, stop_at_ns=20 * MS)
+    missed.start(0.0)
+    assert missed.on_command(0) and missed.advance(0.0) == 20 * MS
+    assert missed.poll(0.2) is None and missed.phase == timing.STOPPED and missed.deadline_misses == 1
+    assert missed.poll(5.0) is None and missed.deadline_misses == 1
+    with pytest.raises(ValueError, match="stop_at_ns"):
+        timing.LockstepLoop(20 * MS, timeout_s=0.1, startup_timeout_s=2.0, stop_at_ns=-1)
+
+
 def test_late_command_counter():
     counter = timing.LateCommandCounter(20 * MS)
     counter.on_time(100 * MS)

@@ -553,7 +553,11 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     counts = [graph.recorder.node.count_subscribers(t) for t in _OWNER_START_TOPICS]
     proc = next(p for p in plan.processes if p.node_name == owner)
     arg = f"{owner}:lockstep_start_subscriptions:=[{', '.join(str(c) for c in counts)}]"
-    graph.start_process(replace(proc, args=(*proc.args, "-p", arg, "-p", f"{owner}:lockstep_start_held:=true")))
+    # The clock stops at the run's duration: the nodes then idle, and the statuses they send when
+    # stopped are stamped within the run (the report cuts at the duration by stamp).
+    stop_at = f"{owner}:lockstep_stop_at_s:={float(plan.duration_s)!r}"
+    graph.start_process(replace(proc, args=(*proc.args, "-p", arg, "-p", f"{owner}:lockstep_start_held:=true",
+                                            "-p", stop_at)))
     # The owner's counts are of its own side of each match; the recorder's side can come later,
     # and a volatile reader gets only what is published after it matched: the owner holds the
     # first tick until the recorder is matched with its publishers too.

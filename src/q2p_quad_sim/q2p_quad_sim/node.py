@@ -105,6 +105,14 @@ SIM_PARAMS = [
         "lock-step: the first tick also waits until this is set false at run time (the launcher does, "
         "once its recorder is matched with this node's publishers: a subscriber matched later misses it)",
     ),
+    Param(
+        "lockstep_stop_at_s",
+        0.0,
+        "lock-step: the last tick, sim time [s]: nothing steps after its command (0: run on; the "
+        "launcher sets the run's duration, so every node's last status is of the run)",
+        0.0,
+        1e9,
+    ),
     Param("tick_period_s", 0.02, "lock-step tick = the MPC control period [s]", 0.001, 1.0),
     Param("odom_rate_hz", 50.0, "odometry rate in real time [Hz]", 1.0, 1000.0),
     Param(
@@ -199,7 +207,9 @@ class QuadSimNode(Q2pNode):
         place_ground(self.sim, self.cfg["ground_below_spawn_m"])
         self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
         self.rejections = RejectionCounter(log=self.get_logger().warning)
-        self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"])
+        stop_at_s = p["lockstep_stop_at_s"]
+        self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"],
+                                        stop_at_ns=convert.s_to_ns(stop_at_s) if stop_at_s > 0 else None)
         self.late = timing.LateCommandCounter(self.tick_ns)
         self.sim_time_ns: int | None = None  # None until the clock starts (after engagement)
         self.commands_received = 0

@@ -5,6 +5,8 @@ Lock-step, as the clock owner: tick k is t_k = k * tick_ns. The node publishes /
 t_k, then waits for the motor command stamped t_k; when it arrives (or the bounded wait runs out: a
 deadline miss, and the sim follows the plan it holds) it integrates to t_{k+1}. Before the first
 command it re-publishes t_0 every `republish_period_s` of wall time, bounded by startup_timeout_s.
+With `stop_at_ns`, the tick at or after it is the last: once its command is in (or its wait ran
+out) nothing steps any more, so a run of a given duration ends there with every node idle.
 The bounded waits are q2p_msgs_py.lockstep's, as every follower's.
 """
 
@@ -15,6 +17,7 @@ from q2p_msgs_py.lockstep import BoundedWait
 STARTUP = "startup"  # publishing t_0, waiting for the first command
 RUNNING = "running"
 FAILED = "failed"  # startup timed out
+STOPPED = "stopped"  # at its last tick (stop_at_ns): no more steps
 
 REPUBLISH = "republish"
 STEP = "step"
@@ -28,9 +31,13 @@ class LockstepLoop:
         timeout_s: float,
         startup_timeout_s: float,
         republish_period_s: float = 0.5,
+        stop_at_ns: int | None = None,
     ):
         if tick_ns <= 0:
             raise ValueError("tick_ns must be > 0")
+        if stop_at_ns is not None and stop_at_ns < 0:
+            raise ValueError("stop_at_ns must be >= 0 (or None: run on)")
+        self.stop_at_ns = None if stop_at_ns is None else int(stop_at_ns)
         self.tick_ns = int(tick_ns)
         self.timeout_s = float(timeout_s)
         self.startup_timeout_s = float(startup_timeout_s)
@@ -57,13 +64,24 @@ class LockstepLoop:
         self._startup.start(now_wall_s)
         self._last_publish_wall_s = now_wall_s
 
+    @property
+    def at_last_tick(self) -> bool:
+        return self.stop_at_ns is not None and self.t_ns >= self.stop_at_ns
+
     def on_command(self, stamp_ns: int) -> bool:
         """A good motor command arrived; True when it is the input of the current tick (step now)."""
-        if self.phase == FAILED or stamp_ns < self.t_ns:
+        if self.phase in (FAILED, STOPPED) or stamp_ns < self.t_ns:
             return False
         self.phase = RUNNING
         self._startup.stop()
+        if self.at_last_tick:
+            self._stop()
+            return False
         return True
+
+    def _stop(self) -> None:
+        self.phase = STOPPED
+        self._command.stop()
 
     def poll(self, now_wall_s: float) -> str | None:
         """Called on the steady timer: REPUBLISH t_0, STEP on a deadline miss, STARTUP_TIMEOUT, or None."""
@@ -77,7 +95,12 @@ class LockstepLoop:
                 self._last_publish_wall_s = now_wall_s
                 return REPUBLISH
             return None
-        return STEP if self._command.expired(now_wall_s) else None
+        if self.phase == STOPPED or not self._command.expired(now_wall_s):
+            return None
+        if self.at_last_tick:  # its command never came (a deadline miss, counted): stop there
+            self._stop()
+            return None
+        return STEP
 
     def advance(self, now_wall_s: float) -> int:
         """The step to t_{k+1} is done and t_{k+1} published: now wait for its command."""
