@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from policy_fixtures import tiny_layers, tiny_metadata, tiny_normaliser
 
-from q2p_bringup import launch
+from q2p_bringup import launch, metrics, report
 from q2p_gym import actions, onnx_export, policy
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -101,6 +101,13 @@ def test_in_real_time_the_policy_starts_when_the_platform_flies(tmp_path):
     assert flown and commands
     assert all(t < min(flown) for t in held)  # held first, then flown
     assert min(commands) >= min(flown)
-    assert int(res.report["policy_decisions"]) > 0 and res.report["max_position_error_m"] < 1.0
+    assert int(res.report["policy_decisions"]) > 0
+    # The quad flew it: the error from its first flown odometry on. Before it the platform is carried
+    # with the X8 (held), and on a starved machine the carry lagged the X8 by 0.34 s once in CI
+    # (a 5 ms excursion of 6.1 m at 0.33 s, in the report's whole-run figure; the MPC had no miss).
+    run = report.load_run(res.out_dir / "bag")
+    flying = run.platform.t_ns >= min(flown)
+    _t, error = metrics.tracking_error(metrics.Track(run.platform.t_ns[flying], run.platform.x_ned[flying]), run.target)
+    assert len(error) and float(np.max(np.linalg.norm(error, axis=1))) < 1.0
     log = (res.out_dir / "logs" / "scenario_player.log").read_text()
     assert "the policy's episode starts" in log
