@@ -50,9 +50,10 @@ def test_the_graph_flies_the_policy_as_the_core_env_does(tmp_path):
         overrides={"scenario_player": {"target_heading_deg": TARGET_HEADING_DEG, "target_altitude_m": TARGET_ALTITUDE_M}},
     ))
     assert res.exit_code == 0, res.failure
-    # The report's last policy status within the run: in lock-step the node publishes one after
-    # each decision (every 0.1 s, stamped at its tick), so it holds the decisions up to the cut at
-    # 3 s, whatever the graph's speed (a periodic one, every 0.5 s of wall, had held 14 in a fast run).
+    # The report's last policy status within the run: the clock stops at the run's 3 s
+    # (quad_sim's lockstep_stop_at_s), so the node's final status is stamped inside the cut and
+    # holds every decision, whatever the graph's speed (a periodic one, sent every 0.5 s of wall,
+    # had held 14 of them in a fast run before the clock stopped there).
     decisions = int(res.report["policy_decisions"])
     assert decisions >= int(round(DURATION_S / 0.1))
     graph_return = float(res.report["policy_task_return"])

@@ -15,8 +15,7 @@ held: contract.PLATFORM_HELD_FRAME): the X8 flies its trim until then, the platf
 it. Started at once, the policy had turned the X8 hard for the 2-3 s the rehearsal's bridge takes
 to engage OFFBOARD; the vehicle joined it mid-turn, and the MPC diverged at every step (186 cold
 restarts in 20 s) until the vehicle left OFFBOARD for want of setpoints.
-Its status (/q2p/scenario/status, the player's) carries the task's return so far: every 0.5 s of
-wall time and, in lock-step, after each decision, stamped at its tick.
+Its status (/q2p/scenario/status, the player's) carries the task's return so far.
 """
 
 from __future__ import annotations
@@ -104,14 +103,7 @@ class PolicyNode(CommandSourceNode):
         # Real time before the first odometry, or while the platform is held: nothing to decide on.
         if self._x_ned is None or not self._platform_flying:
             return None
-        decided = len(self.pilot.decisions)
-        msg = super()._send(t_ns)
-        if self.lockstep and len(self.pilot.decisions) != decided:
-            # Lock-step: the task's return after each decision, stamped at its tick, so a run cut
-            # at its duration (the report) holds every decision up to it; the periodic status
-            # (every 0.5 s of wall time) fell 1-2 s of sim time short in a fast graph.
-            self._publish_status(stamp_ns=t_ns)
-        return msg
+        return super()._send(t_ns)
 
     def _status_values(self) -> dict:
         d = self.pilot.decisions

@@ -149,12 +149,12 @@ class CommandSourceNode(Q2pNode):
     def _status_values(self) -> dict:
         raise NotImplementedError
 
-    def _publish_status(self, message: str = "", stamp_ns: int | None = None) -> None:
-        """The status, stamped now (the node's clock) or at stamp_ns (a tick's own time)."""
+    def _publish_status(self, message: str = "") -> None:
         values = {**self._status_values(), "commands_sent": self.sent,
                   "deadline_misses": self.ticks.deadline_misses, **self.rejections.as_dict()}
-        stamp_ns = self.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns
-        self.status_pub.publish(self.status_bytes(NODE_NAME, values, stamp_ns, message=message))
+        self.status_pub.publish(
+            self.status_bytes(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
+        )
 
 
 class ScenarioPlayerNode(CommandSourceNode):
