@@ -75,6 +75,7 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
     assert step.success
     u = (w + step.dw)[ocp.u_index]
     assert np.all((u > 0.05) & (u < 0.95))  # no bound active: the KKT system is linear
+    assert step.iterations == 0  # ... so the bound-free Riccati step is the answer, no IPM
     # The dense KKT system of the same stage blocks, evaluated by CasADi and solved by NumPy.
     d = ocp.disturbance(None)  # the disturbance block the stage function also takes (none here)
     A, B, b, Q, S, R = (np.asarray(v) for v in backend._lin.fn(w, d)[:6])
@@ -98,7 +99,60 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
     rhs_eq = np.concatenate([-b.ravel(order="F"), x0 - w[ocp.x_index[0]]])
     kkt = np.block([[H, Aeq.T], [Aeq, np.zeros((Aeq.shape[0], Aeq.shape[0]))]])
     dw = np.linalg.solve(kkt, np.concatenate([-g, rhs_eq]))[: ocp.nw]
-    np.testing.assert_allclose(step.dw, dw, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(step.dw, dw, rtol=0, atol=1e-9)  # exact, not to an IPM's tolerance
+    assert not np.any(step.lam_x)  # no bound active: no bound multiplier
+    # The IPM on the same QP (qp_unconstrained_first off) lands on it to its tolerance.
+    ipm = make_solver(dataclasses.replace(CONFIG, qp_unconstrained_first=False), PARAMS)._backend
+    ipm_step = ipm.solve(ipm.linearize(w), w, p, np.zeros(ocp.nw), np.zeros(ocp.ng), warm=False)
+    assert ipm_step.success and ipm_step.iterations > 0
+    np.testing.assert_allclose(ipm_step.dw, dw, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(ipm_step.lam_a, step.lam_a, rtol=0, atol=1e-5)
+
+
+def _first_qp(config):
+    """The first QP of a cold start 5 m off a climbing turn, solved by config's direct backend."""
+    solver = make_solver(config, PARAMS)
+    ocp, backend = solver.ocp, solver._backend
+    reference = references.climbing_turn(speed_mps=18.0, duration_s=5.0)
+    x0 = reference.at(0.0).copy()
+    x0[:3] += (0.0, 3.0, 4.0)
+    w = ocp.cold_guess(x0)
+    p = ocp.parameters(x0, reference.horizon(0.0, ocp.N, config.dt_s))
+    return ocp, backend, backend.solve(backend.linearize(w), w, p, np.zeros(ocp.nw), np.zeros(ocp.ng), warm=False)
+
+
+@needs_cc
+def test_a_qp_whose_bound_free_step_leaves_a_bound_is_the_ipms_to_the_bit():
+    """5 m off the reference, the bound-free step asks for more thrust than the motors have: the
+    IPM solves that QP, and the attempt before it changes none of its bits."""
+    ocp, backend, step = _first_qp(CONFIG)
+    _, _, ipm_step = _first_qp(dataclasses.replace(CONFIG, qp_unconstrained_first=False))
+    assert step.success and step.iterations > 0
+    np.testing.assert_array_equal(step.dw, ipm_step.dw)
+    np.testing.assert_array_equal(step.lam_x, ipm_step.lam_x)
+    np.testing.assert_array_equal(step.lam_a, ipm_step.lam_a)
+    u = step.dw[ocp.u_index]
+    lb, ub = backend._lbx[ocp.u_index], backend._ubx[ocp.u_index]
+    assert np.any(np.isclose(u, lb, atol=1e-6) | np.isclose(u, ub, atol=1e-6))  # a bound is active
+    assert np.any(step.lam_x[ocp.u_index] != 0.0)
+
+
+@needs_cc
+def test_the_bound_free_step_flies_the_ipms_plans():
+    """The 5 m offset's closed loop with and without the bound-free step first: while a bound is
+    active the IPM flies both loops to the bit; once the thrust is back inside the motors' range the
+    bound-free step takes over (no IPM iteration) and the plans stay the IPM's to its tolerance."""
+    fast, _ = _closed_loop(CONFIG)
+    ipm, _ = _closed_loop(dataclasses.replace(CONFIG, qp_unconstrained_first=False))
+    first_free = next(k for k, p in enumerate(fast) if p.iterations == 0)
+    assert 0 < first_free < len(fast) - 3
+    assert all(p.iterations == 0 for p in fast[first_free:])
+    assert all(p.iterations > 0 for p in ipm)
+    for k, (a, b) in enumerate(zip(fast, ipm, strict=True)):
+        if k < first_free:
+            np.testing.assert_array_equal(a.u_plan, b.u_plan)
+        np.testing.assert_allclose(a.u_plan, b.u_plan, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(a.x_plan, b.x_plan, rtol=0, atol=1e-4)
 
 
 def test_a_qp_that_is_not_stagewise_is_refused_with_its_reason():

@@ -93,6 +93,11 @@ class MpcConfig:
     # HPIPM through its own C API (qp_backend.HpipmBackend: workspace kept, no state boxes), built
     # once into the cache; false (or no C compiler): through CasADi's conic interface.
     qp_direct: bool = param_field(True, "hpipm: call HPIPM's C API directly; false: CasADi's conic interface")
+    # Most RTI steps keep every bound: the bound-free Riccati step is then the QP's optimum, at the
+    # cost of about one IPM iteration (csrc/q2p_hpipm.c); false: the IPM on every QP.
+    qp_unconstrained_first: bool = param_field(
+        True, "hpipm direct: try the bound-free step first, the IPM only when it leaves a bound"
+    )
     # RTI: 1 = one QP per control step (real-time iteration); more = SQP (Gauss-Newton) to tolerance.
     rti_iterations: int = param_field(1, "Gauss-Newton SQP iterations per control step (1 = RTI)", 1, 1000)
     rti_cold_iterations: int = param_field(30, "SQP iterations on a cold start", 1, 1000)  # first solve, after a failure

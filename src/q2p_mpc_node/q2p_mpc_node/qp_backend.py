@@ -205,7 +205,7 @@ class HpipmBackend:
         self._so = ctypes.CDLL(str(lib))
         self._so.q2p_qp_new.restype = ctypes.c_void_p
         self._so.q2p_qp_new.argtypes = [ctypes.c_int] * 4 + [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p] + \
-            [ctypes.c_int] * 3 + [ctypes.c_double]
+            [ctypes.c_int] * 3 + [ctypes.c_double, ctypes.c_int]
         self._so.q2p_qp_free.argtypes = [ctypes.c_void_p]
         self._so.q2p_qp_set_model.argtypes = [ctypes.c_void_p] * 7
         self._so.q2p_qp_solve.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 7
@@ -213,6 +213,7 @@ class HpipmBackend:
         handle = self._so.q2p_qp_new(
             ocp.N, ocp.nx, ocp.nu, len(self._idxbx), self._idxbx.ctypes.data, len(self._idxbu),
             self._idxbu.ctypes.data, HPIPM_MODES[cold_mode], HPIPM_MODES[warm_mode], int(iter_max), HPIPM_HSCALE,
+            int(bool(getattr(config, "qp_unconstrained_first", True))),
         )
         if not handle:
             raise MemoryError("HPIPM workspace allocation failed")

@@ -14,19 +14,28 @@
  * is absent (not boxed). x_0 is fixed (lb = ub on dx_0): it is no QP variable at all but
  * eliminated (stage 0 has no state, as acados does it): b_0 = gaps_0 + A_0 dx_0 and
  * r_0 = g_u0 + S_0 dx_0 are the feedback's only data of the model. Its bound multipliers come back
- * as 0 (the RTI's shift drops stage 0's). */
+ * as 0 (the RTI's shift drops stage 0's).
+ *
+ * Unconstrained first (try_unconstrained): most RTI steps have no bound active (92 % of a policy's
+ * flight). Then the QP's optimum is the equality-constrained one, which one Riccati recursion gives
+ * exactly (HPIPM's d_ocp_qp_fact_solve_kkt_unconstr: the cost and the dynamics, no bounds), at
+ * about the cost of one IPM iteration. If that step keeps every bound, it is the convex QP's
+ * optimum (its bound multipliers are 0) and no IPM runs; otherwise the IPM solves the QP as
+ * before. Reported as 0 IPM iterations. */
 #include <stdlib.h>
 #include <string.h>
 
 #include "hpipm_d_ocp_qp.h"
 #include "hpipm_d_ocp_qp_dim.h"
 #include "hpipm_d_ocp_qp_ipm.h"
+#include "hpipm_d_ocp_qp_kkt.h"
 #include "hpipm_d_ocp_qp_sol.h"
 
 #define Q2P_NMEM 7
 
 typedef struct {
     int N, nx, nu, nbx, nbu;
+    int try_unconstrained;
     int *idxbx, *idxbu;
     double hscale; /* HPIPM sees H and g times hscale; its multipliers are divided by it */
     void *mem[Q2P_NMEM];
@@ -58,11 +67,12 @@ void q2p_qp_free(q2p_qp *s) {
 /* modes: 0 speed_abs, 1 speed, 2 balance, 3 robust (enum hpipm_mode), for setting 0 and 1.
  * NULL on allocation failure. */
 q2p_qp *q2p_qp_new(int N, int nx, int nu, int nbx, const int *idxbx, int nbu, const int *idxbu,
-                   int mode0, int mode1, int iter_max, double hscale) {
+                   int mode0, int mode1, int iter_max, double hscale, int try_unconstrained) {
     int k, i;
     q2p_qp *s = calloc(1, sizeof(q2p_qp));
     if (!s) return NULL;
     s->N = N; s->nx = nx; s->nu = nu; s->nbx = nbx; s->nbu = nbu; s->hscale = hscale;
+    s->try_unconstrained = try_unconstrained;
     s->idxbx = malloc(sizeof(int) * (nbx + 1));
     s->idxbu = malloc(sizeof(int) * (nbu + 1));
     s->tmp = malloc(sizeof(double) * 2 * (nx + nu + 1));
@@ -145,18 +155,43 @@ void q2p_qp_set_model(q2p_qp *s, const double *A, const double *B, const double 
     free(m);
 }
 
+/* The equality-constrained step (one Riccati recursion, no bounds) into dw's stages 1..N; 1 when
+ * it keeps every bound (then it is the QP's optimum), 0 when not (dw then holds an unused step). */
+static int q2p_unconstrained_step(q2p_qp *s, int which, const double *lb, const double *ub, double *dw) {
+    int k, i;
+    const int N = s->N, nx = s->nx, stride = s->nx + s->nu;
+    d_ocp_qp_fact_solve_kkt_unconstr(&s->qp, &s->sol, &s->arg[which], &s->ws[which]);
+    for (k = 0; k <= N; ++k) {
+        const size_t base = (size_t) k * stride;
+        if (k > 0) {
+            d_ocp_qp_sol_get_x(k, &s->sol, dw + base);
+            for (i = 0; i < s->nbx; ++i) {
+                const size_t j = base + s->idxbx[i];
+                if (!(dw[j] >= lb[j] && dw[j] <= ub[j])) return 0; /* NaN is no step either */
+            }
+        }
+        if (k < N) {
+            d_ocp_qp_sol_get_u(k, &s->sol, dw + base + nx);
+            for (i = 0; i < s->nbu; ++i) {
+                const size_t j = base + nx + s->idxbu[i];
+                if (!(dw[j] >= lb[j] && dw[j] <= ub[j])) return 0;
+            }
+        }
+    }
+    return 1;
+}
+
 /* One QP with setting `which` (0 or 1) from the gradient g and the bounds lb, ub of dw (all in w
  * order; only the bounded entries are read). Writes dw (w order), lam_x (w order, ub minus lb
  * multiplier, 0 where unbounded), lam_a (N nx, the gaps' multipliers); out[0] HPIPM status
- * (0 = success), out[1] iterations. */
+ * (0 = success), out[1] IPM iterations (0: the unconstrained step kept every bound). */
 void q2p_qp_solve(q2p_qp *s, int which, const double *g, const double *lb, const double *ub,
                   double *dw, double *lam_x, double *lam_a, int *out) {
-    int k, i, j;
+    int k, i, j, bounds_active;
     const int N = s->N, nx = s->nx, nu = s->nu, stride = nx + nu;
     const double h = s->hscale;
     double *t = s->tmp, *t2 = s->tmp + (nx + nu + 1);
     const double *dx0 = lb; /* lb = ub on x_0: the fixed initial step */
-    (void) ub;
     /* stage 0: b_0 = gaps_0 + A_0 dx_0 (A_0 column-major nx x nx), r_0 = g_u0 + S_0 dx_0 */
     for (i = 0; i < nx; ++i) t[i] = s->b0[i];
     for (j = 0; j < nx; ++j) for (i = 0; i < nx; ++i) t[i] += s->A0[i + (size_t) j * nx] * dx0[j];
@@ -191,16 +226,22 @@ void q2p_qp_solve(q2p_qp *s, int which, const double *g, const double *lb, const
             }
         }
     }
-    d_ocp_qp_ipm_solve(&s->qp, &s->sol, &s->arg[which], &s->ws[which]);
-    d_ocp_qp_ipm_get_status(&s->ws[which], &out[0]);
-    d_ocp_qp_ipm_get_iter(&s->ws[which], &out[1]);
-    memset(lam_x, 0, sizeof(double) * ((size_t) N * stride + nx));
     memcpy(dw, dx0, sizeof(double) * nx);
+    bounds_active = !(s->try_unconstrained && q2p_unconstrained_step(s, which, lb, ub, dw));
+    if (!bounds_active) {
+        out[0] = 0;
+        out[1] = 0;
+    } else {
+        d_ocp_qp_ipm_solve(&s->qp, &s->sol, &s->arg[which], &s->ws[which]);
+        d_ocp_qp_ipm_get_status(&s->ws[which], &out[0]);
+        d_ocp_qp_ipm_get_iter(&s->ws[which], &out[1]);
+    }
+    memset(lam_x, 0, sizeof(double) * ((size_t) N * stride + nx));
     for (k = 0; k <= N; ++k) {
         const size_t base = (size_t) k * stride;
         if (k > 0) {
             d_ocp_qp_sol_get_x(k, &s->sol, dw + base);
-            if (s->nbx > 0) {
+            if (s->nbx > 0 && bounds_active) {
                 d_ocp_qp_sol_get_lam_lbx(k, &s->sol, t);
                 d_ocp_qp_sol_get_lam_ubx(k, &s->sol, t2);
                 for (i = 0; i < s->nbx; ++i) lam_x[base + s->idxbx[i]] = (t2[i] - t[i]) / h;
@@ -208,7 +249,7 @@ void q2p_qp_solve(q2p_qp *s, int which, const double *g, const double *lb, const
         }
         if (k < N) {
             d_ocp_qp_sol_get_u(k, &s->sol, dw + base + nx);
-            if (s->nbu > 0) {
+            if (s->nbu > 0 && bounds_active) {
                 d_ocp_qp_sol_get_lam_lbu(k, &s->sol, t);
                 d_ocp_qp_sol_get_lam_ubu(k, &s->sol, t2);
                 for (i = 0; i < s->nbu; ++i) lam_x[base + nx + s->idxbu[i]] = (t2[i] - t[i]) / h;
