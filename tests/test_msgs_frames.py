@@ -289,3 +289,19 @@ def test_wire_values_are_the_frames_maps_to_the_last_bit_one_state_or_many():
     on_wire = wire.states_on_wire(x[:9])
     for i in range(9):
         assert np.array_equal(on_wire[i], wire.states_on_wire(x[i]))
+
+
+@pytest.mark.skipif(wire._C is None, reason="no C compiler: wire.py's numpy paths only")
+def test_the_c_helper_gives_the_numpy_paths_bits(monkeypatch):
+    """csrc/q2p_wire.c (two states or more) against the vectorised numpy path: the same values and
+    signs of zero both ways, at gimbal lock, at +-pi and with off-unit quaternions."""
+    x = _states(3000, seed=9)
+    x[4:9, frames.EULER] = [[0.0, -0.0, np.pi], [-np.pi, 0.5 * np.pi, 0.0], [np.pi, np.pi, np.pi], [1e-300, -1e-300, 0.0], [40.0, -7.0, 1e3]]
+    values = wire.wire_from_states(x)
+    scaled = values.copy()
+    scaled[:, 3:7] *= np.random.default_rng(10).uniform(0.6, 1.4, len(x))[:, None]
+    back = wire.states_from_wire(scaled)
+    monkeypatch.setattr(wire, "_C", None)
+    numpy_values, numpy_back = wire.wire_from_states(x), wire.states_from_wire(scaled)
+    for c_path, numpy_path in ((values, numpy_values), (back, numpy_back)):
+        assert np.array_equal(c_path, numpy_path) and np.array_equal(np.signbit(c_path), np.signbit(numpy_path))

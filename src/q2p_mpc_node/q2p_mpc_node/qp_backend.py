@@ -22,17 +22,14 @@ and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
-import os
-import subprocess
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from q2p_msgs_py import native
 from q2p_quad_sim import compiled
 
 LOG = logging.getLogger("q2p_mpc_node.qp_backend")
@@ -96,27 +93,14 @@ def shim_library(config) -> Path | None:
     """csrc/q2p_hpipm.c built against the casadi wheel's HPIPM and BLASFEO, cached like the
     generated code (key: the source, the casadi version, the flags); None without a compiler."""
     casadi_dir = Path(ca.__file__).resolve().parent
-    digest = hashlib.sha256()
-    digest.update(SOURCE.read_bytes())
-    digest.update(ca.__version__.encode())
-    digest.update(" ".join(SHIM_CFLAGS).encode())
-    lib = compiled.cache_dir(getattr(config, "cache_dir", "")) / f"q2p_hpipm_{digest.hexdigest()[:16]}.so"
-    if lib.exists():
-        return lib
     cc = compiled.compiler()
     if cc is None:
         return None
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        built = Path(tmp) / lib.name
-        cmd = [cc, *SHIM_CFLAGS, f"-I{casadi_dir / 'include'}", str(SOURCE), "-o", str(built),
-               f"-L{casadi_dir}", "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{casadi_dir}", "-lm"]
-        result = subprocess.run(cmd, capture_output=True, text=True)
-        if result.returncode != 0:
-            LOG.warning("building the HPIPM shim failed: %s", result.stderr[-500:])
-            return None
-        os.replace(built, lib)
-    return lib
+    return native.build(
+        SOURCE, flags=(*SHIM_CFLAGS, f"-I{casadi_dir / 'include'}"),
+        link=(f"-L{casadi_dir}", "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{casadi_dir}", "-lm"),
+        key=ca.__version__, configured_dir=getattr(config, "cache_dir", ""), cc=cc,
+    )
 
 
 def _blocks_of(prep: ca.Function, ocp):

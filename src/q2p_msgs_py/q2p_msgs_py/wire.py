@@ -9,11 +9,12 @@ the next is the number the receiving node would have read off the wire.
 
 from __future__ import annotations
 
+import ctypes
 import math
 
 import numpy as np
 
-from . import frames
+from . import frames, native
 from .validation import MessageRejected
 
 NS_PER_S = 1_000_000_000
@@ -54,6 +55,8 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
     x_ned = np.atleast_2d(np.asarray(x_ned, dtype=float))
     if x_ned.shape[-1] != frames.STATE_SIZE:
         raise ValueError(f"state must have {frames.STATE_SIZE} entries, got shape {x_ned.shape}")
+    if _C is not None and x_ned.ndim == 2 and x_ned.shape[0] > _SCALAR_ROWS_MAX_C:
+        return _c_wire_from_states(x_ned)
     if x_ned.shape[0] <= _SCALAR_ROWS_MAX:
         return np.array([_wire_from_one_state(row) for row in x_ned.tolist()]).reshape(-1, 13)
     wire = np.empty((x_ned.shape[0], 13))
@@ -119,7 +122,11 @@ def _state_from_one_wire(values: list) -> list | None:
 
 def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}") -> np.ndarray:
     """(N, 13) wire values -> (N, 12) NED/FRD states; `field_of(i, part)` names a field for errors."""
-    if 0 < wire.shape[0] <= _SCALAR_ROWS_MAX:
+    if _C is not None and wire.ndim == 2 and wire.shape[0] > _SCALAR_ROWS_MAX_C:
+        x = _c_states_from_wire(wire)
+        if x is not None:
+            return x
+    elif 0 < wire.shape[0] <= _SCALAR_ROWS_MAX:
         rows = [_state_from_one_wire(row) for row in wire.tolist()]
         if None not in rows:
             return np.array(rows)
@@ -139,6 +146,45 @@ def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}")
     x = np.empty((wire.shape[0], frames.STATE_SIZE))
     x[:, _STATE_LINEAR] = wire[:, _WIRE_LINEAR] * _LINEAR_SIGNS
     x[:, frames.ROLL], x[:, frames.PITCH], x[:, frames.YAW] = roll, pitch, yaw
+    return x
+
+
+# --- many states through the C helper (csrc/q2p_wire.c, built by native.py) ----------------
+# The scalar functions' arithmetic in C, state by state, the same bits (tests/test_msgs_frames.py
+# compares all three paths over random states); numpy's cos, sin, arctan2 and arcsin once each on
+# whole arrays. A 21-state reference's round trip: ~20 us instead of ~100 (numpy's per-call cost).
+# Without a compiler (or Q2P_NATIVE=0) the paths above.
+_SCALAR_ROWS_MAX_C = 1  # one state: the scalar path is as fast
+_C = native.load("q2p_wire")
+if _C is not None:
+    _C.q2p_wire_from_states.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 4
+    _C.q2p_wire_from_states.restype = None
+    _C.q2p_states_from_wire.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 3
+    _C.q2p_states_from_wire.restype = ctypes.c_int
+
+
+def _c_wire_from_states(x_ned: np.ndarray) -> np.ndarray:
+    x = np.ascontiguousarray(x_ned)
+    half = 0.5 * x[:, frames.EULER]
+    cos, sin = np.cos(half), np.sin(half)
+    wire = np.empty((x.shape[0], 13))
+    _C.q2p_wire_from_states(x.shape[0], x.ctypes.data, cos.ctypes.data, sin.ctypes.data, wire.ctypes.data)
+    return wire
+
+
+def _c_states_from_wire(wire: np.ndarray) -> np.ndarray | None:
+    """None where a state is not finite or its quaternion is off (the numpy path names it)."""
+    if wire.shape[1] != 13:
+        return None
+    values = np.ascontiguousarray(wire, dtype=float)
+    n = values.shape[0]
+    x = np.empty((n, frames.STATE_SIZE))
+    args = np.empty((5, n))
+    if _C.q2p_states_from_wire(n, values.ctypes.data, x.ctypes.data, args.ctypes.data) >= 0:
+        return None
+    roll_yaw = np.arctan2(args[0:2], args[2:4])
+    x[:, frames.ROLL], x[:, frames.YAW] = roll_yaw
+    x[:, frames.PITCH] = np.arcsin(args[4])
     return x
 
 

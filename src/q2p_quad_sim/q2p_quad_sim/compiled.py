@@ -15,7 +15,6 @@ import ctypes
 import hashlib
 import logging
 import os
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -23,16 +22,14 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+# One home for the cache and the compiler lookup (re-exported: callers and tests use them here).
+from q2p_msgs_py.native import cache_dir, compiler
+
 LOG = logging.getLogger("q2p_quad_sim.compiled")
 # -O1 builds in a fraction of -O3's time; the generated code is straight-line and gains little more.
 CFLAGS = ("-O1", "-fPIC", "-shared")
 # Set by the last maybe_compile call: "compiled", "cached", or why the interpreted function is used.
 last_outcome = ""
-
-
-def cache_dir(configured: str = "") -> Path:
-    path = configured or os.environ.get("Q2P_CACHE_DIR") or str(Path.home() / ".cache" / "q2p")
-    return Path(path).expanduser()
 
 
 _KEYS: dict[int, tuple] = {}  # id(fn) -> (fn, key): fn held, so its id stays its own
@@ -54,10 +51,6 @@ def _function_key(fn: ca.Function) -> str:
     digest.update(ca.__version__.encode())
     digest.update(" ".join(CFLAGS).encode())
     return digest.hexdigest()[:16]
-
-
-def compiler() -> str | None:
-    return os.environ.get("CC") or shutil.which("gcc") or shutil.which("cc")
 
 
 def library_path(fn: ca.Function, configured_dir: str = "") -> Path:

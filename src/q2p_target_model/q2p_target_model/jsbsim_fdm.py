@@ -86,6 +86,9 @@ class X8Fdm:
         # latitude) under the aircraft.
         self._euler = [get("attitude/phi-rad"), get("attitude/theta-rad"), get("attitude/psi-rad")]
         self._raw_nodes = (self._lat, self._lon, self._h, *self._euler, *self._uvw, *self._pqr)
+        # Bound once: the predictor calls these per JSBSim step (~28 a lock-step tick).
+        self._raw_getters = tuple(n.get_double_value for n in self._raw_nodes)
+        self._run_once = self.fdm.run
         # The origin as plain floats: x_ned() runs for every recorded step (the predictor reads ~40
         # states per reference), and scalar math is ~10x cheaper than numpy on 3-vectors.
         origin = self.frame.origin
@@ -127,7 +130,7 @@ class X8Fdm:
         """The properties x_ned is computed from, as read (lat, lon [rad], h [ft], phi, theta, psi
         [rad], u, v, w [ft/s], p, q, r [rad/s]): a tenth of x_ned's cost, for a caller that may
         not need the state of every step (the reference predictor)."""
-        return tuple(n.get_double_value() for n in self._raw_nodes)
+        return tuple([get() for get in self._raw_getters])
 
     def x_ned_from_raw(self, raw: tuple[float, ...]) -> np.ndarray:
         """x_ned() of the properties raw_state() read."""
@@ -205,7 +208,12 @@ class X8Fdm:
         return a
 
     def run(self, n_steps: int = 1) -> None:
-        run = self.fdm.run
+        run = self._run_once
         for _ in range(int(n_steps)):
             if not run():
                 raise RuntimeError("JSBSim run() failed")
+
+    def step(self) -> None:
+        """run(1) without its loop (the predictor's per-step call)."""
+        if not self._run_once():
+            raise RuntimeError("JSBSim run() failed")

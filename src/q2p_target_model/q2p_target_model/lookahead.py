@@ -69,13 +69,14 @@ class Lookahead:
             changed[1:] = np.any(flown[1:] != flown[:-1], axis=1)
             if self._last_u is not None:
                 changed[0] = bool(np.any(flown[0] != self._last_u))
+            raw, run_once, read = self._raw, fdm.step, fdm.raw_state
             for i, step in enumerate(new_steps):
                 if changed[i]:
                     fdm.set_controls(flown[i])
-                fdm.run(1)
+                run_once()
                 # The properties only; _state converts a step when it is asked for (a reference
                 # asks for ~40 of its 120; the ticks after it for most of the rest).
-                self._raw[step + 1] = fdm.raw_state()
+                raw[step + 1] = read()
             self._last_u = flown[-1].copy()
             self._controls = np.concatenate([self._controls[now - self._first:], flown])
             self._first, self._end = now, now + grid.n_steps
