@@ -5,10 +5,12 @@ the live aircraft or the drift say so."""
 
 import numpy as np
 import pytest
+from q2p_target_model.geodesy import GeodeticOrigin
 from q2p_target_model.sources import JsbsimTarget
 from q2p_target_model.target import reference_offsets_s
+from q2p_target_model.x8 import X8
 
-from q2p_target_model import lookahead
+from q2p_target_model import jsbsim_fdm, lookahead
 
 OFFSETS_S = reference_offsets_s(1.0, 20)
 TICK_S = 0.02
@@ -120,3 +122,24 @@ def test_the_node_parameter_reaches_the_source(reuse):
     target = Target.from_params(p)
     target.engage_from_params(p)
     assert (target.source.lookahead is not None) == reuse
+
+
+@pytest.mark.skipif(jsbsim_fdm._C is None, reason="no C compiler: the Python conversion only")
+@pytest.mark.parametrize("origin", [GeodeticOrigin(), GeodeticOrigin(lat_deg=47.4, lon_deg=8.5, alt_m=400.0)])
+def test_the_c_conversion_of_recorded_steps_is_the_python_one_to_the_bit(origin):
+    """csrc/q2p_jsbsim_state.c against X8Fdm.x_ned_from_raw over random properties around a real
+    step: every attitude (pitch at +-90 deg too), heights and speeds, values and signs of zero."""
+    fdm = X8(origin=origin).new_instance()
+    rng = np.random.default_rng(2)
+    raws = []
+    for i in range(3000):
+        raw = np.array(fdm.raw_state())
+        raw[:2] += rng.normal(size=2) * 1e-4
+        raw[2] = rng.uniform(-100.0, 5000.0)
+        raw[3:6] = rng.uniform(-4.0, 4.0, 3) * rng.choice([1.0, 1e-3])
+        raw[4] = (0.5 * np.pi, -0.5 * np.pi, 0.0, -0.0)[i % 4] if i % 25 == 0 else raw[4]
+        raw[6:12] = rng.normal(size=6) * 30.0
+        raws.append(tuple(float(v) for v in raw))
+    batch = fdm.x_ned_from_raws(raws)
+    one_by_one = np.array([fdm.x_ned_from_raw(raw) for raw in raws])
+    assert np.array_equal(batch, one_by_one) and np.array_equal(np.signbit(batch), np.signbit(one_by_one))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 
 import pytest
+
 from q2p_msgs_py import native
 
 needs_cc = pytest.mark.skipif(native.compiler() is None, reason="no C compiler on this machine")

@@ -11,7 +11,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     # The JSBSim aircraft files ship inside the package and load through importlib.resources.
-    package_data={package_name: ["jsbsim_root/aircraft/x8/*.xml", "jsbsim_root/engine/.keep", "jsbsim_root/systems/.keep"]},
+    package_data={package_name: ["jsbsim_root/aircraft/x8/*.xml", "jsbsim_root/engine/.keep", "jsbsim_root/systems/.keep", "csrc/*.c"]},
     include_package_data=True,
     zip_safe=False,
     maintainer="q2p developers",

@@ -70,10 +70,11 @@ def build(source: Path, flags: Sequence[str] = HELPER_CFLAGS, link: Sequence[str
     return lib
 
 
-def load(name: str) -> ctypes.CDLL | None:
-    """csrc/<name>.c built with HELPER_CFLAGS and loaded, or None (no compiler, a failed build, or
-    Q2P_NATIVE=0)."""
+def load(source: str | Path) -> ctypes.CDLL | None:
+    """A C helper built with HELPER_CFLAGS and loaded (source: a path, or the name of one of this
+    package's csrc/<name>.c), or None (no compiler, a failed build, or Q2P_NATIVE=0)."""
     if os.environ.get("Q2P_NATIVE", "1") == "0":
         return None
-    lib = build(CSRC / f"{name}.c")
+    path = Path(source) if isinstance(source, Path) or str(source).endswith(".c") else CSRC / f"{source}.c"
+    lib = build(path)
     return None if lib is None else ctypes.CDLL(str(lib))

@@ -8,14 +8,16 @@ instance can be set exactly to the state of another (that is how the predictor w
 
 from __future__ import annotations
 
+import ctypes
 import importlib.resources
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import jsbsim
 import numpy as np
 
-from q2p_msgs_py import contract, frames
+from q2p_msgs_py import contract, frames, native
 
 from .geodesy import WGS84_A_M, WGS84_E2, GeodeticOrigin, LocalNed, geodetic_to_ecef
 
@@ -41,6 +43,13 @@ _ACCEL_PROPS = (
     "accelerations/qdot-rad_sec2",
     "accelerations/rdot-rad_sec2",
 )
+
+
+# x_ned_from_raw over many steps in C (the predictor's ~30 a tick), the same bits; None: no compiler.
+_C = native.load(Path(__file__).resolve().parent / "csrc" / "q2p_jsbsim_state.c")
+if _C is not None:
+    _C.q2p_x_ned_from_raw.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 3
+    _C.q2p_x_ned_from_raw.restype = None
 
 
 def jsbsim_root() -> importlib.resources.abc.Traversable:
@@ -94,6 +103,8 @@ class X8Fdm:
         origin = self.frame.origin
         self._p0_ecef = tuple(float(v) for v in geodetic_to_ecef(math.radians(origin.lat_deg), math.radians(origin.lon_deg), origin.alt_m))
         self._r0 = tuple(tuple(float(v) for v in row) for row in self.frame.r_ned0_from_ecef)
+        # ... and as the C helper takes them (csrc/q2p_jsbsim_state.c), with the constants it uses.
+        self._frame_c = np.array([*(v for row in self._r0 for v in row), *self._p0_ecef, WGS84_A_M, WGS84_E2, M_PER_FT])
         for name, value in (actuator or {}).items():
             self.set_property(f"fcs/x8/{name}", value)
         self.set_full_state(FullState(np.array([0, 0, -200.0, 18, 0, 0, 0, 0, 0, 0, 0, 0]), np.zeros(len(self._pos))))
@@ -164,6 +175,15 @@ class X8Fdm:
             math.atan2(r21, r22), math.asin(min(1.0, max(-1.0, -r20))), math.atan2(r10, r00),
             p, q, r,
         ])
+
+    def x_ned_from_raws(self, raws: list[tuple[float, ...]]) -> np.ndarray:
+        """x_ned_from_raw of each of raws, (n, 12): in C when it is built (the same bits)."""
+        if _C is None or len(raws) < 2:
+            return np.array([self.x_ned_from_raw(raw) for raw in raws]).reshape(len(raws), frames.STATE_SIZE)
+        values = np.array(raws, dtype=float)
+        out = np.empty((len(raws), frames.STATE_SIZE))
+        _C.q2p_x_ned_from_raw(len(raws), values.ctypes.data, self._frame_c.ctypes.data, out.ctypes.data)
+        return out
 
     def actuators(self) -> np.ndarray:
         return np.array([n.get_double_value() for n in self._pos])

@@ -83,7 +83,11 @@ class Lookahead:
         for store in (self._raw, self._states):
             for step in [s for s in store if s < now]:
                 del store[step]
-        return grid.interpolate({k: self._state(now + k) for k in grid.needed})
+        states = self._states
+        missing = [now + k for k in grid.needed if now + k not in states]
+        if missing:  # converted at once (in C where it is built)
+            states.update(zip(missing, self._fdm.x_ned_from_raws([self._raw[step] for step in missing]), strict=True))
+        return grid.interpolate({k: states[now + k] for k in grid.needed})
 
     def _state(self, step: int) -> np.ndarray:
         """The instance's 12-state at a recorded step (converted once, when first asked for)."""
