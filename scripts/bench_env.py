@@ -7,11 +7,12 @@ machine's load average (a shared machine's wall figures hold the other work too)
 seeded perturbations about the X8's trim, so every backend flies the same kind of episode.
 
 This machine's speed drifts by up to 2x within minutes (q2p_bringup.speed_probe), so the core
-backend and its AsyncVectorEnv run in alternating rounds (--rounds) of --steps each, the speed
-probe before each round: the figures are each case's best round and the median, and the vector
+backend and its AsyncVectorEnv run in alternating rounds (--rounds) of --steps each, after
+--warmup rounds each that are recorded but not counted (a process's first steps carry one-off
+costs: the MPC's first rescue builds its IPOPT solver), the speed probe before each round: the figures are each case's best round and the median, and the vector
 env's scaling is the median over rounds of its rate against the lone env's rate of the same round.
 
-    python scripts/bench_env.py [--steps 100] [--rounds 3] [--skip-ros] [--out runs/bench/env.json]
+    python scripts/bench_env.py [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros] [--out runs/bench/env.json]
 """
 
 from __future__ import annotations
@@ -61,7 +62,14 @@ class _Case:
             self.reset_s.append(time.perf_counter() - t)
         self.period_s = 0.1 if copies > 1 else self.env.unwrapped.action_period_s
         self.rounds: list[dict] = []
+        self.warmup_rounds: list[dict] = []
         self._seed = 0
+
+    def warm_up(self, steps: int) -> None:
+        """Steps not counted: each process's one-off costs of its first steps (the MPC's first rescue
+        builds its IPOPT solver, ~0.7 s; in the vector env both workers at once)."""
+        self.round(steps)
+        self.warmup_rounds.append(self.rounds.pop())
 
     def round(self, steps: int) -> dict:
         self._seed += 1
@@ -87,7 +95,7 @@ class _Case:
             "realtime_factor": best["realtime_factor"],
             "realtime_factor_median": float(np.median([r["realtime_factor"] for r in self.rounds])),
             "speed_probe_ms_of_best": best["speed_probe_ms"], "load_average": best["load_average"],
-            "rounds": self.rounds,
+            "rounds": self.rounds, "warmup_rounds": self.warmup_rounds,
         }
         if self.copies > 1:
             out["vector"] = f"AsyncVectorEnv x{self.copies}"
@@ -101,6 +109,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--warmup", type=int, default=1, help="rounds per case before the counted ones")
     parser.add_argument("--skip-ros", action="store_true")
     parser.add_argument("--out", type=Path, default=Path("runs/bench/env.json"))
     args = parser.parse_args(argv)
@@ -108,6 +117,9 @@ def main(argv=None) -> int:
            "speed_probe_ms_start": probe_ms(), "results": []}
     single, vector = _Case("core", 1), _Case("core", 2)
     try:
+        for _ in range(args.warmup):
+            single.warm_up(args.steps)
+            vector.warm_up(args.steps)
         scaling = []
         for i in range(args.rounds):
             # Alternating which goes first: a machine that speeds up or slows down during a round
@@ -129,6 +141,8 @@ def main(argv=None) -> int:
     if not args.skip_ros:
         ros = _Case("ros", 1)  # resets in place: the graph kept
         try:
+            for _ in range(args.warmup):
+                ros.warm_up(args.steps)
             ros.round(args.steps)
             out["results"].append(ros.summary())
         finally:
