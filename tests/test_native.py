@@ -43,3 +43,27 @@ def test_a_source_that_does_not_compile_gives_none_and_says_why(tmp_path, caplog
 def test_q2p_native_0_keeps_the_python_paths(monkeypatch):
     monkeypatch.setenv("Q2P_NATIVE", "0")
     assert native.load("q2p_wire") is None
+
+
+def test_a_cache_that_cannot_be_written_gives_none_and_says_why(tmp_path, caplog):
+    source = tmp_path / "any.c"
+    source.write_text("int q2p_one(void) { return 1; }\n")
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("a file where the cache directory would be\n")
+    with caplog.at_level(logging.WARNING, logger="q2p_msgs_py.native"):
+        assert native.build(source, configured_dir=str(blocker / "cache"), cc="cc") is None
+    assert "building any.c into" in caplog.text
+
+
+@needs_cc
+def test_a_cached_file_that_is_no_library_is_not_loaded(tmp_path, monkeypatch, caplog):
+    source = tmp_path / "broken_cache.c"
+    source.write_text("int q2p_one(void) { return 1; }\n")
+    monkeypatch.setenv("Q2P_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("Q2P_NATIVE", "1")
+    lib = native.library_for(source, native.HELPER_CFLAGS, ("-lm",))
+    lib.parent.mkdir(parents=True)
+    lib.write_text("not an ELF file\n")
+    with caplog.at_level(logging.WARNING, logger="q2p_msgs_py.native"):
+        assert native.load(source) is None
+    assert "loading" in caplog.text

@@ -59,14 +59,18 @@ def build(source: Path, flags: Sequence[str] = HELPER_CFLAGS, link: Sequence[str
     if cc is None:
         LOG.warning("no C compiler for %s: its Python path is used", Path(source).name)
         return None
-    lib.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-        built = Path(tmp) / lib.name
-        result = subprocess.run([cc, *flags, str(source), "-o", str(built), *link], capture_output=True, text=True)
-        if result.returncode != 0:
-            LOG.warning("building %s failed: %s", Path(source).name, (result.stderr or f"exit {result.returncode}")[-500:])
-            return None
-        os.replace(built, lib)
+    try:
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+            built = Path(tmp) / lib.name
+            result = subprocess.run([cc, *flags, str(source), "-o", str(built), *link], capture_output=True, text=True)
+            if result.returncode != 0:
+                LOG.warning("building %s failed: %s", Path(source).name, (result.stderr or f"exit {result.returncode}")[-500:])
+                return None
+            os.replace(built, lib)
+    except OSError as exc:  # a cache that cannot be written, a compiler that cannot run
+        LOG.warning("building %s into %s failed: %s", Path(source).name, lib.parent, exc)
+        return None
     return lib
 
 
@@ -77,4 +81,10 @@ def load(source: str | Path) -> ctypes.CDLL | None:
         return None
     path = Path(source) if isinstance(source, Path) or str(source).endswith(".c") else CSRC / f"{source}.c"
     lib = build(path)
-    return None if lib is None else ctypes.CDLL(str(lib))
+    if lib is None:
+        return None
+    try:
+        return ctypes.CDLL(str(lib))
+    except OSError as exc:  # a cached file that is not a loadable library
+        LOG.warning("loading %s failed: %s", lib, exc)
+        return None
