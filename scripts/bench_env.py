@@ -82,6 +82,9 @@ class _Case:
         r = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * self.copies / wall,
              "realtime_factor": steps * self.copies * self.period_s / wall, "process_cpu_s": cpu,
              "speed_probe_ms": probe, "load_average": _load()}
+        if self.copies == 1:  # this process's CPU per lock-step tick (a vector env's is in its workers)
+            ticks = steps * round(self.period_s / self.env.unwrapped.backend.tick_s)
+            r["process_cpu_ms_per_tick"] = 1e3 * cpu / ticks
         self.rounds.append(r)
         return r
 
@@ -95,6 +98,7 @@ class _Case:
             "realtime_factor": best["realtime_factor"],
             "realtime_factor_median": float(np.median([r["realtime_factor"] for r in self.rounds])),
             "speed_probe_ms_of_best": best["speed_probe_ms"], "load_average": best["load_average"],
+            "process_cpu_ms_per_tick_median": float(np.median([r.get("process_cpu_ms_per_tick", np.nan) for r in self.rounds])),
             "rounds": self.rounds, "warmup_rounds": self.warmup_rounds,
         }
         if self.copies > 1:
@@ -157,6 +161,8 @@ def main(argv=None) -> int:
               f"(best of {len(r['rounds'])}; median {r['realtime_factor_median']:.2f}x), reset "
               f"{1e3 * r['reset_s_median']:6.1f} ms (first {r['first_reset_s']:.1f} s), probe "
               f"{r['speed_probe_ms_of_best']:.0f} ms, load {r['load_average']}")
+        if r["copies"] == 1:
+            print(f"{'':28s} this process's CPU per tick: {r['process_cpu_ms_per_tick_median']:.2f} ms (median of rounds)")
         if "scaling_vs_one" in r:
             print(f"{'':28s} scaling vs one env: {r['scaling_vs_one']:.2f}x (median of rounds "
                   f"{', '.join(f'{s:.2f}' for s in r['scaling_vs_one_rounds'])})")
