@@ -74,8 +74,9 @@ _WIRE_FIELDS = ((0, "position"), (3, "orientation"), (7, "linear"), (10, "angula
 # The functions above in scalar arithmetic, each operation in the same order, so the same bits
 # (tests/test_msgs_frames.py compares them over random states): numpy's per-call cost on
 # 1-element arrays made an odometry's conversion ~40 us each way, this ~5-9 us per state, so up
-# to _SCALAR_ROWS_MAX states (a 21-state reference is cheaper vectorised). The transcendental
-# functions stay numpy's (its arctan2 and arcsin are not libm's to the last bit).
+# to _SCALAR_ROWS_MAX states (a 21-state reference is cheaper vectorised). With the C helper
+# below built, only one state goes this way. The transcendental functions stay numpy's (its
+# arctan2 and arcsin are not libm's to the last bit).
 _SCALAR_ROWS_MAX = 6
 _SQRT_HALF = math.sqrt(0.5)  # frames' np.sqrt(0.5): both correctly rounded
 _np_sin, _np_cos, _np_arctan2, _np_arcsin = np.sin, np.cos, np.arctan2, np.arcsin
@@ -152,7 +153,7 @@ def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}")
 # --- many states through the C helper (csrc/q2p_wire.c, built by native.py) ----------------
 # The scalar functions' arithmetic in C, state by state, the same bits (tests/test_msgs_frames.py
 # compares all three paths over random states); numpy's cos, sin, arctan2 and arcsin once each on
-# whole arrays. A 21-state reference's round trip: ~20 us instead of ~100 (numpy's per-call cost).
+# whole arrays. A 21-state reference's round trip: ~18 us instead of ~75 (numpy's per-call cost).
 # Without a compiler (or Q2P_NATIVE=0) the paths above.
 _SCALAR_ROWS_MAX_C = 1  # one state: the scalar path is as fast
 _C = native.load("q2p_wire")
