@@ -1,7 +1,8 @@
 """Small C helpers, built once with the system compiler into q2p's cache and loaded with ctypes
-(no ROS). The home of the cache directory and the compiler lookup for every q2p package: the MPC's
-and the simulator's generated code (q2p_quad_sim.compiled), the HPIPM shim (q2p_mpc_node) and the
-wire's state arithmetic (wire.py, csrc/q2p_wire.c) all build through here.
+(no ROS). The home of the cache directory, the compiler lookup and the compile step for every q2p
+package: the MPC's and the simulator's generated code (q2p_quad_sim.compiled), the HPIPM shim
+(q2p_mpc_node), the wire's state arithmetic (wire.py, csrc/q2p_wire.c) and the predictor's
+(q2p_target_model) all build through here.
 
 A library's file name carries a hash of its source, its flags and what it links, so a change of
 any of them builds a new one. Without a compiler, or when the build fails, `build` returns None and
@@ -62,16 +63,27 @@ def build(source: Path, flags: Sequence[str] = HELPER_CFLAGS, link: Sequence[str
     try:
         lib.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-            built = Path(tmp) / lib.name
-            result = subprocess.run([cc, *flags, str(source), "-o", str(built), *link], capture_output=True, text=True)
-            if result.returncode != 0:
-                LOG.warning("building %s failed: %s", Path(source).name, (result.stderr or f"exit {result.returncode}")[-500:])
-                return None
-            os.replace(built, lib)
+            error = compile_to(Path(source), lib, flags, link, cc, build_dir=Path(tmp))
     except OSError as exc:  # a cache that cannot be written, a compiler that cannot run
         LOG.warning("building %s into %s failed: %s", Path(source).name, lib.parent, exc)
         return None
+    if error is not None:
+        LOG.warning("building %s failed: %s", Path(source).name, error[-500:])
+        return None
     return lib
+
+
+def compile_to(source: Path, library: Path, flags: Sequence[str], link: Sequence[str], cc: str,
+               build_dir: Path | None = None) -> str | None:
+    """The compile step of every q2p build: source into the shared library `library`, built in
+    build_dir (default: beside the source) and moved in atomically, so a concurrent build of the
+    same key just replaces an identical file. None, or the compiler's error output."""
+    built = (build_dir or source.parent) / library.name
+    result = subprocess.run([cc, *flags, str(source), "-o", str(built), *link], capture_output=True, text=True)
+    if result.returncode != 0:
+        return result.stderr or f"exit {result.returncode}"
+    os.replace(built, library)
+    return None
 
 
 def load(source: str | Path) -> ctypes.CDLL | None:

@@ -14,17 +14,17 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import logging
-import os
-import subprocess
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
-# One home for the cache and the compiler lookup (re-exported: callers and tests use them here).
-from q2p_msgs_py.native import cache_dir, compiler
+from q2p_msgs_py import native
 
+# One home for the cache, the compiler lookup and the compile step: q2p_msgs_py.native (cache_dir
+# and compiler re-exported: callers and tests use them here).
+cache_dir, compiler = native.cache_dir, native.compiler
 LOG = logging.getLogger("q2p_quad_sim.compiled")
 # -O1 builds in a fraction of -O3's time; the generated code is straight-line and gains little more.
 CFLAGS = ("-O1", "-fPIC", "-shared")
@@ -95,12 +95,7 @@ def compile_into(source: Path, library: Path) -> str | None:
     """Compiles C source into the shared library `library` (built beside the source, then moved
     in atomically: a concurrent build of the same key just replaces an identical file); None, or
     the compiler's error output."""
-    built = source.parent / library.name
-    result = subprocess.run([compiler(), *CFLAGS, str(source), "-o", str(built), "-lm"], capture_output=True, text=True)
-    if result.returncode != 0:
-        return result.stderr or f"exit {result.returncode}"
-    os.replace(built, library)
-    return None
+    return native.compile_to(source, library, CFLAGS, ("-lm",), compiler())
 
 
 class DirectCall:
