@@ -9,8 +9,9 @@ seeded perturbations about the X8's trim, so every backend flies the same kind o
 This machine's speed drifts by up to 2x within minutes (q2p_bringup.speed_probe), so the core
 backend and its AsyncVectorEnv run in alternating rounds (--rounds) of --steps each, after
 --warmup rounds each that are recorded but not counted (a process's first steps carry one-off
-costs: the MPC's first rescue builds its IPOPT solver), the speed probe before each round: the figures are each case's best round and the median, and the vector
-env's scaling is the median over rounds of its rate against the lone env's rate of the same round.
+costs: the MPC's first rescue builds its IPOPT solver), the speed probe before each round: the
+figures are each case's best round and the median, and the vector env's scaling is the median
+over rounds of its rate against the lone env's rate of the same round.
 
     python scripts/bench_env.py [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros] [--out runs/bench/env.json]
 """
@@ -98,9 +99,10 @@ class _Case:
             "realtime_factor": best["realtime_factor"],
             "realtime_factor_median": float(np.median([r["realtime_factor"] for r in self.rounds])),
             "speed_probe_ms_of_best": best["speed_probe_ms"], "load_average": best["load_average"],
-            "process_cpu_ms_per_tick_median": float(np.median([r.get("process_cpu_ms_per_tick", np.nan) for r in self.rounds])),
             "rounds": self.rounds, "warmup_rounds": self.warmup_rounds,
         }
+        if self.copies == 1:
+            out["process_cpu_ms_per_tick_median"] = float(np.median([r["process_cpu_ms_per_tick"] for r in self.rounds]))
         if self.copies > 1:
             out["vector"] = f"AsyncVectorEnv x{self.copies}"
         return out

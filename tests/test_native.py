@@ -42,7 +42,7 @@ def test_a_source_that_does_not_compile_gives_none_and_says_why(tmp_path, caplog
 
 def test_q2p_native_0_keeps_the_python_paths(monkeypatch):
     monkeypatch.setenv("Q2P_NATIVE", "0")
-    assert native.load("q2p_wire") is None
+    assert native.load(native.CSRC / "q2p_wire.c") is None
 
 
 def test_a_cache_that_cannot_be_written_gives_none_and_says_why(tmp_path, caplog):

@@ -86,13 +86,12 @@ def compile_to(source: Path, library: Path, flags: Sequence[str], link: Sequence
     return None
 
 
-def load(source: str | Path) -> ctypes.CDLL | None:
-    """A C helper built with HELPER_CFLAGS and loaded (source: a path, or the name of one of this
-    package's csrc/<name>.c), or None (no compiler, a failed build, or Q2P_NATIVE=0)."""
+def load(source: Path) -> ctypes.CDLL | None:
+    """The C helper at source built with HELPER_CFLAGS and loaded, or None (no compiler, a failed
+    build, or Q2P_NATIVE=0)."""
     if os.environ.get("Q2P_NATIVE", "1") == "0":
         return None
-    path = Path(source) if isinstance(source, Path) or str(source).endswith(".c") else CSRC / f"{source}.c"
-    lib = build(path)
+    lib = build(Path(source))
     if lib is None:
         return None
     try:

@@ -156,7 +156,7 @@ def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}")
 # whole arrays. A 21-state reference's round trip: ~18 us instead of ~75 (numpy's per-call cost).
 # Without a compiler (or Q2P_NATIVE=0) the paths above.
 _SCALAR_ROWS_MAX_C = 1  # one state: the scalar path is as fast
-_C = native.load("q2p_wire")
+_C = native.load(native.CSRC / "q2p_wire.c")
 if _C is not None:
     _C.q2p_wire_from_states.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 4
     _C.q2p_wire_from_states.restype = None

@@ -74,8 +74,8 @@ class Lookahead:
                 if changed[i]:
                     fdm.set_controls(flown[i])
                 run_once()
-                # The properties only; _state converts a step when it is asked for (a reference
-                # asks for ~40 of its 120; the ticks after it for most of the rest).
+                # The properties only; a step is converted when a reference first asks for it
+                # (~40 of its 120; the ticks after it for most of the rest).
                 raw[step + 1] = read()
             self._last_u = flown[-1].copy()
             self._controls = np.concatenate([self._controls[now - self._first:], flown])
