@@ -4,7 +4,8 @@ For the core backend (one env), the core backend in an AsyncVectorEnv of 2 copie
 backend (the lock-step graph): env steps per second, simulated seconds per wall second (the
 real-time factor) and reset times, with this process's CPU seconds beside the wall ones and the
 machine's load average (a shared machine's wall figures hold the other work too). The actions are
-seeded perturbations about the X8's trim, so every backend flies the same kind of episode.
+seeded perturbations about the X8's trim, so every backend flies the same kind of episode (the envs'
+defaults: the shield on).
 
 This machine's speed drifts by up to 2x within minutes (q2p_bringup.speed_probe), so the core
 backend and its AsyncVectorEnv run in alternating rounds (--rounds) of --steps each, after
@@ -13,7 +14,19 @@ costs: the MPC's first rescue builds its IPOPT solver), the speed probe before e
 figures are each case's best round and the median, and the vector env's scaling is the median
 over rounds of its rate against the lone env's rate of the same round.
 
-    python scripts/bench_env.py [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros] [--out runs/bench/env.json]
+Exploration (--explore-s, 0 skips it): the actions reinforcement-learning libraries send when
+training starts, on the env as it is made (30 s episodes, reset when one ends), with the target
+model's shield on (the envs' default) and off: "gentle" (the trim + N(0, 0.2), a residual policy's),
+"normal" (N(0, 1) clipped: stable-baselines3's and RLlib's initial Gaussian policy) and "uniform"
+(action_space.sample()). Each case flies --explore-s of wall time after --explore-warmup-s, in
+--explore-rounds rounds that alternate the cases' order; it reports env steps/s, the real-time
+factor, the mean length of the episodes that ended, how they ended, the shield's interventions
+(steps it changed the action), the step-max tracking error's p99 and the share of steps whose every
+tick is within tracking_tolerance_m, and each shielded case's speed against the shielded gentle one
+(median of the rounds' ratios).
+
+    python scripts/bench_env.py [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros]
+        [--explore-s 60] [--explore-rounds 3] [--explore-warmup-s 10] [--out runs/bench/env.json]
 """
 
 from __future__ import annotations
@@ -22,6 +35,7 @@ import argparse
 import json
 import os
 import time
+from collections import Counter
 from pathlib import Path
 
 import gymnasium
@@ -111,12 +125,122 @@ class _Case:
         self.env.close()
 
 
+EXPLORE_ACTIONS = ("gentle", "normal", "uniform")
+
+
+class _Exploration:
+    """One env flown with one kind of action, the shield on or off; episodes reset as they end."""
+
+    def __init__(self, actions_kind: str, shield: bool, seed: int = 0):
+        self.kind, self.shield = actions_kind, shield
+        self.env = gymnasium.make(ENV_ID, overrides={"target_model": {"shield": shield}})
+        self.env.action_space.seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.tolerance_m = self.env.unwrapped.tracking_tolerance_m
+        self.period_s = self.env.unwrapped.action_period_s
+        self._episode = 0
+        self.env.reset(seed=seed)
+        self._fresh()
+
+    def _fresh(self) -> None:
+        self.steps = 0
+        self.wall_s = 0.0
+        self.endings: Counter = Counter()
+        self.episode_s: list[float] = []
+        self.interventions = 0
+        self.errors_m: list[float] = []
+        self.rounds: list[dict] = []
+
+    def _action(self) -> np.ndarray:
+        if self.kind == "uniform":
+            return self.env.action_space.sample()
+        if self.kind == "normal":
+            return np.clip(self.rng.normal(0.0, 1.0, 4), -1, 1).astype(np.float32)
+        return np.clip(TRIM + self.rng.normal(0.0, 0.2, 4), -1, 1).astype(np.float32)
+
+    def fly(self, wall_s: float) -> dict:
+        steps, probe = 0, probe_ms()
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < wall_s:
+            _obs, _r, terminated, truncated, info = self.env.step(self._action())
+            steps += 1
+            self.interventions += bool(info["shield_active"])
+            self.errors_m.append(info["tracking_error_m"])
+            if terminated or truncated:
+                self.endings[info["truncated_by"] or "terminated"] += 1
+                self.episode_s.append(info["t_s"])
+                self._episode += 1
+                self.env.reset(seed=1000 + self._episode)
+        wall = time.perf_counter() - t0
+        self.steps += steps
+        self.wall_s += wall
+        r = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps / wall,
+             "realtime_factor": steps * self.period_s / wall, "speed_probe_ms": probe, "load_average": _load()}
+        self.rounds.append(r)
+        return r
+
+    def summary(self) -> dict:
+        errors = np.array(self.errors_m)
+        return {
+            "actions": self.kind, "shield": self.shield, "steps": self.steps, "wall_s": self.wall_s,
+            "env_steps_per_s": self.steps / self.wall_s, "realtime_factor": self.steps * self.period_s / self.wall_s,
+            "episodes_ended": int(sum(self.endings.values())), "endings": dict(self.endings),
+            "mean_episode_s": float(np.mean(self.episode_s)) if self.episode_s else None,
+            "shield_interventions": self.interventions,
+            "shield_intervention_fraction": self.interventions / self.steps if self.steps else 0.0,
+            "tracking_error_p99_m": float(np.percentile(errors, 99)) if errors.size else None,
+            "steps_within_tolerance_fraction": float(np.mean(errors <= self.tolerance_m)) if errors.size else None,
+            "tracking_tolerance_m": self.tolerance_m, "rounds": self.rounds,
+        }
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def explore(total_s: float, rounds: int, warmup_s: float) -> dict:
+    cases = [_Exploration(kind, shield) for shield in (True, False) for kind in EXPLORE_ACTIONS]
+    try:
+        for case in cases:
+            case.fly(warmup_s)
+            case._fresh()  # the warm-up not counted
+        ratios: dict[str, list[float]] = {}
+        for i in range(rounds):
+            order = cases if i % 2 == 0 else cases[::-1]
+            rates = {(c.kind, c.shield): c.fly(total_s / rounds)["env_steps_per_s"] for c in order}
+            for kind in EXPLORE_ACTIONS:
+                ratios.setdefault(kind, []).append(rates[("gentle", True)] / rates[(kind, True)])
+        out = [c.summary() for c in cases]
+        for r in out:
+            if r["shield"]:
+                r["slowdown_vs_gentle"] = float(np.median(ratios[r["actions"]]))
+                r["slowdown_vs_gentle_rounds"] = ratios[r["actions"]]
+        return {"wall_s_per_case": total_s, "rounds": rounds, "warmup_s": warmup_s, "cases": out}
+    finally:
+        for c in cases:
+            c.close()
+
+
+def print_exploration(ex: dict) -> None:
+    print(f"exploration ({ex['wall_s_per_case']:g} s of wall time per case, {ex['rounds']} rounds):")
+    for r in ex["cases"]:
+        mean = "-" if r["mean_episode_s"] is None else f"{r['mean_episode_s']:.1f} s"
+        slow = f", {r['slowdown_vs_gentle']:.2f}x slower than gentle" if "slowdown_vs_gentle" in r else ""
+        print(f"  {r['actions']:8s} shield {'on ' if r['shield'] else 'off'} {r['env_steps_per_s']:6.1f} env steps/s, "
+              f"{r['realtime_factor']:5.2f}x real time{slow}; mean episode {mean}, endings {r['endings']}, "
+              f"interventions {r['shield_interventions']} of {r['steps']} steps, tracking p99 "
+              f"{r['tracking_error_p99_m']:.3f} m, {100 * r['steps_within_tolerance_fraction']:.1f} % of steps within "
+              f"{r['tracking_tolerance_m']:g} m")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=1, help="rounds per case before the counted ones")
     parser.add_argument("--skip-ros", action="store_true")
+    parser.add_argument("--explore-s", type=float, default=60.0, help="wall time per exploration case (0: none)")
+    parser.add_argument("--explore-rounds", type=int, default=3)
+    parser.add_argument("--explore-warmup-s", type=float, default=10.0)
     parser.add_argument("--out", type=Path, default=Path("runs/bench/env.json"))
     args = parser.parse_args(argv)
     out = {"env_id": ENV_ID, "cpus": os.cpu_count(), "load_average_start": _load(),
@@ -153,6 +277,8 @@ def main(argv=None) -> int:
             out["results"].append(ros.summary())
         finally:
             ros.close()
+    if args.explore_s > 0:
+        out["exploration"] = explore(args.explore_s, args.explore_rounds, args.explore_warmup_s)
     out["load_average_end"] = _load()
     out["speed_probe_ms_end"] = probe_ms()
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -168,6 +294,8 @@ def main(argv=None) -> int:
         if "scaling_vs_one" in r:
             print(f"{'':28s} scaling vs one env: {r['scaling_vs_one']:.2f}x (median of rounds "
                   f"{', '.join(f'{s:.2f}' for s in r['scaling_vs_one_rounds'])})")
+    if "exploration" in out:
+        print_exploration(out["exploration"])
     print(f"on {out['cpus']} CPUs, speed probe {out['speed_probe_ms_start']:.0f} -> {out['speed_probe_ms_end']:.0f} ms "
           f"(lower is faster); written {args.out}")
     return 0

@@ -235,13 +235,15 @@ def _assert_same_episode(a, b):
 
 @pytest.mark.ros
 def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
-    """Whole episodes (1 s, 10 steps) of random actions about the trim, seeded: bit-identical
+    """Whole episodes (1 s, 10 steps) of random actions, seeded, the shield on: bit-identical
     observations, rewards, flags and infos (the loop equals the graph: tests/test_mimicry_loop.py);
     the second and third episodes after resets that keep the graph's processes (each node started
     its episode from the new parameters: another spawn, another wind), the third one's seed the
     first's, so an episode after resets equals the one from fresh processes."""
     rng = np.random.default_rng(12)
-    seqs = [[np.clip(TRIM + rng.uniform(-0.4, 0.4, 4), -1, 1).astype(np.float32) for _ in range(12)] for _ in range(2)]
+    # About the trim, and uniform over the action space (the shield, on in the envs, changes most of them).
+    seqs = [[np.clip(TRIM + rng.uniform(-0.4, 0.4, 4), -1, 1).astype(np.float32) for _ in range(12)],
+            [rng.uniform(-1, 1, 4).astype(np.float32) for _ in range(12)]]
     runs = ((3, seqs[0]), (8, seqs[1]), (3, seqs[0]))
     kwargs = {"episode_s": 1.0, "wind_max_mps": 3.0}
     ros = gymnasium.make(HEADING, backend="ros", **kwargs)
@@ -261,6 +263,8 @@ def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
         assert len(ea) == 11 and ea[-1][4]  # truncated by time
         _assert_same_episode(ea, eb)
     assert not np.array_equal(a[0][0][1], a[1][0][1])  # another spawn
+    shielded = [step[5]["shield_active"] for step in a[1][1:]]
+    assert sum(shielded) >= 5, shielded  # the graph's shield changed the actions, as the loop's
 
 
 # Out of make test's 10 minutes (Q2P_GYM_SLOW=1 runs them): minutes of graph starts, or two more

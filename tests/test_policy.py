@@ -182,8 +182,11 @@ def test_launch_plan_puts_the_policy_node_in_the_players_slot(tmp_path):
     assert slot.executable == "policy_node"
     assert f"scenario_player:policy_path:={path.resolve()}" in slot.args
     assert "scenario_player:tick_period_s:=0.02" in slot.args  # the quad_sim's tick
-    # The player's files and rules (the runs' directories differ, the files' names do not).
-    assert [f.name for f in slot.params_files] == [f.name for f in before["scenario_player"].params_files]
+    # The player's files and rules (the runs' directories differ, the files' names do not), and the
+    # overrides that turn the target's shield on (a policy explores).
+    names = [f.name for f in before["scenario_player"].params_files]
+    assert [f.name for f in slot.params_files] == [*names[:-1], "overrides.yaml", names[-1]]
+    assert plan.params["target_model"]["shield"] and not base.params["target_model"].get("shield", False)
     assert all(after[n].executable == before[n].executable for n in after if n != "scenario_player")
     with pytest.raises(cfg.ConfigError, match="no such file"):
         launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "c", policy=tmp_path / "none.onnx"), env={})

@@ -504,6 +504,7 @@ def _hover_fraction(mass_kg, max_thrust_per_motor_n, gravity_mps2):
 
 
 _BRIDGE_ANCHOR = "the bridge's thrust map is anchored at the MPC model's hover fraction"
+_SHIELD_LIMITS = "the target model's shield judges the policy's command by the quad the MPC flies"
 _LINEAR_PX4 = "the PX4-like vehicle's motors are linear: its hover thrust is its hover fraction"
 
 # The one table of cross-node rules. A rule holds in a run that starts every node it names. The
@@ -528,6 +529,10 @@ RULES: tuple[Rule, ...] = (
          "target_model.initial_airspeed_mps", "the player trims the X8 as the target does"),
     Rule("scenario_player.initial_altitude_m", ("target_model.initial_altitude_m",),
          "target_model.initial_altitude_m", "the player trims the X8 as the target does"),
+    Rule("target_model.mass_kg", ("mpc.mass_kg",), "mpc.mass_kg", _SHIELD_LIMITS),
+    Rule("target_model.max_thrust_per_motor_n", ("mpc.max_thrust_per_motor_n",), "mpc.max_thrust_per_motor_n",
+         _SHIELD_LIMITS),
+    Rule("target_model.gravity_mps2", ("mpc.gravity_mps2",), "mpc.gravity_mps2", _SHIELD_LIMITS),
     Rule("mavlink_bridge.mass_kg", ("mpc.mass_kg",), "mpc.mass_kg", _BRIDGE_ANCHOR),
     Rule("mavlink_bridge.max_thrust_per_motor_n", ("mpc.max_thrust_per_motor_n",),
          "mpc.max_thrust_per_motor_n", _BRIDGE_ANCHOR),

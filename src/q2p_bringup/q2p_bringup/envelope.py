@@ -106,12 +106,12 @@ class Cell:
 
     def overrides(self, profile: str = "sim") -> dict[str, dict]:
         """The --set overrides of this cell: the pulse (scenario_player) and the vehicle's motor
-        thrust for the sizing thrust-to-weight = 4 T_max / (m g), the same in quad_sim and mpc."""
+        thrust for the sizing thrust-to-weight = 4 T_max / (m g), the same in quad_sim, mpc and target_model."""
         from .mimicry_loop import node_params
 
         base = node_params(profile, self.scenario)
         thrust = {}
-        for node in ("quad_sim", "mpc"):
+        for node in ("quad_sim", "mpc", "target_model"):  # the target's shield judges by the same quad
             p = base[node]
             thrust[node] = {"max_thrust_per_motor_n": self.thrust_to_weight * p["mass_kg"] * p["gravity_mps2"] / 4.0}
         return {

@@ -191,7 +191,7 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         profile = _policy_profile(profile, Path(opts.policy))
     # Each override as its node declares it (lossless conversion), an unknown name refused: before
     # anything is written or started.
-    overrides = typed_overrides(profile, opts.overrides)
+    overrides = typed_overrides(profile, _policy_overrides(opts.overrides) if opts.policy is not None else opts.overrides)
     scenario_name = opts.scenario or profile.default_scenario
     if not scenario_name:
         raise cfg.ConfigError(f"profile {profile.name!r} has no default_scenario: give --scenario")
@@ -296,6 +296,18 @@ def _mode_env(env: dict, mode: str) -> dict:
 
 POLICY_SLOT = "scenario_player"
 POLICY_EXECUTABLE = "policy_node"
+
+
+# A policy explores: the target model's shield (q2p_target_model/shield.py) is on unless --set says
+# otherwise (the scenario players, which replay the paper's saturating pulses, keep it off).
+POLICY_OVERRIDES = {"target_model": {"shield": True}}
+
+
+def _policy_overrides(overrides) -> dict:
+    out = {n: dict(v) for n, v in (overrides or {}).items()}
+    for node, values in POLICY_OVERRIDES.items():
+        out[node] = {**values, **out.get(node, {})}
+    return out
 
 
 def _policy_profile(profile: cfg.Profile, path: Path) -> cfg.Profile:

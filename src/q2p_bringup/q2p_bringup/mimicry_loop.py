@@ -135,6 +135,9 @@ class Tick:
     # The status values the mpc node adds per solve: the mimicry margin (q2p_mpc_node.margin) and
     # its components, the RTI's rescues and last divergence.
     status: dict = field(default_factory=dict)
+    # With the shield: the values (m, 4) of the command the X8 flies from t_k (at policy_offsets_s),
+    # what /q2p/target/applied_command carries; None without it.
+    applied_values: np.ndarray | None = None
 
     @property
     def motor_command(self) -> np.ndarray:
@@ -330,7 +333,8 @@ class MimicryLoop:
         if self.target.needs_platform:  # the last resort, before the reference (reengage.py)
             self.target.reengage_if_lost(t_ns, x_odom)
         t3 = clock()
-        reference = wire.states_on_wire(self.target.reference(t_ns))
+        reference = wire.states_on_wire(self.target.reference(t_ns, x_odom))
+        applied = self.target.applied_command() if self.target.shield is not None else None
         t4 = clock()
         self.inputs.set_reference(t_ns, self.reference_times_s, reference)
         self.inputs.set_odometry(t_ns, x_odom)
@@ -348,7 +352,7 @@ class MimicryLoop:
             reference_ned=reference, motor_plan=solution.u_plan.copy(), solver_status=solution.status,
             iterations=int(solution.iterations), success=bool(solution.success), fallback=solution.fallback,
             saturated_fraction=saturated_fraction(solution.u_plan), solve_time_s=float(solution.solve_time_s),
-            status=status,
+            status=status, applied_values=None if applied is None else applied[2].copy(),
         )
 
     def run(self, duration_s: float, on_tick: Callable[[Tick], None] | None = None) -> MimicryRun:
@@ -370,8 +374,16 @@ class MimicryLoop:
             wall_s=np.array(wall),
             timing_s=dict(self.timing_s),
             tick_s=self.tick_ns / NS_PER_S,
-            target_status=self.target.reengage.status(self.target.engage_ns),
+            target_status=self.target_status(),
         )
+
+    def target_status(self) -> dict:
+        """The target model's status counters the report reads (its status topic's)."""
+        out = self.target.reengage.status(self.target.engage_ns)
+        out["shield"] = self.target.shield is not None
+        if self.target.shield is not None:
+            out.update(self.target.shield.counters.as_status())
+        return out
 
 
 # --- command line ---------------------------------------------------------------------------

@@ -324,6 +324,11 @@ def compute_report(
         report["target_reengagements"] = reengagements
         last_s = next((v["last_reengage_s"] for v in reversed(target) if "last_reengage_s" in v), -1.0)
         report["target_last_reengage_s"] = float(last_s) if float(last_s) >= 0.0 else None
+    # The target model's shield (q2p_target_model/shield.py): ticks that flew a changed command.
+    for key in ("shield_interventions", "shield_infeasible", "shield_decisions", "shield_ticks"):
+        n = _last_counter(target, key)
+        if n is not None:
+            report[key] = n
     # A trained policy in the player's slot (q2p_gym.policy_node): the X8's task as the env scores it.
     player = run.statuses.get("scenario_player", [])
     policy_status = [v for v in player if "task_return" in v]
@@ -382,7 +387,7 @@ MD_KEYS = (
     "margin_min", "margin_warning_time_s", "margin_warning_times_s", "margin_alarms", "margin_false_alarms",
     "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
     "stood_in_at_end", "not_standing_in_intervals_s", "target_reengagements", "target_last_reengage_s",
-    "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
+    "shield_ticks", "shield_decisions", "shield_interventions", "shield_infeasible", "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
     "policy", "policy_task_return", "policy_decisions", "policy_task_terminated",
 )

@@ -66,6 +66,9 @@ class TickRecord:
     solver_status: str
     fallback: str
     mimicry_margin: float  # the MPC status's online margin (nan when it has none)
+    # The command the X8 flies from t_k, (m, 4) values at the policy command's offsets: the target
+    # model's /q2p/target/applied_command (the shield's change of the policy's); None without a shield.
+    applied_values: np.ndarray | None = None
 
     @property
     def tracking_error_m(self) -> float:
@@ -156,6 +159,7 @@ class CoreBackend:
                 saturated_fraction=float(tick.saturated_fraction), success=bool(tick.success),
                 solver_status=str(tick.solver_status), fallback=str(tick.fallback),
                 mimicry_margin=float(tick.status.get("mimicry_margin", np.nan)),
+                applied_values=tick.applied_values,
             ))
         return StepResult(tuple(records), loop.t_ns, self._advance_target())
 

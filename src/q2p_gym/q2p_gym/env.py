@@ -18,8 +18,14 @@ data, the task's errors); `info` holds the platform and the mimicry figures of t
     platform_state_ned      the platform's last odometry of the step (12-state, NED/FRD)
     mimicry_lost_s          how long the tracking error has been above tracking_tolerance_m [s]
     in_geofence             the X8 within the task's geofence [bool]
+    action_applied          the action the X8 flew, in the action space: the shield's change of the
+                            action (its first point the mean over the step's ticks); the action as
+                            clipped without a shield (what an off-policy learner should store)
+    shield_active           the shield changed the action at some tick of the step [bool]
+    shield_change           the largest change it made, |applied - action| in the action space [-]
     cost                    safety-gymnasium's convention: (tracking error > tolerance) +
-                            (saturated_fraction > 0) + (outside the geofence), 0..3 per step
+                            (saturated_fraction > 0) + (outside the geofence) + (shield_active),
+                            0..4 per step
     t_s                     sim time at the step's end [s]
 No wall-clock figure is in info (check_env compares infos of equal seeds and actions).
 
@@ -50,7 +56,9 @@ BACKENDS = ("core", "ros", "rehearsal", "field")
 # An episode ends (truncated) when the quad no longer stands in; the target model's last resort,
 # moving the X8 to the quad (q2p_target_model/reengage.py), would teleport the aircraft the policy
 # flies. Off unless the env's overrides turn it on.
-ENV_DEFAULTS = {"target_model": {"reengage_after_s": 0.0}}
+# The shield (q2p_target_model/shield.py) is on: a policy that explores flies only what the quad can
+# follow; overrides={"target_model": {"shield": False}} flies its commands as they are.
+ENV_DEFAULTS = {"target_model": {"reengage_after_s": 0.0, "shield": True}}
 
 
 def make_backend(name: str, profile: str | None, overrides, **kwargs):
@@ -168,7 +176,9 @@ class Q2pEnv(gym.Env):
             self._lost_s = self._lost_s + tick_s if e > self.tracking_tolerance_m else 0.0
         in_fence = bool(self.task.in_geofence(self._x))
         margins = [t.mimicry_margin for t in result.ticks if np.isfinite(t.mimicry_margin)]
-        cost = float(errors.max() > self.tracking_tolerance_m) + float(saturated > 0.0) + float(not in_fence)
+        applied, shield_active, shield_change = self._applied(a, controls, offsets, result.ticks)
+        cost = (float(errors.max() > self.tracking_tolerance_m) + float(saturated > 0.0) + float(not in_fence)
+                + float(shield_active))
         info = {
             "t_s": self._t_ns / wire.NS_PER_S,
             "cost": cost,
@@ -180,6 +190,9 @@ class Q2pEnv(gym.Env):
             "mimicry_lost_s": float(self._lost_s),
             "platform_state_ned": result.ticks[-1].platform_ned.copy(),
             "in_geofence": in_fence,
+            "action_applied": applied,
+            "shield_active": shield_active,
+            "shield_change": shield_change,
             **task_info,
         }
         time_up = self._t_ns >= wire.s_to_ns(self.episode_s)
@@ -187,6 +200,24 @@ class Q2pEnv(gym.Env):
         info["truncated_by"] = "time" if time_up else ("mimicry_lost" if mimicry_lost else "")
         truncated = bool((time_up or mimicry_lost) and not terminated)
         return self._obs(), float(reward), bool(terminated), truncated, info
+
+    def _applied(self, action, controls, offsets, ticks) -> tuple[np.ndarray, bool, float]:
+        """(the action flown, in the action space's shape; whether the shield changed it; the
+        largest change) from the ticks' applied commands (the same for every backend)."""
+        first = next((t.applied_values for t in ticks if t.applied_values is not None), None)
+        if first is None:  # no shield: the action flies as clipped
+            return np.clip(np.asarray(action, dtype=np.float32), -1.0, 1.0).reshape(self.action_space.shape), False, 0.0
+        flown_now, change = [], 0.0
+        tick_s, horizon_s = self.backend.tick_s, self.backend.horizon_s
+        for j, tick in enumerate(ticks):
+            policy_now = actions.window_at(controls, offsets, j * tick_s, horizon_s)[1][0]
+            now = policy_now if tick.applied_values is None else tick.applied_values[0]
+            change = max(change, float(np.linalg.norm(actions.from_controls(now) - actions.from_controls(policy_now))))
+            flown_now.append(now)
+        rows = np.array(first[: self.action_horizon], dtype=float)
+        rows[0] = np.mean(flown_now, axis=0)
+        applied = np.clip(actions.from_controls(rows), -1.0, 1.0).astype(np.float32)
+        return applied.reshape(self.action_space.shape), change > 0.0, change
 
     def close(self):
         if getattr(self, "backend", None) is not None and self._owns_backend:

@@ -63,6 +63,10 @@ class _RealtimeEnvNode(_EnvNode):
         stamps = [s for s in self.status if s <= t_ns]
         return self.status[max(stamps)] if stamps else None
 
+    def latest_applied_at(self, t_ns: int):
+        stamps = [s for s in self.applied if s <= t_ns]
+        return self.applied[max(stamps)] if stamps else None
+
 
 class RealtimeBackend(RosBackend):
     name = "rehearsal"
@@ -151,9 +155,10 @@ class RealtimeBackend(RosBackend):
                     saturated_fraction=float(status.get("saturated_fraction", np.nan)),
                     success=bool(status.get("success", False)), solver_status=str(status.get("solver_status", "")),
                     fallback=str(status.get("fallback", "")), mimicry_margin=float(status.get("mimicry_margin", np.nan)),
+                    applied_values=node.latest_applied_at(t),
                 ))
             x = node.latest_target_at(end)
-            for store in (node.platform, node.status, node.target):  # keep the last of each before the step
+            for store in (node.platform, node.status, node.target, node.applied):  # keep the last of each before the step
                 for s in sorted(s for s in store if s < start)[:-1]:
                     del store[s]
         self.t_ns = end - self.t0_ns

@@ -81,6 +81,7 @@ class _EnvNode:
         self.platform: dict[int, np.ndarray] = {}
         self.target: dict[int, np.ndarray] = {}
         self.status: dict[int, dict] = {}
+        self.applied: dict[int, np.ndarray] = {}  # the X8's command as flown, by its stamp (shield on)
         self._plan = None  # (k0_ns, n_ticks, tick_ns, controls, offsets, horizon_s)
         self._plan_end_ns = 0
         self._sent: dict[int, object] = {}
@@ -96,6 +97,8 @@ class _EnvNode:
                                       self._on_odom(self.platform), qos(contract.PLATFORM_ODOM), raw=True)
         self.node.create_subscription(contract.MPC_STATUS.msg_type, contract.MPC_STATUS.name, self._on_status,
                                       qos(contract.MPC_STATUS), raw=True)
+        self.node.create_subscription(contract.TARGET_APPLIED_COMMAND.msg_type, contract.TARGET_APPLIED_COMMAND.name,
+                                      self._on_applied, qos(contract.TARGET_APPLIED_COMMAND), raw=True)
         self.executor = events_executor(self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
@@ -122,6 +125,12 @@ class _EnvNode:
             return
         with self.cond:
             self.status.setdefault(stamp, values)
+            self._notify()
+
+    def _on_applied(self, data: bytes):
+        stamp, _times, values = convert.control_trajectory_from_bytes(data, contract.X8_CONTROL_JOINTS)
+        with self.cond:
+            self.applied[stamp] = values  # the newest judgement of a command stamped so
             self._notify()
 
     def _notify(self) -> None:
@@ -154,7 +163,7 @@ class _EnvNode:
         """Forgets the last episode: its plan, its re-sends, its clock and what the topics carried."""
         with self.cond:
             self._plan, self._sent, self.clock_ns = None, {}, None
-            for store in (self.platform, self.target, self.status):
+            for store in (self.platform, self.target, self.status, self.applied):
                 store.clear()
 
     def set_parameters(self, node_name: str, values: Mapping, timeout_s: float) -> None:
@@ -356,6 +365,8 @@ class RosBackend:
         node.set_step(k0, n_ticks, self.tick_ns, controls, offsets_s, self.horizon_s)
         end = k0 + n_ticks * self.tick_ns
         ticks = [k0 + j * self.tick_ns for j in range(n_ticks)]
+        # With the shield each tick's command comes back as flown (stamped as the env sent it).
+        shielded = bool(self.plan.params["target_model"].get("shield", False))
 
         def done():
             if node.clock_ns is None or node.clock_ns < end:
@@ -363,9 +374,10 @@ class RosBackend:
             rows = []
             for t in ticks:
                 x_target, status = node.target_at(t), node.status.get(t)
-                if t not in node.platform or x_target is None or status is None:
+                applied = node.applied.get(t)
+                if t not in node.platform or x_target is None or status is None or (shielded and applied is None):
                     return None
-                rows.append((t, node.platform[t], x_target, status))
+                rows.append((t, node.platform[t], x_target, status, applied))
             x_next = node.target_at(end)
             return None if x_next is None else (rows, x_next)
 
@@ -373,11 +385,11 @@ class RosBackend:
         records = tuple(
             TickRecord(t_ns=t, platform_ned=x_p, target_ned=x_t, saturated_fraction=float(s["saturated_fraction"]),
                        success=bool(s["success"]), solver_status=str(s["solver_status"]), fallback=str(s["fallback"]),
-                       mimicry_margin=float(s.get("mimicry_margin", np.nan)))
-            for t, x_p, x_t, s in rows
+                       mimicry_margin=float(s.get("mimicry_margin", np.nan)), applied_values=applied)
+            for t, x_p, x_t, s, applied in rows
         )
         with node.cond:  # what the next steps no longer need (the X8's: all but its odometry at `end`)
-            for store in (node.platform, node.status):
+            for store in (node.platform, node.status, node.applied):
                 for t in [s for s in store if s < k0]:
                     del store[t]
             at_end = max(s for s in node.target if s <= end)

@@ -56,13 +56,14 @@ from dataclasses import dataclass
 import numpy as np
 from q2p_msgs_py.frames import velocity_world_from_state_ned
 
+from q2p_msgs_py import feasibility
+
 from .closed_loop import saturated_fraction
 
 ROLL, PITCH = 6, 7
-BODY_RATE_MAX_RADPS = math.radians(220.0)  # PX4 MC_ROLLRATE_MAX / MC_PITCHRATE_MAX defaults
+BODY_RATE_MAX_RADPS = feasibility.BODY_RATE_MAX_RADPS
 END_ERROR_LIMIT_M = 1.0
-REFERENCE_WINDOW_S = 0.5
-_MIN_SPECIFIC_THRUST = 1e-3  # m/s^2: below it the rate bound |j| / |f| is unbounded
+REFERENCE_WINDOW_S = feasibility.WINDOW_S
 # The published components, in order; TERMS are those the margin is the minimum of.
 COMPONENTS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_thrust", "plan_tilt", "plan_end_error")
 TERMS = ("ref_thrust", "ref_tilt", "ref_body_rate", "plan_end_error")
@@ -121,21 +122,9 @@ class MimicryMargin:
 
 def reference_requirements(reference_ned, dt_s: float, limits: MarginLimits) -> tuple[float, float, float]:
     """(collective thrust [N], tilt [rad], body rate [rad/s]) the reference needs at most over its
-    horizon: Mueller et al.'s input-feasibility quantities from its velocities."""
-    v = velocity_world_from_state_ned(np.asarray(reference_ned, dtype=float))
-    s = int(max(1, min(round(limits.reference_window_s / dt_s), (len(v) - 1) // 2)))
-    a = (v[s:] - v[:-s]) / (s * dt_s)
-    f = a - np.array([0.0, 0.0, limits.gravity_mps2])  # thrust / m, NED: hover is (0, 0, -g)
-    f_norm = np.linalg.norm(f, axis=1)
-    # Angle of the thrust from the vertical (up is -z): a thrust pointing down needs > 90 deg.
-    tilt = np.arccos(np.clip(-f[:, 2] / np.maximum(f_norm, _MIN_SPECIFIC_THRUST), -1.0, 1.0))
-    thrust_n = limits.mass_kg * float(f_norm.max())
-    rate = 0.0
-    if len(a) > s:
-        jerk = np.linalg.norm(a[s:] - a[:-s], axis=1) / (s * dt_s)
-        f_low = np.maximum(np.minimum(f_norm[s:], f_norm[:-s]), _MIN_SPECIFIC_THRUST)
-        rate = float(np.max(jerk / f_low))
-    return thrust_n, float(tilt.max()), rate
+    horizon: Mueller et al.'s input-feasibility quantities from its velocities (q2p_msgs_py.feasibility)."""
+    v_world = velocity_world_from_state_ned(np.asarray(reference_ned, dtype=float))
+    return feasibility.requirements(v_world, dt_s, limits.mass_kg, limits.gravity_mps2, limits.reference_window_s)
 
 
 def evaluate(reference_ned, x_plan, u_plan, dt_s: float, limits: MarginLimits) -> MimicryMargin:

@@ -96,6 +96,11 @@ TARGET_REFERENCE = Topic(
     "trajectory_msgs/msg/MultiDOFJointTrajectory",
     description="predicted X8 states from t to t+T at the MPC's node spacing",
 )
+TARGET_APPLIED_COMMAND = Topic(
+    "/q2p/target/applied_command",
+    "trajectory_msgs/msg/JointTrajectory",
+    description="the X8 command as flown (the shield's change of the policy's), with each reference; shield on only",
+)
 TARGET_STATUS = Topic("/q2p/target/status", "diagnostic_msgs/msg/DiagnosticArray", STATUS_QOS)
 MOTOR_COMMAND = Topic(
     "/q2p/platform/motor_command",
@@ -120,6 +125,7 @@ ALL_TOPICS = (
     POLICY_COMMAND,
     TARGET_ODOM,
     TARGET_REFERENCE,
+    TARGET_APPLIED_COMMAND,
     TARGET_STATUS,
     MOTOR_COMMAND,
     PLATFORM_ODOM,

@@ -32,8 +32,9 @@ from q2p_msgs_py.node_utils import (
 )
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
-from q2p_msgs_py import cdr, contract, convert, frames, lockstep
+from q2p_msgs_py import cdr, contract, convert, frames, lockstep, wire
 
+from . import shield
 from .target import Target, engagement_from_platform
 
 NODE_NAME = "target_model"
@@ -80,7 +81,7 @@ PARAMS = [
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return [*PARAMS, EPISODE]
+    return [*PARAMS, *shield.params(), EPISODE]
 
 
 class TargetModelNode(Q2pNode):
@@ -104,6 +105,9 @@ class TargetModelNode(Q2pNode):
         self.odom_pub = self.create_publisher(contract.TARGET_ODOM.msg_type, contract.TARGET_ODOM.name, qos(contract.TARGET_ODOM))
         self.ref_pub = self.create_publisher(
             contract.TARGET_REFERENCE.msg_type, contract.TARGET_REFERENCE.name, qos(contract.TARGET_REFERENCE)
+        )
+        self.applied_pub = self.create_publisher(
+            contract.TARGET_APPLIED_COMMAND.msg_type, contract.TARGET_APPLIED_COMMAND.name, qos(contract.TARGET_APPLIED_COMMAND)
         )
         self.status_pub = self.create_publisher(
             contract.TARGET_STATUS.msg_type, contract.TARGET_STATUS.name, qos(contract.TARGET_STATUS)
@@ -295,6 +299,7 @@ class TargetModelNode(Q2pNode):
             self.odom_pub.publish(self._last_odom)
 
     def _publish_reference(self, t_ns: int):
+        x_platform = None
         if self.target.needs_platform:
             x_platform = self._platform_at(t_ns)
             if x_platform is not None and self.target.reengage_if_lost(t_ns, x_platform) is not None:
@@ -304,9 +309,15 @@ class TargetModelNode(Q2pNode):
                     f"{self.cfg['reengage_error_m']:g} m away for {self.cfg['reengage_after_s']:g} s): NED "
                     f"{np.round(x[frames.POS], 1).tolist()} m, yaw {np.degrees(x[frames.YAW]):.0f} deg, "
                     f"{self.target.reengage.count} so far")
-        states = self.target.reference(t_ns)
+        states = self.target.reference(t_ns, x_platform)
         # Its serialized bytes (convert.state_trajectory_bytes: the same message, ~6x cheaper).
         reference = convert.state_trajectory_bytes(self.offsets_s, states, t_ns, contract.TARGET_STATE_JOINT)
+        if self.target.shield is not None:  # what the X8 flies, before the reference that goes with it
+            applied = self.target.applied_command()
+            if applied is not None:
+                stamp_s, offsets_s, values = applied
+                self.applied_pub.publish(convert.control_trajectory_bytes(
+                    offsets_s, values, contract.X8_CONTROL_JOINTS, self.engage_ns + wire.s_to_ns(stamp_s)))
         self.ref_pub.publish(reference)
         self.references_sent += 1
         return reference
@@ -410,6 +421,9 @@ class TargetModelNode(Q2pNode):
         lookahead = getattr(self.source, "lookahead", None)
         if lookahead is not None:  # how often the reference's prediction was carried on (lookahead.py)
             values.update(predictor_restarts=lookahead.restarts, predictor_carried=lookahead.carried)
+        values["shield"] = self.target.shield is not None
+        if self.target.shield is not None:  # how often the policy's command was changed (shield.py)
+            values.update(self.target.shield.counters.as_status())
         if self.source.name == "flight_log":
             values["log_ended"] = self.source.ended if self.source.engaged else False
         level = convert.LEVEL_OK

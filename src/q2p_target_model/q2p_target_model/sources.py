@@ -147,6 +147,16 @@ class JsbsimTarget:
             self.counters.clipped_values += n_clipped
         return n_clipped
 
+    def hold_values(self, values: np.ndarray) -> None:
+        """The newest command's values replaced (its stamp and offsets kept, nothing counted): what
+        the shield makes the X8 fly instead of the policy's."""
+        c = self.command
+        self.command = HeldCommand(c.stamp_s, c.offsets_s, np.asarray(values, dtype=float))
+
+    def command_is_stale(self, t_s: float) -> bool:
+        """Whether the newest command is older than command_timeout_s at t_s (the X8 flies trim)."""
+        return self.command is None or t_s - self.command.stamp_s > self.command_timeout_s + TIME_EPS_S
+
     def controls_at(self, t_s: float, t_ref_s: float | None = None, count: bool = True) -> np.ndarray:
         """The controls at t_s: zero-order hold over the commands held, i.e. the newest command from
         its stamp on and the previous one before it (a command arriving early does not act before

@@ -7,6 +7,7 @@ in-process loop (q2p_bringup.mimicry_loop).
     target.set_command(stamp_ns, offsets_s, values)     # the policy's command (validated)
     target.reference(t_ns) -> states (N+1, 12)          # at target.offsets_s after t_k
     target.reengage_if_lost(t_ns, x_platform)           # before the reference (reengage.py)
+    target.reference(t_ns, x_platform)                  # with the shield: judged from the platform (shield.py)
 
 Node time t_ns (sim time in lock-step) maps to target time (seconds since engagement) through
 engage_ns; an odometry is stamped engage_ns + the step's time rounded to ns. engage_ns None: engaged
@@ -24,6 +25,7 @@ from q2p_msgs_py import frames, wire
 from .aircraft import resolve_aircraft
 from .flight_log import FlightLogTrajectory, load_flight_log
 from .reengage import ReengageMonitor
+from .shield import Shield, ShieldConfig
 from .sources import FlightLogTarget, JsbsimTarget
 
 MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed: use the configured one
@@ -75,21 +77,26 @@ def engagement_from_platform(x_platform_ned) -> tuple[np.ndarray, float, float |
 
 
 class Target:
-    def __init__(self, source, horizon_s: float, nodes: int, reengage_error_m: float = 10.0, reengage_after_s: float = 0.0):
+    def __init__(self, source, horizon_s: float, nodes: int, reengage_error_m: float = 10.0, reengage_after_s: float = 0.0,
+                 shield: ShieldConfig | None = None):
         self.source = source
         self.offsets_s = reference_offsets_s(horizon_s, nodes)
+        # Only a flown aircraft can be shielded: a replay ignores commands.
+        self.shield = Shield(shield, self.offsets_s) if shield is not None and shield.shield and hasattr(source, "hold_values") else None
         self.engage_ns: int | None = None  # node time (ns) of target time 0
         # A replay is a schedule fixed in advance: only a flown aircraft can be re-engaged.
         self.reengage = ReengageMonitor(reengage_error_m, reengage_after_s if hasattr(source, "reengage") else 0.0)
 
     @classmethod
     def from_params(cls, p: Mapping) -> Target:
-        return cls(make_source(p), p["horizon_s"], p["reference_nodes"], p["reengage_error_m"], p["reengage_after_s"])
+        shield = ShieldConfig.from_values(p)  # ValueError (ParameterError) naming a bad value
+        return cls(make_source(p), p["horizon_s"], p["reference_nodes"], p["reengage_error_m"], p["reengage_after_s"], shield)
 
     @property
     def needs_platform(self) -> bool:
-        """Whether each tick's reference waits for the platform's odometry of that tick."""
-        return self.reengage.enabled
+        """Whether each tick's reference waits for the platform's odometry of that tick (to re-engage
+        at it, or to judge the policy's command from it)."""
+        return self.reengage.enabled or self.shield is not None
 
     def reengage_if_lost(self, t_ns: int, x_platform_ned) -> np.ndarray | None:
         """Re-engages the aircraft at the platform when reengage.py says it is due at t_ns (the
@@ -148,6 +155,17 @@ class Target:
             for t_step_s, x in self.source.advance_to(self.target_time_s(t_ns))
         ]
 
-    def reference(self, t_ns: int) -> np.ndarray:
-        """The predicted states (N+1, 12) at t_ns + offsets_s."""
+    def reference(self, t_ns: int, x_platform_ned=None) -> np.ndarray:
+        """The predicted states (N+1, 12) at t_ns + offsets_s. With the shield, of the command it
+        lets the X8 fly, judged from the platform's odometry of t_ns (None: none held)."""
+        if self.shield is not None:
+            return self.shield.reference(self.source, self.target_time_s(t_ns), x_platform_ned)
         return self.source.reference(self.target_time_s(t_ns), self.offsets_s)
+
+    def applied_command(self) -> tuple[float, np.ndarray, np.ndarray] | None:
+        """(stamp_s, offsets_s, values) of the command the X8 flies now (the shield's, else the
+        policy's as clipped); None before the first."""
+        command = getattr(self.source, "command", None)
+        if command is None:
+            return None
+        return command.stamp_s, command.offsets_s, command.values

@@ -1,0 +1,86 @@
+"""What a multirotor can fly: the input feasibility of a trajectory, from its world velocities (no ROS).
+
+After Mueller, Hehn, D'Andrea, "A computationally efficient motion primitive for quadrocopter
+trajectory generation" (IEEE T-RO 2015): over a window of s samples, the accelerations
+a_k = (v_{k+s} - v_k) / (s dt), the mass-normalised thrust they need f_k = a_k - g (g = (0, 0, g)
+NED; drag left out), and the jerk j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed:
+|omega_xy| <= |j| / |f|. One home for the arithmetic: the MPC's mimicry margin judges the reference
+with it (q2p_mpc_node.margin), the target model's shield judges a command before the X8 flies it
+(q2p_target_model.shield), the latter from the quad's own state (`closing_velocities`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_SPECIFIC_THRUST = 1e-3  # m/s^2: below it the rate bound |j| / |f| is unbounded
+BODY_RATE_MAX_RADPS = math.radians(220.0)  # PX4 MC_ROLLRATE_MAX / MC_PITCHRATE_MAX defaults
+# A peak of acceleration shorter than this moves the position little (the pitch disturbance's X8
+# needs 1.5x the quad's thrust for 0.1 s and is tracked within 0.14 m).
+WINDOW_S = 0.5
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The platform's limits a trajectory is judged against (SI units)."""
+
+    mass_kg: float
+    gravity_mps2: float
+    max_collective_thrust_n: float  # 4 * max_thrust_per_motor_n
+    tilt_bound_rad: float  # acos(m g / max collective thrust): the tilt at which full thrust still holds altitude
+    body_rate_max_radps: float
+    window_s: float  # the acceleration window: a peak shorter than this moves the position little
+
+    @classmethod
+    def of_vehicle(cls, mass_kg: float, max_thrust_per_motor_n: float, gravity_mps2: float,
+                   body_rate_max_radps: float = BODY_RATE_MAX_RADPS, window_s: float = WINDOW_S) -> Limits:
+        collective = 4.0 * max_thrust_per_motor_n
+        hover = mass_kg * gravity_mps2 / collective
+        return cls(mass_kg, gravity_mps2, collective, math.acos(min(hover, 1.0)), body_rate_max_radps, window_s)
+
+
+def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> tuple[float, float, float]:
+    """(collective thrust [N], tilt [rad], body rate [rad/s]) that world velocities (n, 3) sampled
+    every dt_s need at most, accelerations taken over window_s."""
+    v = np.asarray(v_world, dtype=float)
+    s = int(max(1, min(round(window_s / dt_s), (len(v) - 1) // 2)))
+    a = (v[s:] - v[:-s]) / (s * dt_s)
+    f = a - np.array([0.0, 0.0, gravity_mps2])  # thrust / m, NED: hover is (0, 0, -g)
+    f_norm = np.linalg.norm(f, axis=1)
+    # Angle of the thrust from the vertical (up is -z): a thrust pointing down needs > 90 deg.
+    tilt = np.arccos(np.clip(-f[:, 2] / np.maximum(f_norm, MIN_SPECIFIC_THRUST), -1.0, 1.0))
+    thrust_n = mass_kg * float(f_norm.max())
+    rate = 0.0
+    if len(a) > s:
+        jerk = np.linalg.norm(a[s:] - a[:-s], axis=1) / (s * dt_s)
+        f_low = np.maximum(np.minimum(f_norm[s:], f_norm[:-s]), MIN_SPECIFIC_THRUST)
+        rate = float(np.max(jerk / f_low))
+    return thrust_n, float(tilt.max()), rate
+
+
+def terms(thrust_n: float, tilt_rad: float, rate_radps: float, limits: Limits) -> dict[str, float]:
+    """The requirements normalised: 1 far from the limit, 0 at it, below 0 past it."""
+    return {
+        "thrust": 1.0 - thrust_n / limits.max_collective_thrust_n,
+        "tilt": 1.0 - tilt_rad / limits.tilt_bound_rad,
+        "body_rate": 1.0 - rate_radps / limits.body_rate_max_radps,
+    }
+
+
+def closing_velocities(times_s, p_world, v_world, p_platform, v_platform, closing_time_s: float) -> np.ndarray:
+    """The world velocities (n, 3) of a path that starts at the platform's position and velocity and
+    joins the trajectory (p_world, v_world at times_s from now) by closing_time_s: the trajectory
+    plus the platform's offset e(t) = (e_p + e_v t) s(t / T_c), s(tau) = 1 - 3 tau^2 + 2 tau^3 up to
+    tau = 1 (the cubic that leaves the platform's state smoothly and lands on the trajectory with
+    its velocity). Flyable from the platform's state now: what this path needs."""
+    t = np.asarray(times_s, dtype=float)
+    e_p = np.asarray(p_platform, dtype=float) - np.asarray(p_world, dtype=float)[0]
+    e_v = np.asarray(v_platform, dtype=float) - np.asarray(v_world, dtype=float)[0]
+    tau = np.minimum(t / closing_time_s, 1.0)
+    s = 1.0 - 3.0 * tau**2 + 2.0 * tau**3
+    ds_dt = np.where(t < closing_time_s, (-6.0 * tau + 6.0 * tau**2) / closing_time_s, 0.0)
+    offset = e_p[None, :] + t[:, None] * e_v[None, :]
+    return np.asarray(v_world, dtype=float) + e_v[None, :] * s[:, None] + offset * ds_dt[:, None]
