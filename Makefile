@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench bench-realtime bench-robust bench-env envelope train rllib lint clean
+.PHONY: setup test test-fast demo bench bench-realtime bench-robust bench-env results envelope train rllib lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -53,9 +53,14 @@ bench-realtime: setup
 bench-robust: setup
 	$(PY) scripts/bench_robust.py $(ARGS)
 
-# The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), ros: runs/bench/env.json.
+# The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), ros, and exploring actions with
+# the shield on and off: runs/bench/env.json (make results puts the figures in docs/results.md).
 bench-env: setup
 	$(PY) scripts/bench_env.py $(ARGS)
+
+# docs/results.md from the benchmarks' latest outputs under runs/.
+results: setup
+	$(PY) scripts/write_results.py
 
 # Training extras (requirements-train.txt: CPU torch, stable-baselines3) beside make test's set,
 # --no-deps: the file pins every package (torch's setuptools>=77 is not taken; see the file).

@@ -140,6 +140,7 @@ class _Exploration:
         self.period_s = self.env.unwrapped.action_period_s
         self._episode = 0
         self.env.reset(seed=seed)
+        self.ticks_per_step = round(self.period_s / self.env.unwrapped.backend.tick_s)
         self._fresh()
 
     def _fresh(self) -> None:
@@ -150,6 +151,18 @@ class _Exploration:
         self.interventions = 0
         self.errors_m: list[float] = []
         self.rounds: list[dict] = []
+        self.cpu_s: Counter = Counter()  # the loop's thread CPU per phase (mimicry_loop.PHASES)
+        self._seen = dict(self._loop_timing())
+
+    def _loop_timing(self) -> dict:
+        return self.env.unwrapped.backend.loop.timing_s
+
+    def _harvest(self) -> None:
+        """The loop's CPU per phase since the last harvest (its counters restart at each reset)."""
+        timing = self._loop_timing()
+        for phase, total in timing.items():
+            self.cpu_s[phase] += total - self._seen.get(phase, 0.0)
+        self._seen = dict(timing)
 
     def _action(self) -> np.ndarray:
         if self.kind == "uniform":
@@ -170,8 +183,11 @@ class _Exploration:
                 self.endings[info["truncated_by"] or "terminated"] += 1
                 self.episode_s.append(info["t_s"])
                 self._episode += 1
+                self._harvest()
                 self.env.reset(seed=1000 + self._episode)
+                self._seen = dict(self._loop_timing())
         wall = time.perf_counter() - t0
+        self._harvest()
         self.steps += steps
         self.wall_s += wall
         r = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps / wall,
@@ -190,7 +206,11 @@ class _Exploration:
             "shield_intervention_fraction": self.interventions / self.steps if self.steps else 0.0,
             "tracking_error_p99_m": float(np.percentile(errors, 99)) if errors.size else None,
             "steps_within_tolerance_fraction": float(np.mean(errors <= self.tolerance_m)) if errors.size else None,
-            "tracking_tolerance_m": self.tolerance_m, "rounds": self.rounds,
+            "tracking_tolerance_m": self.tolerance_m,
+            # Thread CPU per lock-step tick of the loop's phases: "predictor" is the target's
+            # reference, the shield's judgement and its extra predictions included.
+            "cpu_ms_per_tick": {k: 1e3 * v / (self.steps * self.ticks_per_step) for k, v in self.cpu_s.items()},
+            "rounds": self.rounds,
         }
 
     def close(self) -> None:
@@ -229,7 +249,8 @@ def print_exploration(ex: dict) -> None:
               f"{r['realtime_factor']:5.2f}x real time{slow}; mean episode {mean}, endings {r['endings']}, "
               f"interventions {r['shield_interventions']} of {r['steps']} steps, tracking p99 "
               f"{r['tracking_error_p99_m']:.3f} m, {100 * r['steps_within_tolerance_fraction']:.1f} % of steps within "
-              f"{r['tracking_tolerance_m']:g} m")
+              f"{r['tracking_tolerance_m']:g} m; CPU per tick: predictor (with the shield) "
+              f"{r['cpu_ms_per_tick'].get('predictor', 0.0):.2f} ms, mpc {r['cpu_ms_per_tick'].get('mpc', 0.0):.2f} ms")
 
 
 def main(argv=None) -> int:

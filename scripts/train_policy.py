@@ -128,6 +128,9 @@ def main(argv=None) -> int:
                     help="stop learning after this much wall time, if the steps are not done by then (the 30-minute "
                          "budget less the export and the evaluation)")
     ap.add_argument("--residual-scale", type=float, default=0.4, help="the learner's action range around the trim")
+    ap.add_argument("--library-defaults", action="store_true",
+                    help="PPO('MlpPolicy', env) as stable-baselines3 makes it: its default hyperparameters, the "
+                         "env's own action space (no residual on the trim); the shield keeps the quad with it")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
 
@@ -144,7 +147,11 @@ def main(argv=None) -> int:
     # reward do not depend on the quad), while an uncapped rescue of a wild exploratory step costs
     # seconds; the quad's figures (info) are still computed, and the graph flies the defaults.
     env_kwargs = {"episode_s": args.episode_s, "overrides": {"mpc": {"ipopt_max_iter": 30}}}
-    offset = trim_action()
+    trim = offset = trim_action()
+    if args.library_defaults:  # the env's action as the learner's: no residual
+        if args.algo != "ppo":
+            ap.error("--library-defaults is PPO's")
+        offset, args.residual_scale = np.zeros(4), 1.0
     t0 = time.monotonic()
     venv = SubprocVecEnv([make_env(i, args.seed, out, env_kwargs, offset, args.residual_scale) for i in range(args.envs)],
                          start_method="forkserver")
@@ -154,6 +161,8 @@ def main(argv=None) -> int:
         model = SAC("MlpPolicy", venv, seed=args.seed, learning_rate=1e-3, buffer_size=50_000, learning_starts=200,
                     batch_size=128, tau=0.01, gamma=0.98, train_freq=1, gradient_steps=1, ent_coef="auto",
                     policy_kwargs={"net_arch": [64, 64]}, verbose=0)
+    elif args.library_defaults:
+        model = PPO("MlpPolicy", venv, seed=args.seed, verbose=0)
     else:
         # 512 steps per env per update (1024 in all: ~5 episodes of 20 s), 10 epochs of 128-step
         # batches; gamma 0.98 (a horizon of ~5 s, the heading task's turn); an initial action std
@@ -203,8 +212,9 @@ def main(argv=None) -> int:
     curve = plot_curve(out, sorted(out.glob("monitor-*.csv")), args.algo)
     venv.close()
     summary = {
-        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": args.algo.upper(), "trim_action": offset.tolist(),
-        "residual_scale": args.residual_scale, "timesteps": args.timesteps, "envs": args.envs,
+        "env_id": ENV_ID, "env_kwargs": env_kwargs, "algo": args.algo.upper(), "trim_action": trim.tolist(),
+        "action_offset": offset.tolist(),
+        "residual_scale": args.residual_scale, "library_defaults": args.library_defaults, "timesteps": args.timesteps, "envs": args.envs,
         "steps_done": int(model.num_timesteps), "max_wall_s": args.max_wall_s, "seed": args.seed, "torch": torch.__version__, "train_wall_s_loaded_machine": train_s,
         "onnx_vs_torch_max_abs": diff, "curve": curve, "env_metadata": meta,
     }

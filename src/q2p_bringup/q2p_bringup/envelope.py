@@ -203,6 +203,8 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
         "final_error_m": float(err_m[-1]),
         "reengagements": report.get("target_reengagements", 0),  # the last resort (reengage.py)
         "last_reengage_s": report.get("target_last_reengage_s"),
+        # The target's shield, when a --set turns it on (shield.py): ticks it changed the command.
+        **{key: report[key] for key in ("shield_interventions", "shield_infeasible") if key in report},
         "crashed": crashed,
         "tracked_within_1m": max_error < TRACKED_WITHIN_M,
         "verdict": state,

@@ -59,7 +59,10 @@ class ShieldConfig:
                                            "thrust, tilt and body-rate limits, 0 at them) [-]", 0.0, 0.95)
     shield_closing_time_s: float = param_field(1.0, "the quad is judged joining the prediction from its state within "
                                                "this [s]", 0.05, 30.0)
-    shield_search_steps: int = param_field(3, "predictions of the search between the policy's and the recovery "
+    # One secant step: measured against three on uniform actions, twice the env's speed and no tick
+    # without a candidate that meets the bound (three fly closer to the edge, whence even the
+    # recovery cannot always meet it), at a larger mean change (0.80 against 0.64).
+    shield_search_steps: int = param_field(1, "predictions of the search between the policy's and the recovery "
                                            "command, after those two", 0, 20)
     # The platform's limits: the vehicle file's values (the names every vehicle-modelling node declares).
     mass_kg: float = QuadParams().mass_kg
