@@ -27,6 +27,9 @@ tick is within tracking_tolerance_m, and each shielded case's speed against the 
 
     python scripts/bench_env.py [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros]
         [--explore-s 60] [--explore-rounds 3] [--explore-warmup-s 10] [--out runs/bench/env.json]
+    python scripts/bench_env.py --count-episodes 100 [--count-actions normal uniform] [--out runs/bench/env-episodes.json]
+
+--count-episodes flies whole episodes instead (the shield on): how episodes end over many of them.
 """
 
 from __future__ import annotations
@@ -171,10 +174,12 @@ class _Exploration:
             return np.clip(self.rng.normal(0.0, 1.0, 4), -1, 1).astype(np.float32)
         return np.clip(TRIM + self.rng.normal(0.0, 0.2, 4), -1, 1).astype(np.float32)
 
-    def fly(self, wall_s: float) -> dict:
+    def fly(self, wall_s: float, episodes: int | None = None) -> dict:
+        """Steps for wall_s of wall time, or (episodes given) until that many more episodes ended."""
         steps, probe = 0, probe_ms()
         t0 = time.perf_counter()
-        while time.perf_counter() - t0 < wall_s:
+        ended0 = len(self.episode_s)
+        while (len(self.episode_s) - ended0 < episodes) if episodes is not None else (time.perf_counter() - t0 < wall_s):
             _obs, _r, terminated, truncated, info = self.env.step(self._action())
             steps += 1
             self.interventions += bool(info["shield_active"])
@@ -240,6 +245,19 @@ def explore(total_s: float, rounds: int, warmup_s: float) -> dict:
             c.close()
 
 
+def count_episodes(kinds, episodes: int) -> dict:
+    """Whole episodes of each kind of action with the shield on: how they end, over many."""
+    out = {"episodes_per_case": episodes, "cases": []}
+    for kind in kinds:
+        case = _Exploration(kind, True, seed=7)
+        try:
+            case.fly(0.0, episodes=episodes)
+            out["cases"].append(case.summary())
+        finally:
+            case.close()
+    return out
+
+
 def print_exploration(ex: dict) -> None:
     print(f"exploration ({ex['wall_s_per_case']:g} s of wall time per case, {ex['rounds']} rounds):")
     for r in ex["cases"]:
@@ -262,8 +280,25 @@ def main(argv=None) -> int:
     parser.add_argument("--explore-s", type=float, default=60.0, help="wall time per exploration case (0: none)")
     parser.add_argument("--explore-rounds", type=int, default=3)
     parser.add_argument("--explore-warmup-s", type=float, default=10.0)
-    parser.add_argument("--out", type=Path, default=Path("runs/bench/env.json"))
+    parser.add_argument("--count-episodes", type=int, default=0, metavar="N",
+                        help="instead of the speed cases: N whole episodes of each --count-actions with the shield on")
+    parser.add_argument("--count-actions", nargs="+", choices=EXPLORE_ACTIONS, default=["normal", "uniform"])
+    parser.add_argument("--out", type=Path, default=None, help="default runs/bench/env.json (--count-episodes: "
+                        "runs/bench/env-episodes.json)")
     args = parser.parse_args(argv)
+    if args.count_episodes > 0:
+        out_path = args.out or Path("runs/bench/env-episodes.json")
+        counted = {"env_id": ENV_ID, "speed_probe_ms_start": probe_ms(),
+                   **count_episodes(args.count_actions, args.count_episodes), "speed_probe_ms_end": probe_ms()}
+        out_path.parent.mkdir(parents=True, exist_ok=True)
+        out_path.write_text(json.dumps(counted, indent=2) + "\n")
+        for r in counted["cases"]:
+            print(f"{r['actions']:8s} shield on: {r['episodes_ended']} episodes, mean {r['mean_episode_s']:.1f} s, endings "
+                  f"{r['endings']}, tracking p99 {r['tracking_error_p99_m']:.3f} m, "
+                  f"{100 * r['steps_within_tolerance_fraction']:.2f} % of steps within {r['tracking_tolerance_m']:g} m")
+        print(f"written {out_path}")
+        return 0
+    args.out = args.out or Path("runs/bench/env.json")
     out = {"env_id": ENV_ID, "cpus": os.cpu_count(), "load_average_start": _load(),
            "speed_probe_ms_start": probe_ms(), "results": []}
     single, vector = _Case("core", 1), _Case("core", 2)

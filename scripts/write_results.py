@@ -62,12 +62,35 @@ def exploration_section(env_json: Path) -> list[str]:
     return [*lines, ""]
 
 
+def episodes_section(bench_dir: Path) -> list[str]:
+    lines = ["## Whole episodes with the shield on", ""]
+    files = sorted(bench_dir.glob("env-episodes*.json"))
+    if not files:
+        return [*lines, f"No run yet: `python scripts/bench_env.py --count-episodes 100` writes "
+                f"{bench_dir / 'env-episodes.json'}.", ""]
+    lines += [
+        "`python scripts/bench_env.py --count-episodes N`: q2p/X8HeadingAltitude-v0, core backend, 30 s "
+        "episodes, the shield on, N episodes per kind of action.",
+        "",
+        "| actions | episodes | mean episode [s] | endings | tracking p99 [m] | within tolerance | env steps/s |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for path in files:
+        for r in json.loads(path.read_text())["cases"]:
+            endings = ", ".join(f"{k} {v}" for k, v in sorted(r["endings"].items()))
+            lines.append(f"| {r['actions']} | {r['episodes_ended']} | {_fmt(r['mean_episode_s'], 1)} | {endings} "
+                         f"| {_fmt(r['tracking_error_p99_m'], 3)} | {100 * r['steps_within_tolerance_fraction']:.2f} % "
+                         f"| {_fmt(r['env_steps_per_s'], 1)} |")
+    return [*lines, ""]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, default=Path("runs"))
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
     args = parser.parse_args(argv)
-    text = "\n".join([HEADER, *exploration_section(args.runs / "bench" / "env.json")])
+    bench = args.runs / "bench"
+    text = "\n".join([HEADER, *exploration_section(bench / "env.json"), *episodes_section(bench)])
     args.out.write_text(text)
     print(f"written {args.out}")
     return 0

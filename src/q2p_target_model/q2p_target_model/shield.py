@@ -8,9 +8,10 @@ the MPC's mimicry-margin terms). When the smallest of those normalised terms, th
 is below shield_margin_min, the shield changes the command as little as it can along the line from
 the policy's command to a recovery command (wings level, pitch to trim, trim throttle, from the
 X8's state now): u(alpha) = u_policy + alpha (u_recovery - u_policy), the smallest alpha whose
-prediction meets the bound, found by a few secant steps on the predicted margin. The X8 then flies
+prediction meets the bound, found by secant steps on the predicted margin. The X8 then flies
 u(alpha): its physics stay the aircraft's own. When not even the recovery meets the bound, the X8
-flies whichever candidate came closest, and the decision says the command was infeasible.
+flies the recovery (its next decisions start from a calmer aircraft), and the decision says the
+command was infeasible.
 
 After Wabersich & Zeilinger, "A predictive safety filter for learning-based control of
 constrained nonlinear dynamical systems" (Automatica 2021), and the flight-envelope protection of
@@ -19,8 +20,9 @@ fly-by-wire aircraft.
 A decision is kept while the policy holds the same command (an env step's action is held over
 several ticks): the X8 flies the same blended command, whose prediction is carried on from tick to
 tick (lookahead.py) and checked against the quad's state of each tick; a check below the bound
-decides again. So a command the quad can follow costs one margin evaluation per tick (~50 us) and
-no extra prediction.
+decides again. So a command the quad can follow costs one margin evaluation per tick (~0.12 ms) and
+no extra prediction; a new command that passes costs none either (its prediction is the
+reference), one the shield changes costs one or two more (the recovery, the secant step).
 """
 
 from __future__ import annotations
