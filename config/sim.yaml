@@ -48,18 +48,18 @@ mpc:
     # 0-60 s MSE [0.00015, 0.00011, 0.00012] m^2, 0 failed solves; 1.0 gave [0.0020, 0.0018, 0.0010]
     # (x above the paper's 0.00182). The MPC README's failed solves with 0.1 are from 5 m offset starts.
     rate_weight: 0.1
-    # Command change weight 2 (issue 11): the first control's change from the command flown now.
+    # Command change weight 2: the first control's change from the command flown now.
     # The full envelope grid (make envelope): cells with motor chatter above 2 % 18 -> 4 of 160,
     # worst 4.6 -> 2.9 %; and every demo scenario tracks better (pitch max 0.136 -> 0.113 m, real
     # flight MSE z 1.04e-4 -> 7.3e-5 m^2). Weight 5 chattered less at the edge but the pitch RMSE
     # and the real flight got worse (max 0.106 -> 0.124 m): src/q2p_mpc_node/README.md.
     command_change_weight: 2.0
-    # The first control's change bounded too (issue 11): 25 /s, 0.5 per 20 ms command (the period
+    # The first control's change bounded too: 25 /s, 0.5 per 20 ms command (the period
     # is mpc_node's control_rate_hz). The full envelope grid: cells with chatter above 2 % 5 -> 0
     # (above 1 %: 17 -> 0, worst 3.5 -> 0.9 %), none lost, the demo scenarios unchanged (it never
     # binds there): src/q2p_mpc_node/README.md, "First control change bound".
     max_command_rate_per_s: 25.0
-    # Offset-free tracking (issue 14): the MPC estimates the force and moment its model misses and
+    # Offset-free tracking: the MPC estimates the force and moment its model misses and
     # predicts with it; the steady error under drag x1.5, mass +-20 %, thrust -10 % or 5 m/s of wind
     # goes from 3-17 cm to under 1.2 cm (src/q2p_mpc_node/README.md, "Robustness"; make bench-robust).
     estimate_disturbance: true

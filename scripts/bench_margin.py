@@ -1,4 +1,4 @@
-"""The mimicry margin's warning time and false alarms (issue 11) over a set of runs, ROS-free: the
+"""The mimicry margin's warning time and false alarms over a set of runs, ROS-free: the
 in-process loop (q2p_bringup.mimicry_loop, the graph's cores in lock-step) on aileron_pulse_full,
 roll_disturbance, pitch_disturbance and real_flight (60 s), and the closed loop (MPC core +
 platform core) on bench_mpc_edge's 40 m/s velocity reversal, which is no X8 flight. Per run: max

@@ -1,4 +1,4 @@
-"""The MPC's motor model (issue 14, motor_time_constant_s) against the sim's thrust lag.
+"""The MPC's motor model (motor_time_constant_s) against the sim's thrust lag.
 
 The sim profile's MPC (config/sim.yaml, its estimator on) at its 50 Hz against QuadSim with the
 paper's thrust lag of 0, 33 and 50 ms, on the three references of bench_robust.py, with the motor

@@ -178,7 +178,7 @@ def main(argv=None) -> int:
     checks = {
         "rti_median_le_2ms": rti["solve_ms"]["median"] <= 2.0,
         "rti_p99_le_4ms": rti["solve_ms"]["p99"] <= 4.0,
-        # Issue 15: state in -> command out, and both phases in CPU time (acados SQP-RTI + HPIPM
+        # The feedback (state in -> command out), and both phases in CPU time (acados SQP-RTI + HPIPM
         # on this machine, same problem: 0.80 ms mean).
         "rti_feedback_median_le_0.5ms": rti["feedback_ms"]["median"] <= 0.5,
         "rti_feedback_p99_le_1ms": rti["feedback_ms"]["p99"] <= 1.0,

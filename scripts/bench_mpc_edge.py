@@ -1,4 +1,4 @@
-"""Beyond the envelope (issue 11): the closed loop (MPC core + platform core, no ROS) on targets the
+"""Beyond the envelope: the closed loop (MPC core + platform core, no ROS) on targets the
 quad cannot follow, per solver: max error, altitude error, max tilt, chatter (rescue.CHATTER_*),
 saturated fraction, recapture time (error back under 1 m for good after the target is flyable
 again), fallbacks, RTI rescues, CPU per step. Writes runs/bench/mpc_edge.json.

@@ -1,4 +1,4 @@
-"""`make bench-robust`: the MPC of the sim profile against quads it does not know (issue 14).
+"""`make bench-robust`: the MPC of the sim profile against quads it does not know.
 
 The closed loop (MPC core + platform core, no ROS, deterministic) at the sim profile's rate (50 Hz,
 the platform integrated in 5 ms RK4 steps) on the benchmark's three X8 references (the pitch

@@ -62,6 +62,17 @@ def exploration_section(env_json: Path) -> list[str]:
     return [*lines, ""]
 
 
+def demo_section(runs: Path) -> list[str]:
+    """The latest `make demo`'s table (runs/demo-<time>/demo.md), each metric beside the paper's."""
+    lines = ["## The paper's experiments through the ROS graph (`make demo`)", ""]
+    found = sorted(runs.glob("demo-*/demo.md"))
+    if not found:
+        return [*lines, f"No run yet: `make demo` writes {runs}/demo-<time>/demo.md.", ""]
+    body = found[-1].read_text().split("\n")
+    body = [ln for ln in body if not ln.startswith("# ")]  # its own title
+    return [*lines, f"From `{found[-1]}`:", *body, ""]
+
+
 def episodes_section(bench_dir: Path) -> list[str]:
     lines = ["## Whole episodes with the shield on", ""]
     files = sorted(bench_dir.glob("env-episodes*.json"))
@@ -90,7 +101,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
     args = parser.parse_args(argv)
     bench = args.runs / "bench"
-    text = "\n".join([HEADER, *exploration_section(bench / "env.json"), *episodes_section(bench)])
+    text = "\n".join([HEADER, *demo_section(args.runs), *exploration_section(bench / "env.json"),
+                      *episodes_section(bench)])
     args.out.write_text(text)
     print(f"written {args.out}")
     return 0

@@ -1,4 +1,4 @@
-"""Beyond the envelope through the ROS graph (issue 11): config/scenarios/aileron_pulse_full.yaml in
+"""Beyond the envelope through the ROS graph: config/scenarios/aileron_pulse_full.yaml in
 lock-step via the launcher: never lost (tilt, chatter, altitude), recaptured; and the ground ends a
 run as a crash with the launcher's EXIT_CRASH. The same criteria as tests/test_mpc_edge.py, which
 checks the same case without ROS."""

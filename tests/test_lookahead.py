@@ -1,4 +1,4 @@
-"""The reference predictor carried on between ticks (q2p_target_model.lookahead, issue 15): X8.predict_at
+"""The reference predictor carried on between ticks (q2p_target_model.lookahead): X8.predict_at
 whenever it starts again (to 1e-6: its own JSBSim instance, where X8.predict_at's also served the
 trim), within its drift tolerance of it while carried on, and it starts again whenever the controls,
 the live aircraft or the drift say so."""

@@ -195,7 +195,7 @@ def test_a_state_feedback_policy_sees_the_same_target_state_in_the_graph(tmp_pat
 @pytest.mark.ros
 @pytest.mark.slow
 def test_the_offset_start_with_a_50_ms_rotor_lag_is_recovered_the_same_in_the_graph(tmp_path):
-    """Issue 14: 5 m off the X8 at engagement, a 50 ms rotor-speed lag the MPC does not model, the
+    """5 m off the X8 at engagement, a 50 ms rotor-speed lag the MPC does not model, the
     sim profile's MPC (disturbance estimate on): no failed solve, recovered, and the estimator
     and everything else tick by tick the loop's."""
     overrides = {"quad_sim": {"engage_offset_enu_m": [3.0, 0.0, -4.0], "motor_lag": True, "motor_lag_s": 0.05,

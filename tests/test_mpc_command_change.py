@@ -1,4 +1,4 @@
-"""The command change cost (issue 11, command_change_weight): the first control's change from the
+"""The command change cost (command_change_weight): the first control's change from the
 command flown now, weighed to damp the step-to-step jumps of the motors at the envelope's edge.
 Off, the problem is the one before; on, the command flown is a parameter of the problem that the
 controller sets from what it sent, whichever solver or fallback produced it."""

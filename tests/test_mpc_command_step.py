@@ -1,4 +1,4 @@
-"""The first control's change bound (issue 11, max_command_rate_per_s over command_period_s):
+"""The first control's change bound (max_command_rate_per_s over command_period_s):
 every solver keeps u_0 within the step of the command flown now (a box on u_0, from the problem's
 command parameter); off (0) the problem is the one before. mpc_node and the in-process loop take the
 period from control_rate_hz. On the loop, the envelope cell that chattered most (3.5 % of its steps

@@ -1,4 +1,4 @@
-"""Offset-free tracking (issue 14): the disturbance estimator on its own, its convergence to the
+"""Offset-free tracking: the disturbance estimator on its own, its convergence to the
 true disturbance in closed loop, and the steady error on the benchmark's X8 references under each
 mismatch the issue names."""
 
@@ -238,7 +238,7 @@ def profile_controller():
 
 @pytest.mark.parametrize("lag_s", [0.0, 0.01, 0.02, 1.0 / 30.0, 0.05])
 def test_the_5_m_offset_start_with_motor_lag_has_no_failed_solve_at_50_hz(profile_controller, x8, lag_s):
-    """Issue 14: from 5 m off with a rotor-speed lag the MPC does not model, in the sim profile's
+    """From 5 m off with a rotor-speed lag the MPC does not model, in the sim profile's
     configuration at its 50 Hz: no failed solve, no divergence, back on the reference. Error at
     6 s: 0.09, 0.04, 0.04, 0.04 m up to 33 ms of lag; at 50 ms 0.12 m, a wobble of 0.08-0.12 m
     from 3 s on that the command change cost (config/sim.yaml, weight 2) brings (0.04 m without

@@ -1,4 +1,4 @@
-"""Held at the edge of the envelope (issue 11), without ROS: a target the quad cannot follow must
+"""Held at the edge of the envelope, without ROS: a target the quad cannot follow must
 not lose it. The real-time iteration alone flips the quad and loses it on both references below
 (measured before the divergence rescue of rti.py: tilt 164 deg, error > 1e6 m, motors chattering
 between 0 and 1 at 10-30 % of the steps); with it the quad stays flyable and recaptures.

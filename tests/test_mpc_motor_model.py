@@ -1,4 +1,4 @@
-"""The MPC's first-order motor model (issue 14, motor_time_constant_s): off, the problem as before;
+"""The MPC's first-order motor model (motor_time_constant_s): off, the problem as before;
 on, the 12-state plus 4 achieved thrust fractions, x0's motor states estimated from the commands
 sent, against QuadSim's thrust lag."""
 
@@ -34,10 +34,10 @@ def _hover_state(altitude_m=10.0):
 def test_off_the_problem_is_the_one_before_bit_for_bit():
     """motor_time_constant_s 0 (the default): 12-state OCP, and the sim profile's MPC from the 5 m
     offset against a 33 ms lag for 25 steps gives the numbers of the code before the option
-    (b79c785, the same loop: the last command, the last plan's sum, the sim's final state's sum)."""
+    (the same loop: the last command, the last plan's sum, the sim's final state's sum)."""
     assert MpcConfig().motor_time_constant_s == 0.0
     cfg, vehicle = profile_config()
-    # The command change cost and bound (issue 11) came after b79c785: off here, the problem is that one.
+    # The command change cost and bound came after that code: off here, the problem is that one.
     cfg = dataclasses.replace(cfg, codegen=False, command_change_weight=0.0, max_command_rate_per_s=0.0)
     controller = SafeController(make_solver(cfg, vehicle))
     ocp = controller.ocp

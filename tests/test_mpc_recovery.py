@@ -1,4 +1,4 @@
-"""Recovery off the control deadline and the online stand-in verdict (issue 11), without ROS.
+"""Recovery off the control deadline and the online stand-in verdict, without ROS.
 
 - rescue.py: a diverged real-time iterate's step sends the last accepted plan (shifted) and the
   IPOPT rescue runs in the next preparation, after the command is out; "inline" keeps the old

@@ -1,4 +1,4 @@
-"""The real-time iteration split into preparation and feedback (issue 15): the same plans as the
+"""The real-time iteration split into preparation and feedback: the same plans as the
 former one-shot step, whenever the preparation runs, and a feedback that never linearizes."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""`q2p-launch --policy PATH.onnx` (issue 12): the exported policy flown by policy_node in the
+"""`q2p-launch --policy PATH.onnx`: the exported policy flown by policy_node in the
 scenario player's slot, through the lock-step graph, is the core env's episode: the same decisions
 give the same task return (the policy node's status, `policy_task_return` in the report)."""
 

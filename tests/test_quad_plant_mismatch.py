@@ -1,4 +1,4 @@
-"""The simulator as another quad (issue 14): quadratic drag, rotor-speed lag, plant mismatch, gusts,
+"""The simulator as another quad: quadratic drag, rotor-speed lag, plant mismatch, gusts,
 the offset engagement; each off by default and checked against its physics."""
 
 import math

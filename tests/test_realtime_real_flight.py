@@ -1,4 +1,4 @@
-"""The real flight in real time through the launcher (issue 15): `q2p-launch --profile sim
+"""The real flight in real time through the launcher: `q2p-launch --profile sim
 --scenario real_flight --mode realtime` diverged (max error > 1000 m, motors saturated from the
 first command) because the flight-log replay started at the target node's start, ~3 s before the
 controller's first command, and the platform joined it in the flight's tightest turn (52 deg, 1.8 g:

@@ -1,4 +1,4 @@
-"""Issue 7's must-hold, end to end on the wall clock: `q2p-launch --profile rehearsal --scenario
+"""The rehearsal profile's must-hold, end to end on the wall clock: `q2p-launch --profile rehearsal --scenario
 pitch_disturbance` arms the PX4-like vehicle, enters OFFBOARD only after 1 s of setpoints, and the
 quad tracks the X8 through the pitch disturbance with a max position error < 2 m while the bridge
 is engaged (before that the vehicle is carried with the X8 and the MPC's commands are not flown).

@@ -36,10 +36,11 @@ def _platform_near(x_target, rng, position_m: float, velocity_mps: float) -> np.
 
 def test_no_command_whose_predicted_margin_is_below_the_bound_is_flown():
     """Random commands (uniform over the controls or near the trim, held for a few ticks, as a
-    policy that explores sends them) from random quad states near the X8 (on it, and up to 0.1, 0.5 and 2 m and m/s off): at every tick, the prediction the target
-    publishes (what the MPC flies) has a margin at or above the bound, judged from that tick's quad
-    state; else no candidate met it and the X8 flies the recovery. The command the X8 holds is the
-    decision's; a command that passes is flown unchanged."""
+    policy that explores sends them) from random quad states near the X8 (on it, and up to 0.1, 0.5
+    and 2 m and m/s off): at every tick, the prediction the target publishes (what the MPC flies)
+    has a margin at or above the bound, judged from that tick's quad state; else no candidate met
+    it and the X8 flies the nearer of the policy's command and the recovery. The command the X8
+    holds is the decision's; a command that passes is flown unchanged."""
     rng = np.random.default_rng(7)
     bound = ShieldConfig().shield_margin_min
     checked = changed = policy_passed = 0
@@ -62,8 +63,9 @@ def test_no_command_whose_predicted_margin_is_below_the_bound_is_flown():
             assert m.value == d.margin_applied
             if d.feasible:
                 assert m.value >= bound, (m, d)
-            else:
-                assert d.alpha == 1.0 and not m.value >= bound
+            else:  # nothing met it: the nearer of the policy's command and the recovery
+                assert d.alpha in (0.0, 1.0) and not m.value >= bound
+                assert m.value >= d.margin_policy or not np.isfinite(d.margin_policy)
             stamp_s, _offsets, held = target.applied_command()
             assert np.array_equal(held, d.values) and wire.s_to_ns(stamp_s) == t_ns
             if d.alpha == 0.0:

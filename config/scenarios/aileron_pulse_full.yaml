@@ -1,4 +1,4 @@
-# Beyond the envelope (issue 11): at 5 s full left aileron for 0.7 s. The X8 rolls past 90 deg and
+# Beyond the envelope: at 5 s full left aileron for 0.7 s. The X8 rolls past 90 deg and
 # dives at ~15 m/s, faster than a thrust-to-weight-2 quad can follow; the real-time iteration
 # alone flipped the quad and lost it (tilt 164 deg). With its divergence rescue (rti.py), measured
 # in the closed loop without ROS (tests/test_mpc_edge.py): max error 4.6 m, altitude error 3.8 m,

@@ -36,7 +36,7 @@ ROLL_AUTHORITY_ROW = (
     "why it differs", "faithful X8 (Gryte): half the aileron authority, 22 deg bank",
     "public X8 file: 2x aileron, 41 deg bank (= roll_disturbance_paper)", "",
 )
-LOCKSTEP_RTF_BAR = 4.0  # issue 15: the recorded sim graph in lock-step, 2 cores
+LOCKSTEP_RTF_BAR = 4.0  # the bar of the recorded sim graph in lock-step, 2 cores
 
 
 def _num(v, fmt="{:.4g}") -> str:
@@ -99,7 +99,7 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
     ))
     rtf = r.get("realtime_factor")
     rows.append((
-        "real-time factor (lock-step)", _num(rtf, "{:.2f}"), f">= {LOCKSTEP_RTF_BAR:g} (issue 15, 2 cores)",
+        "real-time factor (lock-step)", _num(rtf, "{:.2f}"), f">= {LOCKSTEP_RTF_BAR:g} (2 cores)",
         "yes" if rtf is not None and rtf >= LOCKSTEP_RTF_BAR else "NO",
     ))
     if r.get("speed_probe_ms") is not None:
@@ -110,7 +110,7 @@ def comparison_rows(name: str, r: dict) -> list[tuple[str, str, str, str]]:
     return rows
 
 
-MOTOR_LAG_TOLERANCE = 0.20  # the issue: tracking within 20 % of the lag-free run
+MOTOR_LAG_TOLERANCE = 0.20  # the motor lag may cost at most 20 % of the lag-free run's tracking
 
 
 def motor_lag_ratio(lagged: dict, lag_free: dict) -> float | None:

@@ -213,7 +213,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
 
 
 def chatter_fraction(motor_values) -> float:
-    """Bang-bang chatter (issue 11): the share of control steps at which some motor jumps from
+    """Bang-bang chatter: the share of control steps at which some motor jumps from
     below CHATTER_LOW to above CHATTER_HIGH or back (q2p_mpc_node.rescue's definition)."""
     from q2p_mpc_node.rescue import chatter_fraction as fraction
 

@@ -285,7 +285,7 @@ def compute_report(
         "max_position_error_whole_run_m": whole_run_max_m,
         **crash_verdict(run),
     }
-    # The quad's nose against the aircraft's (issue 14: a camera on the quad looks where the
+    # The quad's nose against the aircraft's (a camera on the quad looks where the
     # aircraft's nose does only where the MPC weighs yaw; unweighted it drifts), in the same window.
     yaw_t, yaw_err = metrics.heading_error_rad(run.platform, run.target)
     if window is not None:

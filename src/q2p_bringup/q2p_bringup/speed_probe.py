@@ -1,7 +1,7 @@
 """How fast this machine runs Python right now: a fixed workload timed beside a speed figure.
 
 On a shared (virtual) machine the same code runs at different speeds from one minute to the next:
-on the 2-core machine of issues 12 and 15 a fixed pure-Python loop took 321-613 ms in eight
+on a 2-core development machine a fixed pure-Python loop took 321-613 ms in eight
 consecutive runs, with no steal time accounted. A real-time factor or an env's steps per second
 is only comparable between runs beside the speed the machine had while it was measured: the
 benchmarks and the demo print this probe with their figures.

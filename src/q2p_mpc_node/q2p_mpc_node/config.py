@@ -62,14 +62,14 @@ class MpcConfig:
     # failed solves at 0.01, 80 at 0.03, none at 0.1; the X8 tracking RMSE moves from 0.051 to
     # 0.062 m (pitch disturbance). Every solver optimises the same cost.
     rate_weight: float = param_field(0.1, "weight of |body rates|^2 (regularizes the free tail attitude)", 0.0, 1e3)
-    # Issue 11: at the envelope's edge the real-time iteration's first control jumped between the
+    # At the envelope's edge the real-time iteration's first control jumped between the
     # motor bounds from one step to the next (bang-bang chatter). This weighs the change of the
     # first control from the command flown now (a parameter of the problem, stage 0 only: the
     # structure of the QP is unchanged). 0: the problem without it.
     command_change_weight: float = param_field(
         0.0, "weight of |u_0 - the command flown now|^2 (damps step-to-step jumps of the motors)", 0.0, 1e3
     )
-    # Issue 11: the weight alone left the first control jumping across the motor range at the
+    # The weight alone left the first control jumping across the motor range at the
     # envelope's edge (2-3.6 % of the steps in 5 cells). A bound on the first control's change
     # from the command flown now (a box on u_0, from a parameter of the problem: the QP's structure
     # is unchanged, and it is always feasible, the command flown being inside [0, 1]), taken over
@@ -82,7 +82,7 @@ class MpcConfig:
         0.0, "time from one command to the next, for max_command_rate_per_s [s] (0: mpc_node's "
         "1/control_rate_hz; the shooting interval T/N where there is no node)", 0.0, 10.0,
     )
-    # The reference governor (governor.py, issue 11): past ENGAGE_ERROR_M of error the MPC gets a
+    # The reference governor (governor.py): past ENGAGE_ERROR_M of error the MPC gets a
     # reference the quad can fly, altitude first, converging onto the target's. Off: the target's
     # reference as it is at every step.
     reference_governor: bool = param_field(False, "shape the reference to the platform's limits when the error is large")
@@ -124,7 +124,7 @@ class MpcConfig:
     slsqp_max_iter: int = param_field(100, "SLSQP iteration cap", 1, 10000)
     slsqp_ftol: float = param_field(1e-6, "SLSQP tolerance", 1e-14, 1.0)
     slsqp_backend: str = param_field("numpy_fd", "numpy_fd (as the paper) or casadi_exact", choices=SLSQP_BACKENDS)
-    # Offset-free tracking (issue 14): a Kalman filter estimates the force and moment the model
+    # Offset-free tracking: a Kalman filter estimates the force and moment the model
     # misses from the measured motion against the model's prediction (disturbance.py), and the OCP
     # predicts with the estimate (a parameter of the problem). Off: the problem is the paper's.
     estimate_disturbance: bool = param_field(
@@ -150,7 +150,7 @@ class MpcConfig:
     disturbance_max_radps2: float = param_field(
         20.0, "estimator: bound on each moment disturbance component [rad/s^2]", 0.0, 1000.0
     )
-    # First-order motor dynamics (issue 14): > 0 adds the 4 achieved thrust fractions y to the
+    # First-order motor dynamics: > 0 adds the 4 achieved thrust fractions y to the
     # model's state, dy/dt = (u - y) / tau, u the commanded fraction; x0's y is the controller's
     # filter of the commands it sent (motor.py), not measured. 0: the 12-state problem as before.
     motor_time_constant_s: float = param_field(

@@ -1,4 +1,4 @@
-"""The disturbance estimator of offset-free tracking (issue 14): what the model misses, from the
+"""The disturbance estimator of offset-free tracking: what the model misses, from the
 measured motion against the model's prediction. No ROS import.
 
 The model (q2p_quad_sim.dynamics, the MPC's own) is augmented with an additive disturbance d (6):

@@ -1,4 +1,4 @@
-"""Reference governor (issue 11): past the envelope's edge the MPC is shown a reference that puts
+"""Reference governor: past the envelope's edge the MPC is shown a reference that puts
 altitude first: it never asks a descent faster than the quad can stop from, and never more than
 LEASH_M of horizontal distance.
 

@@ -1,4 +1,4 @@
-"""The online mimicry margin (issue 11): can the quad fly what the aircraft will do over the horizon?
+"""The online mimicry margin: can the quad fly what the aircraft will do over the horizon?
 
 No ROS import. Computed per solve from the solve's reference (N+1 NED/FRD states at T/N spacing)
 and the MPC's plan; the node publishes it in its status, the in-process loop records the same.

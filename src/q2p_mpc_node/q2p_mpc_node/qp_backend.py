@@ -221,7 +221,7 @@ class HpipmBackend:
     def linearize(self, w: np.ndarray, d=None) -> int:
         self._lin.inputs[0][:] = w
         if d is not None and self._lin.inputs[1].size:
-            self._lin.inputs[1][:] = d  # the disturbance block (issue 14)
+            self._lin.inputs[1][:] = d  # the disturbance block (offset-free tracking)
         self._lin()
         self._so.q2p_qp_set_model(*self._model_args)
         self._linearized += 1

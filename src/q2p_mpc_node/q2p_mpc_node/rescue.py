@@ -1,4 +1,4 @@
-"""The divergence rescue off the control deadline (issue 11): the RTI's IPOPT rescue costs 30-350 ms,
+"""The divergence rescue off the control deadline: the RTI's IPOPT rescue costs 30-350 ms,
 over a 20 ms control period, so the diverged step does not wait for it.
 
 When the real-time iterate of step k fails rti.py's divergence check, step k's command is the
@@ -69,7 +69,7 @@ def restart_cold(solver, why: str) -> None:
     solver.last_rescue_time_s = 0.0
 
 
-# Bang-bang chatter (issue 11): a motor command jumping from below CHATTER_LOW to above
+# Bang-bang chatter: a motor command jumping from below CHATTER_LOW to above
 # CHATTER_HIGH (or back) between two consecutive control steps. A lost real-time iteration does it
 # at most steps (10-30 % of all steps measured); a held one almost never (< 1 %). This is the one
 # definition: the watch below, ClosedLoopResult.chatter_fraction and the envelope's use it.

@@ -22,7 +22,7 @@ state (the same NLP); its optimum becomes the iteration's new warm start. Normal
 trips the check (max gap <= 0.05 on the bench scenarios), so its cost there is the one gap
 evaluation (~10 us compiled).
 
-Preparation and feedback (issue 15): a step is split the way acados' RTI splits it. `prepare()`
+Preparation and feedback: a step is split the way acados' RTI splits it. `prepare()`
 (right after the previous command is out) shifts the last solution and linearizes there: Hessian,
 gap Jacobian and gaps, control bounds, the gradient of the cost terms of w alone; none of it needs
 the new measured state or reference (x_0 is a variable fixed by bounds, the reference enters only

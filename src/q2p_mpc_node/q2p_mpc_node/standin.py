@@ -1,4 +1,4 @@
-"""Is the quad still standing in for the aircraft? The MPC's online verdict (issue 11), per solve.
+"""Is the quad still standing in for the aircraft? The MPC's online verdict, per solve.
 
 No ROS import. A quad far from the aircraft it mimics is no stand-in for it, however well it flies:
 what a learning policy sees of the aircraft's motion then is not what the quad does. Per solve,

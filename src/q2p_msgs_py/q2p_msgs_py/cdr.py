@@ -1,4 +1,4 @@
-"""The loop's hottest messages as their serialized bytes, built and read with NumPy (issue 15).
+"""The loop's hottest messages as their serialized bytes, built and read with NumPy.
 
 rclpy builds a message as Python objects and converts them field by field: a 21-point reference
 (MultiDOFJointTrajectory) costs ~0.5 ms to build, 0.2 ms to serialize and 0.7 ms to deserialize

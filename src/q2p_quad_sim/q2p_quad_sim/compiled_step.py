@@ -3,7 +3,7 @@ equations) through the chosen integrator, built with CasADi and called on NumPy 
 
 The same step in Python (numeric_dynamics on floats, four times per RK4 step) costs ~60-120 us;
 compiled it is ~3 us, and the simulator takes 4-16 of them per 20 ms tick on the critical path of
-every lock-step tick (issues 12 and 15). The numbers are the Python step's to the last bit but for
+every lock-step tick. The numbers are the Python step's to the last bit but for
 CasADi's reordering of a few sums (<= 1e-15 relative, tests/test_quad_compiled_step.py).
 
 Without a C compiler the same CasADi function runs interpreted (q2p_quad_sim.compiled): the same

@@ -4,7 +4,7 @@ What the simulator has and the MPC's model does not (the paper, "Experiments"): 
 lag, seeded sensor noise on what is published, and a constant wind. The equations themselves are
 dynamics.state_derivative, the same ones the MPC optimises.
 
-To fly the MPC against a quad it does not know (issue 14), each off by default: the lag on the
+To fly the MPC against a quad it does not know, each off by default: the lag on the
 rotor speed instead of the thrust (MOTOR_MODELS: thrust ~ speed^2, so the lag is slower on the way
 down than up), seeded Dryden-form gusts on top of the mean wind (gusts.py), and a plant whose
 constants differ from the vehicle's (plant_params: mass, inertia, drag, thrust loss; quadratic drag

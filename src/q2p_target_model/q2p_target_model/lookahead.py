@@ -1,4 +1,4 @@
-"""The reference predictor carried on from one tick to the next (issue 15), no ROS.
+"""The reference predictor carried on from one tick to the next, no ROS.
 
 X8.predict_at restarts a second JSBSim instance from the live aircraft at every reference and flies
 it the whole horizon: 120 steps per reference at 120 Hz and T = 1 s, the largest share of a lock-step

@@ -1,4 +1,4 @@
-"""Re-engaging the aircraft at the platform: the last resort of issue 11, no ROS.
+"""Re-engaging the aircraft at the platform: the last resort, no ROS.
 
 Past the envelope's edge the quad can be left far behind the aircraft it mimics (the X8 in a spiral
 dive or a 2 g pull-up a thrust-to-weight-1.5 quad cannot fly), and nothing then bounds the error:

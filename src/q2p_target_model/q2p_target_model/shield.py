@@ -10,8 +10,7 @@ the policy's command to a recovery command (wings level, pitch to trim, trim thr
 X8's state now): u(alpha) = u_policy + alpha (u_recovery - u_policy), the smallest alpha whose
 prediction meets the bound, found by secant steps on the predicted margin. The X8 then flies
 u(alpha): its physics stay the aircraft's own. When not even the recovery meets the bound, the X8
-flies the recovery (its next decisions start from a calmer aircraft), and the decision says the
-command was infeasible.
+flies whichever of the two came closer, and the decision says the command was infeasible.
 
 After Wabersich & Zeilinger, "A predictive safety filter for learning-based control of
 constrained nonlinear dynamical systems" (Automatica 2021), and the flight-envelope protection of
@@ -80,6 +79,11 @@ class ShieldConfig:
     @property
     def limits(self) -> feasibility.Limits:
         return feasibility.Limits.of_vehicle(self.mass_kg, self.max_thrust_per_motor_n, self.gravity_mps2)
+
+
+def _above(a: float, b: float) -> bool:
+    """a > b, a non-finite margin below every finite one."""
+    return bool(np.isfinite(a) and (not np.isfinite(b) or a > b))
 
 
 def params() -> list[Param]:
@@ -215,10 +219,14 @@ class Shield:
             return self.margin(predicted, x_platform_ned), predicted
 
         m1, states1 = candidate(1.0)
-        if not self._meets(m1, DECISION_BUFFER):
-            # Nothing on the line meets the bound: the recovery, whose next decisions start from a
-            # calmer aircraft (a policy command less infeasible for one horizon leads on).
-            best = (1.0, m1, states1)
+        if self._meets(m1) and not self._meets(m1, DECISION_BUFFER):
+            best = (1.0, m1, states1)  # only the recovery meets the bound
+        elif not self._meets(m1):
+            # Nothing on the line meets the bound: the nearer of its ends. The recovery is no refuge
+            # from every state (cutting to trim throttle from a fast climb asks the quad to brake
+            # harder than the policy's command would). A held command is no backup either: held over
+            # the horizon, a command that banks the aircraft rolls it over.
+            best = (0.0, m0, states) if _above(m0.value, m1.value) else (1.0, m1, states1)
         else:
             lo, m_lo = 0.0, m0.value
             best = hi = (1.0, m1, states1)
