@@ -95,6 +95,44 @@ def episodes_section(bench_dir: Path) -> list[str]:
     return [*lines, ""]
 
 
+def training_section(train_dir: Path) -> list[str]:
+    """Each training run under runs/train/ (train.json, eval.json): its learning and its evaluation."""
+    import numpy as np
+
+    lines = ["## Training (`make train`)", ""]
+    runs = sorted(p.parent for p in train_dir.glob("*/train.json"))
+    if not runs:
+        return [*lines, f"No run yet: `make train` writes {train_dir}/<time>_ppo/.", ""]
+    lines += [
+        "Each run's learning (episode returns, in fifths of its episodes) and its `eval_policy.py` "
+        "evaluation (mean +- std over its held-out seeded episodes), the baselines beside it.",
+        "",
+        "| run | recipe | steps | wall [s] | episodes (mean length [steps]) | return by fifth of training "
+        "| trained | trim | zero | random | evaluation episodes (every policy) lost by the quad |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for run in runs:
+        t = json.loads((run / "train.json").read_text())
+        curve = t["curve"]
+        returns = np.array(curve["returns"])
+        lengths = np.diff([0, *curve["steps"]])
+        fifths = ", ".join(f"{x.mean():.0f}" for x in np.array_split(returns, 5)) if len(returns) >= 5 else "-"
+        recipe = (f"{t['algo']} library defaults" if t.get("library_defaults")
+                  else f"{t['algo']}, residual x{t['residual_scale']:g} on the trim")
+        cells = ["-"] * 4
+        lost = "-"
+        if (run / "eval.json").exists():
+            ev = json.loads((run / "eval.json").read_text())["policies"]
+            cells = [f"{ev[n]['mean']:.1f} +- {ev[n]['std']:.1f}" if n in ev else "-"
+                     for n in ("trained", "trim", "zero", "random")]
+            rows = [json.loads(ln) for ln in (run / "eval-episodes.jsonl").read_text().splitlines() if ln.strip()] \
+                if (run / "eval-episodes.jsonl").exists() else []
+            lost = f"{sum(r['truncated_by'] == 'mimicry_lost' for r in rows)} of {len(rows)}" if rows else "-"
+        lines.append(f"| {run.name} | {recipe} | {t['steps_done']} | {t['train_wall_s_loaded_machine']:.0f} "
+                     f"| {len(returns)} ({lengths.mean():.0f}) | {fifths} | {' | '.join(cells)} | {lost} |")
+    return [*lines, ""]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, default=Path("runs"))
@@ -102,7 +140,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     bench = args.runs / "bench"
     text = "\n".join([HEADER, *demo_section(args.runs), *exploration_section(bench / "env.json"),
-                      *episodes_section(bench)])
+                      *episodes_section(bench), *training_section(args.runs / "train")])
     args.out.write_text(text)
     print(f"written {args.out}")
     return 0

@@ -22,6 +22,17 @@ def trim(x8):
     return x8.trim(18.0, 200.0)
 
 
+def test_level_trim_holds_over_the_envs_spawn_speeds(x8):
+    """Every spawn airspeed the envs draw (16-20 m/s) trims, judged by the residual: at 19.7303...
+    m/s the root finder once stopped at a residual of 6e-13 and called it no progress, and a reset
+    of that seed failed."""
+    for v in [19.730318657513134, *np.linspace(16.0, 20.0, 41)]:
+        trim = x8.trim(float(v), 200.0)
+        assert trim.residual < 1e-8, v
+    with pytest.raises(RuntimeError, match="no X8 trim at 40"):
+        x8.trim(40.0, 200.0)  # full throttle holds no level flight there
+
+
 @pytest.mark.parametrize("origin", [GeodeticOrigin(), GeodeticOrigin(56.0, -3.2, 150.0)])
 def test_state_round_trip_far_from_origin(origin):
     x8 = X8.load(origin=origin)

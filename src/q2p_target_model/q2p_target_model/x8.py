@@ -270,7 +270,9 @@ class X8:
         err = float(np.max(np.abs(res)))
         alpha, beta, theta, elev, ail, thr, omega = sol.x
         controls = np.array([ail / SURFACE_LIMIT_RAD, elev / SURFACE_LIMIT_RAD, thr, 0.0])
-        if not sol.success or err > 1e-6 or np.any(controls < CONTROL_LOWER) or np.any(controls > CONTROL_UPPER):
+        # Judged by the residual, not by the solver's flag: MINPACK's hybr can stop at a residual
+        # of 1e-13 and still say it is "not making good progress" (no step left to meet xtol).
+        if err > 1e-6 or np.any(controls < CONTROL_LOWER) or np.any(controls > CONTROL_UPPER):
             raise RuntimeError(
                 f"no X8 trim at {airspeed_mps} m/s, {altitude_m} m, bank {bank_rad} rad, "
                 f"flight path {flight_path_rad} rad (residual {err:.3g}, controls {controls})"
