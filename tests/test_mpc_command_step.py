@@ -113,7 +113,7 @@ def test_the_rti_and_ipopt_agree_with_the_bound_active():
 def test_the_envelope_cell_that_chattered_most_no_longer_does():
     """Elevator 100 % for 1 s at thrust-to-weight 3 (sim profile: 25 /s, 0.5 per command): 3.5 % of
     its steps had a motor jumping across [0.05, 0.95] with the command change cost alone, 0.55 %
-    with the bound (make envelope, README "Envelope")."""
+    with the bound (make envelope)."""
     cell = envelope.Cell("elevator", 1.0, 1.0, 3.0)
     row = envelope.run_cell(cell)
     assert row["verdict"] == "held"

@@ -2,7 +2,8 @@
 `ros2 run PKG EXE` resolves it (ros2cli is not available here: this is its lookup, spelled out):
 package prefix from the ament resource index, then `<prefix>/lib/<package>/<executable>`.
 Each one is then started from the install space, far enough to see it run; and each `ros2 run` line
-of the README runs as written and its node comes up with the values its parameter files set."""
+of the launcher's README (src/q2p_bringup/README.md) runs as written and its node comes up with
+the values its parameter files set."""
 
 from __future__ import annotations
 
@@ -133,9 +134,13 @@ def test_executable_resolves_and_runs(install_space, package, executable, ros_en
 
 
 # --- the README's `ros2 run` lines, verbatim ---------------------------------------------------
+ROS2_RUN_README = REPO / "src" / "q2p_bringup" / "README.md"
+
+
 def _readme_ros2_run_lines() -> list[str]:
-    """The `ros2 run ...` lines of the README's code block under "Running one node with `ros2 run`"."""
-    text = (REPO / "README.md").read_text()
+    """The `ros2 run ...` lines of the code block under "Running one node with `ros2 run`" in the
+    launcher's README."""
+    text = ROS2_RUN_README.read_text()
     section = text.split("## Running one node with `ros2 run`", 1)[1]
     block = section.split("```", 2)[1]
     return [line.strip() for line in block.splitlines() if line.strip().startswith("ros2 run ")]
