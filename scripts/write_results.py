@@ -70,7 +70,7 @@ def demo_section(runs: Path) -> list[str]:
         return [*lines, f"No run yet: `make demo` writes {runs}/demo-<time>/demo.md.", ""]
     body = found[-1].read_text().split("\n")
     body = [ln for ln in body if not ln.startswith("# ")]  # its own title
-    return [*lines, f"From `{found[-1]}`:", *body, ""]
+    return [*lines, "From the latest run's `demo.md`:", *body, ""]
 
 
 def episodes_section(bench_dir: Path) -> list[str]:
