@@ -379,11 +379,7 @@ class MimicryLoop:
 
     def target_status(self) -> dict:
         """The target model's status counters the report reads (its status topic's)."""
-        out = self.target.reengage.status(self.target.engage_ns)
-        out["shield"] = self.target.shield is not None
-        if self.target.shield is not None:
-            out.update(self.target.shield.counters.as_status())
-        return out
+        return {**self.target.reengage.status(self.target.engage_ns), **self.target.shield_status()}
 
 
 # --- command line ---------------------------------------------------------------------------

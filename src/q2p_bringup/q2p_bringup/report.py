@@ -387,7 +387,8 @@ MD_KEYS = (
     "margin_min", "margin_warning_time_s", "margin_warning_times_s", "margin_alarms", "margin_false_alarms",
     "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues",
     "stood_in_at_end", "not_standing_in_intervals_s", "target_reengagements", "target_last_reengage_s",
-    "shield_ticks", "shield_decisions", "shield_interventions", "shield_infeasible", "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
+    "shield_ticks", "shield_decisions", "shield_interventions", "shield_infeasible",
+    "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
     "policy", "policy_task_return", "policy_decisions", "policy_task_terminated",
 )

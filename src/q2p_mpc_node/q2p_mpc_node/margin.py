@@ -50,7 +50,6 @@ quad tracked within 0.14 m (measured: docs in src/q2p_mpc_node/README.md, "Mimic
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,11 +81,12 @@ class MarginLimits:
     @classmethod
     def from_params(cls, params, **overrides) -> MarginLimits:
         """params: QuadParams (the MPC's model of the vehicle)."""
+        vehicle = feasibility.Limits.of_vehicle(params.mass_kg, params.max_thrust_per_motor_n, params.gravity_mps2)
         values = dict(
-            mass_kg=params.mass_kg,
-            gravity_mps2=params.gravity_mps2,
-            max_collective_thrust_n=4.0 * params.max_thrust_per_motor_n,
-            tilt_bound_rad=math.acos(min(params.hover_fraction, 1.0)),
+            mass_kg=vehicle.mass_kg,
+            gravity_mps2=vehicle.gravity_mps2,
+            max_collective_thrust_n=vehicle.max_collective_thrust_n,
+            tilt_bound_rad=vehicle.tilt_bound_rad,
         )
         values.update(overrides)
         return cls(**values)
@@ -137,10 +137,11 @@ def evaluate(reference_ned, x_plan, u_plan, dt_s: float, limits: MarginLimits) -
     collective = u.mean(axis=1)
     plan_tilt = float(np.max(np.arccos(np.clip(np.cos(x[:, ROLL]) * np.cos(x[:, PITCH]), -1.0, 1.0))))
     end_error = float(np.linalg.norm(x[-1, :3] - reference[-1, :3]))
+    ref = feasibility.terms(thrust_n, tilt_rad, rate_radps, limits)
     components = {
-        "ref_thrust": 1.0 - thrust_n / limits.max_collective_thrust_n,
-        "ref_tilt": 1.0 - tilt_rad / limits.tilt_bound_rad,
-        "ref_body_rate": 1.0 - rate_radps / limits.body_rate_max_radps,
+        "ref_thrust": ref["thrust"],
+        "ref_tilt": ref["tilt"],
+        "ref_body_rate": ref["body_rate"],
         "plan_thrust": float(min(np.min(1.0 - collective), np.min(collective))),
         "plan_tilt": 1.0 - plan_tilt / limits.tilt_bound_rad,
         "plan_end_error": 1.0 - end_error / limits.end_error_limit_m,

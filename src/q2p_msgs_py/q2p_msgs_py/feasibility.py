@@ -61,8 +61,9 @@ def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, wind
     return thrust_n, float(tilt.max()), rate
 
 
-def terms(thrust_n: float, tilt_rad: float, rate_radps: float, limits: Limits) -> dict[str, float]:
-    """The requirements normalised: 1 far from the limit, 0 at it, below 0 past it."""
+def terms(thrust_n: float, tilt_rad: float, rate_radps: float, limits) -> dict[str, float]:
+    """The requirements normalised: 1 far from the limit, 0 at it, below 0 past it. `limits`: a
+    Limits, or anything with its max_collective_thrust_n, tilt_bound_rad, body_rate_max_radps."""
     return {
         "thrust": 1.0 - thrust_n / limits.max_collective_thrust_n,
         "tilt": 1.0 - tilt_rad / limits.tilt_bound_rad,

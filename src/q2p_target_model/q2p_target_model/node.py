@@ -421,9 +421,7 @@ class TargetModelNode(Q2pNode):
         lookahead = getattr(self.source, "lookahead", None)
         if lookahead is not None:  # how often the reference's prediction was carried on (lookahead.py)
             values.update(predictor_restarts=lookahead.restarts, predictor_carried=lookahead.carried)
-        values["shield"] = self.target.shield is not None
-        if self.target.shield is not None:  # how often the policy's command was changed (shield.py)
-            values.update(self.target.shield.counters.as_status())
+        values.update(self.target.shield_status())  # how often the policy's command was changed (shield.py)
         if self.source.name == "flight_log":
             values["log_ended"] = self.source.ended if self.source.engaged else False
         level = convert.LEVEL_OK

@@ -111,10 +111,6 @@ class ShieldDecision:
     predictions: int  # predictions made for this tick beyond the reference's own
     values: np.ndarray = field(repr=False)  # the applied command's values (m, 4)
 
-    @property
-    def active(self) -> bool:
-        return self.alpha > 0.0
-
 
 @dataclass
 class ShieldCounters:

@@ -162,6 +162,12 @@ class Target:
             return self.shield.reference(self.source, self.target_time_s(t_ns), x_platform_ned)
         return self.source.reference(self.target_time_s(t_ns), self.offsets_s)
 
+    def shield_status(self) -> dict:
+        """The shield's status keys (the node's status topic and the in-process loop's alike)."""
+        if self.shield is None:
+            return {"shield": False}
+        return {"shield": True, **self.shield.counters.as_status()}
+
     def applied_command(self) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(stamp_s, offsets_s, values) of the command the X8 flies now (the shield's, else the
         policy's as clipped); None before the first."""
