@@ -195,7 +195,9 @@ def test_bad_inputs_are_refused_naming_them(heading_env):
         gymnasium.make(HEADING, episode_s=-1.0)
     with _Options(heading_env, action_period_s=0.05), pytest.raises(ValueError, match="whole number of ticks"):
         heading_env.reset(seed=0)  # 2.5 ticks of 20 ms
-    with pytest.raises(ValueError, match="airspeed_mps"):
+    with pytest.raises(ValueError, match="airspeed_mps.*above its maximum 300"):  # the target model's declared range
+        heading_env.reset(seed=0, options={"airspeed_mps": 400.0})
+    with pytest.raises(RuntimeError, match="no X8 trim at 60.0 m/s"):  # in the range, beyond the aircraft
         heading_env.reset(seed=0, options={"airspeed_mps": 60.0})
     with pytest.raises(ValueError, match="wind_enu_mps"):
         EpisodeParams((0.0, 0.0, 200.0), 0.0, 18.0, (1.0, float("nan"), 0.0))

@@ -234,7 +234,7 @@ def test_the_bridge_command_timeout_has_one_default():
 
     from q2p_mavlink_bridge import node as bridge_node
 
-    declared = next(p for p in bridge_node.PARAMS if p.name == "command_timeout_s")
+    declared = next(p for p in bridge_node.declared_params() if p.name == "command_timeout_s")
     assert declared.default == FailsafeConfig.command_timeout_s
     # ...and no config file says it again (the node's default is the failsafe's).
     for name in cfg.list_profiles():

@@ -113,14 +113,12 @@ def test_off_no_lookahead():
 
 @pytest.mark.parametrize("reuse", [True, False])
 def test_the_node_parameter_reaches_the_source(reuse):
-    from q2p_target_model.node import PARAMS
+    from q2p_target_model.config import TargetConfig
     from q2p_target_model.target import Target
 
-    p = {param.name: param.default for param in PARAMS}
-    assert p["predictor_reuse"] is True
-    p["predictor_reuse"] = reuse
-    target = Target.from_params(p)
-    target.engage_from_params(p)
+    assert TargetConfig().predictor_reuse is True
+    target = Target.from_config(TargetConfig.from_values({"predictor_reuse": reuse}))
+    target.engage_at_spawn()
     assert (target.source.lookahead is not None) == reuse
 
 

@@ -91,7 +91,7 @@ class AckButStayVehicle(Px4LikeVehicle):
 
 
 def test_ack_alone_does_not_engage():
-    loop = make_loop(max_attempts=3)
+    loop = make_loop(max_command_attempts=3)
     loop.vehicle = AckButStayVehicle(Px4LikeConfig(), loop.quad)
     loop.run(12.0, mpc=hover_mpc(loop.quad))
     assert not loop.vehicle.in_offboard
@@ -125,7 +125,7 @@ def first_after(items, t0):
 
 
 def test_stalled_mpc_hover_then_mode_within_configured_times():
-    failsafe = FailsafeConfig(command_timeout_s=0.1, mode_timeout_s=0.8, mode="hold")
+    failsafe = FailsafeConfig(command_timeout_s=0.1, mode_timeout_s=0.8, failsafe_mode="hold")
     loop = make_loop(failsafe=failsafe)
     mpc = engage(loop)
     loop.run(1.0, mpc=mpc)
@@ -162,7 +162,7 @@ def test_short_stall_hovers_then_mimicry_resumes():
 
 
 def test_leaving_the_geofence_requests_the_failsafe_mode():
-    loop = make_loop(failsafe=FailsafeConfig(geofence_half_height_m=1.0, mode="land"))
+    loop = make_loop(failsafe=FailsafeConfig(geofence_half_height_m=1.0, failsafe_mode="land"))
     engage(loop)
     climb = lambda t, x: (np.full(4, 0.6), np.zeros(3))  # noqa: E731 - climbs at 0.2 g
     loop.run(4.0, mpc=climb)

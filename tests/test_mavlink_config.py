@@ -28,7 +28,7 @@ def test_profile_names_only_declared_parameters(profile):
                 assert key in fields and type(value) is type(fields[key]), f"{profile}: mpc.{key}"
             continue
         module = NODES[node_name]
-        declared = {p.name: p for p in module.PARAMS}
+        declared = {p.name: p for p in module.declared_params()}
         values = {name: p.default for name, p in declared.items()}
         for key, value in section["ros__parameters"].items():
             assert key in declared, f"{profile}: {node_name}.{key} is not a declared parameter"
@@ -41,15 +41,15 @@ def test_profile_names_only_declared_parameters(profile):
 def test_bridge_nodes_declare_exactly_the_vehicle_list(node_name):
     vehicle = vehicle_params()
     names = {p.name for p in vehicle}
-    assert [p for p in NODES[node_name].PARAMS if p.name in names] == vehicle
-    names_declared = [p.name for p in NODES[node_name].PARAMS]
+    assert [p for p in NODES[node_name].declared_params() if p.name in names] == vehicle
+    names_declared = [p.name for p in NODES[node_name].declared_params()]
     assert len(names_declared) == len(set(names_declared)), "a parameter declared twice"
 
 
 def test_px4_like_parameters_are_the_config_with_its_defaults():
     """px4_like_vehicle's parameters come from Px4LikeConfig: their defaults build the default config
     (the ENU start state converted back to NED), and a changed value reaches the config."""
-    values = {p.name: p.default for p in px4_like_node.PARAMS}
+    values = {p.name: p.default for p in px4_like_node.declared_params()}
     assert px4_like_node.config_from_values(values) == Px4LikeConfig()
     assert QuadParams.from_values(values) == QuadParams()
     values.update(rate_gain_per_s=12.0, initial_position_enu_m=[1.0, 2.0, 3.0], initial_yaw_enu_rad=0.0,
@@ -59,7 +59,7 @@ def test_px4_like_parameters_are_the_config_with_its_defaults():
     assert config.initial_position_ned == (2.0, 1.0, -3.0)
     assert config.initial_yaw_rad == pytest.approx(0.5 * 3.141592653589793)  # ENU east = NED yaw 90 deg
     assert config.ground_down_m == -5.0
-    declared = {p.name: p for p in px4_like_node.PARAMS}
+    declared = {p.name: p for p in px4_like_node.declared_params()}
     assert declared["sim_dt_s"].min == 0.0005 and declared["offboard_loss_mode"].choices
 
 

@@ -5,16 +5,15 @@ import math
 
 import numpy as np
 import pytest
+from q2p_quad_sim.config import QuadSimConfig
 from q2p_quad_sim.gusts import DrydenGusts
-from q2p_quad_sim.node import SIM_PARAMS, VEHICLE_PARAMS
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import (
     QuadSim,
-    engage_offset_ned_m,
     engage_state_from_target,
     lag_coefficient,
     plant_params,
-    sim_from_params,
+    sim_from_config,
 )
 
 from q2p_msgs_py import frames
@@ -98,34 +97,30 @@ def test_plant_params_scale_the_vehicle_and_default_to_it():
             plant_params(v, **kwargs)
 
 
-def _defaults():
-    return {prm.name: prm.default for prm in VEHICLE_PARAMS + SIM_PARAMS}
-
-
 def test_the_node_defaults_fly_the_vehicle_itself_bit_identically():
-    p = _defaults()
-    vehicle = QuadParams()
-    sim = sim_from_params(vehicle, p)
+    p = QuadSimConfig()
+    vehicle = p.vehicle
+    sim = sim_from_config(p)
     assert sim.params is vehicle and sim.gusts is None and not sim.motor_lag
     old = QuadSim(vehicle, x0_ned=sim.state)
     u = np.array([0.6, 0.4, 0.55, 0.45])
     for _ in range(50):
         assert np.array_equal(sim.step(u, 0.005), old.step(u, 0.005))
-    assert np.array_equal(engage_offset_ned_m(p), np.zeros(3))
+    assert np.array_equal(p.engage_offset_ned_m, np.zeros(3))
 
 
 def test_node_parameters_build_the_mismatched_plant():
-    p = _defaults() | {"plant_mass_scale": 1.2, "thrust_loss_fraction": 0.1, "motor_lag": True,
-                       "motor_lag_model": "rotor_speed", "gust_std_mps": 2.0, "gust_seed": 7,
-                       "engage_offset_enu_m": [3.0, 0.0, -4.0]}
-    sim = sim_from_params(QuadParams(), p)
+    p = QuadSimConfig.from_values({"plant_mass_scale": 1.2, "thrust_loss_fraction": 0.1, "motor_lag": True,
+                                   "motor_lag_model": "rotor_speed", "gust_std_mps": 2.0, "gust_seed": 7,
+                                   "engage_offset_enu_m": [3.0, 0.0, -4.0]})
+    sim = sim_from_config(p)
     assert sim.params.mass_kg == pytest.approx(2.4) and sim.motor_model == "rotor_speed"
     assert sim.gusts.std_mps == 2.0 and sim.gusts.seed == 7
     # ENU (east 3, up -4) is NED (north 0, east 3, down 4).
-    np.testing.assert_allclose(engage_offset_ned_m(p), (0.0, 3.0, 4.0))
+    np.testing.assert_allclose(p.engage_offset_ned_m, (0.0, 3.0, 4.0))
     x_target = _level(18.0)
     x_target[frames.POS] = (10.0, 20.0, -200.0)
-    np.testing.assert_allclose(engage_state_from_target(x_target, engage_offset_ned_m(p))[frames.POS], (10.0, 23.0, -196.0))
+    np.testing.assert_allclose(engage_state_from_target(x_target, p.engage_offset_ned_m)[frames.POS], (10.0, 23.0, -196.0))
 
 
 def test_gusts_are_seeded_with_the_dryden_std_and_correlation_time():

@@ -50,16 +50,12 @@ from q2p_mpc_node.inputs import InputLatch
 from q2p_mpc_node.margin import MarginMonitor, solve_status
 from q2p_mpc_node.solvers import make_solver
 from q2p_msgs_py.wire import NS_PER_S
+from q2p_quad_sim.config import QuadSimConfig
 from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
-from q2p_quad_sim.sim import (
-    engage_offset_ned_m,
-    engage_state_from_target,
-    integrate_plan,
-    place_ground,
-    sim_from_params,
-)
+from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config
 from q2p_target_model.aircraft import load_aircraft
+from q2p_target_model.config import TargetConfig
 from q2p_target_model.target import Target, engagement_from_platform
 
 from q2p_msgs_py import wire
@@ -256,18 +252,19 @@ class MimicryLoop:
         """params: {node: {parameter: value}} (node_params()); policy: None for the scenario
         player's scenario, else a scenario object or a callable (see _as_policy)."""
         self.params = {n: dict(params[n]) for n in NODES}
-        p_sim, p_mpc = self.params["quad_sim"], self.params["mpc"]
-        self.tick_ns = wire.s_to_ns(p_sim["tick_period_s"])
-        self.dt_ns = wire.s_to_ns(p_sim["sim_dt_s"])
-        if self.tick_ns % self.dt_ns:
-            raise ValueError(f"tick_period_s = {p_sim['tick_period_s']} is not a multiple of sim_dt_s = {p_sim['sim_dt_s']}")
-        self.vehicle = QuadParams.from_values(p_sim)
+        # The nodes' typed configs, as each node builds its own from the same values.
+        self.sim_config = QuadSimConfig.from_values(self.params["quad_sim"])
+        self.target_config = TargetConfig.from_values(self.params["target_model"])
+        p_sim, p_mpc = self.sim_config, self.params["mpc"]
+        self.tick_ns = wire.s_to_ns(p_sim.tick_period_s)
+        self.dt_ns = wire.s_to_ns(p_sim.sim_dt_s)
+        self.vehicle = p_sim.vehicle
         self.config = MpcConfig.from_node_values(p_mpc)
         mpc_vehicle = QuadParams.from_values(p_mpc)
         self.controller = SafeController(make_solver(self.config, mpc_vehicle))  # built once: reset() keeps it
         self.margin = MarginMonitor(mpc_vehicle, self.config)
         self.command_times_s = wire.offsets_on_wire(self.config.dt_s * np.arange(self.config.nodes))
-        if p_sim["engage_from_target"] and self.params["target_model"]["engage_from_platform"]:
+        if p_sim.engage_from_target and self.target_config.engage_from_platform:
             raise ValueError("quad_sim.engage_from_target and target_model.engage_from_platform: each waits for the other")
         self._policy = _as_policy(policy)
         if self._policy is None:
@@ -286,29 +283,32 @@ class MimicryLoop:
     # --- state ----------------------------------------------------------------------------------
     def reset(self) -> None:
         """Fresh cores (the MPC's solver keeps its compiled functions, starts cold), tick 0 next."""
-        p_sim, p_target, p_player = self.params["quad_sim"], self.params["target_model"], self.params["scenario_player"]
-        self.sim = sim_from_params(self.vehicle, p_sim)
-        place_ground(self.sim, p_sim["ground_below_spawn_m"])
-        self.follower = PlanFollower(dynamics.hover_command(self.vehicle), p_sim["command_clip_tolerance"])
+        # An episode's values (the gym's reset options) reach the nodes' configs here, as a node's episode.
+        self.sim_config = QuadSimConfig.from_values(self.params["quad_sim"])
+        self.target_config = TargetConfig.from_values(self.params["target_model"])
+        p_sim, p_target, p_player = self.sim_config, self.target_config, self.params["scenario_player"]
+        self.sim = sim_from_config(p_sim)
+        place_ground(self.sim, p_sim.ground_below_spawn_m)
+        self.follower = PlanFollower(dynamics.hover_command(self.vehicle), p_sim.command_clip_tolerance)
         self.controller.reset()
         self.controller.clear_counts()  # a run's rescues and fallbacks are its own (a sweep reuses the loop)
         self.inputs = InputLatch()
-        self.target = Target.from_params(p_target)
+        self.target = Target.from_config(p_target)
         self.reference_times_s = wire.offsets_on_wire(self.target.offsets_s)
         self.player = scenarios.PolicyPlayer(self._policy, p_player["horizon_s"])
         self.k = 0
         self.timing_s: dict[str, float] = defaultdict(float)
-        if p_target["engage_from_platform"]:
+        if p_target.engage_from_platform:
             x_platform = wire.states_on_wire(self.sim.measured_state())
             x_target = self.target.engage(*engagement_from_platform(x_platform), engage_ns=0)
         else:
-            x_target = self.target.engage_from_params(p_target, 0)
+            x_target = self.target.engage_at_spawn(0)
         # The target's initial odometry (stamp 0): the platform spawns there, the policy sees it.
         self.target_state = wire.states_on_wire(x_target)
         self.target_odom: list[tuple[int, np.ndarray]] = [(0, self.target_state)]
-        if p_sim["engage_from_target"]:
-            self.sim.reset(engage_state_from_target(self.target_state, engage_offset_ned_m(p_sim)))
-            place_ground(self.sim, p_sim["ground_below_spawn_m"])
+        if p_sim.engage_from_target:
+            self.sim.reset(engage_state_from_target(self.target_state, p_sim.engage_offset_ned_m))
+            place_ground(self.sim, p_sim.ground_below_spawn_m)
 
     @property
     def t_ns(self) -> int:

@@ -17,6 +17,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.params import ParameterError, check_value
+from q2p_target_model.config import TargetConfig
 
 from q2p_msgs_py import frames, wire
 
@@ -33,11 +35,13 @@ class EpisodeParams:
     wind_enu_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        # The nodes' declared ranges (target_model.node.PARAMS), checked before anything flies.
-        if not (10.0 <= self.airspeed_mps <= 40.0):
-            raise ValueError(f"airspeed_mps = {self.airspeed_mps}: the X8 trims in [10, 40] m/s")
-        if not (-360.0 <= self.heading_deg <= 360.0):
-            raise ValueError(f"heading_deg = {self.heading_deg}: in [-360, 360]")
+        # The target model's declared ranges, checked before anything flies (whether the X8 trims at
+        # that airspeed is the aircraft's to say, at reset).
+        for name, param in (("airspeed_mps", "initial_airspeed_mps"), ("heading_deg", "initial_heading_deg")):
+            try:
+                check_value(TargetConfig.param(param), getattr(self, name))
+            except ParameterError as exc:
+                raise ValueError(f"{name}: {exc}") from None
         for name in ("position_enu_m", "wind_enu_mps"):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (3,) or not np.all(np.isfinite(value)):

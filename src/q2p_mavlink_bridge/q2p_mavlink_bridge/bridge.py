@@ -50,11 +50,14 @@ MPC, the report's tracking error) would see an error of speed x lateness (1.8 m 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import functools
+from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.params import ParamConfig, config_field, param_field
 from q2p_msgs_py.validation import OUT_OF_RANGE, MessageRejected
 from q2p_msgs_py.wire import NS_PER_S
+from q2p_quad_sim.params import QuadParams
 
 from q2p_msgs_py import frames
 
@@ -63,7 +66,7 @@ from . import px4_modes as modes
 from .failsafe import HOVER, MIMIC, MODE, Decision, Failsafe, FailsafeConfig, finite_or_none
 from .mavlink_io import mavlink
 from .telemetry import AutopilotClock, TelemetryAssembler
-from .thrust_map import ThrustMap
+from .thrust_map import ThrustMap, ThrustMapConfig
 
 # SET_ATTITUDE_TARGET type masks, from the dialect's ATTITUDE_TARGET_TYPEMASK_* bits.
 TYPE_MASK_RATES_AND_THRUST = mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE  # body rates + thrust
@@ -83,25 +86,52 @@ INTERVAL_ATTEMPTS = 3
 
 
 @dataclass(frozen=True)
-class BridgeConfig:
-    system_id: int = 1
-    component_id: int = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-    target_system: int = 1
-    target_component: int = 1  # MAV_COMP_ID_AUTOPILOT1
-    telemetry_rate_hz: float = 50.0
-    rate_lookahead_s: float = 0.05  # one MPC node (T/N); must be > 0, see the module doc
-    attitude_gain_per_s: float = 0.0  # rate correction towards the plan's attitude, see the module doc
-    max_rate_radps: float = 3.5
-    stamp_source: str = "autopilot"  # state stamps: the autopilot's sample time or the receive time
-    clock_window_s: float = 2.0  # the clock offset is the minimum over this much autopilot time
+class BridgeConfig(ParamConfig):
+    """Every parameter mavlink_bridge_node declares (the link's and the core's), written once."""
+
+    connection: str = param_field("udpin:127.0.0.1:14540", "MAVLink link: udpin:HOST:PORT, udpout:HOST:PORT, "
+                                  "tcp:HOST:PORT or serial:/dev/DEVICE:BAUD")
+    allow_remote_host: bool = param_field(False, "allow a non-loopback host in `connection` (the field link)")
+    system_id: int = param_field(1, "this bridge's MAVLink system id", 1, 255)
+    component_id: int = param_field(191, "this bridge's MAVLink component id (191 = onboard computer)", 1, 255)
+    target_system: int = param_field(1, "the autopilot's system id", 1, 255)
+    target_component: int = param_field(1, "the autopilot's component id", 1, 255)
+    setpoint_rate_hz: float = param_field(50.0, "SET_ATTITUDE_TARGET rate [Hz] (PX4 needs > 2 Hz; >= 50 here)",
+                                          50.0, 500.0)
+    telemetry_rate_hz: float = param_field(50.0, "rate asked of the autopilot for ODOMETRY/ATTITUDE_QUATERNION/"
+                                           "LOCAL_POSITION_NED [Hz]", 1.0, 500.0)
+    poll_rate_hz: float = param_field(200.0, "how often a tcp/serial link is read [Hz] (UDP is read as datagrams "
+                                      "arrive)", 10.0, 2000.0)
+    heartbeat_rate_hz: float = param_field(1.0, "this bridge's HEARTBEAT rate [Hz]", 0.2, 10.0)
+    status_rate_hz: float = param_field(2.0, "/q2p/bridge/status rate [Hz] (also sent on every state change)",
+                                        0.1, 50.0)
+    startup_heartbeat_timeout_s: float = param_field(15.0, "exit (code 3) if no autopilot HEARTBEAT arrives within "
+                                                     "this [s]; 0 waits forever", 0.0, 3600.0)
+    # One MPC node (T/N): must be > 0, see the module doc.
+    rate_lookahead_s: float = param_field(0.05, "body rates are taken this far ahead in the MPC plan [s]; > 0, since "
+                                          "the plan starts at the measured state (bridge.py)", 0.005, 0.5)
+    attitude_gain_per_s: float = param_field(0.0, "rate correction towards the plan's attitude [1/s]; 0 = pure rates",
+                                             0.0, 20.0)
+    max_rate_radps: float = param_field(3.5, "body-rate setpoints are clipped to +- this [rad/s]", 0.1, 20.0)
+    stamp_source: str = param_field("autopilot", "odometry stamps: the autopilot's sample time mapped to this clock, "
+                                    "or the receive time (bridge.py, 'State stamps')", choices=STAMP_SOURCES)
+    clock_window_s: float = param_field(2.0, "the autopilot clock offset is the minimum delay over this window [s]",
+                                        0.1, 60.0)
     clock_reboot_s: float = 0.5  # the autopilot's clock going back by more: it rebooted
-    thrust_map: ThrustMap = field(default_factory=ThrustMap)
-    handshake: hs.HandshakeConfig = field(default_factory=hs.HandshakeConfig)
-    failsafe: FailsafeConfig = field(default_factory=FailsafeConfig)
+    thrust: ThrustMapConfig = config_field(ThrustMapConfig)
+    handshake: hs.HandshakeConfig = config_field(hs.HandshakeConfig)
+    failsafe: FailsafeConfig = config_field(FailsafeConfig)
+    # The MPC's model of the vehicle: its hover fraction anchors the thrust map.
+    vehicle: QuadParams = config_field(QuadParams)
 
     def __post_init__(self):
         if self.stamp_source not in STAMP_SOURCES:
             raise ValueError(f"stamp_source must be one of {STAMP_SOURCES}, not {self.stamp_source!r}")
+        self.thrust_map  # noqa: B018 - built now, so a bad map is refused with the config
+
+    @functools.cached_property
+    def thrust_map(self) -> ThrustMap:
+        return self.thrust.for_vehicle(self.vehicle.hover_fraction)
 
 
 @dataclass
@@ -234,7 +264,7 @@ class BridgeCore:
             last_command_s = now_s - age_s if np.isfinite(age_s) else None
             self.decision = self.failsafe.decide(now_s, last_command_s, position)
             if self.decision.action == MODE:
-                self.handshake.request_failsafe_mode(self.config.failsafe.mode, now_s)
+                self.handshake.request_failsafe_mode(self.config.failsafe.failsafe_mode, now_s)
                 request = request or self.handshake.tick(now_s, fresh)
         if request is not None:
             out.append(self._command_long(request))

@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.params import ParamConfig, param_field
 
 from .px4_modes import FAILSAFE_MODES
 
@@ -27,19 +28,23 @@ MODE = "mode"
 
 
 @dataclass(frozen=True)
-class FailsafeConfig:
-    command_timeout_s: float = 0.1
-    mode_timeout_s: float = 1.0
+class FailsafeConfig(ParamConfig):
+    command_timeout_s: float = param_field(0.1, "MPC command older than this -> level hover setpoint [s]", 0.005, 10.0)
+    mode_timeout_s: float = param_field(1.0, "MPC command older than this -> request failsafe_mode [s]", 0.01, 60.0)
     # PX4 sends HEARTBEAT at 1 Hz, so 1.0 s would report a loss for every jittered heartbeat on a
     # healthy link; 1.5 s is one heartbeat missed by half a period.
-    heartbeat_timeout_s: float = 1.5
-    geofence_half_width_m: float = 100.0  # north and east, around the engagement point
-    geofence_half_height_m: float = 30.0  # down
-    mode: str = "hold"
+    heartbeat_timeout_s: float = param_field(1.5, "autopilot heartbeat older than this is reported lost [s] (PX4 sends "
+                                             "1 Hz)", 0.5, 60.0)
+    geofence_half_width_m: float = param_field(100.0, "geofence box half-size north/east around the engagement point "
+                                               "[m]", 1.0, 10000.0)
+    geofence_half_height_m: float = param_field(30.0, "geofence box half-size down around the engagement point [m]",
+                                                0.5, 10000.0)
+    failsafe_mode: str = param_field("hold", "mode requested on a stalled MPC or a geofence breach",
+                                     choices=tuple(FAILSAFE_MODES))
 
     def __post_init__(self):
-        if self.mode not in FAILSAFE_MODES:
-            raise ValueError(f"failsafe mode {self.mode!r} is not one of {sorted(FAILSAFE_MODES)}")
+        if self.failsafe_mode not in FAILSAFE_MODES:
+            raise ValueError(f"failsafe mode {self.failsafe_mode!r} is not one of {sorted(FAILSAFE_MODES)}")
         if not 0.0 < self.command_timeout_s < self.mode_timeout_s:
             raise ValueError("need 0 < command_timeout_s < mode_timeout_s")
 

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from q2p_msgs_py.params import ParamConfig, param_field
+
 from . import px4_modes as modes
 from .mavlink_io import mavlink
 
@@ -41,12 +43,13 @@ STATES = (
 
 
 @dataclass(frozen=True)
-class HandshakeConfig:
-    stream_before_offboard_s: float = 1.5
-    allow_arm: bool = False
-    require_mpc: bool = True
-    command_retry_s: float = 0.5
-    max_attempts: int = 10
+class HandshakeConfig(ParamConfig):
+    stream_before_offboard_s: float = param_field(1.5, "setpoints streamed before OFFBOARD is requested [s] (> 1 s)",
+                                                  1.01, 60.0)
+    allow_arm: bool = param_field(False, "the bridge may arm the vehicle (else it waits for the pilot)")
+    require_mpc_for_offboard: bool = param_field(True, "request OFFBOARD only while MPC commands are fresh")
+    command_retry_s: float = param_field(0.5, "a refused or unanswered command is sent again after [s]", 0.05, 10.0)
+    max_command_attempts: int = param_field(10, "attempts before the handshake gives up (state `refused`)", 1, 1000)
 
     def __post_init__(self):
         if self.stream_before_offboard_s <= 1.0:
@@ -156,7 +159,7 @@ class OffboardHandshake:
         in_offboard = v.main_mode == modes.MAIN_OFFBOARD
         if self.state == STREAMING:
             streamed = self.stream_age_s(now_s) >= self.config.stream_before_offboard_s
-            if streamed and (mpc_fresh or not self.config.require_mpc):
+            if streamed and (mpc_fresh or not self.config.require_mpc_for_offboard):
                 if self.events.stream_s_at_first_request is None:
                     self.events.stream_s_at_first_request = self.stream_age_s(now_s)
                 self.events.offboard_requests += 1
@@ -228,7 +231,7 @@ class OffboardHandshake:
             p.acked_s = None  # accepted but never shown: ask again
         elif now_s - p.sent_s < self.config.command_retry_s:
             return None
-        if give_up and p.attempts >= self.config.max_attempts:
+        if give_up and p.attempts >= self.config.max_command_attempts:
             self._to(REFUSED, now_s, f"no confirmation after {p.attempts} attempts")
             self._pending = None
             return None

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.params import ParamConfig, param_field
 
 THRUST_MAP_KINDS = ("linear", "sqrt")
 
@@ -54,3 +55,17 @@ class ThrustMap:
     @property
     def hover_thrust(self) -> float:
         return float(np.clip(self.px4_hover_thrust, self.thrust_min, self.thrust_max))
+
+
+@dataclass(frozen=True)
+class ThrustMapConfig(ParamConfig):
+    """The map's parameters; its anchor, the model's hover fraction, is the vehicle's (for_vehicle)."""
+
+    thrust_map: str = param_field("linear", "motor fractions -> PX4 thrust: linear or sqrt (thrust_map.py)",
+                                  choices=THRUST_MAP_KINDS)
+    px4_hover_thrust: float = param_field(0.5, "PX4's normalized hover thrust (MPC_THR_HOVER)", 0.05, 0.95)
+    thrust_min: float = param_field(0.05, "lowest normalized thrust sent", 0.0, 1.0)
+    thrust_max: float = param_field(0.95, "highest normalized thrust sent", 0.0, 1.0)
+
+    def for_vehicle(self, model_hover_fraction: float) -> ThrustMap:
+        return ThrustMap(model_hover_fraction, self.px4_hover_thrust, self.thrust_map, self.thrust_min, self.thrust_max)

@@ -1,10 +1,11 @@
 """Parameter descriptions without ROS: what a node declares (name, default, description, range,
 choices) and the check of a value against it.
 
-A core describes its own settings here, next to its dataclass (`param_field` puts the description
-and range in a field's metadata, `dataclass_params` lists them with the dataclass's defaults), so
-each default and range is written once; node_utils.declare_parameters turns the list into ROS
-parameters and checks the start-up values with `check_value`.
+A core describes its own settings as a typed config, a frozen dataclass deriving from ParamConfig
+whose `param_field` fields put the description and range in their metadata: each default and range
+is written once, and everything that checks a value (the node, the launcher's `--set`, the gym's
+episode options) reads it from there. node_utils.declare_parameters turns `Config.params()` into
+ROS parameters; `Config.from_values(values)` builds the typed config from their values.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 _METADATA_KEY = "q2p_param"
+_CONFIG_KEY = "q2p_config"
 
 
 class ParameterError(ValueError):
@@ -93,6 +95,61 @@ def dataclass_params(instance_or_class: Any) -> list[Param]:
 def dataclass_param_names(cls: type) -> tuple[str, ...]:
     """The names of a dataclass's param_field fields."""
     return tuple(f.name for f in dataclasses.fields(cls) if _METADATA_KEY in f.metadata)
+
+
+def config_field(config_type: type):
+    """A dataclass field holding another ParamConfig, built from the same flat values (a node has
+    one parameter namespace; its config is typed in parts, such as the target model's shield)."""
+    return dataclasses.field(default_factory=config_type, metadata={_CONFIG_KEY: config_type})
+
+
+class ParamConfig:
+    """Base of a node's typed config (a frozen dataclass of param_field and config_field fields)."""
+
+    @classmethod
+    def params(cls) -> list[Param]:
+        """Every parameter of the config, its parts' after its own, with the class's defaults."""
+        out = dataclass_params(cls)
+        for f in dataclasses.fields(cls):
+            part = f.metadata.get(_CONFIG_KEY)
+            if part is not None:
+                out += [p for p in part.params() if p.name not in {q.name for q in out}]
+        return out
+
+    @classmethod
+    def param(cls, name: str) -> Param:
+        """The declared parameter `name` (KeyError naming the config's parameters when it has none)."""
+        for p in cls.params():
+            if p.name == name:
+                return p
+        raise KeyError(f"{cls.__name__} has no parameter {name!r} (it has: {', '.join(p.name for p in cls.params())})")
+
+    @classmethod
+    def from_values(cls, values: Mapping[str, Any]):
+        """From a node's parameter values (other names ignored, a missing one its default), each
+        checked against its declared range: ParameterError naming a bad one. Lists become tuples."""
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            part = f.metadata.get(_CONFIG_KEY)
+            if part is not None:
+                kwargs[f.name] = part.from_values(values)
+            elif _METADATA_KEY in f.metadata:
+                param = Param(f.name, _plain(f.default), **f.metadata[_METADATA_KEY])
+                value = check_value(param, values.get(f.name, param.default))
+                kwargs[f.name] = tuple(value) if isinstance(value, list) else value
+        return cls(**kwargs)
+
+    def values(self) -> dict[str, Any]:
+        """The flat {parameter: value} of this config (from_values gives it back)."""
+        declared = {p.name for p in type(self).params()}
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if _CONFIG_KEY in f.metadata:
+                out.update(value.values())
+            elif f.name in declared:
+                out[f.name] = _plain(value)
+        return out
 
 
 # --- a value given as text or as another type, converted to the declared one ---------------------

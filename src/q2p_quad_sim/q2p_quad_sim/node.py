@@ -28,17 +28,9 @@ from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_msgs_py import contract, convert, frames
 
 from . import dynamics, timing
-from .params import QuadParams, vehicle_params
-from .plan import DEFAULT_CLIP_TOLERANCE, PlanFollower
-from .sim import (
-    DEFAULT_MOTOR_LAG_S,
-    MOTOR_MODELS,
-    engage_offset_ned_m,
-    engage_state_from_target,
-    integrate_plan,
-    place_ground,
-    sim_from_params,
-)
+from .config import QuadSimConfig
+from .plan import PlanFollower
+from .sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
@@ -48,86 +40,9 @@ _HELD_ODOMETRY_KEPT = 100
 
 
 
-# The vehicle declares its own parameter list (q2p_quad_sim.params); the simulator adds its own.
-VEHICLE_PARAMS = vehicle_params()
-
-SIM_PARAMS = [
-    Param("integrator", "rk4", "integration scheme", choices=("rk4", "euler2")),
-    Param("sim_dt_s", 0.005, "integration step [s]; tick_period_s must be a multiple of it", 1e-4, 0.1),
-    Param("substeps", 1, "integrator substeps per sim_dt_s step", 1, 100),
-    Param("motor_lag", False, "first-order motor lag y = (1-a) y + a u, a = dt/(dt+T_lag) (not in the MPC model)"),
-    Param("motor_lag_s", DEFAULT_MOTOR_LAG_S, "T_lag of the motor lag [s]", 1e-4, 5.0),
-    Param("motor_lag_model", "thrust", "what the motor lag filters: the thrust fraction (the paper's) or the "
-          "rotor speed (thrust ~ speed^2)", choices=MOTOR_MODELS),
-    # The plant against the MPC's model (the vehicle block is what the MPC believes): off at 1 / 0.
-    Param("plant_mass_scale", 1.0, "simulated mass / the vehicle's mass_kg", 0.1, 10.0),
-    Param("plant_inertia_scale", 1.0, "simulated inertia / the vehicle's inertia_kg_m2", 0.1, 10.0),
-    Param("plant_drag_scale", 1.0, "simulated linear drag / the vehicle's linear_drag_n_per_mps", 0.0, 10.0),
-    Param("thrust_loss_fraction", 0.0, "share of every motor's max_thrust_per_motor_n the plant lacks (battery)",
-          0.0, 0.9),
-    Param("gust_std_mps", 0.0, "Dryden-form gusts on the wind, std per NED axis (0: none) [m/s]", 0.0, 30.0),
-    Param("gust_length_m", 200.0, "the gusts' turbulence length scale L (tau = L / airspeed) [m]", 1.0, 5000.0),
-    Param("gust_seed", 0, "seed of the gusts", 0, 2**31 - 1),
-    Param("noise_position_std_m", 0.0, "std of the noise on the published position [m]", 0.0, 100.0),
-    Param("noise_velocity_std_mps", 0.0, "std of the noise on the published body velocity [m/s]", 0.0, 100.0),
-    Param("noise_attitude_std_rad", 0.0, "std of the noise on the published Euler angles [rad]", 0.0, 3.0),
-    Param("noise_rate_std_radps", 0.0, "std of the noise on the published body rates [rad/s]", 0.0, 100.0),
-    Param("noise_seed", 0, "seed of the odometry noise", 0, 2**31 - 1),
-    Param("wind_enu_mps", [0.0, 0.0, 0.0], "constant wind (air velocity) in map ENU: east, north, up [m/s]"),
-    Param("initial_position_enu_m", [0.0, 0.0, 0.0], "spawn position in map ENU [m]"),
-    Param("initial_yaw_enu_rad", 0.0, "spawn heading, ENU yaw (0 = facing east, CCW positive) [rad]", -7.0, 7.0),
-    Param("initial_velocity_enu_mps", [0.0, 0.0, 0.0], "spawn velocity in map ENU (level attitude) [m/s]"),
-    Param(
-        "engage_from_target",
-        False,
-        "spawn at the target's first /q2p/target/odom: same position, heading, world velocity, level",
-    ),
-    Param("engage_offset_enu_m", [0.0, 0.0, 0.0], "engage_from_target: spawn this far off the target, map ENU [m]"),
-    Param(
-        "ground_below_spawn_m",
-        150.0,
-        "ground this far below the spawn/engagement altitude; the quad under it is a crash (0: no ground) [m]",
-        0.0,
-        1e5,
-    ),
-    Param("lockstep", False, "own /clock and step only when the tick's motor command arrived (docs/lockstep.md)"),
-    Param("lockstep_timeout_s", 1.0, "bounded wait for a tick's motor command (wall) [s]", 0.001, 600.0),
-    Param("startup_timeout_s", 60.0, "wall time allowed for the first command / target odometry [s]", 0.1, 3600.0),
-    Param(
-        "lockstep_start_subscriptions",
-        [0, 0],
-        "lock-step: the first tick waits until /clock and /q2p/platform/odom have at least this many "
-        "matched subscriptions (the launcher's count, its recorder's among them; 0: no wait)",
-    ),
-    Param(
-        "lockstep_start_held",
-        False,
-        "lock-step: the first tick also waits until this is set false at run time (the launcher does, "
-        "once its recorder is matched with this node's publishers: a subscriber matched later misses it)",
-    ),
-    Param(
-        "lockstep_stop_at_s",
-        0.0,
-        "lock-step: the last tick, sim time [s]: nothing steps after its command (0: run on; the "
-        "launcher sets the run's duration, so every node's last status is of the run)",
-        0.0,
-        1e9,
-    ),
-    Param("tick_period_s", 0.02, "lock-step tick = the MPC control period [s]", 0.001, 1.0),
-    Param("odom_rate_hz", 50.0, "odometry rate in real time [Hz]", 1.0, 1000.0),
-    Param(
-        "command_clip_tolerance",
-        DEFAULT_CLIP_TOLERANCE,
-        "motor values outside [0,1] by at most this are clipped (counted); further out rejects the command",
-        0.0,
-        1.0,
-    ),
-]
-
-
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return VEHICLE_PARAMS + SIM_PARAMS + [EPISODE]
+    return [*QuadSimConfig.params(), EPISODE]
 
 
 class QuadSimNode(Q2pNode):
@@ -135,19 +50,14 @@ class QuadSimNode(Q2pNode):
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        p = declare_parameters(self, declared_params())
-        self.cfg = p
-        try:
-            self.params = QuadParams.from_values(p)
-        except ValueError as exc:
-            raise ParameterError(f"vehicle parameters: {exc}") from exc
-        self.dt_ns = convert.s_to_ns(p["sim_dt_s"])
-        self.tick_ns = convert.s_to_ns(p["tick_period_s"])
-        if self.tick_ns % self.dt_ns:
-            raise ParameterError(
-                f"parameter 'tick_period_s' = {p['tick_period_s']} is not a multiple of sim_dt_s = {p['sim_dt_s']}"
-            )
-        self.lockstep = bool(p["lockstep"])
+        # The declared values, kept current by every parameter set; an episode builds its config from them.
+        self.values = declare_parameters(self, declared_params())
+        self.cfg = self._config()
+        p = self.cfg
+        self.params = p.vehicle
+        self.dt_ns = convert.s_to_ns(p.sim_dt_s)
+        self.tick_ns = convert.s_to_ns(p.tick_period_s)
+        self.lockstep = p.lockstep
         self._steady = steady_clock()
         self._target_sub = None
         self._new_episode_state()
@@ -176,39 +86,39 @@ class QuadSimNode(Q2pNode):
         if self.lockstep:
             # The watchdog only notices a missed deadline or a t_0 re-send: the step itself is
             # taken in the motor command's callback, not on this timer.
-            period_s = watchdog_period_s(min(p["lockstep_timeout_s"], self.loop.republish_period_s))
+            period_s = watchdog_period_s(min(p.lockstep_timeout_s, self.loop.republish_period_s))
             self.create_timer(period_s, self._on_lockstep_timer, clock=self._steady)
         else:
-            self.create_timer(1.0 / p["odom_rate_hz"], self._on_realtime_timer)
+            self.create_timer(1.0 / p.odom_rate_hz, self._on_realtime_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
         self.get_logger().info(
             f"quad_sim: {'lock-step clock owner' if self.lockstep else 'real time'}, integrator "
-            f"{p['integrator']}, dt {p['sim_dt_s']} s, motor lag {'on' if p['motor_lag'] else 'off'}, "
+            f"{p.integrator}, dt {p.sim_dt_s} s, motor lag {'on' if p.motor_lag else 'off'}, "
             f"thrust-to-weight {self.params.thrust_to_weight:.2f}, hover u {self.params.hover_fraction:.3f}"
         )
-        start_subs = [int(v) for v in p["lockstep_start_subscriptions"]]
-        if len(start_subs) != 2 or min(start_subs) < 0:
-            raise ParameterError(f"parameter 'lockstep_start_subscriptions' needs 2 counts >= 0, got {start_subs}")
-        self._start_subscriptions = start_subs
-        self._start_held = bool(p["lockstep_start_held"])
+        self._start_subscriptions = [int(v) for v in p.lockstep_start_subscriptions]
+        self._start_held = p.lockstep_start_held
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        on_new_episode(self, self.cfg, declared_params(), self._start_episode)
+        on_new_episode(self, self.values, declared_params(), self._start_episode)
         if self._engaged and self.lockstep:
             self._start_lockstep_when_matched()
 
     # --- set-up -----------------------------------------------------------------------------
-    def _new_episode_state(self) -> None:
-        """Everything an episode changes, from the parameters (cfg): a fresh process's state."""
-        p = self.cfg
+    def _config(self) -> QuadSimConfig:
         try:
-            self.sim = sim_from_params(self.params, p)
-        except ValueError as exc:
+            return QuadSimConfig.from_values(self.values)
+        except ValueError as exc:  # a vehicle or a combination of values the ranges do not catch
             raise ParameterError(str(exc)) from exc
-        place_ground(self.sim, self.cfg["ground_below_spawn_m"])
-        self.follower = PlanFollower(dynamics.hover_command(self.params), p["command_clip_tolerance"])
+
+    def _new_episode_state(self) -> None:
+        """Everything an episode changes, from the parameters' values: a fresh process's state."""
+        self.cfg = p = self._config()
+        self.sim = sim_from_config(p)
+        place_ground(self.sim, p.ground_below_spawn_m)
+        self.follower = PlanFollower(dynamics.hover_command(self.params), p.command_clip_tolerance)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
-        stop_at_s = p["lockstep_stop_at_s"]
-        self.loop = timing.LockstepLoop(self.tick_ns, p["lockstep_timeout_s"], p["startup_timeout_s"],
+        stop_at_s = p.lockstep_stop_at_s
+        self.loop = timing.LockstepLoop(self.tick_ns, p.lockstep_timeout_s, p.startup_timeout_s,
                                         stop_at_ns=convert.s_to_ns(stop_at_s) if stop_at_s > 0 else None)
         self.late = timing.LateCommandCounter(self.tick_ns)
         self.sim_time_ns: int | None = None  # None until the clock starts (after engagement)
@@ -217,7 +127,7 @@ class QuadSimNode(Q2pNode):
         self._last_clock = None
         self._last_counts = None
         self._startup_wall_s = self._wall_s()
-        self._engaged = not p["engage_from_target"]
+        self._engaged = not p.engage_from_target
         self._carried_stamp_ns: int | None = None  # real time: stamp of the target state carried to
         # Real time, before the first command: (stamp, true state) of the odometry sent, the newest
         # last, so the platform starts from the one the first command answers.
@@ -243,7 +153,7 @@ class QuadSimNode(Q2pNode):
             self.destroy_subscription(self._target_sub)
             self._target_sub = None
         self._new_episode_state()
-        self.get_logger().info(f"episode {self.cfg['episode']}: the platform engages again, sim time from 0")
+        self.get_logger().info(f"episode {self.values[EPISODE.name]}: the platform engages again, sim time from 0")
         self._subscribe_target_until_engaged()
         if self._engaged:
             self._start_lockstep_when_matched()
@@ -263,8 +173,8 @@ class QuadSimNode(Q2pNode):
             self.rejections.reject("target odometry", exc)
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
-        self.sim.reset(engage_state_from_target(x_target, engage_offset_ned_m(self.cfg)))
-        place_ground(self.sim, self.cfg["ground_below_spawn_m"])
+        self.sim.reset(engage_state_from_target(x_target, self.cfg.engage_offset_ned_m))
+        place_ground(self.sim, self.cfg.ground_below_spawn_m)
         self._carried_stamp_ns = stamp_ns
         first = not self._engaged
         self._engaged = True
@@ -281,9 +191,9 @@ class QuadSimNode(Q2pNode):
             self._start_lockstep_when_matched()
 
     def _check_startup_timeout(self, waiting_for: str = "target odometry") -> bool:
-        if self._wall_s() - self._startup_wall_s <= self.cfg["startup_timeout_s"]:
+        if self._wall_s() - self._startup_wall_s <= self.cfg.startup_timeout_s:
             return False
-        self._fail(f"no {waiting_for} within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
+        self._fail(f"no {waiting_for} within startup_timeout_s = {self.cfg.startup_timeout_s} s")
         return True
 
     def _fail(self, reason: str) -> None:
@@ -384,7 +294,7 @@ class QuadSimNode(Q2pNode):
         elif action == timing.STEP:
             self._step_tick()  # a deadline miss: follow the plan held
         elif action == timing.STARTUP_TIMEOUT:
-            self._fail(f"no motor command within startup_timeout_s = {self.cfg['startup_timeout_s']} s")
+            self._fail(f"no motor command within startup_timeout_s = {self.cfg.startup_timeout_s} s")
 
     # --- real time ------------------------------------------------------------------------------
     def _start_realtime(self, command_stamp_ns: int) -> None:
@@ -399,7 +309,7 @@ class QuadSimNode(Q2pNode):
         answered = next((x for t, x in self._held_odometry if t == stamp_ns), None)
         if answered is not None:
             self.sim.reset(answered)
-            place_ground(self.sim, self.cfg["ground_below_spawn_m"])
+            place_ground(self.sim, self.cfg.ground_below_spawn_m)
             start_ns = stamp_ns
         else:
             start_ns = stamp_ns if self._carried_stamp_ns is None else max(stamp_ns, self._carried_stamp_ns)

@@ -23,7 +23,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from q2p_msgs_py.frames import G_MPS2
-from q2p_msgs_py.params import Param, dataclass_param_names, dataclass_params, param_field
+from q2p_msgs_py.params import Param, ParamConfig, dataclass_param_names, dataclass_params, param_field
 
 _VECTOR_FIELDS = ("inertia_kg_m2", "linear_drag_n_per_mps", "angular_drag_nm_per_radps", "quadratic_drag_n_per_mps2")
 _DEFAULT_MASS_KG = 2.0
@@ -32,7 +32,7 @@ _DEFAULT_THRUST_TO_WEIGHT = 2.0
 
 
 @dataclass(frozen=True)
-class QuadParams:
+class QuadParams(ParamConfig):
     """The vehicle's constants. Vectors are body FRD (x, y, z) tuples."""
 
     # Each field is also a ROS parameter (name, default, description, range): vehicle_params()

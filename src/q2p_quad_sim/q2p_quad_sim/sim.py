@@ -19,8 +19,9 @@ platform then ends as a crash verdict instead of a fall of hundreds of metres.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,9 @@ from q2p_msgs_py import frames
 from . import compiled_step, dynamics
 from .gusts import DrydenGusts
 from .params import QuadParams
+
+if TYPE_CHECKING:  # config.py builds on this module's constants
+    from .config import QuadSimConfig
 
 DEFAULT_MOTOR_LAG_S = 1.0 / 30.0  # the paper's T_lag
 # What the motor lag filters: "thrust" (the paper's: the thrust fraction) or "rotor_speed" (the
@@ -261,43 +265,32 @@ def integrate_plan(sim: QuadSim, command_at, t_from_ns: int, t_to_ns: int, dt_ns
 
 
 # --- the quad_sim node's set-up and engagement (the node and the in-process loop) ---------------
-def vector3(values: Mapping, name: str) -> np.ndarray:
-    v = np.asarray(values[name], dtype=float)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"parameter {name!r} needs 3 finite values, got {values[name]!r}")
-    return v
-
-
-def initial_state_from_params(p: Mapping) -> np.ndarray:
+def initial_state(cfg: QuadSimConfig) -> np.ndarray:
     """The spawn of initial_position_enu_m, initial_yaw_enu_rad, initial_velocity_enu_mps."""
-    position_ned = frames.enu_to_ned_position(vector3(p, "initial_position_enu_m"))
-    velocity_ned = frames.enu_to_ned_position(vector3(p, "initial_velocity_enu_mps"))
-    yaw_ned = float(frames.wrap_angle_rad(0.5 * np.pi - p["initial_yaw_enu_rad"]))
+    position_ned = frames.enu_to_ned_position(np.asarray(cfg.initial_position_enu_m, dtype=float))
+    velocity_ned = frames.enu_to_ned_position(np.asarray(cfg.initial_velocity_enu_mps, dtype=float))
+    yaw_ned = float(frames.wrap_angle_rad(0.5 * np.pi - cfg.initial_yaw_enu_rad))
     return level_state_from_world_velocity(position_ned, yaw_ned, velocity_ned)
 
 
-def sim_from_params(params: QuadParams, p: Mapping) -> QuadSim:
-    """The QuadSim of the quad_sim node's parameter values p (vehicle: params), at its spawn."""
-    noise = OdomNoise(
-        p["noise_position_std_m"], p["noise_velocity_std_mps"], p["noise_attitude_std_rad"], p["noise_rate_std_radps"]
-    )
-    plant = plant_params(
-        params, p.get("plant_mass_scale", 1.0), p.get("plant_inertia_scale", 1.0),
-        p.get("plant_drag_scale", 1.0), p.get("thrust_loss_fraction", 0.0),
-    )
-    gust_std = float(p.get("gust_std_mps", 0.0))
-    gusts = DrydenGusts(gust_std, p.get("gust_length_m", 200.0), p.get("gust_seed", 0)) if gust_std > 0.0 else None
+def sim_from_config(cfg: QuadSimConfig) -> QuadSim:
+    """The QuadSim of the quad_sim node's config, at its spawn."""
+    noise = OdomNoise(cfg.noise_position_std_m, cfg.noise_velocity_std_mps, cfg.noise_attitude_std_rad,
+                      cfg.noise_rate_std_radps)
+    plant = plant_params(cfg.vehicle, cfg.plant_mass_scale, cfg.plant_inertia_scale, cfg.plant_drag_scale,
+                         cfg.thrust_loss_fraction)
+    gusts = DrydenGusts(cfg.gust_std_mps, cfg.gust_length_m, cfg.gust_seed) if cfg.gust_std_mps > 0.0 else None
     return QuadSim(
         plant,
-        integrator=p["integrator"],
-        substeps=p["substeps"],
-        motor_lag=p["motor_lag"],
-        motor_lag_s=p["motor_lag_s"],
-        wind_ned_mps=frames.enu_to_ned_position(vector3(p, "wind_enu_mps")),
+        integrator=cfg.integrator,
+        substeps=cfg.substeps,
+        motor_lag=cfg.motor_lag,
+        motor_lag_s=cfg.motor_lag_s,
+        wind_ned_mps=cfg.wind_ned_mps,
         noise=noise,
-        seed=p["noise_seed"],
-        x0_ned=initial_state_from_params(p),
-        motor_model=p.get("motor_lag_model", "thrust"),
+        seed=cfg.noise_seed,
+        x0_ned=initial_state(cfg),
+        motor_model=cfg.motor_lag_model,
         gusts=gusts,
     )
 
@@ -315,10 +308,3 @@ def engage_state_from_target(x_target_ned, offset_ned_m=(0.0, 0.0, 0.0)) -> np.n
     x = np.asarray(x_target_ned, dtype=float)
     position = x[frames.POS] + np.asarray(offset_ned_m, dtype=float)
     return level_state_from_world_velocity(position, x[frames.YAW], frames.velocity_world_from_state_ned(x))
-
-
-def engage_offset_ned_m(p: Mapping) -> np.ndarray:
-    """The quad_sim node's engage_offset_enu_m in NED (the offset start: 0 = on the target)."""
-    if "engage_offset_enu_m" not in p:
-        return np.zeros(3)
-    return frames.enu_to_ned_position(vector3(p, "engage_offset_enu_m"))

@@ -34,54 +34,16 @@ from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import cdr, contract, convert, frames, lockstep, wire
 
-from . import shield
+from .config import TargetConfig
 from .target import Target, engagement_from_platform
 
 NODE_NAME = "target_model"
 _ENGAGE_REPUBLISH_S = 0.2  # initial odometry until the first tick (docs/lockstep.md)
 _STATUS_PERIOD_S = 0.5
 
-PARAMS = [
-    Param("source", "jsbsim", "target source: a JSBSim aircraft (`aircraft`) or a recorded flight", choices=("jsbsim", "flight_log")),
-    Param("aircraft", "x8", "the JSBSim aircraft: x8 (ours), one of JSBSim's package aircraft (J3Cub, c172p, ...) or "
-          "an aircraft directory DIR/NAME holding NAME.xml (q2p_target_model.aircraft)"),
-    Param("flight_log_path", "", "q2p CSV file, or the ALFA sequence directory"),
-    Param("flight_log_format", "q2p_csv", "format of flight_log_path (ulog: PX4, dataflash: ArduPilot .bin; a broken one is "
-          "refused: repair it with q2p-flightlog convert --repair)", choices=("q2p_csv", "alfa", "ulog", "dataflash")),
-    Param("flight_log_start_s", 0.0, "log time replayed at engagement [s]", 0.0, 1e6),
-    Param("flight_log_end_s", -1.0, "last log time replayed, -1 = end of the log [s] (ALFA powered part: 116)", -1.0, 1e6),
-    Param("flight_log_attitude", "data", "attitude of the replay: logged, or from the velocity", choices=("data", "velocity")),
-    Param(
-        "flight_log_fit",
-        "smooth",
-        "flight-log reference: least-squares fit of positions and velocities, or the interpolating Hermite spline",
-        choices=("smooth", "hermite"),
-    ),
-    Param("rate_hz", 120.0, "target step and odometry rate [Hz] (JSBSim dt = 1/rate)", 1.0, 1000.0),
-    Param("horizon_s", 1.0, "prediction horizon T [s]", 0.01, 30.0),
-    Param("reference_nodes", 20, "N: the reference has N+1 states at spacing T/N", 1, 1000),
-    Param("control_rate_hz", 50.0, "reference rate in real time [Hz] (lock-step: every /clock tick)", 0.1, 1000.0),
-    Param("initial_airspeed_mps", 18.0, "the aircraft's trim airspeed at engagement [m/s]", 1.0, 300.0),
-    Param("initial_altitude_m", 200.0, "altitude above sea level of the spawn (atmosphere, trim) [m]", 0.0, 10000.0),
-    Param("initial_heading_deg", 0.0, "spawn heading, compass (0 north, 90 east) [deg]", -360.0, 360.0),
-    Param("initial_position_enu_m", [0.0, 0.0, 200.0], "spawn position in map ENU [m] (flight log: where its start goes)"),
-    Param("flight_log_keep_position", False, "flight log only: replay at the logged positions, ignore initial_position_enu_m"),
-    Param("engage_from_platform", False, "spawn at the first /q2p/platform/odom: position, heading, velocity"),
-    Param("predictor_reuse", True, "carry the reference's prediction on between ticks while the commands agree "
-          "(false: a fresh JSBSim prediction per reference)"),
-    Param("reengage_error_m", 10.0, "re-engage the aircraft at the platform when farther than this (reengage.py) [m]", 0.1, 1e5),
-    Param("reengage_after_s", 0.0, "... for this long without a break; 0: never (a replay is never re-engaged) [s]", 0.0, 3600.0),
-    Param("command_timeout_s", 0.5, "a policy command older than this: fly the trim controls [s]", 0.0, 3600.0),
-    Param("lockstep_wait_for_policy", True, "lock-step: wait for the tick's policy command before the reference"),
-    Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the policy command (wall) [s]", 0.0, 600.0),
-    Param("map_origin_lat_deg", 0.0, "geodetic latitude where JSBSim flies the map origin [deg]", -89.0, 89.0),
-    Param("map_origin_lon_deg", 0.0, "geodetic longitude of the map origin [deg]", -180.0, 180.0),
-]
-
-
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return [*PARAMS, *shield.params(), EPISODE]
+    return [*TargetConfig.params(), EPISODE]
 
 
 class TargetModelNode(Q2pNode):
@@ -89,13 +51,12 @@ class TargetModelNode(Q2pNode):
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        p = declare_parameters(self, declared_params())
-        self.cfg = p
+        # The declared values, kept current by every parameter set; an episode builds its config from them.
+        self.values = declare_parameters(self, declared_params())
         self.lockstep = uses_sim_time(self)
-        self.dt_s = 1.0 / p["rate_hz"]
-        n = int(p["reference_nodes"])
         self._steady = steady_clock()
         self._new_episode_state()
+        p = self.cfg
         # Real time: a replay waits for the controller (sources.py, starts_with_controller).
         self.start_on_command = not self.lockstep and self.source.starts_with_controller
         self._motor_sub = None
@@ -122,7 +83,7 @@ class TargetModelNode(Q2pNode):
         self._spawn()
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p["lockstep_timeout_s"]), lambda: self.ticks.poll(), clock=self._steady)
+            self.create_timer(watchdog_period_s(p.lockstep_timeout_s), lambda: self.ticks.poll(), clock=self._steady)
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
         else:
             if self.start_on_command:
@@ -131,32 +92,33 @@ class TargetModelNode(Q2pNode):
                     qos(contract.MOTOR_COMMAND),
                 )
                 self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_held, clock=self._steady)
-            self.create_timer(self.dt_s, self._on_step_timer)
-            self.create_timer(1.0 / p["control_rate_hz"], self._on_reference_timer)
+            self.create_timer(p.dt_s, self._on_step_timer)
+            self.create_timer(1.0 / p.control_rate_hz, self._on_reference_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
-        on_new_episode(self, self.cfg, declared_params(), self._start_episode)
+        on_new_episode(self, self.values, declared_params(), self._start_episode)
         self.get_logger().info(
             f"target_model: source {self.source.name}"
-            f"{' (aircraft ' + p['aircraft'] + ')' if self.source.name == 'jsbsim' else ''}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
-            f"{p['rate_hz']} Hz, reference {n + 1} states over {p['horizon_s']} s"
+            f"{' (aircraft ' + p.aircraft + ')' if self.source.name == 'jsbsim' else ''}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
+            f"{p.rate_hz} Hz, reference {p.reference_nodes + 1} states over {p.horizon_s} s"
         )
 
     # --- set-up -------------------------------------------------------------------------------
     def _new_episode_state(self) -> None:
-        """Everything an episode changes, from the parameters (cfg): a fresh process's state."""
-        p = self.cfg
+        """Everything an episode changes, from the parameters' values: a fresh process's state."""
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         try:
-            self.target = Target.from_params(p)  # the per-tick computation (target.py)
+            self.cfg = TargetConfig.from_values(self.values)
+            self.target = Target.from_config(self.cfg)  # the per-tick computation (target.py)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
+        p = self.cfg
         self.source = self.target.source
         self.offsets_s = self.target.offsets_s
         self.references_sent = 0
         # Lock-step: each tick steps the target, and the reference answers it once the policy
         # command stamped t_k (and the platform's odometry, _inputs_held) is held (bounded wait).
         self.ticks = lockstep.TickResponder(
-            p["lockstep_timeout_s"], held=self._inputs_held, answer=self._publish_reference,
+            p.lockstep_timeout_s, held=self._inputs_held, answer=self._publish_reference,
             resend=lambda reference: self.ref_pub.publish(reference), wall_s=self._wall_s, step=self._advance,
         )
         self._last_odom = None
@@ -201,15 +163,14 @@ class TargetModelNode(Q2pNode):
 
     def _spawn(self) -> None:
         """Engages at the spawn parameters, or at the platform's first odometry (engage_from_platform)."""
-        p = self.cfg
-        if p["engage_from_platform"]:
+        if self.cfg.engage_from_platform:
             if self._platform_sub is None:
                 self._platform_sub = self.create_subscription(
                     contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, self._on_platform_odom,
                     contract.PLATFORM_ODOM.qos.to_ros(),
                 )
         else:
-            self._engage_from_params(p)
+            self._engage_at_spawn()
 
     def _start_episode(self) -> None:
         """A new episode (node_utils.EPISODE): the X8 spawns again from the parameters and waits for
@@ -219,7 +180,7 @@ class TargetModelNode(Q2pNode):
             return
         self._new_episode_state()
         self._watch_platform()
-        self.get_logger().info(f"episode {self.cfg['episode']}")
+        self.get_logger().info(f"episode {self.values[EPISODE.name]}")
         self._spawn()
         if self._engage_timer is None:
             self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
@@ -229,9 +190,9 @@ class TargetModelNode(Q2pNode):
         """Node time (ns) of target time 0."""
         return self.target.engage_ns
 
-    def _engage_from_params(self, p) -> None:
+    def _engage_at_spawn(self) -> None:
         try:
-            x = self.target.engage_from_params(p)
+            x = self.target.engage_at_spawn()
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
         except RuntimeError as exc:  # no trim at that airspeed
@@ -306,7 +267,7 @@ class TargetModelNode(Q2pNode):
                 x = self.source.state_ned()
                 self.get_logger().warning(
                     f"re-engaged the aircraft at the platform (the last resort: more than "
-                    f"{self.cfg['reengage_error_m']:g} m away for {self.cfg['reengage_after_s']:g} s): NED "
+                    f"{self.cfg.reengage_error_m:g} m away for {self.cfg.reengage_after_s:g} s): NED "
                     f"{np.round(x[frames.POS], 1).tolist()} m, yaw {np.degrees(x[frames.YAW]):.0f} deg, "
                     f"{self.target.reengage.count} so far")
         states = self.target.reference(t_ns, x_platform)
@@ -339,7 +300,7 @@ class TargetModelNode(Q2pNode):
         re-engage, for the platform's odometry of t_ns."""
         if self.target.needs_platform and t_ns not in self._platform_raw:
             return False
-        return not self.cfg["lockstep_wait_for_policy"] or self._command_stamp_ns == t_ns
+        return not self.cfg.lockstep_wait_for_policy or self._command_stamp_ns == t_ns
 
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9

@@ -30,7 +30,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from q2p_msgs_py.params import Param, check_values, dataclass_params, param_field
+from q2p_msgs_py.params import Param, ParamConfig, check_values, dataclass_params, param_field
 from q2p_quad_sim.params import QuadParams
 
 from q2p_msgs_py import feasibility, frames
@@ -51,7 +51,7 @@ DECISION_BUFFER = 0.05
 
 
 @dataclass(frozen=True)
-class ShieldConfig:
+class ShieldConfig(ParamConfig):
     """The shield's settings: the target model's parameters of these names."""
 
     shield: bool = param_field(False, "fly the policy's command only as far as the quad can follow it from its state "
@@ -71,10 +71,15 @@ class ShieldConfig:
     gravity_mps2: float = QuadParams().gravity_mps2
 
     @classmethod
+    def params(cls) -> list[Param]:
+        """The parameters the target model declares for the shield: its own, then the vehicle's
+        (declared as every vehicle-modelling node declares them, so one vehicle block reaches all)."""
+        vehicle = {p.name: p for p in dataclass_params(QuadParams) if p.name in VEHICLE_FIELDS}
+        return [*dataclass_params(cls), *(vehicle[n] for n in VEHICLE_FIELDS)]
+
+    @classmethod
     def from_values(cls, values: Mapping) -> ShieldConfig:
-        """From a node's parameter values (its other parameters ignored, missing ones the defaults),
-        each checked against its declared range: ParameterError naming a bad one."""
-        return cls(**check_values(params(), values))
+        return cls(**check_values(cls.params(), values))
 
     @property
     def limits(self) -> feasibility.Limits:
@@ -84,12 +89,6 @@ class ShieldConfig:
 def _above(a: float, b: float) -> bool:
     """a > b, a non-finite margin below every finite one."""
     return bool(np.isfinite(a) and (not np.isfinite(b) or a > b))
-
-
-def params() -> list[Param]:
-    """The parameters the target model declares for the shield: its own, then the vehicle's."""
-    vehicle = {p.name: p for p in dataclass_params(QuadParams) if p.name in VEHICLE_FIELDS}
-    return [*dataclass_params(ShieldConfig), *(vehicle[n] for n in VEHICLE_FIELDS)]
 
 
 @dataclass(frozen=True)

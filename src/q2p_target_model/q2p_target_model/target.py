@@ -1,8 +1,8 @@
 """What the target_model node computes, tick by tick, without ROS: one home for the node and the
 in-process loop (q2p_bringup.mimicry_loop).
 
-    target = Target.from_params(p)          # p: the node's parameter values (node.PARAMS)
-    target.engage(position_ned, yaw, speed, engage_ns)  # or engage_from_params(p, engage_ns)
+    target = Target.from_config(cfg)        # cfg: the node's TargetConfig (config.py)
+    target.engage(position_ned, yaw, speed, engage_ns)  # or engage_at_spawn(engage_ns)
     target.advance(t_ns) -> [(stamp_ns, x_ned), ...]    # every step up to t_k: the odometry
     target.set_command(stamp_ns, offsets_s, values)     # the policy's command (validated)
     target.reference(t_ns) -> states (N+1, 12)          # at target.offsets_s after t_k
@@ -16,13 +16,12 @@ but not started (a real-time replay held at its time 0 until the controller's fi
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 
 from q2p_msgs_py import frames, wire
 
 from .aircraft import resolve_aircraft
+from .config import TargetConfig
 from .flight_log import FlightLogTrajectory, load_flight_log
 from .reengage import ReengageMonitor
 from .shield import Shield, ShieldConfig
@@ -32,30 +31,26 @@ MIN_ENGAGE_SPEED_MPS = 10.0  # below this the platform's speed is no X8 airspeed
 MAX_REENGAGE_CLIMB_RAD = 0.3  # a re-engaged X8 climbs (or descends) with the platform up to this
 
 
-def make_source(p: Mapping) -> JsbsimTarget | FlightLogTarget:
-    """The source the parameters describe; ValueError naming the parameter when they describe none."""
-    dt_s = 1.0 / p["rate_hz"]
-    if p["source"] == "jsbsim":
+def make_source(cfg: TargetConfig) -> JsbsimTarget | FlightLogTarget:
+    """The source the config describes; ValueError naming the parameter when it describes none."""
+    if cfg.source == "jsbsim":
         try:
-            resolve_aircraft(p.get("aircraft", "x8"))
+            resolve_aircraft(cfg.aircraft)
         except ValueError as exc:
             raise ValueError(f"parameter 'aircraft': {exc}") from exc
         return JsbsimTarget(
-            dt_s, p["initial_airspeed_mps"], p["initial_altitude_m"], p["command_timeout_s"],
-            p["map_origin_lat_deg"], p["map_origin_lon_deg"], aircraft=p.get("aircraft", "x8"),
-            predictor_reuse=p.get("predictor_reuse", True),
+            cfg.dt_s, cfg.initial_airspeed_mps, cfg.initial_altitude_m, cfg.command_timeout_s,
+            cfg.map_origin_lat_deg, cfg.map_origin_lon_deg, aircraft=cfg.aircraft, predictor_reuse=cfg.predictor_reuse,
         )
-    if not p["flight_log_path"]:
+    if not cfg.flight_log_path:
         raise ValueError("parameter 'flight_log_path' is required with source 'flight_log'")
     try:
-        log = load_flight_log(p["flight_log_path"], p["flight_log_format"])
-        end = None if p["flight_log_end_s"] < 0 else p["flight_log_end_s"]
-        trajectory = FlightLogTrajectory(
-            log, p["flight_log_start_s"], end, p["flight_log_attitude"], fit=p["flight_log_fit"]
-        )
+        log = load_flight_log(cfg.flight_log_path, cfg.flight_log_format)
+        end = None if cfg.flight_log_end_s < 0 else cfg.flight_log_end_s
+        trajectory = FlightLogTrajectory(log, cfg.flight_log_start_s, end, cfg.flight_log_attitude, fit=cfg.flight_log_fit)
     except (OSError, ValueError) as exc:
-        raise ValueError(f"parameter 'flight_log_path' = {p['flight_log_path']!r}: {exc}") from exc
-    return FlightLogTarget(trajectory, dt_s)
+        raise ValueError(f"parameter 'flight_log_path' = {cfg.flight_log_path!r}: {exc}") from exc
+    return FlightLogTarget(trajectory, cfg.dt_s)
 
 
 def reference_offsets_s(horizon_s: float, nodes: int) -> np.ndarray:
@@ -78,8 +73,9 @@ def engagement_from_platform(x_platform_ned) -> tuple[np.ndarray, float, float |
 
 class Target:
     def __init__(self, source, horizon_s: float, nodes: int, reengage_error_m: float = 10.0, reengage_after_s: float = 0.0,
-                 shield: ShieldConfig | None = None):
+                 shield: ShieldConfig | None = None, config: TargetConfig | None = None):
         self.source = source
+        self.config = config  # the spawn's (engage_at_spawn), when built from_config
         self.offsets_s = reference_offsets_s(horizon_s, nodes)
         # Only a flown aircraft can be shielded: a replay ignores commands.
         self.shield = Shield(shield, self.offsets_s) if shield is not None and shield.shield and hasattr(source, "hold_values") else None
@@ -88,9 +84,9 @@ class Target:
         self.reengage = ReengageMonitor(reengage_error_m, reengage_after_s if hasattr(source, "reengage") else 0.0)
 
     @classmethod
-    def from_params(cls, p: Mapping) -> Target:
-        shield = ShieldConfig.from_values(p)  # ValueError (ParameterError) naming a bad value
-        return cls(make_source(p), p["horizon_s"], p["reference_nodes"], p["reengage_error_m"], p["reengage_after_s"], shield)
+    def from_config(cls, cfg: TargetConfig) -> Target:
+        return cls(make_source(cfg), cfg.horizon_s, cfg.reference_nodes, cfg.reengage_error_m, cfg.reengage_after_s,
+                   cfg.shield_config, cfg)
 
     @property
     def needs_platform(self) -> bool:
@@ -127,17 +123,20 @@ class Target:
         self.engage_ns = int(engage_ns)
         return x
 
-    def engage_from_params(self, p: Mapping, engage_ns: int = 0) -> np.ndarray:
-        """Spawns where initial_position_enu_m and initial_heading_deg say (a flight log: turned to
-        its own heading, at its logged position with flight_log_keep_position)."""
-        position = np.asarray(p["initial_position_enu_m"], dtype=float)
+    def engage_at_spawn(self, engage_ns: int = 0) -> np.ndarray:
+        """Spawns where the config's initial_position_enu_m and initial_heading_deg say (a flight
+        log: turned to its own heading, at its logged position with flight_log_keep_position)."""
+        cfg = self.config
+        if cfg is None:
+            raise ValueError("engage_at_spawn needs the target built from its config (Target.from_config)")
+        position = np.asarray(cfg.initial_position_enu_m, dtype=float)
         if position.shape != (3,) or not np.all(np.isfinite(position)):
-            raise ValueError(f"parameter 'initial_position_enu_m' needs 3 finite values, got {p['initial_position_enu_m']!r}")
+            raise ValueError(f"parameter 'initial_position_enu_m' needs 3 finite values, got {cfg.initial_position_enu_m!r}")
         if self.source.name == "flight_log":
-            if p["flight_log_keep_position"]:
+            if cfg.flight_log_keep_position:
                 return self.engage(None, None, None, engage_ns)
             return self.engage(frames.enu_to_ned_position(position), None, None, engage_ns)
-        return self.engage(frames.enu_to_ned_position(position), np.radians(p["initial_heading_deg"]), None, engage_ns)
+        return self.engage(frames.enu_to_ned_position(position), np.radians(cfg.initial_heading_deg), None, engage_ns)
 
     def target_time_s(self, t_ns: int) -> float:
         if self.engage_ns is None:  # held at the start
