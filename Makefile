@@ -40,23 +40,23 @@ demo: setup
 	$(PY) -m q2p_bringup.demo
 
 bench: setup
-	$(PY) scripts/bench_mpc.py
+	$(PY) -m q2p_bench.mpc $(ARGS)
 
 # Real-time graphs on the idle machine and with one core busy (runs/bench/realtime.json); the MPC's
 # compiled problem is built first, so no run starts in the C compiler.
 bench-realtime: setup
 	$(PY) -m q2p_mpc_node.prebuild config/sim.yaml
-	$(PY) scripts/bench_realtime.py $(ARGS)
+	$(PY) -m q2p_bench.realtime $(ARGS)
 
 # The sim profile's MPC against plants it does not know (drag, mass, thrust, lag, wind, gusts):
 # runs/bench/robust.json and a Markdown table; fails if a cell diverges.
 bench-robust: setup
-	$(PY) scripts/bench_robust.py $(ARGS)
+	$(PY) -m q2p_bench.robust $(ARGS)
 
 # The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), ros, and exploring actions with
 # the shield on and off: runs/bench/env.json (make results puts the figures in docs/results.md).
 bench-env: setup
-	$(PY) scripts/bench_env.py $(ARGS)
+	$(PY) -m q2p_bench.env $(ARGS)
 
 # docs/results.md from the benchmarks' latest outputs under runs/.
 results: setup

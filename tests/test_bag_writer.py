@@ -85,11 +85,11 @@ def test_metadata_lists_every_contract_topic_with_type_and_hash(tmp_path):
 
 
 def test_a_crash_loses_only_what_came_after_the_last_flush(tmp_path):
-    # A separate process writes, flushes, writes more and dies without closing.
+    # A separate process writes, flushes, writes more and dies without closing; it runs in tmp_path,
+    # so `python -c` finds the helper module there.
     script = textwrap.dedent(
         f"""
-        import os, sys
-        sys.path.insert(0, {str(tmp_path)!r})
+        import os
         from q2p_bringup import bag
         from test_helper_odom import odom
         w = bag.BagWriter({str(tmp_path / "bag")!r})
@@ -109,7 +109,7 @@ def test_a_crash_loses_only_what_came_after_the_last_flush(tmp_path):
         "    x = np.zeros(12); x[0] = k\n"
         "    return serialize_message(convert.odometry_from_state_ned(x, k * 20_000_000))\n"
     )
-    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=60, cwd=tmp_path)
     assert proc.returncode == 9, proc.stderr
     msgs = bag.read_bag(tmp_path / "bag")[contract.PLATFORM_ODOM.name]
     assert len(msgs) == 300

@@ -1,13 +1,12 @@
 """Offset-free tracking: the disturbance estimator on its own, its convergence to the
 true disturbance in closed loop, and the steady error on the benchmark's X8 references under each
-mismatch the issue names."""
+mismatch of the robustness grid."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from q2p_bench.scenarios import x8_scenarios
 from q2p_mpc_node.closed_loop import run_closed_loop
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.disturbance import MAX_PREDICTION_S, DisturbanceEstimator
@@ -19,9 +18,6 @@ from q2p_quad_sim.sim import QuadSim, plant_params
 
 from q2p_msgs_py import frames
 from q2p_quad_sim import dynamics
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-from bench_mpc_scenarios import x8_scenarios  # noqa: E402
 
 WEIGHTS = (10.0,) * 3 + (0.0,) * 9  # the sim profile's position weight
 VEHICLE = QuadParams()

@@ -4,21 +4,17 @@ sent, against QuadSim's thrust lag."""
 
 import dataclasses
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from q2p_bench.common import build_sim, profile_config
+from q2p_bench.motor_model import fly
+from q2p_bench.scenarios import x8_scenarios
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.motor import MotorEstimator
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-from bench_motor_model import fly  # noqa: E402
-from bench_mpc_scenarios import x8_scenarios  # noqa: E402
-from bench_robust import build_sim, profile_config  # noqa: E402
 
 VEHICLE = QuadParams()
 WEIGHTS = (10.0,) * 3 + (0.0,) * 9
@@ -155,7 +151,7 @@ def offset_runs():
 @pytest.mark.parametrize("lag_s", [1.0 / 30.0, 0.05], ids=["lag33ms", "lag50ms"])
 def test_against_the_sims_thrust_lag_from_the_5m_offset(offset_runs, lag_s):
     """No failed solve, no divergence, the motor estimate on the sim's lagged thrust. Measured
-    (scripts/bench_motor_model.py): steady error (15-20 s) off 3.0 / 0.2 cm, on 7.5 / 9.2 cm (33 /
+    (python -m q2p_bench.motor_model): steady error (15-20 s) off 3.0 / 0.2 cm, on 7.5 / 9.2 cm (33 /
     50 ms): the one-iteration RTI's limit from this start (README, "Robustness"), which the model
     does not lift; max error from 5 s on off 0.136 / 0.125 m, on 0.156 / 0.199 m."""
     off, on = offset_runs(lag_s, False), offset_runs(lag_s, True)

@@ -1,6 +1,6 @@
 """Benchmark of the full graph (prints figures; asserts nothing: speed depends on the machine).
 
-    python -m q2p_bringup.bench [--lockstep-scenario S] [--lockstep-duration S] [--realtime-duration S]
+    python -m q2p_bench.graph [--lockstep-scenario S] [--lockstep-duration S] [--realtime-duration S]
 
 1. lock-step real-time factor: sim seconds per wall second of the stepping loop (aim >= 1.5);
 2. real time: the share of control steps that missed their deadline over 60 s of real_flight
@@ -14,8 +14,8 @@ import sys
 from datetime import UTC, datetime
 from pathlib import Path
 
-from . import config as cfg
-from . import launch
+from q2p_bringup import config as cfg
+from q2p_bringup import launch
 
 
 def _fmt(v, spec=".3f") -> str:
@@ -23,7 +23,7 @@ def _fmt(v, spec=".3f") -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="q2p-bench", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--lockstep-scenario", default="pitch_disturbance")
     parser.add_argument("--lockstep-duration", type=float, default=None, help="default: the scenario's")
     parser.add_argument("--realtime-scenario", default="real_flight")

@@ -1,26 +1,24 @@
 """The mimicry margin's warning time and false alarms over a set of runs, ROS-free: the
 in-process loop (q2p_bringup.mimicry_loop, the graph's cores in lock-step) on aileron_pulse_full,
 roll_disturbance, pitch_disturbance and real_flight (60 s), and the closed loop (MPC core +
-platform core) on bench_mpc_edge's 40 m/s velocity reversal, which is no X8 flight. Per run: max
+platform core) on q2p_bench.mpc_edge's 40 m/s velocity reversal, which is no X8 flight. Per run: max
 error, the margin's minimum, alarms (margin <= 0 episodes), false alarms (no error > 1 m within
 3 s after), the warning time (report.margin_warning). Writes runs/bench/margin.json.
 
-Usage: .venv/bin/python scripts/bench_margin.py [--runs NAME ...]
+Usage: python -m q2p_bench.margin [--runs NAME ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR, json_safe
 
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "margin.json"
+OUT = BENCH_DIR / "margin.json"
 LOOP_RUNS = {"aileron_pulse_full": None, "roll_disturbance": None, "pitch_disturbance": None, "real_flight": 60.0}
 KEYS = ("max_position_error_m", "margin_min", "margin_alarms", "margin_false_alarms", "margin_warning_time_s",
         "margin_warning_times_s", "margin_missed", "margin_alarm_intervals_s", "error_excursions_s", "mpc_rescues")
@@ -36,17 +34,19 @@ def loop_run(scenario: str, duration_s: float | None) -> dict:
 
 
 def reversal_run() -> dict:
-    """bench_mpc_edge's velocity reversal, each solve's margin from the same core as the node's."""
-    from bench_mpc_edge import _sim_config, cases, engagement_state
+    """q2p_bench.mpc_edge's velocity reversal, each solve's margin from the same core as the node's."""
     from q2p_mpc_node.guard import SafeController
     from q2p_mpc_node.margin import MarginMonitor
     from q2p_mpc_node.solvers import make_solver
     from q2p_quad_sim.sim import QuadSim
 
+    from q2p_bench.common import sim_yaml_config
+    from q2p_bench.mpc_edge import cases
+    from q2p_bench.scenarios import engagement_state
     from q2p_bringup import metrics
 
     reference, params, duration_s, _flyable = cases()["reversal_40mps_2s"]
-    config = _sim_config("rti")
+    config = sim_yaml_config("rti")
     controller = SafeController(make_solver(config, params))
     monitor = MarginMonitor(params, config)
     sim = QuadSim(params, x0_ned=engagement_state(reference.at(0.0)))
@@ -71,13 +71,11 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", nargs="+", help="a subset of: " + " ".join([*LOOP_RUNS, "velocity_reversal"]))
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
-    from q2p_bringup.report import _clean
-
     results = {}
     for name in [*LOOP_RUNS, "velocity_reversal"]:
         if args.runs and name not in args.runs:
             continue
-        results[name] = _clean(reversal_run() if name == "velocity_reversal" else loop_run(name, LOOP_RUNS[name]))
+        results[name] = json_safe(reversal_run() if name == "velocity_reversal" else loop_run(name, LOOP_RUNS[name]))
         print(name, json.dumps(results[name]), flush=True)
     totals = {
         "runs": len(results),

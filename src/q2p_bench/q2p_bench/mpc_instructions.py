@@ -4,7 +4,7 @@ climbing turn, run for --steps and for --base control steps under valgrind; the 
 (steps - base) is the cost of one warm step (start-up, build and the cold start cancel out).
 Writes runs/bench/mpc_instructions.json.
 
-Usage: .venv/bin/python scripts/bench_mpc_instructions.py [--steps 50] [--base 10] [--qp-direct 0|1]
+Usage: python -m q2p_bench.mpc_instructions [--steps 50] [--base 10] [--qp-direct 0|1]
 (valgrind needed; each run takes minutes: Python start-up under callgrind is slow)."""
 
 from __future__ import annotations
@@ -16,29 +16,28 @@ import re
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR
 
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "mpc_instructions.json"
-SCENARIO = REPO / "runs" / "bench" / "climbing_turn.pkl"
+OUT = BENCH_DIR / "mpc_instructions.json"
+SCENARIO = BENCH_DIR / "climbing_turn.pkl"
 
 
 def _child(steps: int, qp_direct: bool) -> None:
     """The measured process: the closed loop from the pickled scenario (JSBSim stays outside)."""
-    from bench_mpc import _run
     from q2p_quad_sim.params import QuadParams
 
+    from q2p_bench.common import run_scenario
+
     scenario = pickle.loads(SCENARIO.read_bytes())
-    result = _run(QuadParams(), scenario, steps * 0.05, solver="rti", qp_direct=qp_direct)
+    result = run_scenario(QuadParams(), scenario, steps * 0.05, solver="rti", qp_direct=qp_direct)
     print("final_state", json.dumps(result.states_ned[-1].tolist()), "failures", result.failures)
 
 
 def _instructions(steps: int, qp_direct: bool) -> tuple[int, str]:
     # --trace-children: the venv's python re-executes itself; the largest count is the interpreter.
     cmd = ["valgrind", "--tool=callgrind", "--trace-children=yes", "--callgrind-out-file=/dev/null",
-           sys.executable, __file__, "--child", str(steps), "--qp-direct", str(int(qp_direct))]
+           sys.executable, "-m", "q2p_bench.mpc_instructions", "--child", str(steps), "--qp-direct", str(int(qp_direct))]
     run = subprocess.run(cmd, capture_output=True, text=True, check=True)
     counts = [int(m.replace(",", "")) for m in re.findall(r"I\s+refs:\s+([\d,]+)", run.stderr)]
     final = next((line for line in run.stdout.splitlines() if line.startswith("final_state")), "")
@@ -61,7 +60,7 @@ def main(argv=None) -> int:
     if args.steps <= args.base:
         parser.error("--steps must exceed --base")
     if not SCENARIO.exists():
-        from bench_mpc_scenarios import x8_scenarios
+        from q2p_bench.scenarios import x8_scenarios
 
         SCENARIO.parent.mkdir(parents=True, exist_ok=True)
         SCENARIO.write_bytes(pickle.dumps(next(s for s in x8_scenarios(20.0) if s.name == "climbing_turn")))

@@ -1,4 +1,4 @@
-"""Speed figures of the X8 core (prints them; no assertions): `python -m q2p_target_model.bench`.
+"""Speed figures of the X8 core (prints them; no assertions): `python -m q2p_bench.target_model`.
 
 - predict: 1 s horizon, 20 reference nodes, on the private second JSBSim instance (what the node uses)
 - save/restore: the same roll-out on the live instance, then the live state put back (the
@@ -9,14 +9,14 @@
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
+from q2p_target_model.x8 import X8
 
 from q2p_msgs_py import frames
-
-from . import scenarios
-from .x8 import X8
+from q2p_target_model import scenarios
 
 
 def _per_call_ms(fn, repeats: int) -> float:
@@ -27,7 +27,8 @@ def _per_call_ms(fn, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats * 1e3
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     x8 = X8.load()
     trim = x8.trim(18.0, 200.0)
     schedule = scenarios.roll_disturbance(trim, at_s=0.3)
@@ -68,7 +69,8 @@ def main() -> None:
     print(f"save + roll out + restore on the live instance: {restore_ms:.2f} ms per call, "
           f"live aircraft then off its undisturbed twin by {disturbance_m:.2e} m after 1 s")
     print(f"live step incl. state read: {step_us:.1f} us; level trim {trim_ms:.1f} ms; climbing-turn trim {turn_ms:.1f} ms")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""The benchmark's references: the X8 (JSBSim, q2p_target_model) flown once per scenario and
+"""The MPC benchmarks' references: the X8 (JSBSim, q2p_target_model) flown once per scenario and
 recorded; the reference at a control step is that recording over [t, t + T] at the node spacing.
 The scripted policy follows its published sequence, so slicing one flight equals predicting at each
 step. Flying 20 s of X8 takes ~0.1 s, so there is no cache."""
@@ -30,7 +30,8 @@ class Scenario:
     window_start_s: float  # where the (slow) SLSQP window starts: the interesting part
 
 
-def _fly(x8, policy, duration_s: float) -> SampledTrajectory:
+def fly_x8(x8, policy, duration_s: float) -> SampledTrajectory:
+    """The X8 flown from its current state under `policy` (a control schedule), recorded."""
     steps = int(round(duration_s / x8.dt_s))
     states = [x8.state_ned()]
     for k in range(steps):
@@ -58,13 +59,13 @@ def x8_scenarios(duration_s: float = 20.0) -> list[Scenario]:
 
     x8.set_state_ned(level.state_ned(), level.controls)
     flown_s = duration_s + REFERENCE_MARGIN_S
-    pitch = _fly(x8, scenarios.pitch_disturbance(level, at_s=5.0), flown_s)
+    pitch = fly_x8(x8, scenarios.pitch_disturbance(level, at_s=5.0), flown_s)
     out.append(Scenario("pitch_disturbance", pitch, engagement_state(pitch.at(0.0)), duration_s, 5.0))
 
     turn_trim = x8.trim(AIRSPEED_MPS, ALTITUDE_M, bank_rad=math.radians(20.0), flight_path_rad=math.radians(3.0))
     policy = scenarios.ClimbingTurnPolicy(turn_trim, level, start_s=2.0, duration_s=flown_s)
     x8.set_state_ned(level.state_ned(), level.controls)
-    turn = _fly(x8, policy, flown_s)
+    turn = fly_x8(x8, policy, flown_s)
     out.append(Scenario("climbing_turn", turn, engagement_state(turn.at(0.0)), duration_s, 2.0))
 
     # 5 m off at engagement (3 m to the side, 4 m below) on the pitch-disturbance flight.

@@ -3,7 +3,7 @@
 Runs, through the launcher (q2p_bringup.launch.plan_run / execute, as `q2p-launch` does), the
 real-time `sim` profile on `real_flight` (60 s) and the `rehearsal` profile on `pitch_disturbance`
 (20 s, the disturbance at 8 s so that it is flown with the bridge engaged), each twice: on the
-machine as it is ("idle") and while a CPU-bound child process this script starts and kills keeps one
+machine as it is ("idle") and while a CPU-bound child process this benchmark starts and kills keeps one
 core busy ("loaded"). Prints a table and writes runs/bench/realtime.json, per case:
 
   missed_deadlines.{count,percent}     control steps whose command did not come within its period:
@@ -26,7 +26,7 @@ core busy ("loaded"). Prints a table and writes runs/bench/realtime.json, per ca
 The verdict per loaded case: missed deadlines < 0.1 %, no divergence, max tracking error < 1 m.
 Speed depends on the machine and its other work: the load seen is written beside every figure.
 
-Usage: .venv/bin/python scripts/bench_realtime.py [--cases sim,rehearsal-loaded] [--duration 20]
+Usage: python -m q2p_bench.realtime [--cases sim,rehearsal-loaded] [--duration 20]
        [--no-scheduling] [--out FILE]   (make bench-realtime ARGS="--duration 20")
 """
 
@@ -50,10 +50,10 @@ from pathlib import Path
 import numpy as np
 from q2p_msgs_py.ros_env import DomainLease
 
+from q2p_bench.common import BENCH_DIR, json_safe
 from q2p_bringup import launch, report
 
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "realtime.json"
+OUT = BENCH_DIR / "realtime.json"
 DIVERGED_M = 20.0  # beyond this the loop has lost the target: a divergence, not a tracking error
 MAX_MISSED_PERCENT = 0.1
 MAX_ERROR_M = 1.0
@@ -352,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", help="comma-separated: sim, rehearsal, idle, loaded, sim-loaded, ... (default all)")
     parser.add_argument("--duration", type=float, help="seconds per case (default: sim 60, rehearsal 20)")
-    parser.add_argument("--out", type=Path, default=OUT, help=f"JSON file (default {OUT.relative_to(REPO)})")
+    parser.add_argument("--out", type=Path, default=OUT, help="JSON file (default runs/bench/realtime.json)")
     parser.add_argument("--no-scheduling", action="store_true",
                         help="start the nodes without the profiles' cpu_affinity / sched_policy / nice (compare)")
     parser.add_argument("--runs", type=Path, help="run directories (default: beside --out, realtime/)")
@@ -385,7 +385,7 @@ def main(argv: list[str] | None = None) -> int:
             result = run_case(case, root, say, scheduling=not args.no_scheduling)
             doc["cases"][case.name] = result
             args.out.parent.mkdir(parents=True, exist_ok=True)
-            args.out.write_text(json.dumps(report._clean(doc), indent=2) + "\n")
+            args.out.write_text(json.dumps(json_safe(doc), indent=2) + "\n")
             if result["exit_code"] >= 128:  # stopped by a signal
                 interrupted = True
                 break
@@ -393,7 +393,7 @@ def main(argv: list[str] | None = None) -> int:
         interrupted = True
     doc["machine"]["uptime_at_end"] = uptime()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(report._clean(doc), indent=2) + "\n")
+    args.out.write_text(json.dumps(json_safe(doc), indent=2) + "\n")
     say("\n" + table(doc["cases"]))
     say(f"\n{doc['machine']['uptime_at_end']}; written {args.out}")
     if interrupted:

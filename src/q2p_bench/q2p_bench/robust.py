@@ -2,10 +2,10 @@
 
 The closed loop (MPC core + platform core, no ROS, deterministic) at the sim profile's rate (50 Hz,
 the platform integrated in 5 ms RK4 steps) on the benchmark's three X8 references (the pitch
-disturbance, the climbing turn, the pitch disturbance from 5 m off: scripts/bench_mpc_scenarios.py)
+disturbance, the climbing turn, the pitch disturbance from 5 m off: q2p_bench.scenarios)
 against a grid of plants: linear drag x0.5-2, mass +-20 %, thrust -10 %, rotor-speed lag 0-50 ms
 (and the paper's thrust lag of 1/30 s), a steady wind of 5 m/s, 8 m/s with seeded gusts, and "the
-other quad" of the issue (quadratic drag of 45 % of the model's at 18 m/s and a 30 ms rotor lag).
+other quad" (quadratic drag of 45 % of the model's at 18 m/s and a 30 ms rotor lag).
 The MPC is the sim profile's (config/sim.yaml: its weights and estimate_disturbance), its model
 the vehicle's; only the plant changes.
 
@@ -13,7 +13,7 @@ Per cell: position RMSE over the run, steady error (RMS of |error| from STEADY_F
 max error, failed solves (fallbacks), RTI rescues, and a divergence verdict (error past
 DIVERGED_M or a non-finite state). Writes runs/bench/robust.json and prints a Markdown table.
 
-Usage: .venv/bin/python scripts/bench_robust.py [--duration 20] [--jobs 2] [--quick]
+Usage: python -m q2p_bench.robust [--duration 20] [--jobs 2] [--quick]
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -30,13 +29,9 @@ import numpy as np
 import yaml
 from q2p_mpc_node.config import MpcConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR, CONTROL_PERIOD_S, SIM_DT_S, STEADY_FROM_S, build_sim, profile_config
 
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "robust.json"
-CONTROL_PERIOD_S = 0.02  # the sim profile's 50 Hz
-SIM_DT_S = 0.005
-STEADY_FROM_S = 15.0
+OUT = BENCH_DIR / "robust.json"
 DIVERGED_M = 20.0
 QUADRATIC_OTHER_QUAD = (0.01, 0.01, 0.015)  # 45 % of the linear drag's 7.2 N (x) at 18 m/s
 
@@ -59,8 +54,8 @@ CELLS: dict[str, dict] = {
     "wind 8 m/s + gusts": {"wind_ned_mps": (-8.0, 0.0, 0.0), "gust_std_mps": 1.5},
     "other quad": {"quadratic_drag": QUADRATIC_OTHER_QUAD, "lag_s": 0.030, "motor_model": "rotor_speed"},
     # Every worst case at once: thrust-to-weight 1.5, and at 26 m/s of air speed the drag (20.8 N)
-    # needs 31.4 N of the 35.3 N the motors have, at 42 deg of tilt. Beyond the grid the issue
-    # names (one mismatch at a time): reported, not part of the verdict.
+    # needs 31.4 N of the 35.3 N the motors have, at 42 deg of tilt. Beyond the grid (one mismatch
+    # at a time): reported, not part of the verdict.
     "all worst at once": {"plant": {"drag_scale": 2.0, "mass_scale": 1.2, "thrust_loss_fraction": 0.1},
                           "lag_s": 0.050, "motor_model": "rotor_speed", "wind_ned_mps": (-8.0, 0.0, 0.0),
                           "gust_std_mps": 1.5, "beyond_grid": True},
@@ -68,47 +63,14 @@ CELLS: dict[str, dict] = {
 QUICK_CELLS = ("nominal", "drag x2", "rotor lag 50 ms", "wind 8 m/s + gusts")
 
 
-def profile_config(yaw_weight: float | None = None, overrides: dict | None = None):
-    """The sim profile's MPC configuration and vehicle (as its mpc node gets them); yaw_weight
-    replaces the yaw entry of its state_weights (the heading trade-off of the README), overrides
-    set MPC parameters (--set)."""
-    from q2p_bringup.mimicry_loop import node_params
-    from q2p_quad_sim.params import QuadParams
-
-    p = dict(node_params("sim", "pitch_disturbance")["mpc"])
-    if yaw_weight is not None:
-        weights = list(p["state_weights"])
-        weights[8] = float(yaw_weight)
-        p["state_weights"] = weights
-    p.update(overrides or {})
-    return MpcConfig.from_node_values(p), QuadParams.from_values(p)
-
-
-def build_sim(vehicle, cell: dict, x0):
-    import dataclasses
-
-    from q2p_quad_sim.gusts import DrydenGusts
-    from q2p_quad_sim.sim import QuadSim, plant_params
-
-    plant = plant_params(vehicle, **cell.get("plant", {}))
-    if "quadratic_drag" in cell:
-        plant = dataclasses.replace(plant, quadratic_drag_n_per_mps2=cell["quadratic_drag"])
-    lag = cell.get("lag_s", 0.0)
-    gust = cell.get("gust_std_mps", 0.0)
-    return QuadSim(
-        plant, substeps=int(round(CONTROL_PERIOD_S / SIM_DT_S)), motor_lag=lag > 0.0, motor_lag_s=lag or 0.03,
-        motor_model=cell.get("motor_model", "thrust"), wind_ned_mps=cell.get("wind_ned_mps", (0.0, 0.0, 0.0)),
-        gusts=DrydenGusts(gust, 200.0, seed=1) if gust > 0.0 else None, x0_ned=x0,
-    )
-
-
 def run_reference(args) -> list[dict]:
     """Every cell on one reference (one controller, built once, reset per cell)."""
     reference_name, cell_names, duration_s, yaw_weight, overrides = args
-    from bench_mpc_scenarios import x8_scenarios
     from q2p_mpc_node.closed_loop import run_closed_loop
     from q2p_mpc_node.guard import SafeController
     from q2p_mpc_node.solvers import make_solver
+
+    from q2p_bench.scenarios import x8_scenarios
 
     config, vehicle = profile_config(yaw_weight, overrides)
     scenario = {s.name: s for s in x8_scenarios(duration_s)}[reference_name]

@@ -25,9 +25,9 @@ factor, the mean length of the episodes that ended, how they ended, the shield's
 tick is within tracking_tolerance_m, and each shielded case's speed against the shielded gentle one
 (median of the rounds' ratios).
 
-    python scripts/bench_env.py [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros]
+    python -m q2p_bench.env [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros]
         [--explore-s 60] [--explore-rounds 3] [--explore-warmup-s 10] [--out runs/bench/env.json]
-    python scripts/bench_env.py --count-episodes 100 [--count-actions normal uniform] [--out runs/bench/env-episodes.json]
+    python -m q2p_bench.env --count-episodes 100 [--count-actions normal uniform] [--out runs/bench/env-episodes.json]
 
 --count-episodes flies whole episodes instead (the shield on): how episodes end over many of them.
 """

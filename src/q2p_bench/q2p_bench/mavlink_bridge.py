@@ -1,4 +1,4 @@
-"""Speed of the bridge's parts, printed (no assertions): python -m q2p_mavlink_bridge.bench
+"""Speed of the bridge's parts, printed (no assertions): python -m q2p_bench.mavlink_bridge
 
 - parser: MAVLink bytes decoded per second (the ALFA flight's mix is not needed: PX4's telemetry)
 - bridge tick: one setpoint computed and encoded
@@ -8,16 +8,16 @@
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
+from q2p_mavlink_bridge.bridge import BridgeConfig
+from q2p_mavlink_bridge.closed_loop import ClosedLoop, hover_mpc
+from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser
+from q2p_mavlink_bridge.offboard import HandshakeConfig
+from q2p_mavlink_bridge.px4_like import Px4LikeConfig, Px4LikeVehicle
 from q2p_quad_sim.params import QuadParams
-
-from .bridge import BridgeConfig
-from .closed_loop import ClosedLoop, hover_mpc
-from .mavlink_io import Encoder, FrameParser
-from .offboard import HandshakeConfig
-from .px4_like import Px4LikeConfig, Px4LikeVehicle
 
 
 def _per_call_us(fn, n: int) -> float:
@@ -27,7 +27,8 @@ def _per_call_us(fn, n: int) -> float:
     return (time.perf_counter() - start) / n * 1e6
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)
     quad = QuadParams()
     vehicle = Px4LikeVehicle(Px4LikeConfig(start_armed=True), quad)
     encoder = Encoder(1, 1)
@@ -64,7 +65,8 @@ def main() -> None:
     loop = ClosedLoop(BridgeConfig(handshake=HandshakeConfig(allow_arm=True)), quad=quad)
     loop.run(10.0, mpc=hover_mpc(quad))
     print(f"closed loop (bridge + vehicle + bytes): {10.0 / (time.perf_counter() - start):.1f}x real time")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -18,7 +18,7 @@ SLSQP (the paper's method) takes about a second per step, so it runs on a window
 (from the RTI's state at the window start); RTI then solves exactly the same sequence of problems
 (same states, same references), which is what the time ratio compares.
 
-Usage: .venv/bin/python scripts/bench_mpc.py [--duration 20] [--slsqp-steps 12] [--no-qp-compare]
+Usage: python -m q2p_bench.mpc [--duration 20] [--slsqp-steps 12] [--no-qp-compare]
 """
 
 from __future__ import annotations
@@ -27,48 +27,25 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from q2p_mpc_node.config import MpcConfig
+from q2p_mpc_node.solvers import make_solver
+from q2p_quad_sim.params import QuadParams
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR, make_controller, ms_stats, run_scenario
+from q2p_bench.scenarios import x8_scenarios
 
-from bench_mpc_scenarios import x8_scenarios  # noqa: E402
-from q2p_mpc_node.closed_loop import run_closed_loop  # noqa: E402
-from q2p_mpc_node.config import MpcConfig  # noqa: E402
-from q2p_mpc_node.guard import SafeController  # noqa: E402
-from q2p_mpc_node.solvers import make_solver  # noqa: E402
-from q2p_quad_sim.params import QuadParams  # noqa: E402
-from q2p_quad_sim.sim import QuadSim  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "mpc.json"
+OUT = BENCH_DIR / "mpc.json"
 DIVERGED_M = 20.0  # a position error beyond this is a divergence, not a tracking error
 QP_SOLVERS_COMPARED = ("hpipm", "qrqp", "osqp", "piqp", "daqp")
 
 
-def _ms_stats(times_s) -> dict:
-    ms = 1e3 * np.asarray(times_s)
-    if ms.size == 0:
-        return {"median": None, "p99": None, "max": None}
-    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)), "max": float(np.max(ms))}
-
-
-def _controller(params, **config):
-    return SafeController(make_solver(MpcConfig(**config), params))
-
-
-def _run(params, scenario, duration_s, x0=None, t0_s=0.0, **config):
-    controller = _controller(params, **config)
-    sim = QuadSim(params, x0_ned=scenario.x0_ned if x0 is None else x0)
-    return run_closed_loop(controller, sim, scenario.reference, duration_s, t0_s=t0_s)
-
-
 def _replay(params, scenario, states, t0_s, **config):
     """Solves the problems a closed loop saw (state k, reference at t0 + k dt) in order."""
-    controller = _controller(params, **config)
+    controller = make_controller(params, **config)
     dt = controller.ocp.dt_s
     times = []
     for k, x in enumerate(states):
@@ -83,11 +60,11 @@ def _summary(results: dict) -> dict:
     errors = np.vstack([r.position_error_m for r in results.values()])
     steady = np.concatenate([r.solve_times_s[1:] for r in results.values()])
     entry = {
-        "solve_ms": _ms_stats(steady),
-        "solve_cpu_ms": _ms_stats(np.concatenate([r.cpu_times_s[1:] for r in results.values()])),
-        "feedback_ms": _ms_stats(np.concatenate([r.feedback_times_s[1:] for r in results.values()])),
-        "feedback_cpu_ms": _ms_stats(np.concatenate([r.feedback_cpu_times_s[1:] for r in results.values()])),
-        "cold_start_ms": _ms_stats([r.solve_times_s[0] for r in results.values()]),
+        "solve_ms": ms_stats(steady),
+        "solve_cpu_ms": ms_stats(np.concatenate([r.cpu_times_s[1:] for r in results.values()])),
+        "feedback_ms": ms_stats(np.concatenate([r.feedback_times_s[1:] for r in results.values()])),
+        "feedback_cpu_ms": ms_stats(np.concatenate([r.feedback_cpu_times_s[1:] for r in results.values()])),
+        "cold_start_ms": ms_stats([r.solve_times_s[0] for r in results.values()]),
         "rmse_m": float(np.sqrt(np.mean(np.sum(errors**2, axis=1)))),
         "failures": int(sum(r.failures for r in results.values())),
         "solves": int(sum(len(r.solve_times_s) for r in results.values())),
@@ -104,10 +81,10 @@ def _summary(results: dict) -> dict:
             "diverged": bool(err.max() > DIVERGED_M or not np.all(np.isfinite(err))),
             "saturated_fraction": r.saturated_fraction,
             "failures": r.failures,
-            "solve_ms": _ms_stats(r.solve_times_s[1:]),
-            "solve_cpu_ms": _ms_stats(r.cpu_times_s[1:]),
-            "feedback_ms": _ms_stats(r.feedback_times_s[1:]),
-            "feedback_cpu_ms": _ms_stats(r.feedback_cpu_times_s[1:]),
+            "solve_ms": ms_stats(r.solve_times_s[1:]),
+            "solve_cpu_ms": ms_stats(r.cpu_times_s[1:]),
+            "feedback_ms": ms_stats(r.feedback_times_s[1:]),
+            "feedback_cpu_ms": ms_stats(r.feedback_cpu_times_s[1:]),
             "iterations_median": float(np.median(r.iterations)),
         }
     return entry
@@ -137,7 +114,7 @@ def main(argv=None) -> int:
     solvers = {}
     runs = {}
     for name in ("rti", "ipopt"):
-        runs[name] = {s.name: _run(params, s, args.duration, solver=name) for s in scenarios}
+        runs[name] = {s.name: run_scenario(params, s, args.duration, solver=name) for s in scenarios}
         solvers[name] = _summary(runs[name])
         print(f"  {name}: done", flush=True)
 
@@ -148,13 +125,13 @@ def main(argv=None) -> int:
     for s in scenarios:
         k0 = int(round(s.window_start_s / base.dt_s))
         x_start = runs["rti"][s.name].states_ned[k0]
-        slsqp_runs[s.name] = _run(params, s, window_s, x0=x_start, t0_s=s.window_start_s, solver="slsqp")
+        slsqp_runs[s.name] = run_scenario(params, s, window_s, x0=x_start, t0_s=s.window_start_s, solver="slsqp")
         states = slsqp_runs[s.name].states_ned[:-1]
         replay_rti.append(_replay(params, s, states, s.window_start_s, solver="rti")[1:])
         replay_fast.append(
             _replay(params, s, states, s.window_start_s, solver="slsqp", slsqp_backend="casadi_exact")[1:]
         )
-        rti_same[s.name] = _run(params, s, window_s, x0=x_start, t0_s=s.window_start_s, solver="rti")
+        rti_same[s.name] = run_scenario(params, s, window_s, x0=x_start, t0_s=s.window_start_s, solver="rti")
         print(f"  slsqp {s.name}: done", flush=True)
     solvers["slsqp"] = _summary(slsqp_runs)
     solvers["slsqp"]["window_steps_per_scenario"] = args.slsqp_steps
@@ -169,8 +146,8 @@ def main(argv=None) -> int:
     if not args.no_qp_compare:
         turn = next(s for s in scenarios if s.name == "climbing_turn")
         for qp in QP_SOLVERS_COMPARED:
-            r = _run(params, turn, min(args.duration, 5.0), solver="rti", qp_solver=qp)
-            qp_compare[qp] = {"solve_ms": _ms_stats(r.solve_times_s[1:]), "failures": r.failures,
+            r = run_scenario(params, turn, min(args.duration, 5.0), solver="rti", qp_solver=qp)
+            qp_compare[qp] = {"solve_ms": ms_stats(r.solve_times_s[1:]), "failures": r.failures,
                               "rmse_m": float(np.sqrt(np.mean(np.sum(r.position_error_m**2, axis=1))))}
             print(f"  qp {qp}: done", flush=True)
 

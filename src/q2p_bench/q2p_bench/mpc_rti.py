@@ -1,5 +1,5 @@
 """RTI timing alone (the must-hold figures: whole step and feedback), quick enough to repeat on a shared machine:
-`.venv/bin/python scripts/bench_mpc_rti.py [--duration 20] [--repeat 1]`. Prints wall and CPU
+`python -m q2p_bench.mpc_rti [--duration 20] [--repeat 1]`. Prints wall and CPU
 solve-time statistics with the load average of each repeat; writes runs/bench/mpc_rti.json."""
 
 from __future__ import annotations
@@ -7,22 +7,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
-from pathlib import Path
 
 import numpy as np
+from q2p_quad_sim.params import QuadParams
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR, ms_stats, run_scenario
+from q2p_bench.scenarios import x8_scenarios
 
-from bench_mpc import _ms_stats, _run  # noqa: E402
-from bench_mpc_scenarios import x8_scenarios  # noqa: E402
-from q2p_quad_sim.params import QuadParams  # noqa: E402
-
-OUT = Path(__file__).resolve().parents[1] / "runs" / "bench" / "mpc_rti.json"
+OUT = BENCH_DIR / "mpc_rti.json"
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser()
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=20.0)
     parser.add_argument("--repeat", type=int, default=1)
     parser.add_argument("--qp-solver", default="hpipm")
@@ -32,11 +28,11 @@ def main(argv=None) -> int:
     repeats = []
     for i in range(args.repeat):
         load = os.getloadavg()[0]
-        runs = [_run(params, s, args.duration, solver="rti", qp_solver=args.qp_solver) for s in scenarios]
-        wall = _ms_stats(np.concatenate([r.solve_times_s[1:] for r in runs]))
-        cpu = _ms_stats(np.concatenate([r.cpu_times_s[1:] for r in runs]))
-        fb = _ms_stats(np.concatenate([r.feedback_times_s[1:] for r in runs]))
-        fb_cpu = _ms_stats(np.concatenate([r.feedback_cpu_times_s[1:] for r in runs]))
+        runs = [run_scenario(params, s, args.duration, solver="rti", qp_solver=args.qp_solver) for s in scenarios]
+        wall = ms_stats(np.concatenate([r.solve_times_s[1:] for r in runs]))
+        cpu = ms_stats(np.concatenate([r.cpu_times_s[1:] for r in runs]))
+        fb = ms_stats(np.concatenate([r.feedback_times_s[1:] for r in runs]))
+        fb_cpu = ms_stats(np.concatenate([r.feedback_cpu_times_s[1:] for r in runs]))
         failures = sum(r.failures for r in runs)
         repeats.append({"load_average_1min": load, "solve_ms": wall, "solve_cpu_ms": cpu, "feedback_ms": fb,
                         "feedback_cpu_ms": fb_cpu, "failures": failures})

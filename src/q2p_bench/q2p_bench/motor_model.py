@@ -1,14 +1,14 @@
 """The MPC's motor model (motor_time_constant_s) against the sim's thrust lag.
 
 The sim profile's MPC (config/sim.yaml, its estimator on) at its 50 Hz against QuadSim with the
-paper's thrust lag of 0, 33 and 50 ms, on the three references of bench_robust.py, with the motor
+paper's thrust lag of 0, 33 and 50 ms, on the three references of q2p_bench.robust, with the motor
 model off and on (tau = the plant's lag; on at lag 0: tau 33 ms against a lag-free plant, what a
 default of 33 ms would cost there). Per run: steady error (RMS of |error| over 15-20 s), max
 error, failed solves, RTI rescues, solve time (median and p99 of both phases, lock-step), and the
 motor estimate against the sim's true lagged thrust (max |y_est - y_true| over the run). Max
 error from 5 s on as well: from the 5 m offset the max error is the start's.
 
-Usage: .venv/bin/python scripts/bench_motor_model.py [--duration 20] [--jobs 2] [--out runs/bench/motor.json]
+Usage: python -m q2p_bench.motor_model [--duration 20] [--jobs 2] [--out runs/bench/motor.json]
 """
 
 from __future__ import annotations
@@ -16,27 +16,25 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR, CONTROL_PERIOD_S, STEADY_FROM_S, build_sim, profile_config
 
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "motor.json"
+OUT = BENCH_DIR / "motor.json"
 REFERENCES = ("pitch_disturbance", "climbing_turn", "offset_5m")
 LAGS_S = (0.0, 1.0 / 30.0, 0.050)
 DEFAULT_TAU_S = 1.0 / 30.0  # the model's tau against the lag-free plant
 
 
 def fly(reference_name: str, lag_s: float, tau_s: float, duration_s: float, **overrides) -> dict:
-    """One closed loop (bench_robust's plant and loop), the motor estimate checked each step."""
-    from bench_mpc_scenarios import x8_scenarios
-    from bench_robust import CONTROL_PERIOD_S, STEADY_FROM_S, build_sim, profile_config
+    """One closed loop (q2p_bench.robust's plant and loop), the motor estimate checked each step."""
     from q2p_mpc_node.guard import SafeController
     from q2p_mpc_node.solvers import make_solver
+
+    from q2p_bench.scenarios import x8_scenarios
 
     config, vehicle = profile_config()
     config = dataclasses.replace(config, motor_time_constant_s=tau_s, **overrides)

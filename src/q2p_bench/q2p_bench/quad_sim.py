@@ -1,14 +1,15 @@
-"""Speed figures of the platform core (printed, never asserted): `python -m q2p_quad_sim.bench`."""
+"""Speed figures of the platform core (printed, never asserted): `python -m q2p_bench.quad_sim`."""
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
+from q2p_quad_sim.params import QuadParams
+from q2p_quad_sim.sim import QuadSim
 
-from . import dynamics
-from .params import QuadParams
-from .sim import QuadSim
+from q2p_quad_sim import dynamics
 
 
 def _per_call_us(fn, repeats: int) -> float:
@@ -19,7 +20,8 @@ def _per_call_us(fn, repeats: int) -> float:
     return (time.perf_counter() - start) / repeats * 1e6
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(description=__doc__).parse_args(argv)
     params = QuadParams()
     rng = np.random.default_rng(0)
     x = rng.uniform(-0.5, 0.5, 12)
@@ -49,7 +51,8 @@ def main() -> None:
     width = max(len(k) for k in figures)
     for name, value in figures.items():
         print(f"{name:<{width}}  {value:10.1f}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

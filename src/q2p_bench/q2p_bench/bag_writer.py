@@ -1,14 +1,14 @@
 """CPU per message of the recorder's bag path (BagWriter.write, and flush() once per second of a 50 Hz
 lock-step tick: what Recorder does per message), over the wire bytes of every q2p topic type.
 
-    .venv/bin/python scripts/bench_bag_writer.py [TICKS] [REPEATS]
+    python -m q2p_bench.bag_writer [TICKS] [REPEATS]
 
 Prints the best of REPEATS runs of TICKS ticks (process CPU time, so other load on the machine
 counts little). No ROS graph: the messages are serialized once by rclpy and written again and again.
 """
 
+import argparse
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -42,9 +42,13 @@ def one_tick_messages(k: int) -> list[tuple[str, bytes]]:
             out.append((topic.name, convert.status_message("n", {"deadline_misses": 0, "rejected_total": 0, "engaged": True}, t_ns)))
     return [(name, serialize_message(m)) for name, m in out]
 
-def main(argv: list[str]) -> int:
-    n_ticks = int(argv[1]) if len(argv) > 1 else 3000
-    repeats = int(argv[2]) if len(argv) > 2 else 5
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("ticks", type=int, nargs="?", default=3000, help="lock-step ticks per run")
+    parser.add_argument("repeats", type=int, nargs="?", default=5, help="runs (the best is printed)")
+    args = parser.parse_args(argv)
+    n_ticks, repeats = args.ticks, args.repeats
     ticks = [one_tick_messages(k) for k in range(50)]  # 1 s of ticks, reused
     n_msgs = sum(len(ticks[k % 50]) for k in range(n_ticks))
     runs = []
@@ -72,4 +76,4 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv))
+    raise SystemExit(main())

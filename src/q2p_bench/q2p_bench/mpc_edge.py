@@ -7,40 +7,28 @@ Cases: the X8 (JSBSim, 18 m/s, 200 m) with a full left-aileron pulse of 0.7 s (t
 aileron_pulse_full) and of 1.0 s; a thrust-to-weight-1.5 quad against a full-aileron pulse of
 0.5 s; a 40 m/s velocity reversal in 2 s (references.velocity_reversal). MPC as config/sim.yaml.
 
-Usage: .venv/bin/python scripts/bench_mpc_edge.py [--solvers rti ipopt] [--cases ...]
+Usage: python -m q2p_bench.mpc_edge [--solvers rti ipopt] [--cases ...]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
-import yaml
+from q2p_mpc_node.closed_loop import run_closed_loop
+from q2p_mpc_node.guard import SafeController
+from q2p_mpc_node.solvers import make_solver
+from q2p_quad_sim.params import QuadParams
+from q2p_quad_sim.sim import QuadSim
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from q2p_bench.common import BENCH_DIR, sim_yaml_config
+from q2p_bench.scenarios import AIRSPEED_MPS, ALTITUDE_M, engagement_state, fly_x8
+from q2p_mpc_node import references
 
-from bench_mpc_scenarios import AIRSPEED_MPS, ALTITUDE_M, _fly, engagement_state  # noqa: E402
-from q2p_mpc_node.closed_loop import run_closed_loop  # noqa: E402
-from q2p_mpc_node.config import MpcConfig  # noqa: E402
-from q2p_mpc_node.guard import SafeController  # noqa: E402
-from q2p_mpc_node.solvers import make_solver  # noqa: E402
-from q2p_quad_sim.params import QuadParams  # noqa: E402
-from q2p_quad_sim.sim import QuadSim  # noqa: E402
-
-from q2p_mpc_node import references  # noqa: E402
-
-REPO = Path(__file__).resolve().parents[1]
-OUT = REPO / "runs" / "bench" / "mpc_edge.json"
+OUT = BENCH_DIR / "mpc_edge.json"
 LOST_M = 50.0  # an error beyond this, or a diverged simulation, is a lost platform
-
-
-def _sim_config(solver: str) -> MpcConfig:
-    section = yaml.safe_load((REPO / "config" / "sim.yaml").read_text())["mpc"]["ros__parameters"]
-    known = set(MpcConfig.__dataclass_fields__)
-    return MpcConfig.from_mapping({**{k: v for k, v in section.items() if k in known}, "solver": solver})
 
 
 def _aileron(fraction: float, duration_s: float, flown_s: float = 22.0):
@@ -51,7 +39,7 @@ def _aileron(fraction: float, duration_s: float, flown_s: float = 22.0):
     x8 = X8.load()
     level = x8.trim(AIRSPEED_MPS, ALTITUDE_M)
     x8.set_state_ned(level.state_ned(), level.controls)
-    return _fly(x8, scenarios.roll_disturbance(level, at_s=5.0, duration_s=duration_s, fraction=fraction), flown_s)
+    return fly_x8(x8, scenarios.roll_disturbance(level, at_s=5.0, duration_s=duration_s, fraction=fraction), flown_s)
 
 
 def cases() -> dict:
@@ -66,7 +54,7 @@ def cases() -> dict:
 
 
 def measure(solver: str, reference, params, duration_s: float, flyable_s: float) -> dict:
-    controller = SafeController(make_solver(_sim_config(solver), params))
+    controller = SafeController(make_solver(sim_yaml_config(solver), params))
     sim = QuadSim(params, x0_ned=engagement_state(reference.at(0.0)))
     try:
         r = run_closed_loop(controller, sim, reference, duration_s)
