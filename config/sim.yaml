@@ -65,7 +65,7 @@ mpc:
     estimate_disturbance: true
     # The motor model (motor_time_constant_s) stays off (0): against the thrust lag it models the
     # steady error is unchanged and the max error 1-3 cm larger, and a lag-free plant pays 1 cm of
-    # max error (src/q2p_mpc_node/README.md, "Robustness"; scripts/bench_motor_model.py).
+    # max error (src/q2p_mpc_node/README.md, "Robustness"; python -m q2p_bench.motor_model).
     solver: rti
     # Past the envelope's edge: no descent faster than the quad can stop from, a 3 m horizontal
     # leash (q2p_mpc_node/governor.py; untouched inside the envelope).

@@ -77,10 +77,10 @@ def episodes_section(bench_dir: Path) -> list[str]:
     lines = ["## Whole episodes with the shield on", ""]
     files = sorted(bench_dir.glob("env-episodes*.json"))
     if not files:
-        return [*lines, f"No run yet: `python scripts/bench_env.py --count-episodes 100` writes "
+        return [*lines, f"No run yet: `python -m q2p_bench.env --count-episodes 100` writes "
                 f"{bench_dir / 'env-episodes.json'}.", ""]
     lines += [
-        "`python scripts/bench_env.py --count-episodes N`: q2p/X8HeadingAltitude-v0, core backend, 30 s "
+        "`python -m q2p_bench.env --count-episodes N`: q2p/X8HeadingAltitude-v0, core backend, 30 s "
         "episodes, the shield on, N episodes per kind of action.",
         "",
         "| actions | episodes | mean episode [s] | endings | tracking p99 [m] | within tolerance | env steps/s |",

@@ -4,7 +4,7 @@
 resample a received reference to the solve time; the benchmark to slice a recorded X8 flight).
 `straight_line` and `climbing_turn` are kinematic references (constant speed, level body or a
 coordinated turn) used before / besides the X8 model; `velocity_reversal` one beyond the quad's
-envelope (a hard turn: scripts/bench_mpc_edge.py, tests/test_mpc_edge.py).
+envelope (a hard turn: q2p_bench.mpc_edge, tests/test_mpc_edge.py).
 """
 
 from __future__ import annotations

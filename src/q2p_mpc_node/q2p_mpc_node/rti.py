@@ -13,7 +13,7 @@ Divergence and rescue: a real-time iteration takes one full Gauss-Newton step pe
 globalization. From a target beyond the platform's envelope (a 40 m/s velocity reversal in 2 s,
 the X8 after a full-aileron pulse of 1 s) the steps stop converging: the plan's shooting gaps grow
 from < 0.05 to 6-900 within 0.2 s, its Euler angles go past 200 deg, and the QPs still "succeed"
-while the quad flips (measured: scripts/bench_mpc_edge.py). Such a plan is not a solution of the
+while the quad flips (measured: q2p_bench.mpc_edge). Such a plan is not a solution of the
 model at all, so each accepted iterate is checked (`diverged`: max nonlinear gap above
 DIVERGED_GAP, a planned roll/pitch beyond the Euler singularity, or the zero-thrust trap of
 STALLED_STEPS free-fall commands in a row) and, when it fails the check,
@@ -71,7 +71,7 @@ CONVERGE_ITERATIONS = 3  # SQP iterations of a solve after converge_next()
 _QP_OPTIONS = {
     # HPIPM stalls on infinite bounds (free states): a large finite stand-in is exact here.
     # Mode "balance" for the cold SQP: "speed" and "speed_abs" save ~0.2 ms but their QPs failed
-    # from the 5 m offset start of scripts/bench_mpc.py, and the failures cascaded. The warm
+    # from the 5 m offset start of q2p_bench.mpc, and the failures cascaded. The warm
     # real-time steps use _WARM_QP_OPTIONS.
     "hpipm": {"inf": 1e6, "hpipm": {"iter_max": 100, "mode": "balance"}},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "max_iter": 200},

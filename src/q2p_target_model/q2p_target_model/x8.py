@@ -12,7 +12,7 @@ state: `full_state()` / `set_full_state()` carry them.
 
 Prediction (Algorithm 1, lines 1-3 of the paper) runs on a second JSBSim instance that is set to the
 live aircraft's full state, so the live aircraft is never touched. That is also cheaper than saving,
-running and restoring the live instance (see `bench_predict` in scripts or tests for the figures):
+running and restoring the live instance (`python -m q2p_bench.target_model` prints the figures):
 both need one exact state set (run_ic), but save/restore needs it on the live instance *and* loses the
 live integrator's derivative history.
 """
