@@ -95,6 +95,138 @@ def episodes_section(bench_dir: Path) -> list[str]:
     return [*lines, ""]
 
 
+def mpc_section(mpc_json: Path) -> list[str]:
+    """`make bench`: per solver the control step's latency and the tracking, the checks' verdicts."""
+    lines = ["## The MPC's solvers on the closed loop (`make bench`)", ""]
+    if not mpc_json.exists():
+        return [*lines, f"Not run yet: `make bench` writes {mpc_json}.", ""]
+    data = json.loads(mpc_json.read_text())
+    config, machine = data["config"], data["machine"]
+    lines += [
+        f"MPC core + platform core, no ROS: N = {config['nodes']}, T = {config['horizon_s']:g} s, "
+        f"{len(data['solvers']['rti']['scenarios'])} X8 scenarios of {config['duration_s']:g} s (SLSQP, the paper's "
+        f"method, on a {data['solvers']['slsqp'].get('window_steps_per_scenario', '-')}-step window of each). "
+        f"Load average {_fmt(machine['load_average_before'][0])} before, {_fmt(machine['load_average_after'][0])} "
+        f"after, on {machine['cpus']} CPUs. Step: both RTI phases (wall; CPU: thread time); feedback: state in -> "
+        "command out; the first, cold solve of each run is excluded (cold start beside it).",
+        "",
+        "| solver | step median / p99 / max [ms] | step CPU median / p99 [ms] | feedback median / p99 [ms] "
+        "| cold start max [ms] | position RMSE [m] | failed solves | diverged |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, entry in data["solvers"].items():
+        step, cpu, feedback = entry["solve_ms"], entry["solve_cpu_ms"], entry["feedback_ms"]
+        diverged = [sc for sc, v in entry["scenarios"].items() if v["diverged"]]
+        lines.append(
+            f"| {name} | {_fmt(step['median'])} / {_fmt(step['p99'])} / {_fmt(step['max'])} "
+            f"| {_fmt(cpu['median'])} / {_fmt(cpu['p99'])} | {_fmt(feedback['median'])} / {_fmt(feedback['p99'])} "
+            f"| {_fmt(entry['cold_start_ms']['max'], 1)} | {_fmt(entry['rmse_m'], 3)} "
+            f"| {entry['failures']} of {entry['solves']} | {', '.join(diverged) or 'none'} |")
+    lines += ["", "| solver | scenario | RMSE [m] | RMSE n / e / d [m] | max error [m] | final error [m] | saturated |",
+              "| --- | --- | --- | --- | --- | --- | --- |"]
+    for name, entry in data["solvers"].items():
+        for sc, v in entry["scenarios"].items():
+            axes = " / ".join(_fmt(a, 3) for a in v["rmse_m_per_axis_ned"])
+            lines.append(f"| {name} | {sc} | {_fmt(v['rmse_m'], 3)} | {axes} | {_fmt(v['max_error_m'], 3)} "
+                         f"| {_fmt(v['final_error_m'], 3)} | {100 * v['saturated_fraction']:.1f} % |")
+    lines += ["", f"SLSQP (the paper's, NumPy finite differences) over RTI on identical problems: "
+              f"{_fmt(data['slsqp_over_rti_time_ratio'], 0)}x; SLSQP with CasADi's exact gradients over RTI: "
+              f"{_fmt(data['slsqp_casadi_exact_over_rti_time_ratio'], 1)}x."]
+    if data.get("qp_solvers"):
+        lines += ["", "QP solvers under the RTI (climbing turn): " + "; ".join(
+            f"{qp} {_fmt(v['solve_ms']['median'])} / {_fmt(v['solve_ms']['p99'])} ms, RMSE {_fmt(v['rmse_m'], 3)} m, "
+            f"{v['failures']} failed" for qp, v in data["qp_solvers"].items()) + "."]
+    lines += ["", "Checks: " + ", ".join(f"{k} {'PASS' if v else 'FAIL'}" for k, v in data["checks"].items()) + "."]
+    return [*lines, ""]
+
+
+def realtime_section(realtime_json: Path) -> list[str]:
+    """`make bench-realtime`: the benchmark's own table (missed deadlines, latency, tracking per case)."""
+    from q2p_bench import realtime
+
+    lines = ["## Real-time graphs, idle and with one core busy (`make bench-realtime`)", ""]
+    if not realtime_json.exists():
+        return [*lines, f"Not run yet: `make bench-realtime` writes {realtime_json}.", ""]
+    data = json.loads(realtime_json.read_text())
+    if not data["cases"]:
+        return [*lines, f"{realtime_json} has no finished case: `make bench-realtime`.", ""]
+    targets = data["targets_under_load"]
+    lines += [
+        f"Through the launcher, real-time mode, on {data['machine']['cpus']} CPUs"
+        f"{'' if data['scheduling'] else ', the OS default scheduling (--no-scheduling)'}; loaded: a CPU-bound "
+        "process keeps one core busy. Missed: control periods whose command came late or not at all; longest "
+        "carry: the most periods in a row the platform flew its held plan. Target under load: missed below "
+        f"{targets['missed_deadlines_percent_below']:g} %, max error below {targets['max_tracking_error_m_below']:g} m, "
+        "no divergence.",
+        "",
+        realtime.table(data["cases"]),
+    ]
+    return [*lines, ""]
+
+
+def robust_section(robust_json: Path) -> list[str]:
+    """`make bench-robust`: the benchmark's own grid table (steady and max error per plant and reference)."""
+    from q2p_bench import robust
+
+    lines = ["## The MPC against plants it does not know (`make bench-robust`)", ""]
+    if not robust_json.exists():
+        return [*lines, f"Not run yet: `make bench-robust` writes {robust_json}.", ""]
+    data = json.loads(robust_json.read_text())
+    config = data["config"]
+    lines += [
+        f"The sim profile's MPC (its model the vehicle's) at {1 / config['control_period_s']:g} Hz against each "
+        f"plant, lock-step (deterministic), {config['duration_s']:g} s per run. Steady: RMS of |error| from "
+        f"{config['steady_from_s']:g} s (a shorter run: its last 5 s); diverged: error past {config['diverged_m']:g} m. "
+        f"Verdict over the grid: {data['diverged_cells']} diverged, {data['failed_solves']} failed solves, the worst "
+        f"steady error {_fmt(100 * data['max_steady_error_m'], 1)} cm.",
+        "",
+        robust.table(data["rows"]),
+    ]
+    return [*lines, ""]
+
+
+def envelope_section(runs: Path) -> list[str]:
+    """`make envelope`: per sweep under runs/envelope*/, the cells held and tracked per size and surface."""
+    lines = ["## The mimicry envelope (`make envelope`)", ""]
+    found = sorted(runs.glob("envelope*/envelope.json"))
+    if not found:
+        return [*lines, f"Not run yet: `make envelope` writes {runs}/envelope/envelope.json.", ""]
+    for path in found:
+        doc = json.loads(path.read_text())
+        sizing = doc["sizing"]
+        paper = sizing["smallest_thrust_to_weight_paper_pulses_within_1m"]
+        every = sizing["smallest_thrust_to_weight_all_cells_within_1m"]
+        extra = f", overrides {json.dumps(doc['overrides'])}" if doc.get("overrides") else ""
+        lines += [
+            f"### {path.parent.name}", "",
+            f"Cells: {len(doc['cells'])} on the in-process loop, pulses at {doc['pulse_at_s']:g} s flown "
+            f"{doc['after_pulse_s']:g} s more{extra}; {doc['lost_cells']} lost ({doc['criteria']['lost']}). "
+            "Recapture: from the pulse's end until the error stays under "
+            f"{doc['criteria']['recapture_within_m']:g} m. Every pulse the paper flew "
+            f"({len(sizing['paper_pulses_in_grid'])} of {len(sizing['paper_pulses'])} in this grid) tracked within 1 m "
+            f"from thrust-to-weight {paper if paper is not None else '- (none of the grid)'}; every cell from "
+            f"{every if every is not None else '- (none of the grid)'}.",
+            "",
+            "| thrust-to-weight | surface | cells | held | within 1 m | worst max error [m] | worst altitude departure [m] "
+            "| worst recapture [s] | not back by the end |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for tw in doc["grid"]["thrust_to_weight"]:
+            for surface in doc["grid"]["surfaces"]:
+                cells = [r for r in doc["cells"] if r["thrust_to_weight"] == tw and r["surface"] == surface]
+                if not cells:
+                    continue
+                recaptures = [r["recapture_time_s"] for r in cells if r["recapture_time_s"] is not None]
+                lines.append(
+                    f"| {tw:g} | {surface} | {len(cells)} | {sum(r['verdict'] == 'held' for r in cells)} "
+                    f"| {sum(r['tracked_within_1m'] for r in cells)} "
+                    f"| {_fmt(max(r['max_position_error_m'] for r in cells), 3)} "
+                    f"| {_fmt(max(r['altitude_departure_m'] for r in cells), 3)} "
+                    f"| {_fmt(max(recaptures, default=None))} | {len(cells) - len(recaptures)} |")
+        lines.append("")
+    return lines
+
+
 def training_section(train_dir: Path) -> list[str]:
     """Each training run under runs/train/ (train.json, eval.json): its learning and its evaluation."""
     import numpy as np
@@ -139,7 +271,9 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
     args = parser.parse_args(argv)
     bench = args.runs / "bench"
-    text = "\n".join([HEADER, *demo_section(args.runs), *exploration_section(bench / "env.json"),
+    text = "\n".join([HEADER, *demo_section(args.runs), *mpc_section(bench / "mpc.json"),
+                      *robust_section(bench / "robust.json"), *realtime_section(bench / "realtime.json"),
+                      *envelope_section(args.runs), *exploration_section(bench / "env.json"),
                       *episodes_section(bench), *training_section(args.runs / "train")])
     args.out.write_text(text)
     print(f"written {args.out}")

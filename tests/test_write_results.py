@@ -1,0 +1,46 @@
+"""scripts/write_results.py (make results): a section per benchmark output, each one line naming its
+make target when the output is absent, and its table when present (the benchmarks' own JSON)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "write_results.py"
+
+
+def _write_results(runs: Path, tmp_path: Path) -> str:
+    out = tmp_path / "results.md"
+    subprocess.run([sys.executable, str(SCRIPT), "--runs", str(runs), "--out", str(out)], check=True,
+                   capture_output=True, text=True, timeout=60)
+    return out.read_text()
+
+
+def test_each_absent_output_is_one_line_naming_its_make_target(tmp_path):
+    text = _write_results(tmp_path / "runs", tmp_path)
+    for target in ("make bench`", "make bench-robust`", "make bench-realtime`", "make envelope`"):
+        assert f"Not run yet: `{target}" in text
+
+
+def test_present_outputs_give_their_tables(tmp_path):
+    runs = tmp_path / "runs"
+    (runs / "bench").mkdir(parents=True)
+    row = {"reference": "climbing_turn", "cell": "nominal", "rmse_m": 0.05, "steady_error_m": 0.012,
+           "max_error_m": 0.09, "failed_solves": 0, "diverged": False, "why": "", "beyond_grid": False}
+    (runs / "bench" / "robust.json").write_text(json.dumps({
+        "config": {"control_period_s": 0.02, "duration_s": 20.0, "steady_from_s": 15.0, "diverged_m": 20.0},
+        "rows": [row], "diverged_cells": 0, "failed_solves": 0, "max_steady_error_m": 0.012}))
+    (runs / "envelope").mkdir()
+    cell = {"surface": "aileron", "amplitude": 1.0, "duration_s": 0.2, "thrust_to_weight": 2.0, "verdict": "held",
+            "tracked_within_1m": True, "max_position_error_m": 0.4, "altitude_departure_m": 0.1,
+            "recapture_time_s": 0.0}
+    (runs / "envelope" / "envelope.json").write_text(json.dumps({
+        "grid": {"thrust_to_weight": [2.0], "surfaces": ["aileron"]}, "pulse_at_s": 2.0, "after_pulse_s": 8.0,
+        "criteria": {"lost": "crashed", "recapture_within_m": 1.0}, "cells": [cell], "lost_cells": 0,
+        "sizing": {"paper_pulses": [], "paper_pulses_in_grid": [],
+                   "smallest_thrust_to_weight_paper_pulses_within_1m": None,
+                   "smallest_thrust_to_weight_all_cells_within_1m": 2.0}}))
+    text = _write_results(runs, tmp_path)
+    assert "| nominal | 1.2 / 9, 0 |" in text
+    assert "| 2 | aileron | 1 | 1 | 1 | 0.400 | 0.100 | 0.00 | 0 |" in text
+    assert "Not run yet: `make bench`" in text and "Not run yet: `make bench-realtime`" in text
