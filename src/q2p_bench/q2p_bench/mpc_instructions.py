@@ -34,6 +34,15 @@ def _child(steps: int, qp_direct: bool) -> None:
     print("final_state", json.dumps(result.states_ned[-1].tolist()), "failures", result.failures)
 
 
+def _scenario_loads() -> bool:
+    """The pickled scenario is there and of this layout (one from the old scripts/ names no module now)."""
+    try:
+        pickle.loads(SCENARIO.read_bytes())
+    except (OSError, pickle.UnpicklingError, ImportError, AttributeError):
+        return False
+    return True
+
+
 def _instructions(steps: int, qp_direct: bool) -> tuple[int, str]:
     # --trace-children: the venv's python re-executes itself; the largest count is the interpreter.
     cmd = ["valgrind", "--tool=callgrind", "--trace-children=yes", "--callgrind-out-file=/dev/null",
@@ -59,7 +68,7 @@ def main(argv=None) -> int:
         return 1
     if args.steps <= args.base:
         parser.error("--steps must exceed --base")
-    if not SCENARIO.exists():
+    if not _scenario_loads():
         from q2p_bench.scenarios import x8_scenarios
 
         SCENARIO.parent.mkdir(parents=True, exist_ok=True)
