@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -49,6 +50,7 @@ from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.inputs import InputLatch
 from q2p_mpc_node.margin import MarginMonitor, solve_status
 from q2p_mpc_node.solvers import make_solver
+from q2p_msgs_py.status import SolveStatus
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.config import QuadSimConfig
 from q2p_quad_sim.params import QuadParams
@@ -139,6 +141,15 @@ class Tick:
     def motor_command(self) -> np.ndarray:
         """The point applied at t_k."""
         return self.motor_plan[0]
+
+    @property
+    def solve(self) -> SolveStatus:
+        """The solve as the mpc node's status says it (q2p_msgs_py.status)."""
+        return SolveStatus(
+            solver_status=str(self.solver_status), iterations=int(self.iterations), success=bool(self.success),
+            fallback=str(self.fallback), saturated_fraction=float(self.saturated_fraction),
+            solve_time_ms=1e3 * self.solve_time_s, mimicry_margin=float(self.status.get("mimicry_margin", math.nan)),
+        )
 
 
 @dataclass

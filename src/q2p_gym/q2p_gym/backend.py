@@ -13,11 +13,13 @@ initial_position_enu_m, initial_heading_deg, initial_airspeed_mps) and the wind 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from q2p_msgs_py.params import ParameterError, check_value
+from q2p_msgs_py.status import SolveStatus
 from q2p_target_model.config import TargetConfig
 
 from q2p_msgs_py import frames, wire
@@ -65,14 +67,32 @@ class TickRecord:
     t_ns: int
     platform_ned: np.ndarray  # the platform's odometry at t_k
     target_ned: np.ndarray  # the X8's odometry at t_k (its last step at or before t_k)
-    saturated_fraction: float  # of the MPC's plan solved at t_k
-    success: bool
-    solver_status: str
-    fallback: str
-    mimicry_margin: float  # the MPC status's online margin (nan when it has none)
+    # The MPC's solve at t_k (its status); None where none was read (real time: before the first).
+    solve: SolveStatus | None
     # The command the X8 flies from t_k, (m, 4) values at the policy command's offsets: the target
     # model's /q2p/target/applied_command (the shield's change of the policy's); None without a shield.
     applied_values: np.ndarray | None = None
+
+    # Without a solve: nothing saturated, no success, no margin.
+    @property
+    def saturated_fraction(self) -> float:
+        return self.solve.saturated_fraction if self.solve is not None else math.nan
+
+    @property
+    def success(self) -> bool:
+        return self.solve is not None and self.solve.success
+
+    @property
+    def solver_status(self) -> str:
+        return self.solve.solver_status if self.solve is not None else ""
+
+    @property
+    def fallback(self) -> str:
+        return self.solve.fallback if self.solve is not None else ""
+
+    @property
+    def mimicry_margin(self) -> float:
+        return self.solve.mimicry_margin if self.solve is not None else math.nan
 
     @property
     def tracking_error_m(self) -> float:
@@ -159,10 +179,7 @@ class CoreBackend:
             command = actions.window_at(controls, offsets_s, j * self.tick_s, self.horizon_s)
             tick = loop.tick(command)
             records.append(TickRecord(
-                t_ns=tick.t_ns, platform_ned=tick.platform_ned, target_ned=loop.target_state,
-                saturated_fraction=float(tick.saturated_fraction), success=bool(tick.success),
-                solver_status=str(tick.solver_status), fallback=str(tick.fallback),
-                mimicry_margin=float(tick.status.get("mimicry_margin", np.nan)),
+                t_ns=tick.t_ns, platform_ned=tick.platform_ned, target_ned=loop.target_state, solve=tick.solve,
                 applied_values=tick.applied_values,
             ))
         return StepResult(tuple(records), loop.t_ns, self._advance_target())

@@ -147,15 +147,11 @@ class RealtimeBackend(RosBackend):
             stamps = sorted(s for s in node.platform if start <= s < end) or [max(node.platform)]
             records = []
             for t in stamps:
-                status = node.latest_status_at(t) or {}
                 x_target = node.latest_target_at(t)
                 records.append(TickRecord(
                     t_ns=t - self.t0_ns, platform_ned=node.platform[t],
                     target_ned=x_target if x_target is not None else node.target[max(node.target)],
-                    saturated_fraction=float(status.get("saturated_fraction", np.nan)),
-                    success=bool(status.get("success", False)), solver_status=str(status.get("solver_status", "")),
-                    fallback=str(status.get("fallback", "")), mimicry_margin=float(status.get("mimicry_margin", np.nan)),
-                    applied_values=node.latest_applied_at(t),
+                    solve=node.latest_status_at(t), applied_values=node.latest_applied_at(t),
                 ))
             x = node.latest_target_at(end)
             for store in (node.platform, node.status, node.target, node.applied):  # keep the last of each before the step

@@ -44,6 +44,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from q2p_msgs_py.status import SolveStatus
 
 from q2p_msgs_py import contract, convert, wire
 
@@ -80,7 +81,7 @@ class _EnvNode:
         self.clock_ns: int | None = None
         self.platform: dict[int, np.ndarray] = {}
         self.target: dict[int, np.ndarray] = {}
-        self.status: dict[int, dict] = {}
+        self.status: dict[int, SolveStatus] = {}
         self.applied: dict[int, np.ndarray] = {}  # the X8's command as flown, by its stamp (shield on)
         self._plan = None  # (k0_ns, n_ticks, tick_ns, controls, offsets, horizon_s)
         self._plan_end_ns = 0
@@ -121,10 +122,11 @@ class _EnvNode:
 
     def _on_status(self, data: bytes):
         stamp, values = convert.status_from_bytes(data)
-        if "saturated_fraction" not in values:  # a status before the first solve
+        solve = SolveStatus.from_values(values)
+        if solve is None:  # a status before the first solve
             return
         with self.cond:
-            self.status.setdefault(stamp, values)
+            self.status.setdefault(stamp, solve)
             self._notify()
 
     def _on_applied(self, data: bytes):
@@ -383,9 +385,7 @@ class RosBackend:
 
         rows, x_next = node.wait(done, self.step_timeout_s, self._alive, f"the ticks {k0}..{end} ns")
         records = tuple(
-            TickRecord(t_ns=t, platform_ned=x_p, target_ned=x_t, saturated_fraction=float(s["saturated_fraction"]),
-                       success=bool(s["success"]), solver_status=str(s["solver_status"]), fallback=str(s["fallback"]),
-                       mimicry_margin=float(s.get("mimicry_margin", np.nan)), applied_values=applied)
+            TickRecord(t_ns=t, platform_ned=x_p, target_ned=x_t, solve=s, applied_values=applied)
             for t, x_p, x_t, s, applied in rows
         )
         with node.cond:  # what the next steps no longer need (the X8's: all but its odometry at `end`)

@@ -16,6 +16,7 @@ would count the latency twice (and need the motor state, which odometry does not
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -31,6 +32,7 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
 )
 from q2p_msgs_py.params import dataclass_params
+from q2p_msgs_py.status import SolveStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_quad_sim.params import QuadParams, vehicle_params
 
@@ -360,19 +362,14 @@ class MpcNode(Q2pNode):
                 held_odometry_skipped=self.held_odometry_skipped,
             )
         if solution is not None:
-            u = solution.u_plan
-            values.update(
+            solve = SolveStatus(
+                solver_status=solution.status, iterations=int(solution.iterations), success=bool(solution.success),
+                fallback=solution.fallback, saturated_fraction=saturated_fraction(solution.u_plan),
                 solve_time_ms=1e3 * solution.solve_time_s,
-                feedback_ms=self.feedback_ms,
-                prepare_ms=self.prepare_ms,
-                iterations=solution.iterations,
-                solver_status=solution.status,
-                cost=float(solution.cost),
-                success=solution.success,
-                fallback=solution.fallback,
-                saturated_fraction=saturated_fraction(u),
+                mimicry_margin=float(self.last_solve_status.get("mimicry_margin", math.nan)),
             )
-            values.update(self.last_solve_status)  # mimicry_margin and its components, rescues
+            values.update(solve.values(), feedback_ms=self.feedback_ms, prepare_ms=self.prepare_ms, cost=float(solution.cost))
+            values.update(self.last_solve_status)  # the margin's components, rescues
         values.update(self.rejections.as_dict())
         if self.controller.last_error:
             values["last_error"] = self.controller.last_error
