@@ -9,7 +9,7 @@ the observation normaliser, the actor's MLP and its tanh in one graph, with the 
 monitor-*.csv (each episode's return), train.json (settings, the ONNX-vs-torch check, times) and
 learning_curve.png. Then scripts/eval_policy.py scores the ONNX policy beside the baselines.
 
-PPO is the default (the issue's learner; on-policy, no gradient step per env step, so nearly all
+PPO is the default (on-policy, no gradient step per env step, so nearly all
 of the budget goes to the envs). SAC (--algo sac) learns from fewer steps, at a gradient step each.
 """
 

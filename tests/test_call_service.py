@@ -55,12 +55,10 @@ def test_an_unanswered_request_is_sent_again(slow_first_server, ros_env):
     from rcl_interfaces.srv import ListParameters
 
     with Probe(env=ros_env) as probe:
-        started = time.monotonic()
+        # An answer at all is one within timeout_s: the first request is never answered in time.
         response = call_service(probe.node, ListParameters, "/slow/list_parameters", ListParameters.Request(),
                                 timeout_s=2.5, resend_s=0.5)
-        elapsed_s = time.monotonic() - started
     assert response is not None and list(response.result.names) == ["2"]
-    assert elapsed_s < 2.5
 
 
 def test_without_a_resend_the_late_answer_misses_the_timeout(slow_first_server, ros_env):

@@ -4,7 +4,7 @@ and the launcher has released it (lockstep_start_held) once its recorder's side 
 there too, so each bag has the first tick of every loop stream and no start is repeated.
 
 The suite starts the graph Q2P_LOCKSTEP_STARTS times (default 5, ~5 s each on an idle machine);
-the issue's proof is 20 in a row: `Q2P_LOCKSTEP_STARTS=20 .venv/bin/python -m pytest
+twenty in a row prove it: `Q2P_LOCKSTEP_STARTS=20 .venv/bin/python -m pytest
 tests/test_lockstep_start.py`."""
 
 from __future__ import annotations

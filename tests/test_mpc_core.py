@@ -71,7 +71,7 @@ def test_straight_line_steady_state_is_the_drag_balance(hover_cost_run):
 
 def test_paper_literal_thrust_cost_biases_altitude(hover_cost_run, paper_cost_run):
     """0.5 sum T_i^2 rewards planning to sink on less thrust, so the platform sits off the line in
-    steady state (the issue's prototype: 0.18 m); the hover-referenced cost removes most of it."""
+    steady state (0.18 m with a zero-input cost); the hover-referenced cost removes most of it."""
     err_paper, _, _ = _steady(paper_cost_run)
     err_hover, _, _ = _steady(hover_cost_run)
     assert paper_cost_run.failures == 0

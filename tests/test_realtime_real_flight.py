@@ -5,7 +5,7 @@ controller's first command, and the platform joined it in the flight's tightest 
 beyond a level quad's reach). Now the replay is held at its start until that command, whose stamp
 is its time 0 and the instant the platform starts flying (docs/lockstep.md, "Real time").
 
-Real time on a shared machine: the tracking bar is the issue's (1 m), far above what the loop does
+Real time on a shared machine: the tracking bar is 1 m, far above what the loop does
 on an idle machine (~0.1 m, as in lock-step); the engagement checks are exact."""
 
 from __future__ import annotations
