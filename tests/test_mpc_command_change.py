@@ -12,22 +12,12 @@ from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
+from vehicle_states import climb_reference, hover_state
 
 VEHICLE = QuadParams()
 WEIGHTS = (10.0,) * 3 + (0.0,) * 9
 
 
-def _hover_state(altitude_m=10.0):
-    x = np.zeros(12)
-    x[2] = -altitude_m
-    return x
-
-
-def _climb_reference(ocp, x0, climb_mps=1.0):
-    """A reference climbing away from x0: it asks for more than hover thrust at once."""
-    ref = np.tile(x0, (ocp.N + 1, 1))
-    ref[:, 2] -= climb_mps * ocp.dt_s * np.arange(ocp.N + 1)
-    return ref
 
 
 @pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
@@ -63,9 +53,9 @@ def _first_control(weight, command_flown, solver="rti"):
     cfg = MpcConfig(state_weights=WEIGHTS, command_change_weight=weight, solver=solver,
                     rti_iterations=50, codegen=False)
     s = make_solver(cfg, VEHICLE)
-    x0 = _hover_state()
+    x0 = hover_state()
     s.set_command_flown(command_flown)
-    return s.solve(x0, _climb_reference(s.ocp, x0)), s.ocp
+    return s.solve(x0, climb_reference(s.ocp, x0)), s.ocp
 
 
 @pytest.mark.parametrize("solver", ["rti", "ipopt"])
@@ -96,11 +86,11 @@ def test_the_controller_sets_what_it_sent_and_forgets_it_on_reset():
     cfg = MpcConfig(state_weights=WEIGHTS, command_change_weight=2.0, codegen=False)
     controller = SafeController(make_solver(cfg, VEHICLE))
     ocp = controller.ocp
-    x0 = _hover_state()
-    solution = controller.step(x0, _climb_reference(ocp, x0), 0.0)
+    x0 = hover_state()
+    solution = controller.step(x0, climb_reference(ocp, x0), 0.0)
     np.testing.assert_array_equal(controller.solver.command_flown, solution.u_plan[0])
     # A failed solve's fallback (the shifted last plan) is what went out: that is the command flown.
-    fallback = controller.step(np.full(12, np.nan), _climb_reference(ocp, x0), 0.05)
+    fallback = controller.step(np.full(12, np.nan), climb_reference(ocp, x0), 0.05)
     assert fallback.fallback
     np.testing.assert_array_equal(controller.solver.command_flown, fallback.u_plan[0])
     controller.reset()
@@ -113,5 +103,5 @@ def test_the_papers_numpy_slsqp_refuses_a_cost_it_does_not_have():
         make_solver(cfg, VEHICLE)
     exact = dataclasses.replace(cfg, slsqp_backend="casadi_exact", slsqp_max_iter=30)
     s = make_solver(exact, VEHICLE)
-    x0 = _hover_state()
-    assert s.solve(x0, _climb_reference(s.ocp, x0)).success
+    x0 = hover_state()
+    assert s.solve(x0, climb_reference(s.ocp, x0)).success

@@ -10,6 +10,7 @@ from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
+from vehicle_states import climb_reference, hover_state
 
 from q2p_bringup import envelope
 
@@ -19,18 +20,6 @@ STEP = 0.1
 RATE = {"max_command_rate_per_s": 5.0, "command_period_s": 0.02}  # 0.1 per command
 
 
-def _hover_state(altitude_m=10.0):
-    x = np.zeros(12)
-    x[2] = -altitude_m
-    return x
-
-
-def _climb_reference(ocp, x0, climb_mps=1.0):
-    """A reference climbing away from x0: without the bound the first control jumps ~0.43 above
-    hover (tests/test_mpc_command_change.py)."""
-    ref = np.tile(x0, (ocp.N + 1, 1))
-    ref[:, 2] -= climb_mps * ocp.dt_s * np.arange(ocp.N + 1)
-    return ref
 
 
 @pytest.mark.parametrize("name", ["max_command_rate_per_s", "command_period_s"])
@@ -65,11 +54,11 @@ def test_off_the_problem_is_the_one_before():
 
 def test_the_bounds_are_the_motor_range_within_the_step_of_the_command():
     ocp = Ocp(MpcConfig(max_command_rate_per_s=15.0, command_period_s=0.02, codegen=False), VEHICLE)
-    lbw, ubw = ocp.bounds(_hover_state(), [0.1, 0.5, 0.9, 1.0])
+    lbw, ubw = ocp.bounds(hover_state(), [0.1, 0.5, 0.9, 1.0])
     np.testing.assert_allclose(lbw[ocp.u_index[0]], [0.0, 0.2, 0.6, 0.7])
     np.testing.assert_allclose(ubw[ocp.u_index[0]], [0.4, 0.8, 1.0, 1.0])
     assert np.all(lbw[ocp.u_index[1:]] == 0.0) and np.all(ubw[ocp.u_index[1:]] == 1.0)  # stage 0 only
-    lbw, ubw = ocp.bounds(_hover_state())  # no command flown yet: hover
+    lbw, ubw = ocp.bounds(hover_state())  # no command flown yet: hover
     np.testing.assert_allclose(lbw[ocp.u_index[0]], ocp.u_hover - 0.3)
 
 
@@ -88,9 +77,9 @@ def test_every_solver_keeps_the_first_control_within_the_step(solver, options, c
     cfg = MpcConfig(state_weights=WEIGHTS, **RATE, solver=solver, rti_iterations=50,
                     codegen=False, **options)
     s = make_solver(cfg, VEHICLE)
-    x0 = _hover_state()
+    x0 = hover_state()
     s.set_command_flown(command_flown)
-    solution = s.solve(x0, _climb_reference(s.ocp, x0))
+    solution = s.solve(x0, climb_reference(s.ocp, x0))
     assert solution.success, solution.status
     change = solution.u_plan[0] - s.command_flown
     assert np.all(np.abs(change) <= STEP + 1e-6), change
@@ -104,9 +93,9 @@ def test_the_rti_and_ipopt_agree_with_the_bound_active():
         cfg = MpcConfig(state_weights=WEIGHTS, **RATE, command_change_weight=2.0, solver=solver,
                         rti_iterations=50, codegen=False)
         s = make_solver(cfg, VEHICLE)
-        x0 = _hover_state()
+        x0 = hover_state()
         s.set_command_flown([0.6, 0.4, 0.6, 0.4])
-        plans[solver] = s.solve(x0, _climb_reference(s.ocp, x0)).u_plan
+        plans[solver] = s.solve(x0, climb_reference(s.ocp, x0)).u_plan
     np.testing.assert_allclose(plans["rti"], plans["ipopt"], atol=2e-4)
 
 

@@ -15,16 +15,12 @@ from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.motor import MotorEstimator
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.params import QuadParams
+from vehicle_states import hover_state
 
 VEHICLE = QuadParams()
 WEIGHTS = (10.0,) * 3 + (0.0,) * 9
 TAU_S = 1.0 / 30.0
 
-
-def _hover_state(altitude_m=10.0):
-    x = np.zeros(12)
-    x[2] = -altitude_m
-    return x
 
 
 def test_off_the_problem_is_the_one_before_bit_for_bit():
@@ -61,7 +57,7 @@ def test_on_hover_holds_with_the_motor_states_at_hover(qp_direct):
     ocp = controller.ocp
     assert (ocp.nx, ocp.nx_ref, ocp.nm) == (16, 12, 4)
     assert ocp.np == 16 + 12 * (ocp.N + 1)
-    x = _hover_state()
+    x = hover_state()
     reference = np.tile(x, (ocp.N + 1, 1))
     for k in range(5):
         solution = controller.step(x, reference, 0.05 * k)
@@ -78,7 +74,7 @@ def test_the_plan_starts_from_the_motor_estimate_and_ipopt_solves_the_same_probl
     """x0's motor states are the given estimate (low thrust): the plan's first motor state is it,
     and the motors are planned back up through the lag; IPOPT converges on the augmented problem."""
     rti_cfg = MpcConfig(state_weights=WEIGHTS, motor_time_constant_s=TAU_S, codegen=False)
-    x = _hover_state()
+    x = hover_state()
     low = np.full(4, 0.3)
     plans = {}
     for solver_name in ("rti", "ipopt"):
@@ -116,9 +112,9 @@ def test_the_motor_estimate_is_the_first_order_filter_of_the_commands_by_time():
 def test_the_controller_resets_its_motor_estimate():
     cfg = MpcConfig(state_weights=WEIGHTS, motor_time_constant_s=TAU_S, codegen=False)
     controller = SafeController(make_solver(cfg, VEHICLE))
-    x = _hover_state()
+    x = hover_state()
     x[2] += 2.0  # 2 m below the reference (NED): thrust up
-    reference = np.tile(_hover_state(), (cfg.nodes + 1, 1))
+    reference = np.tile(hover_state(), (cfg.nodes + 1, 1))
     controller.step(x, reference, 0.0)
     controller.step(x, reference, 0.02)
     assert np.all(controller.solver.motor_state > controller.ocp.u_hover + 0.05)
@@ -176,7 +172,7 @@ def test_the_estimator_predicts_with_the_motor_model_so_the_lag_is_no_disturbanc
     for on in (False, True):
         cfg = MpcConfig(estimate_disturbance=True, motor_time_constant_s=lag_s if on else 0.0, codegen=False)
         est, motors = DisturbanceEstimator(VEHICLE, cfg), MotorEstimator(lag_s, cfg.dt_s, VEHICLE.hover_fraction)
-        sim = QuadSim(VEHICLE, motor_lag=True, motor_lag_s=lag_s, x0_ned=_hover_state(50.0))
+        sim = QuadSim(VEHICLE, motor_lag=True, motor_lag_s=lag_s, x0_ned=hover_state(50.0))
         hover, worst[on] = dynamics.hover_command(VEHICLE), 0.0
         for k in range(100):
             t = 0.02 * k

@@ -10,6 +10,11 @@
   <exec_depend>q2p_msgs_py</exec_depend>
   <exec_depend>q2p_bringup</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>q2p_target_model</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-gymnasium</exec_depend>
+  <exec_depend>python3-onnx</exec_depend>
+  <exec_depend>python3-onnxruntime</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

@@ -11,6 +11,8 @@
   <exec_depend>q2p_quad_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>pymavlink</exec_depend>
+  <exec_depend>python3-pymavlink</exec_depend>
+  <exec_depend>python3-serial</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>
