@@ -36,10 +36,8 @@ mavlink_bridge:
     rate_lookahead_s: 0.05                # rates 50 ms ahead in the MPC plan (bridge.py)
     max_rate_radps: 3.5
 
-# The vehicle flies PX4's attitude and rate loops on the bridge's SET_ATTITUDE_TARGET, not the MPC's
-# motor plan: its body moments are PX4's, and the disturbance estimator (sim.yaml) read them as a
-# pitch moment of 11-20 rad/s^2 against the PX4-like vehicle, with which the MPC's model diverged
-# (70 restarts in 11 s, the hover failsafe, OFFBOARD lost). Off here until it models PX4's loop.
+# PX4's attitude and rate loops fly the bridge's setpoints, not the MPC's motor plan, so the
+# disturbance estimator (sim.yaml) would read PX4's moments as a disturbance: off until it models them.
 mpc:
   ros__parameters:
     estimate_disturbance: false

@@ -2,7 +2,6 @@
 # (launcher only; format: src/q2p_bringup/q2p_bringup/config.py). Adding a profile is adding an
 # entry here. The vehicle is one parameter file (config/vehicles/), given to every node: those that
 # fly or model it declare its parameters, the others ignore them.
-
 #
 # Real-time scheduling per process (applied by the launcher when it starts the process, in real-time
 # mode only; `q2p-launch --no-scheduling` starts them without): `cpu_affinity` (CPU indices; a CPU
@@ -13,11 +12,9 @@
 # MPC, the platform link (it flies the MPC's plan and streams the odometry the MPC answers), the
 # target model (the reference), the policy. The MPC and the platform link share CPU 1: they take
 # turns (odometry -> solve -> command), and CPU 0 takes the rest; any computer with 2 or more CPUs.
-# The sim profile's quad_sim is the vehicle (PX4 has a processor of its own): it runs on CPU 0.
-# Below the MPC on CPU 1 it took each command only once the MPC's step was over (plan, status,
-# preparation: 1-5 ms after the command went out), which the MPC's disturbance estimator read as
-# a disturbance.
-# Measured with `make bench-realtime`: src/q2p_bringup/README.md, "Real time on a busy computer".
+# The sim profile's quad_sim is the vehicle (PX4 has a processor of its own): it runs on CPU 0, since
+# below the MPC on CPU 1 it would take each command late and the MPC's estimator would read that as a
+# disturbance. `make bench-realtime` measures the deadlines (figures: docs/results.md).
 
 profiles:
   # JSBSim X8 target -> t2p-MPC -> quad simulator; lock-step (quad_sim owns /clock) or real time.

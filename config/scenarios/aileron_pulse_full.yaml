@@ -1,9 +1,7 @@
 # Beyond the envelope: at 5 s full left aileron for 0.7 s. The X8 rolls past 90 deg and
 # dives at ~15 m/s, faster than a thrust-to-weight-2 quad can follow; the real-time iteration
-# alone flipped the quad and lost it (tilt 164 deg). With its divergence rescue (rti.py), measured
-# in the closed loop without ROS (tests/test_mpc_edge.py): max error 4.6 m, altitude error 3.8 m,
-# tilt <= 73 deg, chatter 1.3 % of steps, back under 1 m 4.85 s after the pulse; through the graph
-# (tests/test_beyond_envelope_e2e.py) 3.86 m, 3.14 m, 71.7 deg, 0.4 %, 4.56 s.
+# alone would flip the quad; its divergence rescue (rti.py) holds it. The criteria are checked by
+# tests/test_mpc_edge.py and tests/test_beyond_envelope_e2e.py; python -m q2p_bench.mpc_edge measures it.
 q2p_launch:
   ros__parameters:
     duration_s: 15.0

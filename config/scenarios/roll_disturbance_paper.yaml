@@ -1,11 +1,10 @@
 # The paper's roll disturbance as the paper's aircraft flew it. The paper flew the public JSBSim X8
 # file, whose effective aileron is the sum of both elevons where it meant their mean: twice the
 # authority of Gryte's X8, which is what our model flies (the aileron acting twice as strongly: the
-# README's demo section). The paper's 50 % left aileron on that file is the deflection our X8 gets from
-# 100 %: at 5 s, 100 % left aileron for the paper's 0.2 s. Measured open loop (our actuator, rate
-# limit 3.49 rad/s): peak bank 40.1 deg, against 40.8 deg for 50 % on our X8 with the aileron
-# derivatives doubled, and 21.7 deg for 50 % on our X8 (roll_disturbance). Paper: the quad's motors
-# saturate from 5.5 s to 10 s and it departs 10 m in altitude (thrust-to-weight 2).
+# q2p_bringup README's demo section). The paper's 50 % left aileron on that file is the deflection our X8 gets from
+# 100 %: at 5 s, 100 % left aileron for the paper's 0.2 s, which banks our X8 about as far as 50 %
+# banks the paper's. Paper: the quad's motors saturate from 5.5 s to 10 s and it departs 10 m in
+# altitude (thrust-to-weight 2).
 q2p_launch:
   ros__parameters:
     duration_s: 15.0
