@@ -1,6 +1,6 @@
-"""The steady-error table of src/q2p_mpc_node/README.md ("Robustness"): the sim profile's position
-weight, closed loop at 20 Hz (run_closed_loop), pitch disturbance and climbing turn, 20 s, steady =
-RMS of |error| over 15-20 s, with and without estimate_disturbance.
+"""The MPC's steady error against mismatched plants, with and without estimate_disturbance: the sim
+profile's position weight, closed loop at 20 Hz (run_closed_loop), pitch disturbance and climbing
+turn, 20 s, steady = RMS of |error| over 15-20 s.
 
 Usage: python -m q2p_bench.robust_steady   (prints the table; writes nothing)
 """

@@ -104,7 +104,7 @@ class MpcConfig:
     # Gauss-Newton iterations in the preparation, on the problem the next step is predicted to be
     # (the shifted plan's first state, the reference one interval on): the feedback's one QP then
     # starts near that problem's optimum, at no feedback latency (the preparation runs after the
-    # command is out). 0 = the plain RTI. Measured: src/q2p_mpc_node/README.md, "Preparation iterations".
+    # command is out). 0 = the plain RTI.
     rti_prepare_iterations: int = param_field(
         0, "Gauss-Newton iterations in the preparation, on the predicted next problem (0: plain RTI)", 0, 100
     )

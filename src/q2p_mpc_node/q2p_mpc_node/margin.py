@@ -45,7 +45,7 @@ drives in the field); END_ERROR_LIMIT_M (1 m: the error the report's warning tim
 REFERENCE_WINDOW_S = 0.5 s: a peak of acceleration shorter than that moves the position little
 (the pitch disturbance's X8 needs 1.5x the quad's thrust for 0.1 s and is tracked within 0.14 m);
 with the nodes' own 50 ms differences the reference terms went below 0 on every disturbance the
-quad tracked within 0.14 m (measured: docs in src/q2p_mpc_node/README.md, "Mimicry margin").
+quad tracked within 0.14 m (python -m q2p_bench.margin measures the warnings).
 """
 
 from __future__ import annotations
