@@ -439,11 +439,11 @@ class _AliveSupervisor:
 
 def test_a_recording_that_missed_the_first_tick_is_detected():
     ok = _FakeRecorder({t: 0 for t in launch._START_TOPICS}, clock_ns=200_000_000)
-    assert launch._missed_start(ok, _AliveSupervisor(), lambda: False, timeout_s=1.0) == []
+    assert launch.missed_start(ok, _AliveSupervisor(), lambda: False, timeout_s=1.0) == []
     late_odom = _FakeRecorder({**ok.first_stamp_ns, "/q2p/platform/odom": 620_000_000}, clock_ns=800_000_000)
-    assert launch._missed_start(late_odom, _AliveSupervisor(), lambda: False, 1.0) == ["/q2p/platform/odom"]
+    assert launch.missed_start(late_odom, _AliveSupervisor(), lambda: False, 1.0) == ["/q2p/platform/odom"]
     late_clock = _FakeRecorder({"/clock": 620_000_000}, clock_ns=800_000_000)
-    assert launch._missed_start(late_clock, _AliveSupervisor(), lambda: False, 1.0) == ["/clock"]
+    assert launch.missed_start(late_clock, _AliveSupervisor(), lambda: False, 1.0) == ["/clock"]
 
 
 # --- real-time scheduling per process (profiles.yaml: cpu_affinity, sched_policy, sched_priority, nice)
@@ -534,16 +534,16 @@ def test_a_real_time_stream_silent_past_its_limit_is_a_stall():
     odom, command = "/q2p/platform/odom", "/q2p/platform/motor_command"
     now = 100.0
     fresh = _SilentRecorder({odom: now - 0.02, command: now - 0.02})
-    assert launch._stalled_stream(fresh, now) is None
-    assert launch._stalled_stream(_SilentRecorder({}), now) is None  # nothing seen yet: the start-up's business
+    assert launch.stalled_stream(fresh, now) is None
+    assert launch.stalled_stream(_SilentRecorder({}), now) is None  # nothing seen yet: the start-up's business
     rescue_pause = _SilentRecorder({odom: now - 0.02, command: now - 1.2})  # a cold restart: within its limit
-    assert launch._stalled_stream(rescue_pause, now) is None
+    assert launch.stalled_stream(rescue_pause, now) is None
     hung = _SilentRecorder({odom: now - 0.02, command: now - launch.STALL_S[command] - 0.1})
-    why = launch._stalled_stream(hung, now)
+    why = launch.stalled_stream(hung, now)
     assert why.startswith(f"the loop stalled: no {command} for 2.6 s (limit 2.5 s)")
-    assert "stalled: no /q2p/platform/odom" in launch._stalled_stream(_SilentRecorder({odom: now - 1.5}), now)
+    assert "stalled: no /q2p/platform/odom" in launch.stalled_stream(_SilentRecorder({odom: now - 1.5}), now)
     # A command never seen: silent since the loop started (the platform's first odometry).
     never = _SilentRecorder({odom: now - 0.02})
-    assert launch._stalled_stream(never, now, since=now - 1.0) is None  # the cold start's time
-    why = launch._stalled_stream(never, now, since=now - 3.0)
+    assert launch.stalled_stream(never, now, since=now - 1.0) is None  # the cold start's time
+    why = launch.stalled_stream(never, now, since=now - 3.0)
     assert why.startswith(f"the loop stalled: no {command} since the loop started 3.0 s ago (limit 2.5 s)")

@@ -85,9 +85,9 @@ def test_refused_offboard_is_retried_until_px4_accepts():
 class AckButStayVehicle(Px4LikeVehicle):
     """ACKs OFFBOARD but never switches: the heartbeat must be what confirms it."""
 
-    def _enter_mode(self, main, sub):
+    def enter_mode(self, main, sub):
         if main != modes.MAIN_OFFBOARD:
-            super()._enter_mode(main, sub)
+            super().enter_mode(main, sub)
 
 
 def test_ack_alone_does_not_engage():
@@ -129,7 +129,7 @@ def test_stalled_mpc_hover_then_mode_within_configured_times():
     loop = make_loop(failsafe=failsafe)
     mpc = engage(loop)
     loop.run(1.0, mpc=mpc)
-    last_command_s = loop.bridge._motor.received_s
+    last_command_s = loop.bridge.last_motor_command_received_s
     stall_s = loop.t_s
     loop.run(4.0, mpc=None)
     hover = sent(loop, "SET_ATTITUDE_TARGET", lambda m: m.type_mask == 0b111)
@@ -271,7 +271,7 @@ def test_px4_leaving_offboard_by_itself_stops_mimicry():
     and the bridge does not take the vehicle back."""
     loop = make_loop()
     mpc = engage(loop)
-    loop.vehicle._enter_mode(modes.MAIN_POSCTL, 0)
+    loop.vehicle.enter_mode(modes.MAIN_POSCTL, 0)
     switched_s = loop.t_s
     loop.run(2.0, mpc=mpc)
     assert loop.bridge.handshake.state == hs.LEFT_OFFBOARD

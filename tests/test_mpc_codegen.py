@@ -79,7 +79,7 @@ def _wait_for_build(build, timeout_s: float = 300.0):
 def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(background_builds, tmp_path):
     ocp, solver, x0, reference = _ipopt_problem(tmp_path)
     interpreted = solver.solve(x0, reference)  # the first solve starts the build, and does not wait
-    build = solver._cold
+    build = solver.cold_build
     assert build.outcome == "building: interpreted meanwhile"
     assert build.lock.exists()
     _wait_for_build(build)
@@ -96,33 +96,33 @@ def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(background_
     # Another solver on the same problem (another process, say) loads the cached library at once.
     _, other, _, _ = _ipopt_problem(tmp_path)
     other.solve(x0, reference)
-    assert other._cold.outcome == "compiled"
+    assert other.cold_build.outcome == "compiled"
 
 
 def test_ipopt_nlp_build_failure_keeps_the_interpreted_solver(background_builds, tmp_path, monkeypatch):
     monkeypatch.setenv("CC", "false")  # the child's compiler: /bin/false exits 1
     _, solver, x0, reference = _ipopt_problem(tmp_path)
     first = solver.solve(x0, reference)
-    _wait_for_build(solver._cold)
+    _wait_for_build(solver.cold_build)
     second = solver.solve(x0, reference)
-    assert solver._cold.outcome.startswith("build failed")
+    assert solver.cold_build.outcome.startswith("build failed")
     assert first.success and second.success
-    assert not solver._cold.library.exists() and not solver._cold.lock.exists()
+    assert not solver.cold_build.library.exists() and not solver.cold_build.lock.exists()
 
 
 def test_ipopt_nlp_build_is_not_run_twice_at_once(background_builds, tmp_path):
     _, solver, x0, reference = _ipopt_problem(tmp_path)
-    solver._cold.lock.parent.mkdir(parents=True, exist_ok=True)
-    solver._cold.lock.touch()  # another process is building this problem
+    solver.cold_build.lock.parent.mkdir(parents=True, exist_ok=True)
+    solver.cold_build.lock.touch()  # another process is building this problem
     assert solver.solve(x0, reference).success
-    assert solver._cold.outcome == "another process builds it: interpreted meanwhile"
-    assert not solver._cold.library.with_suffix(".casadi").exists()
+    assert solver.cold_build.outcome == "another process builds it: interpreted meanwhile"
+    assert not solver.cold_build.library.with_suffix(".casadi").exists()
 
 
 def test_ipopt_nlp_not_compiled_when_codegen_is_off(tmp_path):
     _, solver, x0, reference = _ipopt_problem(tmp_path, codegen=False)
     assert solver.solve(x0, reference).success
-    assert solver._cold.outcome == "disabled: interpreted"
+    assert solver.cold_build.outcome == "disabled: interpreted"
     assert not list(tmp_path.iterdir())
 
 
@@ -130,5 +130,5 @@ def test_ipopt_nlp_background_builds_can_be_turned_off(tmp_path, monkeypatch):
     monkeypatch.setenv(codegen.NLP_BUILD_ENV, "0")
     _, solver, x0, reference = _ipopt_problem(tmp_path)
     assert solver.solve(x0, reference).success
-    assert solver._cold.outcome.startswith("not built")
+    assert solver.cold_build.outcome.startswith("not built")
     assert not list(tmp_path.iterdir())

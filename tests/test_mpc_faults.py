@@ -128,7 +128,7 @@ def test_real_rti_qp_failure_falls_back_and_recovers():
     x0, reference = _inputs()
     good = controller.step(x0, reference)
     assert good.fallback == ""
-    backend = rti._backend
+    backend = rti.backend
     if hasattr(backend, "set_iter_max"):  # HPIPM through its C API (qp_backend.HpipmBackend)
         backend.set_iter_max(1)
     else:  # CasADi's conic interface

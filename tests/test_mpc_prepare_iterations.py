@@ -62,7 +62,7 @@ def test_the_feedback_stays_one_qp_without_a_linearization():
     solver = make_solver(dataclasses.replace(CONFIG, rti_prepare_iterations=2), PARAMS)
     reference = references.climbing_turn(speed_mps=18.0, duration_s=3.0)
     calls = {"linearize": 0, "qp": 0}
-    backend = solver._backend
+    backend = solver.backend
     linearize, qp = backend.linearize, backend.solve
 
     def counting_linearize(*args, **kwargs):
@@ -95,12 +95,12 @@ def test_off_the_preparation_is_the_plain_rti(flights):
     dt = CONFIG.dt_s
     solver.solve(reference.at(0.0), reference.horizon(0.0, CONFIG.nodes, dt))
     calls = {"linearize": 0}
-    linearize = solver._backend.linearize
+    linearize = solver.backend.linearize
 
     def counting(*args, **kwargs):
         calls["linearize"] += 1
         return linearize(*args, **kwargs)
 
-    solver._backend.linearize = counting
+    solver.backend.linearize = counting
     solver.prepare()
     assert calls["linearize"] == 1

@@ -49,9 +49,9 @@ def test_direct_hpipm_flies_the_conic_interfaces_plans():
     tolerance (the same QP; CasADi's boxes the free states at +-1e6 and keeps x_0 as a variable
     fixed by bounds, the direct one eliminates x_0), in no more interior-point iterations."""
     direct, solver = _closed_loop(CONFIG)
-    assert isinstance(solver._backend, qp_backend.HpipmBackend)
+    assert isinstance(solver.backend, qp_backend.HpipmBackend)
     conic, other = _closed_loop(dataclasses.replace(CONFIG, qp_direct=False))
-    assert isinstance(other._backend, qp_backend.ConicBackend)
+    assert isinstance(other.backend, qp_backend.ConicBackend)
     for a, b in zip(direct, conic, strict=True):
         np.testing.assert_allclose(a.u_plan, b.u_plan, rtol=0, atol=1e-5)
         np.testing.assert_allclose(a.x_plan, b.x_plan, rtol=0, atol=1e-4)
@@ -68,7 +68,7 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
     reference = np.zeros((ocp.N + 1, ocp.nx))
     reference[:, 2] = 0.3  # 0.3 m down: a small step, thrust stays well inside (0, 1)
     w = ocp.cold_guess(x0)
-    backend = solver._backend
+    backend = solver.backend
     token = backend.linearize(w)
     p = ocp.parameters(x0, reference)
     step = backend.solve(token, w, p, np.zeros(ocp.nw), np.zeros(ocp.ng), warm=False)
@@ -102,7 +102,7 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
     np.testing.assert_allclose(step.dw, dw, rtol=0, atol=1e-9)  # exact, not to an IPM's tolerance
     assert not np.any(step.lam_x)  # no bound active: no bound multiplier
     # The IPM on the same QP (qp_unconstrained_first off) lands on it to its tolerance.
-    ipm = make_solver(dataclasses.replace(CONFIG, qp_unconstrained_first=False), PARAMS)._backend
+    ipm = make_solver(dataclasses.replace(CONFIG, qp_unconstrained_first=False), PARAMS).backend
     ipm_step = ipm.solve(ipm.linearize(w), w, p, np.zeros(ocp.nw), np.zeros(ocp.ng), warm=False)
     assert ipm_step.success and ipm_step.iterations > 0
     np.testing.assert_allclose(ipm_step.dw, dw, rtol=0, atol=1e-6)
@@ -112,7 +112,7 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
 def _first_qp(config):
     """The first QP of a cold start 5 m off a climbing turn, solved by config's direct backend."""
     solver = make_solver(config, PARAMS)
-    ocp, backend = solver.ocp, solver._backend
+    ocp, backend = solver.ocp, solver.backend
     reference = references.climbing_turn(speed_mps=18.0, duration_s=5.0)
     x0 = reference.at(0.0).copy()
     x0[:3] += (0.0, 3.0, 4.0)
@@ -186,7 +186,7 @@ def test_without_a_compiler_the_conic_interface_solves(monkeypatch, tmp_path):
     monkeypatch.setattr(compiled, "compiler", lambda: None)
     config = dataclasses.replace(CONFIG, cache_dir=str(tmp_path))  # nothing cached there
     solver = make_solver(config, PARAMS)
-    assert isinstance(solver._backend, qp_backend.ConicBackend)
+    assert isinstance(solver.backend, qp_backend.ConicBackend)
     plans, _ = _closed_loop(config, steps=3)
     assert all(p.success for p in plans)
 

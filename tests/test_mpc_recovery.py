@@ -77,8 +77,8 @@ def warm(built_solver):
     solver = built_solver
     solver.reset()
     solver.rescues, solver.rescue_mode = 0, "deferred"
-    inner = solver._rescuer.inner if isinstance(solver._rescuer, _CountingRescuer) else solver._rescuer
-    solver._rescuer = _CountingRescuer(inner)
+    inner = solver.rescuer.inner if isinstance(solver.rescuer, _CountingRescuer) else solver.rescuer
+    solver.rescuer = _CountingRescuer(inner)
     solver.__dict__.pop("diverged", None)
     x0 = level_state_from_world_velocity(np.array([0.0, 0.0, -50.0]), 0.0, np.array([5.0, 0.0, 0.0]))
     ref = _line_reference(x0, solver.ocp.dt_s, solver.ocp.N)
@@ -107,15 +107,15 @@ def test_deferred_rescue_holds_the_last_plan_and_rescues_after_the_command(warm)
     held = solver.solve(x0, ref)
     # The command is the last accepted plan one interval on, and no IPOPT solve was waited for.
     assert held.success and held.status.startswith(DEFERRED)
-    assert solver._rescuer.calls == 0 and solver.rescues == 0
+    assert solver.rescuer.calls == 0 and solver.rescues == 0
     np.testing.assert_allclose(held.u_plan[:-1], first.u_plan[1:], atol=1e-9)
     assert solver.last_divergence == "injected divergence"
     # After the command: the preparation runs the rescue; its optimum is the next warm start.
     solver.prepare()
-    assert solver._rescuer.calls == 1 and solver.rescues == 1
+    assert solver.rescuer.calls == 1 and solver.rescues == 1
     nxt = solver.solve(x0, ref)
     assert nxt.success and not nxt.status.startswith((DEFERRED, RESCUE))
-    assert solver._rescuer.calls == 1
+    assert solver.rescuer.calls == 1
 
 
 def test_deferred_rescue_without_a_prepare_runs_first_in_the_next_solve(warm):
@@ -124,7 +124,7 @@ def test_deferred_rescue_without_a_prepare_runs_first_in_the_next_solve(warm):
     _inject_divergence(solver)
     assert solver.solve(x0, ref).status.startswith(DEFERRED)
     nxt = solver.solve(x0, ref)
-    assert solver._rescuer.calls == 1 and solver.rescues == 1 and nxt.success
+    assert solver.rescuer.calls == 1 and solver.rescues == 1 and nxt.success
 
 
 def test_inline_rescue_solves_the_step_itself(warm):
@@ -132,7 +132,7 @@ def test_inline_rescue_solves_the_step_itself(warm):
     solver.rescue_mode = "inline"  # as MpcConfig(rti_rescue="inline") sets it
     _inject_divergence(solver)
     rescued = solver.solve(x0, ref)
-    assert rescued.status.startswith(RESCUE) and solver._rescuer.calls == 1 and solver.rescues == 1
+    assert rescued.status.startswith(RESCUE) and solver.rescuer.calls == 1 and solver.rescues == 1
 
 
 def test_in_real_time_a_divergence_restarts_cold_from_the_next_state(warm):
@@ -145,10 +145,10 @@ def test_in_real_time_a_divergence_restarts_cold_from_the_next_state(warm):
         _inject_divergence(solver)
         assert solver.solve(x0, ref).status.startswith(DEFERRED)
         solver.prepare()
-        assert solver.rescues == 1 and solver._rescuer.calls == 0 and not solver.warm
+        assert solver.rescues == 1 and solver.rescuer.calls == 0 and not solver.warm
         assert solver.last_divergence == "injected divergence"
         nxt = solver.solve(x0, ref)
-        assert nxt.success and solver.warm and solver._rescuer.calls == 0
+        assert nxt.success and solver.warm and solver.rescuer.calls == 0
     finally:
         solver.realtime = False
 

@@ -92,7 +92,7 @@ class _OneShotRti:
 
     def step(self, w_prev, lam_x, lam_a, x0, horizon):
         s = self.solver
-        w, lam_x, lam_a = s._shift(w_prev, lam_x, lam_a)
+        w, lam_x, lam_a = s.shift(w_prev, lam_x, lam_a)
         x0 = np.array(x0, dtype=float)
         guess_yaw = float(w[self.ocp.x_index[0][8]])  # the shifted guess's x_0: the last plan's x_1
         x0[8] = guess_yaw + np.arctan2(np.sin(x0[8] - guess_yaw), np.cos(x0[8] - guess_yaw))
@@ -113,7 +113,7 @@ def test_split_step_matches_the_former_one_shot_step(problems):
     one_shot = _OneShotRti(solver)
     compared = 0
     for x0, horizon in problems:
-        previous = None if solver._w is None else (solver._w, solver._lam_x, solver._lam_a)
+        previous = solver.warm_start
         solution = solver.solve(x0, horizon)
         assert solution.success
         if previous is not None:
@@ -138,7 +138,7 @@ def test_the_feedback_does_not_linearize(problems):
             return fn(*args, **kwargs)
         return call
 
-    backend = solver._backend  # the QP layer: linearize (the preparation), solve (the feedback's QP)
+    backend = solver.backend  # the QP layer: linearize (the preparation), solve (the feedback's QP)
     backend.linearize = counting("prep", backend.linearize)
     backend.solve = counting("feedback", backend.solve)
     (x0, horizon), rest = problems[0], problems[1:6]

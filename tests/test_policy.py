@@ -115,14 +115,14 @@ def test_pilot_in_the_loop_flies_as_the_env(core_env, tmp_path):
         obs, reward, _term, _trunc, _info = env.step(pol.act(obs).astype(np.float32))
         env_obs.append(obs)
         env_rewards.append(reward)
-        env_x.append(env._x.copy())
+        env_x.append(env.x8_state_ned)
 
     env.reset(seed=11)  # the same episode again, now flown tick by tick by the pilot
     loop, backend = env.backend.loop, env.backend
-    pilot = policy.PolicyPilot.from_policy(pol, dict(env._episode.targets), backend.tick_s)
+    pilot = policy.PolicyPilot.from_policy(pol, dict(env.episode.targets), backend.tick_s)
     player = scenarios.PolicyPlayer(pilot, backend.horizon_s)
     xs = []
-    for _k in range(n_steps * env._n + 1):
+    for _k in range(n_steps * env.ticks_per_step + 1):
         steps = loop.target.advance(loop.t_ns)  # the X8's odometry of the tick first, as in the graph
         if steps:
             loop.target_state = wire.states_on_wire(steps[-1][1])
@@ -135,7 +135,7 @@ def test_pilot_in_the_loop_flies_as_the_env(core_env, tmp_path):
         np.testing.assert_array_equal(d.obs, env_obs[i])
         if i:
             assert d.reward == env_rewards[i - 1]
-            np.testing.assert_array_equal(xs[i * env._n], env_x[i - 1])
+            np.testing.assert_array_equal(xs[i * env.ticks_per_step], env_x[i - 1])
     assert pilot.task_return() == pytest.approx(sum(env_rewards), abs=0, rel=1e-15)
 
 

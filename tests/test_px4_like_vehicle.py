@@ -132,12 +132,12 @@ def test_collective_thrust_accelerates_as_newton_says():
     thrust = 0.6
     v.x_ned[frames.VEL_BODY] = 0.0
     w0 = 0.0
-    sim_start_s = v._sim_s  # the new thrust applies from the last integrated step on
+    sim_start_s = v.sim_time_s  # the new thrust applies from the last integrated step on
     t_end = stream(v, t, t + 1.0, thrust=thrust)
     m, g, kz = QUAD.mass_kg, QUAD.gravity_mps2, QUAD.linear_drag_n_per_mps[2]
     a0 = g - thrust * 4.0 * QUAD.max_thrust_per_motor_n / m  # NED down acceleration at w = 0
     w_inf = a0 * m / kz
-    elapsed = v._sim_s - sim_start_s
+    elapsed = v.sim_time_s - sim_start_s
     w_expected = w_inf + (w0 - w_inf) * np.exp(-kz * elapsed / m)
     print(f"climb: w = {v.x_ned[frames.VEL_W]:.4f} m/s after {elapsed:.3f} s, analytic {w_expected:.4f}")
     assert v.x_ned[frames.VEL_W] == pytest.approx(w_expected, rel=0.01)
@@ -204,15 +204,15 @@ def test_carried_until_armed_in_offboard_then_own_physics():
     assert v.carry([0.0, 0.0, -100.0], v_ned, 0.0)
     t = stream(v, 0.0, 1.2, thrust=QUAD.hover_fraction)
     # Carried at constant velocity between updates, even though disarmed.
-    assert v.x_ned[frames.NORTH] == pytest.approx(18.0 * v._sim_s, abs=1e-6)
+    assert v.x_ned[frames.NORTH] == pytest.approx(18.0 * v.sim_time_s, abs=1e-6)
     v.handle(set_mode(modes.MAIN_OFFBOARD), t)
     v.handle(command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), t)
-    north_at_release, sim_at_release = v.x_ned[frames.NORTH], v._sim_s
+    north_at_release, sim_at_release = v.x_ned[frames.NORTH], v.sim_time_s
     t = stream(v, t, t + 0.5, thrust=QUAD.hover_fraction)
     assert v.released and not v.carry([0.0, 0.0, -100.0], v_ned, 0.0)
     # Level at hover thrust, only drag acts along north: u(t) = u0 exp(-k t / m).
     k_per_s = QUAD.linear_drag_n_per_mps[0] / QUAD.mass_kg
-    elapsed = v._sim_s - sim_at_release
+    elapsed = v.sim_time_s - sim_at_release
     expected_m = 18.0 / k_per_s * (1.0 - np.exp(-k_per_s * elapsed))
     assert v.x_ned[frames.NORTH] - north_at_release == pytest.approx(expected_m, rel=0.01)
     assert v.x_ned[frames.VEL_U] == pytest.approx(18.0 * np.exp(-k_per_s * elapsed), rel=0.01)
@@ -222,7 +222,7 @@ def test_hold_from_cruise_speed_brakes_without_losing_height():
     """The failsafe hold entered at the X8's 18 m/s: the vehicle stops and keeps its height."""
     v = Px4LikeVehicle(Px4LikeConfig(start_armed=True, initial_mode="hold"), QUAD)
     v.x_ned[frames.VEL_U] = 18.0
-    v._enter_mode(modes.MAIN_POSCTL, 0)  # hold where the mode is entered
+    v.enter_mode(modes.MAIN_POSCTL, 0)  # hold where the mode is entered
     start = v.x_ned[frames.POS].copy()
     heights = []
     for i in range(1, 2501):

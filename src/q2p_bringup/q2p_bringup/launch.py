@@ -437,7 +437,7 @@ _START_TOPICS = (
 )
 
 
-def _missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_ns: int = 100_000_000) -> list[str]:
+def missed_start(recorder, supervisor, stopped, timeout_s: float, settle_ticks_ns: int = 100_000_000) -> list[str]:
     """Lock-step: once the clock has run settle_ticks_ns, the loop streams the bag got whose first
     message is later than the first tick (the recorder matched their publisher late)."""
     deadline = time.monotonic() + timeout_s
@@ -578,7 +578,7 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
         if graph.supervisor.first_death() is not None:
             return  # the main loop reports the death
         raise StartRefused(f"{owner} could not be released to start the clock (recorder not matched with {pending})")
-    missed = _missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
+    missed = missed_start(graph.recorder, graph.supervisor, stopped, opts.startup_timeout_s)
     if missed:
         raise StartRefused(
             f"the bag misses the first tick of {missed}: the clock owner started before the recorder "
@@ -586,7 +586,7 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
         )
 
 
-def _stalled_stream(recorder, now: float, since: float | None = None) -> str | None:
+def stalled_stream(recorder, now: float, since: float | None = None) -> str | None:
     """Real time: why the loop has stalled (a stream of STALL_S silent too long), else None. A
     stream never seen is silent since `since`, when the loop started (None: not started yet): an
     MPC hung before its first command left a run that "completed" with no command in its bag."""
@@ -649,7 +649,7 @@ def monitor(plan: RunPlan, graph: Graph, opts: RunOptions, say, stop_signal: lis
         if out.t_stepping is None:
             out.t_stepping = started
         if plan.mode != "lockstep" and sim_ns < duration_ns:
-            stalled = _stalled_stream(recorder, now, out.t_stepping)
+            stalled = stalled_stream(recorder, now, out.t_stepping)
             if stalled:
                 out.failure, out.exit_code = stalled, EXIT_STALLED
                 break

@@ -120,6 +120,7 @@ class Q2pEnv(gym.Env):
         self.render_mode = render_mode
         self._episode = None
         self._x = None
+        self._n: int | None = None
         self._t_ns = 0
         self._lost_s = 0.0
 
@@ -136,6 +137,22 @@ class Q2pEnv(gym.Env):
 
     def _obs(self) -> np.ndarray:
         return tasks.observation(self.task, self._x, self._episode, self._time_left())
+
+    # --- what a baseline, a wrapper or a test may read -------------------------------------------
+    @property
+    def x8_state_ned(self) -> np.ndarray | None:
+        """The X8's 12-state (NED/FRD) the last observation was made of; None before reset."""
+        return None if self._x is None else self._x.copy()
+
+    @property
+    def episode(self):
+        """The task's episode (its spawn and targets, tasks.py); None before reset."""
+        return self._episode
+
+    @property
+    def ticks_per_step(self) -> int | None:
+        """Lock-step ticks of the loop per env step (action_period_s / the tick); None before reset."""
+        return self._n
 
     # --- the API ------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):

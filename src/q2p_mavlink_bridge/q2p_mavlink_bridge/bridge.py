@@ -244,6 +244,11 @@ class BridgeCore:
         return stamp
 
     # --- the clock ------------------------------------------------------------------------------
+    @property
+    def last_motor_command_received_s(self) -> float | None:
+        """When the newest motor command arrived (the caller's clock) [s]; None before the first."""
+        return None if self._motor is None else self._motor.received_s
+
     def mpc_command_age_s(self, now_s: float) -> float:
         if self._motor is None or self._plan is None:
             return float("inf")

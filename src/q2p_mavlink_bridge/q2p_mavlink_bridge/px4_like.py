@@ -309,10 +309,10 @@ class Px4LikeVehicle:
                 if not streamed:
                     self.stats.offboard_refusals += 1
                     return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
-                self._enter_mode(main, 0)
+                self.enter_mode(main, 0)
                 return mavlink.MAV_RESULT_ACCEPTED
             if (main, sub) in modes.FAILSAFE_MODES.values():
-                self._enter_mode(main, sub)
+                self.enter_mode(main, sub)
                 return mavlink.MAV_RESULT_ACCEPTED
             return mavlink.MAV_RESULT_DENIED
         if msg.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
@@ -336,7 +336,13 @@ class Px4LikeVehicle:
             return mavlink.MAV_RESULT_ACCEPTED
         return mavlink.MAV_RESULT_UNSUPPORTED
 
-    def _enter_mode(self, main: int, sub: int) -> None:
+    @property
+    def sim_time_s(self) -> float:
+        """The time the vehicle is integrated to (the caller's clock) [s]."""
+        return self._sim_s
+
+    def enter_mode(self, main: int, sub: int) -> None:
+        """The flight mode (main, sub) from now: what a command, a failsafe or the pilot's switch does."""
         if main != modes.MAIN_OFFBOARD and (main, sub) != (self.main_mode, self.sub_mode):
             # Hold where the mode was entered, as PX4's hold/position modes do.
             self._hold_p_ned = self.x_ned[frames.POS].copy()
@@ -358,7 +364,7 @@ class Px4LikeVehicle:
             self._last_setpoint_s is None or now_s - self._last_setpoint_s > self.config.offboard_loss_timeout_s
         ):
             self.stats.offboard_losses += 1
-            self._enter_mode(*modes.FAILSAFE_MODES[self.config.offboard_loss_mode])
+            self.enter_mode(*modes.FAILSAFE_MODES[self.config.offboard_loss_mode])
 
     def _step(self, dt: float) -> None:
         if self.carried and not self.released:

@@ -36,7 +36,7 @@ class IpoptSolver(Solver):
                 "max_wall_time": float(cfg.ipopt_max_time_s),
             },
         }
-        self._cold = self._built("t2p_ipopt_cold", nlp, self._opts)
+        self.cold_build = self._built("t2p_ipopt_cold", nlp, self._opts)
         self._warm = None
         self.reset()
         if not warm:
@@ -75,7 +75,7 @@ class IpoptSolver(Solver):
         p = ocp.parameters(x0, reference_ned, self.disturbance, self.command_flown)
         lbw, ubw = ocp.bounds(x0, self.command_flown)
         if self._w is None or self._warm is None:
-            solver, w0 = self._cold.get(), ocp.cold_guess(x0, self.disturbance)
+            solver, w0 = self.cold_build.get(), ocp.cold_guess(x0, self.disturbance)
             lam_g, lam_x = np.zeros(ocp.ng), np.zeros(ocp.nw)
         else:
             solver, w0 = self._warm.get(), ocp.shift(self._w, self.disturbance)

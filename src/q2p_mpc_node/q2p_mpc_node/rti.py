@@ -194,7 +194,7 @@ class RtiSolver(Solver):
         super().__init__(ocp)
         cfg = ocp.config
         prep, feedback, check, h_sp, a_sp = ocp.memo("rti_functions", lambda: _rti_functions(ocp))
-        self._shift = _shift_function(ocp)
+        self.shift = _shift_function(ocp)
         self._h_sp, self._a_sp = h_sp, a_sp
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))
         opts.setdefault("error_on_fail", False)
@@ -204,12 +204,13 @@ class RtiSolver(Solver):
         if cfg.qp_solver in _WARM_QP_OPTIONS:
             warm_opts.update(_WARM_QP_OPTIONS[cfg.qp_solver])
         # The QP layer (qp_backend): HPIPM's C API on NumPy buffers, or CasADi's conic interface.
-        self._backend = qp_backend.make_backend(ocp, prep, feedback, self._h_sp, self._a_sp, opts, warm_opts)
+        # Public, as the rescuer and the shift are: the solver's parts, for tools and tests to inspect or wrap.
+        self.backend = qp_backend.make_backend(ocp, prep, feedback, self._h_sp, self._a_sp, opts, warm_opts)
         self._check = compiled.DirectCall(check, cfg)
         from .ipopt_solver import IpoptSolver
 
         # Every rescue starts cold (from the hover rollout): no warm-start NLP.
-        self._rescuer = IpoptSolver(ocp, warm=False)
+        self.rescuer = IpoptSolver(ocp, warm=False)
         self.realtime = realtime
         self.rescues = 0  # control steps solved by the rescue (the iteration had diverged)
         self._d = self.disturbance
@@ -223,6 +224,11 @@ class RtiSolver(Solver):
         self._chatter = rescue.ChatterWatch()
         self._u0_index = ocp.u_index[0].tolist()
         self.reset()
+
+    @property
+    def warm_start(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """(w, lam_x, lam_a) of the last accepted solution, the next step's start; None when cold."""
+        return None if self._w is None else (self._w, self._lam_x, self._lam_a)
 
     def reset(self) -> None:
         self._failures_in_row = 0
@@ -247,8 +253,8 @@ class RtiSolver(Solver):
             self._run_deferred_rescue()
         if self._w is None or self._prepared is not None:
             return
-        w, lam_x, lam_a = self._pre_iterate(*self._shift(self._w, self._lam_x, self._lam_a))
-        self._prepared = (w, lam_x, lam_a, self._backend.linearize(w, self._d_prepare))
+        w, lam_x, lam_a = self._pre_iterate(*self.shift(self._w, self._lam_x, self._lam_a))
+        self._prepared = (w, lam_x, lam_a, self.backend.linearize(w, self._d_prepare))
         self._prepare_time_s = time.perf_counter() - start
 
     def _pre_iterate(self, w, lam_x, lam_a):
@@ -264,7 +270,7 @@ class RtiSolver(Solver):
         reference = np.vstack([self._last_reference[1:], self._last_reference[-1:]])
         p = ocp.parameters(w[ocp.x_index[0]], reference, self._d_prepare, self.command_flown)
         for _ in range(iterations):
-            step = self._backend.solve(self._backend.linearize(w, self._d_prepare), w, p, lam_x, lam_a, warm=True)
+            step = self.backend.solve(self.backend.linearize(w, self._d_prepare), w, p, lam_x, lam_a, warm=True)
             if not step.success or not np.all(np.isfinite(step.dw)):
                 break
             w, lam_x, lam_a = w + step.dw, step.lam_x, step.lam_a
@@ -317,10 +323,10 @@ class RtiSolver(Solver):
         self.rescues += 1
         self.last_divergence = why
         self._stalled_steps = 0
-        self._rescuer.reset()
-        self._rescuer.set_disturbance(self.disturbance if disturbance is None else disturbance)
-        self._rescuer.set_command_flown(self.command_flown)
-        solution = self._rescuer.solve(x0, reference_ned)
+        self.rescuer.reset()
+        self.rescuer.set_disturbance(self.disturbance if disturbance is None else disturbance)
+        self.rescuer.set_command_flown(self.command_flown)
+        solution = self.rescuer.solve(x0, reference_ned)
         if solution.success:
             self._w = self.ocp.pack(self.ocp.join(solution.x_plan, solution.motor_plan), solution.u_plan)
             self._lam_x = np.zeros(self.ocp.nw)
@@ -385,8 +391,8 @@ class RtiSolver(Solver):
         start_point = (w, lam_x, lam_a)
         qp_iterations, status, cost, accepted = 0, "", float("nan"), 0
         for i in range(iterations):
-            linearized = prepared if i == 0 and prepared is not None else self._backend.linearize(w, self._d)
-            step = self._backend.solve(linearized, w, p, lam_x, lam_a, warm=prepared is not None)
+            linearized = prepared if i == 0 and prepared is not None else self.backend.linearize(w, self._d)
+            step = self.backend.solve(linearized, w, p, lam_x, lam_a, warm=prepared is not None)
             status = step.status
             qp_iterations += step.iterations
             if not step.success:
