@@ -49,18 +49,20 @@ class TargetCheck:
 def check_target(target: dict, mpc: dict) -> TargetCheck:
     """target, mpc: the parameter values the two nodes get (the plan's). RuntimeError naming the
     airspeed when the aircraft has no trim there."""
+    from q2p_mpc_node.config import MpcConfig
     from q2p_quad_sim.params import QuadParams
     from q2p_quad_sim.steady import top_climb_mps, top_speed_mps
     from q2p_target_model.aircraft import full_throttle_climb_mps, load_aircraft
+    from q2p_target_model.config import TargetConfig
     from q2p_target_model.geodesy import GeodeticOrigin
 
-    name = str(target.get("aircraft", "x8"))
-    airspeed, altitude = float(target["initial_airspeed_mps"]), float(target["initial_altitude_m"])
-    origin = GeodeticOrigin(float(target.get("map_origin_lat_deg", 0.0)), float(target.get("map_origin_lon_deg", 0.0)), altitude)
-    aircraft = load_aircraft(name, 1.0 / float(target.get("rate_hz", 120.0)), origin)
+    t = TargetConfig.from_values(target)
+    name, airspeed, altitude = t.aircraft, t.initial_airspeed_mps, t.initial_altitude_m
+    origin = GeodeticOrigin(t.map_origin_lat_deg, t.map_origin_lon_deg, altitude)
+    aircraft = load_aircraft(name, t.dt_s, origin)
     trim = aircraft.trim(airspeed, altitude)
     params = QuadParams.from_values(mpc)
-    tilt = float(mpc.get("max_tilt_rad", 0.8))
+    tilt = MpcConfig.from_node_values(mpc).max_tilt_rad
     top_speed = top_speed_mps(params, tilt)
     trim_climb = airspeed * math.sin(trim.flight_path_rad)
     top_climb = top_climb_mps(params, tilt, airspeed) if airspeed <= top_speed else -math.inf
@@ -93,7 +95,15 @@ def check_plan_target(params: dict[str, dict], allow_beyond: bool) -> TargetChec
     """The check for a run's parameters (node -> values), ConfigError when it refuses and the run
     does not allow it; None when the run has no JSBSim target or no mpc."""
     target, mpc = params.get("target_model"), params.get("mpc")
-    if target is None or mpc is None or target.get("source", "jsbsim") != "jsbsim":
+    if target is None or mpc is None:
+        return None
+    from q2p_target_model.config import TargetConfig
+
+    try:
+        source = TargetConfig.from_values(target).source
+    except ValueError as exc:
+        raise cfg.ConfigError(f"target_model: {exc}") from None
+    if source != "jsbsim":
         return None
     keys = ("aircraft", "initial_airspeed_mps", "initial_altitude_m", "map_origin_lat_deg", "map_origin_lon_deg", "rate_hz")
     vehicle = ("mass_kg", "max_thrust_per_motor_n", "gravity_mps2", "linear_drag_n_per_mps", "max_tilt_rad")

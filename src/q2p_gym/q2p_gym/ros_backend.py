@@ -45,6 +45,8 @@ from pathlib import Path
 
 import numpy as np
 from q2p_msgs_py.status import SolveStatus
+from q2p_quad_sim.config import QuadSimConfig
+from q2p_target_model.config import TargetConfig
 
 from q2p_msgs_py import contract, convert, wire
 
@@ -334,7 +336,7 @@ class RosBackend:
         """The nodes an episode resets, in this order (the module's doc says why): the one that
         engages at the other waits for it, so it goes first (a platform spawned from parameters
         would start the clock before the target model had reset, and wait for its re-send)."""
-        if self.plan.params["quad_sim"].get("engage_from_target", True):
+        if QuadSimConfig.from_values(self.plan.params["quad_sim"]).engage_from_target:
             return ("mpc", "quad_sim", "target_model")
         return ("mpc", "target_model", "quad_sim")
 
@@ -348,6 +350,7 @@ class RosBackend:
             self._start_graph(self.plan)
             self.restarts += 1
         self.t_ns = 0
+        self._shielded = TargetConfig.from_values(self.plan.params["target_model"]).shield_config.shield
         x = self.node.wait(lambda: self.node.target_at(0) if self.node.clock_ns == 0 else None,
                            self.startup_timeout_s, self._alive, "the first tick and the X8's engagement")
         return StepResult((), 0, x)
@@ -368,7 +371,7 @@ class RosBackend:
         end = k0 + n_ticks * self.tick_ns
         ticks = [k0 + j * self.tick_ns for j in range(n_ticks)]
         # With the shield each tick's command comes back as flown (stamped as the env sent it).
-        shielded = bool(self.plan.params["target_model"].get("shield", False))
+        shielded = self._shielded
 
         def done():
             if node.clock_ns is None or node.clock_ns < end:
