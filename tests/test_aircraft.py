@@ -1,6 +1,6 @@
 """Any JSBSim aircraft as the target (q2p_target_model.aircraft): by name or directory, trimmed by
 JSBSim, the controls' signs, the predictor's copy of the live state; the platform's steady flight
-(q2p_quad_sim.steady) against an independent force balance; the start-time envelope check: the
+(q2p_vehicle.steady) against an independent force balance; the start-time envelope check: the
 Cessna at cruise refused naming both speeds. No ROS processes (the graph run: test_aircraft_e2e)."""
 
 from __future__ import annotations
@@ -11,8 +11,6 @@ import shutil
 import numpy as np
 import pytest
 from q2p_bringup.target_check import check_target
-from q2p_quad_sim.params import QuadParams
-from q2p_quad_sim.steady import steady_flight, top_climb_mps, top_speed_mps
 from q2p_target_model.aircraft import (
     Aircraft,
     full_throttle_climb_mps,
@@ -21,6 +19,8 @@ from q2p_target_model.aircraft import (
     resolve_aircraft,
 )
 from q2p_target_model.x8 import X8
+from q2p_vehicle.params import QuadParams
+from q2p_vehicle.steady import steady_flight, top_climb_mps, top_speed_mps
 
 from q2p_bringup import config as cfg
 from q2p_bringup import launch

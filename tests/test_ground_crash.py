@@ -8,8 +8,8 @@ import pytest
 from q2p_bringup.launch import EXIT_CRASH, EXIT_OK
 from q2p_bringup.metrics import Track
 from q2p_bringup.report import crash_verdict
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

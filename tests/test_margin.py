@@ -11,7 +11,7 @@ from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.margin import COMPONENTS, MarginLimits, MarginMonitor, evaluate, reference_requirements
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 PARAMS = QuadParams()  # 2 kg, thrust-to-weight 2: hover at u = 0.5
 CONFIG = MpcConfig(codegen=False)

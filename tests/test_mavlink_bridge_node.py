@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 from q2p_mavlink_bridge.closed_loop import hover_mpc
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 from ros_harness import CONFIG_DIR, NodeProcess, Probe
 
 from q2p_msgs_py import contract, convert

@@ -8,7 +8,7 @@ import yaml
 from q2p_mavlink_bridge.px4_like import Px4LikeConfig
 from q2p_mavlink_bridge.thrust_map import ThrustMap
 from q2p_mpc_node.config import MpcConfig
-from q2p_quad_sim.params import QuadParams, vehicle_params
+from q2p_vehicle.params import QuadParams, vehicle_params
 from ros_harness import CONFIG_DIR
 
 from q2p_mavlink_bridge import node as bridge_node

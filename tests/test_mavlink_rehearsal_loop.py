@@ -10,7 +10,7 @@ from q2p_mavlink_bridge.bridge import BridgeConfig
 from q2p_mavlink_bridge.closed_loop import ClosedLoop
 from q2p_mavlink_bridge.failsafe import FailsafeConfig
 from q2p_mavlink_bridge.offboard import HandshakeConfig
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

@@ -10,7 +10,7 @@ from q2p_mavlink_bridge.bridge import BridgeConfig, BridgeCore
 from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser, mavlink
 from q2p_mavlink_bridge.px4_like import Px4LikeConfig, Px4LikeVehicle
 from q2p_mavlink_bridge.telemetry import AutopilotClock, ClockOffset
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 NS = 1_000_000_000
 SPEED_MPS = 18.0  # the X8's cruise: the reference moves north at it, and so does the vehicle

@@ -9,7 +9,7 @@ import pytest
 from q2p_mpc_node.config import MpcConfig
 
 from q2p_mpc_node import codegen
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 
 def _function(scale: float) -> ca.Function:
@@ -56,7 +56,7 @@ def _ipopt_problem(tmp_path, **config):
     """A small problem (4 nodes: its NLP compiles in seconds) and a state 2 m off a hover reference."""
     from q2p_mpc_node.ipopt_solver import IpoptSolver
     from q2p_mpc_node.ocp import Ocp
-    from q2p_quad_sim.params import QuadParams
+    from q2p_vehicle.params import QuadParams
 
     ocp = Ocp(MpcConfig(nodes=4, solver="ipopt", cache_dir=str(tmp_path), **config), QuadParams())
     x0 = np.zeros(12)

@@ -11,7 +11,7 @@ from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 from vehicle_states import climb_reference, hover_state
 
 VEHICLE = QuadParams()

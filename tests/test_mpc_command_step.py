@@ -9,7 +9,7 @@ import pytest
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 from vehicle_states import climb_reference, hover_state
 
 from q2p_bringup import envelope

@@ -13,11 +13,11 @@ from q2p_mpc_node.disturbance import MAX_PREDICTION_S, DisturbanceEstimator
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.references import straight_line
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim, plant_params
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
-from q2p_quad_sim import dynamics
+from q2p_vehicle import dynamics
 
 WEIGHTS = (10.0,) * 3 + (0.0,) * 9  # the sim profile's position weight
 VEHICLE = QuadParams()

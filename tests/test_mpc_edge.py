@@ -23,8 +23,8 @@ from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.references import SampledTrajectory
 from q2p_mpc_node.rti import RtiSolver
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim, level_state_from_world_velocity
+from q2p_vehicle.params import QuadParams
 
 from q2p_mpc_node import references
 from q2p_msgs_py import frames

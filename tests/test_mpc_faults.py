@@ -9,7 +9,7 @@ from q2p_mpc_node.guard import HOVER, SHIFTED_PLAN, SafeController
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.rti import RtiSolver
 from q2p_mpc_node.solution import MpcSolution, Solver
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_mpc_node import references
 

@@ -14,7 +14,7 @@ from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.motor import MotorEstimator
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 from vehicle_states import hover_state
 
 VEHICLE = QuadParams()
@@ -166,7 +166,7 @@ def test_the_estimator_predicts_with_the_motor_model_so_the_lag_is_no_disturbanc
     from q2p_mpc_node.disturbance import DisturbanceEstimator
     from q2p_quad_sim.sim import QuadSim
 
-    from q2p_quad_sim import dynamics
+    from q2p_vehicle import dynamics
 
     lag_s, worst = 0.05, {}
     for on in (False, True):

@@ -7,8 +7,8 @@ import dataclasses
 
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.node import NODE_PARAMS, config_params, vehicle_params
-from q2p_quad_sim.params import QuadParams
-from q2p_quad_sim.params import vehicle_params as the_vehicle_params
+from q2p_vehicle.params import QuadParams
+from q2p_vehicle.params import vehicle_params as the_vehicle_params
 
 
 def test_every_config_and_vehicle_field_is_a_parameter():
@@ -17,7 +17,7 @@ def test_every_config_and_vehicle_field_is_a_parameter():
 
 
 def test_the_mpc_and_quad_sim_declare_exactly_the_vehicle_list(monkeypatch):
-    """Both nodes declare the vehicle's own list (q2p_quad_sim.params.vehicle_params), not a copy:
+    """Both nodes declare the vehicle's own list (q2p_vehicle.params.vehicle_params), not a copy:
     the declared lists are recorded without starting ROS."""
     from q2p_mpc_node import node as mpc_node
     from q2p_quad_sim import node as sim_node

@@ -27,8 +27,8 @@ from q2p_mpc_node.rescue import DEFERRED
 from q2p_mpc_node.rti import RESCUE
 from q2p_mpc_node.solvers import make_solver
 from q2p_mpc_node.standin import STAND_IN_ERROR_M, StandInMonitor
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import level_state_from_world_velocity
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

@@ -46,3 +46,14 @@ def _declared(package_dir: Path) -> set[str]:
 def test_every_import_is_declared(package_dir):
     missing = sorted({_key(n) for n in _imports(package_dir)} - _declared(package_dir))
     assert not missing, f"{package_dir.name}/package.xml lacks <exec_depend> for {missing}"
+
+
+@pytest.mark.parametrize("package_dir", PACKAGES, ids=lambda p: p.name)
+def test_no_q2p_package_is_declared_that_is_not_imported(package_dir):
+    """A stale dependency orders the build wrongly and hides a layering: the controller, for one,
+    needs the vehicle model, not the simulator."""
+    imported = {n for n in _imports(package_dir) if n.startswith("q2p_")}
+    if package_dir.name == "q2p_bringup":  # the launcher runs the node packages' executables
+        imported |= {p.name for p in PACKAGES if "console_scripts" in (p / "setup.py").read_text()}
+    stale = sorted(n for n in _declared(package_dir) if n.startswith("q2p_") and n not in imported)
+    assert not stale, f"{package_dir.name}/package.xml declares {stale}, which its code does not import"

@@ -92,7 +92,7 @@ def test_dataclass_params_take_the_fields_metadata_and_defaults():
 
 def test_the_module_imports_without_ros():
     code = (
-        "import sys; import q2p_msgs_py.params, q2p_quad_sim.params; "
+        "import sys; import q2p_msgs_py.params, q2p_vehicle.params; "
         "bad = [m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rcl_interfaces')]; "
         "assert not bad, bad"
     )

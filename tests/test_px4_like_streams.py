@@ -17,7 +17,7 @@ import pytest
 from pymavlink import mavutil
 from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser
 from q2p_mavlink_bridge.px4_like import ONBOARD_STREAM_RATES_HZ, Px4LikeConfig, Px4LikeVehicle, ned_to_global
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 from ros_harness import NodeProcess
 
 from q2p_msgs_py import frames

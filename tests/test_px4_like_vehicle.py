@@ -9,8 +9,8 @@ from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser, mavlink
 from q2p_mavlink_bridge.px4_control import Mixer
 from q2p_mavlink_bridge.px4_like import Px4LikeConfig, Px4LikeVehicle
 from q2p_mavlink_bridge.telemetry import TelemetryAssembler
-from q2p_quad_sim.dynamics import body_wrench
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.dynamics import body_wrench
+from q2p_vehicle.params import QuadParams
 
 from q2p_mavlink_bridge import px4_modes as modes
 from q2p_msgs_py import frames

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim, plant_params
+from q2p_vehicle.params import QuadParams
 
-from q2p_quad_sim import compiled, compiled_step, dynamics
+from q2p_quad_sim import compiled_step
+from q2p_vehicle import compiled, dynamics
 
 
 def _python_step(params, integrator, x, u, wind, h):

@@ -8,11 +8,11 @@ import math
 import casadi
 import numpy as np
 import pytest
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 from scipy.optimize import fsolve
 
 from q2p_msgs_py import frames
-from q2p_quad_sim import dynamics as dyn
+from q2p_vehicle import dynamics as dyn
 
 PARAMS = QuadParams()
 
@@ -287,7 +287,7 @@ def test_casadi_step_is_the_integrator_over_dt():
 def test_vehicle_params_cover_every_field_and_yaml_loads(tmp_path):
     import dataclasses
 
-    from q2p_quad_sim.params import vehicle_params
+    from q2p_vehicle.params import vehicle_params
 
     params = vehicle_params()
     assert [p.name for p in params] == [f.name for f in dataclasses.fields(QuadParams)]

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from q2p_quad_sim.config import QuadSimConfig
 from q2p_quad_sim.gusts import DrydenGusts
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import (
     QuadSim,
     engage_state_from_target,
@@ -15,9 +14,10 @@ from q2p_quad_sim.sim import (
     plant_params,
     sim_from_config,
 )
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
-from q2p_quad_sim import dynamics
+from q2p_vehicle import dynamics
 
 
 def _level(u_mps=0.0, v_mps=0.0, w_mps=0.0):

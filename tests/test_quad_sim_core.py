@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 from q2p_msgs_py.validation import NON_FINITE, OUT_OF_RANGE, STALE, MessageRejected
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
 from q2p_quad_sim.sim import (
     DEFAULT_MOTOR_LAG_S,
@@ -17,9 +16,11 @@ from q2p_quad_sim.sim import (
     lag_coefficient,
     level_state_from_world_velocity,
 )
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
-from q2p_quad_sim import dynamics, timing
+from q2p_quad_sim import timing
+from q2p_vehicle import dynamics
 
 PARAMS = QuadParams()
 HOVER = dynamics.hover_command(PARAMS)

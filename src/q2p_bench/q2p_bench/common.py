@@ -81,7 +81,7 @@ def profile_config(yaw_weight: float | None = None, overrides: dict | None = Non
     replaces the yaw entry of its state_weights (the heading trade-off of the MPC's README),
     overrides set MPC parameters."""
     from q2p_bringup.mimicry_loop import node_params
-    from q2p_quad_sim.params import QuadParams
+    from q2p_vehicle.params import QuadParams
 
     p = dict(node_params("sim", "pitch_disturbance")["mpc"])
     if yaw_weight is not None:

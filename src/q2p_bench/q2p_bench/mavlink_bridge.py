@@ -17,7 +17,7 @@ from q2p_mavlink_bridge.closed_loop import ClosedLoop, hover_mpc
 from q2p_mavlink_bridge.mavlink_io import Encoder, FrameParser
 from q2p_mavlink_bridge.offboard import HandshakeConfig
 from q2p_mavlink_bridge.px4_like import Px4LikeConfig, Px4LikeVehicle
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 
 def _per_call_us(fn, n: int) -> float:

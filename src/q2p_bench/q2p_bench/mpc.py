@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_bench.common import BENCH_DIR, make_controller, ms_stats, run_scenario
 from q2p_bench.scenarios import x8_scenarios

@@ -20,8 +20,8 @@ import numpy as np
 from q2p_mpc_node.closed_loop import run_closed_loop
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
+from q2p_vehicle.params import QuadParams
 
 from q2p_bench.common import BENCH_DIR, sim_yaml_config
 from q2p_bench.scenarios import AIRSPEED_MPS, ALTITUDE_M, engagement_state, fly_x8

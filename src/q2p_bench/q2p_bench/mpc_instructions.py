@@ -25,7 +25,7 @@ SCENARIO = BENCH_DIR / "climbing_turn.pkl"
 
 def _child(steps: int, qp_direct: bool) -> None:
     """The measured process: the closed loop from the pickled scenario (JSBSim stays outside)."""
-    from q2p_quad_sim.params import QuadParams
+    from q2p_vehicle.params import QuadParams
 
     from q2p_bench.common import run_scenario
 

@@ -9,7 +9,7 @@ import json
 import os
 
 import numpy as np
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_bench.common import BENCH_DIR, ms_stats, run_scenario
 from q2p_bench.scenarios import x8_scenarios

@@ -6,10 +6,10 @@ import argparse
 import time
 
 import numpy as np
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim
+from q2p_vehicle.params import QuadParams
 
-from q2p_quad_sim import dynamics
+from q2p_vehicle import dynamics
 
 
 def _per_call_us(fn, repeats: int) -> float:

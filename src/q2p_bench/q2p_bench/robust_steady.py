@@ -14,8 +14,8 @@ from q2p_mpc_node.closed_loop import run_closed_loop
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.solvers import make_solver
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.sim import QuadSim, plant_params
+from q2p_vehicle.params import QuadParams
 
 from q2p_bench.scenarios import x8_scenarios
 

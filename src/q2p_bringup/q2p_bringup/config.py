@@ -496,7 +496,7 @@ def _period_s(rate_hz):
 
 
 def _hover_fraction(mass_kg, max_thrust_per_motor_n, gravity_mps2):
-    from q2p_quad_sim.params import QuadParams  # no ROS import: the vehicle's own definition
+    from q2p_vehicle.params import QuadParams  # no ROS import: the vehicle's own definition
 
     return QuadParams(
         mass_kg=mass_kg, max_thrust_per_motor_n=max_thrust_per_motor_n, gravity_mps2=gravity_mps2

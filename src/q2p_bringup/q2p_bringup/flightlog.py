@@ -9,7 +9,7 @@ convert writes the q2p flight-log CSV the target_model replays (`source: flight_
 speeds, the climb and turn rates, the airborne part and the gaps, and draws them (PNG). check
 compares the airborne part with the platform's envelope: the ground speed against the top level
 speed at the MPC's tilt bound, the climb rate against the top climb at that speed (the same
-numbers as the launcher's start-time check of a JSBSim target, q2p_quad_sim.steady); exit 0 when
+numbers as the launcher's start-time check of a JSBSim target, q2p_vehicle.steady); exit 0 when
 every sample is within, 1 otherwise (with the numbers). A log with a defect is refused (exit 2,
 the defect named) unless --repair does what q2p_target_model.log_import documents.
 """
@@ -126,8 +126,8 @@ class EnvelopeCheck:
 
 
 def check_envelope(log, vehicle_file: Path, max_tilt_rad: float) -> EnvelopeCheck:
-    from q2p_quad_sim.params import QuadParams
-    from q2p_quad_sim.steady import top_climb_mps, top_speed_mps
+    from q2p_vehicle.params import QuadParams
+    from q2p_vehicle.steady import top_climb_mps, top_speed_mps
 
     params = QuadParams.from_yaml(vehicle_file)
     speed, climb, _ = _rates(log)

@@ -53,16 +53,16 @@ from q2p_mpc_node.solvers import make_solver
 from q2p_msgs_py.status import SolveStatus
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.config import QuadSimConfig
-from q2p_quad_sim.params import QuadParams
 from q2p_quad_sim.plan import PlanFollower
 from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config
 from q2p_target_model.aircraft import load_aircraft
 from q2p_target_model.config import TargetConfig
 from q2p_target_model.target import Target, engagement_from_platform
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import wire
-from q2p_quad_sim import dynamics
 from q2p_target_model import scenarios
+from q2p_vehicle import dynamics
 
 from . import config as cfg
 

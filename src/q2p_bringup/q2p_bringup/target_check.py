@@ -4,7 +4,7 @@ models, with the numbers.
 
 - level speed: the trim's airspeed (still air: its ground speed) against the platform's top level
   speed at the MPC's tilt bound (`mpc.max_tilt_rad`) and its motors' thrust
-  (q2p_quad_sim.steady.top_speed_mps);
+  (q2p_vehicle.steady.top_speed_mps);
 - climb: the trim's climb rate (airspeed x sin flight path; 0 level) against the platform's top
   climb at that speed (top_climb_mps);
 - and, as information, the aircraft's full-throttle climb at that airspeed
@@ -50,11 +50,11 @@ def check_target(target: dict, mpc: dict) -> TargetCheck:
     """target, mpc: the parameter values the two nodes get (the plan's). RuntimeError naming the
     airspeed when the aircraft has no trim there."""
     from q2p_mpc_node.config import MpcConfig
-    from q2p_quad_sim.params import QuadParams
-    from q2p_quad_sim.steady import top_climb_mps, top_speed_mps
     from q2p_target_model.aircraft import full_throttle_climb_mps, load_aircraft
     from q2p_target_model.config import TargetConfig
     from q2p_target_model.geodesy import GeodeticOrigin
+    from q2p_vehicle.params import QuadParams
+    from q2p_vehicle.steady import top_climb_mps, top_speed_mps
 
     t = TargetConfig.from_values(target)
     name, airspeed, altitude = t.aircraft, t.initial_airspeed_mps, t.initial_altitude_m

@@ -57,7 +57,7 @@ import numpy as np
 from q2p_msgs_py.params import ParamConfig, config_field, param_field
 from q2p_msgs_py.validation import OUT_OF_RANGE, MessageRejected
 from q2p_msgs_py.wire import NS_PER_S
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from q2p_msgs_py.wire import NS_PER_S
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

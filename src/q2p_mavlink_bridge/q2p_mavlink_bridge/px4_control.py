@@ -6,15 +6,15 @@ No ROS import. Simplified after PX4's multicopter stack, enough to rehearse offb
 - attitude loop: rate setpoint = -K_att * frames.attitude_error(R, R_d) (geometric, like PX4's MC_*_P);
 - position hold: a PD on position and velocity to an acceleration, turned into a thrust vector and a
   desired attitude with the held yaw (PX4's POSCTL/AUTO.LOITER, minus the smooth trajectories);
-- mixer: the inverse of the quad-X allocation (q2p_quad_sim.dynamics.wrench_matrix), with PX4-style
+- mixer: the inverse of the quad-X allocation (q2p_vehicle.dynamics.wrench_matrix), with PX4-style
   desaturation: collective thrust is given up before roll/pitch torque.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from q2p_quad_sim.dynamics import wrench_matrix
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.dynamics import wrench_matrix
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

@@ -12,7 +12,7 @@ does for what the bridge uses, and no more:
 - SET_ATTITUDE_TARGET: body rates + collective thrust (attitude ignored) or attitude + thrust
   (rates ignored); normalized thrust t in [0, 1] gives total thrust t * 4 * T_max (PX4 with
   THR_MDL_FAC = 0 and a linear motor: hover thrust = QuadParams.hover_fraction);
-- rate loop, mixer and position hold of px4_control.py on the q2p_quad_sim dynamics (RK4);
+- rate loop, mixer and position hold of px4_control.py on the q2p_vehicle dynamics (RK4);
 - TIMESYNC answered as PX4 does (mavlink_timesync.cpp): a request (tc1 = 0) gets tc1 = the
   vehicle's boot time in ns, ts1 echoed;
 - the streams PX4 sends on an onboard link by default (`mavlink start -m onboard`, what PX4 SITL runs
@@ -59,8 +59,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from q2p_msgs_py.params import param_field
-from q2p_quad_sim.dynamics import numeric_dynamics, rk4_step
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.dynamics import numeric_dynamics, rk4_step
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
 

@@ -1,6 +1,6 @@
 """IPOPT's NLP compiled in a background process, and the compiled MPC functions' cache.
 
-Compiling one CasADi function and calling it on NumPy buffers is q2p_quad_sim.compiled (shared with
+Compiling one CasADi function and calling it on NumPy buffers is q2p_vehicle.compiled (shared with
 the simulator's integration step); this module adds what only the MPC needs: an nlpsol whose C
 source takes a minute of gcc, built off the control loop's thread.
 """
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import casadi as ca
 
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 LOG = logging.getLogger("q2p_mpc_node.codegen")
 

@@ -1,7 +1,7 @@
 """The disturbance estimator of offset-free tracking: what the model misses, from the
 measured motion against the model's prediction. No ROS import.
 
-The model (q2p_quad_sim.dynamics, the MPC's own) is augmented with an additive disturbance d (6):
+The model (q2p_vehicle.dynamics, the MPC's own) is augmented with an additive disturbance d (6):
 a world NED acceleration [m/s^2] and a body FRD angular acceleration [rad/s^2], held constant (a
 random walk). Between two solves the controller knows what it commanded (the plan it returned,
 applied by the platform as a zero-order hold by time), so from the previous measured state the
@@ -28,10 +28,10 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from q2p_quad_sim.dynamics import DISTURBANCE_SIZE, casadi_dynamics, rk4_step
+from q2p_vehicle.dynamics import DISTURBANCE_SIZE, casadi_dynamics, rk4_step
 
 from q2p_msgs_py import frames
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 from .commands import CommandHistory
 

@@ -2,7 +2,7 @@
 
 The child process of codegen.BackgroundNlpBuild: it generates the C of the NLP's functions
 (nlpsol.generate_dependencies, which writes into the working directory: a temporary one here),
-compiles it (q2p_quad_sim.compiled.compile_into: its compiler and flags, the library moved in atomically).
+compiles it (q2p_vehicle.compiled.compile_into: its compiler and flags, the library moved in atomically).
 It removes SOURCE and LOCK whatever happens.
 """
 
@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
-from q2p_quad_sim.compiled import compile_into
+from q2p_vehicle.compiled import compile_into
 
 
 def build(source: Path, library: Path) -> int:

@@ -34,10 +34,10 @@ from q2p_msgs_py.node_utils import (
 from q2p_msgs_py.params import dataclass_params
 from q2p_msgs_py.status import SolveStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
-from q2p_quad_sim.params import QuadParams, vehicle_params
+from q2p_vehicle.params import QuadParams, vehicle_params
 
 from q2p_msgs_py import contract, convert
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 from .closed_loop import plan_times_s, saturated_fraction, solve_at
 from .config import CONTROL_RATE_HZ, MpcConfig

@@ -1,6 +1,6 @@
 """The optimal control problem of the t2p-MPC, described once; the solvers only consume it.
 
-Multiple shooting over N intervals of dt = T/N with RK4 on the platform dynamics of q2p_quad_sim
+Multiple shooting over N intervals of dt = T/N with RK4 on the platform dynamics of q2p_vehicle
 (NED/FRD 12-state, u = 4 motor thrust fractions). With motor_time_constant_s > 0 the model state
 is the 12-state followed by the 4 achieved thrust fractions y (dy/dt = (u - y) / tau, the platform
 flying y), u the commanded fractions: nx = nx_ref + nm, nx_ref = 12 the state of the reference,
@@ -37,12 +37,12 @@ U_MIN, U_MAX = 0.0, 1.0
 
 
 def _load_platform(params, dynamics, with_disturbance: bool):
-    """The platform model: casadi_dynamics from q2p_quad_sim unless one is injected (tests of the
+    """The platform model: casadi_dynamics from q2p_vehicle unless one is injected (tests of the
     solver plumbing), and the generic RK4 step."""
-    from q2p_quad_sim.dynamics import rk4_step
+    from q2p_vehicle.dynamics import rk4_step
 
     if dynamics is None:
-        from q2p_quad_sim.dynamics import casadi_dynamics
+        from q2p_vehicle.dynamics import casadi_dynamics
 
         dynamics = casadi_dynamics(params, with_disturbance=with_disturbance)
     return dynamics, rk4_step
@@ -81,7 +81,7 @@ class Ocp:
         self.nm = CONTROL_SIZE if self.motor_time_constant_s > 0.0 else 0
         self.nx = self.nx_ref + self.nm
         self.dt_s = config.dt_s
-        from q2p_quad_sim.dynamics import DISTURBANCE_SIZE
+        from q2p_vehicle.dynamics import DISTURBANCE_SIZE
 
         self.nd = DISTURBANCE_SIZE if config.estimate_disturbance else 0
         self.platform_dynamics, rk4_step = _load_platform(params, dynamics, self.nd > 0)

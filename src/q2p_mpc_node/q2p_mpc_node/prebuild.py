@@ -11,9 +11,9 @@ import sys
 import time
 
 import yaml
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 from .config import MpcConfig
 from .solvers import make_solver

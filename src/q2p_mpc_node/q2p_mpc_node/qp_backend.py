@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from q2p_msgs_py import native
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 LOG = logging.getLogger("q2p_mpc_node.qp_backend")
 

@@ -46,7 +46,7 @@ import casadi as ca
 import numpy as np
 from q2p_msgs_py.frames import YAW
 
-from q2p_quad_sim import compiled
+from q2p_vehicle import compiled
 
 from . import qp_backend, rescue
 from .ocp import PITCH, ROLL, U_MAX, U_MIN

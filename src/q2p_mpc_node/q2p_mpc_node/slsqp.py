@@ -2,7 +2,7 @@
 bounds, warm-started with the previous control sequence shifted by one interval.
 
 Backends (MpcConfig.slsqp_backend):
-  - "numpy_fd": as the paper ran it: the model rolled out in NumPy (q2p_quad_sim.numeric_dynamics
+  - "numpy_fd": as the paper ran it: the model rolled out in NumPy (q2p_vehicle.dynamics.numeric_dynamics
     with RK4) and SciPy's finite-difference gradient;
   - "casadi_exact": the cost compiled by CasADi with its exact gradient (a much stronger baseline,
     to show the speed-up is not only the NumPy overhead).
@@ -31,7 +31,7 @@ class NumpyCost:
     both give the same number)."""
 
     def __init__(self, ocp):
-        from q2p_quad_sim.dynamics import numeric_dynamics, rk4_step
+        from q2p_vehicle.dynamics import numeric_dynamics, rk4_step
 
         self.ocp = ocp
         params = ocp.params

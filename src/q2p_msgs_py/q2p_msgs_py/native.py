@@ -1,6 +1,6 @@
 """Small C helpers, built once with the system compiler into q2p's cache and loaded with ctypes
 (no ROS). The home of the cache directory, the compiler lookup and the compile step for every q2p
-package: the MPC's and the simulator's generated code (q2p_quad_sim.compiled), the HPIPM shim
+package: the MPC's and the simulator's generated code (q2p_vehicle.compiled), the HPIPM shim
 (q2p_mpc_node), the wire's state arithmetic (wire.py, csrc/q2p_wire.c) and the predictor's
 (q2p_target_model) all build through here.
 

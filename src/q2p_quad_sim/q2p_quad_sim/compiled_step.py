@@ -6,7 +6,7 @@ compiled it is ~3 us, and the simulator takes 4-16 of them per 20 ms tick on the
 every lock-step tick. The numbers are the Python step's to the last bit but for
 CasADi's reordering of a few sums (<= 1e-15 relative, tests/test_quad_compiled_step.py).
 
-Without a C compiler the same CasADi function runs interpreted (q2p_quad_sim.compiled): the same
+Without a C compiler the same CasADi function runs interpreted (q2p_vehicle.compiled): the same
 numbers, about the Python step's speed.
 """
 
@@ -14,11 +14,10 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
-
-from . import compiled, dynamics
-from .params import QuadParams
+from q2p_vehicle import compiled, dynamics
 
 # One step function per vehicle and integrator, built once per process: a QuadSim is rebuilt at
 # every reset of an episode, its step is not (building and loading it takes ~50 ms).

@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from q2p_msgs_py.params import ParamConfig, config_field, param_field
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import convert, frames
 
-from .params import QuadParams
 from .plan import DEFAULT_CLIP_TOLERANCE
 from .sim import DEFAULT_MOTOR_LAG_S, MOTOR_MODELS
 

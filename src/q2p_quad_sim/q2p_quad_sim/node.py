@@ -26,8 +26,9 @@ from q2p_msgs_py.node_utils import (
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import contract, convert, frames
+from q2p_vehicle import dynamics
 
-from . import dynamics, timing
+from . import timing
 from .config import QuadSimConfig
 from .plan import PlanFollower
 from .sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config

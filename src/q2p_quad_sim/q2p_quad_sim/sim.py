@@ -24,12 +24,13 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import frames
+from q2p_vehicle import dynamics
 
-from . import compiled_step, dynamics
+from . import compiled_step
 from .gusts import DrydenGusts
-from .params import QuadParams
 
 if TYPE_CHECKING:  # config.py builds on this module's constants
     from .config import QuadSimConfig

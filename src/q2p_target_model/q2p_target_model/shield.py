@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from q2p_msgs_py.params import Param, ParamConfig, check_values, dataclass_params, param_field
-from q2p_quad_sim.params import QuadParams
+from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import feasibility, frames
 

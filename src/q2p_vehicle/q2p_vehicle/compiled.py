@@ -25,7 +25,7 @@ from q2p_msgs_py import native
 # One home for the cache, the compiler lookup and the compile step: q2p_msgs_py.native (cache_dir
 # and compiler re-exported: callers and tests use them here).
 cache_dir, compiler = native.cache_dir, native.compiler
-LOG = logging.getLogger("q2p_quad_sim.compiled")
+LOG = logging.getLogger("q2p_vehicle.compiled")
 # -O1 builds in a fraction of -O3's time; the generated code is straight-line and gains little more.
 CFLAGS = ("-O1", "-fPIC", "-shared")
 # Set by the last maybe_compile call: "compiled", "cached", or why the interpreted function is used.

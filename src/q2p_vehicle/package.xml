@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>q2p_vehicle</name>
+  <version>0.1.0</version>
+  <description>The multi-rotor's model: its constants (QuadParams), the dynamics the MPC optimises and the simulator integrates (numeric and CasADi), steady flight limits, and the compiled form of CasADi functions.</description>
+  <maintainer email="dev@q2p.invalid">q2p developers</maintainer>
+  <license>BSD-3-Clause</license>
+  <exec_depend>q2p_msgs_py</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-casadi</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,1 @@
+"""The multi-rotor's model, one home for the controller and the simulator (no ROS import)."""
