@@ -1,17 +1,20 @@
 """q2p-flightlog: real flight logs straight in (PX4 ULog, ArduPilot DataFlash, ALFA, the q2p CSV).
 
     q2p-flightlog convert LOG OUT.csv [--format F] [--repair] [--start S] [--end S]
-    q2p-flightlog inspect LOG [--format F] [--repair] [--plot OUT.png]
-    q2p-flightlog check LOG [--format F] [--repair] [--vehicle FILE] [--max-tilt RAD]
+    q2p-flightlog inspect LOG [--format F] [--repair] [--plot OUT.png] [--vehicle FILE] [--max-tilt RAD]
+    q2p-flightlog check LOG [--format F] [--repair] [--vehicle FILE] [--max-tilt RAD] [--time-scale S]
 
 convert writes the q2p flight-log CSV the target_model replays (`source: flight_log`,
 `flight_log_format: q2p_csv`), every repair in its comment lines. inspect prints the duration, the
-speeds, the climb and turn rates, the airborne part and the gaps, and draws them (PNG). check
-compares the airborne part with the platform's envelope: the ground speed against the top level
-speed at the MPC's tilt bound, the climb rate against the top climb at that speed (the same
-numbers as the launcher's start-time check of a JSBSim target, q2p_quad_sim.steady); exit 0 when
-every sample is within, 1 otherwise (with the numbers). A log with a defect is refused (exit 2,
-the defect named) unless --repair does what q2p_target_model.log_import documents.
+speeds, the climb and turn rates, the airborne part and the gaps, and draws them (PNG), shading
+where the log is beyond the platform. check judges the airborne part against the platform
+(q2p_bringup.log_envelope, the launcher's start check of a flight-log target alike): top speed and
+climb (q2p_quad_sim.steady), the thrust, tilt and body rate the mimicry margin judges a reference
+by (q2p_msgs_py.feasibility) and the downward acceleration against g; per criterion the share of
+the airborne time beyond and the worst episodes, the smallest replay time scale
+(`flight_log_time_scale`) at which all are within, and the verdict: exit 0 within, 1 beyond.
+--time-scale S judges the log as replayed at S. A log with a defect is refused (exit 2, the defect
+named) unless --repair does what q2p_target_model.log_import documents.
 """
 
 from __future__ import annotations
@@ -25,8 +28,9 @@ from pathlib import Path
 import numpy as np
 
 from . import config as cfg
+from . import log_envelope
+from .log_envelope import AIRBORNE_MPS
 
-AIRBORNE_MPS = 5.0  # ground speed above which a fixed-wing log is flying
 EXIT_OK, EXIT_BEYOND, EXIT_BAD_LOG = 0, 1, 2
 
 
@@ -63,14 +67,9 @@ def _rates(log):
     return speed, v[:, 2], turn
 
 
-def _airborne(log, speed):
-    flying = np.flatnonzero(speed > AIRBORNE_MPS)
-    return None if len(flying) == 0 else (int(flying[0]), int(flying[-1]))
-
-
 def summarize(log) -> Summary:
     speed, climb, turn = _rates(log)
-    air = _airborne(log, speed)
+    air = log_envelope._airborne(speed)
     dt = np.diff(log.time_s)
     median = float(np.median(dt)) if len(dt) else 0.0
     gaps = [(float(log.time_s[i]), float(dt[i])) for i in np.flatnonzero(dt > 3.0 * median)] if len(dt) else []
@@ -83,7 +82,8 @@ def summarize(log) -> Summary:
     )
 
 
-def plot(log, path: Path, title: str) -> Path:
+def plot(log, path: Path, title: str, beyond_spans=()) -> Path:
+    """beyond_spans: (start, end, criterion) log times where the log is beyond the platform, shaded."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -103,6 +103,16 @@ def plot(log, path: Path, title: str) -> Path:
     ax[1, 0].legend()
     ax[1, 1].plot(log.time_s, np.degrees(turn))
     ax[1, 1].set(xlabel="t [s]", ylabel="[deg/s]", title="turn rate")
+    colours = dict(zip(log_envelope.CRITERIA, ("C3", "C1", "C4", "C5", "C6", "C9"), strict=True))
+    seen: set[str] = set()
+    for start, end, name in beyond_spans:
+        for a in (ax[0, 1], ax[1, 0], ax[1, 1]):
+            # A single-sample episode still shows: at least a visible sliver.
+            a.axvspan(start, max(end, start + 0.002 * log.duration_s), color=colours[name], alpha=0.25,
+                      label=None if name in seen or a is not ax[1, 1] else f"beyond: {name}")
+        seen.add(name)
+    if seen:
+        ax[1, 1].legend(fontsize="small")
     fig.suptitle(title)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -111,40 +121,48 @@ def plot(log, path: Path, title: str) -> Path:
     return path
 
 
-@dataclass
-class EnvelopeCheck:
-    top_speed_mps: float
-    max_speed_mps: float
-    max_speed_at_s: float
-    beyond_speed_s: float  # time spent faster than the top speed
-    worst_climb_excess_mps: float  # max over samples of climb - top climb at that speed (<= 0: within)
-    worst_climb_at_s: float
-
-    @property
-    def ok(self) -> bool:
-        return self.beyond_speed_s == 0.0 and self.worst_climb_excess_mps <= 0.0
-
-
-def check_envelope(log, vehicle_file: Path, max_tilt_rad: float) -> EnvelopeCheck:
+def _vehicle(args):
     from q2p_quad_sim.params import QuadParams
-    from q2p_quad_sim.steady import top_climb_mps, top_speed_mps
 
-    params = QuadParams.from_yaml(vehicle_file)
-    speed, climb, _ = _rates(log)
-    air = _airborne(log, speed) or (0, len(speed) - 1)
-    sl = slice(air[0], air[1] + 1)
-    t, speed, climb = log.time_s[sl], speed[sl], climb[sl]
-    top = top_speed_mps(params, max_tilt_rad)
-    beyond = speed > top
-    dt = np.diff(t, append=t[-1])
-    excess = np.full(len(t), -math.inf)
-    grid = np.linspace(0.0, top, 25)  # top climb over speed, interpolated (it is smooth)
-    top_climbs = np.array([top_climb_mps(params, max_tilt_rad, s) for s in grid])
-    within = ~beyond
-    excess[within] = climb[within] - np.interp(speed[within], grid, top_climbs)
-    worst = int(np.argmax(excess))
-    return EnvelopeCheck(top, float(speed.max()), float(t[int(np.argmax(speed))]), float(dt[beyond].sum()),
-                         float(excess[worst]), float(t[worst]))
+    vehicle = args.vehicle or (cfg.config_dir() / "vehicles" / "quad_2kg_tw2.yaml")
+    return vehicle, QuadParams.from_yaml(vehicle)
+
+
+def _time_scale(text: str) -> float:
+    try:
+        return log_envelope.check_time_scale(float(text), "--time-scale")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def check_lines(judged, vehicle_name: str, params, max_tilt_rad: float, scale_within: float | None) -> list[str]:
+    """What `check` prints about a judgement (log_envelope.judge_log)."""
+    from q2p_msgs_py import feasibility
+
+    limits = feasibility.Limits.of_vehicle(params.mass_kg, params.max_thrust_per_motor_n, params.gravity_mps2)
+    grid = "resampled uniformly" if judged.resampled else "its own samples"
+    lines = [
+        f"platform       {vehicle_name}, tilt bound {max_tilt_rad:g} rad: top level speed {judged.top_speed_mps:.1f} m/s; "
+        f"thrust-to-weight {params.thrust_to_weight:.2f}, thrust tilt {math.degrees(limits.tilt_bound_rad):.0f} deg, "
+        f"body rate {math.degrees(limits.body_rate_max_radps):.0f} deg/s",
+        f"replay         time scale {judged.time_scale:g} (1: as recorded); airborne {judged.airborne_s[0]:.1f}-"
+        f"{judged.airborne_s[1]:.1f} s (log time), {grid} every {judged.spacing_s:.3f} s, "
+        f"accelerations over {limits.window_s:g} s",
+        f"log            max ground speed {judged.max_speed_mps:.1f} m/s at {judged.max_speed_at_s:.1f} s; "
+        f"{judged.faster_s:.2f} s faster than the platform",
+    ]
+    for c in judged.criteria.values():
+        lines.append(c.line())
+        lines += c.episode_lines()
+    lines.append(f"time scale     within from {log_envelope.scale_text(scale_within)} "
+                 f"(the smallest of {', '.join(f'{s:g}' for s in log_envelope.TIME_SCALES)}; "
+                 "target_model.flight_log_time_scale)")
+    first = judged.first_beyond()
+    if first is None:
+        lines.append("verdict        within the platform's envelope")
+    else:
+        lines.append(f"verdict        BEYOND the platform's envelope: first at {log_envelope.describe(*first, judged)}")
+    return lines
 
 
 def _default_plot_path(log_path: Path) -> Path:
@@ -163,9 +181,11 @@ def _load(args):
 
 
 def main(argv: list[str] | None = None) -> int:
+    from q2p_mpc_node.config import MpcConfig
     from q2p_target_model.flight_log import write_q2p_csv
     from q2p_target_model.log_import import FORMATS, LogError
 
+    max_tilt = MpcConfig().max_tilt_rad
     parser = argparse.ArgumentParser(prog="q2p-flightlog", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     for name in ("convert", "inspect", "check"):
@@ -179,9 +199,11 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--repair", action="store_true", help="repair what can be (q2p_target_model.log_import)")
         if name == "inspect":
             p.add_argument("--plot", type=Path, help="PNG to write (default runs/flightlog/<log>_inspect.png)")
-        if name == "check":
+        if name in ("inspect", "check"):
             p.add_argument("--vehicle", type=Path, help="the platform's vehicle file (default config/vehicles/quad_2kg_tw2.yaml)")
-            p.add_argument("--max-tilt", type=float, default=0.8, help="the MPC's tilt bound [rad] (mpc.max_tilt_rad)")
+            p.add_argument("--max-tilt", type=float, default=max_tilt, help="the MPC's tilt bound [rad] (mpc.max_tilt_rad)")
+            p.add_argument("--time-scale", type=_time_scale, default=1.0,
+                           help="judge the log as replayed at this time scale (2: half speed; flight_log_time_scale)")
     args = parser.parse_args(argv)
     try:
         log, findings = _load(args)
@@ -202,22 +224,25 @@ def main(argv: list[str] | None = None) -> int:
         write_q2p_csv(log, args.out, comment=comment)
         print(f"q2p-flightlog: {len(log.time_s)} samples, {log.duration_s:.2f} s -> {args.out}")
         return EXIT_OK
+    vehicle, params = _vehicle(args)
+    judged = log_envelope.judge_log(log, params, args.max_tilt, args.time_scale)
     if args.command == "inspect":
         summary = summarize(log)
         for line in summary.lines():
             print(line)
-        path = plot(log, args.plot or _default_plot_path(args.log), args.log.name)
-        print(f"plot           {path}")
+        spans = judged.spans() if judged is not None else []
+        path = plot(log, args.plot or _default_plot_path(args.log), args.log.name, spans)
+        print(f"plot           {path}" + (f" (shaded: beyond {vehicle.name} at time scale {args.time_scale:g})"
+                                          if spans else ""))
         return EXIT_OK
-    vehicle = args.vehicle or (cfg.config_dir() / "vehicles" / "quad_2kg_tw2.yaml")
-    result = check_envelope(log, vehicle, args.max_tilt)
-    print(f"platform       {vehicle.name}, tilt bound {args.max_tilt:g} rad: top level speed {result.top_speed_mps:.1f} m/s")
-    print(f"log            max ground speed {result.max_speed_mps:.1f} m/s at {result.max_speed_at_s:.1f} s; "
-          f"{result.beyond_speed_s:.2f} s faster than the platform")
-    print(f"climb          worst {result.worst_climb_excess_mps:+.2f} m/s against the platform's top climb at that "
-          f"speed (at {result.worst_climb_at_s:.1f} s; <= 0: within)")
-    print("verdict        " + ("within the platform's envelope" if result.ok else "BEYOND the platform's envelope"))
-    return EXIT_OK if result.ok else EXIT_BEYOND
+    if judged is None:
+        print(f"q2p-flightlog: {args.log}: never airborne (ground speed > {AIRBORNE_MPS:g} m/s): nothing to judge",
+              file=sys.stderr)
+        return EXIT_BAD_LOG
+    scale = log_envelope.within_scale(log, params, args.max_tilt)
+    for line in check_lines(judged, vehicle.name, params, args.max_tilt, scale):
+        print(line)
+    return EXIT_OK if judged.ok else EXIT_BEYOND
 
 
 if __name__ == "__main__":

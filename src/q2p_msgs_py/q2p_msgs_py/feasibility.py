@@ -42,9 +42,23 @@ class Limits:
         return cls(mass_kg, gravity_mps2, collective, math.acos(min(hover, 1.0)), body_rate_max_radps, window_s)
 
 
-def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> tuple[float, float, float]:
-    """(collective thrust [N], tilt [rad], body rate [rad/s]) that world velocities (n, 3) sampled
-    every dt_s need at most, accelerations taken over window_s."""
+@dataclass(frozen=True)
+class Series:
+    """What a trajectory sampled every dt_s needs, window by window (`requirement_series`). Times
+    are from its first sample: an acceleration at the middle of its window, a body rate at the
+    middle of its two accelerations."""
+
+    accel_time_s: np.ndarray  # (m,)
+    accel_ned_mps2: np.ndarray  # (m, 3)
+    thrust_n: np.ndarray  # (m,) collective thrust
+    tilt_rad: np.ndarray  # (m,) of the thrust from the vertical
+    rate_time_s: np.ndarray  # (m - s,)
+    body_rate_radps: np.ndarray  # (m - s,) Mueller's bound |j| / |f|
+
+
+def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> Series:
+    """The requirements of world velocities (n, 3) sampled every dt_s, accelerations taken over
+    window_s (fewer samples: over half of them)."""
     v = np.asarray(v_world, dtype=float)
     s = int(max(1, min(round(window_s / dt_s), (len(v) - 1) // 2)))
     a = (v[s:] - v[:-s]) / (s * dt_s)
@@ -52,13 +66,28 @@ def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, wind
     f_norm = np.linalg.norm(f, axis=1)
     # Angle of the thrust from the vertical (up is -z): a thrust pointing down needs > 90 deg.
     tilt = np.arccos(np.clip(-f[:, 2] / np.maximum(f_norm, MIN_SPECIFIC_THRUST), -1.0, 1.0))
-    thrust_n = mass_kg * float(f_norm.max())
-    rate = 0.0
+    accel_time = (np.arange(len(a)) + 0.5 * s) * dt_s
     if len(a) > s:
         jerk = np.linalg.norm(a[s:] - a[:-s], axis=1) / (s * dt_s)
         f_low = np.maximum(np.minimum(f_norm[s:], f_norm[:-s]), MIN_SPECIFIC_THRUST)
-        rate = float(np.max(jerk / f_low))
-    return thrust_n, float(tilt.max()), rate
+        rate = jerk / f_low
+    else:
+        rate = np.zeros(0)
+    return Series(accel_time, a, mass_kg * f_norm, tilt, accel_time[: len(rate)] + 0.5 * s * dt_s, rate)
+
+
+def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> tuple[float, float, float]:
+    """(collective thrust [N], tilt [rad], body rate [rad/s]) that world velocities (n, 3) sampled
+    every dt_s need at most, accelerations taken over window_s."""
+    series = requirement_series(v_world, dt_s, mass_kg, gravity_mps2, window_s)
+    rate = float(series.body_rate_radps.max()) if len(series.body_rate_radps) else 0.0
+    return float(series.thrust_n.max()), float(series.tilt_rad.max()), rate
+
+
+def descent_term(accel_down_mps2, gravity_mps2: float):
+    """1 - a_down / g: 0 where the trajectory accelerates down at g, below 0 past it (a rotor's
+    thrust cannot point down: nothing but gravity pulls a quad down). Elementwise."""
+    return 1.0 - np.asarray(accel_down_mps2, dtype=float) / gravity_mps2
 
 
 def terms(thrust_n: float, tilt_rad: float, rate_radps: float, limits) -> dict[str, float]:
