@@ -336,6 +336,24 @@ def _with_policy(processes: tuple[ProcessPlan, ...], path: Path, params: dict[st
             proc = replace(proc, args=(*proc.args, *flags))
         out.append(proc)
     return tuple(out)
+def _flight_log_info(plan: RunPlan) -> dict:
+    """The report's `flight_log` entry: what a flight-log target replayed, at which time scale,
+    and its start check's verdict."""
+    target = plan.params.get("target_model", {})
+    if target.get("source") != "flight_log":
+        return {}
+    from q2p_target_model.config import TargetConfig
+
+    defaults = TargetConfig()
+    info = {k: target.get(k, getattr(defaults, k)) for k in (
+        "flight_log_path", "flight_log_format", "flight_log_start_s", "flight_log_end_s", "flight_log_time_scale")}
+    check = plan.target_check or {}
+    if check.get("source") == "flight_log":
+        info["first_beyond"] = check["first_beyond"]
+        info["within_time_scale"] = check["within_time_scale"]
+    return {"flight_log": info}
+
+
 def _with_defaults(profile: cfg.Profile, params: dict[str, dict]) -> dict[str, dict]:
     """Each node's values over its declared defaults (what it will run with)."""
     from .declared import declared_by_node
@@ -712,6 +730,7 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
                 "shutdown": timings,
                 "start_attempts": graph.run_info["attempts"],
                 "target_check": plan.target_check,
+                **_flight_log_info(plan),
             },
         )
     except Exception as exc:
@@ -746,7 +765,11 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
         f"{plan.duration_s:g} s, ROS_DOMAIN_ID {plan.domain_id}, out {plan.out_dir}"
     )
     check = plan.target_check or {}
-    if check:
+    if check.get("source") == "flight_log":
+        say(f"q2p-launch: target flight log {check['flight_log_path']} at time scale {check['time_scale']:g}: "
+            + ("not judged" if check["airborne_s"] is None else "within the platform" if check["first_beyond"] is None
+               else f"beyond the platform from {check['first_beyond']}"))
+    elif check:
         say(f"q2p-launch: target {check['aircraft']} at {check['airspeed_mps']:g} m/s: the platform's top speed "
             f"{float(check['top_speed_mps']):.1f} m/s, top climb there {float(check['top_climb_mps']):.1f} m/s")
         for line in check.get("refusals", []) + check.get("warnings", []):

@@ -391,6 +391,7 @@ MD_KEYS = (
     "mpc_solve_ms", "deadline_misses", "deadline_misses_per_node", "control_steps",
     "rejected_messages", "unknown_parameters", "loop_latency_ms",
     "policy", "policy_task_return", "policy_decisions", "policy_task_terminated",
+    "flight_log",  # the replayed log, its time scale and start check (launch.py)
 )
 
 

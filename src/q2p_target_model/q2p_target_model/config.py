@@ -30,6 +30,10 @@ class TargetConfig(ParamConfig):
     flight_log_start_s: float = param_field(0.0, "log time replayed at engagement [s]", 0.0, 1e6)
     flight_log_end_s: float = param_field(-1.0, "last log time replayed, -1 = end of the log [s] (ALFA powered part: "
                                           "116)", -1.0, 1e6)
+    flight_log_time_scale: float = param_field(1.0, "replay the log slower (or faster): 1 = as recorded, 2 = half "
+                                               "speed (times x scale, velocities / scale, accelerations / scale^2; "
+                                               "q2p-flightlog check names the smallest within the platform)",
+                                               0.1, 100.0)
     flight_log_attitude: str = param_field("data", "attitude of the replay: logged, or from the velocity",
                                            choices=("data", "velocity"))
     flight_log_fit: str = param_field("smooth", "flight-log reference: least-squares fit of positions and velocities, "

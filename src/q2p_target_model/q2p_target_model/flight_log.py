@@ -269,24 +269,34 @@ class Placement:
 
 
 class FlightLogTrajectory:
-    """12-states NED/FRD of a logged flight at any time within [start_s, end_s] of the log's clock."""
+    """12-states NED/FRD of a logged flight at any time within [start_s, end_s] of the replay's clock.
+
+    time_scale S replays it slower (S > 1) or faster: replay time start_s + S (t - start_s) flies
+    log time t, velocities / S, accelerations / S^2, body rates / S (the path is the log's). start_s
+    is the log's time (the same on both clocks), end_s the replay's; S = 1: the log's own clock. The
+    fit is made on the log's clock, so every scale replays the same path."""
 
     FITS = ("smooth", "hermite")
 
     def __init__(self, log: FlightLog, start_s: float | None = None, end_s: float | None = None,
-                 attitude: str = "data", rate_step_s: float = 0.01, fit: str = "smooth"):
+                 attitude: str = "data", rate_step_s: float = 0.01, fit: str = "smooth", time_scale: float = 1.0):
         if attitude not in ("data", "velocity"):
             raise ValueError("attitude must be 'data' or 'velocity'")
         if fit not in self.FITS:
             raise ValueError(f"fit must be one of {self.FITS}")
+        scale = float(time_scale)
+        if not np.isfinite(scale) or scale <= 0.0:
+            raise ValueError(f"time_scale = {time_scale!r} must be a finite number > 0 (1: as recorded, 2: half speed)")
+        self.time_scale = scale
         if attitude == "data" and log.q_enu_flu_wxyz is None:
             attitude = "velocity"
         self.log = log
         self.attitude = attitude
         self.start_s = float(log.time_s[0] if start_s is None else max(start_s, log.time_s[0]))
-        self.end_s = float(log.time_s[-1] if end_s is None else min(end_s, log.time_s[-1]))
-        if self.end_s <= self.start_s:
-            raise ValueError(f"empty flight-log window [{self.start_s}, {self.end_s}] s")
+        self.log_end_s = float(log.time_s[-1] if end_s is None else min(end_s, log.time_s[-1]))
+        if self.log_end_s <= self.start_s:
+            raise ValueError(f"empty flight-log window [{self.start_s}, {self.log_end_s}] s")
+        self.end_s = self.start_s + scale * (self.log_end_s - self.start_s)
         p_ned = frames.enu_to_ned_position(log.position_enu_m)
         v_ned = frames.enu_to_ned_position(log.velocity_enu_mps)
         self.fit = fit if len(log.time_s) >= log_fit.MIN_SAMPLES else "hermite"
@@ -314,16 +324,21 @@ class FlightLogTrajectory:
         self.placement = placement
         c, s = np.cos(placement.yaw_offset_rad), np.sin(placement.yaw_offset_rad)
         self._r_place = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        anchor = self._spline(placement.anchor_time_s)
+        anchor = self._spline(self.log_time_s(placement.anchor_time_s))
         target = anchor if placement.position_ned_m is None else np.asarray(placement.position_ned_m, float)
         self._offset = target - self._r_place @ anchor
 
+    def log_time_s(self, t_s):
+        """The log time that replay time t_s flies."""
+        return self.start_s + (np.asarray(t_s, dtype=float) - self.start_s) / self.time_scale
+
     def _attitudes(self, t: np.ndarray) -> np.ndarray:
-        """Attitude quaternions (m, 4) body FRD -> NED of the log (before placement)."""
+        """Attitude quaternions (m, 4) body FRD -> NED of the replay at log times t (before placement)."""
         if self.attitude == "data":
             return self._slerp(np.clip(t, self.log.time_s[0], self.log.time_s[-1]))
-        v = self._velocity(t)
-        a = self._acceleration(t)
+        # From the replay's motion: a slower replay turns at a smaller bank.
+        v = self._velocity(t) / self.time_scale
+        a = self._acceleration(t) / self.time_scale**2
         horizontal = np.maximum(np.hypot(v[:, 0], v[:, 1]), 1e-6)
         yaw = np.arctan2(v[:, 1], v[:, 0])
         pitch = np.arctan2(-v[:, 2], horizontal)
@@ -332,14 +347,15 @@ class FlightLogTrajectory:
         return frames.euler_to_quat_wxyz(roll, pitch, yaw)
 
     def states_ned(self, t_s) -> np.ndarray:
-        """12-states (m, 12) at log times t_s (clamped into [start_s, end_s]; past the end the last
+        """12-states (m, 12) at replay times t_s (clamped into [start_s, end_s]; past the end the last
         state moves on at constant velocity, so a horizon reaching beyond the log stays smooth)."""
-        t_in = np.atleast_1d(np.asarray(t_s, dtype=float))
-        t = np.clip(t_in, self.start_s, self.end_s)
-        beyond = t_in - t  # > 0 past the end, < 0 before the start
+        t_in = np.atleast_1d(self.log_time_s(t_s))
+        t = np.clip(t_in, self.start_s, self.log_end_s)
+        beyond = t_in - t  # log time, > 0 past the end, < 0 before the start
         p = self._spline(t)
         v = self._velocity(t)
         p = p + beyond[:, None] * v
+        v = v / self.time_scale
         # Body rates from the attitude's time derivative: q(t-h)^-1 q(t+h) = exp(w 2h). The three
         # times in one evaluation: this runs per reference and per odometry.
         h = self._h
@@ -349,7 +365,7 @@ class FlightLogTrajectory:
         q = self._attitudes(np.concatenate([t, t_lo, t_hi]))
         rot = frames.quat_to_rotation(q[:m])
         rel = frames.quat_multiply(frames.quat_conjugate(q[m : 2 * m]), q[2 * m :])
-        rates = frames.quat_to_rotvec(rel) / np.maximum(t_hi - t_lo, 1e-9)[:, None]
+        rates = frames.quat_to_rotvec(rel) / np.maximum(self.time_scale * (t_hi - t_lo), 1e-9)[:, None]
         rot_placed = self._r_place @ rot
         x = np.empty((len(t), frames.STATE_SIZE))
         x[:, frames.POS] = (self._r_place @ p.T).T + self._offset
@@ -363,8 +379,9 @@ class FlightLogTrajectory:
         return self.states_ned([t_s])[0]
 
     def velocity_ned(self, t_s) -> np.ndarray:
-        t = np.clip(np.atleast_1d(np.asarray(t_s, dtype=float)), self.start_s, self.end_s)
-        return (self._r_place @ self._velocity(t).T).T
+        """World velocities at replay times t_s."""
+        t = np.clip(np.atleast_1d(self.log_time_s(t_s)), self.start_s, self.log_end_s)
+        return (self._r_place @ (self._velocity(t) / self.time_scale).T).T
 
 
 def main(argv=None) -> int:

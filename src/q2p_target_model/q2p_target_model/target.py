@@ -47,7 +47,8 @@ def make_source(cfg: TargetConfig) -> JsbsimTarget | FlightLogTarget:
     try:
         log = load_flight_log(cfg.flight_log_path, cfg.flight_log_format)
         end = None if cfg.flight_log_end_s < 0 else cfg.flight_log_end_s
-        trajectory = FlightLogTrajectory(log, cfg.flight_log_start_s, end, cfg.flight_log_attitude, fit=cfg.flight_log_fit)
+        trajectory = FlightLogTrajectory(log, cfg.flight_log_start_s, end, cfg.flight_log_attitude, fit=cfg.flight_log_fit,
+                                         time_scale=cfg.flight_log_time_scale)
     except (OSError, ValueError) as exc:
         raise ValueError(f"parameter 'flight_log_path' = {cfg.flight_log_path!r}: {exc}") from exc
     return FlightLogTarget(trajectory, cfg.dt_s)
