@@ -132,3 +132,31 @@ def write_dataflash(path, broken: str | None = None, duration_s: float = 20.0) -
         out += DFReader_binary.make_msgbuf(writer, att, [t_us, deg[j, 0], deg[j, 1], deg[j, 2] % 360.0])
     with open(path, "wb") as handle:
         handle.write(out)
+
+
+# --- manoeuvres -------------------------------------------------------------------------------
+FINE_S = 0.001  # integration step of the manoeuvres: exact to well below what a check resolves
+
+
+def from_acceleration(duration_s: float, v0_enu_mps, accel_enu_mps2, rate_hz: float = 10.0,
+                      altitude_m: float = 300.0):
+    """A FlightLog (q2p_target_model.flight_log) of a flight that starts at v0_enu_mps and
+    accelerates as accel_enu_mps2(t, v_enu) says (Euler steps of FINE_S; positions by the
+    trapezoid), sampled at rate_hz: velocities, positions and accelerations agree."""
+    from q2p_target_model.flight_log import FlightLog
+
+    t = np.arange(0.0, duration_s + FINE_S / 2, FINE_S)
+    v = np.empty((len(t), 3))
+    v[0] = v0_enu_mps
+    for k in range(1, len(t)):
+        v[k] = v[k - 1] + FINE_S * np.asarray(accel_enu_mps2(t[k - 1], v[k - 1]), dtype=float)
+    p = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (v[1:] + v[:-1]) * FINE_S, axis=0)])
+    p[:, 2] += altitude_m
+    step = int(round(1.0 / (rate_hz * FINE_S)))
+    return FlightLog(t[::step], p[::step], v[::step])
+
+
+def bump(t: float, t0_s: float, length_s: float, peak: float) -> float:
+    """peak sin^2(pi (t - t0) / length) over [t0, t0 + length], 0 elsewhere: a smooth pulse."""
+    x = (t - t0_s) / length_s
+    return peak * math.sin(math.pi * x) ** 2 if 0.0 <= x <= 1.0 else 0.0

@@ -33,7 +33,7 @@ TIME_SCALES = (1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)  # the replay scales wit
 # Order of the criteria: the first moment beyond names the first of these when several start together.
 CRITERIA = ("speed", "climb", "descent", "thrust", "tilt", "body_rate")
 UNIFORM_TOLERANCE = 0.01  # relative spread of the sample spacing below which the log is used as is
-MAX_EPISODES = 3  # worst episodes kept per criterion
+MAX_EPISODES = 3  # worst episodes printed per criterion
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,12 @@ class Criterion:
     worst_value: float  # at the sample nearest to (or furthest past) its limit
     worst_limit: float
     worst_time_s: float
-    episodes: list[Moment]  # the worst few, worst first
+    episodes: list[Moment]  # every one, in time order
+
+    @property
+    def worst_episodes(self) -> list[Moment]:
+        """The MAX_EPISODES furthest past the limit, worst first."""
+        return sorted(self.episodes, key=lambda m: -m.excess)[:MAX_EPISODES]
 
     @property
     def ok(self) -> bool:
@@ -74,7 +79,7 @@ class Criterion:
 
     def episode_lines(self) -> list[str]:
         return [f"{'':14} {m.start_s:.2f}-{m.end_s:.2f} s: {m.value:.4g} {self.unit} at {m.time_s:.2f} s "
-                f"(limit {m.limit:.4g} {self.unit})" for m in self.episodes]
+                f"(limit {m.limit:.4g} {self.unit})" for m in self.worst_episodes]
 
 
 @dataclass
@@ -103,7 +108,7 @@ class LogJudgement:
         return c.name, first
 
     def spans(self) -> list[tuple[float, float, str]]:
-        """(start, end, criterion) of every episode kept, log times."""
+        """(start, end, criterion) of every episode, log times."""
         return sorted((m.start_s, m.end_s, c.name) for c in self.criteria.values() for m in c.episodes)
 
 
@@ -133,7 +138,7 @@ def _uniform(time_s, velocity_enu_mps) -> tuple[np.ndarray, np.ndarray, float, b
 
 
 def _episodes(time_s, value, limit, beyond, merge_s: float, spacing_s: float) -> list[Moment]:
-    """Runs of beyond samples, merged across gaps shorter than merge_s, worst first (MAX_EPISODES)."""
+    """Runs of beyond samples, merged across gaps shorter than merge_s, in time order."""
     idx = np.flatnonzero(beyond)
     if len(idx) == 0:
         return []
@@ -144,7 +149,7 @@ def _episodes(time_s, value, limit, beyond, merge_s: float, spacing_s: float) ->
         k = int(run[int(np.argmax(excess))])
         out.append(Moment(float(time_s[run[0]]), float(time_s[run[-1]]), float(time_s[k]), float(value[k]),
                           float(limit[k])))
-    return sorted(out, key=lambda m: -m.excess)[:MAX_EPISODES]
+    return out
 
 
 def _criterion(name, label, unit, time_s, value, limit, spacing_s, merge_s) -> Criterion:
