@@ -6,7 +6,9 @@ a_k = (v_{k+s} - v_k) / (s dt), the mass-normalised thrust they need f_k = a_k -
 NED; drag left out), and the jerk j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed:
 |omega_xy| <= |j| / |f|. One home for the arithmetic: the MPC's mimicry margin judges the reference
 with it (q2p_mpc_node.margin), the target model's shield judges a command before the X8 flies it
-(q2p_target_model.shield), the latter from the quad's own state (`closing_velocities`).
+(q2p_target_model.shield), the latter from the quad's own state (`closing_velocities`), and a
+flight log is judged sample by sample before it is replayed (`requirement_series`, with the
+downward acceleration against g: `descent_term`; q2p_bringup.log_envelope).
 """
 
 from __future__ import annotations
