@@ -18,7 +18,7 @@ from q2p_target_model.flight_log import FlightLogTrajectory, read_q2p_csv, write
 from q2p_target_model.target import make_source
 
 from q2p_bringup import config as cfg
-from q2p_bringup import flightlog, launch
+from q2p_bringup import flightlog, launch, log_envelope, report
 
 G = 9.81
 LOOP_RADIUS_M, LOOP_SPEED_MPS, LOOP_START_S = 45.0, 30.0, 5.0
@@ -134,6 +134,23 @@ def test_a_manoeuvre_beyond_the_quad_is_found_named_timed_and_refused(tmp_path, 
     plan = _plan_flight_log(tmp_path, path, True)
     check = plan.target_check
     assert check["source"] == "flight_log" and check["refusals"] and check["beyond_share"][criterion] > 0.0
+    assert plan.flight_log_report()["flight_log"]["first_beyond"] == check["first_beyond"]
+
+
+def test_q2p_launch_exits_2_on_a_log_beyond_before_anything_starts(tmp_path, capsys, monkeypatch):
+    accel, v0, duration, _, _ = MANOEUVRES["push_over"]
+    path = _write(tmp_path, "push_over", accel, v0, duration)
+
+    def no_start(plan, opts):
+        raise AssertionError("the run was started")
+
+    monkeypatch.setattr(launch, "execute", no_start)
+    code = launch.main(["--scenario", "real_flight", "--out", str(tmp_path / "run"),
+                        "--set", f"target_model.flight_log_path={path}", "--set", "target_model.flight_log_format=q2p_csv",
+                        "--set", "target_model.flight_log_end_s=-1"])
+    assert code == launch.EXIT_CONFIG == 2
+    err = capsys.readouterr().err
+    assert "first at 10." in err and "--allow-beyond-envelope" in err, err
 
 
 def test_a_gentle_flight_is_within(tmp_path, capsys):
@@ -166,12 +183,16 @@ def test_loops_are_beyond_as_recorded_and_within_at_the_proposed_time_scale(tmp_
     assert f"time scale {scale:g} (1: as recorded)" in lines["replay"]
     assert lines["verdict"] == "verdict        within the platform's envelope"
     # The smallest: the scale before it in the list is beyond (a re-evaluation, not a formula).
-    scales = (1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)
+    scales = log_envelope.TIME_SCALES
     below = scales[scales.index(scale) - 1]
     assert flightlog.main(["check", str(path), "--time-scale", f"{below:g}"]) == flightlog.EXIT_BEYOND
     capsys.readouterr()
-    # And the launcher takes the log at that scale.
-    assert not _plan_flight_log(tmp_path, path, False, f"target_model.flight_log_time_scale={scale:g}").target_check["refusals"]
+    # And the launcher takes the log at that scale; the run's report says which.
+    plan = _plan_flight_log(tmp_path, path, False, f"target_model.flight_log_time_scale={scale:g}")
+    assert not plan.target_check["refusals"]
+    entry = plan.flight_log_report()["flight_log"]
+    assert entry["flight_log_time_scale"] == scale and entry["first_beyond"] is None
+    assert f"flight_log_time_scale: {scale:g}" in report.report_markdown(plan.flight_log_report())
 
 
 def test_the_replay_at_a_time_scale_is_the_same_path_slower(tmp_path):

@@ -170,6 +170,23 @@ class RunPlan:
     events_s: tuple[float, ...] = ()  # times marked on the plots
     target_check: dict | None = None  # can the platform mimic the target's trim (target_check.py)
 
+    def flight_log_report(self) -> dict:
+        """The report's `flight_log` entry: what a flight-log target replayed, at which time scale,
+        and its start check's verdict."""
+        target = self.params.get("target_model", {})
+        if target.get("source") != "flight_log":
+            return {}
+        from q2p_target_model.config import TargetConfig
+
+        defaults = TargetConfig()
+        info = {k: target.get(k, getattr(defaults, k)) for k in (
+            "flight_log_path", "flight_log_format", "flight_log_start_s", "flight_log_end_s", "flight_log_time_scale")}
+        check = self.target_check or {}
+        if check.get("source") == "flight_log":
+            info["first_beyond"] = check["first_beyond"]
+            info["within_time_scale"] = check["within_time_scale"]
+        return {"flight_log": info}
+
     @property
     def domain_id(self) -> int:
         return int(self.env["ROS_DOMAIN_ID"])
@@ -336,24 +353,6 @@ def _with_policy(processes: tuple[ProcessPlan, ...], path: Path, params: dict[st
             proc = replace(proc, args=(*proc.args, *flags))
         out.append(proc)
     return tuple(out)
-def _flight_log_info(plan: RunPlan) -> dict:
-    """The report's `flight_log` entry: what a flight-log target replayed, at which time scale,
-    and its start check's verdict."""
-    target = plan.params.get("target_model", {})
-    if target.get("source") != "flight_log":
-        return {}
-    from q2p_target_model.config import TargetConfig
-
-    defaults = TargetConfig()
-    info = {k: target.get(k, getattr(defaults, k)) for k in (
-        "flight_log_path", "flight_log_format", "flight_log_start_s", "flight_log_end_s", "flight_log_time_scale")}
-    check = plan.target_check or {}
-    if check.get("source") == "flight_log":
-        info["first_beyond"] = check["first_beyond"]
-        info["within_time_scale"] = check["within_time_scale"]
-    return {"flight_log": info}
-
-
 def _with_defaults(profile: cfg.Profile, params: dict[str, dict]) -> dict[str, dict]:
     """Each node's values over its declared defaults (what it will run with)."""
     from .declared import declared_by_node
@@ -730,7 +729,7 @@ def finish(plan: RunPlan, opts: RunOptions, out: Outcome, graph: Graph, exit_cod
                 "shutdown": timings,
                 "start_attempts": graph.run_info["attempts"],
                 "target_check": plan.target_check,
-                **_flight_log_info(plan),
+                **plan.flight_log_report(),
             },
         )
     except Exception as exc:

@@ -45,7 +45,7 @@ class Limits:
 
 
 @dataclass(frozen=True)
-class Series:
+class RequirementSeries:
     """What a trajectory sampled every dt_s needs, window by window (`requirement_series`). Times
     are from its first sample: an acceleration at the middle of its window, a body rate at the
     middle of its two accelerations."""
@@ -58,7 +58,7 @@ class Series:
     body_rate_radps: np.ndarray  # (m - s,) Mueller's bound |j| / |f|
 
 
-def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> Series:
+def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> RequirementSeries:
     """The requirements of world velocities (n, 3) sampled every dt_s, accelerations taken over
     window_s (fewer samples: over half of them)."""
     v = np.asarray(v_world, dtype=float)
@@ -75,7 +75,7 @@ def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float
         rate = jerk / f_low
     else:
         rate = np.zeros(0)
-    return Series(accel_time, a, mass_kg * f_norm, tilt, accel_time[: len(rate)] + 0.5 * s * dt_s, rate)
+    return RequirementSeries(accel_time, a, mass_kg * f_norm, tilt, accel_time[: len(rate)] + 0.5 * s * dt_s, rate)
 
 
 def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> tuple[float, float, float]:
