@@ -141,13 +141,14 @@ def check_lines(judged, vehicle_name: str, params, max_tilt_rad: float, scale_wi
 
     limits = feasibility.Limits.of_vehicle(params.mass_kg, params.max_thrust_per_motor_n, params.gravity_mps2)
     grid = "resampled uniformly" if judged.resampled else "its own samples"
+    air = ("never airborne: the whole log" if judged.airborne_s is None
+           else f"airborne {judged.airborne_s[0]:.1f}-{judged.airborne_s[1]:.1f} s (log time)")
     lines = [
         f"platform       {vehicle_name}, tilt bound {max_tilt_rad:g} rad: top level speed {judged.top_speed_mps:.1f} m/s; "
         f"thrust-to-weight {params.thrust_to_weight:.2f}, thrust tilt {math.degrees(limits.tilt_bound_rad):.0f} deg, "
         f"body rate {math.degrees(limits.body_rate_max_radps):.0f} deg/s",
-        f"replay         time scale {judged.time_scale:g} (1: as recorded); airborne {judged.airborne_s[0]:.1f}-"
-        f"{judged.airborne_s[1]:.1f} s (log time), {grid} every {judged.spacing_s:.3f} s, "
-        f"accelerations over {limits.window_s:g} s",
+        f"replay         time scale {judged.time_scale:g} (1: as recorded); {air}, {grid} every "
+        f"{judged.spacing_s:.3f} s, accelerations over {judged.window_s:.3g} s",
         f"log            max ground speed {judged.max_speed_mps:.1f} m/s at {judged.max_speed_at_s:.1f} s; "
         f"{judged.faster_s:.2f} s faster than the platform",
     ]
@@ -235,10 +236,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"plot           {path}" + (f" (shaded: beyond {vehicle.name} at time scale {args.time_scale:g})"
                                           if spans else ""))
         return EXIT_OK
-    if judged is None:
-        print(f"q2p-flightlog: {args.log}: never airborne (ground speed > {AIRBORNE_MPS:g} m/s): nothing to judge",
-              file=sys.stderr)
-        return EXIT_BAD_LOG
     scale = log_envelope.within_scale(log, params, args.max_tilt)
     for line in check_lines(judged, vehicle.name, params, args.max_tilt, scale):
         print(line)

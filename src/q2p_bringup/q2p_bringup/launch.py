@@ -766,7 +766,7 @@ def execute(plan: RunPlan, opts: RunOptions) -> RunResult:
     check = plan.target_check or {}
     if check.get("source") == "flight_log":
         say(f"q2p-launch: target flight log {check['flight_log_path']} at time scale {check['time_scale']:g}: "
-            + ("not judged" if check["airborne_s"] is None else "within the platform" if check["first_beyond"] is None
+            + ("not judged" if not check["judged"] else "within the platform" if check["first_beyond"] is None
                else f"beyond the platform from {check['first_beyond']}"))
     elif check:
         say(f"q2p-launch: target {check['aircraft']} at {check['airspeed_mps']:g} m/s: the platform's top speed "

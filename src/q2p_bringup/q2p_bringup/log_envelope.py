@@ -85,8 +85,9 @@ class Criterion:
 @dataclass
 class LogJudgement:
     time_scale: float
-    airborne_s: tuple[float, float]  # log times
+    airborne_s: tuple[float, float] | None  # log times; None: never airborne, the whole log judged
     spacing_s: float  # of the evaluated grid, replay time
+    window_s: float  # the accelerations' window, replay time (feasibility.WINDOW_S on this grid)
     resampled: bool
     top_speed_mps: float
     max_speed_mps: float
@@ -171,7 +172,8 @@ def _criterion(name, label, unit, time_s, value, limit, spacing_s, merge_s) -> C
 def judge_log(log, params, max_tilt_rad: float, time_scale: float = 1.0, start_s: float | None = None,
               end_s: float | None = None) -> LogJudgement | None:
     """The judgement of a FlightLog (log times [start_s, end_s]) as replayed at time_scale, against
-    QuadParams `params` with the MPC's tilt bound max_tilt_rad; None when it is never airborne."""
+    QuadParams `params` with the MPC's tilt bound max_tilt_rad; a log never airborne is judged whole
+    (a quad flies that too); None when fewer than 2 samples are in the window."""
     from q2p_quad_sim.steady import top_climb_mps, top_speed_mps
 
     scale = check_time_scale(time_scale)
@@ -182,10 +184,14 @@ def judge_log(log, params, max_tilt_rad: float, time_scale: float = 1.0, start_s
     if end_s is not None and end_s >= 0.0:
         keep &= t_log <= end_s
     t_log, v_log = t_log[keep], log.velocity_enu_mps[keep]
-    air = _airborne(np.hypot(v_log[:, 0], v_log[:, 1])) if len(t_log) else None
-    if air is None or air[1] - air[0] < 2:
+    if len(t_log) < 2:
         return None
-    sl = slice(air[0], air[1] + 1)
+    air = _airborne(np.hypot(v_log[:, 0], v_log[:, 1]))
+    if air is None or air[1] - air[0] < 2:  # too short to judge an airborne part: the whole window
+        air_s, sl = None, slice(None)
+    else:
+        sl = slice(air[0], air[1] + 1)
+        air_s = (float(t_log[air[0]]), float(t_log[air[1]]))
     t_log, v_log = t_log[sl], v_log[sl]
     t_grid, v_grid, spacing_log, resampled = _uniform(t_log, v_log)
     # The replay at time scale S: its clock runs S times the log's, its velocities are / S.
@@ -228,7 +234,7 @@ def judge_log(log, params, max_tilt_rad: float, time_scale: float = 1.0, start_s
     raw_speed = np.hypot(v_log[:, 0], v_log[:, 1]) / scale
     dt = np.diff(t_log, append=t_log[-1]) * scale
     fastest = int(np.argmax(raw_speed))
-    return LogJudgement(scale, (float(t_log[0]), float(t_log[-1])), spacing, resampled, top,
+    return LogJudgement(scale, air_s, spacing, series.window_samples * spacing, resampled, top,
                         float(raw_speed[fastest]), float(t_log[fastest]), float(dt[raw_speed > top].sum()), c)
 
 
@@ -237,7 +243,7 @@ def within_scale(log, params, max_tilt_rad: float, start_s: float | None = None,
     """The smallest of `scales` at which every criterion is within (re-evaluated at each); None: none."""
     for scale in sorted(scales):
         judged = judge_log(log, params, max_tilt_rad, scale, start_s, end_s)
-        if judged is None or judged.ok:
+        if judged is not None and judged.ok:
             return scale
     return None
 

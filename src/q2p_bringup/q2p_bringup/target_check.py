@@ -106,6 +106,7 @@ class FlightLogCheck:
     beyond_share: dict[str, float]  # criterion -> share of the airborne time beyond
     first_beyond: str | None  # "12.30 s (thrust: ...)"
     within_time_scale: float | None  # the smallest of log_envelope.TIME_SCALES within
+    judged: bool = True  # False: the log could not be read or holds too little (a warning says which)
     refusals: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     source: str = "flight_log"
@@ -134,15 +135,15 @@ def check_flight_log_target(target: dict, mpc: dict) -> FlightLogCheck:
     try:
         log = load_flight_log(t.flight_log_path, t.flight_log_format)
     except (OSError, ValueError) as exc:
-        return FlightLogCheck(t.flight_log_path, t.flight_log_time_scale, tilt, None, {}, None, None,
+        return FlightLogCheck(t.flight_log_path, t.flight_log_time_scale, tilt, None, {}, None, None, False,
                               warnings=[f"the flight log is not judged: parameter 'flight_log_path' = "
                                         f"{t.flight_log_path!r}: {exc}"])
     window = (t.flight_log_start_s, None if t.flight_log_end_s < 0 else t.flight_log_end_s)
     judged = log_envelope.judge_log(log, params, tilt, t.flight_log_time_scale, *window)
     if judged is None:
-        return FlightLogCheck(t.flight_log_path, t.flight_log_time_scale, tilt, None, {}, None, None,
-                              warnings=[f"the flight log {t.flight_log_path} is never airborne in the replayed "
-                                        "window: nothing to judge"])
+        return FlightLogCheck(t.flight_log_path, t.flight_log_time_scale, tilt, None, {}, None, None, False,
+                              warnings=[f"the flight log {t.flight_log_path} has fewer than 2 samples in the "
+                                        "replayed window: not judged"])
     first = judged.first_beyond()
     within = log_envelope.within_scale(log, params, tilt, *window)
     check = FlightLogCheck(t.flight_log_path, judged.time_scale, tilt, judged.airborne_s,

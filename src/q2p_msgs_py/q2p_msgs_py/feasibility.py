@@ -56,6 +56,7 @@ class RequirementSeries:
     tilt_rad: np.ndarray  # (m,) of the thrust from the vertical
     rate_time_s: np.ndarray  # (m - s,)
     body_rate_radps: np.ndarray  # (m - s,) Mueller's bound |j| / |f|
+    window_samples: int  # s: the accelerations' window is s dt
 
 
 def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> RequirementSeries:
@@ -75,7 +76,7 @@ def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float
         rate = jerk / f_low
     else:
         rate = np.zeros(0)
-    return RequirementSeries(accel_time, a, mass_kg * f_norm, tilt, accel_time[: len(rate)] + 0.5 * s * dt_s, rate)
+    return RequirementSeries(accel_time, a, mass_kg * f_norm, tilt, accel_time[: len(rate)] + 0.5 * s * dt_s, rate, s)
 
 
 def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> tuple[float, float, float]:
