@@ -69,7 +69,7 @@ def _rates(log):
 
 def summarize(log) -> Summary:
     speed, climb, turn = _rates(log)
-    air = log_envelope._airborne(speed)
+    air = log_envelope.airborne_span(speed)
     dt = np.diff(log.time_s)
     median = float(np.median(dt)) if len(dt) else 0.0
     gaps = [(float(log.time_s[i]), float(dt[i])) for i in np.flatnonzero(dt > 3.0 * median)] if len(dt) else []

@@ -121,7 +121,8 @@ def check_time_scale(time_scale: float, name: str = "time_scale") -> float:
     return value
 
 
-def _airborne(speed_mps) -> tuple[int, int] | None:
+def airborne_span(speed_mps) -> tuple[int, int] | None:
+    """(first, last) index of the samples faster than AIRBORNE_MPS; None: none is."""
     flying = np.flatnonzero(np.asarray(speed_mps) > AIRBORNE_MPS)
     return None if len(flying) == 0 else (int(flying[0]), int(flying[-1]))
 
@@ -186,7 +187,7 @@ def judge_log(log, params, max_tilt_rad: float, time_scale: float = 1.0, start_s
     t_log, v_log = t_log[keep], log.velocity_enu_mps[keep]
     if len(t_log) < 2:
         return None
-    air = _airborne(np.hypot(v_log[:, 0], v_log[:, 1]))
+    air = airborne_span(np.hypot(v_log[:, 0], v_log[:, 1]))
     if air is None or air[1] - air[0] < 2:  # too short to judge an airborne part: the whole window
         air_s, sl = None, slice(None)
     else:
@@ -249,9 +250,10 @@ def within_scale(log, params, max_tilt_rad: float, start_s: float | None = None,
 
 
 def describe(criterion: str, moment: Moment, judged: LogJudgement) -> str:
-    """'12.30 s (thrust: 3.1 g against 2 g at most)': a moment beyond, for a message."""
+    """'10.50 s (thrust: up to 3.1 g at 11.05 s, 2 g at most)': where an episode beyond starts and its worst."""
     unit = judged.criteria[criterion].unit
-    return f"{moment.start_s:.2f} s ({criterion}: {moment.value:.4g} {unit} against {moment.limit:.4g} {unit} at most)"
+    return (f"{moment.start_s:.2f} s ({criterion}: up to {moment.value:.4g} {unit} at {moment.time_s:.2f} s, "
+            f"{moment.limit:.4g} {unit} at most)")
 
 
 def scale_text(scale: float | None) -> str:
