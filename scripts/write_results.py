@@ -28,6 +28,29 @@ def _fmt(value, digits: int = 2) -> str:
     return str(value)
 
 
+def env_speed_section(env_json: Path) -> list[str]:
+    lines = ["## The envs' speed (q2p/X8HeadingAltitude-v0)", ""]
+    if not env_json.exists():
+        return [*lines, f"No run yet: `make bench-env` writes {env_json}.", ""]
+    data = json.loads(env_json.read_text())
+    lines += [
+        f"`make bench-env`: the trim + U(-0.2, 0.2) per step, best and median of the rounds; speed probe "
+        f"{_fmt(data.get('speed_probe_ms_start'), 0)} -> {_fmt(data.get('speed_probe_ms_end'), 0)} ms on "
+        f"{data.get('cpus')} CPUs (the machine's pace: compare runs by it). Real-time factor: simulated seconds per "
+        "wall second, over all copies.",
+        "",
+        "| backend | copies | env steps/s (best) | real-time factor (best / median) | CPU per tick [ms] | scaling vs one |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in data.get("results", []):
+        copies = f"{r['copies']} ({r['vector']})" if r.get("vector") else str(r["copies"])
+        lines.append(
+            f"| {r['backend']} | {copies} | {_fmt(r['env_steps_per_s'], 1)} | {_fmt(r['realtime_factor'])}x / "
+            f"{_fmt(r.get('realtime_factor_median'))}x | {_fmt(r.get('process_cpu_ms_per_tick_median'))} "
+            f"| {_fmt(r.get('scaling_vs_one'))} |")
+    return [*lines, ""]
+
+
 def exploration_section(env_json: Path) -> list[str]:
     lines = ["## Exploring actions on q2p/X8HeadingAltitude-v0, the shield on and off", ""]
     if not env_json.exists():
@@ -273,7 +296,8 @@ def main(argv=None) -> int:
     bench = args.runs / "bench"
     text = "\n".join([HEADER, *demo_section(args.runs), *mpc_section(bench / "mpc.json"),
                       *robust_section(bench / "robust.json"), *realtime_section(bench / "realtime.json"),
-                      *envelope_section(args.runs), *exploration_section(bench / "env.json"),
+                      *envelope_section(args.runs), *env_speed_section(bench / "env.json"),
+                      *exploration_section(bench / "env.json"),
                       *episodes_section(bench), *training_section(args.runs / "train")])
     args.out.write_text(text)
     print(f"written {args.out}")
