@@ -10,6 +10,7 @@ from q2p_target_model.sources import JsbsimTarget
 from q2p_target_model.target import reference_offsets_s
 from q2p_target_model.x8 import X8
 
+from q2p_msgs_py import frames
 from q2p_target_model import jsbsim_fdm, lookahead
 
 OFFSETS_S = reference_offsets_s(1.0, 20)
@@ -124,22 +125,41 @@ def test_the_node_parameter_reaches_the_source(reuse):
     assert (target.source.lookahead is not None) == reuse
 
 
-@pytest.mark.skipif(jsbsim_fdm._C is None, reason="no C compiler: the Python conversion only")
 @pytest.mark.parametrize("origin", [GeodeticOrigin(), GeodeticOrigin(lat_deg=47.4, lon_deg=8.5, alt_m=400.0)])
-def test_the_c_conversion_of_recorded_steps_is_the_python_one_to_the_bit(origin):
-    """csrc/q2p_jsbsim_state.c against X8Fdm.x_ned_from_raw over random properties around a real
-    step: every attitude (pitch at +-90 deg too), heights and speeds, values and signs of zero."""
+def test_recorded_steps_convert_to_the_geodesy_and_rotation_of_their_properties(origin):
+    """csrc/q2p_jsbsim_state.c over random properties around a real step (heights, speeds, every
+    attitude): the position is geodesy's LocalNed of the geodetic point, the attitude the origin's
+    NED <- local NED <- body rotation's Euler angles, speeds in m/s; a batch is its rows."""
     fdm = X8(origin=origin).new_instance()
     rng = np.random.default_rng(2)
     raws = []
-    for i in range(3000):
+    for _ in range(500):
         raw = np.array(fdm.raw_state())
         raw[:2] += rng.normal(size=2) * 1e-4
         raw[2] = rng.uniform(-100.0, 5000.0)
-        raw[3:6] = rng.uniform(-4.0, 4.0, 3) * rng.choice([1.0, 1e-3])
-        raw[4] = (0.5 * np.pi, -0.5 * np.pi, 0.0, -0.0)[i % 4] if i % 25 == 0 else raw[4]
+        raw[3:6] = rng.uniform(-3.0, 3.0, 3) * rng.choice([1.0, 1e-3])
+        raw[4] = np.clip(raw[4], -1.4, 1.4)  # away from gimbal lock, where roll and yaw are not unique
         raw[6:12] = rng.normal(size=6) * 30.0
         raws.append(tuple(float(v) for v in raw))
     batch = fdm.x_ned_from_raws(raws)
-    one_by_one = np.array([fdm.x_ned_from_raw(raw) for raw in raws])
-    assert np.array_equal(batch, one_by_one) and np.array_equal(np.signbit(batch), np.signbit(one_by_one))
+    for raw, x in zip(raws, batch, strict=True):
+        lat, lon, h_ft = raw[:3]
+        np.testing.assert_allclose(x[frames.POS], fdm.frame.ned_from_geodetic(lat, lon, h_ft * jsbsim_fdm.M_PER_FT),
+                                   rtol=0, atol=1e-6)
+        rot = fdm.frame.r_ned0_from_local(lat, lon) @ frames.euler_to_rotation(*raw[3:6])
+        np.testing.assert_allclose(frames.euler_to_rotation(*x[frames.EULER]), rot, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(x[frames.VEL_BODY], np.array(raw[6:9]) * jsbsim_fdm.M_PER_FT)
+        np.testing.assert_array_equal(x[frames.RATES_BODY], raw[9:12])
+    assert np.array_equal(batch[7], fdm.x_ned_from_raw(raws[7]))
+
+
+def test_a_point_above_the_origin_is_straight_up_with_its_attitude():
+    """At the origin's latitude and longitude the local NED is the origin's: 100 m above it is
+    (0, 0, -100), and JSBSim's Euler angles are the state's."""
+    origin = GeodeticOrigin(lat_deg=47.4, lon_deg=8.5, alt_m=400.0)
+    fdm = X8(origin=origin).new_instance()
+    raw = (np.radians(47.4), np.radians(8.5), 500.0 / jsbsim_fdm.M_PER_FT, 0.1, -0.2, 2.5, 60.0, 1.0, -2.0, 0.1, 0.2, 0.3)
+    x = fdm.x_ned_from_raw(raw)
+    np.testing.assert_allclose(x[frames.POS], [0.0, 0.0, -100.0], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(x[frames.EULER], [0.1, -0.2, 2.5], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(x[frames.VEL_BODY], [18.288, 0.3048, -0.6096], rtol=1e-15)

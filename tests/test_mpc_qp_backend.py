@@ -1,9 +1,10 @@
 """The RTI's QP layer (qp_backend): HPIPM through its C API against CasADi's conic interface on
 the same QPs, the structure checks that send a problem it cannot take to the conic path, and the
-build's fallbacks."""
+shim's typed signatures."""
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 
 import casadi as ca
@@ -23,9 +24,6 @@ PARAMS = QuadParams()
 CONFIG = MpcConfig(codegen=False)
 STEPS = 20
 
-needs_cc = pytest.mark.skipif(compiled.compiler() is None, reason="no C compiler on this machine")
-
-
 def _closed_loop(config, steps=STEPS):
     """Plans of a closed loop from a 5 m offset of a climbing turn, and its solver."""
     reference = references.climbing_turn(speed_mps=18.0, duration_s=5.0)
@@ -43,7 +41,6 @@ def _closed_loop(config, steps=STEPS):
     return plans, controller.solver
 
 
-@needs_cc
 def test_direct_hpipm_flies_the_conic_interfaces_plans():
     """Same closed loop, HPIPM called directly vs through CasADi: the plans agree to the IPM's
     tolerance (the same QP; CasADi's boxes the free states at +-1e6 and keeps x_0 as a variable
@@ -58,7 +55,6 @@ def test_direct_hpipm_flies_the_conic_interfaces_plans():
         assert a.iterations <= b.iterations
 
 
-@needs_cc
 def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active():
     """A QP with the controls' bounds far away (hover, on the reference): the step HPIPM returns
     solves the equality-constrained KKT system of H, g, A written out densely."""
@@ -121,7 +117,6 @@ def _first_qp(config):
     return ocp, backend, backend.solve(backend.linearize(w), w, p, np.zeros(ocp.nw), np.zeros(ocp.ng), warm=False)
 
 
-@needs_cc
 def test_a_qp_whose_bound_free_step_leaves_a_bound_is_the_ipms_to_the_bit():
     """5 m off the reference, the bound-free step asks for more thrust than the motors have: the
     IPM solves that QP, and the attempt before it changes none of its bits."""
@@ -137,7 +132,6 @@ def test_a_qp_whose_bound_free_step_leaves_a_bound_is_the_ipms_to_the_bit():
     assert np.any(step.lam_x[ocp.u_index] != 0.0)
 
 
-@needs_cc
 def test_the_bound_free_step_flies_the_ipms_plans():
     """The 5 m offset's closed loop with and without the bound-free step first: while a bound is
     active the IPM flies both loops to the bit; once the thrust is back inside the motors' range the
@@ -182,19 +176,23 @@ def test_bounds_that_differ_between_stages_are_refused():
     assert qp_backend._bounded(lbx, ubx, ocp) is None
 
 
-def test_without_a_compiler_the_conic_interface_solves(monkeypatch, tmp_path):
+def test_without_a_compiler_the_direct_backend_still_solves(monkeypatch, tmp_path):
+    """The shim is built at setup: a process without a compiler still takes HPIPM directly, its
+    generated functions interpreted (nothing cached in tmp_path)."""
     monkeypatch.setattr(compiled, "compiler", lambda: None)
-    config = dataclasses.replace(CONFIG, cache_dir=str(tmp_path))  # nothing cached there
+    config = dataclasses.replace(CONFIG, codegen=True, cache_dir=str(tmp_path))
     solver = make_solver(config, PARAMS)
-    assert isinstance(solver._backend, qp_backend.ConicBackend)
+    assert isinstance(solver._backend, qp_backend.HpipmBackend)
+    assert not solver._backend._lin.compiled and not list(tmp_path.glob("*.so"))
     plans, _ = _closed_loop(config, steps=3)
     assert all(p.success for p in plans)
 
 
-@needs_cc
-def test_the_shim_is_built_once_into_the_cache(tmp_path):
-    config = dataclasses.replace(CONFIG, cache_dir=str(tmp_path))
-    lib = qp_backend.shim_library(config)
-    assert lib is not None and lib.exists() and lib.parent == tmp_path
-    stamp = lib.stat().st_mtime_ns
-    assert qp_backend.shim_library(config) == lib and lib.stat().st_mtime_ns == stamp
+def test_the_shim_refuses_buffers_of_the_wrong_type():
+    """Its functions carry their C signatures: an index array must be int32, a handle a q2p_qp."""
+    so = qp_backend.shim_library()
+    idx = np.zeros(1, dtype=np.int32)
+    with pytest.raises(ctypes.ArgumentError):
+        so.q2p_qp_new(2, 3, 1, 1, idx.astype(np.float64), 0, idx, 3, 3, 10, 0.5, 1)
+    with pytest.raises(ctypes.ArgumentError):
+        so.q2p_qp_set_iter_max(ctypes.c_void_p(1), 1, 10)

@@ -233,26 +233,64 @@ def _states(n: int, seed: int = 3) -> np.ndarray:
     return x
 
 
-def test_one_state_or_a_few_are_converted_to_the_same_bits_as_rows_of_a_batch():
-    """wire.py's scalar path for one state (every odometry) or a few against the vectorised one
-    (a reference's 21): the same values and signs of zero, both ways, off-unit quaternions too."""
+def test_wire_quaternions_of_known_attitudes():
+    """The wire's ENU <- FLU quaternion of NED/FRD Euler angles: heading north is ENU yaw +90 deg,
+    east is the identity, roll and pitch (nose up is negative about FLU y) about the FLU axes."""
+    c, s = np.cos, np.sin
+    cases = [  # (roll, pitch, yaw) NED/FRD -> (w, x, y, z)
+        ((0.0, 0.0, 0.0), (np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5))),
+        ((0.0, 0.0, 0.5 * np.pi), (1.0, 0.0, 0.0, 0.0)),
+        ((0.2, 0.0, 0.5 * np.pi), (c(0.1), s(0.1), 0.0, 0.0)),
+        ((0.0, 0.3, 0.5 * np.pi), (c(0.15), 0.0, -s(0.15), 0.0)),
+        ((0.0, 0.0, np.pi), (np.sqrt(0.5), 0.0, 0.0, -np.sqrt(0.5))),  # south: ENU yaw -90 deg
+    ]
+    x = np.zeros((len(cases), frames.STATE_SIZE))
+    x[:, frames.EULER] = [euler for euler, _ in cases]
+    values = wire.wire_from_states(x)
+    np.testing.assert_allclose(values[:, 3:7], [q for _, q in cases], rtol=0, atol=1e-15)
+    assert np.all(values[:, 3] >= 0.0)
+
+
+def test_the_wire_quaternion_turns_body_axes_as_the_euler_rotation_does():
+    """Every body axis, FLU through the wire's quaternion, lands on the ENU image of the same axis
+    turned by frames.euler_to_rotation (NED <- FRD)."""
+    x = _states(500)
+    rot_enu_flu = frames.quat_to_rotation(wire.wire_from_states(x)[:, 3:7])
+    rot_ned_frd = frames.euler_to_rotation(x[:, frames.ROLL], x[:, frames.PITCH], x[:, frames.YAW])
+    for axis_frd in np.eye(3):
+        axis_enu = frames.ned_to_enu_vector(rot_ned_frd @ axis_frd)
+        np.testing.assert_allclose(rot_enu_flu @ frames.frd_to_flu_vector(axis_frd), axis_enu, rtol=0, atol=1e-14)
+
+
+def test_states_come_back_from_the_wire_off_unit_quaternions_too():
+    """wire -> state inverts state -> wire to round-off (Euler angles wrapped, away from gimbal
+    lock), a quaternion scaled by 0.6-1.4 reads as the unit one, and gimbal lock gives +-90 deg."""
     x = _states(3000, seed=5)
-    x[4:10, frames.EULER] = [[0.0, -0.0, np.pi], [-np.pi, 0.5 * np.pi, 0.0], [0.0, 0.0, -0.0], [np.pi, np.pi, np.pi], [1e-300, -1e-300, 0.0], [0.0, 0.0, 0.0]]
-    batch = wire.wire_from_states(x)
-    scale = np.random.default_rng(6).uniform(0.6, 1.4, len(x))
-    scaled = batch.copy()
-    scaled[:, 3:7] *= scale[:, None]
-    back = wire.states_from_wire(scaled)
-    for i in range(len(x)):
-        one = wire.wire_from_states(x[i])
-        assert np.array_equal(one[0], batch[i]) and np.array_equal(np.signbit(one[0]), np.signbit(batch[i])), i
-        one_back = wire.states_from_wire(scaled[i : i + 1])
-        assert np.array_equal(one_back[0], back[i]) and np.array_equal(np.signbit(one_back[0]), np.signbit(back[i])), i
-    for k in range(2, 9):  # a few states go the scalar way too (wire._SCALAR_ROWS_MAX), more vectorised
-        for start in range(0, 300, k):
-            rows = slice(start, start + k)
-            assert np.array_equal(wire.wire_from_states(x[rows]), batch[rows]), (k, start)
-            assert np.array_equal(wire.states_from_wire(scaled[rows]), back[rows]), (k, start)
+    x[:4, frames.PITCH] = 0.3
+    x[:, frames.PITCH] = np.clip(x[:, frames.PITCH], -1.4, 1.4)
+    values = wire.wire_from_states(x)
+    back = wire.states_from_wire(values)
+    diff = back - x
+    diff[:, frames.EULER] = frames.wrap_angle_rad(diff[:, frames.EULER])
+    assert np.max(np.abs(diff)) < 1e-12
+    scaled = values.copy()
+    scaled[:, 3:7] *= np.random.default_rng(6).uniform(0.6, 1.4, len(x))[:, None]
+    diff = wire.states_from_wire(scaled) - back
+    diff[:, frames.EULER] = frames.wrap_angle_rad(diff[:, frames.EULER])
+    assert np.max(np.abs(diff)) < 1e-12
+    locked = np.zeros((2, frames.STATE_SIZE))
+    locked[:, frames.PITCH] = 0.5 * np.pi, -0.5 * np.pi
+    np.testing.assert_allclose(wire.states_on_wire(locked)[:, frames.PITCH], [0.5 * np.pi, -0.5 * np.pi], rtol=0, atol=1e-7)
+
+
+def test_wire_shapes_and_an_empty_batch():
+    assert wire.wire_from_states(np.zeros(12)).shape == (1, 13)
+    assert wire.states_on_wire(np.zeros(12)).shape == (12,)
+    assert wire.states_from_wire(np.zeros((0, 13))).shape == (0, 12)
+    with pytest.raises(ValueError):
+        wire.wire_from_states(np.zeros(11))
+    with pytest.raises(ValueError):
+        wire.states_from_wire(np.zeros((2, 12)))
 
 
 @pytest.mark.parametrize("j, value, field", [(5, np.nan, "[0].orientation[2]"), (11, np.inf, "[0].angular[1]"), (3, 2.0, "[0].orientation")])
@@ -273,7 +311,7 @@ def test_quat_to_euler_is_the_rotation_matrix_route_to_the_last_bit():
         assert np.array_equal(fast, full)
 
 
-def test_wire_values_are_the_frames_maps_to_the_last_bit_one_state_or_many():
+def test_wire_positions_velocities_and_rates_are_the_frames_maps_exactly():
     x = _states(500)
     values = wire.wire_from_states(x)
     x_enu = frames.state_ned_to_enu(x)
@@ -289,19 +327,3 @@ def test_wire_values_are_the_frames_maps_to_the_last_bit_one_state_or_many():
     on_wire = wire.states_on_wire(x[:9])
     for i in range(9):
         assert np.array_equal(on_wire[i], wire.states_on_wire(x[i]))
-
-
-@pytest.mark.skipif(wire._C is None, reason="no C compiler: wire.py's numpy paths only")
-def test_the_c_helper_gives_the_numpy_paths_bits(monkeypatch):
-    """csrc/q2p_wire.c (two states or more) against the vectorised numpy path: the same values and
-    signs of zero both ways, at gimbal lock, at +-pi and with off-unit quaternions."""
-    x = _states(3000, seed=9)
-    x[4:9, frames.EULER] = [[0.0, -0.0, np.pi], [-np.pi, 0.5 * np.pi, 0.0], [np.pi, np.pi, np.pi], [1e-300, -1e-300, 0.0], [40.0, -7.0, 1e3]]
-    values = wire.wire_from_states(x)
-    scaled = values.copy()
-    scaled[:, 3:7] *= np.random.default_rng(10).uniform(0.6, 1.4, len(x))[:, None]
-    back = wire.states_from_wire(scaled)
-    monkeypatch.setattr(wire, "_C", None)
-    numpy_values, numpy_back = wire.wire_from_states(x), wire.states_from_wire(scaled)
-    for c_path, numpy_path in ((values, numpy_values), (back, numpy_back)):
-        assert np.array_equal(c_path, numpy_path) and np.array_equal(np.signbit(c_path), np.signbit(numpy_path))

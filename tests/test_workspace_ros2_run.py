@@ -63,6 +63,10 @@ def install_space(tmp_path_factory):
     # The install space overlays the venv (where the ROS wheels put their own ament index).
     env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(p) for p in prefixes] + [venv_prefix])
     env["PYTHONPATH"] = os.pathsep.join(str(p / "lib/python3.11/site-packages") for p in prefixes)
+    # The install space's C helpers, into its installed packages (the README's line after colcon build).
+    built = subprocess.run([sys.executable, "-m", "q2p_msgs_py.native", "build"], env=env, capture_output=True,
+                           text=True, timeout=300)
+    assert built.returncode == 0, built.stderr[-3000:]
     return install, env
 
 

@@ -11,7 +11,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     include_package_data=True,
-    package_data={package_name: ["csrc/*.c"]},  # the HPIPM shim, built into the cache at first use
+    package_data={package_name: ["csrc/*.c"]},  # the HPIPM shim, built by make setup
     zip_safe=False,
     maintainer="q2p developers",
     maintainer_email="dev@q2p.invalid",

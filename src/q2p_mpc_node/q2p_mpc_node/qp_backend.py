@@ -8,23 +8,23 @@ input and parameter sizes:
   feedback(w, p, g_own, lbx, ubx, cost_own) -> (g, lbx, ubx, cost)   (x0 bounds, tracking gradient)
 and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
 
-- HpipmBackend (qp_solver hpipm, qp_direct true, a C compiler): HPIPM through its own C API
-  (csrc/q2p_hpipm.c, built once into the cache like the generated code). The stage blocks
+- HpipmBackend (qp_solver hpipm, qp_direct true): HPIPM through its own C API (csrc/q2p_hpipm.c,
+  built at setup: q2p_msgs_py.native, native_helpers.HPIPM). The stage blocks
   (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function evaluated into NumPy
   buffers, the QP data structures and IPM workspaces are created once, no state carries a bound
   (CasADi's interface boxes every free state at +-1e6; x_0, fixed, is eliminated: stage 0 has no
   state), and the feedback is one generated call plus one solver call on preallocated buffers (no
   NumPy <-> DM conversion).
-- ConicBackend: CasADi's conic interface (every qp_solver of config.QP_SOLVERS; codegen off, or
-  no compiler: the same problem, slower).
+- ConicBackend: CasADi's conic interface (every other qp_solver of config.QP_SOLVERS, or
+  qp_direct false; its functions compiled when codegen is on and a compiler is found).
 """
 
 from __future__ import annotations
 
 import ctypes
+import functools
 import logging
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -32,10 +32,10 @@ import numpy as np
 from q2p_msgs_py import native
 from q2p_quad_sim import compiled
 
+from . import native_helpers
+
 LOG = logging.getLogger("q2p_mpc_node.qp_backend")
 
-SOURCE = Path(__file__).resolve().parent / "csrc" / "q2p_hpipm.c"
-SHIM_CFLAGS = ("-O2", "-fPIC", "-shared")
 # enum hpipm_mode
 HPIPM_MODES = {"speed_abs": 0, "speed": 1, "balance": 2, "robust": 3}
 HPIPM_STATUS = ("SUCCESS", "MAX_ITER", "MIN_STEP", "NAN_SOL", "INCONS_EQ")
@@ -89,18 +89,32 @@ class ConicBackend:
         )
 
 
-def shim_library(config) -> Path | None:
-    """csrc/q2p_hpipm.c built against the casadi wheel's HPIPM and BLASFEO, cached like the
-    generated code (key: the source, the casadi version, the flags); None without a compiler."""
-    casadi_dir = Path(ca.__file__).resolve().parent
-    cc = compiled.compiler()
-    if cc is None:
-        return None
-    return native.build(
-        SOURCE, flags=(*SHIM_CFLAGS, f"-I{casadi_dir / 'include'}"),
-        link=(f"-L{casadi_dir}", "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{casadi_dir}", "-lm"),
-        key=ca.__version__, configured_dir=getattr(config, "cache_dir", ""), cc=cc,
-    )
+class _QpWorkspace(ctypes.Structure):
+    """csrc/q2p_hpipm.c's q2p_qp, opaque here."""
+
+
+_QP = ctypes.POINTER(_QpWorkspace)
+_F64, _I32 = native.F64_POINTER, native.I32_POINTER
+
+
+@functools.cache
+def shim_library() -> ctypes.CDLL:
+    """csrc/q2p_hpipm.c, built at setup against the casadi wheel's HPIPM and BLASFEO
+    (native_helpers.HPIPM), with its functions' signatures (loaded once a process)."""
+    so = native.load(native_helpers.HPIPM)
+    so.q2p_qp_new.restype = _QP
+    so.q2p_qp_new.argtypes = [ctypes.c_int] * 4 + [native.I32_ARRAY, ctypes.c_int, native.I32_ARRAY] + \
+        [ctypes.c_int] * 3 + [ctypes.c_double, ctypes.c_int]
+    so.q2p_qp_free.restype = None
+    so.q2p_qp_free.argtypes = [_QP]
+    # The model's and the solution's buffers are fixed: bound once as typed pointers.
+    so.q2p_qp_set_model.restype = None
+    so.q2p_qp_set_model.argtypes = [_QP] + [_F64] * 6
+    so.q2p_qp_solve.restype = None
+    so.q2p_qp_solve.argtypes = [_QP, ctypes.c_int] + [_F64] * 6 + [_I32]
+    so.q2p_qp_set_iter_max.restype = None
+    so.q2p_qp_set_iter_max.argtypes = [_QP, ctypes.c_int, ctypes.c_int]
+    return so
 
 
 def _blocks_of(prep: ca.Function, ocp):
@@ -159,7 +173,7 @@ class HpipmBackend:
 
     name = "hpipm_direct"
 
-    def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config, lib: Path,
+    def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config,
                  cold_mode: str, warm_mode: str, iter_max: int = 100):
         stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: _blocks_of(prep, ocp))
         if stages is None:
@@ -186,31 +200,24 @@ class HpipmBackend:
         self._lam_a = np.zeros(ocp.ng)
         self._out = np.zeros(2, dtype=np.int32)
 
-        self._so = ctypes.CDLL(str(lib))
-        self._so.q2p_qp_new.restype = ctypes.c_void_p
-        self._so.q2p_qp_new.argtypes = [ctypes.c_int] * 4 + [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p] + \
-            [ctypes.c_int] * 3 + [ctypes.c_double, ctypes.c_int]
-        self._so.q2p_qp_free.argtypes = [ctypes.c_void_p]
-        self._so.q2p_qp_set_model.argtypes = [ctypes.c_void_p] * 7
-        self._so.q2p_qp_solve.argtypes = [ctypes.c_void_p, ctypes.c_int] + [ctypes.c_void_p] * 7
-        self._so.q2p_qp_set_iter_max.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
+        self._so = shim_library()
         handle = self._so.q2p_qp_new(
-            ocp.N, ocp.nx, ocp.nu, len(self._idxbx), self._idxbx.ctypes.data, len(self._idxbu),
-            self._idxbu.ctypes.data, HPIPM_MODES[cold_mode], HPIPM_MODES[warm_mode], int(iter_max), HPIPM_HSCALE,
+            ocp.N, ocp.nx, ocp.nu, len(self._idxbx), self._idxbx, len(self._idxbu), self._idxbu,
+            HPIPM_MODES[cold_mode], HPIPM_MODES[warm_mode], int(iter_max), HPIPM_HSCALE,
             int(bool(getattr(config, "qp_unconstrained_first", True))),
         )
         if not handle:
             raise MemoryError("HPIPM workspace allocation failed")
-        self._handle = ctypes.c_void_p(handle)
+        self._handle = handle
         self._free = self._so.q2p_qp_free
-        self._model_args = (self._handle, *(m.ctypes.data for m in self._model))
-        self._solve_args = [self._g, self._lbx, self._ubx, self._dw, self._lam_x, self._lam_a, self._out]
-        self._solve_args = tuple(a.ctypes.data for a in self._solve_args)
+        self._model_args = (self._handle, *(native.pointer(m) for m in self._model))
+        self._solve_args = (*(native.pointer(a) for a in (self._g, self._lbx, self._ubx, self._dw, self._lam_x,
+                                                             self._lam_a)), native.pointer(self._out, _I32))
         self._linearized = 0  # a counter: which linearization the QP holds
 
     def __del__(self):
         handle = getattr(self, "_handle", None)
-        if handle is not None and handle.value:
+        if handle:  # a NULL pointer is false
             self._free(handle)
             self._handle = None
 
@@ -246,21 +253,17 @@ class HpipmBackend:
 
 
 def make_backend(ocp, prep, feedback, h_sp, a_sp, cold_opts: dict, warm_opts: dict):
-    """HpipmBackend where it applies (qp_solver hpipm, qp_direct, a compiler, a stage-wise QP),
+    """HpipmBackend where it applies (qp_solver hpipm, qp_direct, a stage-wise QP),
     else ConicBackend (logged when the direct one was asked for and could not be built)."""
     cfg = ocp.config
     if cfg.qp_solver == "hpipm" and getattr(cfg, "qp_direct", True):
-        lib = shim_library(cfg)
-        if lib is None:
-            LOG.warning("no C compiler for the HPIPM shim: HPIPM through CasADi's conic interface")
-        else:
-            try:
-                return HpipmBackend(ocp, prep, feedback, cfg, lib,
-                                    cold_mode=cold_opts.get("hpipm", {}).get("mode", "robust"),
-                                    warm_mode=warm_opts.get("hpipm", {}).get("mode", "robust"),
-                                    iter_max=warm_opts.get("hpipm", {}).get("iter_max", 100))
-            except ValueError as exc:
-                LOG.warning("HPIPM direct interface not applicable (%s): CasADi's conic interface", exc)
+        try:
+            return HpipmBackend(ocp, prep, feedback, cfg,
+                                cold_mode=cold_opts.get("hpipm", {}).get("mode", "robust"),
+                                warm_mode=warm_opts.get("hpipm", {}).get("mode", "robust"),
+                                iter_max=warm_opts.get("hpipm", {}).get("iter_max", 100))
+        except ValueError as exc:
+            LOG.warning("HPIPM direct interface not applicable (%s): CasADi's conic interface", exc)
     prep_c = compiled.maybe_compile(prep, cfg) if cfg.codegen else prep
     feedback_c = compiled.maybe_compile(feedback, cfg) if cfg.codegen else feedback
     return ConicBackend(prep_c, feedback_c, h_sp, a_sp, cfg.qp_solver, cold_opts, warm_opts)

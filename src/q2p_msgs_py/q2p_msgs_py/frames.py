@@ -7,6 +7,8 @@ are numpy (the per-message and per-MPC-step paths: a scipy Rotation object per c
 more for one attitude) and are checked against scipy.spatial.transform.Rotation in
 tests/test_msgs_frames.py; what scipy has and these do not (slerp, rotation vectors) is reached
 through `scipy_rotation` and `rotation_vector`, so no caller writes scipy's scalar-last order.
+The wire's state conversions (wire.py) follow these conventions in C (csrc/q2p_wire.c), checked
+against these functions in tests/test_msgs_frames.py.
 
 The numeric 12-state of every core is the paper's, in NED/FRD:
     x = [north_m, east_m, down_m, u_mps, v_mps, w_mps, roll_rad, pitch_rad, yaw_rad, p, q, r]

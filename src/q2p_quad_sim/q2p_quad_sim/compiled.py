@@ -121,27 +121,37 @@ class DirectCall:
         self._c = None
         if lib is not None:
             self._lib = ctypes.CDLL(str(lib))
-            sizes = [ctypes.c_longlong(0) for _ in range(4)]  # casadi_int: long long
-            getattr(self._lib, f"{fn.name()}_work")(*(ctypes.byref(v) for v in sizes))
+            # CasADi's generated signatures: int f_work(casadi_int *sz_arg, *sz_res, *sz_iw, *sz_w) and
+            # int f(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem),
+            # casadi_int a long long, casadi_real a double.
+            work = getattr(self._lib, f"{fn.name()}_work")
+            work.argtypes = [ctypes.POINTER(ctypes.c_longlong)] * 4
+            work.restype = ctypes.c_int
+            sizes = [ctypes.c_longlong(0) for _ in range(4)]
+            if work(*(ctypes.byref(v) for v in sizes)) != 0:
+                raise RuntimeError(f"{fn.name()}_work failed")
             n_arg, n_res, n_iw, n_w = (v.value for v in sizes)
-            self._arg = (ctypes.c_void_p * max(n_arg, fn.n_in()))()
-            self._res = (ctypes.c_void_p * max(n_res, fn.n_out()))()
+            self._arg = (native.F64_POINTER * max(n_arg, fn.n_in()))()
+            self._res = (native.F64_POINTER * max(n_res, fn.n_out()))()
             self._iw = np.zeros(max(n_iw, 1), dtype=np.int64)
             self._w = np.zeros(max(n_w, 1))
             self._c = getattr(self._lib, fn.name())
-            self._c.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+            self._c.argtypes = [ctypes.POINTER(native.F64_POINTER)] * 2 + [native.I64_POINTER, native.F64_POINTER,
+                                                                           ctypes.c_int]
             self._c.restype = ctypes.c_int
         self._bind()
 
     def _bind(self) -> None:
+        """Points the call's argument and result tables at the buffers (bound once: a call passes
+        the same typed pointers)."""
         if self._c is None:
             return
         for i, a in enumerate(self.inputs):
-            self._arg[i] = a.ctypes.data
+            self._arg[i] = native.pointer(a)
         for i, r in enumerate(self.outputs):
-            self._res[i] = r.ctypes.data
-        self._call_args = (ctypes.addressof(self._arg), ctypes.addressof(self._res),
-                           self._iw.ctypes.data, self._w.ctypes.data, 0)
+            self._res[i] = native.pointer(r)
+        self._call_args = (self._arg, self._res, native.pointer(self._iw, native.I64_POINTER),
+                           native.pointer(self._w), 0)
 
     @property
     def compiled(self) -> bool:

@@ -75,14 +75,14 @@ class LocalNed:
         self.origin = origin
         self._lat0 = np.radians(origin.lat_deg)
         self._lon0 = np.radians(origin.lon_deg)
-        self._p0_ecef = geodetic_to_ecef(self._lat0, self._lon0, origin.alt_m)
+        self.p0_ecef_m = geodetic_to_ecef(self._lat0, self._lon0, origin.alt_m)
         self.r_ned0_from_ecef = rotation_ned_from_ecef(self._lat0, self._lon0)
 
     def ned_from_geodetic(self, lat_rad: float, lon_rad: float, h_m: float) -> np.ndarray:
-        return self.r_ned0_from_ecef @ (geodetic_to_ecef(lat_rad, lon_rad, h_m) - self._p0_ecef)
+        return self.r_ned0_from_ecef @ (geodetic_to_ecef(lat_rad, lon_rad, h_m) - self.p0_ecef_m)
 
     def geodetic_from_ned(self, p_ned_m) -> tuple[float, float, float]:
-        return ecef_to_geodetic(self._p0_ecef + self.r_ned0_from_ecef.T @ np.asarray(p_ned_m, float))
+        return ecef_to_geodetic(self.p0_ecef_m + self.r_ned0_from_ecef.T @ np.asarray(p_ned_m, float))
 
     def r_ned0_from_local(self, lat_rad: float, lon_rad: float) -> np.ndarray:
         """Rotation from the local NED at (lat, lon) to the origin's NED (identity at the origin)."""

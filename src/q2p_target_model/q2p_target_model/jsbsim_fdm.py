@@ -10,16 +10,15 @@ from __future__ import annotations
 
 import ctypes
 import importlib.resources
-import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import jsbsim
 import numpy as np
 
 from q2p_msgs_py import contract, frames, native
 
-from .geodesy import WGS84_A_M, WGS84_E2, GeodeticOrigin, LocalNed, geodetic_to_ecef
+from . import native_helpers
+from .geodesy import WGS84_A_M, WGS84_E2, GeodeticOrigin, LocalNed
 
 # JSBSim prints a banner for every instance unless the shared debug level is 0 before creation.
 jsbsim.FGJSBBase().debug_lvl = 0
@@ -45,11 +44,11 @@ _ACCEL_PROPS = (
 )
 
 
-# x_ned_from_raw over many steps in C (the predictor's ~30 a tick), the same bits; None: no compiler.
-_C = native.load(Path(__file__).resolve().parent / "csrc" / "q2p_jsbsim_state.c")
-if _C is not None:
-    _C.q2p_x_ned_from_raw.argtypes = [ctypes.c_int] + [ctypes.c_void_p] * 3
-    _C.q2p_x_ned_from_raw.restype = None
+# The properties -> 12-state conversion in C (csrc/q2p_jsbsim_state.c, built at setup), its only
+# implementation: it runs for every JSBSim step the predictor records (~30 a tick).
+_C = native.load(native_helpers.JSBSIM_STATE)
+_C.q2p_x_ned_from_raw.argtypes = [ctypes.c_int, native.F64_ARRAY, native.F64_ARRAY, native.F64_ARRAY]
+_C.q2p_x_ned_from_raw.restype = None
 
 
 def jsbsim_root() -> importlib.resources.abc.Traversable:
@@ -98,13 +97,9 @@ class X8Fdm:
         # Bound once: the predictor calls these per JSBSim step (~28 a lock-step tick).
         self._raw_getters = tuple(n.get_double_value for n in self._raw_nodes)
         self._run_once = self.fdm.run
-        # The origin as plain floats: x_ned() runs for every recorded step (the predictor reads ~40
-        # states per reference), and scalar math is ~10x cheaper than numpy on 3-vectors.
-        origin = self.frame.origin
-        self._p0_ecef = tuple(float(v) for v in geodetic_to_ecef(math.radians(origin.lat_deg), math.radians(origin.lon_deg), origin.alt_m))
-        self._r0 = tuple(tuple(float(v) for v in row) for row in self.frame.r_ned0_from_ecef)
-        # ... and as the C helper takes them (csrc/q2p_jsbsim_state.c), with the constants it uses.
-        self._frame_c = np.array([*(v for row in self._r0 for v in row), *self._p0_ecef, WGS84_A_M, WGS84_E2, M_PER_FT])
+        # The origin's frame as the C helper takes it (csrc/q2p_jsbsim_state.c), with the constants it uses.
+        frame = self.frame
+        self._frame_c = np.concatenate([frame.r_ned0_from_ecef.ravel(), frame.p0_ecef_m, [WGS84_A_M, WGS84_E2, M_PER_FT]])
         for name, value in (actuator or {}).items():
             self.set_property(f"fcs/x8/{name}", value)
         self.set_full_state(FullState(np.array([0, 0, -200.0, 18, 0, 0, 0, 0, 0, 0, 0, 0]), np.zeros(len(self._pos))))
@@ -134,7 +129,7 @@ class X8Fdm:
     # --- state ------------------------------------------------------------------------------
     def x_ned(self) -> np.ndarray:
         """The 12-state in the origin's NED, from JSBSim's geodetic position, Euler angles (local
-        NED) and body velocities and rates (property nodes, scalar math: no numpy per element)."""
+        NED) and body velocities and rates."""
         return self.x_ned_from_raw(self.raw_state())
 
     def raw_state(self) -> tuple[float, ...]:
@@ -145,44 +140,13 @@ class X8Fdm:
 
     def x_ned_from_raw(self, raw: tuple[float, ...]) -> np.ndarray:
         """x_ned() of the properties raw_state() read."""
-        lat, lon, h_ft, phi, theta, psi, u_fps, v_fps, w_fps, p, q, r = raw
-        h_m = h_ft * M_PER_FT
-        sl, cl, so, co = math.sin(lat), math.cos(lat), math.sin(lon), math.cos(lon)
-        n_m = WGS84_A_M / math.sqrt(1.0 - WGS84_E2 * sl * sl)
-        (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = self._r0  # origin NED <- ECEF
-        p0 = self._p0_ecef
-        dx, dy, dz = (n_m + h_m) * cl * co - p0[0], (n_m + h_m) * cl * so - p0[1], (n_m * (1.0 - WGS84_E2) + h_m) * sl - p0[2]
-        # ECEF <- local NED at (lat, lon): the transpose of geodesy.rotation_ned_from_ecef.
-        e00, e01, e02 = -sl * co, -so, -cl * co
-        e10, e11, e12 = -sl * so, co, -cl * so
-        e20, e21, e22 = cl, 0.0, -sl
-        # origin NED <- local NED
-        m00, m01, m02 = a00 * e00 + a01 * e10 + a02 * e20, a00 * e01 + a01 * e11 + a02 * e21, a00 * e02 + a01 * e12 + a02 * e22
-        m10, m11, m12 = a10 * e00 + a11 * e10 + a12 * e20, a10 * e01 + a11 * e11 + a12 * e21, a10 * e02 + a11 * e12 + a12 * e22
-        m20, m21, m22 = a20 * e00 + a21 * e10 + a22 * e20, a20 * e01 + a21 * e11 + a22 * e21, a20 * e02 + a21 * e12 + a22 * e22
-        # local NED <- body, ZYX (frames.euler_to_rotation); only the columns rotation_to_euler needs.
-        cr, sr, cp, sp, cy, sy = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), math.sin(psi)
-        b00, b10, b20 = cp * cy, cp * sy, -sp
-        b01, b11, b21 = sr * sp * cy - cr * sy, sr * sp * sy + cr * cy, sr * cp
-        b02, b12, b22 = cr * sp * cy + sr * sy, cr * sp * sy - sr * cy, cr * cp
-        r00, r10 = m00 * b00 + m01 * b10 + m02 * b20, m10 * b00 + m11 * b10 + m12 * b20
-        r20 = m20 * b00 + m21 * b10 + m22 * b20
-        r21, r22 = m20 * b01 + m21 * b11 + m22 * b21, m20 * b02 + m21 * b12 + m22 * b22
-        u, v, w = u_fps * M_PER_FT, v_fps * M_PER_FT, w_fps * M_PER_FT
-        return np.array([
-            a00 * dx + a01 * dy + a02 * dz, a10 * dx + a11 * dy + a12 * dz, a20 * dx + a21 * dy + a22 * dz,
-            u, v, w,
-            math.atan2(r21, r22), math.asin(min(1.0, max(-1.0, -r20))), math.atan2(r10, r00),
-            p, q, r,
-        ])
+        return self.x_ned_from_raws([raw])[0]
 
     def x_ned_from_raws(self, raws: list[tuple[float, ...]]) -> np.ndarray:
-        """x_ned_from_raw of each of raws, (n, 12): in C when it is built (the same bits)."""
-        if _C is None or len(raws) < 2:
-            return np.array([self.x_ned_from_raw(raw) for raw in raws]).reshape(len(raws), frames.STATE_SIZE)
-        values = np.array(raws, dtype=float)
+        """x_ned_from_raw of each of raws, (n, 12)."""
+        values = np.array(raws, dtype=float).reshape(len(raws), len(self._raw_nodes))
         out = np.empty((len(raws), frames.STATE_SIZE))
-        _C.q2p_x_ned_from_raw(len(raws), values.ctypes.data, self._frame_c.ctypes.data, out.ctypes.data)
+        _C.q2p_x_ned_from_raw(len(raws), values, self._frame_c, out)
         return out
 
     def actuators(self) -> np.ndarray:

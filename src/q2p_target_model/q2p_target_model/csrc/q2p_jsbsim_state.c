@@ -1,11 +1,12 @@
-/* X8Fdm.x_ned_from_raw over many recorded JSBSim steps at once (the reference predictor converts
- * ~30 a tick). Each operation is the Python function's, in its order, with the same libm sin, cos,
- * sqrt, atan2 and asin that Python's math module calls: the same bits (tests/test_x8_model.py).
- * Built without floating-point contraction by q2p_msgs_py.native.
+/* JSBSim's properties to the 12-state in the origin's NED (jsbsim_fdm.X8Fdm.x_ned_from_raws): the
+ * only implementation of this conversion (q2p_msgs_py.native builds it at setup). The position
+ * goes geodetic -> ECEF -> the origin's NED, as geodesy.LocalNed.ned_from_geodetic; the attitude
+ * composes the origin's NED <- the local NED under the aircraft <- body (ZYX, frames.py's
+ * conventions), since JSBSim's Euler angles are relative to the local NED.
  *
  * raw (n, 12): lat, lon [rad], h [ft], phi, theta, psi [rad], u, v, w [ft/s], p, q, r [rad/s].
  * frame (15): the origin's NED <- ECEF rotation (9, row-major), its ECEF position [m] (3), the
- * WGS84 semi-major axis [m], its eccentricity squared, metres per foot (the Python constants).
+ * WGS84 semi-major axis [m], its eccentricity squared, metres per foot (geodesy's constants).
  * x (n, 12): the 12-states in the origin's NED. */
 #include <math.h>
 
@@ -44,8 +45,8 @@ void q2p_x_ned_from_raw(int n, const double *raw, const double *frame, double *x
         const double r20 = m20 * b00 + m21 * b10 + m22 * b20;
         const double r21 = m20 * b01 + m21 * b11 + m22 * b21, r22 = m20 * b02 + m21 * b12 + m22 * b22;
         double pitch_arg = -r20;
-        pitch_arg = pitch_arg > -1.0 ? pitch_arg : -1.0; /* Python's max(-1.0, v): -1.0 for NaN too */
-        pitch_arg = pitch_arg < 1.0 ? pitch_arg : 1.0;   /* min(1.0, v) */
+        pitch_arg = pitch_arg > -1.0 ? pitch_arg : -1.0; /* clipped against round-off (and NaN) */
+        pitch_arg = pitch_arg < 1.0 ? pitch_arg : 1.0;
         o[0] = a00 * dx + a01 * dy + a02 * dz;
         o[1] = a10 * dx + a11 * dy + a12 * dz;
         o[2] = a20 * dx + a21 * dy + a22 * dz;

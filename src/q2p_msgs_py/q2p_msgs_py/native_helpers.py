@@ -1,0 +1,7 @@
+"""This package's fixed C helpers (q2p_msgs_py.native builds them at setup)."""
+
+from .native import Helper
+
+# The wire's state conversions (wire.py).
+WIRE = Helper("q2p_msgs_py", "csrc/q2p_wire.c")
+HELPERS = (WIRE,)
