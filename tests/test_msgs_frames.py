@@ -327,3 +327,20 @@ def test_wire_positions_velocities_and_rates_are_the_frames_maps_exactly():
     on_wire = wire.states_on_wire(x[:9])
     for i in range(9):
         assert np.array_equal(on_wire[i], wire.states_on_wire(x[i]))
+
+
+def test_threads_converting_one_state_at_a_time_each_get_their_own_states():
+    """One state goes through buffers bound once per thread: nodes convert on executor threads."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    batches = [_states(400, seed=20 + k) for k in range(4)]
+
+    def one_by_one(x):
+        values = [wire.wire_from_states(row)[0] for row in x]
+        return np.array(values), np.array([wire.states_from_wire(v[None, :])[0] for v in values])
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        results = list(pool.map(one_by_one, batches))
+    for x, (values, back) in zip(batches, results, strict=True):
+        assert np.array_equal(values, wire.wire_from_states(x))
+        assert np.array_equal(back, wire.states_from_wire(wire.wire_from_states(x)))

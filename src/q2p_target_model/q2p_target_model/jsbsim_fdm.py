@@ -47,7 +47,7 @@ _ACCEL_PROPS = (
 # The properties -> 12-state conversion in C (csrc/q2p_jsbsim_state.c, built at setup), its only
 # implementation: it runs for every JSBSim step the predictor records (~30 a tick).
 _C = native.load(native_helpers.JSBSIM_STATE)
-_C.q2p_x_ned_from_raw.argtypes = [ctypes.c_int, native.F64_ARRAY, native.F64_ARRAY, native.F64_ARRAY]
+_C.q2p_x_ned_from_raw.argtypes = [ctypes.c_int, native.F64_POINTER, native.F64_POINTER, native.F64_POINTER]
 _C.q2p_x_ned_from_raw.restype = None
 
 
@@ -97,9 +97,14 @@ class X8Fdm:
         # Bound once: the predictor calls these per JSBSim step (~28 a lock-step tick).
         self._raw_getters = tuple(n.get_double_value for n in self._raw_nodes)
         self._run_once = self.fdm.run
-        # The origin's frame as the C helper takes it (csrc/q2p_jsbsim_state.c), with the constants it uses.
+        # The origin's frame as the C helper takes it (csrc/q2p_jsbsim_state.c), with the constants it
+        # uses, and one step's buffers: bound once, since x_ned() runs for every recorded step (~26 a
+        # tick) and a fresh array's pointer costs more than the conversion.
         frame = self.frame
         self._frame_c = np.concatenate([frame.r_ned0_from_ecef.ravel(), frame.p0_ecef_m, [WGS84_A_M, WGS84_E2, M_PER_FT]])
+        self._raw_one, self._x_one = np.empty(len(self._raw_nodes)), np.empty(frames.STATE_SIZE)
+        self._frame_ptr, self._raw_one_ptr, self._x_one_ptr = (
+            native.pointer(a) for a in (self._frame_c, self._raw_one, self._x_one))
         for name, value in (actuator or {}).items():
             self.set_property(f"fcs/x8/{name}", value)
         self.set_full_state(FullState(np.array([0, 0, -200.0, 18, 0, 0, 0, 0, 0, 0, 0, 0]), np.zeros(len(self._pos))))
@@ -140,13 +145,17 @@ class X8Fdm:
 
     def x_ned_from_raw(self, raw: tuple[float, ...]) -> np.ndarray:
         """x_ned() of the properties raw_state() read."""
-        return self.x_ned_from_raws([raw])[0]
+        self._raw_one[:] = raw
+        _C.q2p_x_ned_from_raw(1, self._raw_one_ptr, self._frame_ptr, self._x_one_ptr)
+        return self._x_one.copy()
 
     def x_ned_from_raws(self, raws: list[tuple[float, ...]]) -> np.ndarray:
         """x_ned_from_raw of each of raws, (n, 12)."""
+        if len(raws) == 1:  # the predictor's usual call: through the bound buffers
+            return self.x_ned_from_raw(raws[0])[None, :]
         values = np.array(raws, dtype=float).reshape(len(raws), len(self._raw_nodes))
         out = np.empty((len(raws), frames.STATE_SIZE))
-        _C.q2p_x_ned_from_raw(len(raws), values, self._frame_c, out)
+        _C.q2p_x_ned_from_raw(len(raws), native.pointer(values), self._frame_ptr, native.pointer(out))
         return out
 
     def actuators(self) -> np.ndarray:
