@@ -109,9 +109,15 @@ def test_a_file_that_is_no_library_is_refused_saying_run_make_setup(fake_package
     assert "does not load" in str(refused.value) and "make setup" in str(refused.value)
 
 
-def test_a_bound_pointer_takes_only_the_buffer_type_it_names():
-    assert native.pointer(np.zeros(3))[0] == 0.0
-    assert native.pointer(np.zeros(3, dtype=np.int32), native.I32_POINTER)[0] == 0
-    for wrong in (np.zeros(3, dtype=np.float32), np.zeros((3, 2))[:, 0], [0.0, 1.0]):
-        with pytest.raises(TypeError):
-            native.pointer(wrong)
+def test_pointers_and_arguments_take_only_the_buffer_type_they_name():
+    values = np.arange(3.0)
+    read_only = np.arange(3.0)
+    read_only.flags.writeable = False
+    for make in (native.pointer, native.argument):
+        assert make(values)[2] == 2.0 and make(read_only)[1] == 1.0
+        assert make(np.arange(3, dtype=np.int32), native.I32_POINTER)[2] == 2
+        for wrong in (np.zeros(3, dtype=np.float32), np.zeros((3, 2))[:, 0], [0.0, 1.0]):
+            with pytest.raises(TypeError):
+                make(wrong)
+    native.argument(values)[0] = 7.0  # the same memory, not a copy
+    assert values[0] == 7.0

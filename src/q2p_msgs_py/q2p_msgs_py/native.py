@@ -43,24 +43,38 @@ BUILD_DIR_NAME = "build"
 SETUP_COMMAND = "make setup"
 BUILD_COMMAND = "python -m q2p_msgs_py.native build"
 
-# Argument types of the helpers' array parameters: checked by ctypes at each call.
+# Argument types of array parameters, checked by ctypes at each call (~2.5 us an argument): for
+# calls off the hot path, such as a workspace's creation.
 F64_ARRAY = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 I32_ARRAY = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
-# ... and of a buffer bound once and passed at every call (checked once, here: an ndpointer's check
-# costs microseconds an argument, a bound pointer's next to nothing).
+# Typed pointers for the hot calls: a buffer bound once (`pointer`, checked then) or a fresh array
+# at each call (`argument`, checked there at a third of an ndpointer's cost).
 F64_POINTER = ctypes.POINTER(ctypes.c_double)
 I32_POINTER = ctypes.POINTER(ctypes.c_int32)
 I64_POINTER = ctypes.POINTER(ctypes.c_int64)
 _POINTER_DTYPES = {F64_POINTER: np.float64, I32_POINTER: np.int32, I64_POINTER: np.int64}
 
 
-def pointer(array: np.ndarray, pointer_type=F64_POINTER):
-    """A typed pointer to array's data (which it keeps alive), for a buffer bound once."""
+def _checked(array, pointer_type) -> np.ndarray:
     dtype = _POINTER_DTYPES[pointer_type]
     if not isinstance(array, np.ndarray) or array.dtype != dtype or not array.flags.c_contiguous:
         raise TypeError(f"need a C-contiguous {np.dtype(dtype)} array, got {type(array).__name__} "
                         f"{getattr(array, 'dtype', '')}")
-    return array.ctypes.data_as(pointer_type)
+    return array
+
+
+def pointer(array: np.ndarray, pointer_type=F64_POINTER):
+    """A typed pointer to array's data (which it keeps alive), for a buffer bound once."""
+    return _checked(array, pointer_type).ctypes.data_as(pointer_type)
+
+
+def argument(array: np.ndarray, pointer_type=F64_POINTER):
+    """array's data as an argument of type pointer_type, for a fresh array at each call: a ctypes
+    array over the same memory (it keeps array alive), a third of data_as's or ndpointer's cost."""
+    array = _checked(array, pointer_type)
+    if not array.flags.writeable:  # from_buffer takes writable memory only
+        return array.ctypes.data_as(pointer_type)
+    return (pointer_type._type_ * array.size).from_buffer(array)
 
 
 class NotBuilt(RuntimeError):

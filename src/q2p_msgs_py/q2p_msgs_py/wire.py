@@ -79,7 +79,7 @@ def wire_from_states(x_ned: np.ndarray) -> np.ndarray:
     if x.ndim != 2 or x.shape[-1] != frames.STATE_SIZE:
         raise ValueError(f"state must have {frames.STATE_SIZE} entries, got shape {np.shape(x_ned)}")
     wire = np.empty((x.shape[0], WIRE_SIZE))
-    _C.q2p_wire_from_states(x.shape[0], native.pointer(x), native.pointer(wire))
+    _C.q2p_wire_from_states(x.shape[0], native.argument(x), native.argument(wire))
     return wire
 
 
@@ -100,7 +100,7 @@ def states_from_wire(wire: np.ndarray, field_of=lambda i, part: f"[{i}].{part}")
         _reject(values, 0, field_of)
     values = np.ascontiguousarray(values)
     x = np.empty((values.shape[0], frames.STATE_SIZE))
-    i = _C.q2p_states_from_wire(values.shape[0], native.pointer(values), native.pointer(x))
+    i = _C.q2p_states_from_wire(values.shape[0], native.argument(values), native.argument(x))
     if i >= 0:
         _reject(values, i, field_of)
     return x

@@ -155,7 +155,7 @@ class X8Fdm:
             return self.x_ned_from_raw(raws[0])[None, :]
         values = np.array(raws, dtype=float).reshape(len(raws), len(self._raw_nodes))
         out = np.empty((len(raws), frames.STATE_SIZE))
-        _C.q2p_x_ned_from_raw(len(raws), native.pointer(values), self._frame_ptr, native.pointer(out))
+        _C.q2p_x_ned_from_raw(len(raws), native.argument(values), self._frame_ptr, native.argument(out))
         return out
 
     def actuators(self) -> np.ndarray:
