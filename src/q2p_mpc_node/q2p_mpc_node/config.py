@@ -90,8 +90,8 @@ class MpcConfig:
         "rti", "rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", choices=SOLVERS
     )
     qp_solver: str = param_field("hpipm", "QP solver of the RTI", choices=QP_SOLVERS)
-    # HPIPM through its own C API (qp_backend.HpipmBackend: workspace kept, no state boxes), built
-    # once into the cache; false (or no C compiler): through CasADi's conic interface.
+    # HPIPM through its own C API (qp_backend.HpipmBackend: workspace kept, no state boxes; its shim
+    # built at setup); false: through CasADi's conic interface.
     qp_direct: bool = param_field(True, "hpipm: call HPIPM's C API directly; false: CasADi's conic interface")
     # Most RTI steps keep every bound: the bound-free Riccati step is then the QP's optimum, at the
     # cost of about one IPM iteration (csrc/q2p_hpipm.c); false: the IPM on every QP.
