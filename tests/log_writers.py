@@ -1,6 +1,8 @@
 """Small flight logs the tests write themselves: a PX4 ULog (the ULog file format as PX4 documents
-it, read back by pyulog, and rewritten by pyulog's own writer `ULog.write_ulog`) and an ArduPilot
-DataFlash log (pymavlink's DFReader message builders `make_format_msgbuf` / `make_msgbuf`).
+it, read back by pyulog, and rewritten by pyulog's own writer `ULog.write_ulog`), an ArduPilot
+DataFlash log (pymavlink's DFReader message builders `make_format_msgbuf` / `make_msgbuf`) and a
+ground station's MAVLink telemetry log (.tlog: pymavlink's MAVLink encoders, each message after its
+8-byte big-endian receive time).
 
 The flight: a level circle of radius R at speed V (so positions, velocities and attitude agree),
 sampled at `rate_hz`; `broken=` edits the samples (time backwards, a GPS jump, a gap) before writing.
@@ -132,6 +134,71 @@ def write_dataflash(path, broken: str | None = None, duration_s: float = 20.0) -
         out += DFReader_binary.make_msgbuf(writer, att, [t_us, deg[j, 0], deg[j, 1], deg[j, 2] % 360.0])
     with open(path, "wb") as handle:
         handle.write(out)
+
+
+# --- tlog -------------------------------------------------------------------------------------
+TLOG_EPOCH_US = 1_750_000_000_000_000  # the ground station's clock at the vehicle's boot time 0
+BOOT_MS = 60_000  # the vehicle's uptime at the log's first sample
+
+
+def write_tlog(path, broken: str | None = None, duration_s: float = 20.0, mavlink_version: int = 2,
+               positions: bool = True, others: bool = False, reboot_at_s: float | None = None,
+               no_fix_s: float = 0.0) -> None:
+    """A tlog with the autopilot's (system 1, component 1) GLOBAL_POSITION_INT and ATTITUDE at each
+    sample, received 20 ms (and a little more each message) after their boot time. positions=False:
+    ATTITUDE and HEARTBEAT only. others: a second vehicle (system 2, 2 km away, half the rate, its
+    own boot clock, MAVLink 1) and the ground station's heartbeats and position (255, 190)
+    interleaved. reboot_at_s: the autopilot's time_boot_ms restarts from 0 there. no_fix_s: before
+    the flight, this long of positions without a fix (lat = lon = 0, as an autopilot sends them)."""
+    if mavlink_version == 2:
+        from pymavlink.dialects.v20 import common as mavlink
+    else:
+        from pymavlink.dialects.v10 import common as mavlink
+    from pymavlink.dialects.v10 import common as mavlink1
+
+    t_true, _, _, euler_true = circle(duration_s)
+    t, p, v = break_samples(*circle(duration_s)[:3], broken)
+    euler = np.stack([np.interp(t, t_true, e) for e in euler_true.T], axis=1)  # yaw = w t, unwrapped
+    # Received in order even when a sample is late (its boot time earlier than the one before).
+    t_recv_s = np.maximum.accumulate(t) + 0.020 + 1e-4 * np.arange(len(t))
+    boot_ms = BOOT_MS + np.round(t * 1e3).astype(np.int64)
+    if reboot_at_s is not None:
+        boot_ms = np.where(t >= reboot_at_s, np.round((t - reboot_at_s) * 1e3).astype(np.int64) + 3_000, boot_ms)
+    lat, lon, alt = geodetic(p)
+    autopilot = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames_out: list[tuple[float, bytes]] = []
+    for i in range(len(t)):
+        if positions:
+            msg = autopilot.global_position_int_encode(
+                int(boot_ms[i]), int(round(lat[i] * 1e7)), int(round(lon[i] * 1e7)), int(round(alt[i] * 1e3)),
+                int(round((alt[i] - ORIGIN_ALT_M) * 1e3)), *(int(round(c * 100)) for c in v[i]),
+                int(round(math.degrees(euler[i, 2]) * 100)) % 36000)
+        else:
+            msg = autopilot.heartbeat_encode(mavlink.MAV_TYPE_FIXED_WING, mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 0, 0)
+        frames_out.append((t_recv_s[i], msg.pack(autopilot)))
+        att = autopilot.attitude_encode(int(boot_ms[i]), *euler[i], 0.0, 0.0, V_MPS / R_M)
+        frames_out.append((t_recv_s[i] + 0.002, att.pack(autopilot)))
+    if others:
+        vehicle2 = mavlink1.MAVLink(None, srcSystem=2, srcComponent=1)
+        gcs = mavlink1.MAVLink(None, srcSystem=255, srcComponent=190)
+        for i in range(0, len(t), 2):
+            ms = 500_000 + int(round(t[i] * 1e3))
+            pos2 = vehicle2.global_position_int_encode(ms, int(round((lat[i] + 0.02) * 1e7)), int(round(lon[i] * 1e7)),
+                                                        int(round(alt[i] * 1e3)), 0, 0, 1500, 0, 9000)
+            frames_out.append((t_recv_s[i] + 0.005, pos2.pack(vehicle2)))
+            frames_out.append((t_recv_s[i] + 0.006, vehicle2.attitude_encode(ms, 0.0, 0.0, 1.57, 0, 0, 0).pack(vehicle2)))
+        for i in range(0, len(t), 10):
+            hb = gcs.heartbeat_encode(mavlink1.MAV_TYPE_GCS, mavlink1.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            frames_out.append((t_recv_s[i] + 0.007, hb.pack(gcs)))
+            own = gcs.global_position_int_encode(0, int(ORIGIN_LAT_DEG * 1e7), int(ORIGIN_LON_DEG * 1e7), 0, 0, 0, 0, 0, 0)
+            frames_out.append((t_recv_s[i] + 0.008, own.pack(gcs)))
+    for t_s in np.arange(-no_fix_s, -1e-9, 0.1):
+        msg = autopilot.global_position_int_encode(BOOT_MS + int(round(t_s * 1e3)), 0, 0, 0, 0, 0, 0, 0, 0)
+        frames_out.append((t_s + 0.020, msg.pack(autopilot)))
+    frames_out.sort(key=lambda f: f[0])
+    with open(path, "wb") as handle:
+        for t_s, frame in frames_out:
+            handle.write(struct.pack(">Q", TLOG_EPOCH_US + int(round(t_s * 1e6))) + frame)
 
 
 # --- manoeuvres -------------------------------------------------------------------------------

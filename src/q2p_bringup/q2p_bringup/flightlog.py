@@ -1,4 +1,5 @@
-"""q2p-flightlog: real flight logs straight in (PX4 ULog, ArduPilot DataFlash, ALFA, the q2p CSV).
+"""q2p-flightlog: real flight logs straight in (PX4 ULog, ArduPilot DataFlash, MAVLink .tlog, ALFA,
+the q2p CSV).
 
     q2p-flightlog convert LOG OUT.csv [--format F] [--repair] [--start S] [--end S]
     q2p-flightlog inspect LOG [--format F] [--repair] [--plot OUT.png] [--vehicle FILE] [--max-tilt RAD]
@@ -191,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     for name in ("convert", "inspect", "check"):
         p = sub.add_parser(name)
-        p.add_argument("log", type=Path, help="a .ulg, .bin, .csv file or an ALFA directory")
+        p.add_argument("log", type=Path, help="a .ulg, .bin, .tlog, .csv file or an ALFA directory")
         if name == "convert":
             p.add_argument("out", type=Path, help="the q2p CSV to write")
             p.add_argument("--start", type=float, help="drop samples before this log time [s]")

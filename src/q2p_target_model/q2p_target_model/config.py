@@ -14,7 +14,7 @@ from q2p_msgs_py.params import ParamConfig, config_field, param_field
 from .shield import ShieldConfig
 
 SOURCES = ("jsbsim", "flight_log")
-FLIGHT_LOG_FORMATS = ("q2p_csv", "alfa", "ulog", "dataflash")
+FLIGHT_LOG_FORMATS = ("q2p_csv", "alfa", "ulog", "dataflash", "tlog")
 
 
 @dataclass(frozen=True)
@@ -24,8 +24,9 @@ class TargetConfig(ParamConfig):
     aircraft: str = param_field("x8", "the JSBSim aircraft: x8 (ours), one of JSBSim's package aircraft (J3Cub, "
                                 "c172p, ...) or an aircraft directory DIR/NAME holding NAME.xml (q2p_target_model.aircraft)")
     flight_log_path: str = param_field("", "q2p CSV file, or the ALFA sequence directory")
-    flight_log_format: str = param_field("q2p_csv", "format of flight_log_path (ulog: PX4, dataflash: ArduPilot .bin; a "
-                                         "broken one is refused: repair it with q2p-flightlog convert --repair)",
+    flight_log_format: str = param_field("q2p_csv", "format of flight_log_path (ulog: PX4, dataflash: ArduPilot .bin, "
+                                         "tlog: a ground station's MAVLink log; a broken one is refused: repair it "
+                                         "with q2p-flightlog convert --repair)",
                                          choices=FLIGHT_LOG_FORMATS)
     flight_log_start_s: float = param_field(0.0, "log time replayed at engagement [s]", 0.0, 1e6)
     flight_log_end_s: float = param_field(-1.0, "last log time replayed, -1 = end of the log [s] (ALFA powered part: "

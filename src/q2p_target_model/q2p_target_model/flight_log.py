@@ -250,11 +250,11 @@ def load_flight_log(path, log_format: str = "q2p_csv") -> FlightLog:
         return read_q2p_csv(path)
     if log_format == "alfa":
         return read_alfa(path)
-    if log_format in ("ulog", "dataflash"):  # real logs, checked (log_import: a defect is refused)
+    if log_format in ("ulog", "dataflash", "tlog"):  # real logs, checked (log_import: a defect is refused)
         from .log_import import import_log
 
         return import_log(path, log_format)[0]
-    raise ValueError(f"unknown flight log format {log_format!r} (q2p_csv, alfa, ulog or dataflash)")
+    raise ValueError(f"unknown flight log format {log_format!r} (q2p_csv, alfa, ulog, dataflash or tlog)")
 
 
 # --- the smooth trajectory ------------------------------------------------------------------

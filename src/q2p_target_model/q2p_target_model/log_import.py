@@ -1,10 +1,12 @@
 """Real flight logs into the q2p flight-log format (no ROS): PX4 ULog (pyulog), ArduPilot
-DataFlash (pymavlink's DFReader), the ALFA directories and the q2p CSV, with their defects found
-and either refused with a clear error or repaired as documented here.
+DataFlash (pymavlink's DFReader), MAVLink telemetry logs (.tlog, pymavlink's mavutil), the ALFA
+directories and the q2p CSV, with their defects found and either refused with a clear error or
+repaired as documented here.
 
     log, findings = import_log(path, fmt=None, repair=False)   # fmt None: from the name
 
-Formats (`detect_format`): `*.ulg` ulog, `*.bin` dataflash, a directory holding
+Formats (`detect_format`): `*.ulg` ulog, `*.bin` dataflash, `*.tlog` (or any file that starts
+as one: an 8-byte timestamp, then a MAVLink 1/2 start byte) tlog, a directory holding
 mavros-local_position-odom.csv(.gz) alfa, `*.csv(.gz)` q2p_csv.
 - ULog: `vehicle_local_position` (x, y, z NED and vx, vy, vz) when logged, else GPS only
   (`vehicle_gps_position` or `sensor_gps`: lat/lon 1e-7 deg, alt mm, vel_n/e/d_m_s; positions in a
@@ -12,6 +14,12 @@ mavros-local_position-odom.csv(.gz) alfa, `*.csv(.gz)` q2p_csv.
   logged. Times: the messages' `timestamp` [us], 0 at the first position.
 - DataFlash: `GPS` (TimeUS, Lat, Lng, Alt, Spd, GCrs, VZ: local NED at the first fix, velocity
   from ground speed and course, VZ down) and, when logged, `ATT` (Roll, Pitch, Yaw deg).
+- tlog (what a ground station records: each MAVLink message after its 8-byte big-endian receive
+  time [us]): `GLOBAL_POSITION_INT` (lat/lon 1e-7 deg, alt mm AMSL: local NED at the first fix;
+  vx, vy, vz cm/s NED) and, when sent, `ATTITUDE` (roll, pitch, yaw rad), of the autopilot only
+  (the most common system id among component-1 messages: another vehicle or the ground station on
+  the same link is ignored). A position of lat = lon = 0 is no fix yet and skipped. Times: the
+  vehicle's `time_boot_ms`, unless it is reset (a reboot), then the tlog's receive times.
 - Without attitude the replay takes it from the velocity (flight_log.py), as for any GPS-only log.
 
 Defects (`Finding`s; kind, time, what):
@@ -32,6 +40,7 @@ writes them into the CSV's comment lines.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,10 +51,13 @@ from q2p_msgs_py import frames
 from .flight_log import FlightLog, load_flight_log
 from .geodesy import GeodeticOrigin, LocalNed
 
-FORMATS = ("ulog", "dataflash", "alfa", "q2p_csv")
+FORMATS = ("ulog", "dataflash", "tlog", "alfa", "q2p_csv")
 JUMP_M = 10.0
 GAP_S = 1.0
 GAP_FACTOR = 10.0
+# The boot clock counts as consistent while (receive time - time_boot_ms) stays within this: the
+# link's latency varies by less, a reboot shifts it by the whole uptime before it.
+BOOT_CLOCK_SLACK_S = 5.0
 
 
 class LogError(ValueError):
@@ -87,9 +99,27 @@ def detect_format(path) -> str:
         return "ulog"
     if name.endswith(".bin"):
         return "dataflash"
+    if name.endswith(".tlog"):
+        return "tlog"
     if name.endswith(".csv") or name.endswith(".csv.gz"):
         return "q2p_csv"
-    raise LogError(f"{path}: unknown log format (.ulg, .bin, .csv or an ALFA directory; or give the format)")
+    if _starts_as_tlog(path):  # ground stations also name them .log, .raw, .mavlink
+        return "tlog"
+    raise LogError(f"{path}: unknown log format (.ulg, .bin, .tlog, .csv or an ALFA directory; or give the format)")
+
+
+def _starts_as_tlog(path: Path) -> bool:
+    """An 8-byte big-endian timestamp of a plausible Unix time [us] then a MAVLink 1 (0xFE) or 2
+    (0xFD) start byte: a start byte alone would match one file in a hundred."""
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(9)
+    except OSError:
+        return False
+    if len(head) < 9 or head[8] not in (0xFE, 0xFD):
+        return False
+    t_s = int.from_bytes(head[:8], "big") * 1e-6
+    return 1e9 < t_s < 1e10  # 2001..2286
 
 
 # --- readers --------------------------------------------------------------------------------
@@ -185,6 +215,84 @@ def read_dataflash(path) -> RawLog:
     return RawLog(g[:, 0] - t0, p, v, None if t_att is None else t_att - t0, q, "GPS", truncated)
 
 
+def read_tlog(path) -> RawLog:
+    from pymavlink import mavutil  # the ground stations' own library (pymavlink, requirements.txt)
+
+    path = Path(path)
+    try:
+        # mavmmaplog is what mavlink_connection opens a log file with, without its guesses from the
+        # name (a path holding "/bin/" would be executed, one with ":" taken for a UDP address).
+        conn = mavutil.mavmmaplog(str(path))
+    except Exception as exc:
+        raise LogError(f"{path}: not a readable tlog ({type(exc).__name__}: {exc})") from None
+    wanted = ("GLOBAL_POSITION_INT", "ATTITUDE")
+    messages = []
+    while True:
+        try:
+            m = conn.recv_match(type=list(wanted))
+        except Exception:  # a message cut by the end of the file
+            break
+        if m is None:
+            break
+        messages.append(m)
+    present = sorted(conn.name_to_id)
+    conn.close()
+    truncated = _tlog_truncated_bytes(path.read_bytes())
+    if not any(m.get_type() == "GLOBAL_POSITION_INT" for m in messages):
+        raise LogError(f"{path}: no GLOBAL_POSITION_INT in the tlog, the positions come from it "
+                       f"(messages: {', '.join(present) or 'none'})")
+    autopilots = Counter(m.get_srcSystem() for m in messages if m.get_srcComponent() == 1)
+    if not autopilots:
+        senders = sorted({(m.get_srcSystem(), m.get_srcComponent()) for m in messages})
+        raise LogError(f"{path}: no GLOBAL_POSITION_INT or ATTITUDE from an autopilot (component 1); "
+                       f"sent by (system, component) {senders}")
+    system = autopilots.most_common(1)[0][0]
+    mine = [m for m in messages if m.get_srcSystem() == system and m.get_srcComponent() == 1]
+    pos = np.array([(m._timestamp, m.time_boot_ms * 1e-3, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
+                     m.vx * 1e-2, m.vy * 1e-2, m.vz * 1e-2)
+                    for m in mine if m.get_type() == "GLOBAL_POSITION_INT" and (m.lat, m.lon) != (0, 0)],
+                   dtype=float).reshape(-1, 8)
+    att = np.array([(m._timestamp, m.time_boot_ms * 1e-3, m.roll, m.pitch, m.yaw)
+                    for m in mine if m.get_type() == "ATTITUDE"], dtype=float).reshape(-1, 5)
+    others = sorted(set(autopilots) - {system})
+    source = f"GLOBAL_POSITION_INT of system {system}" + (f" (systems {others} ignored)" if others else "")
+    if len(pos) < 2:
+        raise LogError(f"{path}: fewer than 2 GLOBAL_POSITION_INT with a fix from system {system}")
+    # The vehicle's clock has no link latency in it; a reboot resets it, then only the ground
+    # station's receive times order the whole log.
+    offset_s = pos[:, 0] - pos[:, 1]
+    clock = 1 if np.ptp(offset_s) <= BOOT_CLOCK_SLACK_S else 0
+    if clock == 0:
+        source += ", on the tlog's receive times (time_boot_ms is reset: a reboot)"
+    p = _local_ned(pos[:, 2], pos[:, 3], pos[:, 4])
+    t0 = pos[0, clock]
+    t_att = q = None
+    if len(att):
+        t_att = att[:, clock] - t0
+        q = frames.euler_to_quat_wxyz(att[:, 2], att[:, 3], att[:, 4])
+    return RawLog(pos[:, clock] - t0, p, pos[:, 5:8], t_att, q, source, truncated)
+
+
+def _tlog_truncated_bytes(data: bytes) -> int:
+    """Bytes after the last whole message (tlog framing: 8-byte timestamp, then a MAVLink 1 frame
+    of 6 header bytes + payload + 2 CRC, or MAVLink 2 of 10 + payload + 2 (+ 13 when signed)).
+    Bytes that start no frame are skipped one by one, as pymavlink's mavmmaplog resynchronises."""
+    offset = 0
+    while offset + 8 < len(data):
+        marker = data[offset + 8]
+        if marker not in (0xFE, 0xFD):
+            offset += 1
+            continue
+        if offset + 11 >= len(data):
+            break
+        payload = data[offset + 9]
+        size = 8 + (6 + payload + 2 if marker == 0xFE else 10 + payload + 2 + (13 if data[offset + 10] & 0x01 else 0))
+        if offset + size > len(data):
+            break
+        offset += size
+    return len(data) - offset
+
+
 def _raw_from_flight_log(log: FlightLog, source: str) -> RawLog:
     q = None if log.q_enu_flu_wxyz is None else frames.quat_enu_flu_to_ned_frd(log.q_enu_flu_wxyz)
     return RawLog(log.time_s - log.time_s[0], frames.enu_to_ned_position(log.position_enu_m),
@@ -198,6 +306,8 @@ def read_raw(path, fmt: str | None = None) -> RawLog:
         return read_ulog(path)
     if fmt == "dataflash":
         return read_dataflash(path)
+    if fmt == "tlog":
+        return read_tlog(path)
     if fmt in ("alfa", "q2p_csv"):
         try:
             return _raw_from_flight_log(load_flight_log(path, fmt), fmt)
