@@ -197,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument("out", type=Path, help="the q2p CSV to write")
             p.add_argument("--start", type=float, help="drop samples before this log time [s]")
             p.add_argument("--end", type=float, help="drop samples after this log time [s]")
-        p.add_argument("--format", choices=FORMATS, help="default: from the name")
+        p.add_argument("--format", choices=FORMATS, help="default: from the name (a tlog also from its content)")
         p.add_argument("--repair", action="store_true", help="repair what can be (q2p_target_model.log_import)")
         if name == "inspect":
             p.add_argument("--plot", type=Path, help="PNG to write (default runs/flightlog/<log>_inspect.png)")

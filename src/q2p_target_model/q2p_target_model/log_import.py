@@ -19,7 +19,8 @@ mavros-local_position-odom.csv(.gz) alfa, `*.csv(.gz)` q2p_csv.
   vx, vy, vz cm/s NED) and, when sent, `ATTITUDE` (roll, pitch, yaw rad), of the autopilot only
   (the most common system id among component-1 messages: another vehicle or the ground station on
   the same link is ignored). A position of lat = lon = 0 is no fix yet and skipped. Times: the
-  vehicle's `time_boot_ms`, unless it is reset (a reboot), then the tlog's receive times.
+  vehicle's `time_boot_ms`, unless it is reset (a reboot), then the tlog's receive times. VFR_HUD's
+  airspeed is not read: a flight log has no place for it (the replay flies positions).
 - Without attitude the replay takes it from the velocity (flight_log.py), as for any GPS-only log.
 
 Defects (`Finding`s; kind, time, what):
@@ -222,6 +223,7 @@ def read_tlog(path) -> RawLog:
     try:
         # mavmmaplog is what mavlink_connection opens a log file with, without its guesses from the
         # name (a path holding "/bin/" would be executed, one with ":" taken for a UDP address).
+        # pymavlink turns MAVLink 2 on process-wide (MAVLINK20) at the first v2 frame; it reads v1 alike.
         conn = mavutil.mavmmaplog(str(path))
     except Exception as exc:
         raise LogError(f"{path}: not a readable tlog ({type(exc).__name__}: {exc})") from None
@@ -248,6 +250,9 @@ def read_tlog(path) -> RawLog:
                        f"sent by (system, component) {senders}")
     system = autopilots.most_common(1)[0][0]
     mine = [m for m in messages if m.get_srcSystem() == system and m.get_srcComponent() == 1]
+    # Columns: receive time s, time_boot_ms in s, lat deg, lon deg, alt m, vx, vy, vz m/s (NED).
+    # alt (AMSL) as the ULog and DataFlash GPS give it: relative_alt differs by the home altitude
+    # only, and the local frame starts at the first fix either way.
     pos = np.array([(m._timestamp, m.time_boot_ms * 1e-3, m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3,
                      m.vx * 1e-2, m.vy * 1e-2, m.vz * 1e-2)
                     for m in mine if m.get_type() == "GLOBAL_POSITION_INT" and (m.lat, m.lon) != (0, 0)],
@@ -260,17 +265,17 @@ def read_tlog(path) -> RawLog:
         raise LogError(f"{path}: fewer than 2 GLOBAL_POSITION_INT with a fix from system {system}")
     # The vehicle's clock has no link latency in it; a reboot resets it, then only the ground
     # station's receive times order the whole log.
-    offset_s = pos[:, 0] - pos[:, 1]
+    offset_s = np.concatenate([pos[:, 0] - pos[:, 1], att[:, 0] - att[:, 1]])
     clock = 1 if np.ptp(offset_s) <= BOOT_CLOCK_SLACK_S else 0
     if clock == 0:
         source += ", on the tlog's receive times (time_boot_ms is reset: a reboot)"
-    p = _local_ned(pos[:, 2], pos[:, 3], pos[:, 4])
+    p_ned_m = _local_ned(pos[:, 2], pos[:, 3], pos[:, 4])
     t0 = pos[0, clock]
     t_att = q = None
     if len(att):
         t_att = att[:, clock] - t0
         q = frames.euler_to_quat_wxyz(att[:, 2], att[:, 3], att[:, 4])
-    return RawLog(pos[:, clock] - t0, p, pos[:, 5:8], t_att, q, source, truncated)
+    return RawLog(pos[:, clock] - t0, p_ned_m, pos[:, 5:8], t_att, q, source, truncated)
 
 
 def _tlog_truncated_bytes(data: bytes) -> int:
