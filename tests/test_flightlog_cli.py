@@ -301,3 +301,16 @@ def test_the_target_model_replays_a_tlog(tmp_path):
     with pytest.raises(ValueError, match="flight_log_path.*gap"):
         Target.from_config(TargetConfig.from_values({"source": "flight_log", "flight_log_path": str(broken),
                                                      "flight_log_format": "tlog"}))
+
+
+def test_the_launcher_plans_a_run_on_a_tlog(tmp_path):
+    """The launcher's start check loads the tlog as the target model would, and judges it."""
+    from q2p_bringup import launch
+
+    path = tmp_path / "flight.tlog"
+    write_tlog(path)
+    sets = [f"target_model.flight_log_path={path}", "target_model.flight_log_format=tlog", "target_model.flight_log_end_s=-1"]
+    opts = launch.RunOptions(profile="sim", scenario="real_flight", out_dir=tmp_path / "run", overrides=launch.parse_set(sets))
+    check = launch.plan_run(opts, env={"ROS_DOMAIN_ID": "7"}).target_check
+    assert check["source"] == "flight_log" and not check["refusals"] and check["first_beyond"] is None
+    assert not check["warnings"] and check["airborne_s"] == pytest.approx((0.0, 19.9))  # read, and judged whole
