@@ -48,12 +48,19 @@ def alfa_dir() -> Path:
     return ALFA_DIR
 
 
+# Modules of ROS tests that start one node at a time, with nothing paced by the wall clock: a group
+# of their own (one colcon build, on either worker), so the graphs' worker is not the whole run.
+OWN_GROUP = {"test_workspace_ros2_run"}
+
+
 def pytest_collection_modifyitems(config, items):
     """`make test` runs two workers (pytest-xdist, --dist loadgroup): every test that starts ROS
     processes in one group, on one worker, one graph at a time (two graphs at once on two cores
     halved each other's pace); the unit tests on the other worker meanwhile."""
     for item in items:
-        if item.get_closest_marker("ros") is not None:
+        if item.module.__name__ in OWN_GROUP:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+        elif item.get_closest_marker("ros") is not None:
             item.add_marker(pytest.mark.xdist_group("ros_graphs"))
             # A lock-step start the launcher refuses (the bag missed the first /clock tick: the
             # matching race the held start removed, docs/lockstep.md; none in 20 starts in a row

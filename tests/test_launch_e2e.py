@@ -117,7 +117,7 @@ def _clock_count(bag_dir: Path) -> int:
     )
 
 
-def test_a_node_that_dies_ends_the_run_within_2_s_naming_it(tmp_path):
+def test_a_node_that_dies_ends_the_run_naming_it(tmp_path):
     out = tmp_path / "run"
     exe = str(Path(sys.executable).parent / "q2p-launch")
     proc = subprocess.Popen(

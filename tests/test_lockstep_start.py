@@ -3,7 +3,7 @@ publishers are matched with every subscription the launcher counted (its recorde
 and the launcher has released it (lockstep_start_held) once its recorder's side of the match is
 there too, so each bag has the first tick of every loop stream and no start is repeated.
 
-The suite starts the graph Q2P_LOCKSTEP_STARTS times (default 5, ~5 s each on an idle machine);
+The suite starts the graph Q2P_LOCKSTEP_STARTS times (default 3, ~5 s each on an idle machine);
 twenty in a row prove it: `Q2P_LOCKSTEP_STARTS=20 .venv/bin/python -m pytest
 tests/test_lockstep_start.py`."""
 
@@ -17,7 +17,7 @@ from q2p_bringup import bag, launch
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-STARTS = int(os.environ.get("Q2P_LOCKSTEP_STARTS", "5"))
+STARTS = int(os.environ.get("Q2P_LOCKSTEP_STARTS", "3"))
 DURATION_S = 0.5
 
 

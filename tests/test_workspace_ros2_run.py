@@ -81,7 +81,7 @@ def resolve_like_ros2_run(package: str, executable: str, env: dict) -> Path:
     return Path(prefix) / "lib" / package / executable
 
 
-@pytest.mark.ros  # on the ROS worker with the other users of the build: one colcon build per run
+@pytest.mark.ros
 def test_every_package_is_in_the_ament_index(install_space):
     install, env = install_space
     for package in ["q2p_msgs_py", *EXECUTABLES]:
