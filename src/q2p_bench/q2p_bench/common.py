@@ -4,7 +4,6 @@ and the sim profile's MPC and plants (MPC core + platform core, no ROS)."""
 from __future__ import annotations
 
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
@@ -28,17 +27,6 @@ def repo_dir() -> Path:
 BENCH_DIR = repo_dir() / "runs" / "bench"
 
 
-def json_safe(value):
-    """JSON has no NaN or numpy scalars: NaN and inf become null, numpy scalars Python numbers."""
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    return value
 
 
 def ms_stats(times_s) -> dict:

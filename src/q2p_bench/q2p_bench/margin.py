@@ -15,8 +15,9 @@ import json
 from pathlib import Path
 
 import numpy as np
+from q2p_bringup.report import json_safe
 
-from q2p_bench.common import BENCH_DIR, json_safe
+from q2p_bench.common import BENCH_DIR
 
 OUT = BENCH_DIR / "margin.json"
 LOOP_RUNS = {"aileron_pulse_full": None, "roll_disturbance": None, "pitch_disturbance": None, "real_flight": 60.0}

@@ -48,9 +48,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
+from q2p_bringup.report import json_safe
 from q2p_msgs_py.ros_env import DomainLease
 
-from q2p_bench.common import BENCH_DIR, json_safe
+from q2p_bench.common import BENCH_DIR
 from q2p_bringup import launch, report
 
 OUT = BENCH_DIR / "realtime.json"

@@ -505,9 +505,9 @@ def main(argv: list[str] | None = None) -> int:
     rows = sweep(cells, jobs, args.profile, progress=not args.no_progress, extra=extra)
     doc = result_document(grid, rows, time.perf_counter() - started, jobs)
     doc["overrides"] = extra
-    from .report import _clean
+    from .report import json_safe
 
-    doc = _clean(doc)  # NaN -> null: strict JSON
+    doc = json_safe(doc)  # NaN -> null: strict JSON
     (out / "envelope.json").write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n")
     if not args.no_plots:
         plot_heatmaps(doc, out)

@@ -420,9 +420,9 @@ def main(argv: list[str] | None = None) -> int:
     loop = MimicryLoop(params)
     build_s = time.perf_counter() - started
     run = loop.run(duration)
-    from .report import _clean
+    from .report import json_safe
 
-    report = _clean(run.report(scenario=args.scenario or "", profile=args.profile, mode="in-process"))
+    report = json_safe(run.report(scenario=args.scenario or "", profile=args.profile, mode="in-process"))
     speed = run.speed()
     print(f"mimicry loop: {args.profile} / {args.scenario}, {duration:g} s, set-up {build_s:.2f} s")
     for key in SUMMARY_KEYS:
@@ -444,7 +444,7 @@ def main(argv: list[str] | None = None) -> int:
         pass
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump(_clean({"report": report, "speed": speed, "build_s": build_s}), handle, indent=2)
+            json.dump(json_safe({"report": report, "speed": speed, "build_s": build_s}), handle, indent=2)
     return 0
 
 

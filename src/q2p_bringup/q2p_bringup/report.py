@@ -352,16 +352,17 @@ def compute_report(
 
 
 # --- output ---------------------------------------------------------------------------------
-def _clean(value):
-    """JSON has no NaN: write null."""
+def json_safe(value):
+    """JSON has no NaN or numpy scalars: NaN and inf become null, numpy scalars Python numbers
+    (every q2p JSON output: reports, the envelope, the benchmarks)."""
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, np.generic):
-        return _clean(value.item())
+        return [json_safe(v) for v in value]
     return value
 
 
@@ -423,7 +424,7 @@ def write_report(
             ]
         except Exception as exc:  # a plot must never cost the report
             report["plots_error"] = f"{type(exc).__name__}: {exc}"
-    clean = _clean(report)
+    clean = json_safe(report)
     (out_dir / "report.json").write_text(json.dumps(clean, indent=2) + "\n")
     (out_dir / "report.md").write_text(report_markdown(clean))
     return clean
