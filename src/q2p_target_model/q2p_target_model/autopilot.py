@@ -1,0 +1,248 @@
+"""A classical autopilot for the X8 (no ROS): heading and altitude hold, and waypoints by bearing.
+
+The structure of ArduPlane's and PX4's fixed-wing controllers, in spirit:
+    lateral:      heading error (wrapped) -> bank command (saturated) -> aileron from the roll
+                  error and the roll rate (an inner roll loop); the rudder is zero (the X8 model
+                  accepts it and does nothing with it)
+    longitudinal: altitude error -> climb-rate command (saturated) -> flight-path command;
+                  elevator from a pitch command (the trim pitch, the flight-path command, climb-rate
+                  feedback, an integrator) against pitch and pitch rate, the trim's elevator as
+                  feed-forward; throttle from the airspeed error and the commanded energy rate
+                  (TECS-style: the throttle the X8's climbing trim needs per unit of flight path),
+                  the trim's throttle as feed-forward, an integrator on the airspeed error
+Feed-forwards come from the X8's own trims (`X8.trim`): level, a climb and a banked turn at the
+target airspeed. Integrators (altitude, airspeed) are bounded and stop integrating while their
+output is saturated (anti-windup).
+
+    ap = X8Autopilot.from_x8(X8.load(), airspeed_mps=18.0, altitude_m=200.0)
+    u = ap.controls(x_ned, heading_rad=1.0, altitude_m=210.0, dt_s=0.1)   # [ail, elev, tla, rud]
+
+State: the 12-state, NED/FRD (q2p_msgs_py.frames). Headings are compass (NED yaw), altitudes map
+up [m] (= -down). Controls are normalised, clipped to the contract's bounds (x8.py: positive
+elevator = nose down, positive aileron = right wing down).
+
+`WaypointGuidance` turns waypoints (map ENU) into those targets: the bearing to the current one
+and its altitude, the next one once within acceptance_radius_m horizontally. `AutopilotScenario`
+is the autopilot as a scenario of the scenario player (scenarios.py's window interface).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from q2p_msgs_py import frames
+
+from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER, N_CONTROLS
+
+AIL, ELEV, TLA, RUD = range(4)
+
+
+@dataclass(frozen=True)
+class AutopilotConfig:
+    """Gains and limits (controls normalised: surfaces +-1 = +-30 deg, throttle 0-1)."""
+
+    # Lateral.
+    bank_per_heading_rad_per_rad: float = 1.0  # bank per rad of heading error: a ~1.8 s heading time constant at 18 m/s
+    bank_max_rad: float = np.radians(30.0)  # turn radius ~57 m at 18 m/s, well inside what the quad follows
+    bank_rate_max_radps: float = np.radians(15.0)  # slews the bank command: a step the quad (and the shield) would refuse
+    aileron_per_roll_rad: float = 1.0  # the climbing-turn policy's roll gain, which holds the unstable dutch roll
+    aileron_per_roll_rate_radps: float = 0.2  # damps the roll loop (the climbing-turn policy's)
+    # Longitudinal: altitude -> climb rate -> pitch -> elevator.
+    climb_per_altitude_mps_per_m: float = 0.25  # a 4 s altitude time constant, slow beside the pitch loop
+    climb_max_mps: float = 3.0  # ~10 deg of flight path at 18 m/s: within the X8's climb power
+    pitch_per_climb_error_rad_per_mps: float = 0.03  # closes the climb rate the flight-path feed-forward leaves
+    pitch_integral_per_m_s: float = 0.004  # [rad per m s] removes the steady altitude error (turns, airspeed off trim)
+    pitch_integral_max_rad: float = np.radians(5.0)  # anti-windup bound of that integrator
+    pitch_cmd_max_rad: float = np.radians(15.0)  # pitch command bound, above and below the trim pitch
+    pitch_rate_max_radps: float = np.radians(4.0)  # slews the pitch command: an elevator step pitches faster than the quad follows
+    elevator_per_pitch_rad: float = 1.5  # nose-down elevator per rad of pitch above the command
+    elevator_per_pitch_rate_radps: float = 0.2  # damps the short period
+    # Throttle: airspeed and energy rate.
+    throttle_per_airspeed_mps: float = 0.05  # a 2 m/s error moves the throttle by a tenth
+    throttle_integral_per_mps_s: float = 0.01  # removes the steady airspeed error (drag in turns)
+    throttle_integral_max: float = 0.3  # anti-windup bound of that integrator
+    # Waypoints.
+    acceptance_radius_m: float = 15.0  # horizontal; q2p_gym's Waypoints task reaches at 15 m (its reach_radius_m)
+    climb_trim_flight_path_rad: float = np.radians(5.0)  # the climbing trim the energy feed-forward is scaled from
+
+
+@dataclass
+class X8Autopilot:
+    """The control laws (see the module). `level`, `climb`, `turn`: X8Trims at the target airspeed
+    (level; climbing at config.climb_trim_flight_path_rad; banked at config.bank_max_rad)."""
+
+    level: object
+    climb: object
+    turn: object
+    config: AutopilotConfig = field(default_factory=AutopilotConfig)
+    airspeed_mps: float | None = None  # the airspeed to hold (default: the trims')
+
+    def __post_init__(self):
+        if self.airspeed_mps is None:
+            self.airspeed_mps = float(self.level.airspeed_mps)
+        self.reset()
+
+    @classmethod
+    def from_x8(cls, x8, airspeed_mps: float = 18.0, altitude_m: float = 200.0,
+                config: AutopilotConfig | None = None) -> X8Autopilot:
+        """The trims of `x8` (an X8 core) at the airspeed and altitude (above sea level)."""
+        config = config or AutopilotConfig()
+        level = x8.trim(airspeed_mps, altitude_m)
+        climb = x8.trim(airspeed_mps, altitude_m, 0.0, config.climb_trim_flight_path_rad)
+        turn = x8.trim(airspeed_mps, altitude_m, config.bank_max_rad, 0.0)
+        return cls(level, climb, turn, config)
+
+    def reset(self) -> None:
+        """Integrators to zero, the slewed commands to the first state's attitude (a new flight)."""
+        self.pitch_integral_rad = 0.0
+        self.throttle_integral = 0.0
+        self.bank_cmd_rad: float | None = None
+        self.pitch_cmd_rad: float | None = None
+
+    @staticmethod
+    def _slew(previous: float | None, wanted: float, start: float, rate_max: float, dt_s: float) -> float:
+        """wanted, moved from the previous command (the state's value at the first) by at most rate_max dt_s."""
+        base = start if previous is None else previous
+        return float(base + np.clip(wanted - base, -rate_max * dt_s, rate_max * dt_s))
+
+    # --- the laws, each a pure function of the state and the command ------------------------
+    def bank_command_rad(self, heading_error_rad: float) -> float:
+        c = self.config
+        e = float(frames.wrap_angle_rad(heading_error_rad))
+        return float(np.clip(c.bank_per_heading_rad_per_rad * e, -c.bank_max_rad, c.bank_max_rad))
+
+    def aileron(self, x_ned, bank_cmd_rad: float) -> float:
+        c = self.config
+        x = np.asarray(x_ned)
+        u = self.level.controls[AIL] + c.aileron_per_roll_rad * (bank_cmd_rad - x[frames.ROLL]) \
+            - c.aileron_per_roll_rate_radps * x[frames.RATE_P]
+        return float(np.clip(u, CONTROL_LOWER[AIL], CONTROL_UPPER[AIL]))
+
+    def climb_command_mps(self, altitude_error_m: float) -> float:
+        c = self.config
+        return float(np.clip(c.climb_per_altitude_mps_per_m * altitude_error_m, -c.climb_max_mps, c.climb_max_mps))
+
+    def _turn_fraction(self, roll_rad: float) -> float:
+        """The share of the bank_max turn's extra load (1/cos(bank) - 1) at this roll (0 level)."""
+        full = 1.0 / np.cos(self.config.bank_max_rad) - 1.0
+        return float(np.clip((1.0 / np.cos(np.clip(roll_rad, -1.2, 1.2)) - 1.0) / full, 0.0, 1.5))
+
+    def pitch_command_rad(self, x_ned, climb_cmd_mps: float) -> float:
+        c = self.config
+        x = np.asarray(x_ned)
+        speed = max(float(np.linalg.norm(x[frames.VEL_BODY])), 1.0)
+        climb_mps = -float(frames.velocity_world_from_state_ned(x)[2])
+        gamma_cmd_rad = float(np.arcsin(np.clip(climb_cmd_mps / speed, -1.0, 1.0)))
+        turn_rad = self._turn_fraction(x[frames.ROLL]) * (self.turn.pitch_rad - self.level.pitch_rad)
+        pitch = (self.level.pitch_rad + gamma_cmd_rad + turn_rad + self.pitch_integral_rad
+                 + c.pitch_per_climb_error_rad_per_mps * (climb_cmd_mps - climb_mps))
+        return float(np.clip(pitch, self.level.pitch_rad - c.pitch_cmd_max_rad, self.level.pitch_rad + c.pitch_cmd_max_rad))
+
+    def elevator(self, x_ned, pitch_cmd_rad: float) -> float:
+        c = self.config
+        x = np.asarray(x_ned)
+        ff = self.level.controls[ELEV] + self._turn_fraction(x[frames.ROLL]) * (self.turn.controls[ELEV] - self.level.controls[ELEV])
+        u = ff + c.elevator_per_pitch_rad * (x[frames.PITCH] - pitch_cmd_rad) + c.elevator_per_pitch_rate_radps * x[frames.RATE_Q]
+        return float(np.clip(u, CONTROL_LOWER[ELEV], CONTROL_UPPER[ELEV]))
+
+    def throttle(self, x_ned, climb_cmd_mps: float) -> float:
+        c = self.config
+        x = np.asarray(x_ned)
+        speed = float(np.linalg.norm(x[frames.VEL_BODY]))
+        per_gamma = (self.climb.controls[TLA] - self.level.controls[TLA]) / np.sin(c.climb_trim_flight_path_rad)
+        energy_ff = per_gamma * climb_cmd_mps / max(speed, 1.0)
+        turn_ff = self._turn_fraction(x[frames.ROLL]) * (self.turn.controls[TLA] - self.level.controls[TLA])
+        u = (self.level.controls[TLA] + energy_ff + turn_ff + self.throttle_integral
+             + c.throttle_per_airspeed_mps * (self.airspeed_mps - speed))
+        return float(np.clip(u, CONTROL_LOWER[TLA], CONTROL_UPPER[TLA]))
+
+    # --- one evaluation -----------------------------------------------------------------------
+    def controls(self, x_ned, heading_rad: float, altitude_m: float, dt_s: float = 0.0) -> np.ndarray:
+        """[ail, elev, tla, rud] for the state and the targets; dt_s since the last evaluation
+        advances the integrators and the command slews (0: they hold; the first call starts the slews at
+        the state's attitude)."""
+        c = self.config
+        x = np.asarray(x_ned, dtype=float)
+        alt_err_m = float(altitude_m) + float(x[frames.DOWN])
+        speed_err_mps = self.airspeed_mps - float(np.linalg.norm(x[frames.VEL_BODY]))
+        bank_cmd = self._slew(self.bank_cmd_rad, self.bank_command_rad(float(heading_rad) - x[frames.YAW]),
+                              float(x[frames.ROLL]), c.bank_rate_max_radps, dt_s)
+        climb_cmd = self.climb_command_mps(alt_err_m)
+        pitch_cmd = self._slew(self.pitch_cmd_rad, self.pitch_command_rad(x, climb_cmd), float(x[frames.PITCH]),
+                               c.pitch_rate_max_radps, dt_s)
+        self.bank_cmd_rad, self.pitch_cmd_rad = bank_cmd, pitch_cmd
+        u = np.zeros(N_CONTROLS)
+        u[AIL] = self.aileron(x, bank_cmd)
+        u[ELEV] = self.elevator(x, pitch_cmd)
+        u[TLA] = self.throttle(x, climb_cmd)
+        u[RUD] = 0.0
+        if dt_s > 0.0:
+            # Integrate only while the loop is unsaturated, or when the error drives the output back.
+            pitch_bound = abs(pitch_cmd - self.level.pitch_rad) >= c.pitch_cmd_max_rad - 1e-9
+            if abs(climb_cmd) < c.climb_max_mps and not pitch_bound:
+                self.pitch_integral_rad = float(np.clip(self.pitch_integral_rad + c.pitch_integral_per_m_s * alt_err_m * dt_s,
+                                                        -c.pitch_integral_max_rad, c.pitch_integral_max_rad))
+            thr_saturated = (u[TLA] >= CONTROL_UPPER[TLA] and speed_err_mps > 0) or (u[TLA] <= CONTROL_LOWER[TLA] and speed_err_mps < 0)
+            if not thr_saturated:
+                self.throttle_integral = float(np.clip(self.throttle_integral + c.throttle_integral_per_mps_s * speed_err_mps * dt_s,
+                                                       -c.throttle_integral_max, c.throttle_integral_max))
+        return u
+
+
+@dataclass
+class WaypointGuidance:
+    """Targets from waypoints (map ENU, (n, 3)): the compass bearing to the current waypoint and its
+    up; the next once the X8 is within acceptance_radius_m of it horizontally (the last is held)."""
+
+    waypoints_enu_m: np.ndarray
+    acceptance_radius_m: float = 15.0
+    index: int = 0
+
+    def __post_init__(self):
+        self.waypoints_enu_m = np.asarray(self.waypoints_enu_m, dtype=float).reshape(-1, 3)
+
+    @property
+    def done(self) -> bool:
+        return self.index >= len(self.waypoints_enu_m)
+
+    def targets(self, x_ned) -> tuple[float, float]:
+        """(heading_rad, altitude_m) toward the current waypoint, after advancing past any reached."""
+        pos = frames.ned_to_enu_position(np.asarray(x_ned)[frames.POS])
+        while not self.done and np.hypot(*(self.waypoints_enu_m[self.index, :2] - pos[:2])) <= self.acceptance_radius_m:
+            self.index += 1
+        wp = self.waypoints_enu_m[min(self.index, len(self.waypoints_enu_m) - 1)]
+        rel = wp - pos
+        return float(np.arctan2(rel[0], rel[1])), float(wp[2])  # compass bearing: atan2(east, north)
+
+
+@dataclass
+class AutopilotScenario:
+    """The autopilot as a scenario-player policy: at each window's start, the controls for the
+    odometry x_ned, held over the window (as ClimbingTurnPolicy). Targets: a heading and altitude,
+    or a WaypointGuidance. Without a state (x_ned None) it holds the level trim."""
+
+    autopilot: X8Autopilot
+    heading_rad: float = 0.0
+    altitude_m: float = 200.0
+    guidance: WaypointGuidance | None = None
+    needs_state = True
+
+    def __post_init__(self):
+        self._t_prev_s = None
+
+    def targets(self, x_ned) -> tuple[float, float]:
+        return self.guidance.targets(x_ned) if self.guidance is not None else (self.heading_rad, self.altitude_m)
+
+    def window(self, t0_s: float, horizon_s: float, x_ned=None) -> tuple[np.ndarray, np.ndarray]:
+        if x_ned is None:
+            u = self.autopilot.level.controls.copy()
+        else:
+            dt_s = 0.0 if self._t_prev_s is None else max(0.0, float(t0_s) - self._t_prev_s)
+            self._t_prev_s = float(t0_s)
+            u = self.autopilot.controls(x_ned, *self.targets(x_ned), dt_s)
+        return np.array([0.0, float(horizon_s)]), np.vstack([u, u])
+
+    def value_at(self, t_s: float, x_ned=None) -> np.ndarray:
+        return self.window(t_s, 1.0, x_ned)[1][0]
