@@ -19,7 +19,7 @@ the Waypoints spawn's, the middle of the heading task's spawn range) and the tas
 from __future__ import annotations
 
 import numpy as np
-from q2p_target_model.autopilot import AutopilotConfig, X8Autopilot
+from q2p_target_model.autopilot import AutopilotConfig, X8Autopilot, heading_to_waypoint_rad
 from q2p_target_model.x8 import X8
 
 from q2p_msgs_py import frames
@@ -63,7 +63,11 @@ class AutopilotPolicy:
         if self.task.name == "heading_altitude":
             return o["heading_rad"] + o["heading_error_rad"], o["up_m"] + o["altitude_error_m"]
         if self.task.name == "waypoints":
-            return o["heading_rad"] + o["waypoint_bearing_rad"], o["up_m"] + o["waypoint_up_m"]
+            pos_enu = np.array([o["east_m"], o["north_m"], o["up_m"]])
+            waypoint_enu = pos_enu + np.array([o["waypoint_east_m"], o["waypoint_north_m"], o["waypoint_up_m"]])
+            x_ned = state_ned_from_observation(obs)
+            turn_m, reach_m = self.autopilot.turn_radius_m, self.task.reach_radius_m
+            return heading_to_waypoint_rad(x_ned, waypoint_enu, turn_m, reach_m), float(waypoint_enu[2])
         raise ValueError(f"task {self.task.name!r}: the autopilot knows heading_altitude and waypoints")
 
     def controls(self, obs) -> np.ndarray:

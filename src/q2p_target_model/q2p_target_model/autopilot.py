@@ -45,8 +45,8 @@ class AutopilotConfig:
 
     # Lateral.
     bank_per_heading_rad_per_rad: float = 1.0  # bank per rad of heading error: a ~1.8 s heading time constant at 18 m/s
-    bank_max_rad: float = np.radians(30.0)  # turn radius ~57 m at 18 m/s, well inside what the quad follows
-    bank_rate_max_radps: float = np.radians(15.0)  # slews the bank command: a step the quad (and the shield) would refuse
+    bank_max_rad: float = np.radians(35.0)  # turn radius ~50 m at 18 m/s (the waypoint box is 300 m wide); within what the quad follows
+    bank_rate_max_radps: float = np.radians(20.0)  # slews the bank command: a step the quad (and the shield) would refuse
     aileron_per_roll_rad: float = 1.0  # the climbing-turn policy's roll gain, which holds the unstable dutch roll
     aileron_per_roll_rate_radps: float = 0.2  # damps the roll loop (the climbing-turn policy's)
     # Longitudinal: altitude -> climb rate -> pitch -> elevator.
@@ -107,6 +107,11 @@ class X8Autopilot:
         base = start if previous is None else previous
         return float(base + np.clip(wanted - base, -rate_max * dt_s, rate_max * dt_s))
 
+    @property
+    def turn_radius_m(self) -> float:
+        """The radius of the bank_max turn at the target airspeed (the turn trim's V / turn rate)."""
+        return float(self.turn.airspeed_mps / self.turn.turn_rate_radps)
+
     # --- the laws, each a pure function of the state and the command ------------------------
     def bank_command_rad(self, heading_error_rad: float) -> float:
         c = self.config
@@ -116,8 +121,9 @@ class X8Autopilot:
     def aileron(self, x_ned, bank_cmd_rad: float) -> float:
         c = self.config
         x = np.asarray(x_ned)
-        u = self.level.controls[AIL] + c.aileron_per_roll_rad * (bank_cmd_rad - x[frames.ROLL]) \
-            - c.aileron_per_roll_rate_radps * x[frames.RATE_P]
+        # The banked turn's aileron (a right turn needs some right aileron) as feed-forward, scaled by the bank.
+        ff = self.level.controls[AIL] + (self.turn.controls[AIL] - self.level.controls[AIL]) * bank_cmd_rad / self.turn.roll_rad
+        u = ff + c.aileron_per_roll_rad * (bank_cmd_rad - x[frames.ROLL]) - c.aileron_per_roll_rate_radps * x[frames.RATE_P]
         return float(np.clip(u, CONTROL_LOWER[AIL], CONTROL_UPPER[AIL]))
 
     def climb_command_mps(self, altitude_error_m: float) -> float:
@@ -191,13 +197,32 @@ class X8Autopilot:
         return u
 
 
+def heading_to_waypoint_rad(x_ned, waypoint_enu_m, turn_radius_m: float = 0.0, acceptance_radius_m: float = 0.0) -> float:
+    """The compass heading to fly toward a waypoint (map ENU): its bearing, or the present heading
+    while the waypoint lies so deep inside the circle of a full turn toward it (radius
+    turn_radius_m, centre abeam on the waypoint's side) that the turn passes it farther than
+    acceptance_radius_m: a pursuit would orbit it for ever; straight on, it comes out of the circle."""
+    x = np.asarray(x_ned)
+    rel = np.asarray(waypoint_enu_m, dtype=float)[:2] - frames.ned_to_enu_position(x[frames.POS])[:2]
+    bearing_rad = float(np.arctan2(rel[0], rel[1]))  # compass: atan2(east, north)
+    error_rad = float(frames.wrap_angle_rad(bearing_rad - x[frames.YAW]))
+    distance_m = float(np.hypot(*rel))
+    along_m, cross_m = distance_m * np.cos(error_rad), distance_m * abs(np.sin(error_rad))
+    from_centre_m = float(np.hypot(along_m, turn_radius_m - cross_m))
+    if from_centre_m < turn_radius_m - acceptance_radius_m:
+        return float(x[frames.YAW])
+    return bearing_rad
+
+
 @dataclass
 class WaypointGuidance:
-    """Targets from waypoints (map ENU, (n, 3)): the compass bearing to the current waypoint and its
-    up; the next once the X8 is within acceptance_radius_m of it horizontally (the last is held)."""
+    """Targets from waypoints (map ENU, (n, 3)): the heading toward the current waypoint
+    (heading_to_waypoint_rad, turn_radius_m: the autopilot's) and its up; the next once the X8 is
+    within acceptance_radius_m of it horizontally (the last is held)."""
 
     waypoints_enu_m: np.ndarray
     acceptance_radius_m: float = 15.0
+    turn_radius_m: float = 0.0
     index: int = 0
 
     def __post_init__(self):
@@ -213,8 +238,7 @@ class WaypointGuidance:
         while not self.done and np.hypot(*(self.waypoints_enu_m[self.index, :2] - pos[:2])) <= self.acceptance_radius_m:
             self.index += 1
         wp = self.waypoints_enu_m[min(self.index, len(self.waypoints_enu_m) - 1)]
-        rel = wp - pos
-        return float(np.arctan2(rel[0], rel[1])), float(wp[2])  # compass bearing: atan2(east, north)
+        return heading_to_waypoint_rad(x_ned, wp, self.turn_radius_m, self.acceptance_radius_m), float(wp[2])
 
 
 @dataclass
