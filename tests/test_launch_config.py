@@ -14,7 +14,8 @@ from q2p_bringup import config as cfg
 from q2p_bringup import launch
 
 REPO = Path(__file__).resolve().parents[1]
-SCENARIOS = ("pitch_disturbance", "roll_disturbance", "motor_lag_pitch", "motor_lag_roll", "climbing_turn", "real_flight")
+SCENARIOS = ("pitch_disturbance", "roll_disturbance", "motor_lag_pitch", "motor_lag_roll", "climbing_turn", "real_flight",
+             "autopilot", "autopilot_waypoints")
 
 
 def test_source_tree_config_is_found():

@@ -3,8 +3,9 @@ parameters, timers, conversions; the computation is q2p_gym.policy.PolicyPilot).
 
 `q2p-launch --policy PATH.onnx` starts it in the scenario_player slot (node name scenario_player,
 the player's parameter files and rules: it declares the player's parameters and uses horizon_s,
-state_rate_hz, lockstep_timeout_s, control_rate_hz of them) with policy_path set. The task's
-targets are its own parameters (the env draws them at reset; here they are given).
+state_rate_hz, lockstep_timeout_s, control_rate_hz, and the task's targets target_heading_deg,
+target_altitude_m, waypoints_enu_m of them: the env draws them at reset, here they are given) with
+policy_path set.
 
 Time: with use_sim_time, on each /clock tick t_k it waits (bounded) for the X8's odometry of that
 tick, then publishes the command stamped t_k: every action_period_s (the model's metadata) a new
@@ -39,10 +40,7 @@ PARAMS = [p for p in PLAYER_PARAMS] + [
     Param("policy_path", "", "the exported policy (.onnx with q2p_gym metadata, scripts/train_policy.py)"),
     Param("tick_period_s", 0.02, "lock-step tick (quad_sim's tick_period_s): the action period is a whole number of them [s]",
           0.001, 1.0),
-    Param("target_heading_deg", 90.0, "heading task: the heading to hold, compass [deg]", -360.0, 360.0),
-    Param("target_altitude_m", 220.0, "heading task: the altitude to hold, map up [m]", -1000.0, 10000.0),
-    Param("waypoints_enu_m", [0.0], "waypoints task: the waypoints, flat [e, n, u, e, n, u, ...] in map ENU [m]"),
-]
+]  # the task's targets (target_heading_deg, target_altitude_m, waypoints_enu_m) are the player's own
 
 
 def declared_params() -> list[Param]:

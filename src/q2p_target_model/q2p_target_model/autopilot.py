@@ -86,10 +86,12 @@ class X8Autopilot:
 
     @classmethod
     def from_x8(cls, x8, airspeed_mps: float = 18.0, altitude_m: float = 200.0,
-                config: AutopilotConfig | None = None) -> X8Autopilot:
-        """The trims of `x8` (an X8 core) at the airspeed and altitude (above sea level)."""
+                config: AutopilotConfig | None = None, level=None) -> X8Autopilot:
+        """The trims of `x8` (an X8 core) at the airspeed and altitude (above sea level); `level`:
+        the level trim there if already computed (a trim repeated on the same X8 can differ in the
+        last bits)."""
         config = config or AutopilotConfig()
-        level = x8.trim(airspeed_mps, altitude_m)
+        level = level if level is not None else x8.trim(airspeed_mps, altitude_m)
         climb = x8.trim(airspeed_mps, altitude_m, 0.0, config.climb_trim_flight_path_rad)
         turn = x8.trim(airspeed_mps, altitude_m, config.bank_max_rad, 0.0)
         return cls(level, climb, turn, config)

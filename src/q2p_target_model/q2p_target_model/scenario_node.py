@@ -3,12 +3,15 @@
 At every control step it publishes the next horizon_s of X8 commands, as an RL policy would, from a
 scenario (scenarios.py): trim_hold, pitch_disturbance, roll_disturbance (fraction of full nose-up /
 left deflection for disturbance_duration_s at disturbance_time_s, then trim), climbing_turn (turn
-trim as feed-forward, aileron feedback on the target's roll from /q2p/target/odom), or file (a YAML
-or CSV schedule, scenarios.load_schedule). The trim comes from the X8 core at initial_airspeed_mps
+trim as feed-forward, aileron feedback on the target's roll from /q2p/target/odom), autopilot
+(heading and altitude hold to target_heading_deg, target_altitude_m) and autopilot_waypoints (through
+waypoints_enu_m), both on that odometry (autopilot.py), or file (a YAML or CSV schedule,
+scenarios.load_schedule). The trim comes from the X8 core at initial_airspeed_mps
 and initial_altitude_m, the same parameters the target uses.
 
-Time: with use_sim_time, on each /clock tick t_k it publishes the command stamped t_k (the
-climbing turn first waits, bounded, for the target's odometry of that tick); a repeated tick
+Time: with use_sim_time, on each /clock tick t_k it publishes the command stamped t_k (a
+policy on the state, the climbing turn or the autopilot, first waits, bounded, for the target's
+odometry of that tick); a repeated tick
 re-sends. Otherwise a wall timer at control_rate_hz. Scenario time 0 is the first tick (lock-step)
 or the node's start (real time).
 """
@@ -31,6 +34,7 @@ from q2p_msgs_py import contract, convert, lockstep
 
 from . import scenarios
 from .aircraft import load_aircraft
+from .autopilot import AutopilotConfig
 from .x8 import X8
 
 NODE_NAME = "scenario_player"
@@ -58,8 +62,14 @@ PARAMS = [
     Param("climbing_turn_duration_s", 60.0, "length of the climbing turn [s]", 0.1, 1e6),
     Param("climbing_turn_k_roll", 1.0, "aileron per rad of roll error (normalized)", 0.0, 20.0),
     Param("climbing_turn_k_roll_rate", 0.2, "aileron per rad/s of roll-rate error (normalized)", 0.0, 20.0),
+    Param("target_heading_deg", 90.0, "autopilot and heading-task policy: the heading to hold, compass [deg]", -360.0, 360.0),
+    Param("target_altitude_m", 220.0, "autopilot and heading-task policy: the altitude to hold, map up [m]", -1000.0, 10000.0),
+    Param("waypoints_enu_m", [0.0], "autopilot_waypoints and waypoints-task policy: the waypoints, flat "
+          "[e, n, u, e, n, u, ...] in map ENU [m]"),
+    Param("autopilot_acceptance_radius_m", AutopilotConfig().acceptance_radius_m,
+          "autopilot_waypoints: the next waypoint once within this distance horizontally [m]", 0.1, 1000.0),
     Param("state_rate_hz", 120.0, "target odometry rate: an odometry within 1/rate of the tick is current [Hz]", 1.0, 1000.0),
-    Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the target's odometry (climbing turn) [s]", 0.0, 600.0),
+    Param("lockstep_timeout_s", 1.0, "lock-step: bounded wait for the target's odometry (a policy on the state) [s]", 0.0, 600.0),
 ]
 
 

@@ -7,7 +7,8 @@ at t0: offsets from t0 with the value at t0 first and every breakpoint inside th
 exact offset, closed by a point at the horizon.
 
 Builders: trim_hold, pitch_disturbance, roll_disturbance, climbing_turn (from a turn trim of the
-X8 core: `X8.trim(airspeed, altitude, bank_rad, flight_path_rad)`), and files.
+X8 core: `X8.trim(airspeed, altitude, bank_rad, flight_path_rad)`), files, and the classical
+autopilot (autopilot.py: heading and altitude hold, or waypoints) as `AutopilotScenario`.
 
 Open loop or state feedback: the published X8 has an unstable dutch roll (lambda ~ 0.23 +- 3.2j),
 so a 60 s turn flown on trim controls alone does not stay steady. `ClimbingTurnPolicy` is the
@@ -43,6 +44,7 @@ import numpy as np
 
 from q2p_msgs_py import frames
 
+from .autopilot import AutopilotScenario, WaypointGuidance, X8Autopilot
 from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER, N_CONTROLS
 from .zoh import TIME_EPS_S, zoh_values
 
@@ -170,7 +172,7 @@ def _controls_of(trim) -> np.ndarray:
 
 
 # --- the scenario player's computation (scenario_node.py and the in-process loop) -------------
-SCENARIOS = ("trim_hold", "pitch_disturbance", "roll_disturbance", "climbing_turn", "file")
+SCENARIOS = ("trim_hold", "pitch_disturbance", "roll_disturbance", "climbing_turn", "autopilot", "autopilot_waypoints", "file")
 
 
 def build_policy(p, x8):
@@ -194,6 +196,16 @@ def build_policy(p, x8):
             turn, trim, p["climbing_turn_start_s"], p["climbing_turn_duration_s"],
             p["climbing_turn_k_roll"], p["climbing_turn_k_roll_rate"],
         ), trim
+    if name in ("autopilot", "autopilot_waypoints"):
+        # Holds initial_airspeed_mps (the trims'): the player trims the X8 as the target does.
+        autopilot = X8Autopilot.from_x8(x8, p["initial_airspeed_mps"], p["initial_altitude_m"], level=trim)
+        if name == "autopilot":
+            return AutopilotScenario(autopilot, np.radians(p["target_heading_deg"]), p["target_altitude_m"]), trim
+        flat = np.asarray(p["waypoints_enu_m"], dtype=float)
+        if flat.size < 3 or flat.size % 3:
+            raise ValueError(f"parameter 'waypoints_enu_m' = {p['waypoints_enu_m']!r}: [e, n, u] triples, at least one")
+        guidance = WaypointGuidance(flat.reshape(-1, 3), p["autopilot_acceptance_radius_m"], autopilot.turn_radius_m)
+        return AutopilotScenario(autopilot, guidance=guidance), trim
     if not p["command_file"]:
         raise ValueError("parameter 'command_file' is required with scenario 'file'")
     try:
