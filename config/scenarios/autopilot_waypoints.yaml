@@ -6,15 +6,13 @@ q2p_launch:
     duration_s: 60.0
     description: "X8 autopilot through 3 waypoints at 40-60 m, spawn at 50 m"
 
-/**:
-  ros__parameters:
-    initial_altitude_m: 50.0             # the target and the player trim at it
-
 target_model:
   ros__parameters:
     initial_position_enu_m: [0.0, 0.0, 50.0]
+    initial_altitude_m: 50.0             # the atmosphere and the trim of the spawn; the player's too
 
 scenario_player:
   ros__parameters:
     scenario: autopilot_waypoints
+    initial_altitude_m: 50.0
     waypoints_enu_m: [0.0, 100.0, 55.0, 90.0, 20.0, 45.0, -60.0, -60.0, 60.0]
