@@ -196,5 +196,9 @@ def test_launch_plan_puts_the_policy_node_in_the_players_slot(tmp_path):
     plan = launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "d", policy=path, overrides=targets), env={})
     assert plan.params["scenario_player"]["target_heading_deg"] == 60.0
     assert isinstance(plan.params["scenario_player"]["target_heading_deg"], float)
-    with pytest.raises(cfg.ConfigError, match="target_heading_deg"):  # the scenario player has none
-        launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "e", overrides=targets), env={})
+    # The targets are the scenario player's too (its autopilot's); policy_path is the policy node's alone.
+    assert launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "e", overrides=targets),
+                           env={}).params["scenario_player"]["target_heading_deg"] == 60.0
+    with pytest.raises(cfg.ConfigError, match="policy_path"):
+        launch.plan_run(launch.RunOptions(profile="sim", out_dir=tmp_path / "f",
+                                          overrides={"scenario_player": {"policy_path": str(path)}}), env={})
