@@ -17,6 +17,7 @@ from q2p_target_model.autopilot import (
     WaypointGuidance,
     X8Autopilot,
     heading_to_waypoint_rad,
+    keep_in_heading_rad,
 )
 from q2p_target_model.x8 import X8
 
@@ -99,8 +100,9 @@ def test_commands_saturate_and_controls_stay_in_the_contract_bounds(autopilot):
 def test_heading_error_wraps_around_180_deg(autopilot):
     ap = autopilot
     # Flying 179 deg (compass), the target -179 deg is 2 deg to the right, not 358 deg to the left.
-    assert ap.bank_command_rad(np.radians(-179.0) - np.radians(179.0)) == pytest.approx(np.radians(2.0))
-    assert ap.bank_command_rad(np.radians(179.0) - np.radians(-179.0)) == pytest.approx(np.radians(-2.0))
+    k = ap.config.bank_per_heading_rad_per_rad
+    assert ap.bank_command_rad(np.radians(-179.0) - np.radians(179.0)) == pytest.approx(k * np.radians(2.0))
+    assert ap.bank_command_rad(np.radians(179.0) - np.radians(-179.0)) == pytest.approx(-k * np.radians(2.0))
     u = _fly(ap, _level_state(ap, yaw_rad=np.radians(179.0)), np.radians(-179.0), 200.0)
     assert u[AIL] > 0.0
 
@@ -115,6 +117,16 @@ def test_waypoint_heading_and_switching(autopilot):
     guidance = WaypointGuidance(np.array([[10.0, 5.0, 60.0], [0.0, -200.0, 40.0]]), 15.0, r)
     heading, altitude = guidance.targets(x)  # within 15 m of the first: on to the second
     assert guidance.index == 1 and altitude == 40.0 and abs(abs(heading) - np.pi) < 1e-9
+
+
+def test_keep_in_turns_back_to_the_box_centre_only_near_its_edge(autopilot):
+    lower, upper = (-150.0, -150.0, 20.0), (150.0, 150.0, 100.0)
+    x = _level_state(autopilot, yaw_rad=np.pi / 2)  # heading east
+    assert keep_in_heading_rad(x, lower, upper, 100.0) is None  # the edge 150 m ahead
+    x[frames.EAST] = 100.0  # 50 m from the east edge, north of the centre
+    x[frames.NORTH] = 50.0
+    heading = keep_in_heading_rad(x, lower, upper, 100.0)
+    assert heading == pytest.approx(np.arctan2(-100.0, -50.0))  # back toward the centre (compass)
 
 
 def test_the_policy_rebuilds_the_state_from_the_observation(autopilot):
@@ -170,11 +182,9 @@ def test_autopilot_flies_the_waypoints_task():
     finally:
         env.close()
     assert all(info["truncated_by"] != "mimicry_lost" for info in infos)
-    assert sum(info["waypoints_reached"] for info in infos) >= REACHED_AT_LEAST
+    assert sum(info["waypoints_reached"] for info in infos) >= 6  # of the 9 of SEEDS' episodes
+    assert any(info["success"] for info in infos)
     assert returns.mean() > trim_returns.mean()
-
-
-REACHED_AT_LEAST = 3  # of the 9 waypoints of SEEDS' episodes
 
 
 def test_build_policy_builds_the_autopilot_and_the_loop_turns_toward_the_target():

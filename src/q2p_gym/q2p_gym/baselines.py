@@ -11,15 +11,22 @@ part (position, velocity via airspeed, alpha and beta, attitude, rates) and the 
 task's part: heading task, target heading = heading + heading error and target altitude = up +
 altitude error; waypoints task, the current waypoint = position + its relative position (the task
 itself moves on to the next one, at its reach radius). From the env it takes only its definition:
-the task (its spawn altitude, for the trims), the action period (the integrators' step) and the
-action horizon (the action's shape). The trims are the X8's at the target airspeed (default 18 m/s:
-the Waypoints spawn's, the middle of the heading task's spawn range) and the task's spawn altitude.
+the task (its spawn altitude, for the trims; on waypoints its reach radius and its box: the
+heading turns back to the box's centre while the box edge is within keep_in_lookahead_turns turn
+radii ahead), the action period (the integrators' step) and the action horizon (the action's
+shape). The trims are the X8's at the target airspeed (default 18 m/s: the Waypoints spawn's, the
+middle of the heading task's spawn range) and the task's spawn altitude.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from q2p_target_model.autopilot import AutopilotConfig, X8Autopilot, heading_to_waypoint_rad
+from q2p_target_model.autopilot import (
+    AutopilotConfig,
+    X8Autopilot,
+    heading_to_waypoint_rad,
+    keep_in_heading_rad,
+)
 from q2p_target_model.x8 import X8
 
 from q2p_msgs_py import frames
@@ -67,7 +74,10 @@ class AutopilotPolicy:
             waypoint_enu = pos_enu + np.array([o["waypoint_east_m"], o["waypoint_north_m"], o["waypoint_up_m"]])
             x_ned = state_ned_from_observation(obs)
             turn_m, reach_m = self.autopilot.turn_radius_m, self.task.reach_radius_m
-            return heading_to_waypoint_rad(x_ned, waypoint_enu, turn_m, reach_m), float(waypoint_enu[2])
+            lookahead_m = self.autopilot.config.keep_in_lookahead_turns * turn_m
+            keep_in = keep_in_heading_rad(x_ned, self.task.box.lower_enu_m, self.task.box.upper_enu_m, lookahead_m)
+            heading = keep_in if keep_in is not None else heading_to_waypoint_rad(x_ned, waypoint_enu, turn_m, reach_m)
+            return heading, float(waypoint_enu[2])
         raise ValueError(f"task {self.task.name!r}: the autopilot knows heading_altitude and waypoints")
 
     def controls(self, obs) -> np.ndarray:

@@ -44,7 +44,7 @@ class AutopilotConfig:
     """Gains and limits (controls normalised: surfaces +-1 = +-30 deg, throttle 0-1)."""
 
     # Lateral.
-    bank_per_heading_rad_per_rad: float = 1.0  # bank per rad of heading error: a ~1.8 s heading time constant at 18 m/s
+    bank_per_heading_rad_per_rad: float = 2.0  # full bank from 17.5 deg of error: a close waypoint needs the turn at once
     bank_max_rad: float = np.radians(35.0)  # turn radius ~50 m at 18 m/s (the waypoint box is 300 m wide); within what the quad follows
     bank_rate_max_radps: float = np.radians(20.0)  # slews the bank command: a step the quad (and the shield) would refuse
     aileron_per_roll_rad: float = 1.0  # the climbing-turn policy's roll gain, which holds the unstable dutch roll
@@ -65,6 +65,7 @@ class AutopilotConfig:
     throttle_integral_max: float = 0.3  # anti-windup bound of that integrator
     # Waypoints.
     acceptance_radius_m: float = 15.0  # horizontal; q2p_gym's Waypoints task reaches at 15 m (its reach_radius_m)
+    keep_in_lookahead_turns: float = 2.0  # [turn radii] a box edge this far ahead leaves room for a half turn
     climb_trim_flight_path_rad: float = np.radians(5.0)  # the climbing trim the energy feed-forward is scaled from
 
 
@@ -214,6 +215,20 @@ def heading_to_waypoint_rad(x_ned, waypoint_enu_m, turn_radius_m: float = 0.0, a
     if from_centre_m < turn_radius_m - acceptance_radius_m:
         return float(x[frames.YAW])
     return bearing_rad
+
+
+def keep_in_heading_rad(x_ned, lower_enu_m, upper_enu_m, lookahead_m: float) -> float | None:
+    """The compass heading to the centre of a horizontal box (map ENU bounds; up ignored) when the
+    point lookahead_m ahead on the present heading is outside it, else None: a turn that starts
+    when the box edge is that far ahead stays inside (lookahead about the turn's diameter)."""
+    x = np.asarray(x_ned)
+    pos = frames.ned_to_enu_position(x[frames.POS])[:2]
+    ahead = pos + lookahead_m * np.array([np.sin(x[frames.YAW]), np.cos(x[frames.YAW])])  # east, north
+    lower, upper = np.asarray(lower_enu_m, dtype=float)[:2], np.asarray(upper_enu_m, dtype=float)[:2]
+    if np.all(ahead >= lower) and np.all(ahead <= upper):
+        return None
+    rel = 0.5 * (lower + upper) - pos
+    return float(np.arctan2(rel[0], rel[1]))
 
 
 @dataclass
