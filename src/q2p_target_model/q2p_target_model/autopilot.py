@@ -12,7 +12,8 @@ The structure of ArduPlane's and PX4's fixed-wing controllers, in spirit:
                   the trim's throttle as feed-forward, an integrator on the airspeed error
 Feed-forwards come from the X8's own trims (`X8.trim`): level, a climb and a banked turn at the
 target airspeed. Integrators (altitude, airspeed) are bounded and stop integrating while their
-output is saturated (anti-windup).
+output is saturated (anti-windup). The bank and pitch commands are slewed (rate-limited): a step
+of either makes the X8 move faster than the quad can follow, and the shield refuses it.
 
     ap = X8Autopilot.from_x8(X8.load(), airspeed_mps=18.0, altitude_m=200.0)
     u = ap.controls(x_ned, heading_rad=1.0, altitude_m=210.0, dt_s=0.1)   # [ail, elev, tla, rud]
@@ -21,8 +22,10 @@ State: the 12-state, NED/FRD (q2p_msgs_py.frames). Headings are compass (NED yaw
 up [m] (= -down). Controls are normalised, clipped to the contract's bounds (x8.py: positive
 elevator = nose down, positive aileron = right wing down).
 
-`WaypointGuidance` turns waypoints (map ENU) into those targets: the bearing to the current one
-and its altitude, the next one once within acceptance_radius_m horizontally. `AutopilotScenario`
+`WaypointGuidance` turns waypoints (map ENU) into those targets: the heading toward the current
+one (`heading_to_waypoint_rad`: its bearing, straight on while it lies inside the full turn's
+circle) and its altitude, the next one once within acceptance_radius_m horizontally.
+`keep_in_heading_rad` turns back toward a box's centre when its edge is near ahead. `AutopilotScenario`
 is the autopilot as a scenario of the scenario player (scenarios.py's window interface).
 """
 
