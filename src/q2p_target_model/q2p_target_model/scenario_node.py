@@ -11,8 +11,7 @@ and initial_altitude_m, the same parameters the target uses.
 
 Time: with use_sim_time, on each /clock tick t_k it publishes the command stamped t_k (a
 policy on the state, the climbing turn or the autopilot, first waits, bounded, for the target's
-odometry of that tick); a repeated tick
-re-sends. Otherwise a wall timer at control_rate_hz. Scenario time 0 is the first tick (lock-step)
+odometry of that tick); a repeated tick re-sends. Otherwise a wall timer at control_rate_hz. Scenario time 0 is the first tick (lock-step)
 or the node's start (real time).
 """
 
