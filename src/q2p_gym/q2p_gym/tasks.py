@@ -39,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from q2p_target_model.autopilot import WAYPOINT_REACH_RADIUS_M
 
 from q2p_msgs_py import frames
 
@@ -167,7 +168,7 @@ class Waypoints:
     geofence_margin_m = 20.0
 
     def __init__(self, box_half_m: float = 150.0, floor_up_m: float = 20.0, ceiling_up_m: float = 100.0,
-                 spawn_up_m: float = 50.0, n_waypoints: int = 3, reach_radius_m: float = 15.0,
+                 spawn_up_m: float = 50.0, n_waypoints: int = 3, reach_radius_m: float = WAYPOINT_REACH_RADIUS_M,
                  progress_scale_m: float = 10.0, reach_reward: float = 10.0):
         self.box = Box(np.array([-box_half_m, -box_half_m, floor_up_m]), np.array([box_half_m, box_half_m, ceiling_up_m]))
         self.box_half_m = float(box_half_m)

@@ -39,6 +39,10 @@ from q2p_msgs_py import frames
 
 from .jsbsim_fdm import CONTROL_LOWER, CONTROL_UPPER, N_CONTROLS
 
+# A waypoint counts as reached within this horizontal distance: the autopilot's and the gym's
+# waypoint task's one value (q2p_gym.tasks reads it).
+WAYPOINT_REACH_RADIUS_M = 15.0
+
 AIL, ELEV, TLA, RUD = range(4)
 
 
@@ -67,7 +71,7 @@ class AutopilotConfig:
     throttle_integral_per_mps_s: float = 0.01  # removes the steady airspeed error (drag in turns)
     throttle_integral_max: float = 0.3  # anti-windup bound of that integrator
     # Waypoints.
-    acceptance_radius_m: float = 15.0  # horizontal; q2p_gym's Waypoints task reaches at 15 m (its reach_radius_m)
+    acceptance_radius_m: float = WAYPOINT_REACH_RADIUS_M
     keep_in_lookahead_turns: float = 2.0  # [turn radii] a box edge this far ahead leaves room for a half turn
     climb_trim_flight_path_rad: float = np.radians(5.0)  # the climbing trim the energy feed-forward is scaled from
 
@@ -241,7 +245,7 @@ class WaypointGuidance:
     within acceptance_radius_m of it horizontally (the last is held)."""
 
     waypoints_enu_m: np.ndarray
-    acceptance_radius_m: float = 15.0
+    acceptance_radius_m: float = WAYPOINT_REACH_RADIUS_M
     turn_radius_m: float = 0.0
     index: int = 0
 
