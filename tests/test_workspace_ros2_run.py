@@ -84,7 +84,7 @@ def resolve_like_ros2_run(package: str, executable: str, env: dict) -> Path:
 @pytest.mark.ros
 def test_every_package_is_in_the_ament_index(install_space):
     install, env = install_space
-    for package in ["q2p_msgs_py", *EXECUTABLES]:
+    for package in sorted(p.parent.name for p in (REPO / "src").glob("q2p_*/package.xml")):
         prefix = resolve_like_ros2_run(package, "", env).parent.parent
         assert prefix.parent == install, f"{package} resolved to {prefix}, not the install space"
         assert (prefix / "share" / package / "package.xml").is_file()
