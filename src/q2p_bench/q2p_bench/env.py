@@ -1,7 +1,8 @@
 """make bench-env: the speed of the q2p_gym envs -> runs/bench/env.json.
 
-For the core backend (one env), the core backend in an AsyncVectorEnv of 2 copies, and the ros
-backend (the lock-step graph): env steps per second, simulated seconds per wall second (the
+For the core backend (one env), the core backend in an AsyncVectorEnv of 2 copies, the one-process
+vector env (q2p_gym.vector, --vector-n copies in this process: one core) and the ros backend (the
+lock-step graph): env steps per second, simulated seconds per wall second (the
 real-time factor) and reset times, with this process's CPU seconds beside the wall ones and the
 machine's load average (a shared machine's wall figures hold the other work too). The actions are
 seeded perturbations about the X8's trim, so every backend flies the same kind of episode (the envs'
@@ -14,6 +15,13 @@ costs: the MPC's first rescue builds its IPOPT solver), the speed probe before e
 figures are each case's best round and the median, and the vector env's scaling is the median
 over rounds of its rate against the lone env's rate of the same round.
 
+The anchor, measured in the same rounds: PyFlyt's fixed-wing env (pyflyt_anchor.py, uniform random
+actions) in a venv of its own (requirements-pyflyt.txt at the repository's root; --pyflyt-venv,
+created here when missing; the anchor skipped, saying so, when the registry cannot be reached). Its
+real-time factor is simulated seconds (its agent step period x steps) per wall second; every env
+figure gets its ratio to the anchor's (`ratio_to_anchor`: best over best; for the rounds' cases also
+`ratio_to_anchor_median`, the median of the same round's ratios), a machine-independent speed.
+
 Exploration (--explore-s, 0 skips it): the actions reinforcement-learning libraries send when
 training starts, on the env as it is made (30 s episodes, reset when one ends), with the target
 model's shield on (the envs' default) and off: "gentle" (the trim + N(0, 0.2), a residual policy's),
@@ -25,7 +33,8 @@ factor, the mean length of the episodes that ended, how they ended, the shield's
 tick is within tracking_tolerance_m, and each shielded case's speed against the shielded gentle one
 (median of the rounds' ratios).
 
-    python -m q2p_bench.env [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros]
+    python -m q2p_bench.env [--steps 100] [--rounds 3] [--warmup 1] [--skip-ros] [--vector-n 8]
+        [--anchor-steps 3000] [--skip-anchor] [--pyflyt-venv DIR]
         [--explore-s 60] [--explore-rounds 3] [--explore-warmup-s 10] [--out runs/bench/env.json]
     python -m q2p_bench.env --count-episodes 100 [--count-actions normal uniform] [--out runs/bench/env-episodes.json]
 
@@ -37,6 +46,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import subprocess
+import sys
 import time
 from collections import Counter
 from pathlib import Path
@@ -48,6 +59,11 @@ from q2p_bringup.speed_probe import probe_ms
 from q2p_gym import actions
 
 ENV_ID = "q2p/X8HeadingAltitude-v0"
+REPO = Path(__file__).resolve().parents[3]
+PYFLYT_REQUIREMENTS = REPO / "requirements-pyflyt.txt"
+# Beside the work tree, not in it: one anchor venv for every checkout of the repository.
+PYFLYT_VENV = REPO.parent / "pyflyt-venv"
+ANCHOR_SCRIPT = Path(__file__).resolve().with_name("pyflyt_anchor.py")
 TRIM = actions.from_controls([0.0, 0.07, 0.12, 0.0])
 
 
@@ -63,9 +79,12 @@ def _load() -> list[float]:
 class _Case:
     """One env (or vector env) built and reset once; `round()` steps it `steps` more times."""
 
-    def __init__(self, backend: str, copies: int, resets: int = 3):
-        self.backend, self.copies = backend, copies
-        if copies == 1:
+    def __init__(self, backend: str, copies: int, resets: int = 3, one_process: bool = False):
+        self.backend, self.copies, self.one_process = backend, copies, one_process
+        if one_process:  # q2p_gym.vector: the copies stepped in this process
+            self.env = gymnasium.make_vec(ENV_ID, num_envs=copies, vectorization_mode="vector_entry_point",
+                                          backend=backend, episode_s=1e6)
+        elif copies == 1:
             self.env = gymnasium.make(ENV_ID, backend=backend, episode_s=1e6)
         else:
             self.env = gymnasium.vector.AsyncVectorEnv(
@@ -78,7 +97,8 @@ class _Case:
             t = time.perf_counter()
             self.env.reset(seed=10 * (i + 1))
             self.reset_s.append(time.perf_counter() - t)
-        self.period_s = 0.1 if copies > 1 else self.env.unwrapped.action_period_s
+        self._lone = self.env.unwrapped.envs[0] if one_process else (self.env.unwrapped if copies == 1 else None)
+        self.period_s = 0.1 if self._lone is None else self._lone.action_period_s
         self.rounds: list[dict] = []
         self.warmup_rounds: list[dict] = []
         self._seed = 0
@@ -95,13 +115,13 @@ class _Case:
         probe = probe_ms()
         wall0, cpu0 = time.perf_counter(), time.process_time()
         for a in seq:
-            self.env.step(a[0] if self.copies == 1 else a)
+            self.env.step(a[0] if self.copies == 1 and not self.one_process else a)
         wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
         r = {"steps": steps, "wall_s": wall, "env_steps_per_s": steps * self.copies / wall,
              "realtime_factor": steps * self.copies * self.period_s / wall, "process_cpu_s": cpu,
              "speed_probe_ms": probe, "load_average": _load()}
-        if self.copies == 1:  # this process's CPU per lock-step tick (a vector env's is in its workers)
-            ticks = steps * round(self.period_s / self.env.unwrapped.backend.tick_s)
+        if self._lone is not None:  # this process's CPU per lock-step tick (an AsyncVectorEnv's is in its workers)
+            ticks = steps * self.copies * round(self.period_s / self._lone.backend.tick_s)
             r["process_cpu_ms_per_tick"] = 1e3 * cpu / ticks
         self.rounds.append(r)
         return r
@@ -118,14 +138,79 @@ class _Case:
             "speed_probe_ms_of_best": best["speed_probe_ms"], "load_average": best["load_average"],
             "rounds": self.rounds, "warmup_rounds": self.warmup_rounds,
         }
-        if self.copies == 1:
+        if self._lone is not None:
             out["process_cpu_ms_per_tick_median"] = float(np.median([r["process_cpu_ms_per_tick"] for r in self.rounds]))
-        if self.copies > 1:
+        if self.one_process:
+            out["vector"] = f"one process x{self.copies}"
+        elif self.copies > 1:
             out["vector"] = f"AsyncVectorEnv x{self.copies}"
         return out
 
     def close(self) -> None:
         self.env.close()
+
+
+def _pinned_pyflyt() -> str:
+    for line in PYFLYT_REQUIREMENTS.read_text().splitlines():
+        if line.lower().startswith("pyflyt=="):
+            return line.split("==", 1)[1].strip()
+    raise ValueError(f"{PYFLYT_REQUIREMENTS}: no PyFlyt==<version> line")
+
+
+def ensure_pyflyt_venv(venv: Path) -> Path | None:
+    """The anchor's interpreter: venv's python with the pinned PyFlyt, created or brought to the
+    pins when it is not; None (saying why) when it cannot be installed (no registry)."""
+    python = venv / "bin" / "python"
+    pinned = _pinned_pyflyt()
+    probe = [str(python), "-c", "from importlib.metadata import version; print(version('PyFlyt'))"]
+    if python.exists():
+        found = subprocess.run(probe, capture_output=True, text=True)
+        if found.returncode == 0 and found.stdout.strip() == pinned:
+            return python
+    print(f"anchor: installing PyFlyt {pinned} into {venv} ({PYFLYT_REQUIREMENTS.name}; minutes the first time)")
+    try:
+        if not python.exists():
+            subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
+        subprocess.run([str(python), "-m", "pip", "install", "-q", "-r", str(PYFLYT_REQUIREMENTS)], check=True,
+                       timeout=1800)
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired, OSError) as exc:
+        print(f"anchor: SKIPPED, PyFlyt could not be installed into {venv} (is the package registry reachable?): {exc}")
+        return None
+    return python
+
+
+def anchor_round(python: Path, steps: int, seed: int) -> dict:
+    """One round of the anchor in its own process, one core's worth (no BLAS threads)."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "NUMBA_NUM_THREADS": "1"}
+    probe = probe_ms()
+    done = subprocess.run([str(python), str(ANCHOR_SCRIPT), "--steps", str(steps), "--seed", str(seed)],
+                          capture_output=True, text=True, env=env, check=True)
+    # pybullet's C code writes to the same stdout: the JSON is the line's {...}.
+    rows = [json.loads(line[line.index("{"):]) for line in done.stdout.splitlines() if '{"env_id"' in line]
+    if len(rows) != 1:
+        raise RuntimeError(f"{ANCHOR_SCRIPT.name} printed {len(rows)} results: {done.stdout[-500:]} {done.stderr[-500:]}")
+    return {**rows[0], "speed_probe_ms": probe, "load_average": _load()}
+
+
+def anchor_summary(rounds: list[dict]) -> dict:
+    best = max(rounds, key=lambda r: r["realtime_factor"])
+    return {
+        "env_id": best["env_id"], "pyflyt_version": best["pyflyt_version"], "actions": best["actions"],
+        "agent_step_period_s": best["agent_step_period_s"], "env_steps_per_s": best["env_steps_per_s"],
+        "realtime_factor": best["realtime_factor"],
+        "realtime_factor_median": float(np.median([r["realtime_factor"] for r in rounds])),
+        "speed_probe_ms_of_best": best["speed_probe_ms"], "rounds": rounds,
+    }
+
+
+def add_ratios(record: dict, anchor: dict | None, round_anchor_rf: list[float] | None = None) -> None:
+    """ratio_to_anchor beside the absolute real-time factor (None without an anchor)."""
+    record["ratio_to_anchor"] = None if anchor is None else record["realtime_factor"] / anchor["realtime_factor"]
+    if round_anchor_rf is not None and anchor is not None:
+        ratios = [r["realtime_factor"] / a for r, a in zip(record["rounds"], round_anchor_rf, strict=True)]
+        record["ratio_to_anchor_median"] = float(np.median(ratios))
+        record["ratio_to_anchor_rounds"] = ratios
 
 
 EXPLORE_ACTIONS = ("gentle", "normal", "uniform")
@@ -263,6 +348,8 @@ def print_exploration(ex: dict) -> None:
     for r in ex["cases"]:
         mean = "-" if r["mean_episode_s"] is None else f"{r['mean_episode_s']:.1f} s"
         slow = f", {r['slowdown_vs_gentle']:.2f}x slower than gentle" if "slowdown_vs_gentle" in r else ""
+        if r.get("ratio_to_anchor") is not None:
+            slow += f", {r['ratio_to_anchor']:.3f}x the anchor"
         print(f"  {r['actions']:8s} shield {'on ' if r['shield'] else 'off'} {r['env_steps_per_s']:6.1f} env steps/s, "
               f"{r['realtime_factor']:5.2f}x real time{slow}; mean episode {mean}, endings {r['endings']}, "
               f"interventions {r['shield_interventions']} of {r['steps']} steps, tracking p99 "
@@ -277,6 +364,10 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--warmup", type=int, default=1, help="rounds per case before the counted ones")
     parser.add_argument("--skip-ros", action="store_true")
+    parser.add_argument("--vector-n", type=int, default=8, help="copies of the one-process vector env")
+    parser.add_argument("--anchor-steps", type=int, default=3000, help="PyFlyt env steps per round of the anchor")
+    parser.add_argument("--skip-anchor", action="store_true")
+    parser.add_argument("--pyflyt-venv", type=Path, default=PYFLYT_VENV, help="the anchor's venv (created when missing)")
     parser.add_argument("--explore-s", type=float, default=60.0, help="wall time per exploration case (0: none)")
     parser.add_argument("--explore-rounds", type=int, default=3)
     parser.add_argument("--explore-warmup-s", type=float, default=10.0)
@@ -301,29 +392,36 @@ def main(argv=None) -> int:
     args.out = args.out or Path("runs/bench/env.json")
     out = {"env_id": ENV_ID, "cpus": os.cpu_count(), "load_average_start": _load(),
            "speed_probe_ms_start": probe_ms(), "results": []}
-    single, vector = _Case("core", 1), _Case("core", 2)
+    anchor_python = None if args.skip_anchor else ensure_pyflyt_venv(args.pyflyt_venv)
+    if args.skip_anchor:
+        print("anchor: skipped (--skip-anchor): no ratio_to_anchor")
+    anchor_rounds: list[dict] = []
+    single, vector, one_process = _Case("core", 1), _Case("core", 2), _Case("core", args.vector_n, one_process=True)
+    cases = [single, vector, one_process]
     try:
         for _ in range(args.warmup):
-            single.warm_up(args.steps)
-            vector.warm_up(args.steps)
+            for case in cases:
+                case.warm_up(args.steps)
         scaling = []
         for i in range(args.rounds):
-            # Alternating which goes first: a machine that speeds up or slows down during a round
-            # then favours neither.
-            if i % 2 == 0:
-                lone = single.round(args.steps)["env_steps_per_s"]
-                both = vector.round(args.steps)["env_steps_per_s"]
-            else:
-                both = vector.round(args.steps)["env_steps_per_s"]
-                lone = single.round(args.steps)["env_steps_per_s"]
-            scaling.append(both / lone)
+            # Alternating the order: a machine that speeds up or slows down during a round then
+            # favours no case; the anchor in the same rounds so its ratios share the machine's pace.
+            rates = {}
+            for case in (cases if i % 2 == 0 else cases[::-1]):
+                rates[id(case)] = case.round(args.steps)["env_steps_per_s"]
+            if anchor_python is not None:
+                anchor_rounds.append(anchor_round(anchor_python, args.anchor_steps, seed=i))
+            scaling.append(rates[id(vector)] / rates[id(single)])
         vec = vector.summary()
         vec["scaling_vs_one"] = float(np.median(scaling))
         vec["scaling_vs_one_rounds"] = scaling
-        out["results"] += [single.summary(), vec]
+        out["results"] += [single.summary(), vec, one_process.summary()]
     finally:
-        single.close()
-        vector.close()
+        for case in cases:
+            case.close()
+    out["anchor"] = anchor_summary(anchor_rounds) if anchor_rounds else None
+    for r in out["results"]:
+        add_ratios(r, out["anchor"], [a["realtime_factor"] for a in anchor_rounds] if anchor_rounds else None)
     if not args.skip_ros:
         ros = _Case("ros", 1)  # resets in place: the graph kept
         try:
@@ -331,21 +429,33 @@ def main(argv=None) -> int:
                 ros.warm_up(args.steps)
             ros.round(args.steps)
             out["results"].append(ros.summary())
+            add_ratios(out["results"][-1], out["anchor"])
         finally:
             ros.close()
     if args.explore_s > 0:
         out["exploration"] = explore(args.explore_s, args.explore_rounds, args.explore_warmup_s)
+        for r in out["exploration"]["cases"]:
+            add_ratios(r, out["anchor"])
     out["load_average_end"] = _load()
     out["speed_probe_ms_end"] = probe_ms()
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
+    anchor = out["anchor"]
+    if anchor is not None:
+        print(f"{'anchor ' + anchor['env_id']:28s} {anchor['env_steps_per_s']:7.1f} env steps/s, "
+              f"{anchor['realtime_factor']:6.2f}x real time (best of {len(anchor['rounds'])}; median "
+              f"{anchor['realtime_factor_median']:.2f}x; PyFlyt {anchor['pyflyt_version']}, {anchor['actions']}, "
+              f"step {anchor['agent_step_period_s']:.4f} s)")
     for r in out["results"]:
         name = r["backend"] + (f" ({r['vector']})" if "vector" in r else "")
-        print(f"{name:28s} {r['env_steps_per_s']:7.1f} env steps/s, {r['realtime_factor']:6.2f}x real time "
+        ratio = "" if r["ratio_to_anchor"] is None else (
+            f" = {r['ratio_to_anchor']:.3f}x the anchor" + (f" (median of rounds {r['ratio_to_anchor_median']:.3f}x)"
+                                                           if "ratio_to_anchor_median" in r else ""))
+        print(f"{name:28s} {r['env_steps_per_s']:7.1f} env steps/s, {r['realtime_factor']:6.2f}x real time{ratio} "
               f"(best of {len(r['rounds'])}; median {r['realtime_factor_median']:.2f}x), reset "
               f"{1e3 * r['reset_s_median']:6.1f} ms (first {r['first_reset_s']:.1f} s), probe "
               f"{r['speed_probe_ms_of_best']:.0f} ms, load {r['load_average']}")
-        if r["copies"] == 1:
+        if "process_cpu_ms_per_tick_median" in r:
             print(f"{'':28s} this process's CPU per tick: {r['process_cpu_ms_per_tick_median']:.2f} ms (median of rounds)")
         if "scaling_vs_one" in r:
             print(f"{'':28s} scaling vs one env: {r['scaling_vs_one']:.2f}x (median of rounds "
