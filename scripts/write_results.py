@@ -39,14 +39,30 @@ def env_speed_section(env_json: Path) -> list[str]:
         f"{data.get('cpus')} CPUs (the machine's pace: compare runs by it). Real-time factor: simulated seconds per "
         "wall second, over all copies.",
         "",
-        "| backend | copies | env steps/s (best) | real-time factor (best / median) | CPU per tick [ms] | scaling vs one |",
-        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    anchor = data.get("anchor")
+    if anchor:
+        lines += [
+            f"Anchor, in the same rounds: {anchor['env_id']} (PyFlyt {anchor['pyflyt_version']}, "
+            f"{anchor['actions']}, agent step {_fmt(anchor['agent_step_period_s'], 4)} s), "
+            f"{_fmt(anchor['env_steps_per_s'], 1)} env steps/s, real-time factor {_fmt(anchor['realtime_factor'])}x "
+            f"(best) / {_fmt(anchor.get('realtime_factor_median'))}x (median). Ratio to the anchor: the real-time "
+            "factor over the anchor's (best over best; median: of the same rounds' ratios).",
+            "",
+        ]
+    else:
+        lines += ["No anchor in this run (`make bench-env` measures PyFlyt's fixed-wing env when its venv installs).", ""]
+    lines += [
+        "| backend | copies | env steps/s (best) | real-time factor (best / median) | ratio to the anchor (best / "
+        "median) | CPU per tick [ms] | scaling vs one |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in data.get("results", []):
         copies = f"{r['copies']} ({r['vector']})" if r.get("vector") else str(r["copies"])
         lines.append(
             f"| {r['backend']} | {copies} | {_fmt(r['env_steps_per_s'], 1)} | {_fmt(r['realtime_factor'])}x / "
-            f"{_fmt(r.get('realtime_factor_median'))}x | {_fmt(r.get('process_cpu_ms_per_tick_median'))} "
+            f"{_fmt(r.get('realtime_factor_median'))}x | {_fmt(r.get('ratio_to_anchor'), 3)} / "
+            f"{_fmt(r.get('ratio_to_anchor_median'), 3)} | {_fmt(r.get('process_cpu_ms_per_tick_median'))} "
             f"| {_fmt(r.get('scaling_vs_one'))} |")
     return [*lines, ""]
 
@@ -70,16 +86,16 @@ def exploration_section(env_json: Path) -> list[str]:
         "`tracking_tolerance_m`. CPU per tick: the in-process loop's thread CPU of the target's reference "
         "(the shield's judgement and extra predictions included) and of the MPC's solve.",
         "",
-        "| actions | shield | env steps/s | real-time factor | slowdown vs gentle | mean episode [s] | endings "
+        "| actions | shield | env steps/s | real-time factor | ratio to the anchor | slowdown vs gentle | mean episode [s] | endings "
         "| interventions (steps) | tracking p99 [m] | within tolerance | predictor CPU/tick [ms] | MPC CPU/tick [ms] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in ex["cases"]:
         cpu = r.get("cpu_ms_per_tick", {})
         endings = ", ".join(f"{k} {v}" for k, v in sorted(r["endings"].items())) or "none ended"
         lines.append(
             f"| {r['actions']} | {'on' if r['shield'] else 'off'} | {_fmt(r['env_steps_per_s'], 1)} "
-            f"| {_fmt(r['realtime_factor'])}x | {_fmt(r.get('slowdown_vs_gentle'))} | {_fmt(r['mean_episode_s'], 1)} "
+            f"| {_fmt(r['realtime_factor'])}x | {_fmt(r.get('ratio_to_anchor'), 3)} | {_fmt(r.get('slowdown_vs_gentle'))} | {_fmt(r['mean_episode_s'], 1)} "
             f"| {endings} | {r['shield_interventions']} of {r['steps']} | {_fmt(r['tracking_error_p99_m'], 3)} "
             f"| {100 * r['steps_within_tolerance_fraction']:.1f} % | {_fmt(cpu.get('predictor'))} | {_fmt(cpu.get('mpc'))} |")
     return [*lines, ""]

@@ -44,3 +44,20 @@ def test_present_outputs_give_their_tables(tmp_path):
     assert "| nominal | 1.2 / 9, 0 |" in text
     assert "| 2 | aileron | 1 | 1 | 1 | 0.400 | 0.100 | 0.00 | 0 |" in text
     assert "Not run yet: `make bench`" in text and "Not run yet: `make bench-realtime`" in text
+
+
+def test_the_env_speed_table_gives_the_anchor_and_each_ratio_to_it(tmp_path):
+    runs = tmp_path / "runs"
+    (runs / "bench").mkdir(parents=True)
+    anchor = {"env_id": "PyFlyt/Fixedwing-Waypoints-v3", "pyflyt_version": "0.29.0", "actions": "uniform",
+              "agent_step_period_s": 1 / 30, "env_steps_per_s": 600.0, "realtime_factor": 20.0,
+              "realtime_factor_median": 19.0, "rounds": []}
+    result = {"backend": "core", "copies": 8, "vector": "one process x8", "env_steps_per_s": 40.0,
+              "realtime_factor": 4.0, "realtime_factor_median": 3.8, "ratio_to_anchor": 0.2,
+              "ratio_to_anchor_median": 0.19, "process_cpu_ms_per_tick_median": 3.5, "rounds": []}
+    (runs / "bench" / "env.json").write_text(json.dumps({"cpus": 2, "speed_probe_ms_start": 30.0,
+                                                         "speed_probe_ms_end": 31.0, "anchor": anchor,
+                                                         "results": [result]}))
+    text = _write_results(runs, tmp_path)
+    assert "| core | 8 (one process x8) | 40.0 | 4.00x / 3.80x | 0.200 / 0.190 | 3.50 | - |" in text
+    assert "PyFlyt/Fixedwing-Waypoints-v3 (PyFlyt 0.29.0" in text and "real-time factor 20.00x" in text
