@@ -55,8 +55,9 @@ bench-realtime: setup
 bench-robust: setup
 	$(PY) -m q2p_bench.robust $(ARGS)
 
-# The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), ros, and exploring actions with
-# the shield on and off: runs/bench/env.json (make results puts the figures in docs/results.md).
+# The Gymnasium envs' speed (q2p_gym): core, core x2 (AsyncVectorEnv), core x8 in one process, ros, and
+# exploring actions with the shield on and off, each beside PyFlyt's fixed-wing env as an anchor (its own
+# venv, requirements-pyflyt.txt, made on the first run): runs/bench/env.json (make results: docs/results.md).
 bench-env: setup
 	$(PY) -m q2p_bench.env $(ARGS)
 
