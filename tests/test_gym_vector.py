@@ -71,6 +71,18 @@ def test_make_vec_gives_the_one_process_vector_env_with_the_batched_single_space
     assert [e.episode_s for e in vec.unwrapped.envs] == [EPISODE_S] * N  # make_vec's kwargs reach each env
 
 
+def test_make_vec_defaults_to_it_and_sync_and_async_stay_available():
+    # Constructing builds no loop (each env's first reset does): cheap.
+    default = gymnasium.make_vec(HEADING, num_envs=2)
+    sync_env = gymnasium.make_vec(HEADING, num_envs=2, vectorization_mode="sync")
+    try:
+        assert isinstance(default.unwrapped, Q2pVectorEnv)
+        assert isinstance(sync_env, SyncVectorEnv)
+    finally:
+        default.close()
+        sync_env.close()
+
+
 def test_each_copy_is_the_single_env_of_seed_s_plus_i_through_an_episode_end_and_its_autoreset(vec, sync):
     seq = _actions(1)
     ours, theirs = _run(vec, 5, seq), _run(sync, 5, seq)
