@@ -19,10 +19,16 @@ ROSDEP_KEY = {"serial": "python3-serial"}
 ROS_PACKAGES = {"rclpy", "builtin_interfaces", "std_msgs", "nav_msgs", "geometry_msgs", "trajectory_msgs",
                 "diagnostic_msgs", "rosgraph_msgs", "rcl_interfaces", "lifecycle_msgs", "ament_index_python"}
 
+# Scripts another interpreter runs: their imports are that venv's (pinned in its requirements file),
+# not the package's dependencies.
+OTHER_INTERPRETER = {"q2p_bench/pyflyt_anchor.py"}  # the PyFlyt venv's: requirements-pyflyt.txt
+
 
 def _imports(package_dir: Path) -> set[str]:
     names = set()
     for path in (package_dir / package_dir.name).rglob("*.py"):
+        if f"{package_dir.name}/{path.name}" in OTHER_INTERPRETER:
+            continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 names.update(alias.name.split(".")[0] for alias in node.names)
