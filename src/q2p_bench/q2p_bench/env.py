@@ -62,7 +62,7 @@ ENV_ID = "q2p/X8HeadingAltitude-v0"
 REPO = Path(__file__).resolve().parents[3]
 PYFLYT_REQUIREMENTS = REPO / "requirements-pyflyt.txt"
 # Beside the work tree, not in it: one anchor venv for every checkout of the repository.
-PYFLYT_VENV = REPO.parent / "pyflyt-venv"
+PYFLYT_VENV = REPO / ".venv-pyflyt"  # ignored, beside the project's .venv
 ANCHOR_SCRIPT = Path(__file__).resolve().with_name("pyflyt_anchor.py")
 TRIM = actions.from_controls([0.0, 0.07, 0.12, 0.0])
 

@@ -3,7 +3,7 @@
 Run by the PyFlyt venv's interpreter (requirements-pyflyt.txt; never the project's venv, whose
 numpy PyFlyt does not take), so it imports nothing of q2p. Prints one JSON object per round:
 
-    /work/pyflyt-venv/bin/python pyflyt_anchor.py [--steps 3000] [--rounds 1] [--warmup-steps 300] [--seed 0]
+    PYFLYT_VENV/bin/python pyflyt_anchor.py [--steps 3000] [--rounds 1] [--warmup-steps 300] [--seed 0]
 
 Real-time factor = simulated seconds (the agent's step period x steps) per wall second; episodes
 reset as they end (random actions crash early: the resets are counted in the wall time, as in the
