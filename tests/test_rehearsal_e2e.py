@@ -25,11 +25,11 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 REPO = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-# The scenario's disturbance is at 5 s and the bridge engages ~4-5 s after the start, but up to ~8 s
-# on a loaded machine (the MPC starts late, OFFBOARD waits for fresh MPC commands): at 8 s it is
-# flown engaged, and 16 s hold ~7 s of its response.
-DISTURBANCE_TIME_S = 8.0
-DURATION_S = 16.0
+# The scenario's disturbance is at 5 s and the bridge engages ~4-5 s after the start, but past 8 s
+# on a machine with both cores busy (the MPC starts late, OFFBOARD waits for fresh MPC commands):
+# at 10 s it is flown engaged, and 18 s hold ~7 s of its response.
+DISTURBANCE_TIME_S = 10.0
+DURATION_S = 18.0
 MAX_ERROR_M = 2.0
 OFFBOARD_STREAM_S = 1.0  # PX4's rule: setpoints for more than 1 s before OFFBOARD
 NS = 1_000_000_000
