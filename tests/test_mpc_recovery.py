@@ -232,7 +232,7 @@ def test_governor_bounds_a_dive_node_by_node_keeping_the_rest():
 
 
 def test_governor_leash_moves_the_horizon_keeping_its_shape():
-    cfg = _config(reference_governor=True)
+    cfg = _config(reference_governor=True, recapture=False)  # the plain leash (recapture: test_mpc_recapture.py)
     governor = ReferenceGovernor(PARAMS, cfg)
     x0 = level_state_from_world_velocity(np.array([0.0, 0.0, -100.0]), 0.0, np.zeros(3))
     ref = _line_reference(x0, cfg.dt_s, cfg.nodes, speed_mps=20.0)

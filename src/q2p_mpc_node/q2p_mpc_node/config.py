@@ -86,6 +86,10 @@ class MpcConfig:
     # reference the quad can fly, altitude first, converging onto the target's. Off: the target's
     # reference as it is at every step.
     reference_governor: bool = param_field(False, "shape the reference to the platform's limits when the error is large")
+    # With the governor: past its leash the shown reference is an intercept of the target within the
+    # quad's speed and acceleration (governor.py, "Recapture"); false: the plain leash, which
+    # closes a large gap at only a few m/s.
+    recapture: bool = param_field(True, "reference_governor: beyond the leash, an intercept of the target at the quad's speed")
     solver: str = param_field(
         "rti", "rti (real-time iteration), ipopt (converged), slsqp (the paper's method)", choices=SOLVERS
     )

@@ -21,10 +21,24 @@ Two bounds, node by node, on the target's reference (N+1 nodes at T/N):
   horizontal part of the cost stays bounded, the altitude error comes first, and the quad still
   closes the distance (the leashed reference keeps the target's velocities: its shape is moved,
   not changed).
-The timing is kept: node k is still the target at t + k dt. Inside the envelope nothing binds
-(normal tracking errors are centimetres; the ALFA real flight descends at 3.6 m/s at most), and
-the reference goes to the MPC as it is, bit for bit. Position only: the reference's velocities
-and attitude are the target's (the MPC's cost weighs position only: config/sim.yaml).
+The timing is kept: node k is still the target at t + k dt.
+
+Recapture (MpcConfig.recapture, on by default; off: the plain leash above). On the leash alone
+the MPC is always shown a reference LEASH_M ahead moving at the target's speed, and closes a gap
+only at the rate a 3 m error produces (about 6 m/s). Past the leash the horizontal part of the
+shown reference is instead an intercept the quad can fly from its state: node 0 on the quad
+(RECAPTURE_LEAD_M) with its horizontal velocity; then, node by node, the velocity relative to the
+target turns towards the speed from which the quad still brakes to rest on the target's predicted
+path, as far as the horizontal thrust per mass allows (the target's
+acceleration, the change and the drag together within RECAPTURE_ACCEL_FRACTION of g tan(tilt
+bound)), and the total speed stays within RECAPTURE_SPEED_FRACTION of the top speed at the tilt
+bound (q2p_vehicle.steady.top_speed_mps). Positions are the trapezoid integral of those velocities
+(the two consistent; the body velocities the world ones in the node's attitude), the altitude the
+target's under the descent bound (altitude first, as before). The braking lands the shown
+reference on the target at rest relative to it, so the hand-over to the plain reference inside
+LEASH_M is smooth. Measured (sim profile, 50 m behind a 20 m/s line at its speed): a lead of 1.5 m
+instead of 0 overshot the target by 12 m (the MPC then chases a point it cannot brake from); a
+0.3 s reaction time before the braking (a later brake, planned) only made it slower.
 
 Measured (1 s full-aileron and -elevator pulses at thrust-to-weight 1.5, the envelope's two lost
 cells, in-process loop, lock-step): max error 61.4 -> 36.6 m and 128 -> 31.8 m, altitude departure
@@ -40,8 +54,10 @@ limits, altitude first, converging onto the target by a PD law: the altitude dep
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+from q2p_msgs_py.feasibility import Limits
 
 from q2p_msgs_py import frames
 
@@ -49,7 +65,17 @@ STOP_DISTANCE_M = 10.0
 DEPTH_ALLOWANCE_M = 1.0  # the reference may be this far below the quad now (normal tracking: < 0.2 m)
 LEASH_M = 3.0  # the horizontal distance to the reference the MPC is shown at most
 THRUST_CEILING_FRACTION = 0.9
+# Of the top speed at the tilt bound: there the drag takes all the tilt, none is left to turn or brake.
+RECAPTURE_SPEED_FRACTION = 0.8
+# Of the horizontal thrust per mass at the tilt bound (g tan): a margin for the MPC's own error
+# against the shown reference and for the altitude, which comes first.
+RECAPTURE_ACCEL_FRACTION = 0.9
+# How far ahead of the quad the intercept starts: on the quad itself the shown reference is a path
+# it can fly from its state, and the MPC does not chase a lead it cannot brake from.
+RECAPTURE_LEAD_M = 0.0
 _D = frames.DOWN
+_YAW = frames.YAW
+_H = slice(0, 2)  # north, east
 
 
 def stopping_speed_mps(params, stop_distance_m: float = STOP_DISTANCE_M) -> float:
@@ -58,11 +84,95 @@ def stopping_speed_mps(params, stop_distance_m: float = STOP_DISTANCE_M) -> floa
     return math.sqrt(2.0 * max(a_up, 0.0) * stop_distance_m)
 
 
+@dataclass(frozen=True)
+class RecaptureBounds:
+    """What the recapture's intercept may ask of the quad (horizontal, world frame)."""
+
+    speed_max_mps: float  # total horizontal speed of the shown reference
+    accel_max_mps2: float  # horizontal thrust per mass: the acceleration plus the drag's share
+    drag_per_s: float  # linear drag per mass: what holding a speed costs of accel_max_mps2
+
+
+def recapture_bounds(params, max_tilt_rad: float) -> RecaptureBounds:
+    """The intercept's bounds for a vehicle (QuadParams) and the MPC's tilt bound: a fraction of
+    the top speed there, and of the horizontal thrust per mass at the smaller of that tilt and the
+    tilt at which the thrust ceiling still holds altitude."""
+    from q2p_vehicle.steady import top_speed_mps
+
+    limits = Limits.of_vehicle(params.mass_kg, THRUST_CEILING_FRACTION * params.max_thrust_per_motor_n,
+                               params.gravity_mps2)
+    tilt_rad = min(float(max_tilt_rad), limits.tilt_bound_rad)
+    return RecaptureBounds(
+        speed_max_mps=RECAPTURE_SPEED_FRACTION * top_speed_mps(params, max_tilt_rad),
+        accel_max_mps2=RECAPTURE_ACCEL_FRACTION * params.gravity_mps2 * math.tan(tilt_rad),
+        drag_per_s=float(params.linear_drag_n_per_mps[0]) / params.mass_kg,
+    )
+
+
+def _largest_step(base, step, bound: float) -> float:
+    """The largest s in [0, 1] with |base + s step| <= bound (0 when base alone is past it)."""
+    bb, bd, dd = float(base @ base), float(base @ step), float(step @ step)
+    if dd == 0.0 or bb + 2.0 * bd + dd <= bound * bound:
+        return 1.0
+    disc = bd * bd - dd * (bb - bound * bound)
+    if bb > bound * bound or disc < 0.0:
+        return 0.0
+    return min(1.0, max(0.0, (-bd + math.sqrt(disc)) / dd))
+
+
+def intercept_offsets(e0_ne_m, w0_ne_mps, v_target_ne_mps, dt_s: float, bounds: RecaptureBounds):
+    """(offsets (n, 2), relative velocities (n, 2)) of the shown reference from the target's
+    n predicted nodes (v_target_ne_mps (n, 2)), starting at e0 and w0: each step turns w towards
+    the speed from which the quad still brakes to rest on the target (pointing at it, a step never
+    past it) as far as the horizontal thrust (the target's acceleration, this change and the drag
+    together) allows, and keeps the total speed within the bound; e is w's trapezoid integral."""
+    a = bounds.accel_max_mps2
+    v_t = np.asarray(v_target_ne_mps, dtype=float)
+    e = np.empty_like(v_t)
+    w = np.empty_like(v_t)
+    e[0], w[0] = e0_ne_m, w0_ne_mps
+    for k in range(len(v_t) - 1):
+        r = float(np.hypot(*e[k]))
+        # Braking on the bare tilt (the drag only helps it): re-planned from the quad's state at every
+        # step, so the MPC's lag in pitching back is caught there.
+        speed = min(math.sqrt(2.0 * a * r), r / dt_s)
+        w_want = -e[k] / r * speed if r > 0.0 else np.zeros(2)
+        accel_target = (v_t[k + 1] - v_t[k]) / dt_s
+        thrust_base = accel_target + bounds.drag_per_s * (v_t[k] + w[k])
+        dw = w_want - w[k]
+        w_next = w[k] + _largest_step(thrust_base, dw / dt_s, a) * dw
+        v = v_t[k + 1] + w_next
+        v_norm = float(np.hypot(*v))
+        if v_norm > bounds.speed_max_mps:
+            w_next = v * (bounds.speed_max_mps / v_norm) - v_t[k + 1]
+        w[k + 1] = w_next
+        e[k + 1] = e[k] + 0.5 * dt_s * (w[k] + w_next)
+    return e, w
+
+
+def _recaptured(x0, ref, offset_ne_m, distance_m: float, dt_s: float, lead_m: float,
+                bounds: RecaptureBounds) -> np.ndarray:
+    """ref with its horizontal positions and velocities the intercept's (the rest kept)."""
+    rot = frames.euler_to_rotation(ref[:, frames.ROLL], ref[:, frames.PITCH], ref[:, _YAW])
+    v_target = np.einsum("kij,kj->ki", rot, ref[:, frames.VEL_BODY])
+    v_quad = frames.velocity_world_from_state_ned(x0)
+    # Node 0 lead_m from the quad towards the target: the offset from the target is what is left.
+    e0 = -offset_ne_m * (1.0 - lead_m / distance_m)
+    e, w = intercept_offsets(e0, v_quad[_H] - v_target[0, _H], v_target[:, _H], dt_s, bounds)
+    out = ref.copy()
+    out[:, _H] += e
+    v_shown = v_target.copy()
+    v_shown[:, _H] += w
+    out[:, frames.VEL_BODY] = np.einsum("kji,kj->ki", rot, v_shown)  # R^T v: the node's body frame
+    return out
+
+
 def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
-                    leash_m: float = LEASH_M) -> tuple[np.ndarray, bool]:
+                    leash_m: float = LEASH_M, recapture: RecaptureBounds | None = None) -> tuple[np.ndarray, bool]:
     """(reference, whether it was shaped): no node deeper below the quad than
-    DEPTH_ALLOWANCE_M + v_stop t_k; the whole horizon moved horizontally towards the quad so that
-    its first node is at most leash_m away (its shape, hence its velocities, kept)."""
+    DEPTH_ALLOWANCE_M + v_stop t_k; past leash_m, the whole horizon moved horizontally towards the
+    quad so that its first node is leash_m away (its shape, hence its velocities, kept), or with
+    `recapture` the intercept from there onto the target's path (module docstring)."""
     ref = np.asarray(reference_ned, dtype=float)
     x0 = np.asarray(x0_ned, dtype=float)
     floor = float(x0[_D]) + DEPTH_ALLOWANCE_M + v_stop_mps * dt_s * np.arange(len(ref))
@@ -73,9 +183,11 @@ def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
     if not (far or np.any(deeper)):
         return ref, False
     out = ref.copy()
-    out[deeper, _D] = floor[deeper]
-    if far:
+    if far and recapture is not None:
+        out = _recaptured(x0, ref, offset, distance, dt_s, min(RECAPTURE_LEAD_M, leash_m), recapture)
+    elif far:
         out[:, :2] -= offset * (1.0 - leash_m / distance)
+    out[deeper, _D] = floor[deeper]
     return out, True
 
 
@@ -86,7 +198,7 @@ HEADING_FADE_ROLL_RAD = (math.radians(35.0), math.radians(60.0))  # full weight 
 HEADING_FADE_PITCH_RAD = (math.radians(30.0), math.radians(50.0))
 HEADING_ERROR_MAX_RAD = math.radians(20.0)
 QUAD_FADE_TILT_RAD = (math.radians(35.0), math.radians(55.0))
-_ROLL, _PITCH, _YAW = frames.ROLL, frames.PITCH, frames.YAW
+_ROLL, _PITCH = frames.ROLL, frames.PITCH
 
 
 def _fade(angle_rad, band) -> np.ndarray:
@@ -130,6 +242,9 @@ class ReferenceGovernor:
         self.v_stop_mps = stopping_speed_mps(params)
         self.dt_s = config.dt_s
         self.bound_position = bool(config.reference_governor)
+        # None: the plain leash (recapture off, or no position bounds at all).
+        self.recapture = (recapture_bounds(params, config.max_tilt_rad)
+                          if self.bound_position and bool(config.recapture) else None)
         self.fades_heading = float(config.state_weights[_YAW]) > 0.0
         self.reset()
 
@@ -142,7 +257,7 @@ class ReferenceGovernor:
     def shaped(self, x0_ned, reference_ned, t_ns: int) -> np.ndarray:
         out = reference_ned
         if self.bound_position:
-            out, self.engaged = shape_reference(x0_ned, out, self.dt_s, self.v_stop_mps)
+            out, self.engaged = shape_reference(x0_ned, out, self.dt_s, self.v_stop_mps, recapture=self.recapture)
             self.shaped_steps += int(self.engaged)
         if self.fades_heading:
             out, self.heading_faded = fade_heading(x0_ned, out)
