@@ -25,20 +25,29 @@ The timing is kept: node k is still the target at t + k dt.
 
 Recapture (MpcConfig.recapture, on by default; off: the plain leash above). On the leash alone
 the MPC is always shown a reference LEASH_M ahead moving at the target's speed, and closes a gap
-only at the rate a 3 m error produces (about 6 m/s). Past the leash the horizontal part of the
-shown reference is instead an intercept the quad can fly from its state: node 0 on the quad
-(RECAPTURE_LEAD_M) with its horizontal velocity; then, node by node, the velocity relative to the
-target turns towards the speed from which the quad still brakes to rest on the target's predicted
-path, as far as the horizontal thrust per mass allows (the target's
-acceleration, the change and the drag together within RECAPTURE_ACCEL_FRACTION of g tan(tilt
-bound)), and the total speed stays within RECAPTURE_SPEED_FRACTION of the top speed at the tilt
-bound (q2p_vehicle.steady.top_speed_mps). Positions are the trapezoid integral of those velocities
-(the two consistent; the body velocities the world ones in the node's attitude), the altitude the
-target's under the descent bound (altitude first, as before). The braking lands the shown
-reference on the target at rest relative to it, so the hand-over to the plain reference inside
-LEASH_M is smooth. Measured (sim profile, 50 m behind a 20 m/s line at its speed): a lead of 1.5 m
-instead of 0 overshot the target by 12 m (the MPC then chases a point it cannot brake from); a
-0.3 s reaction time before the braking (a later brake, planned) only made it slower.
+only at the rate a 3 m error produces (about 6 m/s). Past the leash, while the target's own path
+leaves thrust to close with (RECAPTURE_TARGET_SHARE: between figures, not in them, where the
+leash stays as it was), the horizontal part of the shown reference is instead an intercept the
+quad can fly from its state (intercept_offsets): node 0 on the quad (RECAPTURE_LEAD_M) with its
+horizontal velocity; then, node by node, the velocity relative to the target turns towards the
+speed from which the quad still brakes to rest on the target's predicted path, as far as the
+horizontal thrust per mass allows (the target's acceleration, the change and the linear drag
+together within RECAPTURE_ACCEL_FRACTION of g tan of the tilt at which the thrust ceiling still
+holds altitude: no horizontal demand takes thrust the altitude needs), and the total speed stays
+within RECAPTURE_SPEED_FRACTION of the top speed at the MPC's tilt bound
+(q2p_vehicle.steady.top_speed_mps). Positions are the trapezoid integral of those velocities (the
+two consistent; the body velocities the world ones in the node's attitude), the altitude the
+target's under the descent bound (altitude first, as before). Re-planned from the quad's state at
+every step, and landing on the target at rest relative to it, so the hand-over to the plain
+reference inside LEASH_M is smooth.
+
+Measured (sim profile, 50 m behind a 20 m/s line at its speed, q2p_bench.recapture): a lead of
+1.5 m instead of 0 overshot the target by 12 m (the MPC chases a point it cannot brake from); a
+planned 0.3 s reaction before the braking only made it slower; the horizontal thrust at the MPC's
+soft tilt bound (46 deg) instead of the thrust ceiling's (56 deg at thrust-to-weight 2) was slower
+than the plain leash out of the 40 m/s velocity reversal (the MPC tilts to 64 deg there); without
+RECAPTURE_TARGET_SHARE the intercept also took over inside the aileron pulses, which the leash
+holds better (chatter 0.7 -> 2.0 % with the yaw weighted).
 
 Measured (1 s full-aileron and -elevator pulses at thrust-to-weight 1.5, the envelope's two lost
 cells, in-process loop, lock-step): max error 61.4 -> 36.6 m and 128 -> 31.8 m, altitude departure
@@ -67,9 +76,12 @@ LEASH_M = 3.0  # the horizontal distance to the reference the MPC is shown at mo
 THRUST_CEILING_FRACTION = 0.9
 # Of the top speed at the tilt bound: there the drag takes all the tilt, none is left to turn or brake.
 RECAPTURE_SPEED_FRACTION = 0.8
-# Of the horizontal thrust per mass at the tilt bound (g tan): a margin for the MPC's own error
-# against the shown reference and for the altitude, which comes first.
-RECAPTURE_ACCEL_FRACTION = 0.9
+# Of the horizontal thrust per mass at the thrust ceiling's tilt (g tan): a margin for the MPC's own
+# error against the shown reference (at 1.0 it tilted past the ceiling's tilt by 5 deg).
+RECAPTURE_ACCEL_FRACTION = 0.95
+# The target's own path (its acceleration and drag) may take this share of the horizontal thrust:
+# the rest closes the gap. In a figure beyond it the quad stays on the plain leash, as before.
+RECAPTURE_TARGET_SHARE = 0.5
 # How far ahead of the quad the intercept starts: on the quad itself the shown reference is a path
 # it can fly from its state, and the MPC does not chase a lead it cannot brake from.
 RECAPTURE_LEAD_M = 0.0
@@ -95,16 +107,15 @@ class RecaptureBounds:
 
 def recapture_bounds(params, max_tilt_rad: float) -> RecaptureBounds:
     """The intercept's bounds for a vehicle (QuadParams) and the MPC's tilt bound: a fraction of
-    the top speed there, and of the horizontal thrust per mass at the smaller of that tilt and the
-    tilt at which the thrust ceiling still holds altitude."""
+    the top speed there, and of the horizontal thrust per mass at the tilt at which the thrust
+    ceiling still holds altitude (feasibility.Limits' tilt bound)."""
     from q2p_vehicle.steady import top_speed_mps
 
     limits = Limits.of_vehicle(params.mass_kg, THRUST_CEILING_FRACTION * params.max_thrust_per_motor_n,
                                params.gravity_mps2)
-    tilt_rad = min(float(max_tilt_rad), limits.tilt_bound_rad)
     return RecaptureBounds(
         speed_max_mps=RECAPTURE_SPEED_FRACTION * top_speed_mps(params, max_tilt_rad),
-        accel_max_mps2=RECAPTURE_ACCEL_FRACTION * params.gravity_mps2 * math.tan(tilt_rad),
+        accel_max_mps2=RECAPTURE_ACCEL_FRACTION * params.gravity_mps2 * math.tan(limits.tilt_bound_rad),
         drag_per_s=float(params.linear_drag_n_per_mps[0]) / params.mass_kg,
     )
 
@@ -151,10 +162,14 @@ def intercept_offsets(e0_ne_m, w0_ne_mps, v_target_ne_mps, dt_s: float, bounds: 
 
 
 def _recaptured(x0, ref, offset_ne_m, distance_m: float, dt_s: float, lead_m: float,
-                bounds: RecaptureBounds) -> np.ndarray:
-    """ref with its horizontal positions and velocities the intercept's (the rest kept)."""
+                bounds: RecaptureBounds) -> np.ndarray | None:
+    """ref with its horizontal positions and velocities the intercept's (the rest kept); None
+    when the target's own path takes more than RECAPTURE_TARGET_SHARE of the horizontal thrust."""
     rot = frames.euler_to_rotation(ref[:, frames.ROLL], ref[:, frames.PITCH], ref[:, _YAW])
     v_target = np.einsum("kij,kj->ki", rot, ref[:, frames.VEL_BODY])
+    demand = np.diff(v_target[:, _H], axis=0) / dt_s + bounds.drag_per_s * v_target[:-1, _H]
+    if float(np.max(np.hypot(demand[:, 0], demand[:, 1]))) > RECAPTURE_TARGET_SHARE * bounds.accel_max_mps2:
+        return None
     v_quad = frames.velocity_world_from_state_ned(x0)
     # Node 0 lead_m from the quad towards the target: the offset from the target is what is left.
     e0 = -offset_ne_m * (1.0 - lead_m / distance_m)
@@ -183,8 +198,11 @@ def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
     if not (far or np.any(deeper)):
         return ref, False
     out = ref.copy()
+    recaptured = None
     if far and recapture is not None:
-        out = _recaptured(x0, ref, offset, distance, dt_s, min(RECAPTURE_LEAD_M, leash_m), recapture)
+        recaptured = _recaptured(x0, ref, offset, distance, dt_s, min(RECAPTURE_LEAD_M, leash_m), recapture)
+    if recaptured is not None:
+        out = recaptured
     elif far:
         out[:, :2] -= offset * (1.0 - leash_m / distance)
     out[deeper, _D] = floor[deeper]
