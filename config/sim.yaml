@@ -50,7 +50,8 @@ mpc:
     # motor_time_constant_s stays 0 (off): the disturbance estimate already absorbs the rotor lag.
     solver: rti
     # Past the envelope's edge: no descent faster than the quad can stop from, a 3 m horizontal
-    # leash (q2p_mpc_node/governor.py; untouched inside the envelope).
+    # leash, and beyond it (recapture, on by default) an intercept of the target at the quad's
+    # speed (q2p_mpc_node/governor.py; untouched inside the envelope).
     reference_governor: true
 
 target_model:

@@ -3,7 +3,7 @@ flying straight and level at 20 m/s, the quad starting 10, 50 and 100 m behind i
 altitude, at rest or at the target's velocity; the reference governor's recapture on (MpcConfig
 recapture, the default) and off (the plain 3 m leash). Per case: the time to come under 1 m of the
 target, the largest overshoot past it along its track, max tilt, saturated share, RTI rescues,
-shaped steps, and the deadline misses of lock-step (a step's work, both phases, against the 20 ms
+shaped and recapture steps, and the deadline misses of lock-step (a step's work, both phases, against the 20 ms
 tick; the first step, the cold start, apart). Writes runs/bench/recapture.json.
 
 The MPC and the vehicle are the sim profile's (q2p_bench.common.profile_config: what its mpc node
@@ -62,7 +62,8 @@ def measure(gap_m: float, start: str, recapture: bool, duration_s: float = DURAT
         "saturated_fraction": r.saturated_fraction,
         "fallbacks": r.failures,
         "rescues": int(getattr(controller.solver, "rescues", 0)),
-        "shaped_steps": int(governor.shaped_steps) if governor is not None else 0,
+        "shaped_steps": int(governor.shaped_steps),
+        "recapture_steps": int(governor.recapture_steps),
         "steps": int(len(r.commands)),
         # The first step is the cold start (rti_cold_iterations), before the run's first tick.
         "deadline_misses": int(np.sum(r.solve_times_s[1:] > CONTROL_PERIOD_S)),

@@ -184,7 +184,14 @@ def _recaptured(x0, ref, offset_ne_m, distance_m: float, dt_s: float, lead_m: fl
 
 def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
                     leash_m: float = LEASH_M, recapture: RecaptureBounds | None = None) -> tuple[np.ndarray, bool]:
-    """(reference, whether it was shaped): no node deeper below the quad than
+    """(reference, whether it was shaped): shape_reference_detail without the recapture's flag."""
+    out, shaped, _ = shape_reference_detail(x0_ned, reference_ned, dt_s, v_stop_mps, leash_m, recapture)
+    return out, shaped
+
+
+def shape_reference_detail(x0_ned, reference_ned, dt_s: float, v_stop_mps: float, leash_m: float = LEASH_M,
+                           recapture: RecaptureBounds | None = None) -> tuple[np.ndarray, bool, bool]:
+    """(reference, whether it was shaped, whether by the recapture): no node deeper below the quad than
     DEPTH_ALLOWANCE_M + v_stop t_k; past leash_m, the whole horizon moved horizontally towards the
     quad so that its first node is leash_m away (its shape, hence its velocities, kept), or with
     `recapture` the intercept from there onto the target's path (module docstring)."""
@@ -196,7 +203,7 @@ def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
     distance = float(np.hypot(offset[0], offset[1]))
     far = distance > leash_m
     if not (far or np.any(deeper)):
-        return ref, False
+        return ref, False, False
     out = ref.copy()
     recaptured = None
     if far and recapture is not None:
@@ -206,7 +213,7 @@ def shape_reference(x0_ned, reference_ned, dt_s: float, v_stop_mps: float,
     elif far:
         out[:, :2] -= offset * (1.0 - leash_m / distance)
     out[deeper, _D] = floor[deeper]
-    return out, True
+    return out, True, recaptured is not None
 
 
 # Heading (when the MPC weighs yaw): the aircraft's yaw is followed while its attitude is one a
@@ -269,14 +276,18 @@ class ReferenceGovernor:
     def reset(self) -> None:
         self.engaged = False
         self.shaped_steps = 0  # control steps whose reference was bounded (the run's total)
+        self.recapturing = False
+        self.recapture_steps = 0  # of those, the steps shown the recapture's intercept
         self.heading_faded = False
         self.heading_faded_steps = 0
 
     def shaped(self, x0_ned, reference_ned, t_ns: int) -> np.ndarray:
         out = reference_ned
         if self.bound_position:
-            out, self.engaged = shape_reference(x0_ned, out, self.dt_s, self.v_stop_mps, recapture=self.recapture)
+            out, self.engaged, self.recapturing = shape_reference_detail(
+                x0_ned, out, self.dt_s, self.v_stop_mps, recapture=self.recapture)
             self.shaped_steps += int(self.engaged)
+            self.recapture_steps += int(self.recapturing)
         if self.fades_heading:
             out, self.heading_faded = fade_heading(x0_ned, out)
             self.heading_faded_steps += int(self.heading_faded)
