@@ -48,6 +48,10 @@ soft tilt bound (46 deg) instead of the thrust ceiling's (56 deg at thrust-to-we
 than the plain leash out of the 40 m/s velocity reversal (the MPC tilts to 64 deg there); without
 RECAPTURE_TARGET_SHARE the intercept also took over inside the aileron pulses, which the leash
 holds better (chatter 0.7 -> 2.0 % with the yaw weighted).
+Also tried: 0.85 of the thrust, or a braking planned at 0.6-0.8 of it: 2-10 % slower, and as many
+rescues. Left: after a hard recapture the quad may end turned in yaw (the cost leaves yaw free)
+with a steady error of 0.1-0.2 m instead of millimetres; from 10 m behind at the target's speed
+one RTI rescue (a tick over its deadline) after the hand-over.
 
 Measured (1 s full-aileron and -elevator pulses at thrust-to-weight 1.5, the envelope's two lost
 cells, in-process loop, lock-step): max error 61.4 -> 36.6 m and 128 -> 31.8 m, altitude departure
