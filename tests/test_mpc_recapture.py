@@ -154,3 +154,14 @@ def test_a_zero_bound_intercept_holds_the_relative_velocity():
                              RecaptureBounds(speed_max_mps=100.0, accel_max_mps2=0.0, drag_per_s=0.0))
     np.testing.assert_array_equal(w, np.tile([1.0, 0.0], (5, 1)))
     np.testing.assert_allclose(e[:, 0], -10.0 + 0.1 * np.arange(5))
+
+
+def test_inside_a_figure_the_plain_leash_stays():
+    """A target whose own path needs more than RECAPTURE_TARGET_SHARE of the horizontal thrust (the
+    40 m/s velocity reversal's half circle, 31 m/s^2): the governor shows the plain leash."""
+    reversal = references.velocity_reversal()
+    on, off = ReferenceGovernor(PARAMS, _sim_config()), ReferenceGovernor(PARAMS, _sim_config(recapture=False))
+    ref = reversal.horizon(3.5, _sim_config().nodes, on.dt_s)
+    x0 = level_state_from_world_velocity(ref[0, :3] - np.array([20.0, 0.0, 0.0]), 0.0, np.zeros(3))
+    np.testing.assert_array_equal(on.shaped(x0, ref, 0), off.shaped(x0, ref, 0))
+    assert on.engaged and not on.recapturing
