@@ -38,8 +38,9 @@ within RECAPTURE_SPEED_FRACTION of the top speed at the MPC's tilt bound
 (q2p_vehicle.steady.top_speed_mps). Positions are the trapezoid integral of those velocities (the
 two consistent; the body velocities the world ones in the node's attitude), the altitude the
 target's under the descent bound (altitude first, as before). Re-planned from the quad's state at
-every step, and landing on the target at rest relative to it, so the hand-over to the plain
-reference inside LEASH_M is smooth.
+every step, and landing on the target at rest relative to it; at the hand-over to the plain
+reference inside LEASH_M the quad is still closing (at about sqrt(2 a LEASH_M)), and the MPC, shown
+the target 3 m ahead, plans the rest of that braking itself.
 
 Measured (sim profile, 50 m behind a 20 m/s line at its speed, q2p_bench.recapture): a lead of
 1.5 m instead of 0 overshot the target by 12 m (the MPC chases a point it cannot brake from); a
