@@ -28,12 +28,13 @@ import json
 from pathlib import Path
 
 import numpy as np
+from q2p_bringup.report import json_safe
 from q2p_mpc_node.closed_loop import run_closed_loop, saturated_fraction
 from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.solvers import make_solver
 from q2p_quad_sim.sim import QuadSim, level_state_from_world_velocity
 
-from q2p_bench.common import BENCH_DIR, CONTROL_PERIOD_S, SIM_DT_S, json_safe, ms_stats, profile_config
+from q2p_bench.common import BENCH_DIR, CONTROL_PERIOD_S, SIM_DT_S, ms_stats, profile_config
 from q2p_mpc_node import references
 from q2p_msgs_py import frames
 
