@@ -179,6 +179,35 @@ def mpc_section(mpc_json: Path) -> list[str]:
     return [*lines, ""]
 
 
+def recapture_section(recapture_json: Path) -> list[str]:
+    lines = ["## Recapture from far behind (`python -m q2p_bench.recapture`)", ""]
+    if not recapture_json.exists():
+        return [*lines, f"Not run yet: `python -m q2p_bench.recapture` writes {recapture_json}.", ""]
+    data = json.loads(recapture_json.read_text())
+    lines += [
+        f"A target flying straight and level at {_fmt(data['target_speed_mps'], 0)} m/s, the quad starting behind it at "
+        "the same altitude; mimicry = the in-process loop (the lock-step graph's numbers, the X8 in JSBSim, the quad "
+        "at the target's velocity), closed = the MPC's closed loop on a kinematic target (from rest or moving). "
+        "Recapture off = the plain leash. Deadline misses: steps over the "
+        f"{_fmt(1e3 * data['control_period_s'], 0)} ms tick, the cold first step apart.",
+        "",
+        "| case | time to 1 m off / on [s] | overshoot on [m] | max tilt on [deg] | rescues off / on | deadline misses off / on |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, case in data["cases"].items():
+        off, on = case.get("recapture_off", {}), case.get("recapture_on", {})
+        lines.append(
+            f"| {name} | {_fmt(off.get('time_to_1m_s'))} / {_fmt(on.get('time_to_1m_s'))} | {_fmt(on.get('overshoot_m'))} "
+            f"| {_fmt(on.get('max_tilt_deg'), 1)} | {off.get('rescues', '-')} / {on.get('rescues', '-')} "
+            f"| {_missed(off)} / {_missed(on)} |")
+    return [*lines, ""]
+
+
+def _missed(result: dict) -> str:
+    steps = [k for k in result.get("deadline_miss_steps", []) if k != 0]  # step 0: the cold start
+    return str(len(steps)) if result else "-"
+
+
 def realtime_section(realtime_json: Path) -> list[str]:
     """`make bench-realtime`: the benchmark's own table (missed deadlines, latency, tracking per case)."""
     from q2p_bench import realtime
@@ -312,7 +341,8 @@ def main(argv=None) -> int:
     bench = args.runs / "bench"
     text = "\n".join([HEADER, *demo_section(args.runs), *mpc_section(bench / "mpc.json"),
                       *robust_section(bench / "robust.json"), *realtime_section(bench / "realtime.json"),
-                      *envelope_section(args.runs), *env_speed_section(bench / "env.json"),
+                      *envelope_section(args.runs), *recapture_section(bench / "recapture.json"),
+                      *env_speed_section(bench / "env.json"),
                       *exploration_section(bench / "env.json"),
                       *episodes_section(bench), *training_section(args.runs / "train")])
     args.out.write_text(text)

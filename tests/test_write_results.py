@@ -61,3 +61,15 @@ def test_the_env_speed_table_gives_the_anchor_and_each_ratio_to_it(tmp_path):
     text = _write_results(runs, tmp_path)
     assert "| core | 8 (one process x8) | 40.0 | 4.00x / 3.80x | 0.200 / 0.190 | 3.50 | - |" in text
     assert "PyFlyt/Fixedwing-Waypoints-v3 (PyFlyt 0.29.0" in text and "real-time factor 20.00x" in text
+
+
+def test_the_recapture_table_counts_misses_past_the_cold_start(tmp_path):
+    runs = tmp_path / "runs"
+    (runs / "bench").mkdir(parents=True)
+    case = {"time_to_1m_s": 4.28, "overshoot_m": 0.18, "max_tilt_deg": 58.0, "rescues": 0, "deadline_miss_steps": [0]}
+    late = dict(case, time_to_1m_s=8.66, rescues=2, deadline_miss_steps=[0, 40, 41])
+    (runs / "bench" / "recapture.json").write_text(json.dumps({
+        "target_speed_mps": 20.0, "control_period_s": 0.02,
+        "cases": {"mimicry_50m_moving": {"recapture_off": late, "recapture_on": case}}}))
+    text = _write_results(runs, tmp_path)
+    assert "| mimicry_50m_moving | 8.66 / 4.28 | 0.18 | 58.0 | 2 / 0 | 2 / 0 |" in text
