@@ -165,3 +165,29 @@ def test_inside_a_figure_the_plain_leash_stays():
     x0 = level_state_from_world_velocity(ref[0, :3] - np.array([20.0, 0.0, 0.0]), 0.0, np.zeros(3))
     np.testing.assert_array_equal(on.shaped(x0, ref, 0), off.shaped(x0, ref, 0))
     assert on.engaged and not on.recapturing
+
+
+def test_a_small_gap_at_the_targets_speed_is_the_leash_s_until_it_closes():
+    """10 m behind at the target's speed: the plain leash (it closes as fast, without the intercept's
+    braking); from rest, or 50 m behind: the intercept. The choice holds while the gap is open."""
+    config = _sim_config()
+    governor = ReferenceGovernor(PARAMS, config)
+    reference = np.zeros((config.nodes + 1, 12))
+    reference[:, frames.NORTH] = SPEED_MPS * config.dt_s * np.arange(config.nodes + 1)
+    reference[:, frames.DOWN] = -200.0
+    reference[:, frames.VEL_BODY.start] = SPEED_MPS
+
+    def quad(behind_m, speed_mps):
+        return level_state_from_world_velocity((-behind_m, 0.0, -200.0), 0.0, (speed_mps, 0.0, 0.0))
+
+    for behind_m, speed_mps, recaptures in ((10.0, SPEED_MPS, False), (10.0, 0.0, True), (50.0, SPEED_MPS, True)):
+        governor.reset()
+        governor.shaped(quad(behind_m, speed_mps), reference, 0)
+        assert governor.engaged and governor.recapturing is recaptures, (behind_m, speed_mps)
+    governor.reset()
+    governor.shaped(quad(10.0, SPEED_MPS), reference, 0)
+    governor.shaped(quad(8.0, SPEED_MPS + 8.0), reference, 0)  # closing fast, still beyond the leash
+    assert governor.engaged and not governor.recapturing
+    governor.shaped(quad(0.5, SPEED_MPS), reference, 0)  # back on it: the next gap is decided afresh
+    governor.shaped(quad(10.0, 0.0), reference, 0)
+    assert governor.recapturing

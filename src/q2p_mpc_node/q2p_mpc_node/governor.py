@@ -50,9 +50,11 @@ than the plain leash out of the 40 m/s velocity reversal (the MPC tilts to 64 de
 RECAPTURE_TARGET_SHARE the intercept also took over inside the aileron pulses, which the leash
 holds better (chatter 0.7 -> 2.0 % with the yaw weighted).
 Also tried: 0.85 of the thrust, or a braking planned at 0.6-0.8 of it: 2-10 % slower, and as many
-rescues. Left: after a hard recapture the quad may end turned in yaw (the cost leaves yaw free)
-with a steady error of 0.1-0.2 m instead of millimetres; from 10 m behind at the target's speed
-one RTI rescue (a tick over its deadline) after the hand-over.
+rescues. A gap that opens near the target with the quad at its speed (under RECAPTURE_MIN_GAP_M,
+within RECAPTURE_MATCHED_SPEED_MPS) stays the plain leash's until it closes: from 10 m behind at
+the target's speed the intercept cost an RTI rescue (a tick over its deadline) after the hand-over,
+and the leash is as fast there. Left: after a hard recapture the quad may end turned in yaw (the
+cost leaves yaw free) with a steady error of 0.1-0.2 m instead of millimetres.
 
 Measured (1 s full-aileron and -elevator pulses at thrust-to-weight 1.5, the envelope's two lost
 cells, in-process loop, lock-step): max error 61.4 -> 36.6 m and 128 -> 31.8 m, altitude departure
@@ -90,6 +92,11 @@ RECAPTURE_TARGET_SHARE = 0.5
 # How far ahead of the quad the intercept starts: on the quad itself the shown reference is a path
 # it can fly from its state, and the MPC does not chase a lead it cannot brake from.
 RECAPTURE_LEAD_M = 0.0
+# A gap that opens near the target with the quad at its speed is left to the plain leash until the
+# quad is back on it: the leash closes it as fast (10 m: 2.0 s against 1.8 s) without the
+# intercept's braking, which cost an RTI rescue there. Decided when the gap passes the leash.
+RECAPTURE_MIN_GAP_M = 15.0
+RECAPTURE_MATCHED_SPEED_MPS = 3.0  # |quad's horizontal velocity - the target's| under this: matched
 _D = frames.DOWN
 _YAW = frames.YAW
 _H = slice(0, 2)  # north, east
@@ -282,15 +289,33 @@ class ReferenceGovernor:
         self.engaged = False
         self.shaped_steps = 0  # control steps whose reference was bounded (the run's total)
         self.recapturing = False
+        self._gap_decision: bool | None = None  # recapture (True) or the plain leash, for the gap now open
         self.recapture_steps = 0  # of those, the steps shown the recapture's intercept
         self.heading_faded = False
         self.heading_faded_steps = 0
+
+    def _recapture_for(self, x0_ned, reference_ned) -> RecaptureBounds | None:
+        """The recapture's bounds for this step, or None for the plain leash: decided when the gap
+        passes the leash (RECAPTURE_MIN_GAP_M, RECAPTURE_MATCHED_SPEED_MPS), kept until it is back inside."""
+        if self.recapture is None:
+            return None
+        x0, ref = np.asarray(x0_ned, dtype=float), np.asarray(reference_ned, dtype=float)
+        distance_m = float(np.hypot(*(ref[0, _H] - x0[_H])))
+        if distance_m <= LEASH_M:
+            self._gap_decision = None
+            return None
+        if self._gap_decision is None:
+            v_quad = frames.velocity_world_from_state_ned(x0)[_H]
+            v_target = frames.velocity_world_from_state_ned(ref[0])[_H]
+            matched = float(np.hypot(*(v_quad - v_target))) < RECAPTURE_MATCHED_SPEED_MPS
+            self._gap_decision = distance_m >= RECAPTURE_MIN_GAP_M or not matched
+        return self.recapture if self._gap_decision else None
 
     def shaped(self, x0_ned, reference_ned, t_ns: int) -> np.ndarray:
         out = reference_ned
         if self.bound_position:
             out, self.engaged, self.recapturing = shape_reference_detail(
-                x0_ned, out, self.dt_s, self.v_stop_mps, recapture=self.recapture)
+                x0_ned, out, self.dt_s, self.v_stop_mps, recapture=self._recapture_for(x0_ned, out))
             self.shaped_steps += int(self.engaged)
             self.recapture_steps += int(self.recapturing)
         if self.fades_heading:
