@@ -131,3 +131,36 @@ def test_refusal_gives_type_and_range():
         coerce_value(rate, "0.5")
     with pytest.raises(ParameterError, match=r"'n' is an integer in \[1, 9\]: 2.5 is not a whole number"):
         coerce_value(Param("n", 3, "count", 1, 9), "2.5")
+
+
+def test_a_node_config_is_its_declared_parameters_written_once():
+    """ParamConfig: the declared list is the config's fields (its parts' too, one flat namespace),
+    from_values checks each against its range, and values() gives back what built it."""
+    from q2p_mavlink_bridge.bridge import BridgeConfig
+    from q2p_quad_sim.config import QuadSimConfig
+    from q2p_target_model.config import TargetConfig
+
+    from q2p_msgs_py.params import ParameterError
+
+    for config_type in (TargetConfig, QuadSimConfig, BridgeConfig):
+        declared = config_type.params()
+        names = [p.name for p in declared]
+        assert len(names) == len(set(names)), f"{config_type.__name__} declares a name twice"
+        defaults = config_type()
+        assert config_type.from_values({}) == defaults
+        assert config_type.from_values(defaults.values()) == defaults
+        assert set(defaults.values()) == set(names)
+    target = TargetConfig.from_values({"shield": True, "initial_airspeed_mps": 20, "initial_position_enu_m": [1, 2, 3]})
+    assert target.shield_config.shield and target.initial_airspeed_mps == 20.0
+    assert target.initial_position_enu_m == (1, 2, 3)
+    sim = QuadSimConfig.from_values({"mass_kg": 2.5})
+    assert sim.vehicle.mass_kg == 2.5
+    bridge = BridgeConfig.from_values({"failsafe_mode": "land", "max_command_attempts": 3})
+    assert bridge.failsafe.failsafe_mode == "land" and bridge.handshake.max_command_attempts == 3
+    with pytest.raises(ParameterError, match="'initial_airspeed_mps' = 400.0 is above its maximum 300.0"):
+        TargetConfig.from_values({"initial_airspeed_mps": 400.0})
+    with pytest.raises(ParameterError, match="'failsafe_mode'"):
+        BridgeConfig.from_values({"failsafe_mode": "crash"})
+    with pytest.raises(KeyError, match="no parameter 'airspeed'"):
+        TargetConfig.param("airspeed")
+    assert TargetConfig.param("initial_airspeed_mps").max == 300.0
