@@ -137,10 +137,9 @@ def test_a_node_config_is_its_declared_parameters_written_once():
     """ParamConfig: the declared list is the config's fields (its parts' too, one flat namespace),
     from_values checks each against its range, and values() gives back what built it."""
     from q2p_mavlink_bridge.bridge import BridgeConfig
+    from q2p_msgs_py.params import ParameterError
     from q2p_quad_sim.config import QuadSimConfig
     from q2p_target_model.config import TargetConfig
-
-    from q2p_msgs_py.params import ParameterError
 
     for config_type in (TargetConfig, QuadSimConfig, BridgeConfig):
         declared = config_type.params()
