@@ -41,6 +41,22 @@ def trim_action(airspeed_mps: float = 18.0, altitude_m: float = 200.0) -> np.nda
     return actions.from_controls(X8.load().trim(airspeed_mps, altitude_m).controls)
 
 
+def fingerprint(name: str, run_dir: Path, env_kwargs: dict, trim) -> str:
+    """What an episode of `name` depends on besides its seed: the env's settings, the trim, and the
+    policy itself (the trained model's bytes, the autopilot's gains), so a kept episode of another
+    policy under the same name is flown again, not reused."""
+    import hashlib
+
+    parts = [name, json.dumps(env_kwargs, sort_keys=True), json.dumps([float(v) for v in trim])]
+    if name == "trained":
+        parts.append(hashlib.sha256((run_dir / "policy.onnx").read_bytes()).hexdigest())
+    elif name == "autopilot":
+        from q2p_target_model.autopilot import AutopilotConfig
+
+        parts.append(repr(AutopilotConfig()))
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
+
+
 def _episode(job):
     name, run_dir, task, env_kwargs, seed, trim = job
     import gymnasium
@@ -138,17 +154,21 @@ def main(argv=None) -> int:
     if "trained" in names and (not (args.run_dir / "policy.onnx").exists() or task != trained_task):
         names.remove("trained")  # no model, or one of another task: the baselines alone
     args.run_dir.mkdir(parents=True, exist_ok=True)
-    # Episodes already flown (policy, seed) are kept: the baselines can be scored while the policy still trains.
+    # Episodes already flown (policy, seed, fingerprint) are kept: the baselines can be scored while the
+    # policy still trains.
     cache_path = args.run_dir / f"eval-episodes{SUFFIX[task]}.jsonl"
+    prints = {n: fingerprint(n, args.run_dir, env_kwargs, trim) for n in names}
     cached = {}
     if cache_path.exists():
         for line in cache_path.read_text().splitlines():
             row = json.loads(line)
-            cached[(row["policy"], row["seed"])] = row
+            if row.get("fingerprint") == prints.get(row["policy"]):
+                cached[(row["policy"], row["seed"])] = row
     jobs = [(n, str(args.run_dir), task, env_kwargs, args.seed + i, trim) for i in range(args.episodes) for n in names
             if (n, args.seed + i) not in cached]
     with ProcessPoolExecutor(max(1, args.workers)) as pool, cache_path.open("a") as cache:
         for row in pool.map(_episode, jobs):
+            row["fingerprint"] = prints[row["policy"]]
             cache.write(json.dumps(row) + "\n")
             cache.flush()
             cached[(row["policy"], row["seed"])] = row
