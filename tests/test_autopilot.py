@@ -156,8 +156,9 @@ def _episodes(env, seeds, act):
 SEEDS = (0, 1, 2)
 
 
-def test_autopilot_holds_heading_and_altitude_better_than_the_trim():
-    env = gymnasium.make("q2p/X8HeadingAltitude-v0")
+def _autopilot_and_trim(env_id: str):
+    """(autopilot returns, its episodes' last infos, the trim's returns) over SEEDS."""
+    env = gymnasium.make(env_id)
     try:
         policy = AutopilotPolicy(env)
         returns, infos = _episodes(env, SEEDS, policy)
@@ -165,6 +166,11 @@ def test_autopilot_holds_heading_and_altitude_better_than_the_trim():
         trim_returns, _ = _episodes(env, SEEDS, lambda obs: trim)
     finally:
         env.close()
+    return returns, infos, trim_returns
+
+
+def test_autopilot_holds_heading_and_altitude_better_than_the_trim():
+    returns, infos, trim_returns = _autopilot_and_trim("q2p/X8HeadingAltitude-v0")
     for info in infos:
         assert info["truncated_by"] == "time"  # not "mimicry_lost", not out of the task's box
         assert abs(np.degrees(info["heading_error_rad"])) <= 10.0
@@ -173,14 +179,7 @@ def test_autopilot_holds_heading_and_altitude_better_than_the_trim():
 
 
 def test_autopilot_flies_the_waypoints_task():
-    env = gymnasium.make("q2p/X8Waypoints-v0")
-    try:
-        policy = AutopilotPolicy(env)
-        returns, infos = _episodes(env, SEEDS, policy)
-        trim = actions.from_controls(policy.autopilot.level.controls).astype(np.float32)
-        trim_returns, _ = _episodes(env, SEEDS, lambda obs: trim)
-    finally:
-        env.close()
+    returns, infos, trim_returns = _autopilot_and_trim("q2p/X8Waypoints-v0")
     assert all(info["truncated_by"] != "mimicry_lost" for info in infos)
     assert sum(info["waypoints_reached"] for info in infos) >= 6  # of the 9 of SEEDS' episodes
     assert any(info["success"] for info in infos)

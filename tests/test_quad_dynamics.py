@@ -44,7 +44,7 @@ def test_default_vehicle_thrust_to_weight_and_hover_fraction():
 def test_from_mapping_round_trip_and_unknown_key():
     custom = QuadParams.from_mapping({"mass_kg": 1.2, "inertia_kg_m2": [0.01, 0.02, 0.03]})
     assert custom.mass_kg == 1.2 and custom.inertia_kg_m2 == (0.01, 0.02, 0.03)
-    assert QuadParams.from_mapping(custom.to_dict()) == custom
+    assert QuadParams.from_mapping(custom.values()) == custom
     with pytest.raises(ValueError, match="mass_kgg"):
         QuadParams.from_mapping({"mass_kgg": 1.0})
     with pytest.raises(ValueError, match="mass_kg"):

@@ -31,8 +31,25 @@ from pathlib import Path
 from . import config as cfg
 
 
+class _Verdict:
+    """What a start check says: refused (refusals) or not, and its fields for the plan and the report."""
+
+    @property
+    def ok(self) -> bool:
+        return not self.refusals
+
+    def as_dict(self) -> dict:
+        return {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in self.__dict__.items()}
+
+
+def _platform(params, tilt_rad: float) -> str:
+    """The platform as a refusal names it."""
+    return (f"the platform ({params.mass_kg:g} kg, thrust-to-weight {params.thrust_to_weight:.2f}, "
+            f"tilt bound mpc.max_tilt_rad = {tilt_rad:g} rad)")
+
+
 @dataclass
-class TargetCheck:
+class TargetCheck(_Verdict):
     aircraft: str
     airspeed_mps: float
     altitude_m: float
@@ -43,13 +60,6 @@ class TargetCheck:
     full_throttle_climb_mps: float
     refusals: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
-
-    @property
-    def ok(self) -> bool:
-        return not self.refusals
-
-    def as_dict(self) -> dict:
-        return {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in self.__dict__.items()}
 
 
 def check_target(target: dict, mpc: dict) -> TargetCheck:
@@ -74,8 +84,7 @@ def check_target(target: dict, mpc: dict) -> TargetCheck:
     top_climb = top_climb_mps(params, tilt, airspeed) if airspeed <= top_speed else -math.inf
     full_climb = full_throttle_climb_mps(aircraft, trim)
     check = TargetCheck(name, airspeed, altitude, tilt, top_speed, trim_climb, top_climb, full_climb)
-    platform = (f"the platform ({params.mass_kg:g} kg, thrust-to-weight {params.thrust_to_weight:.2f}, "
-                f"tilt bound mpc.max_tilt_rad = {tilt:g} rad)")
+    platform = _platform(params, tilt)
     if airspeed > top_speed:
         check.refusals.append(
             f"{name} trimmed at {airspeed:g} m/s flies level at {airspeed:g} m/s, but {platform} reaches "
@@ -95,7 +104,7 @@ def check_target(target: dict, mpc: dict) -> TargetCheck:
 
 
 @dataclass
-class FlightLogCheck:
+class FlightLogCheck(_Verdict):
     """A flight-log target judged against the platform (log_envelope.judge_log): the as_dict the
     plan and the report carry."""
 
@@ -110,13 +119,6 @@ class FlightLogCheck:
     refusals: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     source: str = "flight_log"
-
-    @property
-    def ok(self) -> bool:
-        return not self.refusals
-
-    def as_dict(self) -> dict:
-        return {k: (v if not isinstance(v, float) or math.isfinite(v) else str(v)) for k, v in self.__dict__.items()}
 
 
 def check_flight_log_target(target: dict, mpc: dict) -> FlightLogCheck:
@@ -151,8 +153,7 @@ def check_flight_log_target(target: dict, mpc: dict) -> FlightLogCheck:
                            None if first is None else log_envelope.describe(*first, judged), within)
     if first is not None:
         shares = ", ".join(f"{k} {100.0 * c.beyond_share:.1f} %" for k, c in judged.criteria.items() if not c.ok)
-        platform = (f"the platform ({params.mass_kg:g} kg, thrust-to-weight {params.thrust_to_weight:.2f}, "
-                    f"tilt bound mpc.max_tilt_rad = {tilt:g} rad)")
+        platform = _platform(params, tilt)
         check.refusals.append(
             f"the flight log {t.flight_log_path} replayed at time scale {judged.time_scale:g} is beyond {platform} "
             f"first at {check.first_beyond}; beyond: {shares} of the airborne time; within at time scale "

@@ -41,7 +41,7 @@ def state_ned_from_observation(obs) -> np.ndarray:
     the body velocity from airspeed, alpha and beta)."""
     o = np.asarray(obs, dtype=float)
     speed, alpha, beta = o[_I["airspeed_mps"]], o[_I["alpha_rad"]], o[_I["beta_rad"]]
-    v_body = [speed * np.cos(alpha) * np.cos(beta), speed * np.sin(beta), speed * np.sin(alpha) * np.cos(beta)]
+    v_body = frames.body_velocity_from_air_data(speed, alpha, beta)
     pos_ned = frames.enu_to_ned_position(o[[_I["east_m"], _I["north_m"], _I["up_m"]]])
     return np.concatenate([pos_ned, v_body, o[[_I["roll_rad"], _I["pitch_rad"], _I["heading_rad"]]],
                            o[[_I["p_radps"], _I["q_radps"], _I["r_radps"]]]])

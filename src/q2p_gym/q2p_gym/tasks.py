@@ -52,11 +52,7 @@ OBS_COMMON = (
 
 def air_data(x_ned) -> tuple[float, float, float]:
     """(airspeed, alpha, beta) of the X8's body velocity (the target model flies no wind)."""
-    u, v, w = (float(c) for c in np.asarray(x_ned)[frames.VEL_BODY])
-    speed = float(np.sqrt(u * u + v * v + w * w))
-    alpha = float(np.arctan2(w, u))
-    beta = float(np.arcsin(np.clip(v / speed, -1.0, 1.0))) if speed > 0.0 else 0.0
-    return speed, alpha, beta
+    return frames.air_data_from_body_velocity(np.asarray(x_ned)[frames.VEL_BODY])
 
 
 def common_observation(x_ned) -> np.ndarray:

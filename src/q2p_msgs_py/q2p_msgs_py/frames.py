@@ -301,3 +301,19 @@ def velocity_world_from_state_ned(x_ned):
     x = np.asarray(x_ned, dtype=float)
     rot = euler_to_rotation(x[..., ROLL], x[..., PITCH], x[..., YAW])
     return np.einsum("...ij,...j->...i", rot, x[..., VEL_BODY])
+
+
+def body_velocity_from_air_data(airspeed_mps: float, alpha_rad: float, beta_rad: float) -> np.ndarray:
+    """FRD body velocity [u, v, w] of an airspeed, angle of attack and sideslip (still air):
+    the inverse of air_data_from_body_velocity."""
+    return np.array([airspeed_mps * np.cos(alpha_rad) * np.cos(beta_rad), airspeed_mps * np.sin(beta_rad),
+                     airspeed_mps * np.sin(alpha_rad) * np.cos(beta_rad)])
+
+
+def air_data_from_body_velocity(v_body_frd) -> tuple[float, float, float]:
+    """(airspeed, alpha, beta) of an FRD body velocity in still air."""
+    u, v, w = (float(c) for c in v_body_frd)
+    speed = float(np.sqrt(u * u + v * v + w * w))
+    alpha = float(np.arctan2(w, u))
+    beta = float(np.arcsin(np.clip(v / speed, -1.0, 1.0))) if speed > 0.0 else 0.0
+    return speed, alpha, beta

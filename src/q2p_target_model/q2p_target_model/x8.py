@@ -248,9 +248,7 @@ class X8:
 
         def state_of(z):
             alpha, beta, theta, elev, ail, thr, omega = z
-            u = airspeed_mps * np.cos(alpha) * np.cos(beta)
-            v = airspeed_mps * np.sin(beta)
-            w = airspeed_mps * np.sin(alpha) * np.cos(beta)
+            u, v, w = frames.body_velocity_from_air_data(airspeed_mps, alpha, beta)
             # Steady turn: the body rates of a constant yaw rate omega at fixed bank and pitch.
             pqr = omega * np.array([-np.sin(theta), np.sin(phi) * np.cos(theta), np.cos(phi) * np.cos(theta)])
             x = np.array([0.0, 0.0, down_m, u, v, w, phi, theta, 0.0, *pqr])

@@ -132,13 +132,6 @@ class QuadParams(ParamConfig):
                 return cls.from_mapping({k: v for k, v in section.items() if k in known})
         raise ValueError(f"{path}: no ros__parameters section for {node_name!r} or '/**'")
 
-    def to_dict(self) -> dict:
-        """Plain floats and lists (YAML / ROS-parameter friendly); from_mapping round-trips it."""
-        out = {}
-        for field in dataclasses.fields(self):
-            value = getattr(self, field.name)
-            out[field.name] = list(value) if isinstance(value, tuple) else value
-        return out
 
 
 VEHICLE_PARAM_NAMES = dataclass_param_names(QuadParams)
