@@ -24,7 +24,7 @@ $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/packa
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation \
 		$(foreach p,$(PACKAGES),-e $(p))
 	@# Every package's fixed C helpers, beside their sources (fails naming CC without a compiler).
-	$(PY) -m q2p_msgs_py.native build
+	$(PY) -m q2p_native build
 	@touch $@
 
 setup: $(STAMP)

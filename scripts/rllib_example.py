@@ -12,7 +12,7 @@ iterations after the first (the first carries the actors' MPC builds), and the l
 The config is the example: on a cluster, `ray.init(address="auto")` instead of the local start,
 and num_env_runners up to the cluster's CPUs. The core backend has no ROS: nothing else changes.
 The ros backend's runners (--backend ros) each start their own lock-step graph in a ROS_DOMAIN_ID
-of their own (q2p_msgs_py.ros_env.DomainLease, per host), and DDS discovery stays on the host
+of their own (q2p_runtime.ros_env.DomainLease, per host), and DDS discovery stays on the host
 (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST): a runner's graph is never seen by another host's, and
 the only traffic between hosts is Ray's (sampled batches, weights).
 """

@@ -8,7 +8,7 @@ import os
 from pathlib import Path
 
 import pytest
-from q2p_msgs_py.ros_env import DomainLease, localhost_ros_env
+from q2p_runtime.ros_env import DomainLease, localhost_ros_env
 
 REPO = Path(__file__).resolve().parents[1]
 DATA_DIR = REPO / "data"  # shipped with the repository (data/README.md)

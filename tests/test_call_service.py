@@ -8,7 +8,7 @@ import threading
 import time
 
 import pytest
-from q2p_msgs_py.node_utils import call_service
+from q2p_runtime.node_utils import call_service
 from ros_harness import Probe
 
 pytestmark = pytest.mark.ros

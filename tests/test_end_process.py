@@ -7,7 +7,7 @@ import sys
 
 SCRIPT = """
 import ctypes, sys
-from q2p_msgs_py.node_utils import end_process
+from q2p_runtime.node_utils import end_process
 ctypes.CDLL(None).printf(b"from C;")
 print("from Python stdout;", end="")
 print("from Python stderr", end="", file=sys.stderr)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from q2p_msgs_py.node_utils import call_service
+from q2p_runtime.node_utils import call_service
 from ros_harness import NodeProcess, Probe
 
 from q2p_bringup import bag, launch

@@ -1,9 +1,9 @@
-"""The lock-step follower core (q2p_msgs_py.lockstep, docs/lockstep.md) with a fake wall clock: new
+"""The lock-step follower core (q2p_runtime.lockstep, docs/lockstep.md) with a fake wall clock: new
 and repeated ticks, inputs before and after the tick, the bounded wait and its deadline misses."""
 
 from __future__ import annotations
 
-from q2p_msgs_py.lockstep import NEW, REPEATED, BoundedWait, TickFollower, TickResponder
+from q2p_runtime.lockstep import NEW, REPEATED, BoundedWait, TickFollower, TickResponder
 
 TICK = 20_000_000
 

@@ -1,5 +1,5 @@
-"""q2p_msgs_py.native: the fixed C helpers are built at setup (`python -m q2p_msgs_py.native build`,
-which make setup runs), only loaded at import, and every way that can fail says what to do."""
+"""q2p_native: the fixed C helpers are built at setup (`python -m q2p_native build`, which make
+setup runs), only loaded at import, and every way that can fail says what to do."""
 
 from __future__ import annotations
 
@@ -11,11 +11,12 @@ import sys
 import numpy as np
 import pytest
 
-from q2p_msgs_py import native, native_helpers
+import q2p_native as native
+from q2p_msgs_py import native_helpers
 
 
 def _build_command(*args: str, **env: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "q2p_msgs_py.native", "build", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "q2p_native", "build", *args], capture_output=True,
                           text=True, env={**os.environ, **env}, timeout=120)
 
 
@@ -60,7 +61,7 @@ def test_without_a_compiler_the_build_fails_naming_cc(tmp_path):
     empty = tmp_path / "empty_path"
     empty.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "CC"}
-    result = subprocess.run([sys.executable, "-m", "q2p_msgs_py.native", "build", "--into", str(tmp_path / "out")],
+    result = subprocess.run([sys.executable, "-m", "q2p_native", "build", "--into", str(tmp_path / "out")],
                             capture_output=True, text=True, env={**env, "PATH": str(empty)}, timeout=120)
     assert result.returncode == 1
     assert "no C compiler" in result.stderr and "gcc" in result.stderr and "set CC" in result.stderr

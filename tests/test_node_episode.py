@@ -6,7 +6,7 @@ ends the node with exit code 2, naming why. One node in this process (no graph).
 from __future__ import annotations
 
 import pytest
-from q2p_msgs_py.node_utils import EPISODE, Param, Q2pNode, declare_parameters, on_new_episode
+from q2p_runtime.node_utils import EPISODE, Param, Q2pNode, declare_parameters, on_new_episode
 
 pytestmark = pytest.mark.ros
 

@@ -20,7 +20,7 @@ from importlib.metadata import distributions
 from pathlib import Path
 
 import pytest
-from q2p_msgs_py.ros_env import DomainLease
+from q2p_runtime.ros_env import DomainLease
 from ros_harness import NodeProcess
 
 from q2p_msgs_py import contract, convert

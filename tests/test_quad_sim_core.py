@@ -228,7 +228,7 @@ def test_late_command_counter():
 
 def test_watchdog_period_is_a_tenth_of_the_timeout_within_1_to_50_ms():
     """The lock-step watchdogs poll at the resolution of the wait they bound, not every 2 ms."""
-    from q2p_msgs_py.node_utils import watchdog_period_s
+    from q2p_runtime.node_utils import watchdog_period_s
 
     assert watchdog_period_s(10.0) == pytest.approx(0.05)
     assert watchdog_period_s(0.2) == pytest.approx(0.02)

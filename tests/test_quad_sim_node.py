@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 import pytest
-from q2p_msgs_py.node_utils import call_service
 from q2p_quad_sim.plan import PlanFollower
 from q2p_quad_sim.sim import QuadSim, integrate_plan
+from q2p_runtime.node_utils import call_service
 from q2p_vehicle.params import QuadParams
 from ros_harness import NodeProcess, Probe
 

@@ -1,11 +1,11 @@
-"""q2p_msgs_py.ros_env: the environment every q2p process gets (loopback discovery, a domain of the
+"""q2p_runtime.ros_env: the environment every q2p process gets (loopback discovery, a domain of the
 run's own, q2p's Fast DDS profile unless the user names one)."""
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from q2p_msgs_py.ros_env import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, DomainLease, localhost_ros_env
+from q2p_runtime.ros_env import FASTDDS_PROFILE, FASTDDS_PROFILE_ENV, DomainLease, localhost_ros_env
 
 
 def test_the_env_is_loopback_in_its_domain_with_the_q2p_profile():

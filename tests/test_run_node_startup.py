@@ -14,7 +14,7 @@ pytestmark = pytest.mark.ros
 
 SCRIPT = """
 import os, signal, sys, time
-from q2p_msgs_py.node_utils import run_node
+from q2p_runtime.node_utils import run_node
 
 SIGNAL = {signal}
 

@@ -96,7 +96,7 @@ def resolved(clone) -> dict:
     # The clone's packages first on the path: they shadow this tree's editable installs.
     env["PYTHONPATH"] = os.pathsep.join(str(p) for p in sorted((clone / "src").glob("q2p_*")))
     # make setup's step that a clone needs beside the venv: its own C helpers, beside its sources.
-    built = subprocess.run([sys.executable, "-m", "q2p_msgs_py.native", "build"], cwd=clone, env=env,
+    built = subprocess.run([sys.executable, "-m", "q2p_native", "build"], cwd=clone, env=env,
                            capture_output=True, text=True, timeout=300)
     assert built.returncode == 0, built.stderr[-3000:]
     proc = subprocess.run(

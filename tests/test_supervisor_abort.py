@@ -11,7 +11,7 @@ import time
 
 import pytest
 from q2p_bringup.supervisor import Supervisor
-from q2p_msgs_py.ros_env import DomainLease
+from q2p_runtime.ros_env import DomainLease
 
 HUNG = """
 import faulthandler, signal, time

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from q2p_msgs_py.node_utils import call_service
+from q2p_runtime.node_utils import call_service
 
 from q2p_bringup import config as cfg
 
@@ -64,7 +64,7 @@ def install_space(tmp_path_factory):
     env["AMENT_PREFIX_PATH"] = os.pathsep.join([str(p) for p in prefixes] + [venv_prefix])
     env["PYTHONPATH"] = os.pathsep.join(str(p / "lib/python3.11/site-packages") for p in prefixes)
     # The install space's C helpers, into its installed packages (the README's line after colcon build).
-    built = subprocess.run([sys.executable, "-m", "q2p_msgs_py.native", "build"], env=env, capture_output=True,
+    built = subprocess.run([sys.executable, "-m", "q2p_native", "build"], env=env, capture_output=True,
                            text=True, timeout=300)
     assert built.returncode == 0, built.stderr[-3000:]
     return install, env
@@ -89,7 +89,7 @@ def test_every_package_is_in_the_ament_index(install_space):
         assert prefix.parent == install, f"{package} resolved to {prefix}, not the install space"
         assert (prefix / "share" / package / "package.xml").is_file()
     # The package data the processes' environment names (ros_env.FASTDDS_PROFILE) is installed.
-    (profile,) = (install / "q2p_msgs_py").glob("lib/python3*/site-packages/q2p_msgs_py/fastdds_profile.xml")
+    (profile,) = (install / "q2p_runtime").glob("lib/python3*/site-packages/q2p_runtime/fastdds_profile.xml")
     assert "USER_DATA_ONLY" in profile.read_text()
 
 

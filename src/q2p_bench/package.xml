@@ -15,6 +15,7 @@
   <exec_depend>q2p_mavlink_bridge</exec_depend>
   <exec_depend>q2p_bringup</exec_depend>
   <exec_depend>q2p_gym</exec_depend>
+  <exec_depend>q2p_runtime</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>gymnasium</exec_depend>

@@ -13,6 +13,7 @@
   <exec_depend>q2p_quad_sim</exec_depend>
   <exec_depend>q2p_mpc_node</exec_depend>
   <exec_depend>q2p_mavlink_bridge</exec_depend>
+  <exec_depend>q2p_runtime</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -12,6 +12,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>q2p_target_model</exec_depend>
   <exec_depend>q2p_quad_sim</exec_depend>
+  <exec_depend>q2p_runtime</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-gymnasium</exec_depend>
   <exec_depend>python3-onnx</exec_depend>

@@ -9,6 +9,8 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>q2p_msgs_py</exec_depend>
   <exec_depend>q2p_vehicle</exec_depend>
+  <exec_depend>q2p_native</exec_depend>
+  <exec_depend>q2p_runtime</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>casadi</exec_depend>

@@ -6,6 +6,7 @@
   <description>The q2p interface contract: topic names, message types, QoS, joint names, frames and conversions.</description>
   <maintainer email="dev@q2p.invalid">q2p developers</maintainer>
   <license>BSD-3-Clause</license>
+  <exec_depend>q2p_native</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
@@ -15,7 +16,6 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -10,7 +10,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
     ],
-    package_data={package_name: ["*.xml", "csrc/*.c"]},  # csrc: wire.py's C helper, built by make setup
+    package_data={package_name: ["csrc/*.c"]},  # csrc: wire.py's C helper, built by make setup
     include_package_data=True,
     zip_safe=False,
     maintainer="q2p developers",

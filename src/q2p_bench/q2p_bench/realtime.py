@@ -49,7 +49,7 @@ from pathlib import Path
 
 import numpy as np
 from q2p_bringup.report import json_safe
-from q2p_msgs_py.ros_env import DomainLease
+from q2p_runtime.ros_env import DomainLease
 
 from q2p_bench.common import BENCH_DIR
 from q2p_bringup import launch, report

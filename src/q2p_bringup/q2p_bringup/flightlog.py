@@ -11,7 +11,7 @@ speeds, the climb and turn rates, the airborne part and the gaps, and draws them
 where the log is beyond the platform. check judges the airborne part against the platform
 (q2p_bringup.log_envelope, the launcher's start check of a flight-log target alike): top speed and
 climb (q2p_vehicle.steady), the thrust, tilt and body rate the mimicry margin judges a reference
-by (q2p_msgs_py.feasibility) and the downward acceleration against g; per criterion the share of
+by (q2p_vehicle.feasibility) and the downward acceleration against g; per criterion the share of
 the airborne time beyond and the worst episodes, the smallest replay time scale
 (`flight_log_time_scale`) at which all are within, and the verdict: exit 0 within, 1 beyond.
 --time-scale S judges the log as replayed at S. A log with a defect is refused (exit 2, the defect
@@ -138,7 +138,7 @@ def _time_scale(text: str) -> float:
 
 def check_lines(judged, vehicle_name: str, params, max_tilt_rad: float, scale_within: float | None) -> list[str]:
     """What `check` prints about a judgement (log_envelope.judge_log)."""
-    from q2p_msgs_py import feasibility
+    from q2p_vehicle import feasibility
 
     limits = feasibility.Limits.of_vehicle(params.mass_kg, params.max_thrust_per_motor_n, params.gravity_mps2)
     grid = "resampled uniformly" if judged.resampled else "its own samples"

@@ -32,8 +32,8 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from pathlib import Path
 
-from q2p_msgs_py.ros_env import DomainLease, use_q2p_fastdds_profile
 from q2p_msgs_py.wire import NS_PER_S
+from q2p_runtime.ros_env import DomainLease, use_q2p_fastdds_profile
 
 from . import config as cfg
 from .declared import typed_overrides
@@ -402,7 +402,7 @@ class _Progress:
 
 
 def _list_parameters(recorder_node, name: str, timeout_s: float) -> set[str] | None:
-    from q2p_msgs_py.node_utils import call_service
+    from q2p_runtime.node_utils import call_service
     from rcl_interfaces.srv import ListParameters
 
     response = call_service(recorder_node, ListParameters, f"/{name}/list_parameters", ListParameters.Request(), timeout_s)
@@ -535,7 +535,7 @@ _OWNER_START_TOPICS = ("/clock", "/q2p/platform/odom")
 
 def _release_start(recorder_node, owner: str, timeout_s: float) -> bool:
     """Sets the clock owner's lockstep_start_held to false; True once it has taken it."""
-    from q2p_msgs_py.node_utils import call_service
+    from q2p_runtime.node_utils import call_service
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import SetParameters
 
@@ -863,7 +863,7 @@ def main(argv: list[str] | None = None) -> int:
 def cli() -> None:
     """The q2p-launch command: main(), then out of the process at once (end_process): the bag is
     closed and the report written by then, and the teardown took 0.25 s of a failed run's 2 s."""
-    from q2p_msgs_py.node_utils import end_process
+    from q2p_runtime.node_utils import end_process
 
     end_process(main())
 

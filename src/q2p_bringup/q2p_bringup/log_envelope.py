@@ -8,7 +8,7 @@ varies), each criterion per sample:
 - speed: the ground speed against the top level speed at the MPC's tilt bound (q2p_vehicle.steady);
 - climb: the climb rate against the top climb at that ground speed (steady);
 - thrust, tilt, body_rate: what the mimicry margin and the shield judge a reference by
-  (q2p_msgs_py.feasibility: the accelerations over its window, the thrust and tilt they need, the
+  (q2p_vehicle.feasibility: the accelerations over its window, the thrust and tilt they need, the
   body rate the jerk needs), against feasibility.Limits of the vehicle;
 - descent: the downward acceleration against g (no negative thrust: nothing pulls a quad down
   faster than gravity; feasibility.descent_term).
@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from q2p_msgs_py import feasibility, frames
+from q2p_msgs_py import frames
+from q2p_vehicle import feasibility
 
 AIRBORNE_MPS = 5.0  # ground speed above which a fixed-wing log is flying
 TIME_SCALES = (1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0)  # the replay scales within_scale tries

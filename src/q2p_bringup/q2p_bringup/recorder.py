@@ -14,8 +14,8 @@ from collections import deque
 
 import numpy as np
 import rclpy
-from q2p_msgs_py.node_utils import events_executor
 from q2p_msgs_py.validation import MessageRejected
+from q2p_runtime.node_utils import events_executor
 from rclpy.serialization import deserialize_message
 
 from q2p_msgs_py import cdr, contract, convert, frames

@@ -24,8 +24,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, uses_sim_time
 from q2p_msgs_py.validation import MessageRejected
+from q2p_runtime.node_utils import Param, ParameterError, declare_parameters, run_node, uses_sim_time
 from q2p_target_model.scenario_node import PARAMS as PLAYER_PARAMS
 from q2p_target_model.scenario_node import CommandSourceNode
 

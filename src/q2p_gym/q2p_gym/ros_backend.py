@@ -24,7 +24,7 @@ thinks for less than that never changes the run.
 
 Reset, once the graph runs, keeps its processes (reset_in_place, the default): one
 set_parameters_atomically call to each node with the episode's parameters and a new `episode`
-(q2p_msgs_py.node_utils.EPISODE), which starts the node's episode inside the call, its state as a
+(q2p_runtime.node_utils.EPISODE), which starts the node's episode inside the call, its state as a
 fresh process's. The order: the MPC (it then drops what the last episode still has in flight), the
 clock owner (stops, waits to engage at the target), the target model (spawns; its odometry engages
 the platform, whose tick 0 starts the episode); a platform that spawns from its parameters goes
@@ -70,8 +70,8 @@ class _EnvNode:
 
     def __init__(self, domain_id: int, target_rate_hz: float):
         import rclpy
-        from q2p_msgs_py.node_utils import events_executor
-        from q2p_msgs_py.ros_env import use_q2p_fastdds_profile
+        from q2p_runtime.node_utils import events_executor
+        from q2p_runtime.ros_env import use_q2p_fastdds_profile
 
         use_q2p_fastdds_profile()  # before this process's first participant (ros_env says why)
         self._rclpy = rclpy
@@ -172,7 +172,7 @@ class _EnvNode:
 
     def set_parameters(self, node_name: str, values: Mapping, timeout_s: float) -> None:
         """Sets values ({name: value}) on the node atomically (one client per node, kept)."""
-        from q2p_msgs_py.node_utils import call_service
+        from q2p_runtime.node_utils import call_service
         from rcl_interfaces.srv import SetParametersAtomically
         from rclpy.parameter import Parameter
 
@@ -247,7 +247,7 @@ class RosBackend:
     def __init__(self, profile: str = "sim", overrides: Mapping[str, Mapping] | None = None,
                  startup_timeout_s: float = 120.0, step_timeout_s: float = 60.0, keep_runs: Path | None = None,
                  reset_in_place: bool = True):
-        from q2p_msgs_py.ros_env import DomainLease
+        from q2p_runtime.ros_env import DomainLease
 
         from q2p_bringup import launch
 

@@ -13,8 +13,8 @@ import select
 import threading
 import time
 
-from q2p_msgs_py.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node, steady_clock
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_runtime.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node, steady_clock
 
 from q2p_msgs_py import contract, convert
 

@@ -17,9 +17,9 @@ import select
 import threading
 import time
 
-from q2p_msgs_py.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node
 from q2p_msgs_py.params import dataclass_param_names, dataclass_params
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_runtime.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node
 from q2p_vehicle.params import QuadParams, vehicle_params
 
 from q2p_msgs_py import contract, convert, frames

@@ -73,7 +73,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from q2p_msgs_py.feasibility import Limits
+from q2p_vehicle.feasibility import Limits
 
 from q2p_msgs_py import frames
 

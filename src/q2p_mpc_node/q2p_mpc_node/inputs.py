@@ -1,6 +1,6 @@
 """The MPC node's inputs as plain data: the newest good reference and odometry, the decision
 docs/lockstep.md asks for (solve tick t_k once both inputs stamped t_k are held; re-send on a
-repeated tick: a q2p_msgs_py.lockstep.TickFollower whose tick is the inputs' common stamp), and the
+repeated tick: a q2p_runtime.lockstep.TickFollower whose tick is the inputs' common stamp), and the
 real-time schedule (solve each new odometry, at most at the control rate).
 No ROS import: stamps are integer nanoseconds."""
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from q2p_msgs_py.lockstep import NEW, REPEATED, TickFollower
 from q2p_msgs_py.validation import LENGTH, STALE, MessageRejected
 from q2p_msgs_py.wire import NS_PER_S
+from q2p_runtime.lockstep import NEW, REPEATED, TickFollower
 
 from .references import SampledTrajectory
 

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 from q2p_msgs_py.frames import velocity_world_from_state_ned
 
-from q2p_msgs_py import feasibility
+from q2p_vehicle import feasibility
 
 from .closed_loop import saturated_fraction
 
@@ -122,7 +122,7 @@ class MimicryMargin:
 
 def reference_requirements(reference_ned, dt_s: float, limits: MarginLimits) -> tuple[float, float, float]:
     """(collective thrust [N], tilt [rad], body rate [rad/s]) the reference needs at most over its
-    horizon: Mueller et al.'s input-feasibility quantities from its velocities (q2p_msgs_py.feasibility)."""
+    horizon: Mueller et al.'s input-feasibility quantities from its velocities (q2p_vehicle.feasibility)."""
     v_world = velocity_world_from_state_ned(np.asarray(reference_ned, dtype=float))
     return feasibility.requirements(v_world, dt_s, limits.mass_kg, limits.gravity_mps2, limits.reference_window_s)
 

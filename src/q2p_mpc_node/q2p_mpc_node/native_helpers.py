@@ -1,7 +1,8 @@
-"""This package's fixed C helpers (q2p_msgs_py.native builds them at setup)."""
+"""This package's fixed C helpers (q2p_native builds them at setup)."""
 
 import casadi as ca
-from q2p_msgs_py.native import Helper
+
+from q2p_native import Helper
 
 # The HPIPM shim (qp_backend.py), against the HPIPM and BLASFEO the casadi wheel bundles (no other
 # install of them): found through casadi's own path queries, and its version in the key, so a new

@@ -20,7 +20,10 @@ import math
 import time
 
 import numpy as np
-from q2p_msgs_py.node_utils import (
+from q2p_msgs_py.params import dataclass_params
+from q2p_msgs_py.status import SolveStatus
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_runtime.node_utils import (
     EPISODE,
     Param,
     ParameterError,
@@ -31,9 +34,6 @@ from q2p_msgs_py.node_utils import (
     steady_clock,
     uses_sim_time,
 )
-from q2p_msgs_py.params import dataclass_params
-from q2p_msgs_py.status import SolveStatus
-from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_vehicle.params import QuadParams, vehicle_params
 
 from q2p_msgs_py import contract, convert

@@ -9,7 +9,7 @@ input and parameter sizes:
 and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
 
 - HpipmBackend (qp_solver hpipm, qp_direct true): HPIPM through its own C API (csrc/q2p_hpipm.c,
-  built at setup: q2p_msgs_py.native, native_helpers.HPIPM). The stage blocks
+  built at setup: q2p_native, native_helpers.HPIPM). The stage blocks
   (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function evaluated into NumPy
   buffers, the QP data structures and IPM workspaces are created once, no state carries a bound
   (CasADi's interface boxes every free state at +-1e6; x_0, fixed, is eliminated: stage 0 has no
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from q2p_msgs_py import native
+import q2p_native as native
 from q2p_vehicle import compiled
 
 from . import native_helpers

@@ -1,6 +1,6 @@
-"""This package's fixed C helpers (q2p_msgs_py.native builds them at setup)."""
+"""This package's fixed C helpers (q2p_native builds them at setup)."""
 
-from .native import Helper
+from q2p_native import Helper
 
 # The wire's state conversions (wire.py).
 WIRE = Helper("q2p_msgs_py", "csrc/q2p_wire.c")

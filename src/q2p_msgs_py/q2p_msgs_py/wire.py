@@ -16,7 +16,9 @@ from typing import NoReturn
 
 import numpy as np
 
-from . import frames, native, native_helpers
+import q2p_native as native
+
+from . import frames, native_helpers
 from .validation import MessageRejected
 
 NS_PER_S = 1_000_000_000

@@ -12,7 +12,8 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
-from q2p_msgs_py.node_utils import (
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_runtime.node_utils import (
     EPISODE,
     Param,
     ParameterError,
@@ -23,7 +24,6 @@ from q2p_msgs_py.node_utils import (
     steady_clock,
     watchdog_period_s,
 )
-from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import contract, convert, frames
 from q2p_vehicle import dynamics

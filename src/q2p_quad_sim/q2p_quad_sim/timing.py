@@ -7,12 +7,12 @@ deadline miss, and the sim follows the plan it holds) it integrates to t_{k+1}. 
 command it re-publishes t_0 every `republish_period_s` of wall time, bounded by startup_timeout_s.
 With `stop_at_ns`, the tick at or after it is the last: once its command is in (or its wait ran
 out) nothing steps any more, so a run of a given duration ends there with every node idle.
-The bounded waits are q2p_msgs_py.lockstep's, as every follower's.
+The bounded waits are q2p_runtime.lockstep's, as every follower's.
 """
 
 from __future__ import annotations
 
-from q2p_msgs_py.lockstep import BoundedWait
+from q2p_runtime.lockstep import BoundedWait
 
 STARTUP = "startup"  # publishing t_0, waiting for the first command
 RUNNING = "running"

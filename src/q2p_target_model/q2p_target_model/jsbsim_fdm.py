@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import jsbsim
 import numpy as np
 
-from q2p_msgs_py import contract, frames, native
+import q2p_native as native
+from q2p_msgs_py import contract, frames
 
 from . import native_helpers
 from .geodesy import WGS84_A_M, WGS84_E2, GeodeticOrigin, LocalNed

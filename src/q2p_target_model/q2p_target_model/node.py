@@ -18,7 +18,8 @@ command_timeout_s makes the X8 fly its trim controls.
 from __future__ import annotations
 
 import numpy as np
-from q2p_msgs_py.node_utils import (
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_runtime.node_utils import (
     EPISODE,
     Param,
     ParameterError,
@@ -30,9 +31,9 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
     watchdog_period_s,
 )
-from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
-from q2p_msgs_py import cdr, contract, convert, frames, lockstep, wire
+from q2p_msgs_py import cdr, contract, convert, frames, wire
+from q2p_runtime import lockstep
 
 from .config import TargetConfig
 from .target import Target, engagement_from_platform

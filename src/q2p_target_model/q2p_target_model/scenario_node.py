@@ -17,7 +17,8 @@ or the node's start (real time).
 
 from __future__ import annotations
 
-from q2p_msgs_py.node_utils import (
+from q2p_msgs_py.validation import MessageRejected, RejectionCounter
+from q2p_runtime.node_utils import (
     Param,
     ParameterError,
     Q2pNode,
@@ -27,9 +28,9 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
     watchdog_period_s,
 )
-from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
-from q2p_msgs_py import contract, convert, lockstep
+from q2p_msgs_py import contract, convert
+from q2p_runtime import lockstep
 
 from . import scenarios
 from .aircraft import load_aircraft

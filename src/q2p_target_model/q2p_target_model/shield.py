@@ -3,7 +3,7 @@
 Before the X8 flies a policy command window, the shield predicts what the X8 would do over the
 horizon under it (the reference the target publishes anyway) and judges whether the quad can fly
 that *from its own state now*: the thrust, tilt and body rates of the path that leaves the quad's
-position and velocity and joins the prediction within closing_time_s (q2p_msgs_py.feasibility,
+position and velocity and joins the prediction within closing_time_s (q2p_vehicle.feasibility,
 the MPC's mimicry-margin terms). When the smallest of those normalised terms, the shield margin,
 is below shield_margin_min, the shield changes the command as little as it can along the line from
 the policy's command to a recovery command (wings level, pitch to trim, trim throttle, from the
@@ -33,7 +33,8 @@ import numpy as np
 from q2p_msgs_py.params import Param, ParamConfig, check_values, dataclass_params, param_field
 from q2p_vehicle.params import QuadParams
 
-from q2p_msgs_py import feasibility, frames
+from q2p_msgs_py import frames
+from q2p_vehicle import feasibility
 
 # The recovery command from the X8's state: aileron against roll and roll rate, elevator against
 # the pitch's departure from trim and the pitch rate (positive elevator: nose down), trim throttle.

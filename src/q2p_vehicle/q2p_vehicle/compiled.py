@@ -20,9 +20,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from q2p_msgs_py import native
+import q2p_native as native
 
-# One home for the cache, the compiler lookup and the compile step: q2p_msgs_py.native (cache_dir
+# One home for the cache, the compiler lookup and the compile step: q2p_native (cache_dir
 # and compiler re-exported: callers and tests use them here).
 cache_dir, compiler = native.cache_dir, native.compiler
 LOG = logging.getLogger("q2p_vehicle.compiled")

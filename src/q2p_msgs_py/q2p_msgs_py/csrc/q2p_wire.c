@@ -1,5 +1,5 @@
 /* The wire's state conversions (wire.py), state by state: the only implementation of them
- * (q2p_msgs_py.native builds it at setup). The rotation conventions are frames.py's: quaternions
+ * (q2p_native builds it at setup). The rotation conventions are frames.py's: quaternions
  * (w, x, y, z), ZYX Euler angles, NED/FRD <-> ENU/FLU through the two fixed pi turns.
  *
  * Row-major arrays, n states. A 12-state: north, east, down [m], u, v, w [m/s, FRD], roll, pitch,

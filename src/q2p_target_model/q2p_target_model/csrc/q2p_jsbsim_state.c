@@ -1,5 +1,5 @@
 /* JSBSim's properties to the 12-state in the origin's NED (jsbsim_fdm.X8Fdm.x_ned_from_raws): the
- * only implementation of this conversion (q2p_msgs_py.native builds it at setup). The position
+ * only implementation of this conversion (q2p_native builds it at setup). The position
  * goes geodetic -> ECEF -> the origin's NED, as geodesy.LocalNed.ned_from_geodetic; the attitude
  * composes the origin's NED <- the local NED under the aircraft <- body (ZYX, frames.py's
  * conventions), since JSBSim's Euler angles are relative to the local NED.

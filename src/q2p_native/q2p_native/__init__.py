@@ -3,7 +3,7 @@ workspace is set up, and the compile step of the generated code built on first u
 
 Fixed helpers: a package with C sources of its own lists them in its `native_helpers` module
 (HELPERS, a tuple of Helper), and HELPER_MODULES names those modules. `make setup` runs
-`python -m q2p_msgs_py.native build`, which compiles every one of them; a module that calls one
+`python -m q2p_native build`, which compiles every one of them; a module that calls one
 only loads the built library (`load`), and raises NotBuilt, naming the command to run, when it is
 missing. There is no Python stand-in: each conversion those helpers do exists in C only.
 
@@ -41,7 +41,7 @@ HELPER_MODULES = ("q2p_msgs_py.native_helpers", "q2p_target_model.native_helpers
 # the package finds it, whatever Q2P_CACHE_DIR or the working directory say.
 BUILD_DIR_NAME = "build"
 SETUP_COMMAND = "make setup"
-BUILD_COMMAND = "python -m q2p_msgs_py.native build"
+BUILD_COMMAND = "python -m q2p_native build"
 
 # Argument types of array parameters, checked by ctypes at each call (~2.5 us an argument): for
 # calls off the hot path, such as a workspace's creation.
@@ -192,7 +192,7 @@ def compile_to(source: Path, library: Path, flags: Sequence[str], link: Sequence
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m q2p_msgs_py.native", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m q2p_native", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     cmd = sub.add_parser("build", help="compile every package's fixed C helpers")
     cmd.add_argument("--into", type=Path, default=None, help="a directory instead of beside each source (tests)")
@@ -205,8 +205,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     return 0
 
-
-if __name__ == "__main__":
-    from q2p_msgs_py.native import main as _main  # the package's module, not a second copy as __main__
-
-    sys.exit(_main())

@@ -18,6 +18,9 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
 import rclpy
+
+# Param and ParameterError live in the ROS-free params module; re-exported for the nodes.
+from q2p_msgs_py.params import Param, ParameterError, check_value  # noqa: F401
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -26,9 +29,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-# Param and ParameterError live in the ROS-free params module; re-exported for the nodes.
-from . import convert
-from .params import Param, ParameterError, check_value  # noqa: F401
+from q2p_msgs_py import convert
 
 
 def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Fast DDS settings of every q2p process (q2p_msgs_py.ros_env; a user's own
+<!-- Fast DDS settings of every q2p process (q2p_runtime.ros_env; a user's own
      FASTRTPS_DEFAULT_PROFILES_FILE replaces this file). Discovery between two participants of one
      process goes through the transport, not intra-process delivery: with it, Fast DDS 2.14 can
      deadlock when one participant is deleted while another removes a remote participant whose
