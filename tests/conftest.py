@@ -42,15 +42,38 @@ def ros_env():
 
 
 @pytest.fixture(scope="session")
+def short_pitch_runs(tmp_path_factory):
+    """The lock-step runs test_launch_e2e and test_lockstep_start share (tests/lockstep_runs.py):
+    both modules are in ros_graphs, on one worker, so they share one session's runs."""
+    from lockstep_runs import ShortPitchRuns
+
+    return ShortPitchRuns(tmp_path_factory.mktemp("short_pitch"))
+
+
+@pytest.fixture(scope="session")
 def alfa_dir() -> Path:
     if not ALFA_DIR.is_dir():
         raise FileNotFoundError(f"the ALFA flight is expected in {ALFA_DIR} (the repository's data/)")
     return ALFA_DIR
 
 
-# Modules of ROS tests that start one node at a time, with nothing paced by the wall clock: a group
-# of their own (one colcon build, on either worker), so the graphs' worker is not the whole run.
-OWN_GROUP = {"test_workspace_ros2_run"}
+# Modules of ROS tests that run no graph whose pace matters: one node (or a node and its scenario
+# player) fed by the test or a service call, asserting what the node does whatever the machine's
+# load (its stamps, its counts, its answer), not how fast a closed loop flies. Each module is a group
+# of its own (one colcon build for test_workspace_ros2_run), on whichever worker is free, beside the
+# graphs as the unit tests are, so the graphs' worker is not the whole run. Lock-step and real-time
+# graphs, and tests that start every node at once (test_node_signals, test_launch_e2e's parameter
+# check: both cores busy for seconds), stay in ros_graphs, one at a time.
+OWN_GROUP = {
+    "test_workspace_ros2_run",
+    "test_target_model_node",
+    "test_mpc_node",
+    "test_quad_sim_node",
+    "test_call_service",
+    "test_px4_like_streams",
+    "test_supervisor_abort",
+    "test_run_node_startup",
+}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -39,9 +39,20 @@ def test_the_quick_sweep_writes_the_map(quick):
             assert (out / f"{surface}_{metric}.png").stat().st_size > 1000
 
 
+class _ShortCell(envelope.Cell):
+    """A cell whose run ends 4 s after its pulse instead of make envelope's 8 s (the graph's tests
+    below compare every tick of it): the aileron 100 % 0.2 s cell at thrust-to-weight 1.5 has its
+    largest error (0.34 m) at 4.0-4.5 s, is re-engaged at 4.2 s under the reengagement test's
+    threshold, and tracks within 10 cm from 5 s on (measured)."""
+
+    @property
+    def run_s(self) -> float:
+        return self.pulse_end_s + 4.0
+
+
 def test_a_cell_can_be_lost():
     """The verdict's logic on a real cell: the same cell with a loss threshold below its error."""
-    cell = envelope.Cell("aileron", 1.0, 0.2, 2.0)
+    cell = _ShortCell("aileron", 1.0, 0.2, 2.0)
     row = envelope.run_cell(cell, lost_error_m=0.01)
     assert row["verdict"] == "lost" and row["lost_reasons"][0].startswith("error")
     # ... and each of the other reasons.
@@ -106,7 +117,7 @@ def test_the_cell_overrides_set_the_thrust_to_weight_in_both_vehicles():
 @pytest.mark.slow
 def test_a_cell_equals_the_same_case_through_the_graph(tmp_path):
     """The loop is the lock-step graph (test_mimicry_loop): a cell's metrics are the graph's."""
-    cell = envelope.Cell("aileron", 1.0, 0.2, 1.5)
+    cell = _ShortCell("aileron", 1.0, 0.2, 1.5)
     graph, res = envelope.run_cell_in_graph(cell, tmp_path / "graph")
     assert res.exit_code == 0, res.failure
     misses = {n: k for n, k in res.report["deadline_misses_per_node"].items() if n != "mpc"}
@@ -150,7 +161,7 @@ def test_a_reengagement_is_at_the_same_tick_in_the_loop_and_the_graph(tmp_path):
     """The last resort (q2p_target_model/reengage.py), forced by a threshold under this pulse's
     error (0.34 m): the graph's target model waits for the platform's odometry of each tick and
     re-engages at the tick the loop does, so every metric after it is the loop's too."""
-    cell = envelope.Cell("aileron", 1.0, 0.2, 1.5)
+    cell = _ShortCell("aileron", 1.0, 0.2, 1.5)
     extra = {"target_model": {"reengage_error_m": 0.2, "reengage_after_s": 0.2}}
     graph, res = envelope.run_cell_in_graph(cell, tmp_path / "graph", extra=extra)
     assert res.exit_code == 0, res.failure

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from lockstep_runs import DURATION_S, launch_short_pitch
 from q2p_runtime.node_utils import call_service
 from ros_harness import NodeProcess, Probe
 
@@ -22,10 +23,7 @@ from q2p_msgs_py import contract, convert
 
 pytestmark = pytest.mark.ros
 
-DURATION_S = 2.0
 TICK_NS = 20_000_000
-# A short pitch disturbance: the step at 0.5 s so that 2 s of sim time hold the response.
-SHORT_PITCH = {"scenario_player": {"disturbance_time_s": 0.5}}
 # Metrics that depend on the physics only (not on the machine's speed).
 DETERMINISTIC_KEYS = (
     "sim_time_s", "position_mse_m2", "position_rmse_m", "max_position_error_m", "altitude_departure_m",
@@ -34,25 +32,13 @@ DETERMINISTIC_KEYS = (
 )
 
 
-def _run(out_dir: Path, extra_overrides: dict | None = None, **kw):
-    overrides = {**SHORT_PITCH, **(extra_overrides or {})}
-    opts = launch.RunOptions(
-        scenario="pitch_disturbance", mode="lockstep", out_dir=out_dir, duration_s=DURATION_S,
-        overrides=overrides, plots=False, quiet=True, **kw,
-    )
-    return launch.run(opts)
-
-
 @pytest.fixture(scope="module")
-def first_run(tmp_path_factory):
-    res = _run(tmp_path_factory.mktemp("lockstep") / "run")
-    assert res.exit_code == 0, res.failure
-    return res
+def first_run(short_pitch_runs):
+    return short_pitch_runs(0)  # exited 0 (tests/lockstep_runs.py)
 
 
-def test_lockstep_runs_are_deterministic(first_run, tmp_path):
-    second = _run(tmp_path / "run")
-    assert second.exit_code == 0, second.failure
+def test_lockstep_runs_are_deterministic(first_run, short_pitch_runs):
+    second = short_pitch_runs(1)  # the same run again, launched on its own
     # A lock-step wait that timed out (a node starved of CPU for lockstep_timeout_s) takes a step
     # without its input: that run is not the same run, whatever the code.
     for res in (first_run, second):
@@ -66,7 +52,7 @@ def test_lockstep_runs_are_deterministic(first_run, tmp_path):
 
 def test_motor_lag_tracks_within_20_percent_of_the_lag_free_run(first_run, tmp_path):
     """The paper's T_lag = 1/30 s in the simulator only (the MPC's model has none)."""
-    lagged = _run(tmp_path / "run", extra_overrides={"quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30}})
+    lagged = launch_short_pitch(tmp_path / "run", extra_overrides={"quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30}})
     assert lagged.exit_code == 0, lagged.failure
     assert "motor lag on" in (lagged.out_dir / "logs" / "quad_sim.log").read_text()
     ratio = lagged.report["position_rmse_m"] / first_run.report["position_rmse_m"]

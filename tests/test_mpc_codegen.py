@@ -53,12 +53,13 @@ def background_builds(monkeypatch):
 
 
 def _ipopt_problem(tmp_path, **config):
-    """A small problem (4 nodes: its NLP compiles in seconds) and a state 2 m off a hover reference."""
+    """A small problem (2 nodes, the fewest the config takes: its NLP compiles in seconds) and a
+    state 2 m off a hover reference."""
     from q2p_mpc_node.ipopt_solver import IpoptSolver
     from q2p_mpc_node.ocp import Ocp
     from q2p_vehicle.params import QuadParams
 
-    ocp = Ocp(MpcConfig(nodes=4, solver="ipopt", cache_dir=str(tmp_path), **config), QuadParams())
+    ocp = Ocp(MpcConfig(nodes=2, solver="ipopt", cache_dir=str(tmp_path), **config), QuadParams())
     x0 = np.zeros(12)
     x0[:3] = [2.0, -1.0, -9.0]
     reference = np.zeros((ocp.N + 1, 12))

@@ -99,11 +99,21 @@ def test_the_rti_and_ipopt_agree_with_the_bound_active():
     np.testing.assert_allclose(plans["rti"], plans["ipopt"], atol=2e-4)
 
 
+class _CellThroughItsChatter(envelope.Cell):
+    """The cell, its run cut 2.5 s before make envelope's (8 s after the pulse): without the bound
+    its motors jump between 5.6 and 7.9 s (measured, 13 steps), with it at 7.5, 8.0 and 9.8 s; the
+    tail after 8.5 s only dilutes both fractions."""
+
+    @property
+    def run_s(self) -> float:
+        return self.pulse_end_s + 5.5
+
+
 def test_the_envelope_cell_that_chattered_most_no_longer_does():
     """Elevator 100 % for 1 s at thrust-to-weight 3 (sim profile: 25 /s, 0.5 per command): 3.5 % of
     its steps had a motor jumping across [0.05, 0.95] with the command change cost alone, 0.55 %
-    with the bound (make envelope)."""
-    cell = envelope.Cell("elevator", 1.0, 1.0, 3.0)
+    with the bound (make envelope). Here to 8.5 s: 3.1 % and 0.5 % (measured)."""
+    cell = _CellThroughItsChatter("elevator", 1.0, 1.0, 3.0)
     row = envelope.run_cell(cell)
     assert row["verdict"] == "held"
     assert row["chatter_fraction"] < 0.01, row

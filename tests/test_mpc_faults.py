@@ -9,6 +9,7 @@ from q2p_mpc_node.guard import HOVER, SHIFTED_PLAN, SafeController
 from q2p_mpc_node.ocp import Ocp
 from q2p_mpc_node.rti import RtiSolver
 from q2p_mpc_node.solution import MpcSolution, Solver
+from q2p_mpc_node.solvers import shared_ocp
 from q2p_vehicle.params import QuadParams
 
 from q2p_mpc_node import references
@@ -121,8 +122,10 @@ def test_non_finite_input_never_reaches_the_solver(scripted, bad):
 
 def test_real_rti_qp_failure_falls_back_and_recovers():
     """A real solver fault: the RTI's QP solver is made to fail (iteration cap of 1 on a hard
-    problem); the controller falls back, and with the cap lifted it recovers on its own."""
-    ocp = Ocp(CONFIG, PARAMS)
+    problem); the controller falls back, and with the cap lifted it recovers on its own. The
+    problem's built functions are the process's (shared_ocp, as make_solver's): the cap is the
+    solver's own QP backend's."""
+    ocp = shared_ocp(CONFIG, PARAMS)
     rti = RtiSolver(ocp)
     controller = SafeController(rti)
     x0, reference = _inputs()
@@ -167,7 +170,7 @@ def test_a_reset_keeps_the_runs_counts_and_a_new_run_clears_them(scripted):
 
 
 def test_a_new_run_clears_the_rti_rescue_count():
-    controller = SafeController(RtiSolver(Ocp(CONFIG, PARAMS)))
+    controller = SafeController(RtiSolver(shared_ocp(CONFIG, PARAMS)))
     controller.solver.rescues, controller.solver.last_divergence = 3, "shooting gap 2 > 1.0"
     controller.reset()
     assert controller.solver.rescues == 3

@@ -18,7 +18,9 @@ from q2p_msgs_py import contract, convert
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-DURATION_S = 20.0
+# The flight's tightest turn (52 deg, 1.8 g), where a platform that joined late met it, is at 2-5 s
+# of the log, the climb from its start: 10 s fly both and 5 s of what follows.
+DURATION_S = 10.0
 
 
 @pytest.fixture(scope="module")
