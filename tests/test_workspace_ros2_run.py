@@ -3,7 +3,8 @@
 package prefix from the ament resource index, then `<prefix>/lib/<package>/<executable>`.
 Each one is then started from the install space, far enough to see it run; and each `ros2 run` line
 of the launcher's README (src/q2p_bringup/README.md) runs as written and its node comes up with
-the values its parameter files set."""
+the values its parameter files set (the nodes with a README line are started from the install
+space by their line's test, not twice)."""
 
 from __future__ import annotations
 
@@ -106,6 +107,10 @@ def test_executable_resolves_and_runs(install_space, package, executable, ros_en
     if executable == "q2p-launch":
         result = subprocess.run([str(path), "--help"], env=env, capture_output=True, text=True, timeout=60)
         assert result.returncode == 0 and "--profile" in result.stdout, result.stdout + result.stderr
+        return
+    if executable in {shlex.split(line)[3] for line in NODE_LINES}:
+        # This path, resolved the same way, is started and comes up (answers get_parameters) in
+        # test_readme_ros2_run_line_comes_up_with_the_values_its_files_set with its README line.
         return
     args = []
     if executable == "policy_node":  # it flies a policy: a tiny exported one
