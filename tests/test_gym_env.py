@@ -239,8 +239,8 @@ def _assert_same_episode(a, b):
 def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
     """Whole episodes (1 s, 10 steps) of random actions, seeded, the shield on: bit-identical
     observations, rewards, flags and infos (the loop equals the graph: tests/test_mimicry_loop.py);
-    the second and third episodes after resets that keep the graph's processes (each node started
-    its episode from the new parameters: another spawn, another wind), the third one's seed the
+    the second and third episodes after resets that keep the graph's processes (each lifecycle node
+    deactivated, given the new parameters and activated: another spawn, another wind), the third one's seed the
     first's, so an episode after resets equals the one from fresh processes."""
     rng = np.random.default_rng(12)
     # About the trim, and uniform over the action space (the shield, on in the envs, changes most of them).
@@ -256,7 +256,9 @@ def test_core_and_ros_backends_return_the_same_episode(ros_env, heading_env):
         from q2p_gym.ros_backend import GraphError
 
         with pytest.raises(GraphError, match="mpc refused the episode's parameters"):
-            backend.node.set_parameters("mpc", {"episode": -1}, 10.0)  # below the declared range
+            backend.node.set_parameters("mpc", {"control_rate_hz": -1.0}, 10.0)  # below the declared range
+        with pytest.raises(GraphError, match="target_model refused to activate"):
+            backend.node.change_state("target_model", "activate", 10.0)  # its episode runs already
     finally:
         ros.close()
     with _Options(heading_env, **kwargs):  # the module's core env (its MPC built once)

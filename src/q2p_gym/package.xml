@@ -7,6 +7,7 @@
   <maintainer email="dev@q2p.invalid">q2p developers</maintainer>
   <license>BSD-3-Clause</license>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>q2p_msgs_py</exec_depend>
   <exec_depend>q2p_bringup</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

@@ -22,10 +22,10 @@ Between steps the graph waits for the env (target_model waits for the policy com
 the motor command): their lock-step timeouts are set to the maximum (600 s), so an agent that
 thinks for less than that never changes the run.
 
-Reset, once the graph runs, keeps its processes (reset_in_place, the default): one
-set_parameters_atomically call to each node with the episode's parameters and a new `episode`
-(q2p_msgs_py.node_utils.EPISODE), which starts the node's episode inside the call, its state as a
-fresh process's. The order: the MPC (it then drops what the last episode still has in flight), the
+Reset, once the graph runs, keeps its processes (reset_in_place, the default): the nodes are
+lifecycle nodes (q2p_msgs_py.node_utils.Q2pLifecycleNode) and each, in turn, is deactivated (its
+episode ends), given the episode's parameters (set_parameters_atomically) and activated (the new
+episode starts inside the call, its state as a fresh process's). The order: the MPC (it then drops what the last episode still has in flight), the
 clock owner (stops, waits to engage at the target), the target model (spawns; its odometry engages
 the platform, whose tick 0 starts the episode); a platform that spawns from its parameters goes
 last instead. The first reset, a dead graph, or
@@ -169,6 +169,23 @@ class _EnvNode:
             self._plan, self._sent, self.clock_ns = None, {}, None
             for store in (self.platform, self.target, self.status, self.applied):
                 store.clear()
+
+    def change_state(self, node_name: str, transition: str, timeout_s: float) -> None:
+        """The lifecycle transition ("deactivate", "activate", ...) of the node (one client per node)."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+        from q2p_msgs_py.node_utils import call_service
+
+        service = f"/{node_name}/change_state"
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(ChangeState, service)
+        request = ChangeState.Request(transition=Transition(label=transition))
+        response = call_service(self.node, ChangeState, service, request, timeout_s, client=client)
+        if response is None:
+            raise GraphError(f"{node_name} did not answer its {transition} within {timeout_s:g} s")
+        if not response.success:
+            raise GraphError(f"{node_name} refused to {transition} (its log says why)")
 
     def set_parameters(self, node_name: str, values: Mapping, timeout_s: float) -> None:
         """Sets values ({name: value}) on the node atomically (one client per node, kept)."""
@@ -356,14 +373,18 @@ class RosBackend:
         return StepResult((), 0, x)
 
     def _reset_nodes(self, episode: EpisodeParams) -> None:
-        """The next episode in the running graph: its parameters and a new episode number to each node."""
+        """The next episode in the running graph: each node's episode ends, it takes the new one's
+        parameters and starts it (its lifecycle's deactivate, a parameter set, activate)."""
         self.episodes += 1
         values = episode.overrides()
         in_graph = {p.node_name for p in self.plan.processes}
         self.node.begin_episode()
         for name in self._episode_order():
             if name in in_graph:
-                self.node.set_parameters(name, {**values.get(name, {}), "episode": self.episodes}, self.step_timeout_s)
+                self.node.change_state(name, "deactivate", self.step_timeout_s)
+                if values.get(name):
+                    self.node.set_parameters(name, values[name], self.step_timeout_s)
+                self.node.change_state(name, "activate", self.step_timeout_s)
 
     def step(self, controls: np.ndarray, offsets_s: np.ndarray, n_ticks: int) -> StepResult:
         node, k0 = self.node, self.t_ns

@@ -21,12 +21,12 @@ import time
 
 import numpy as np
 from q2p_msgs_py.node_utils import (
-    EPISODE,
+    AUTOSTART,
     Param,
     ParameterError,
-    Q2pNode,
+    Q2pLifecycleNode,
+    current_parameters,
     declare_parameters,
-    on_new_episode,
     run_node,
     steady_clock,
     uses_sim_time,
@@ -63,26 +63,36 @@ def config_params(defaults: MpcConfig | None = None) -> list[Param]:
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return config_params() + vehicle_params() + NODE_PARAMS + [EPISODE]
+    return config_params() + vehicle_params() + NODE_PARAMS + [AUTOSTART]
 
 
-class MpcNode(Q2pNode):
+def _configs(values: dict) -> tuple[MpcConfig, QuadParams]:
+    """The controller's config and its model of the vehicle from the node's values (ParameterError
+    naming what is wrong)."""
+    try:
+        config = MpcConfig.from_node_values(values)
+    except ValueError as exc:
+        raise ParameterError(f"MPC parameters: {exc}") from exc
+    try:
+        params = QuadParams.from_values(values)
+    except ValueError as exc:
+        raise ParameterError(f"vehicle parameters: {exc}") from exc
+    if len(config.state_weights) != 12:
+        raise ParameterError("parameter 'state_weights' needs 12 entries")
+    return config, params
+
+
+class MpcNode(Q2pLifecycleNode):
+    """A lifecycle node (node_utils.Q2pLifecycleNode): each activation is an episode, the controller
+    cold; a configure whose parameters describe another controller builds it again."""
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         # The MPC's model of the vehicle: the vehicle's own list, the same names as quad_sim's, so one
         # YAML block feeds both.
         values = declare_parameters(self, declared_params())
         self.cfg = values
-        try:
-            self.config = MpcConfig.from_node_values(values)
-        except ValueError as exc:
-            raise ParameterError(f"MPC parameters: {exc}") from exc
-        try:
-            self.params = QuadParams.from_values(values)
-        except ValueError as exc:
-            raise ParameterError(f"vehicle parameters: {exc}") from exc
-        if len(self.config.state_weights) != 12:
-            raise ParameterError("parameter 'state_weights' needs 12 entries")
+        self.config, self.params = _configs(values)
         self.period_s = 1.0 / values["control_rate_hz"]
         self.period_ns = convert.s_to_ns(self.period_s)
         self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
@@ -92,13 +102,9 @@ class MpcNode(Q2pNode):
         # subscription itself, which the events executor does not expect.
         self.use_events_executor = self.lockstep
 
-        started = time.perf_counter()
-        self.controller = SafeController(make_solver(self.config, self.params, realtime=not self.lockstep))
-        self.build_s = time.perf_counter() - started
-        self.codegen_outcome = compiled.last_outcome if self.config.codegen else "off"
-        self.margin = MarginMonitor(self.params, self.config)  # the mimicry margin of each solve
+        self._build()
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
-        self._new_episode_state()
+        self.inputs: InputLatch | None = None  # the episode's inputs: from each activation
         self._episode_reset = False  # a new episode began here (its first inputs are stamped 0)
 
         def pub(topic):
@@ -132,10 +138,36 @@ class MpcNode(Q2pNode):
             f"T={self.config.horizon_s} s, {'lock-step' if self.lockstep else f'{1 / self.period_s:.0f} Hz'}, "
             f"codegen {self.codegen_outcome}, built in {self.build_s:.1f} s"
         )
-        on_new_episode(self, self.cfg, declared_params(), self._start_episode)
-        self._publish_status(self._now_ns())
+        self.start_up()
+        if self.inputs is not None:
+            self._publish_status(self._now_ns())
 
-    # --- episodes -------------------------------------------------------------------------------
+    # --- the lifecycle ----------------------------------------------------------------------------
+    def _build(self) -> None:
+        started = time.perf_counter()
+        self.controller = SafeController(make_solver(self.config, self.params, realtime=not self.lockstep))
+        self.build_s = time.perf_counter() - started
+        self.codegen_outcome = compiled.last_outcome if self.config.codegen else "off"
+        self.margin = MarginMonitor(self.params, self.config)  # the mimicry margin of each solve
+
+    def configure(self) -> None:
+        values = current_parameters(self, declared_params())
+        config, params = _configs(values)
+        self.cfg = values
+        if (config, params) != (self.config, self.params):
+            self.config, self.params = config, params
+            self.get_logger().info("configure: the parameters describe another controller, building it")
+            self._build()
+
+    def start_episode(self) -> None:
+        """The controller cold, the inputs empty; after an earlier episode, until this one's first
+        solve, inputs stamped after tick 0 are the earlier one's, still in flight, and dropped."""
+        self._new_episode_state()
+        self._episode_reset = self.episodes_started > 0
+
+    def episode_ends_by_transition(self) -> bool:
+        return self.lockstep
+
     def _new_episode_state(self) -> None:
         """Everything an episode changes: a fresh process's state (the solver keeps its functions)."""
         self.controller.reset()
@@ -160,16 +192,6 @@ class MpcNode(Q2pNode):
         self.prepare_ms = float("nan")  # the last preparation of the next step (after publishing)
         self._fresh_after_ns: int | None = None if self.config.solver == "rti" else 0
 
-    def _start_episode(self) -> None:
-        """A new episode (node_utils.EPISODE): the controller cold, the inputs empty; until its first
-        solve, inputs stamped after tick 0 are the previous episode's, still in flight, and dropped."""
-        if not self.lockstep:
-            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
-            return
-        self._new_episode_state()
-        self._episode_reset = True
-        self.get_logger().info(f"episode {self.cfg['episode']}: the controller starts cold")
-
     def _of_previous_episode(self, stamp_ns: int) -> bool:
         return self._episode_reset and self.solves == 0 and stamp_ns != 0
 
@@ -178,6 +200,8 @@ class MpcNode(Q2pNode):
         return self.get_clock().now().nanoseconds
 
     def _on_reference(self, data: bytes) -> None:
+        if not self.active:
+            return
         try:
             stamp_ns, times_s, states = convert.state_trajectory_from_bytes(data, contract.TARGET_STATE_JOINT)
             if self._of_previous_episode(stamp_ns):
@@ -190,6 +214,8 @@ class MpcNode(Q2pNode):
             self._lockstep_step()
 
     def _on_odometry(self, data: bytes) -> None:
+        if not self.active:
+            return
         odometry = self._read_odometry(data)
         if odometry is not None and self._of_previous_episode(odometry[1]):
             return
@@ -210,6 +236,8 @@ class MpcNode(Q2pNode):
     def _on_realtime_odometry(self, data: bytes, info) -> None:
         """Real time: solve for this odometry (the newest: the queue is one deep). The publisher's
         sequence numbers count what the queue replaced while a solve ran."""
+        if not self.active:
+            return
         sequence = info.get("publication_sequence_number")
         if isinstance(sequence, int) and 0 < sequence < 2**63:  # rmw's "unsupported" is UINT64_MAX
             if self._odom_sequence is not None and sequence > self._odom_sequence + 1:
@@ -333,10 +361,14 @@ class MpcNode(Q2pNode):
         return self.inputs.waiting_reason(self._now_ns(), self.timeout_ns)
 
     def _on_status_timer(self) -> None:
+        if self.inputs is None:
+            return  # no episode yet
         if self.solves == 0 or self._waiting():
             self._publish_status(self._now_ns())
 
     def publish_final_status(self, reason: str) -> None:
+        if self.inputs is None:
+            return
         self._publish_status(self._now_ns(), final=f"stopped: {reason}")
 
     def _publish_status(self, stamp_ns: int, final: str = "") -> None:

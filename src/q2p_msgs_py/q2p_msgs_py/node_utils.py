@@ -2,7 +2,8 @@
 
 Nodes stay thin: they declare their parameters with `declare_parameters`, check them at start-up
 (a bad value raises ParameterError naming the parameter), and subclass `Q2pNode` to run under
-`run_node`, which owns the process's life (signals, exit requests, the final status, shutdown).
+`run_node`, which owns the process's life (signals, exit requests, the final status, shutdown); a
+node with episodes subclasses `Q2pLifecycleNode` (configure, activate an episode, deactivate).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNodeMixin, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -55,45 +57,17 @@ def declare_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
     return values
 
 
-# A lock-step graph's episodes without process restarts (q2p_gym's ros backend): the parameters of
-# the next episode and a new `episode` in one set_parameters_atomically call to each node; the node
-# starts the episode inside that call (its response goes out after), its state as a fresh process's.
-EPISODE = Param(
-    "episode", 0, "a new value starts a new episode: the node's state as a fresh process's, from its current "
-    "parameters, sim time from 0 again (lock-step; q2p_gym's ros reset). Topics, rates and the mode stay.",
-    0, 2**31 - 1,
-)
+def _as_declared(value: Any) -> Any:
+    """A parameter's value as declare_parameters gives it: a ROS array (array.array) as a list."""
+    if isinstance(value, Sequence) and not isinstance(value, str):
+        return list(value)
+    return value
 
 
-def on_new_episode(node: Q2pNode, cfg: dict[str, Any], params: Sequence[Param], start_episode: Callable[[], None]) -> None:
-    """Keeps cfg (declare_parameters' values) current on every parameter set and calls
-    start_episode() when a set gives `episode` a new value (after the set's other values are in cfg)."""
-    declared = {p.name: p for p in params}
-
-    def after_set(parameters) -> None:
-        new_episode = False
-        for parameter in parameters:
-            param = declared.get(parameter.name)
-            if param is None:
-                continue
-            value = parameter.value
-            if isinstance(value, Sequence) and not isinstance(value, str):
-                value = list(value)  # a ROS array (array.array) as the list declare_parameters gave
-            value = check_value(param, value)
-            if param.name == EPISODE.name and value != cfg.get(EPISODE.name):
-                new_episode = True
-            cfg[param.name] = value
-        if not new_episode:
-            return
-        try:
-            start_episode()
-        except (ParameterError, ValueError, RuntimeError) as exc:
-            # The values are set by now: a node that cannot start the episode they describe ends,
-            # as it would have at start-up (exit code 2, the message naming the parameter).
-            node.get_logger().error(f"episode {cfg[EPISODE.name]}: {exc}")
-            node.request_exit(2, f"episode {cfg[EPISODE.name]}: {exc}")
-
-    node.add_post_set_parameters_callback(after_set)
+def current_parameters(node: Node, params: Sequence[Param]) -> dict[str, Any]:
+    """{name: value} of the declared parameters as they are now (after any parameter sets), each
+    checked by params.check_value as at start-up: what a lifecycle transition builds from."""
+    return {p.name: check_value(p, _as_declared(node.get_parameter(p.name).value)) for p in params}
 
 
 def steady_clock() -> Clock:
@@ -170,6 +144,100 @@ class Q2pNode(Node):
 
     def publish_final_status(self, reason: str) -> None:
         """The last status before the node is destroyed; reason: why it stops ("SIGTERM", ...)."""
+
+
+AUTOSTART = Param(
+    "autostart", True, "configure and activate at start-up, so the node flies its first episode at once "
+    "(`ros2 run`, the launcher); false: it waits, unconfigured, for its lifecycle's configure and activate",
+)
+
+
+class Q2pLifecycleNode(LifecycleNodeMixin, Q2pNode):
+    """A q2p node with episodes, managed by the ROS lifecycle (lifecycle_msgs' change_state):
+
+    - configure: the declared parameters as they are now, checked into the node's config;
+    - activate: configure's reading again (a value set since counts), then an episode from that
+      config, the node's state as a fresh process's;
+    - deactivate: the episode ends, inputs are ignored until the next activation (lock-step only:
+      a flying real-time graph is never stopped by a transition, it is refused);
+    - shutdown: the process ends (run_node's clean stop).
+
+    Topics, rates and the mode are the process's, set at start-up. With `autostart` (AUTOSTART) the
+    node configures and activates itself in `start_up`, a failure raising ParameterError (exit
+    code 2, naming why); later transitions that fail leave the node where it was, the reason
+    logged and kept in `transition_error`. Subclasses implement `configure`, `start_episode` and
+    `end_episode`, raising ParameterError, ValueError or RuntimeError for a value they cannot use."""
+
+    def __init__(self, node_name: str, **kwargs):
+        Q2pNode.__init__(self, node_name, **kwargs)
+        LifecycleNodeMixin.__init__(self, enable_communication_interface=True)
+        self.active = False  # an episode runs: the node steps on its inputs
+        self.episodes_started = 0
+        self.transition_error = ""
+
+    # --- what a node implements -----------------------------------------------------------------
+    def configure(self) -> None:
+        """The config from the current parameters (current_parameters)."""
+
+    def start_episode(self) -> None:
+        """A new episode from the config: the node's state as a fresh process's."""
+
+    def end_episode(self) -> None:
+        """The episode ends: release what only it needs (subscriptions of its engagement, ...)."""
+
+    def episode_ends_by_transition(self) -> bool:
+        """Whether deactivate may end an episode (lock-step; a real-time node says no)."""
+        return True
+
+    # --- the lifecycle's callbacks ----------------------------------------------------------------
+    def start_up(self) -> None:
+        """The end of a subclass's __init__: configure and activate when `autostart` is true."""
+        if not self.get_parameter(AUTOSTART.name).value:
+            self.get_logger().info("waiting for the lifecycle's configure and activate (autostart false)")
+            return
+        for transition in (self.trigger_configure, self.trigger_activate):
+            if transition() != TransitionCallbackReturn.SUCCESS:
+                raise ParameterError(self.transition_error or f"{transition.__name__} failed")
+
+    def _transition(self, what: str, action: Callable[[], None]) -> TransitionCallbackReturn:
+        try:
+            action()
+        except (ParameterError, ValueError, RuntimeError) as exc:
+            self.transition_error = f"{what}: {exc}"
+            self.get_logger().error(self.transition_error)
+            return TransitionCallbackReturn.FAILURE
+        self.transition_error = ""
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        return self._transition("configure", self.configure)
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        def activate():
+            self.configure()
+            self.start_episode()
+            self.active = True
+            self.episodes_started += 1
+            self.get_logger().info(f"episode {self.episodes_started} started")
+
+        return self._transition(f"episode {self.episodes_started + 1}", activate)
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        def deactivate():
+            if not self.episode_ends_by_transition():
+                raise RuntimeError("a real-time node flies one episode, from start-up to its stop; deactivate refused")
+            self.active = False
+            self.end_episode()
+
+        return self._transition(f"end of episode {self.episodes_started}", deactivate)
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        return TransitionCallbackReturn.SUCCESS  # the next configure reads the parameters again
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        self.active = False
+        self.request_exit(0, "lifecycle shutdown")
+        return TransitionCallbackReturn.SUCCESS
 
 
 SPIN_TIMEOUT_S = 0.1  # the longest a signal or an exit request waits for the spin loop to notice it

@@ -13,12 +13,12 @@ from collections import deque
 
 import numpy as np
 from q2p_msgs_py.node_utils import (
-    EPISODE,
+    AUTOSTART,
     Param,
     ParameterError,
-    Q2pNode,
+    Q2pLifecycleNode,
+    current_parameters,
     declare_parameters,
-    on_new_episode,
     run_node,
     steady_clock,
     watchdog_period_s,
@@ -43,15 +43,17 @@ _HELD_ODOMETRY_KEPT = 100
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return [*QuadSimConfig.params(), EPISODE]
+    return [*QuadSimConfig.params(), AUTOSTART]
 
 
-class QuadSimNode(Q2pNode):
+class QuadSimNode(Q2pLifecycleNode):
+    """A lifecycle node (node_utils.Q2pLifecycleNode): each activation is an episode, the platform
+    engaging again and, in lock-step, the clock from 0. Its vehicle, tick and mode are start-up's."""
+
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        # The declared values, kept current by every parameter set; an episode builds its config from them.
         self.values = declare_parameters(self, declared_params())
         self.cfg = self._config()
         p = self.cfg
@@ -61,7 +63,7 @@ class QuadSimNode(Q2pNode):
         self.lockstep = p.lockstep
         self._steady = steady_clock()
         self._target_sub = None
-        self._new_episode_state()
+        self.sim = None  # the episode's platform: built at each activation
 
         self.odom_pub = self.create_publisher(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
@@ -81,13 +83,12 @@ class QuadSimNode(Q2pNode):
             contract.MOTOR_COMMAND.qos.to_ros(),
             raw=True,  # read as bytes (convert.control_trajectory_from_bytes): the loop's critical path
         )
-        self._subscribe_target_until_engaged()
         # Lock-step runs on the steady clock (sim time is what this node makes); real time on the
         # node clock, so odometry stamps are the node's now.
         if self.lockstep:
             # The watchdog only notices a missed deadline or a t_0 re-send: the step itself is
             # taken in the motor command's callback, not on this timer.
-            period_s = watchdog_period_s(min(p.lockstep_timeout_s, self.loop.republish_period_s))
+            period_s = watchdog_period_s(min(p.lockstep_timeout_s, timing.REPUBLISH_PERIOD_S))
             self.create_timer(period_s, self._on_lockstep_timer, clock=self._steady)
         else:
             self.create_timer(1.0 / p.odom_rate_hz, self._on_realtime_timer)
@@ -100,11 +101,13 @@ class QuadSimNode(Q2pNode):
         self._start_subscriptions = [int(v) for v in p.lockstep_start_subscriptions]
         self._start_held = p.lockstep_start_held
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        on_new_episode(self, self.values, declared_params(), self._start_episode)
-        if self._engaged and self.lockstep:
-            self._start_lockstep_when_matched()
+        self.start_up()
 
     # --- set-up -----------------------------------------------------------------------------
+    def configure(self) -> None:
+        self.values = current_parameters(self, declared_params())
+        self.cfg = self._config()
+
     def _config(self) -> QuadSimConfig:
         try:
             return QuadSimConfig.from_values(self.values)
@@ -143,26 +146,32 @@ class QuadSimNode(Q2pNode):
                 contract.TARGET_ODOM.qos.to_ros(),
             )
 
-    def _start_episode(self) -> None:
-        """A new episode (node_utils.EPISODE): the clock stops, the platform engages again (at the
-        target's new odometry when it engages from the target) and the clock restarts at 0 once
-        the subscriptions are matched (they still are)."""
-        if not self.lockstep:
-            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
-            return
+    def start_episode(self) -> None:
+        """The platform engages (at the target's odometry when it engages from the target) and, in
+        lock-step, the clock starts at 0 once the subscriptions are matched."""
+        self._drop_target_subscription()
+        self._new_episode_state()
+        self._subscribe_target_until_engaged()
+        if self._engaged and self.lockstep:
+            self._start_lockstep_when_matched()
+
+    def end_episode(self) -> None:
+        self._drop_target_subscription()  # the clock stops at the episode's last tick
+
+    def episode_ends_by_transition(self) -> bool:
+        return self.lockstep
+
+    def _drop_target_subscription(self) -> None:
         if self._target_sub is not None:
             self.destroy_subscription(self._target_sub)
             self._target_sub = None
-        self._new_episode_state()
-        self.get_logger().info(f"episode {self.values[EPISODE.name]}: the platform engages again, sim time from 0")
-        self._subscribe_target_until_engaged()
-        if self._engaged:
-            self._start_lockstep_when_matched()
 
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
     def _on_target_odom(self, msg) -> None:
+        if not self.active:
+            return
         # In real time the platform is carried with the target until the first motor command (the
         # MPC may take seconds to start): engagement happens when the controller is live, not
         # before, so the quad never flies uncontrolled (as the rehearsal vehicle is carried).
@@ -203,6 +212,8 @@ class QuadSimNode(Q2pNode):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_motor_command(self, data: bytes) -> None:
+        if not self.active:
+            return
         if self.lockstep and self.sim_time_ns is None:
             # No tick is out, so no command answers one: one sent in the previous episode (a
             # fresh process never sees a command before its first tick).
@@ -239,7 +250,7 @@ class QuadSimNode(Q2pNode):
         for parameter in parameters:
             if parameter.name == "lockstep_start_held" and not parameter.value and self._start_held:
                 self._start_held = False
-                if self._engaged and self.lockstep:
+                if self.active and self._engaged and self.lockstep:
                     self._start_lockstep_when_matched()
 
     def _subscriptions_matched(self) -> bool:
@@ -275,6 +286,8 @@ class QuadSimNode(Q2pNode):
         self._publish_status_if_counts_changed()
 
     def _on_lockstep_timer(self) -> None:
+        if not self.active:
+            return
         if not self._engaged:
             self._check_startup_timeout()
             return
@@ -322,6 +335,8 @@ class QuadSimNode(Q2pNode):
         )
 
     def _on_realtime_timer(self) -> None:
+        if not self.active:
+            return
         if not self._engaged:
             self._check_startup_timeout()
             return
@@ -392,16 +407,22 @@ class QuadSimNode(Q2pNode):
         )
 
     def _publish_status_if_counts_changed(self) -> None:
+        if self.sim is None:
+            return
         # A fault counter's change goes out at once (not only on the 0.5 s timer), so the last
         # status recorded before a stop has every count.
         if self._counts() != self._last_counts:
             self._publish_status()
 
     def publish_final_status(self, reason: str) -> None:
+        if self.sim is None:
+            return  # no episode yet: nothing to report
         failed = bool(self.exit_code)
         self._publish_status(convert.LEVEL_ERROR if failed else convert.LEVEL_OK, reason if failed else f"stopped: {reason}")
 
     def _publish_status(self, level: int = convert.LEVEL_OK, message: str = "") -> None:
+        if self.sim is None:
+            return  # before the first episode
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
         self._last_counts = self._counts()
         values = self.status_values()

@@ -23,6 +23,8 @@ REPUBLISH = "republish"
 STEP = "step"
 STARTUP_TIMEOUT = "startup_timeout"
 
+REPUBLISH_PERIOD_S = 0.5  # wall time between re-sends of t_0 until the first command
+
 
 class LockstepLoop:
     def __init__(
@@ -30,7 +32,7 @@ class LockstepLoop:
         tick_ns: int,
         timeout_s: float,
         startup_timeout_s: float,
-        republish_period_s: float = 0.5,
+        republish_period_s: float = REPUBLISH_PERIOD_S,
         stop_at_ns: int | None = None,
     ):
         if tick_ns <= 0:

@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 from q2p_msgs_py.node_utils import (
-    EPISODE,
+    AUTOSTART,
     Param,
     ParameterError,
-    Q2pNode,
+    Q2pLifecycleNode,
+    current_parameters,
     declare_parameters,
-    on_new_episode,
     run_node,
     steady_clock,
     uses_sim_time,
@@ -43,22 +43,23 @@ _STATUS_PERIOD_S = 0.5
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return [*TargetConfig.params(), EPISODE]
+    return [*TargetConfig.params(), AUTOSTART]
 
 
-class TargetModelNode(Q2pNode):
+class TargetModelNode(Q2pLifecycleNode):
+    """A lifecycle node (node_utils.Q2pLifecycleNode): each activation is an episode, the X8 spawned
+    again from the parameters; its rates and its mode are start-up's."""
+
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        # The declared values, kept current by every parameter set; an episode builds its config from them.
         self.values = declare_parameters(self, declared_params())
         self.lockstep = uses_sim_time(self)
         self._steady = steady_clock()
-        self._new_episode_state()
-        p = self.cfg
-        # Real time: a replay waits for the controller (sources.py, starts_with_controller).
-        self.start_on_command = not self.lockstep and self.source.starts_with_controller
+        self.cfg = p = self._config()
+        self.target = None  # the episode's aircraft: built at each activation
+        self.start_on_command = False
         self._motor_sub = None
         self._engage_timer = None
 
@@ -79,35 +80,61 @@ class TargetModelNode(Q2pNode):
         )
         self._platform_sub = None
         self._reengage_sub = None
-        self._watch_platform()
-        self._spawn()
         if self.lockstep:
             self.create_subscription(contract.CLOCK.msg_type, contract.CLOCK.name, self._on_clock, qos(contract.CLOCK))
-            self.create_timer(watchdog_period_s(p.lockstep_timeout_s), lambda: self.ticks.poll(), clock=self._steady)
-            self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
+            self.create_timer(watchdog_period_s(p.lockstep_timeout_s), self._on_watchdog, clock=self._steady)
         else:
-            if self.start_on_command:
-                self._motor_sub = self.create_subscription(
-                    contract.MOTOR_COMMAND.msg_type, contract.MOTOR_COMMAND.name, self._on_first_motor_command,
-                    qos(contract.MOTOR_COMMAND),
-                )
-                self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_held, clock=self._steady)
             self.create_timer(p.dt_s, self._on_step_timer)
             self.create_timer(1.0 / p.control_rate_hz, self._on_reference_timer)
         self.create_timer(_STATUS_PERIOD_S, self._publish_status, clock=self._steady)
-        on_new_episode(self, self.values, declared_params(), self._start_episode)
         self.get_logger().info(
-            f"target_model: source {self.source.name}"
-            f"{' (aircraft ' + p.aircraft + ')' if self.source.name == 'jsbsim' else ''}, {'lock-step (sim time)' if self.lockstep else 'real time'}, "
+            f"target_model: {'lock-step (sim time)' if self.lockstep else 'real time'}, "
             f"{p.rate_hz} Hz, reference {p.reference_nodes + 1} states over {p.horizon_s} s"
         )
+        self.start_up()
 
-    # --- set-up -------------------------------------------------------------------------------
+    # --- the lifecycle --------------------------------------------------------------------------
+    def _config(self) -> TargetConfig:
+        try:
+            return TargetConfig.from_values(self.values)
+        except ValueError as exc:
+            raise ParameterError(str(exc)) from exc
+
+    def configure(self) -> None:
+        self.values = current_parameters(self, declared_params())
+        self.cfg = self._config()
+
+    def start_episode(self) -> None:
+        """The X8 spawns from the parameters (or waits for the platform's odometry) and, in
+        lock-step, waits for the clock's tick 0, its initial odometry re-sent until then."""
+        self._new_episode_state()
+        self._watch_platform()
+        p = self.cfg
+        self.get_logger().info(
+            f"source {self.source.name}{' (aircraft ' + p.aircraft + ')' if self.source.name == 'jsbsim' else ''}")
+        if not self.lockstep:  # one episode in real time: a replay waits for the controller (sources.py)
+            self.start_on_command = self.source.starts_with_controller
+            if self.start_on_command:
+                self._motor_sub = self.create_subscription(
+                    contract.MOTOR_COMMAND.msg_type, contract.MOTOR_COMMAND.name, self._on_first_motor_command,
+                    contract.MOTOR_COMMAND.qos.to_ros(),
+                )
+                self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_held, clock=self._steady)
+        self._spawn()
+        if self.lockstep and self._engage_timer is None:
+            self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
+
+    def episode_ends_by_transition(self) -> bool:
+        return self.lockstep
+
+    def _on_watchdog(self) -> None:
+        if self.active:
+            self.ticks.poll()
+
     def _new_episode_state(self) -> None:
-        """Everything an episode changes, from the parameters' values: a fresh process's state."""
+        """Everything an episode changes, from the config: a fresh process's state."""
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         try:
-            self.cfg = TargetConfig.from_values(self.values)
             self.target = Target.from_config(self.cfg)  # the per-tick computation (target.py)
         except ValueError as exc:
             raise ParameterError(str(exc)) from exc
@@ -136,6 +163,8 @@ class TargetModelNode(Q2pNode):
             )
 
     def _on_platform_for_reengage(self, data: bytes) -> None:
+        if not self.active:
+            return
         stamp_ns = cdr.header_stamp_ns(data)
         # Before this episode's first reference, a stamp after 0 is the last episode's, in flight.
         if stamp_ns is None or (self.lockstep and self.references_sent == 0 and stamp_ns > 0):
@@ -172,19 +201,6 @@ class TargetModelNode(Q2pNode):
         else:
             self._engage_at_spawn()
 
-    def _start_episode(self) -> None:
-        """A new episode (node_utils.EPISODE): the X8 spawns again from the parameters and waits for
-        the clock's tick 0, its initial odometry re-sent until then (as at start-up)."""
-        if not self.lockstep:
-            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
-            return
-        self._new_episode_state()
-        self._watch_platform()
-        self.get_logger().info(f"episode {self.values[EPISODE.name]}")
-        self._spawn()
-        if self._engage_timer is None:
-            self._engage_timer = self.create_timer(_ENGAGE_REPUBLISH_S, self._republish_initial, clock=self._steady)
-
     @property
     def engage_ns(self) -> int | None:
         """Node time (ns) of target time 0."""
@@ -219,7 +235,7 @@ class TargetModelNode(Q2pNode):
         )
 
     def _on_platform_odom(self, msg) -> None:
-        if self.source.engaged:
+        if not self.active or self.source.engaged:
             return
         try:
             x_platform, stamp_ns = convert.state_ned_from_odometry(msg)
@@ -238,6 +254,8 @@ class TargetModelNode(Q2pNode):
         return convert.odometry_bytes(x_ned, stamp_ns, contract.TARGET_BODY_FRAME)
 
     def _on_command(self, data: bytes) -> None:
+        if not self.active:
+            return
         try:
             stamp_ns, offsets, values = convert.control_trajectory_from_bytes(data, contract.X8_CONTROL_JOINTS)
         except MessageRejected as exc:
@@ -286,7 +304,7 @@ class TargetModelNode(Q2pNode):
     # --- lock-step ----------------------------------------------------------------------------
     def _on_clock(self, msg) -> None:
         t_ns = convert.stamp_to_ns(msg.clock)
-        if not self.source.engaged or t_ns < self.engage_ns:
+        if not self.active or not self.source.engaged or t_ns < self.engage_ns:
             return
         if self._engage_timer is not None:
             self.destroy_timer(self._engage_timer)
@@ -306,14 +324,14 @@ class TargetModelNode(Q2pNode):
         return self._steady.now().nanoseconds * 1e-9
 
     def _republish_initial(self) -> None:
-        if self._last_odom is not None and self.ticks.last_tick_ns is None:
+        if self.active and self._last_odom is not None and self.ticks.last_tick_ns is None:
             self.odom_pub.publish(self._last_odom)
 
     # --- real time ----------------------------------------------------------------------------
     def _on_first_motor_command(self, msg) -> None:
         """The controller is live: the replay's time 0 is this command's stamp, the time of the
         platform state it was solved from, where the platform (held until now) starts flying it."""
-        if not self.source.engaged or self.engage_ns is not None:
+        if not self.active or not self.source.engaged or self.engage_ns is not None:
             return
         try:
             stamp_ns, _, _ = convert.joint_trajectory_to_controls(msg, contract.MOTOR_JOINTS)
@@ -342,11 +360,11 @@ class TargetModelNode(Q2pNode):
             self.odom_pub.publish(self._last_odom)
 
     def _on_step_timer(self) -> None:
-        if self.source.engaged:
+        if self.active and self.source.engaged:
             self._advance(self.get_clock().now().nanoseconds)
 
     def _on_reference_timer(self) -> None:
-        if not self.source.engaged:
+        if not self.active or not self.source.engaged:
             return
         now_ns = self.get_clock().now().nanoseconds
         self._advance(now_ns)
@@ -354,9 +372,13 @@ class TargetModelNode(Q2pNode):
 
     # --- status -------------------------------------------------------------------------------
     def publish_final_status(self, reason: str) -> None:
+        if self.target is None:
+            return  # no episode yet
         self._publish_status(message=f"stopped: {reason}")
 
     def _publish_status(self, message: str = "") -> None:
+        if self.target is None:
+            return  # before the first episode
         counters = self.source.counters
         values = {
             "source": self.source.name,
