@@ -50,4 +50,4 @@ def test_an_install_that_fails_skips_the_anchor_saying_so(tmp_path, monkeypatch,
 
 
 def test_the_pin_is_read_from_the_requirements():
-    assert bench_env._pinned_pyflyt().count(".") == 2
+    assert bench_env.pinned_pyflyt().count(".") == 2

@@ -124,11 +124,11 @@ def test_a_different_seed_gives_other_episodes_and_the_copies_differ(vec):
 def test_reset_mask_resets_only_the_masked_envs(vec):
     obs, _ = vec.reset(seed=3)
     vec.step(np.tile(TRIM, (N, 1)).astype(np.float32))
-    t_before = [e.unwrapped._t_ns for e in vec.unwrapped.envs]
+    t_before = [e.unwrapped.t_s for e in vec.unwrapped.envs]
     obs2, infos = vec.reset(seed=3, options={"reset_mask": np.array([False, True])})
     assert infos["_t_s"].tolist() == [False, True]
     assert np.array_equal(obs2[1], obs[1])  # env 1 again from seed 3 + 1
-    assert vec.unwrapped.envs[0]._t_ns == t_before[0] > 0
+    assert vec.unwrapped.envs[0].t_s == t_before[0] > 0
 
 
 def test_the_sub_envs_pass_gymnasiums_checker(vec):

@@ -83,7 +83,7 @@ def test_ipopt_nlp_compiled_in_the_background_gives_the_same_numbers(background_
     assert build.outcome == "building: interpreted meanwhile"
     assert build.lock.exists()
     _wait_for_build(build)
-    assert build.process.returncode == 0, build._log_path().read_text()
+    assert build.process.returncode == 0, build.log_path().read_text()
     assert build.library.exists() and not build.lock.exists()
     assert not build.library.with_suffix(".casadi").exists()  # the serialized solver is removed
     solver.reset()

@@ -74,7 +74,7 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
     assert step.iterations == 0  # ... so the bound-free Riccati step is the answer, no IPM
     # The dense KKT system of the same stage blocks, evaluated by CasADi and solved by NumPy.
     d = ocp.disturbance(None)  # the disturbance block the stage function also takes (none here)
-    A, B, b, Q, S, R = (np.asarray(v) for v in backend._lin.fn(w, d)[:6])
+    A, B, b, Q, S, R = (np.asarray(v) for v in backend.stages.fn(w, d)[:6])
     nx, nu, N = ocp.nx, ocp.nu, ocp.N
     H = np.zeros((ocp.nw, ocp.nw))
     Aeq = np.zeros((ocp.ng + nx, ocp.nw))
@@ -91,7 +91,7 @@ def test_direct_qp_solution_is_the_dense_kkt_solution_where_no_bound_is_active()
             Aeq[rows, ui] = B[:, k * nu:(k + 1) * nu]
             Aeq[rows, ocp.x_index[k + 1]] = -np.eye(nx)
     Aeq[ocp.ng:, ocp.x_index[0]] = np.eye(nx)  # dx_0 = x0 - w_0 = 0 here
-    g = backend._g.copy()
+    g = backend.gradient.copy()
     rhs_eq = np.concatenate([-b.ravel(order="F"), x0 - w[ocp.x_index[0]]])
     kkt = np.block([[H, Aeq.T], [Aeq, np.zeros((Aeq.shape[0], Aeq.shape[0]))]])
     dw = np.linalg.solve(kkt, np.concatenate([-g, rhs_eq]))[: ocp.nw]
@@ -127,7 +127,7 @@ def test_a_qp_whose_bound_free_step_leaves_a_bound_is_the_ipms_to_the_bit():
     np.testing.assert_array_equal(step.lam_x, ipm_step.lam_x)
     np.testing.assert_array_equal(step.lam_a, ipm_step.lam_a)
     u = step.dw[ocp.u_index]
-    lb, ub = backend._lbx[ocp.u_index], backend._ubx[ocp.u_index]
+    lb, ub = backend.lbx[ocp.u_index], backend.ubx[ocp.u_index]
     assert np.any(np.isclose(u, lb, atol=1e-6) | np.isclose(u, ub, atol=1e-6))  # a bound is active
     assert np.any(step.lam_x[ocp.u_index] != 0.0)
 
@@ -159,7 +159,7 @@ def test_a_qp_that_is_not_stagewise_is_refused_with_its_reason():
     j_g = ca.jacobian(ocp.gaps_sym, w)
     zeros = ca.SX.zeros(ocp.nw)
     prep = ca.Function("p", [w], [h, j_g, -ocp.gaps_sym, zeros, zeros, zeros, ca.SX(0)])
-    stages, why = qp_backend._blocks_of(prep, ocp)
+    stages, why = qp_backend.blocks_of(prep, ocp)
     assert stages is None and "block-diagonal" in why
 
 
@@ -169,11 +169,11 @@ def test_bounds_that_differ_between_stages_are_refused():
     ubx = np.full(ocp.nw, np.inf)
     lbx[ocp.u_index] = 0.0
     ubx[ocp.u_index] = 1.0
-    assert qp_backend._bounded(lbx, ubx, ocp) is not None
-    idxbx, idxbu = qp_backend._bounded(lbx, ubx, ocp)
+    assert qp_backend.bounded_indices(lbx, ubx, ocp) is not None
+    idxbx, idxbu = qp_backend.bounded_indices(lbx, ubx, ocp)
     assert idxbx.size == 0 and list(idxbu) == [0, 1, 2, 3]  # no state is boxed
     lbx[ocp.x_index[3][2]] = -1.0  # one state bounded at one stage only
-    assert qp_backend._bounded(lbx, ubx, ocp) is None
+    assert qp_backend.bounded_indices(lbx, ubx, ocp) is None
 
 
 def test_without_a_compiler_the_direct_backend_still_solves(monkeypatch, tmp_path):
@@ -183,7 +183,7 @@ def test_without_a_compiler_the_direct_backend_still_solves(monkeypatch, tmp_pat
     config = dataclasses.replace(CONFIG, codegen=True, cache_dir=str(tmp_path))
     solver = make_solver(config, PARAMS)
     assert isinstance(solver.backend, qp_backend.HpipmBackend)
-    assert not solver.backend._lin.compiled and not list(tmp_path.glob("*.so"))
+    assert not solver.backend.stages.compiled and not list(tmp_path.glob("*.so"))
     plans, _ = _closed_loop(config, steps=3)
     assert all(p.success for p in plans)
 

@@ -84,11 +84,11 @@ class _Responder:
         probe.node.create_subscription(
             contract.PLATFORM_ODOM.msg_type,
             contract.PLATFORM_ODOM.name,
-            self._on_odom,
+            self.on_odom,
             contract.PLATFORM_ODOM.qos.to_ros(),
         )
 
-    def _on_odom(self, msg):
+    def on_odom(self, msg):
         t_ns = convert.stamp_to_ns(msg.header.stamp)
         if t_ns // TICK_NS >= self._max_ticks:
             self.done.set()
@@ -114,7 +114,7 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
         responder = _Responder(probe, lambda t_ns: _command(t_ns, [0.0, 0.5, 1.0], [HOVER] * 3), ticks)
         # The responder answers from now on; nudge it with the t_0 already received.
         started = time.monotonic()
-        responder._on_odom(probe.received(contract.PLATFORM_ODOM)[-1])
+        responder.on_odom(probe.received(contract.PLATFORM_ODOM)[-1])
         assert responder.done.wait(60.0), node.output()[-2000:]
         print(f"lock-step: {ticks} ticks in {time.monotonic() - started:.2f} s wall (figure, not asserted)")
         status = _wait_status(probe, lambda v: v["tick"] >= ticks)

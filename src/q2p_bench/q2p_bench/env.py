@@ -150,7 +150,7 @@ class _Case:
         self.env.close()
 
 
-def _pinned_pyflyt() -> str:
+def pinned_pyflyt() -> str:
     for line in PYFLYT_REQUIREMENTS.read_text().splitlines():
         if line.lower().startswith("pyflyt=="):
             return line.split("==", 1)[1].strip()
@@ -161,7 +161,7 @@ def ensure_pyflyt_venv(venv: Path) -> Path | None:
     """The anchor's interpreter: venv's python with the pinned PyFlyt, created or brought to the
     pins when it is not; None (saying why) when it cannot be installed (no registry)."""
     python = venv / "bin" / "python"
-    pinned = _pinned_pyflyt()
+    pinned = pinned_pyflyt()
     probe = [str(python), "-c", "from importlib.metadata import version; print(version('PyFlyt'))"]
     if python.exists():
         found = subprocess.run(probe, capture_output=True, text=True)

@@ -145,6 +145,11 @@ class Q2pEnv(gym.Env):
         return None if self._x is None else self._x.copy()
 
     @property
+    def t_s(self) -> float:
+        """Sim time since the episode's start [s]."""
+        return self._t_ns / wire.NS_PER_S
+
+    @property
     def episode(self):
         """The task's episode (its spawn and targets, tasks.py); None before reset."""
         return self._episode

@@ -77,10 +77,10 @@ class BackgroundNlpBuild:
         elif self.process is not None and self.process.poll() not in (None, 0):
             self.enabled = False  # the build failed: interpreted from now on (its log says why)
             self.outcome = f"build failed (exit {self.process.returncode}): interpreted"
-            LOG.warning("compiling %s failed; using the interpreted NLP (see %s)", self.solver.name(), self._log_path())
+            LOG.warning("compiling %s failed; using the interpreted NLP (see %s)", self.solver.name(), self.log_path())
         return self.solver
 
-    def _log_path(self) -> Path:
+    def log_path(self) -> Path:
         return self.library.with_suffix(".log")
 
     def _start(self) -> None:
@@ -101,7 +101,7 @@ class BackgroundNlpBuild:
         # Niced by nice(1), not a preexec_fn (not safe in a process with threads: a node's executor).
         nice = shutil.which("nice")
         command = [sys.executable, "-m", "q2p_mpc_node.nlp_build", str(source), str(self.library), str(self.lock)]
-        with open(self._log_path(), "w") as log:
+        with open(self.log_path(), "w") as log:
             self.process = subprocess.Popen(
                 ([nice, "-n", "19"] if nice else []) + command,
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

@@ -117,7 +117,7 @@ def shim_library() -> ctypes.CDLL:
     return so
 
 
-def _blocks_of(prep: ca.Function, ocp):
+def blocks_of(prep: ca.Function, ocp):
     """The stage blocks of prep's H and A, or why the QP is not a stage-wise OCP QP."""
     nx, N = ocp.nx, ocp.N
     ins = prep.sx_in()
@@ -157,7 +157,7 @@ def _dense(fn: ca.Function) -> ca.Function:
                        fn.name_out(), {"cse": True})
 
 
-def _bounded(lbx: np.ndarray, ubx: np.ndarray, ocp):
+def bounded_indices(lbx: np.ndarray, ubx: np.ndarray, ocp):
     """Indices of bounded states (stages 1..N) and inputs (0..N-1), the same at every stage, or None."""
     finite = np.isfinite(lbx) | np.isfinite(ubx)
     xs = [tuple(np.nonzero(finite[ocp.x_index[k]])[0]) for k in range(1, ocp.N + 1)]
@@ -175,26 +175,27 @@ class HpipmBackend:
 
     def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config,
                  cold_mode: str, warm_mode: str, iter_max: int = 100):
-        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: _blocks_of(prep, ocp))
+        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: blocks_of(prep, ocp))
         if stages is None:
             raise ValueError(why)
         self.ocp = ocp
-        self._lin = compiled.DirectCall(stages, config)
+        self.stages = compiled.DirectCall(stages, config)  # the linearization's stage blocks
         fb = ocp.memo(("hpipm_feedback", feedback.name()), lambda: _dense(feedback))
         self._fb = compiled.DirectCall(fb, config)
-        lin_out = dict(zip(stages.name_out(), self._lin.outputs, strict=True))
+        lin_out = dict(zip(stages.name_out(), self.stages.outputs, strict=True))
         # The feedback reads the linearization's own buffers: w, and g_own, lbx, ubx, cost_own.
-        self._fb.share_input(0, self._lin.inputs[0])
+        self._fb.share_input(0, self.stages.inputs[0])
         for i, name in ((2, "g_own"), (3, "lbx"), (4, "ubx"), (5, "cost_own")):
             self._fb.share_input(i, lin_out[name])
-        self._lin.inputs[0][:] = 0.0
-        self._lin()
-        bounded = _bounded(lin_out["lbx"], lin_out["ubx"], ocp)
+        self.stages.inputs[0][:] = 0.0
+        self.stages()
+        bounded = bounded_indices(lin_out["lbx"], lin_out["ubx"], ocp)
         if bounded is None:
             raise ValueError("the bounds differ between stages")
         self._idxbx, self._idxbu = bounded
         self._model = [lin_out[n] for n in ("A", "B", "b", "Q", "S", "R")]
-        self._g, self._lbx, self._ubx, self._cost = self._fb.outputs
+        # The QP's gradient and bounds of the last linearization (read-only for callers).
+        self.gradient, self.lbx, self.ubx, self._cost = self._fb.outputs
         self._dw = np.zeros(ocp.nw)
         self._lam_x = np.zeros(ocp.nw)
         self._lam_a = np.zeros(ocp.ng)
@@ -211,7 +212,7 @@ class HpipmBackend:
         self._handle = handle
         self._free = self._so.q2p_qp_free
         self._model_args = (self._handle, *(native.pointer(m) for m in self._model))
-        self._solve_args = (*(native.pointer(a) for a in (self._g, self._lbx, self._ubx, self._dw, self._lam_x,
+        self._solve_args = (*(native.pointer(a) for a in (self.gradient, self.lbx, self.ubx, self._dw, self._lam_x,
                                                              self._lam_a)), native.pointer(self._out, _I32))
         self._linearized = 0  # a counter: which linearization the QP holds
 
@@ -226,10 +227,10 @@ class HpipmBackend:
         self._so.q2p_qp_set_iter_max(self._handle, 1 if warm else 0, int(iter_max))
 
     def linearize(self, w: np.ndarray, d=None) -> int:
-        self._lin.inputs[0][:] = w
-        if d is not None and self._lin.inputs[1].size:
-            self._lin.inputs[1][:] = d  # the disturbance block (offset-free tracking)
-        self._lin()
+        self.stages.inputs[0][:] = w
+        if d is not None and self.stages.inputs[1].size:
+            self.stages.inputs[1][:] = d  # the disturbance block (offset-free tracking)
+        self.stages()
         self._so.q2p_qp_set_model(*self._model_args)
         self._linearized += 1
         return self._linearized
