@@ -8,6 +8,7 @@ import pytest
 from q2p_bringup.launch import EXIT_CRASH, EXIT_OK
 from q2p_bringup.metrics import Track
 from q2p_bringup.report import crash_verdict
+from q2p_msgs_py.status import PlatformStatus
 from q2p_quad_sim.sim import QuadSim
 from q2p_vehicle.params import QuadParams
 
@@ -76,9 +77,15 @@ def _track(down_m) -> Track:
     return Track.from_samples(np.arange(len(down_m), dtype=np.int64) * 1_000_000_000, x)
 
 
+def _status(sim_time_s, crash_after_s=None, ground_altitude_m=50.0) -> dict:
+    """quad_sim's status values (q2p_msgs_py.status): crashed when crash_after_s is given."""
+    return PlatformStatus(sim_time_s=sim_time_s, crashed=crash_after_s is not None, late_commands=0,
+                          crash_after_s=crash_after_s, ground_altitude_m=ground_altitude_m).values()
+
+
 def test_report_verdict_is_the_first_crashed_status():
-    ok = {"crashed": False, "sim_time_s": 1.0}
-    crash = {"crashed": True, "crash_after_s": 3.2, "ground_altitude_m": 50.0, "sim_time_s": 3.5}
+    ok = _status(1.0)
+    crash = _status(3.5, crash_after_s=3.2)
     assert crash_verdict(_Run({"quad_sim": [ok, ok]})) == {"crashed": False}
     assert crash_verdict(_Run({})) == {"crashed": False}
     verdict = crash_verdict(_Run({"quad_sim": [ok, crash, dict(crash, sim_time_s=4.0)]}))
@@ -89,7 +96,7 @@ def test_report_verdict_is_the_first_crashed_status():
 
 
 def test_the_verdict_says_whether_the_aircraft_took_the_platform_to_the_ground():
-    crash = {"crashed": True, "crash_after_s": 4.0, "ground_altitude_m": 50.0, "sim_time_s": 4.5}
+    crash = _status(4.5, crash_after_s=4.0)
     # The aircraft glides down through the ground at 3 s; the platform follows it through at 4 s.
     followed = crash_verdict(_Run({"quad_sim": [crash]}, [-70, -60, -55, -51, -49], [-70, -58, -52, -49, -45]))
     assert followed["crash"]["target_below_ground_s"] == 3.0

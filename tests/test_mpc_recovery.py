@@ -179,6 +179,7 @@ def test_stand_in_drops_past_the_error_bound_and_returns_under_a_metre():
 
 def test_report_sums_up_the_stand_in():
     from q2p_bringup.report import RunData, stand_in_report
+    from q2p_msgs_py.status import MpcStatus
 
     from q2p_bringup import metrics
 
@@ -188,7 +189,8 @@ def test_report_sums_up_the_stand_in():
         platform=metrics.Track.from_samples(t, np.zeros((6, 12))),
         target=metrics.Track.from_samples(t, np.zeros((6, 12))),
         motor_t_ns=t, motor_values=np.zeros((6, 4)), clock_ns=t, clock_recv_ns=t,
-        statuses={"mpc": [{"standing_in": f} for f in flags]}, status_stamps_ns={"mpc": t.tolist()},
+        statuses={"mpc": [MpcStatus(solves=k + 1, standing_in=f).values() for k, f in enumerate(flags)]},
+        status_stamps_ns={"mpc": t.tolist()},
     )
     rep = stand_in_report(run, 0)
     assert rep["stood_in_at_end"] is False

@@ -25,7 +25,7 @@ def test_due_only_after_the_platform_was_far_for_the_whole_time():
     assert m.due(2000 * MS, near, far)
     assert (m.count, m.times_ns) == (1, [2000 * MS])
     assert not m.due(2020 * MS, near, far)  # a new second after a re-engagement
-    assert m.status(engage_ns=500 * MS) == {"reengagements": 1, "last_reengage_s": 1.5}
+    assert m.last_s(engage_ns=500 * MS) == 1.5  # target time: since the engagement
     assert not ReengageMonitor(10.0, 0.0).due(10_000 * MS, near, far)  # 0 s: off
 
 

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 from q2p_bringup.synthetic import SyntheticRun
+from q2p_msgs_py.status import MpcStatus, SolveStatus
 
 from q2p_bringup import metrics, report
 
@@ -226,7 +227,8 @@ def test_the_report_reads_the_margin_from_the_mpc_status():
     run = report.RunData(
         platform=metrics.Track.from_samples(t_ns, platform), target=metrics.Track.from_samples(t_ns, target),
         motor_t_ns=t_ns, motor_values=np.full((t.size, 4), 0.5), clock_ns=t_ns, clock_recv_ns=t_ns,
-        statuses={"mpc": [{"mimicry_margin": float(m), "rescues": 2} for m in margin]},
+        statuses={"mpc": [MpcStatus(solves=k + 1, solve=SolveStatus("Solve_Succeeded", 1, True, "", 0.0, 1.0, float(m)),
+                                    rescues=2).values() for k, m in enumerate(margin)]},
         status_stamps_ns={"mpc": t_ns.tolist()},
     )
     rep = report.compute_report(run)

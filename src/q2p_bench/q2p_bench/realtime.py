@@ -202,14 +202,6 @@ def _stats(values) -> dict | None:
     }
 
 
-def _feedback_key(statuses: list[dict]) -> str | None:
-    """The MPC's feedback latency key (odometry in -> command out), once it publishes one."""
-    for key in ("feedback_ms", "feedback_time_ms"):
-        if any(key in s for s in statuses):
-            return key
-    return None
-
-
 def _command_gaps(stamps_ns: np.ndarray, period_ns: int) -> np.ndarray:
     """Per interval between consecutive commands, the control periods in it with no new command."""
     if stamps_ns.size < 2:
@@ -222,24 +214,23 @@ def run_figures(out_dir: Path, rep: dict, period_s: float, window_ns: tuple[int,
     """What the bench adds to the launcher's report, from the run's bag."""
     run = report.load_run(out_dir / "bag")
     period_ns = int(round(period_s * 1e9))
-    pairs = list(zip(run.statuses.get("mpc", []), run.status_stamps_ns.get("mpc", []), strict=True))
+    pairs = list(zip(report.typed_statuses(run, "mpc"), run.status_stamps_ns.get("mpc", []), strict=True))
     stamps = run.motor_t_ns
     if window_ns is not None:  # rehearsal: only what was flown with the bridge engaged
         lo, hi = window_ns
         stamps = stamps[(stamps >= lo) & (stamps <= hi)]
         pairs = [(s, t) for s, t in pairs if lo <= t <= hi]
     mpc = [s for s, _ in pairs]
-    solved = [s for s in mpc if "solve_time_ms" in s and s.get("solves", 0) >= 1]
+    solved = [s for s in mpc if s.solve is not None and s.solves >= 1]
     # The status published after each solve carries that solve's figures, stamped with its
     # odometry's stamp, as its command is: a command is late when its solve took over a period.
-    solve_ms_at = {t: s["solve_time_ms"] for s, t in pairs if "solve_time_ms" in s}
+    solve_ms_at = {t: s.solve.solve_time_ms for s, t in pairs if s.solve is not None}
     late = sum(1 for t in stamps.tolist() if solve_ms_at.get(int(t), 0.0) > 1e3 * period_s)
     gaps = _command_gaps(stamps, period_ns)
     skipped = int(gaps.sum())
     steps = int(stamps.size + skipped)
     missed = late + skipped
-    feedback = _feedback_key(solved)
-    quad = run.statuses.get("quad_sim", [])
+    quad = report.typed_statuses(run, "quad_sim")
     return {
         "control_steps": steps,
         "commands": int(stamps.size),
@@ -254,16 +245,16 @@ def run_figures(out_dir: Path, rep: dict, period_s: float, window_ns: tuple[int,
         "carried": {
             "periods": missed,
             "longest_periods": int(gaps.max()) + 1 if gaps.size and gaps.max() > 0 else (1 if late else 0),
-            "quad_sim_late_commands": quad[-1].get("late_commands") if quad else None,  # whole run
+            "quad_sim_late_commands": quad[-1].late_commands if quad else None,  # whole run
         },
         "mpc": {
-            "solve_ms": _stats(s.get("solve_time_ms") for s in solved),
-            "feedback_ms": _stats(s.get(feedback) for s in solved) if feedback else None,
-            "command_age_ms": _stats(s.get("command_age_ms") for s in solved),
-            "state_age_ms": _stats(s.get("state_age_ms") for s in solved),
-            "iterations": _stats(s.get("iterations") for s in solved),
-            "odometry_skipped": mpc[-1].get("odometry_skipped") if mpc else None,
-            "failures": mpc[-1].get("failures") if mpc else None,
+            "solve_ms": _stats(s.solve.solve_time_ms for s in solved),
+            "feedback_ms": _stats(s.feedback_ms for s in solved),  # None where the MPC times none
+            "command_age_ms": _stats(s.command_age_ms for s in solved),
+            "state_age_ms": _stats(s.state_age_ms for s in solved),
+            "iterations": _stats(s.solve.iterations for s in solved),
+            "odometry_skipped": mpc[-1].odometry_skipped if mpc else None,
+            "failures": mpc[-1].failures if mpc else None,
         },
     }
 

@@ -172,7 +172,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
                  lost_error_m: float = LOST_ERROR_M) -> dict:
     """A cell's row from a run's RunData and its report (q2p_bringup.report), loop or graph."""
     from . import metrics
-    from .report import MARGIN_KEY
+    from .report import margin_series
 
     err_t_ns, err = metrics.tracking_error(data.platform, data.target)
     err_t_s, err_m = err_t_ns * 1e-9, np.linalg.norm(err, axis=1)
@@ -181,8 +181,7 @@ def cell_metrics(data, report: dict, cell: Cell, max_tilt_rad: float, crashed: b
     crashed = bool(crashed or report.get("crashed"))
     max_error = float(report["max_position_error_m"])
     state, reasons = verdict(max_error, float(tilt[-1]), max_tilt_rad, crashed, lost_error_m)
-    margin_t_ns, margin = metrics.status_series(data.statuses.get("mpc", []), data.status_stamps_ns.get("mpc", []),
-                                                MARGIN_KEY)
+    margin_t_ns, margin = margin_series(data)
     flyable_s = flyable_from_s(margin_t_ns * 1e-9, margin, cell.pulse_end_s)
     return {
         **asdict(cell),

@@ -50,7 +50,7 @@ from q2p_mpc_node.guard import SafeController
 from q2p_mpc_node.inputs import InputLatch
 from q2p_mpc_node.margin import MarginMonitor, solve_status
 from q2p_mpc_node.solvers import make_solver
-from q2p_msgs_py.status import SolveStatus
+from q2p_msgs_py.status import MpcStatus, SolveStatus
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.config import QuadSimConfig
 from q2p_quad_sim.plan import PlanFollower
@@ -151,6 +151,12 @@ class Tick:
             solve_time_ms=1e3 * self.solve_time_s, mimicry_margin=float(self.status.get("mimicry_margin", math.nan)),
         )
 
+    def mpc_status(self, solves: int) -> MpcStatus:
+        """The mpc node's status after this tick's solve, the `solves`-th (no counts: the loop has
+        no deadlines and no messages to refuse)."""
+        return MpcStatus(solves=solves, solve=self.solve, standing_in=self.status.get("standing_in"),
+                         rescues=self.status.get("rescues"))
+
 
 @dataclass
 class MimicryRun:
@@ -191,11 +197,7 @@ class MimicryRun:
         from .report import RunData
 
         wall_ns = (np.asarray(self.wall_s) * 1e9).astype(np.int64)
-        statuses = [
-            {"solve_time_ms": 1e3 * t.solve_time_s, "iterations": t.iterations, "solver_status": t.solver_status,
-             "success": t.success, "fallback": t.fallback, "saturated_fraction": t.saturated_fraction, **t.status}
-            for t in self.ticks
-        ]
+        statuses = [{**t.status, **t.mpc_status(solves=k + 1).values()} for k, t in enumerate(self.ticks)]
         return RunData(
             platform=metrics.Track.from_samples(self.t_ns, self.platform_ned),
             target=metrics.Track.from_samples(self.target_t_ns, self.target_ned),
@@ -389,8 +391,8 @@ class MimicryLoop:
         )
 
     def target_status(self) -> dict:
-        """The target model's status counters the report reads (its status topic's)."""
-        return {**self.target.reengage.status(self.target.engage_ns), **self.target.shield_status()}
+        """The target model's status values the report reads (its status topic's: Target.status)."""
+        return {**self.target.shield_diagnostics(), **self.target.status().values()}
 
 
 # --- command line ---------------------------------------------------------------------------

@@ -137,8 +137,10 @@ def plot_run(run, out_dir: str | Path, events_s=()) -> list[Path]:
 
 def _plot_margin(run, path, t0, te, err, events_s):
     """The tracking error above the MPC's mimicry margin and its terms (None: no margin recorded)."""
+    from .report import margin_series
+
     values, stamps = run.statuses.get("mpc", []), run.status_stamps_ns.get("mpc", [])
-    tm, margin = metrics.status_series(values, stamps, "mimicry_margin")
+    tm, margin = margin_series(run)
     if not tm.size:
         return None
     from q2p_mpc_node.margin import COMPONENTS

@@ -15,6 +15,7 @@ from collections import deque
 import numpy as np
 import rclpy
 from q2p_msgs_py.node_utils import events_executor
+from q2p_msgs_py.status import PlatformStatus, StatusError
 from q2p_msgs_py.validation import MessageRejected
 from rclpy.serialization import deserialize_message
 
@@ -109,8 +110,11 @@ class Recorder:
                     self._target_raw.append(data)
                 elif name == contract.PLATFORM_STATUS.name and not self.platform_crashed:
                     # A few per second: the crash verdict ends the run (launch.monitor).
-                    status = convert.status_values(deserialize_message(data, msg_type))
-                    self.platform_crashed = status.get("crashed") is True
+                    try:
+                        status = PlatformStatus.from_values(convert.status_values(deserialize_message(data, msg_type)))
+                    except StatusError:
+                        return  # recording goes on; the report names the key the status lacks
+                    self.platform_crashed = status.crashed
 
         return on_message
 

@@ -13,6 +13,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from q2p_msgs_py.status import (
+    BridgeStatus,
+    FaultCounts,
+    MpcStatus,
+    PlatformStatus,
+    ScenarioStatus,
+    TargetStatus,
+)
 from q2p_msgs_py.validation import MessageRejected
 
 from q2p_msgs_py import cdr, contract, convert
@@ -27,12 +35,14 @@ STATUS_TOPICS = {
     contract.BRIDGE_STATUS.name: "mavlink_bridge",
     contract.SCENARIO_STATUS.name: "scenario_player",
 }
-# Status keys the report reads: the MPC's solve time, and the counters of every node that has them.
-SOLVE_TIME_KEY = "solve_time_ms"  # mpc
-DEADLINE_KEY = "deadline_misses"  # mpc, quad_sim, target_model, scenario_player
-REJECTED_KEY = "rejected_total"  # every node's RejectionCounter
-MARGIN_KEY = "mimicry_margin"  # mpc (q2p_mpc_node.margin)
-RESCUES_KEY = "rescues"  # mpc with the RTI: steps re-solved by IPOPT after a divergence
+# What the report reads of each node's status: its type (q2p_msgs_py.status); every node's FaultCounts.
+STATUS_TYPES = {
+    "target_model": TargetStatus,
+    "mpc": MpcStatus,
+    "quad_sim": PlatformStatus,
+    "mavlink_bridge": BridgeStatus,
+    "scenario_player": ScenarioStatus,
+}
 # One lock-step tick, in the order docs/lockstep.md runs it.
 LOOP_CHAIN = (
     contract.CLOCK.name,
@@ -136,12 +146,26 @@ def load_run(bag_dir: str | Path, until_ns: int | None = None) -> RunData:
     )
 
 
-def _last_counter(values: list[dict], key: str) -> int | None:
-    for v in reversed(values):
-        found = v.get(key)
-        if isinstance(found, (int, float)):
-            return int(found)
-    return None
+def typed_statuses(run: RunData, node: str) -> list:
+    """The node's statuses as its type (STATUS_TYPES), in the run's order: the one place the report
+    decodes them. A status its type refuses (StatusError, naming the key) stops the report: a node
+    that breaks the contract would otherwise turn into a run without a crash or a window."""
+    return [STATUS_TYPES[node].from_values(values) for values in run.statuses.get(node, [])]
+
+
+def _last(items, attribute: str):
+    """The last item's attribute that is not None (a count: the run's at its end), else None."""
+    return next((x for x in (getattr(item, attribute) for item in reversed(items)) if x is not None), None)
+
+
+def margin_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """(stamps [ns], margins) of the MPC's solves (its status's SolveStatus.mimicry_margin), one per
+    stamp (the first: a status repeated at a stop is a copy); empty when it computes no margin."""
+    stamps = run.status_stamps_ns.get("mpc", [])
+    pairs = [(t, s.solve.mimicry_margin) for s, t in zip(typed_statuses(run, "mpc"), stamps, strict=True) if s.solve]
+    if not any(np.isfinite(m) for _t, m in pairs):
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    return metrics.unique_by_stamp([t for t, _m in pairs], [m for _t, m in pairs])
 
 
 def _timing(run: RunData, mode: str, wall_time_s: float | None) -> dict:
@@ -171,10 +195,10 @@ def mimicry_window_ns(run: RunData) -> tuple[int, int] | None:
     """In the field and rehearsal profiles the platform mimics the target only while the bridge is
     engaged (OFFBOARD confirmed); before that the vehicle is handed over, not tracking. The window
     runs from the first engaged bridge status to the last one still engaged. None: no bridge."""
-    values = run.statuses.get("mavlink_bridge", [])
+    bridge = typed_statuses(run, "mavlink_bridge")
     stamps = run.status_stamps_ns.get("mavlink_bridge", [])
-    engaged = [t for v, t in zip(values, stamps, strict=True) if v.get("engaged") is True]
-    if not values:
+    engaged = [t for s, t in zip(bridge, stamps, strict=True) if s.engaged]
+    if not bridge:
         return None
     if not engaged:
         return (0, -1)  # a bridge that never engaged: nothing was mimicked
@@ -201,12 +225,12 @@ def crash_verdict(run: RunData) -> dict:
     the platform and the target each first went below the ground (sim time, from their odometry),
     the target's height above it when the platform went through, and `aircraft_reached_ground`:
     the target below the ground first, or within FOLLOWED_TO_GROUND_WITHIN_M of it then."""
-    for values in run.statuses.get("quad_sim", []):
-        if values.get("crashed") is True:
-            crash = {k: values.get(k) for k in ("crash_after_s", "ground_altitude_m", "sim_time_s")}
-            ground = values.get("ground_altitude_m")
-            if isinstance(ground, (int, float)) and np.isfinite(ground):
-                crash.update(_whose_crash(run, float(ground)))
+    for status in typed_statuses(run, "quad_sim"):
+        if status.crashed:
+            crash = {"crash_after_s": status.crash_after_s, "ground_altitude_m": status.ground_altitude_m,
+                     "sim_time_s": status.sim_time_s}
+            if status.ground_altitude_m is not None:
+                crash.update(_whose_crash(run, status.ground_altitude_m))
             return {"crashed": True, "crash": crash}
     return {"crashed": False}
 
@@ -229,7 +253,7 @@ def _whose_crash(run: RunData, ground_m: float) -> dict:
 def margin_report(run: RunData, err_t: np.ndarray, err: np.ndarray, t0_ns: int) -> dict:
     """The MPC's mimicry margin against the tracking error: its warning time and false alarms
     (metrics.margin_warning); {} when the status carries no margin."""
-    t, margin = metrics.status_series(run.statuses.get("mpc", []), run.status_stamps_ns.get("mpc", []), MARGIN_KEY)
+    t, margin = margin_series(run)
     if not t.size:
         return {}
     return metrics.margin_warning(t, margin, err_t, np.linalg.norm(err, axis=1) if len(err) else np.zeros(0), t0_ns)
@@ -238,9 +262,8 @@ def margin_report(run: RunData, err_t: np.ndarray, err: np.ndarray, t0_ns: int) 
 def stand_in_report(run: RunData, t0_ns: int) -> dict:
     """The MPC's online stand-in verdict (q2p_mpc_node.standin) over the run: whether the quad
     still stood in for the aircraft at the end, and the intervals it did not; {} without it."""
-    values = run.statuses.get("mpc", [])
     stamps = run.status_stamps_ns.get("mpc", [])
-    flags = [(t, v["standing_in"]) for v, t in zip(values, stamps, strict=True) if isinstance(v.get("standing_in"), bool)]
+    flags = [(t, s.standing_in) for s, t in zip(typed_statuses(run, "mpc"), stamps, strict=True) if s.standing_in is not None]
     if not flags:
         return {}
     intervals, start = [], None
@@ -296,11 +319,11 @@ def compute_report(
             run.motor_t_ns, run.motor_values, contract.MOTOR_LOWER, contract.MOTOR_UPPER, t0_ns=t0
         )
     )
-    solve_ms = [v.get(SOLVE_TIME_KEY) for v in run.statuses.get("mpc", [])]
-    report["mpc_solve_ms"] = metrics.percentile_stats(
-        [float(v) for v in solve_ms if isinstance(v, (int, float))]
-    )
-    misses = {node: _last_counter(values, DEADLINE_KEY) for node, values in run.statuses.items()}
+    mpc = typed_statuses(run, "mpc")
+    report["mpc_solve_ms"] = metrics.percentile_stats([s.solve.solve_time_ms for s in mpc if s.solve is not None])
+    # Every node's counts, named alike in every status: the last of each run's statuses.
+    counts = {node: [FaultCounts.from_values(v) for v in values] for node, values in run.statuses.items()}
+    misses = {node: _last(c, "deadline_misses") for node, c in counts.items()}
     misses = {node: n for node, n in misses.items() if n is not None}
     report["deadline_misses"] = int(sum(misses.values()))
     report["deadline_misses_per_node"] = misses
@@ -310,34 +333,30 @@ def compute_report(
     report["deadline_miss_fraction"] = (
         float(misses.get("mpc", report["deadline_misses"]) / steps) if steps else float("nan")
     )
-    rejected = {node: _last_counter(values, REJECTED_KEY) for node, values in run.statuses.items()}
+    rejected = {node: _last(c, "rejected_total") for node, c in counts.items()}
     report["rejected_messages"] = {node: n for node, n in rejected.items() if n is not None}
     report.update(margin_report(run, err_t, err, t0))
-    rescues = _last_counter(run.statuses.get("mpc", []), RESCUES_KEY)
+    rescues = _last(mpc, "rescues")
     if rescues is not None:
         report["mpc_rescues"] = rescues
     report.update(stand_in_report(run, t0))
-    # The target model's last resort (q2p_target_model/reengage.py): the X8 moved to the quad.
-    target = run.statuses.get("target_model", [])
-    reengagements = _last_counter(target, "reengagements")
-    if reengagements is not None:
-        report["target_reengagements"] = reengagements
-        last_s = next((v["last_reengage_s"] for v in reversed(target) if "last_reengage_s" in v), -1.0)
-        report["target_last_reengage_s"] = float(last_s) if float(last_s) >= 0.0 else None
-    # The target model's shield (q2p_target_model/shield.py): ticks that flew a changed command.
-    for key in ("shield_interventions", "shield_infeasible", "shield_decisions", "shield_ticks"):
-        n = _last_counter(target, key)
-        if n is not None:
-            report[key] = n
+    target = typed_statuses(run, "target_model")
+    if target:
+        # The target model's last resort (q2p_target_model/reengage.py): the X8 moved to the quad.
+        report["target_reengagements"] = target[-1].reengagements
+        report["target_last_reengage_s"] = target[-1].last_reengage_s
+        # Its shield (q2p_target_model/shield.py): ticks that flew a changed command.
+        shield = _last(target, "shield")
+        if shield is not None:
+            report.update(shield_interventions=shield.interventions, shield_infeasible=shield.infeasible,
+                          shield_decisions=shield.decisions, shield_ticks=shield.ticks)
     # A trained policy in the player's slot (q2p_gym.policy_node): the X8's task as the env scores it.
-    player = run.statuses.get("scenario_player", [])
-    policy_status = [v for v in player if "task_return" in v]
-    if policy_status:
-        last = policy_status[-1]
-        report["policy"] = last.get("policy_path", "")
-        report["policy_task_return"] = float(last["task_return"])
-        report["policy_decisions"] = int(last.get("decisions", 0))
-        report["policy_task_terminated"] = str(last.get("task_terminated", "")) in ("True", "true", "1")
+    task = _last(typed_statuses(run, "scenario_player"), "policy")
+    if task is not None:
+        report["policy"] = task.policy_path
+        report["policy_task_return"] = task.task_return
+        report["policy_decisions"] = task.decisions
+        report["policy_task_terminated"] = task.task_terminated
     report["loop_latency_ms"] = dict(run.loop_latency_ms)
     report["topic_counts"] = dict(run.topic_counts)
     report["unreadable_messages"] = dict(run.unreadable)

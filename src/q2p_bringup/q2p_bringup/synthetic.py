@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from q2p_msgs_py.status import FaultCounts, MpcStatus, PlatformStatus, SolveStatus
 from q2p_msgs_py.wire import NS_PER_S
 
 from q2p_msgs_py import contract, convert, frames
@@ -87,17 +88,20 @@ class SyntheticRun:
                 times, np.tile(self.motors(t_s), (20, 1)), contract.MOTOR_JOINTS, int(t_ns)
             )
             bag.write(contract.MOTOR_COMMAND.name, wall, serialize_message(cmd))
+            # The nodes' statuses as they type them (q2p_msgs_py.status), with the known counts.
             misses = self.deadline_misses if t_s >= self.duration_s / 2 else 0
-            status = convert.status_message(
-                "mpc",
-                {"solve_time_ms": self.solve_ms, "deadline_misses": misses, "rejected_total": 0},
-                int(t_ns),
+            solve = SolveStatus(
+                solver_status="Solve_Succeeded", iterations=1, success=True, fallback="",
+                saturated_fraction=float(np.mean(self.motors(t_s) >= contract.MOTOR_UPPER)), solve_time_ms=self.solve_ms,
             )
+            mpc = MpcStatus(solves=k + 1, solve=solve, failures=0,
+                            counts=FaultCounts(deadline_misses=misses, rejected_total=0))
+            status = convert.status_message("mpc", mpc.values(), int(t_ns))
             bag.write(contract.MPC_STATUS.name, wall, serialize_message(status))
             if k % 25 == 0:
-                status = convert.status_message(
-                    "quad_sim", {"deadline_misses": 0, "rejected_total": self.rejected_total}, int(t_ns)
-                )
+                platform = PlatformStatus(sim_time_s=t_s, crashed=False, late_commands=0,
+                                          counts=FaultCounts(deadline_misses=0, rejected_total=self.rejected_total))
+                status = convert.status_message("quad_sim", platform.values(), int(t_ns))
                 bag.write(contract.PLATFORM_STATUS.name, wall, serialize_message(status))
         return bag
 

@@ -16,7 +16,7 @@ held: contract.PLATFORM_HELD_FRAME): the X8 flies its trim until then, the platf
 it. Started at once, the policy had turned the X8 hard for the 2-3 s the rehearsal's bridge takes
 to engage OFFBOARD; the vehicle joined it mid-turn, and the MPC diverged at every step (186 cold
 restarts in 20 s) until the vehicle left OFFBOARD for want of setpoints.
-Its status (/q2p/scenario/status, the player's) carries the task's return so far.
+Its status (/q2p/scenario/status, the player's) carries the task's return so far (q2p_msgs_py.status.PolicyTask).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 from q2p_msgs_py.node_utils import Param, ParameterError, declare_parameters, run_node, uses_sim_time
+from q2p_msgs_py.status import PolicyTask
 from q2p_msgs_py.validation import MessageRejected
 from q2p_target_model.scenario_node import PARAMS as PLAYER_PARAMS
 from q2p_target_model.scenario_node import CommandSourceNode
@@ -104,15 +105,12 @@ class PolicyNode(CommandSourceNode):
         return super()._send(t_ns)
 
     def _status_values(self) -> dict:
+        return {"scenario": "policy", "waiting_for_platform": not self._platform_flying}
+
+    def _policy_task(self) -> PolicyTask:
         d = self.pilot.decisions
-        return {
-            "scenario": "policy",
-            "policy_path": self.cfg["policy_path"],
-            "decisions": len(d),
-            "task_return": self.pilot.task_return(),
-            "task_terminated": any(x.terminated for x in d),
-            "waiting_for_platform": not self._platform_flying,
-        }
+        return PolicyTask(policy_path=self.cfg["policy_path"], decisions=len(d), task_return=self.pilot.task_return(),
+                          task_terminated=any(x.terminated for x in d))
 
 
 def main(args=None) -> int:

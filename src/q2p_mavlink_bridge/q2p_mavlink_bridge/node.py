@@ -14,6 +14,7 @@ import threading
 import time
 
 from q2p_msgs_py.node_utils import Param, ParameterError, Q2pNode, declare_parameters, run_node, steady_clock
+from q2p_msgs_py.status import BridgeStatus, FaultCounts
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import contract, convert
@@ -166,12 +167,15 @@ class MavlinkBridgeNode(Q2pNode):
         now_s = time.monotonic()
         with self._lock:
             values = self.core.status(now_s)
+            engaged = self.core.handshake.engaged
         stats = self.link.parser.stats
         values.update(
             mavlink_frames=stats.frames, mavlink_bad_frames=stats.bad_frames, mavlink_parser_resets=stats.errors,
             mavlink_sent=self.link.sent, connection=self.cfg.connection,
         )
         values.update(self.rejections.as_dict())
+        # The typed part (q2p_msgs_py.status): the report's tracking window is the engaged one.
+        values.update(BridgeStatus(engaged=engaged, counts=FaultCounts(rejected_total=self.rejections.total)).values())
         if values["heartbeat_lost"] or values["state"] in (hs.REFUSED, hs.LEFT_OFFBOARD):
             level, text = convert.LEVEL_ERROR, f"{values['state']}, heartbeat lost: {values['heartbeat_lost']}"
         elif values["failsafe_action"] in ("hover", "mode"):

@@ -32,7 +32,7 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
 )
 from q2p_msgs_py.params import dataclass_params
-from q2p_msgs_py.status import SolveStatus
+from q2p_msgs_py.status import FaultCounts, MpcStatus, SolveStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_vehicle.params import QuadParams, vehicle_params
 
@@ -347,41 +347,46 @@ class MpcNode(Q2pNode):
             "qp_solver": self.config.qp_solver,
             "mode": "lockstep" if self.lockstep else "realtime",
             "codegen": self.codegen_outcome,
-            "solves": self.solves,
             "resends": self.resends,
-            "deadline_misses": self.deadline_misses,
-            "failures": self.controller.failures,
             f"fallbacks_{SHIFTED_PLAN}": self.controller.fallbacks[SHIFTED_PLAN],
             f"fallbacks_{HOVER}": self.controller.fallbacks[HOVER],
             "waiting_for": waiting,
         }
         if not self.lockstep:
-            values.update(
-                state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
-                odometry_skipped=self.odometry_skipped, cold_start_ms=self.cold_start_ms,
-                held_odometry_skipped=self.held_odometry_skipped,
-            )
+            values.update(cold_start_ms=self.cold_start_ms, held_odometry_skipped=self.held_odometry_skipped)
+        solve, per_solve = None, {}
         if solution is not None:
+            per_solve = self.last_solve_status  # the margin's components, the stand-in's, the RTI's
             solve = SolveStatus(
                 solver_status=solution.status, iterations=int(solution.iterations), success=bool(solution.success),
                 fallback=solution.fallback, saturated_fraction=saturated_fraction(solution.u_plan),
                 solve_time_ms=1e3 * solution.solve_time_s,
-                mimicry_margin=float(self.last_solve_status.get("mimicry_margin", math.nan)),
+                mimicry_margin=float(per_solve.get("mimicry_margin", math.nan)),
             )
-            values.update(solve.values(), feedback_ms=self.feedback_ms, prepare_ms=self.prepare_ms, cost=float(solution.cost))
-            values.update(self.last_solve_status)  # the margin's components, rescues
+            values.update(prepare_ms=self.prepare_ms, cost=float(solution.cost))
+            values.update(per_solve)
         values.update(self.rejections.as_dict())
+        # The typed part (q2p_msgs_py.status) last: what the report, the gym and the benchmarks read.
+        status = MpcStatus(
+            solves=self.solves, solve=solve, standing_in=per_solve.get("standing_in"),
+            rescues=per_solve.get("rescues"), failures=self.controller.failures,
+            feedback_ms=self.feedback_ms if solve is not None else math.nan,
+            state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
+            odometry_skipped=None if self.lockstep else self.odometry_skipped,
+            counts=FaultCounts(deadline_misses=self.deadline_misses, rejected_total=self.rejections.total),
+        )
+        values.update(status.values())
         if self.controller.last_error:
             values["last_error"] = self.controller.last_error
         if solution is None:
             level, message = convert.LEVEL_WARN, waiting or "no solve yet"
         elif solution.fallback:
             level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.controller.last_error}"
-        elif self.last_solve_status.get("standing_in") is False:
+        elif status.standing_in is False:
             # standin.py: flown safely, but too far from the aircraft to stand in for it.
             level = convert.LEVEL_WARN
-            message = (f"not standing in for the aircraft: {self.last_solve_status['stand_in_error_m']:.1f} m "
-                       f"away for {self.last_solve_status['not_standing_in_s']:.1f} s")
+            message = (f"not standing in for the aircraft: {per_solve['stand_in_error_m']:.1f} m "
+                       f"away for {per_solve['not_standing_in_s']:.1f} s")
         else:
             level, message = convert.LEVEL_OK, waiting or "ok"
         message = final or message

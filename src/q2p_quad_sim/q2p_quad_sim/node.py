@@ -23,6 +23,7 @@ from q2p_msgs_py.node_utils import (
     steady_clock,
     watchdog_period_s,
 )
+from q2p_msgs_py.status import FaultCounts, PlatformStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import contract, convert, frames
@@ -361,9 +362,17 @@ class QuadSimNode(Q2pNode):
 
     def status_values(self) -> dict:
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
-        values = {
+        # The typed part (q2p_msgs_py.status) is what other programs read: the crash verdict the
+        # launcher ends a run with, the counts the report sums; the rest is for people.
+        status = PlatformStatus(
+            sim_time_s=t_ns * 1e-9, crashed=self.sim.crashed,
+            late_commands=self.loop.deadline_misses if self.lockstep else self.late.late_commands,
+            crash_after_s=self.sim.crash_time_s,  # since engagement
+            ground_altitude_m=self.sim.ground_altitude_m,
+            counts=FaultCounts(deadline_misses=self.loop.deadline_misses, rejected_total=self.rejections.total),
+        )
+        return {
             "phase": (self.loop.phase if self.lockstep else "running") if self._engaged else "engaging",
-            "sim_time_s": t_ns * 1e-9,
             "tick": self.loop.tick_index if self.lockstep else t_ns // self.tick_ns,
             "lockstep": self.lockstep,
             "integrator": self.sim.integrator,
@@ -371,19 +380,13 @@ class QuadSimNode(Q2pNode):
             "motor_lag_s": self.sim.motor_lag_s,
             "commands_received": self.commands_received,
             "commands_accepted": self.follower.commands_accepted,
-            "late_commands": self.loop.deadline_misses if self.lockstep else self.late.late_commands,
-            "deadline_misses": self.loop.deadline_misses,
             "clipped_commands": self.follower.clipped_commands,
             "holding_last_point": self.follower.holding_last_point(t_ns),
             "past_plan_end_steps": self.follower.past_end_steps,
             "plan_stamp_ns": -1 if self.follower.stamp_ns is None else self.follower.stamp_ns,
-            # The crash verdict the launcher ends a run with (q2p_bringup.report).
-            "crashed": self.sim.crashed,
-            "crash_after_s": -1.0 if self.sim.crash_time_s is None else self.sim.crash_time_s,  # since engagement
-            "ground_altitude_m": float("nan") if self.sim.ground_altitude_m is None else self.sim.ground_altitude_m,
+            **self.rejections.as_dict(),
+            **status.values(),
         }
-        values.update(self.rejections.as_dict())
-        return values
 
     def _counts(self) -> tuple:
         return (

@@ -30,6 +30,7 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
     watchdog_period_s,
 )
+from q2p_msgs_py.status import FaultCounts
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import cdr, contract, convert, frames, lockstep, wire
@@ -369,9 +370,7 @@ class TargetModelNode(Q2pNode):
             "clipped_values": counters.clipped_values,
             "stale_command_holds": counters.stale_holds,
             "holding_trim": self.source.holding_trim,
-            "deadline_misses": self.ticks.deadline_misses,
             "references": self.references_sent,
-            **self.target.reengage.status(self.engage_ns),
             **self.rejections.as_dict(),
         }
         trim = getattr(self.source, "trim", None)
@@ -382,9 +381,13 @@ class TargetModelNode(Q2pNode):
         lookahead = getattr(self.source, "lookahead", None)
         if lookahead is not None:  # how often the reference's prediction was carried on (lookahead.py)
             values.update(predictor_restarts=lookahead.restarts, predictor_carried=lookahead.carried)
-        values.update(self.target.shield_status())  # how often the policy's command was changed (shield.py)
+        values.update(self.target.shield_diagnostics())
         if self.source.name == "flight_log":
             values["log_ended"] = self.source.ended if self.source.engaged else False
+        # The typed part (q2p_msgs_py.status): the re-engagements, how often the shield changed the
+        # policy's command, the counts; what the report reads.
+        counts = FaultCounts(deadline_misses=self.ticks.deadline_misses, rejected_total=self.rejections.total)
+        values.update(self.target.status(counts).values())
         level = convert.LEVEL_OK
         if self.rejections.total or self.ticks.deadline_misses or counters.stale_holds:
             level = convert.LEVEL_WARN

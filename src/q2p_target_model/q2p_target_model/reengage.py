@@ -51,6 +51,6 @@ class ReengageMonitor:
         self.times_ns.append(int(t_ns))
         return True
 
-    def status(self, engage_ns: int | None) -> dict:
-        last = self.times_ns[-1] - (engage_ns or 0) if self.times_ns else None
-        return {"reengagements": self.count, "last_reengage_s": -1.0 if last is None else 1e-9 * last}
+    def last_s(self, engage_ns: int | None) -> float | None:
+        """Target time [s] of the last re-engagement (engage_ns: node time of target time 0); None: none."""
+        return 1e-9 * (self.times_ns[-1] - (engage_ns or 0)) if self.times_ns else None

@@ -27,6 +27,7 @@ from q2p_msgs_py.node_utils import (
     uses_sim_time,
     watchdog_period_s,
 )
+from q2p_msgs_py.status import FaultCounts, PolicyTask, ScenarioStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 
 from q2p_msgs_py import contract, convert, lockstep
@@ -158,9 +159,15 @@ class CommandSourceNode(Q2pNode):
     def _status_values(self) -> dict:
         raise NotImplementedError
 
+    def _policy_task(self) -> PolicyTask | None:
+        """A trained policy's task so far (q2p_gym.policy_node); None: a scripted scenario."""
+        return None
+
     def _publish_status(self, message: str = "") -> None:
-        values = {**self._status_values(), "commands_sent": self.sent,
-                  "deadline_misses": self.ticks.deadline_misses, **self.rejections.as_dict()}
+        # The typed part (q2p_msgs_py.status) last: what the report reads.
+        status = ScenarioStatus(policy=self._policy_task(), counts=FaultCounts(
+            deadline_misses=self.ticks.deadline_misses, rejected_total=self.rejections.total))
+        values = {**self._status_values(), "commands_sent": self.sent, **self.rejections.as_dict(), **status.values()}
         self.status_pub.publish(
             self.status_bytes(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
         )

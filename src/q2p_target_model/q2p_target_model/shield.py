@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from q2p_msgs_py.params import Param, ParamConfig, check_values, dataclass_params, param_field
+from q2p_msgs_py.status import ShieldCounts
 from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import feasibility, frames
@@ -120,10 +121,14 @@ class ShieldCounters:
     predictions: int = 0  # extra predictions
     alpha_sum: float = 0.0
 
-    def as_status(self) -> dict:
-        return {"shield_ticks": self.ticks, "shield_decisions": self.decisions,
-                "shield_interventions": self.interventions, "shield_infeasible": self.infeasible,
-                "shield_predictions": self.predictions,
+    def counts(self) -> ShieldCounts:
+        """What the target's status says of the shield to other programs (q2p_msgs_py.status)."""
+        return ShieldCounts(ticks=self.ticks, decisions=self.decisions, interventions=self.interventions,
+                            infeasible=self.infeasible)
+
+    def diagnostics(self) -> dict:
+        """The shield's other status keys, for people."""
+        return {"shield_predictions": self.predictions,
                 "shield_alpha_mean": self.alpha_sum / self.ticks if self.ticks else 0.0}
 
 

@@ -17,6 +17,7 @@ but not started (a real-time replay held at its time 0 until the controller's fi
 from __future__ import annotations
 
 import numpy as np
+from q2p_msgs_py.status import FaultCounts, TargetStatus
 
 from q2p_msgs_py import frames, wire
 
@@ -162,11 +163,17 @@ class Target:
             return self.shield.reference(self.source, self.target_time_s(t_ns), x_platform_ned)
         return self.source.reference(self.target_time_s(t_ns), self.offsets_s)
 
-    def shield_status(self) -> dict:
-        """The shield's status keys (the node's status topic and the in-process loop's alike)."""
-        if self.shield is None:
-            return {"shield": False}
-        return {"shield": True, **self.shield.counters.as_status()}
+    def status(self, counts: FaultCounts | None = None) -> TargetStatus:
+        """The typed part of the target model's status (the node's status topic and the in-process
+        loop's alike): its re-engagements and its shield's counts; `counts` the node's own."""
+        return TargetStatus(
+            reengagements=self.reengage.count, last_reengage_s=self.reengage.last_s(self.engage_ns),
+            shield=None if self.shield is None else self.shield.counters.counts(), counts=counts or FaultCounts(),
+        )
+
+    def shield_diagnostics(self) -> dict:
+        """The shield's status keys beyond its counts (for people); {} without a shield."""
+        return {} if self.shield is None else self.shield.counters.diagnostics()
 
     def applied_command(self) -> tuple[float, np.ndarray, np.ndarray] | None:
         """(stamp_s, offsets_s, values) of the command the X8 flies now (the shield's, else the
