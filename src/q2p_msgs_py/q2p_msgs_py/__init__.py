@@ -7,5 +7,5 @@ and the conversions between messages and the cores' numeric NED/FRD vectors.
 - convert: Odometry / JointTrajectory / MultiDOFJointTrajectory / DiagnosticArray <-> arrays
 - cdr, wire: the hot messages as bytes, the states' wire form (its C helper: native_helpers)
 - params: ROS-free parameter descriptions, part of each node's interface
-- status: the typed status values a node's status topic carries
+- status: the typed status of each node's status topic (what other programs read of it)
 """

@@ -17,6 +17,7 @@ or the node's start (real time).
 
 from __future__ import annotations
 
+from q2p_msgs_py.status import FaultCounts, PolicyTask, ScenarioStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_runtime.node_utils import (
     Param,
@@ -159,9 +160,15 @@ class CommandSourceNode(Q2pNode):
     def _status_values(self) -> dict:
         raise NotImplementedError
 
+    def _policy_task(self) -> PolicyTask | None:
+        """A trained policy's task so far (q2p_gym.policy_node); None: a scripted scenario."""
+        return None
+
     def _publish_status(self, message: str = "") -> None:
-        values = {**self._status_values(), "commands_sent": self.sent,
-                  "deadline_misses": self.ticks.deadline_misses, **self.rejections.as_dict()}
+        # The typed part (q2p_msgs_py.status) last: what the report reads.
+        status = ScenarioStatus(policy=self._policy_task(), counts=FaultCounts(
+            deadline_misses=self.ticks.deadline_misses, rejected_total=self.rejections.total))
+        values = {**self._status_values(), "commands_sent": self.sent, **self.rejections.as_dict(), **status.values()}
         self.status_pub.publish(
             self.status_bytes(NODE_NAME, values, self.get_clock().now().nanoseconds, message=message)
         )
