@@ -12,7 +12,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export RMW_IMPLEMENTATION := rmw_fastrtps_cpp
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup test test-fast demo bench bench-realtime bench-robust bench-env results envelope train rllib lint clean
+.PHONY: setup test test-fast demo bench bench-realtime bench-robust bench-env results envelope train eval rllib lint clean
 
 # Re-installs only when the requirements or a package's metadata changed.
 $(STAMP): requirements.txt $(wildcard src/*/setup.py src/*/setup.cfg src/*/package.xml)
@@ -72,14 +72,28 @@ $(TRAIN_STAMP): requirements-train.txt $(STAMP)
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps -r requirements-train.txt
 	@touch $@
 
-# PPO on q2p/X8HeadingAltitude-v0 over the core backend, 2 envs, seeded, 57344 steps (<= 25 min of
-# learning): runs/train/<time>_ppo/ (model, policy.onnx, learning_curve.png, train.json), then the
-# policy beside the zero, trim and random baselines (eval.json, eval.png). Fly it: q2p-launch --policy.
+# PPO (ALGO=sac: SAC) on TASK (heading_altitude or waypoints) over the core backend, 2 envs, seeded,
+# at most 25 min of learning per seed: runs/train/<time>_<algo>_<task>/ (model, policy.onnx,
+# learning_curve.png, train.json); SEEDS=3 trains seeds 0, 1, 2 into seed-*/ with
+# learning_curves.png (the seeds, the autopilot and the trim). Then make eval on it. Fly it:
+# q2p-launch --policy runs/train/.../policy.onnx.
+TASK ?= heading_altitude
+ALGO ?= ppo
+SEEDS ?= 1
 TRAIN_TIME := $(shell date -u +%Y%m%d-%H%M%S)
-TRAIN_OUT ?= runs/train/$(TRAIN_TIME)_ppo
+TRAIN_OUT ?= runs/train/$(TRAIN_TIME)_$(ALGO)_$(TASK)
 train: $(TRAIN_STAMP)
-	nice -n 19 $(PY) scripts/train_policy.py --out $(TRAIN_OUT) $(ARGS)
-	nice -n 19 $(PY) scripts/eval_policy.py $(TRAIN_OUT)
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST nice -n 19 $(PY) scripts/train_policy.py --task $(TASK) --algo $(ALGO) \
+		--seeds $(SEEDS) --out $(TRAIN_OUT) $(ARGS)
+	@if [ "$(SEEDS)" = "1" ]; then $(MAKE) --no-print-directory eval RUN=$(TRAIN_OUT); \
+	else for d in $(TRAIN_OUT)/seed-*; do $(MAKE) --no-print-directory eval RUN=$$d; done; fi
+
+# The policy of RUN (a training's directory) beside the autopilot, zero, trim and random baselines
+# on 20 held-out seeded episodes: RUN/eval.json (eval-waypoints.json), eval.png, flights.png.
+RUN ?= $(lastword $(sort $(wildcard runs/train/*_$(TASK))))
+eval: $(TRAIN_STAMP)
+	@test -n "$(RUN)" || { echo "make eval: RUN=runs/train/<dir> (no training of $(TASK) under runs/train)"; exit 2; }
+	ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST nice -n 19 $(PY) scripts/eval_policy.py $(RUN) $(EVAL_ARGS)
 
 # RLlib (Ray) PPO over the core env with 1 and 2 env runners: the sample throughput of each
 # (runs/rllib/throughput.json). requirements-rllib.txt installs beside the training extras.

@@ -1,20 +1,23 @@
 """The trained policy's task return beside baselines on the core env, over the same seeded episodes.
 
-    .venv/bin/python scripts/eval_policy.py runs/train/NAME [--episodes 5] [--seed 1000] [--workers 2]
-        [--task heading_altitude|waypoints] [--policies trained,autopilot,zero,trim,random]
+    .venv/bin/python scripts/eval_policy.py runs/train/NAME [--episodes 20] [--seed 1000] [--workers 2]
+        [--task heading_altitude|waypoints] [--policies trained,autopilot,zero,trim,random] [--flights 3]
 
 Policies: "trained" (the exported policy.onnx through q2p_gym.policy.OnnxPolicy: what the
 policy_node flies; skipped when the run has none, or was trained on another task), "autopilot"
 (q2p_gym.baselines.AutopilotPolicy: the classical heading/altitude and waypoint autopilot), "zero"
 (the zero action: surfaces centred, half throttle), "trim" (the X8's level trim at 18 m/s, held),
-"random" (uniform actions, seeded). Each flies episodes seed, seed + 1, ... of the task's env with
+"random" (uniform actions, seeded). Each flies held-out episodes seed, seed + 1, ... (training
+resets from seed 0 up: the default 1000 is out of its range) of the task's env with
 the env settings of the training (train.json; the env's defaults when the directory holds no
 training). --task defaults to the training's task (heading_altitude without one).
 
 Writes, beside the model, eval.json (heading task) or eval-waypoints.json (per policy: returns,
 mean, std, a 95 % interval of the mean return, final heading and altitude errors, waypoints
-reached and success rate where the task has them, max tracking error, episodes lost by the quad)
-and eval.png / eval-waypoints.png; the episodes flown are kept in eval-episodes[-waypoints].jsonl.
+reached and success rate where the task has them, the quad's tracking error (max and p99 of the
+steps), the steps the shield changed, episodes lost by the quad) and eval.png / eval-waypoints.png
+(returns), flights[-waypoints].png (the first --flights episodes of each policy: top view and
+altitude, X8 and quad); the episodes flown are kept in eval-episodes[-waypoints].jsonl.
 """
 
 from __future__ import annotations
@@ -27,18 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from q2p_gym import TASK_ENV_IDS as ENV_IDS
+
 POLICIES = ("trained", "autopilot", "zero", "trim", "random")
-ENV_IDS = {"heading_altitude": "q2p/X8HeadingAltitude-v0", "waypoints": "q2p/X8Waypoints-v0"}
 SUFFIX = {"heading_altitude": "", "waypoints": "-waypoints"}  # the heading task keeps the training's file names
-
-
-def trim_action(airspeed_mps: float = 18.0, altitude_m: float = 200.0) -> np.ndarray:
-    """The X8's level trim as an env action (as scripts/train_policy.py's)."""
-    from q2p_target_model.x8 import X8
-
-    from q2p_gym import actions
-
-    return actions.from_controls(X8.load().trim(airspeed_mps, altitude_m).controls)
 
 
 def fingerprint(name: str, run_dir: Path, env_kwargs: dict, trim) -> str:
@@ -58,7 +53,7 @@ def fingerprint(name: str, run_dir: Path, env_kwargs: dict, trim) -> str:
 
 
 def _episode(job):
-    name, run_dir, task, env_kwargs, seed, trim = job
+    name, run_dir, task, env_kwargs, seed, trim, keep_track = job
     import gymnasium
     from q2p_gym.baselines import AutopilotPolicy
     from q2p_gym.policy import OnnxPolicy
@@ -70,7 +65,7 @@ def _episode(job):
     pilot = AutopilotPolicy(env) if name == "autopilot" else None
     rng = np.random.default_rng(seed)
     obs, _ = env.reset(seed=seed)
-    ret, steps, term, errs, costs = 0.0, 0, False, [], []
+    ret, steps, term, errs, costs, shielded, track = 0.0, 0, False, [], [], 0, []
     while True:
         if name == "trained":
             a = pol.act(obs)
@@ -87,12 +82,18 @@ def _episode(job):
         steps += 1
         errs.append(info["tracking_error_m"])
         costs.append(info["cost"])
+        shielded += bool(info["shield_active"])
+        if keep_track:  # NED positions [m], the X8's and the quad's
+            track.append([*env.unwrapped.x8_state_ned[:3], *info["platform_state_ned"][:3]])
         if term or trunc:
             break
     env.close()
     row = {"policy": name, "task": task, "seed": seed, "return": ret, "steps": steps, "terminated": bool(term),
            "truncated_by": info["truncated_by"], "max_tracking_error_m": float(max(errs)),
+           "p99_tracking_error_m": float(np.percentile(errs, 99)), "shield_steps": int(shielded),
            "mean_cost": float(np.mean(costs))}
+    if keep_track:
+        row["track_ned_m"] = np.round(track, 2).tolist()
     if task == "heading_altitude":
         row["final_heading_error_deg"] = float(np.degrees(abs(info["heading_error_rad"])))
         row["final_altitude_error_m"] = float(abs(info["altitude_error_m"]))
@@ -117,6 +118,9 @@ def summary(rs: list[dict], heading_tol_deg: float, altitude_tol_m: float) -> di
     lo, hi = interval95(returns)
     out = {"returns": returns.tolist(), "mean": float(returns.mean()), "std": float(returns.std()),
            "ci95": [lo, hi], "max_tracking_error_m": float(max(r["max_tracking_error_m"] for r in rs)),
+           # The worst episode's 99th percentile of its steps' tracking errors.
+           "p99_tracking_error_m": float(max(r["p99_tracking_error_m"] for r in rs)),
+           "shield_steps_fraction": float(sum(r["shield_steps"] for r in rs) / sum(r["steps"] for r in rs)),
            "mimicry_lost": int(sum(r["truncated_by"] == "mimicry_lost" for r in rs))}
     if "final_heading_error_deg" in rs[0]:
         h = np.array([r["final_heading_error_deg"] for r in rs])
@@ -127,13 +131,72 @@ def summary(rs: list[dict], heading_tol_deg: float, altitude_tol_m: float) -> di
     else:
         out.update({"waypoints_reached": [r["waypoints_reached"] for r in rs],
                     "success_rate": float(np.mean([r["success"] for r in rs]))})
-    return {**out, "episodes": rs}
+    return {**out, "episodes": [{k: v for k, v in r.items() if k != "track_ned_m"} for r in rs]}
+
+
+def fly(names, run_dir: Path, task: str, env_kwargs: dict, trim, seeds, workers: int = 2, flights: int = 0) -> list[dict]:
+    """The episodes of each policy of `names` (or one name) on `seeds`, those already flown taken from
+    run_dir's eval-episodes file (same policy, env settings and trim: fingerprint), the rest flown
+    over `workers` processes and added to it; the first `flights` seeds keep their tracks."""
+    names = [names] if isinstance(names, str) else list(names)
+    seeds = list(seeds)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cache_path = run_dir / f"eval-episodes{SUFFIX[task]}.jsonl"
+    prints = {n: fingerprint(n, run_dir, env_kwargs, trim) for n in names}
+    tracked = set(seeds[:flights])
+    cached = {}
+    if cache_path.exists():
+        for line in cache_path.read_text().splitlines():
+            row = json.loads(line)
+            if row.get("fingerprint") == prints.get(row["policy"]) and (row["seed"] not in tracked or "track_ned_m" in row):
+                cached[(row["policy"], row["seed"])] = row
+    jobs = [(n, str(run_dir), task, env_kwargs, seed, trim, seed in tracked) for seed in seeds for n in names
+            if (n, seed) not in cached]
+    with ProcessPoolExecutor(max(1, workers)) as pool, cache_path.open("a") as cache:
+        for row in pool.map(_episode, jobs):
+            row["fingerprint"] = prints[row["policy"]]
+            cache.write(json.dumps(row) + "\n")
+            cache.flush()
+            cached[(row["policy"], row["seed"])] = row
+    return [cached[(n, seed)] for seed in seeds for n in names]
+
+
+def plot_flights(path: Path, rows: list[dict], names: list[str]) -> None:
+    """Top view (east, north) and altitude against time of the tracked episodes: X8 solid, quad dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(names), 2, figsize=(10, 3.2 * len(names)), squeeze=False)
+    for (top, alt), name in zip(axes, names, strict=True):
+        for row in (r for r in rows if r["policy"] == name and "track_ned_m" in r):
+            t = np.asarray(row["track_ned_m"])
+            time_s = 0.1 * np.arange(1, len(t) + 1)
+            line, = top.plot(t[:, 1], t[:, 0], "-", lw=1.2, label=f"seed {row['seed']}")
+            top.plot(t[:, 4], t[:, 3], "--", lw=0.8, color=line.get_color())
+            alt.plot(time_s, -t[:, 2], "-", lw=1.2, color=line.get_color())
+            alt.plot(time_s, -t[:, 5], "--", lw=0.8, color=line.get_color())
+        top.set_title(f"{name}: top view (X8 solid, quad dashed)")
+        top.set_xlabel("east [m]")
+        top.set_ylabel("north [m]")
+        top.set_aspect("equal", adjustable="datalim")
+        top.grid(True, alpha=0.3)
+        top.legend(fontsize=7)
+        alt.set_title(f"{name}: altitude")
+        alt.set_xlabel("t [s]")
+        alt.set_ylabel("up [m]")
+        alt.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run_dir", type=Path)
-    ap.add_argument("--episodes", type=int, default=5)
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--flights", type=int, default=3, help="episodes per policy drawn in flights.png")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--policies", default=",".join(POLICIES))
@@ -146,39 +209,31 @@ def main(argv=None) -> int:
     trained_task = next((t for t, i in ENV_IDS.items() if i == train.get("env_id", ENV_IDS["heading_altitude"])), None)
     task = args.task or trained_task or "heading_altitude"
     env_kwargs = train.get("env_kwargs", {})
-    trim = train["trim_action"] if "trim_action" in train else trim_action().tolist()
+    if "trim_action" in train:
+        trim = train["trim_action"]
+    else:
+        import gymnasium
+        from q2p_gym.baselines import trim_action
+
+        probe = gymnasium.make(ENV_IDS[task], **env_kwargs)
+        trim = trim_action(probe).tolist()
+        probe.close()
     names = [n for n in args.policies.split(",") if n]
     unknown = set(names) - set(POLICIES)
     if unknown:
         ap.error(f"unknown policies {sorted(unknown)}: expected some of {POLICIES}")
     if "trained" in names and (not (args.run_dir / "policy.onnx").exists() or task != trained_task):
         names.remove("trained")  # no model, or one of another task: the baselines alone
-    args.run_dir.mkdir(parents=True, exist_ok=True)
-    # Episodes already flown (policy, seed, fingerprint) are kept: the baselines can be scored while the
-    # policy still trains.
-    cache_path = args.run_dir / f"eval-episodes{SUFFIX[task]}.jsonl"
-    prints = {n: fingerprint(n, args.run_dir, env_kwargs, trim) for n in names}
-    cached = {}
-    if cache_path.exists():
-        for line in cache_path.read_text().splitlines():
-            row = json.loads(line)
-            if row.get("fingerprint") == prints.get(row["policy"]):
-                cached[(row["policy"], row["seed"])] = row
-    jobs = [(n, str(args.run_dir), task, env_kwargs, args.seed + i, trim) for i in range(args.episodes) for n in names
-            if (n, args.seed + i) not in cached]
-    with ProcessPoolExecutor(max(1, args.workers)) as pool, cache_path.open("a") as cache:
-        for row in pool.map(_episode, jobs):
-            row["fingerprint"] = prints[row["policy"]]
-            cache.write(json.dumps(row) + "\n")
-            cache.flush()
-            cached[(row["policy"], row["seed"])] = row
-    rows = [cached[(n, args.seed + i)] for i in range(args.episodes) for n in names]
+    # Episodes already flown are kept: the baselines can be scored while the policy still trains.
+    seeds = range(args.seed, args.seed + args.episodes)
+    rows = fly(names, args.run_dir, task, env_kwargs, trim, seeds, args.workers, args.flights)
     out = {"task": task, "env_kwargs": env_kwargs, "seeds": [args.seed + i for i in range(args.episodes)], "policies": {}}
     for n in names:
         s = summary([r for r in rows if r["policy"] == n], args.heading_tol_deg, args.altitude_tol_m)
         out["policies"][n] = s
         line = (f"{n:9s} return {s['mean']:7.2f} +- {s['std']:5.2f} (95 % of the mean: {s['ci95'][0]:.2f}..{s['ci95'][1]:.2f})"
-                f"  max tracking error {s['max_tracking_error_m']:.2f} m  lost by the quad {s['mimicry_lost']}")
+                f"  tracking error max {s['max_tracking_error_m']:.2f} m, p99 {s['p99_tracking_error_m']:.2f} m"
+                f"  shield {s['shield_steps_fraction']:.0%} of steps  lost by the quad {s['mimicry_lost']}")
         if task == "heading_altitude":
             line += (f"  final |heading error| median {np.median(s['final_heading_error_deg']):.1f} deg, |altitude error|"
                      f" median {np.median(s['final_altitude_error_m']):.1f} m, within {args.heading_tol_deg:g} deg and"
@@ -206,6 +261,8 @@ def main(argv=None) -> int:
     fig.tight_layout()
     fig.savefig(args.run_dir / f"eval{SUFFIX[task]}.png", dpi=120)
     plt.close(fig)
+    if args.flights:
+        plot_flights(args.run_dir / f"flights{SUFFIX[task]}.png", rows, names)
     return 0
 
 

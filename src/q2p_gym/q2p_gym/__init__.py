@@ -13,6 +13,9 @@ ENV_IDS = {
     "q2p/X8Waypoints-v0": {"task": "waypoints", "episode_s": 60.0},
 }
 
+# The env id of each task (scripts/train_policy.py, scripts/eval_policy.py).
+TASK_ENV_IDS = {kwargs["task"]: env_id for env_id, kwargs in ENV_IDS.items()}
+
 for _env_id, _kwargs in ENV_IDS.items():
     if _env_id not in registry:
         # No TimeLimit wrapper: the env truncates at episode_s itself (sim time, not a step count).

@@ -47,6 +47,12 @@ def state_ned_from_observation(obs) -> np.ndarray:
                            o[[_I["p_radps"], _I["q_radps"], _I["r_radps"]]]])
 
 
+def trim_action(env, airspeed_mps: float = 18.0, x8: X8 | None = None) -> np.ndarray:
+    """The X8's level trim at airspeed_mps and the env's task's spawn altitude, as an env action:
+    the "trim" baseline, and the centre of a residual learner's actions (scripts/train_policy.py)."""
+    return actions.from_controls((x8 or X8.load()).trim(airspeed_mps, env.unwrapped.task.spawn_up_m).controls)
+
+
 class AutopilotPolicy:
     """The X8 autopilot as a policy of a q2p env: obs -> action (the env's action space)."""
 
