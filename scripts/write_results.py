@@ -296,41 +296,54 @@ def envelope_section(runs: Path) -> list[str]:
 
 
 def training_section(train_dir: Path) -> list[str]:
-    """Each training run under runs/train/ (train.json, eval.json): its learning and its evaluation."""
+    """Each training run under runs/train/ (train.json; eval.json or eval-waypoints.json): its learning
+    and its evaluation; then each multi-seed training (seeds.json)."""
     import numpy as np
 
-    lines = ["## Training (`make train`)", ""]
-    runs = sorted(p.parent for p in train_dir.glob("*/train.json"))
+    lines = ["## Training (`make train`, `make eval`)", ""]
+    runs = sorted(p.parent for p in train_dir.glob("**/train.json"))
     if not runs:
-        return [*lines, f"No run yet: `make train` writes {train_dir}/<time>_ppo/.", ""]
+        return [*lines, f"No run yet: `make train` writes {train_dir}/<time>_<algo>_<task>/.", ""]
+    names = ("trained", "autopilot", "trim", "zero", "random")
     lines += [
-        "Each run's learning (episode returns, in fifths of its episodes) and its `eval_policy.py` "
-        "evaluation (mean +- std over its held-out seeded episodes), the baselines beside it.",
+        "Each run's learning (episode returns, in fifths of its episodes) and its `make eval` "
+        "evaluation (mean +- std over its held-out seeded episodes), the baselines beside it; "
+        "held: final heading within 10 deg and altitude within 5 m (heading task), all waypoints "
+        "reached (waypoints task).",
         "",
-        "| run | recipe | steps | wall [s] | episodes (mean length [steps]) | return by fifth of training "
-        "| trained | trim | zero | random | evaluation episodes (every policy) lost by the quad |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| run | task | recipe | steps | wall [s] | episodes (mean length [steps]) | return by fifth of training "
+        "| " + " | ".join(names) + " | held: trained, autopilot | evaluation episodes lost by the quad |",
+        "| " + " | ".join(["---"] * (9 + len(names))) + " |",
     ]
     for run in runs:
         t = json.loads((run / "train.json").read_text())
+        task = t.get("task", "heading_altitude")
         curve = t["curve"]
         returns = np.array(curve["returns"])
         lengths = np.diff([0, *curve["steps"]])
         fifths = ", ".join(f"{x.mean():.0f}" for x in np.array_split(returns, 5)) if len(returns) >= 5 else "-"
         recipe = (f"{t['algo']} library defaults" if t.get("library_defaults")
-                  else f"{t['algo']}, residual x{t['residual_scale']:g} on the trim")
-        cells = ["-"] * 4
-        lost = "-"
-        if (run / "eval.json").exists():
-            ev = json.loads((run / "eval.json").read_text())["policies"]
-            cells = [f"{ev[n]['mean']:.1f} +- {ev[n]['std']:.1f}" if n in ev else "-"
-                     for n in ("trained", "trim", "zero", "random")]
-            rows = [json.loads(ln) for ln in (run / "eval-episodes.jsonl").read_text().splitlines() if ln.strip()] \
-                if (run / "eval-episodes.jsonl").exists() else []
-            lost = f"{sum(r['truncated_by'] == 'mimicry_lost' for r in rows)} of {len(rows)}" if rows else "-"
-        lines.append(f"| {run.name} | {recipe} | {t['steps_done']} | {t['train_wall_s_loaded_machine']:.0f} "
-                     f"| {len(returns)} ({lengths.mean():.0f}) | {fifths} | {' | '.join(cells)} | {lost} |")
-    return [*lines, ""]
+                  else f"{t['algo']}, residual x{t['residual_scale']:g} on the trim, seed {t['seed']}")
+        cells, held, lost = ["-"] * len(names), "-", "-"
+        suffix = "" if task == "heading_altitude" else "-waypoints"
+        if (run / f"eval{suffix}.json").exists():
+            ev = json.loads((run / f"eval{suffix}.json").read_text())["policies"]
+            cells = [f"{ev[n]['mean']:.1f} +- {ev[n]['std']:.1f}" if n in ev else "-" for n in names]
+            key = "within_tolerance" if task == "heading_altitude" else "success_rate"
+            held = ", ".join(f"{ev[n][key]:.0%}" if key in ev.get(n, {}) else "-" for n in ("trained", "autopilot"))
+            if all("mimicry_lost" in ev[n] for n in ev):  # an evaluation of an older format has no count
+                lost = f"{sum(ev[n]['mimicry_lost'] for n in ev)} of {sum(len(ev[n]['returns']) for n in ev)}"
+        wall = t.get("train_wall_s", t.get("train_wall_s_loaded_machine", float("nan")))
+        lines.append(f"| {run.relative_to(train_dir)} | {task} | {recipe} | {t['steps_done']} | {wall:.0f} "
+                     f"| {len(returns)} ({lengths.mean():.0f}) | {fifths} | {' | '.join(cells)} | {held} | {lost} |")
+    lines.append("")
+    for seeds_json in sorted(train_dir.glob("*/seeds.json")):
+        sj = json.loads(seeds_json.read_text())
+        base = ", ".join(f"{n} {v:.1f}" for n, v in sj["baselines_mean_return"].items())
+        finals = ", ".join(f"seed {s}: {v:.1f}" for s, v in zip(sj["seeds"], sj["final_mean_return_of_10"], strict=True))
+        lines += [f"Seeds of {seeds_json.parent.name} (`{seeds_json.parent / 'learning_curves.png'}`): mean return of "
+                  f"the last 10 training episodes {finals}; on the same episode settings {base}.", ""]
+    return lines
 
 
 def main(argv=None) -> int:
