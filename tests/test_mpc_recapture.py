@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from q2p_bringup.config import load_profile
 from q2p_mpc_node.config import MpcConfig
 from q2p_mpc_node.governor import (
     LEASH_M,
@@ -43,7 +43,7 @@ MAX_OVERSHOOT_M = 3.0
 
 
 def _sim_config(**extra) -> MpcConfig:
-    section = yaml.safe_load((REPO / "config" / "sim.yaml").read_text())["mpc"]["ros__parameters"]
+    section = load_profile("sim").params_for("mpc")  # its own section and the wildcard's, as rcl merges them
     known = set(MpcConfig.__dataclass_fields__)
     return MpcConfig.from_mapping({**{k: v for k, v in section.items() if k in known}, "codegen": False, **extra})
 

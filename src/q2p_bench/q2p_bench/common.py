@@ -7,7 +7,6 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-import yaml
 from q2p_mpc_node.config import MpcConfig
 
 CONTROL_PERIOD_S = 0.02  # the sim profile's 50 Hz
@@ -59,7 +58,7 @@ def sim_yaml_config(solver: str) -> MpcConfig:
     """The MPC of config/sim.yaml's mpc section with `solver` (the parameters MpcConfig knows)."""
     from q2p_bringup import config as cfg
 
-    section = yaml.safe_load((cfg.config_dir() / "sim.yaml").read_text())["mpc"]["ros__parameters"]
+    section = cfg.load_profile("sim").params_for("mpc")  # its own section and the wildcard's, as rcl merges them
     known = set(MpcConfig.__dataclass_fields__)
     return MpcConfig.from_mapping({**{k: v for k, v in section.items() if k in known}, "solver": solver})
 
