@@ -3,7 +3,10 @@
 Every figure in docs/results.md comes from a JSON a benchmark wrote; a section whose JSON is missing
 says which command writes it. So a number in the docs is always the latest run's.
 
-    python scripts/write_results.py [--runs runs] [--out docs/results.md]
+    python scripts/write_results.py [--runs runs] [--out docs/results.md] [--readme README.md]
+
+It also writes the headline rows of the latest `make demo` into the README, between its
+`<!-- results -->` and `<!-- /results -->` lines (the rest of the README is by hand).
 """
 
 from __future__ import annotations
@@ -110,6 +113,46 @@ def demo_section(runs: Path) -> list[str]:
     body = found[-1].read_text().split("\n")
     body = [ln for ln in body if not ln.startswith("# ")]  # its own title
     return [*lines, "From the latest run's `demo.md`:", *body, ""]
+
+
+# The demo's rows the README shows: (scenario, metric) as in demo.md.
+HEADLINE_ROWS = (
+    ("pitch_disturbance", "max position error [m]"),
+    ("roll_disturbance", "altitude departure [m]"),
+    ("roll_disturbance_paper", "saturated time [s]"),
+    ("real_flight", "position MSE x [m^2], 0-60 s"),
+    ("real_flight", "position MSE y [m^2], 0-60 s"),
+    ("real_flight", "position MSE z [m^2], 0-60 s"),
+    ("real_flight", "MPC solve median / p99 [ms]"),
+)
+README_BEGIN, README_END = "<!-- results -->", "<!-- /results -->"
+
+
+def readme_headline(runs: Path) -> list[str]:
+    """The HEADLINE_ROWS of the latest demo.md, as a table (a line saying how to make one without it)."""
+    found = sorted(runs.glob("demo-*/demo.md"))
+    if not found:
+        return ["No `make demo` run yet: `make results` puts its headline here."]
+    rows = {}
+    for line in found[-1].read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5:
+            rows[(cells[0], cells[1])] = cells
+    table = ["| experiment | metric | q2p | paper |", "| --- | --- | --- | --- |"]
+    table += [f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} |" for key in HEADLINE_ROWS if (r := rows.get(key))]
+    return [f"From `{found[-1].parent.name}` (`make demo`); every figure: [docs/results.md](docs/results.md).", "",
+            *table]
+
+
+def write_readme_block(readme: Path, lines: list[str]) -> bool:
+    """Replaces the README's block between README_BEGIN and README_END; False without the markers."""
+    text = readme.read_text()
+    if README_BEGIN not in text or README_END not in text:
+        return False
+    head, rest = text.split(README_BEGIN, 1)
+    _old, tail = rest.split(README_END, 1)
+    readme.write_text(head + README_BEGIN + "\n" + "\n".join(lines) + "\n" + README_END + tail)
+    return True
 
 
 def episodes_section(bench_dir: Path) -> list[str]:
@@ -350,6 +393,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, default=Path("runs"))
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    parser.add_argument("--readme", type=Path, default=Path("README.md"))
     args = parser.parse_args(argv)
     bench = args.runs / "bench"
     text = "\n".join([HEADER, *demo_section(args.runs), *mpc_section(bench / "mpc.json"),
@@ -360,6 +404,8 @@ def main(argv=None) -> int:
                       *episodes_section(bench), *training_section(args.runs / "train")])
     args.out.write_text(text)
     print(f"written {args.out}")
+    if args.readme.exists() and write_readme_block(args.readme, readme_headline(args.runs)):
+        print(f"written the headline of {args.readme}")
     return 0
 
 
