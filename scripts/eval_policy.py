@@ -18,6 +18,12 @@ reached and success rate where the task has them, the quad's tracking error (max
 steps), the steps the shield changed, episodes lost by the quad) and eval.png / eval-waypoints.png
 (returns), flights[-waypoints].png (the first --flights episodes of each policy: top view and
 altitude, X8 and quad); the episodes flown are kept in eval-episodes[-waypoints].jsonl.
+
+--graph N flies the trained policy on the first N seeds through the node graph as well
+(`q2p-launch --policy`: policy_node in the scenario player's slot, each seed's spawn, wind and
+targets as the launch's parameters), in each profile of --graph-profiles (sim: lock-step;
+rehearsal: real time, MAVLink to the PX4-like vehicle), beside the core env's return over as many
+decisions: graph[-waypoints].json.
 """
 
 from __future__ import annotations
@@ -161,6 +167,56 @@ def fly(names, run_dir: Path, task: str, env_kwargs: dict, trim, seeds, workers:
     return [cached[(n, seed)] for seed in seeds for n in names]
 
 
+def _graph_targets(task: str, targets: dict) -> dict:
+    """The scenario player's parameters of an episode's targets (policy_node's task)."""
+    if task == "heading_altitude":
+        return {"target_heading_deg": float(np.degrees(targets["heading_rad"])), "target_altitude_m": float(targets["altitude_m"])}
+    return {"waypoints_enu_m": [float(v) for v in np.asarray(targets["waypoints_enu_m"]).ravel()]}
+
+
+def graph_episode(run_dir: Path, task: str, env_kwargs: dict, seed: int, profile: str, out_dir: Path) -> dict:
+    """The trained policy on one seed's episode through the graph of `profile`, and the core env's
+    return over the same number of decisions (a decision's reward is scored at the next one)."""
+    import gymnasium
+    from q2p_gym.backend import merge
+    from q2p_gym.policy import OnnxPolicy
+
+    from q2p_bringup import launch
+
+    import shutil
+
+    shutil.rmtree(out_dir, ignore_errors=True)  # a graph run again is flown again
+    env = gymnasium.make(ENV_IDS[task], **env_kwargs)
+    pol = OnnxPolicy(run_dir / "policy.onnx")
+    # The PX4-like vehicle of the rehearsal has no wind: the core episode is flown without it too.
+    options = {} if profile == "sim" else {"wind_enu_mps": (0.0, 0.0, 0.0)}
+    obs, info = env.reset(seed=seed, options=options)
+    base = env.unwrapped
+    episode = {node: values for node, values in info["episode"].items() if profile == "sim" or node != "quad_sim"}
+    overrides = merge(merge(env_kwargs.get("overrides", {}), episode),
+                      {"scenario_player": _graph_targets(task, base.episode.targets)})
+    res = launch.run(launch.RunOptions(
+        profile=profile, mode="lockstep" if profile == "sim" else "realtime", out_dir=out_dir,
+        duration_s=base.episode_s, policy=run_dir / "policy.onnx", plots=False, quiet=True, overrides=overrides))
+    row = {"seed": seed, "profile": profile, "exit_code": res.exit_code, "failure": res.failure}
+    if res.exit_code != 0:
+        env.close()
+        return row
+    decisions = int(res.report["policy_decisions"])
+    core_return = 0.0
+    for _ in range(max(0, decisions - 1)):
+        obs, reward, terminated, truncated, _info = env.step(pol.act(obs).astype(np.float32))
+        core_return += reward
+        if terminated or truncated:
+            break
+    env.close()
+    graph_return = float(res.report["policy_task_return"])
+    row.update(decisions=decisions, graph_return=graph_return, core_return=core_return,
+               relative_difference=abs(graph_return - core_return) / max(abs(core_return), 1e-9),
+               max_position_error_m=res.report.get("max_position_error_m"))
+    return row
+
+
 def plot_flights(path: Path, rows: list[dict], names: list[str]) -> None:
     """Top view (east, north) and altitude against time of the tracked episodes: X8 solid, quad dashed."""
     import matplotlib
@@ -197,6 +253,8 @@ def main(argv=None) -> int:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--flights", type=int, default=3, help="episodes per policy drawn in flights.png")
+    ap.add_argument("--graph", type=int, default=0, help="the trained policy on the first N seeds through the graph too")
+    ap.add_argument("--graph-profiles", default="sim,rehearsal")
     ap.add_argument("--seed", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--policies", default=",".join(POLICIES))
@@ -263,6 +321,15 @@ def main(argv=None) -> int:
     plt.close(fig)
     if args.flights:
         plot_flights(args.run_dir / f"flights{SUFFIX[task]}.png", rows, names)
+    if args.graph and "trained" in names:
+        graph = [graph_episode(args.run_dir, task, env_kwargs, seed, profile,
+                               args.run_dir / "graph" / f"{profile}-{seed}")
+                 for profile in args.graph_profiles.split(",") for seed in list(seeds)[: args.graph]]
+        for g in graph:
+            print(f"graph {g['profile']:9s} seed {g['seed']}: " + (
+                f"return {g['graph_return']:.2f} vs core {g['core_return']:.2f} over {g['decisions']} decisions "
+                f"({g['relative_difference']:.1%})" if g["exit_code"] == 0 else f"failed: {g['failure']}"))
+        (args.run_dir / f"graph{SUFFIX[task]}.json").write_text(json.dumps(graph, indent=1))
     return 0
 
 

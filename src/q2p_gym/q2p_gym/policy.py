@@ -155,4 +155,11 @@ class PolicyPilot:
         self.decisions.append(Decision(k * self.tick_s, obs, a, float(reward), bool(terminated)))
 
     def task_return(self) -> float:
-        return float(np.nansum([d.reward for d in self.decisions]))
+        """The rewards up to the decision whose step ended the task (terminated), as the env's
+        episode counts them; the aircraft flies on after it, its rewards not counted."""
+        total = 0.0
+        for d in self.decisions:
+            total += 0.0 if np.isnan(d.reward) else d.reward
+            if d.terminated:
+                break
+        return float(total)
