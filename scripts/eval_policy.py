@@ -177,13 +177,13 @@ def _graph_targets(task: str, targets: dict) -> dict:
 def graph_episode(run_dir: Path, task: str, env_kwargs: dict, seed: int, profile: str, out_dir: Path) -> dict:
     """The trained policy on one seed's episode through the graph of `profile`, and the core env's
     return over the same number of decisions (a decision's reward is scored at the next one)."""
+    import shutil
+
     import gymnasium
     from q2p_gym.backend import merge
     from q2p_gym.policy import OnnxPolicy
 
     from q2p_bringup import launch
-
-    import shutil
 
     shutil.rmtree(out_dir, ignore_errors=True)  # a graph run again is flown again
     env = gymnasium.make(ENV_IDS[task], **env_kwargs)
