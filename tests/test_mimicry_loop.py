@@ -76,7 +76,7 @@ def test_the_simulator_parameters_reach_the_platform_core():
     lagged = ml.MimicryLoop.from_config("sim", "pitch_disturbance", {
         "scenario_player": {"disturbance_time_s": 0.1}, "quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30},
     })
-    assert lagged.sim.motor_lag and not plain.sim.motor_lag and lagged.sim.motor_lag_s == 1 / 30
+    assert lagged.platform.sim.motor_lag and not plain.platform.sim.motor_lag and lagged.platform.sim.motor_lag_s == 1 / 30
     a, b = plain.run(0.5), lagged.run(0.5)
     assert np.array_equal(a.platform_ned[0], b.platform_ned[0])  # the same spawn
     assert np.max(np.abs(a.platform_ned[-1, 0:3] - b.platform_ned[-1, 0:3])) > 1e-4

@@ -263,7 +263,7 @@ def run_cell(cell: Cell, profile: str = "sim", lost_error_m: float = LOST_ERROR_
     policy.schedule, _trim = scenarios.build_policy(params["scenario_player"], load_aircraft(params["scenario_player"]["aircraft"]))
     run = loop.run(cell.run_s)
     report = run.report(scenario=cell.scenario, profile=profile, mode="in-process")
-    crashed = loop.sim.crashed  # below quad_sim's ground (placed by the loop as by the node)
+    crashed = loop.platform.sim.crashed  # below quad_sim's ground (placed by the loop as by the node)
     row = cell_metrics(run.run_data(), report, cell, loop.config.max_tilt_rad, crashed, lost_error_m)
     row["wall_s"] = time.perf_counter() - started
     return row

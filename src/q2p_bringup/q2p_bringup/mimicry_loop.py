@@ -53,8 +53,7 @@ from q2p_mpc_node.solvers import make_solver
 from q2p_msgs_py.status import MpcStatus, SolveStatus
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.config import QuadSimConfig
-from q2p_quad_sim.plan import PlanFollower
-from q2p_quad_sim.sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config
+from q2p_quad_sim.platform import Platform
 from q2p_target_model.aircraft import load_aircraft
 from q2p_target_model.config import TargetConfig
 from q2p_target_model.target import Target, engagement_from_platform
@@ -62,7 +61,6 @@ from q2p_vehicle.params import QuadParams
 
 from q2p_msgs_py import wire
 from q2p_target_model import scenarios
-from q2p_vehicle import dynamics
 
 from . import config as cfg
 
@@ -270,8 +268,6 @@ class MimicryLoop:
         self.target_config = TargetConfig.from_values(self.params["target_model"])
         p_sim, p_mpc = self.sim_config, self.params["mpc"]
         self.tick_ns = wire.s_to_ns(p_sim.tick_period_s)
-        self.dt_ns = wire.s_to_ns(p_sim.sim_dt_s)
-        self.vehicle = p_sim.vehicle
         self.config = MpcConfig.from_node_values(p_mpc)
         mpc_vehicle = QuadParams.from_values(p_mpc)
         self.controller = SafeController(make_solver(self.config, mpc_vehicle))  # built once: reset() keeps it
@@ -300,9 +296,7 @@ class MimicryLoop:
         self.sim_config = QuadSimConfig.from_values(self.params["quad_sim"])
         self.target_config = TargetConfig.from_values(self.params["target_model"])
         p_sim, p_target, p_player = self.sim_config, self.target_config, self.params["scenario_player"]
-        self.sim = sim_from_config(p_sim)
-        place_ground(self.sim, p_sim.ground_below_spawn_m)
-        self.follower = PlanFollower(dynamics.hover_command(self.vehicle), p_sim.command_clip_tolerance)
+        self.platform = Platform(p_sim)  # the quad_sim node's core
         self.controller.reset()
         self.controller.clear_counts()  # a run's rescues and fallbacks are its own (a sweep reuses the loop)
         self.inputs = InputLatch()
@@ -312,7 +306,7 @@ class MimicryLoop:
         self.k = 0
         self.timing_s: dict[str, float] = defaultdict(float)
         if p_target.engage_from_platform:
-            x_platform = wire.states_on_wire(self.sim.measured_state())
+            x_platform = wire.states_on_wire(self.platform.sim.measured_state())
             x_target = self.target.engage(*engagement_from_platform(x_platform), engage_ns=0)
         else:
             x_target = self.target.engage_at_spawn(0)
@@ -320,8 +314,7 @@ class MimicryLoop:
         self.target_state = wire.states_on_wire(x_target)
         self.target_odom: list[tuple[int, np.ndarray]] = [(0, self.target_state)]
         if p_sim.engage_from_target:
-            self.sim.reset(engage_state_from_target(self.target_state, p_sim.engage_offset_ned_m))
-            place_ground(self.sim, p_sim.ground_below_spawn_m)
+            self.platform.engage_at_target(self.target_state)
 
     @property
     def t_ns(self) -> int:
@@ -332,7 +325,7 @@ class MimicryLoop:
         # Thread CPU time per phase: on a shared machine the wall time also holds other work's.
         t_ns, clock, timing = self.t_ns, time.thread_time, self.timing_s
         t0 = clock()
-        x_odom = wire.states_on_wire(self.sim.measured_state())
+        x_odom = wire.states_on_wire(self.platform.sim.measured_state())
         t1 = clock()
         steps = self.target.advance(t_ns)
         if steps:  # one conversion for the tick's 2-3 JSBSim steps (each call costs ~0.17 ms)
@@ -353,8 +346,8 @@ class MimicryLoop:
         self.inputs.set_odometry(t_ns, x_odom)
         solution = solve_at(self.controller, self.inputs, t_ns)
         t5 = clock()
-        self.follower.accept(t_ns, self.command_times_s, solution.u_plan)
-        integrate_plan(self.sim, self.follower.command_at, t_ns, t_ns + self.tick_ns, self.dt_ns)
+        self.platform.follower.accept(t_ns, self.command_times_s, solution.u_plan)
+        self.platform.fly(t_ns, t_ns + self.tick_ns)
         t6 = clock()
         status = solve_status(self.margin, self.controller, self.inputs, t_ns, solution)
         for phase, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5), strict=True):

@@ -27,12 +27,10 @@ from q2p_runtime.node_utils import (
 )
 
 from q2p_msgs_py import contract, convert, frames
-from q2p_vehicle import dynamics
 
 from . import timing
 from .config import QuadSimConfig
-from .plan import PlanFollower
-from .sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config
+from .platform import Platform
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
@@ -64,7 +62,7 @@ class QuadSimNode(Q2pLifecycleNode):
         self.lockstep = p.lockstep
         self._steady = steady_clock()
         self._target_sub = None
-        self.sim = None  # the episode's platform: built at each activation
+        self.platform: Platform | None = None  # the episode's: built at each activation
 
         self.odom_pub = self.create_publisher(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
@@ -118,9 +116,7 @@ class QuadSimNode(Q2pLifecycleNode):
     def _new_episode_state(self) -> None:
         """Everything an episode changes, from the parameters' values: a fresh process's state."""
         self.cfg = p = self._config()
-        self.sim = sim_from_config(p)
-        place_ground(self.sim, p.ground_below_spawn_m)
-        self.follower = PlanFollower(dynamics.hover_command(self.params), p.command_clip_tolerance)
+        self.platform = Platform(p)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         stop_at_s = p.lockstep_stop_at_s
         self.loop = timing.LockstepLoop(self.tick_ns, p.lockstep_timeout_s, p.startup_timeout_s,
@@ -184,8 +180,7 @@ class QuadSimNode(Q2pLifecycleNode):
             self.rejections.reject("target odometry", exc)
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
-        self.sim.reset(engage_state_from_target(x_target, self.cfg.engage_offset_ned_m))
-        place_ground(self.sim, self.cfg.ground_below_spawn_m)
+        self.platform.engage_at_target(x_target)
         self._carried_stamp_ns = stamp_ns
         first = not self._engaged
         self._engaged = True
@@ -227,7 +222,7 @@ class QuadSimNode(Q2pLifecycleNode):
                 # the interval before its arrival: a platform better than a real one, and not
                 # what the MPC's disturbance estimator predicts, applied_from.)
                 self._integrate_to(self.get_clock().now().nanoseconds, whole_steps=False)
-            self.follower.accept(stamp_ns, times_s, values)
+            self.platform.follower.accept(stamp_ns, times_s, values)
         except MessageRejected as exc:
             self.rejections.reject("motor command", exc)
             self._publish_status_if_counts_changed()
@@ -280,7 +275,7 @@ class QuadSimNode(Q2pLifecycleNode):
 
     def _step_tick(self) -> None:
         t_next = self.loop.t_ns + self.tick_ns
-        integrate_plan(self.sim, self.follower.command_at, self.sim_time_ns, t_next, self.dt_ns)
+        self.platform.fly(self.sim_time_ns, t_next)
         self.sim_time_ns = t_next
         self.loop.advance(self._wall_s())
         self._publish_tick()
@@ -323,8 +318,7 @@ class QuadSimNode(Q2pLifecycleNode):
         stamp_ns = int(command_stamp_ns)
         answered = next((x for t, x in self._held_odometry if t == stamp_ns), None)
         if answered is not None:
-            self.sim.reset(answered)
-            place_ground(self.sim, self.cfg.ground_below_spawn_m)
+            self.platform.place(answered)
             start_ns = stamp_ns
         else:
             start_ns = stamp_ns if self._carried_stamp_ns is None else max(stamp_ns, self._carried_stamp_ns)
@@ -347,7 +341,7 @@ class QuadSimNode(Q2pLifecycleNode):
             # the target, above) and its odometry goes out so the MPC can start.
             self.sim_time_ns = now_ns
             self._publish_odom(held=True)
-            self._held_odometry.append((now_ns, self.sim.state))
+            self._held_odometry.append((now_ns, self.platform.sim.state))
             return
         self._integrate_to(now_ns)
         self._publish_odom()
@@ -360,11 +354,11 @@ class QuadSimNode(Q2pLifecycleNode):
         target_ns = self.sim_time_ns + ((now_ns - self.sim_time_ns) // self.dt_ns) * self.dt_ns
         t_ns = self.sim_time_ns
         while t_ns < target_ns:
-            self.sim.step(self.follower.command_at(t_ns), self.dt_ns * 1e-9)
+            self.platform.sim.step(self.platform.follower.command_at(t_ns), self.dt_ns * 1e-9)
             t_ns += self.dt_ns
             self.late.on_time(t_ns)
         if not whole_steps and now_ns > t_ns:
-            self.sim.step(self.follower.command_at(t_ns), (now_ns - t_ns) * 1e-9)
+            self.platform.sim.step(self.platform.follower.command_at(t_ns), (now_ns - t_ns) * 1e-9)
             t_ns = now_ns
             self.late.on_time(t_ns)
         self.sim_time_ns = t_ns
@@ -372,7 +366,7 @@ class QuadSimNode(Q2pLifecycleNode):
     # --- outputs -----------------------------------------------------------------------------
     def _publish_odom(self, held: bool = False) -> None:
         frame = contract.PLATFORM_HELD_FRAME if held else contract.PLATFORM_BODY_FRAME
-        self._last_odom = convert.odometry_bytes(self.sim.measured_state(), self.sim_time_ns, frame)
+        self._last_odom = convert.odometry_bytes(self.platform.sim.measured_state(), self.sim_time_ns, frame)
         self.odom_pub.publish(self._last_odom)
 
     def status_values(self) -> dict:
@@ -380,25 +374,25 @@ class QuadSimNode(Q2pLifecycleNode):
         # The typed part (q2p_msgs_py.status) is what other programs read: the crash verdict the
         # launcher ends a run with, the counts the report sums; the rest is for people.
         status = PlatformStatus(
-            sim_time_s=t_ns * 1e-9, crashed=self.sim.crashed,
+            sim_time_s=t_ns * 1e-9, crashed=self.platform.sim.crashed,
             late_commands=self.loop.deadline_misses if self.lockstep else self.late.late_commands,
-            crash_after_s=self.sim.crash_time_s,  # since engagement
-            ground_altitude_m=self.sim.ground_altitude_m,
+            crash_after_s=self.platform.sim.crash_time_s,  # since engagement
+            ground_altitude_m=self.platform.sim.ground_altitude_m,
             counts=FaultCounts(deadline_misses=self.loop.deadline_misses, rejected_total=self.rejections.total),
         )
         return {
             "phase": (self.loop.phase if self.lockstep else "running") if self._engaged else "engaging",
             "tick": self.loop.tick_index if self.lockstep else t_ns // self.tick_ns,
             "lockstep": self.lockstep,
-            "integrator": self.sim.integrator,
-            "motor_lag": self.sim.motor_lag,
-            "motor_lag_s": self.sim.motor_lag_s,
+            "integrator": self.platform.sim.integrator,
+            "motor_lag": self.platform.sim.motor_lag,
+            "motor_lag_s": self.platform.sim.motor_lag_s,
             "commands_received": self.commands_received,
-            "commands_accepted": self.follower.commands_accepted,
-            "clipped_commands": self.follower.clipped_commands,
-            "holding_last_point": self.follower.holding_last_point(t_ns),
-            "past_plan_end_steps": self.follower.past_end_steps,
-            "plan_stamp_ns": -1 if self.follower.stamp_ns is None else self.follower.stamp_ns,
+            "commands_accepted": self.platform.follower.commands_accepted,
+            "clipped_commands": self.platform.follower.clipped_commands,
+            "holding_last_point": self.platform.follower.holding_last_point(t_ns),
+            "past_plan_end_steps": self.platform.follower.past_end_steps,
+            "plan_stamp_ns": -1 if self.platform.follower.stamp_ns is None else self.platform.follower.stamp_ns,
             **self.rejections.as_dict(),
             **status.values(),
         }
@@ -406,11 +400,11 @@ class QuadSimNode(Q2pLifecycleNode):
     def _counts(self) -> tuple:
         return (
             self.loop.deadline_misses, self.late.late_commands, self.rejections.total,
-            self.follower.clipped_commands, self.sim.crashed,
+            self.platform.follower.clipped_commands, self.platform.sim.crashed,
         )
 
     def _publish_status_if_counts_changed(self) -> None:
-        if self.sim is None:
+        if self.platform is None:
             return
         # A fault counter's change goes out at once (not only on the 0.5 s timer), so the last
         # status recorded before a stop has every count.
@@ -418,23 +412,23 @@ class QuadSimNode(Q2pLifecycleNode):
             self._publish_status()
 
     def publish_final_status(self, reason: str) -> None:
-        if self.sim is None:
+        if self.platform is None:
             return  # no episode yet: nothing to report
         failed = bool(self.exit_code)
         self._publish_status(convert.LEVEL_ERROR if failed else convert.LEVEL_OK, reason if failed else f"stopped: {reason}")
 
     def _publish_status(self, level: int = convert.LEVEL_OK, message: str = "") -> None:
-        if self.sim is None:
+        if self.platform is None:
             return  # before the first episode
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
         self._last_counts = self._counts()
         values = self.status_values()
         if level == convert.LEVEL_OK and (values["late_commands"] or self.rejections.total):
             level = convert.LEVEL_WARN
-        if self.sim.crashed and level != convert.LEVEL_ERROR:
+        if self.platform.sim.crashed and level != convert.LEVEL_ERROR:
             level = convert.LEVEL_ERROR
             message = message or (
-                f"crashed: below the ground at {self.sim.ground_altitude_m:.1f} m {self.sim.crash_time_s:.2f} s after engagement"
+                f"crashed: below the ground at {self.platform.sim.ground_altitude_m:.1f} m {self.platform.sim.crash_time_s:.2f} s after engagement"
             )
         self.status_pub.publish(self.status_bytes(NODE_NAME, values, t_ns, level, message))
 
