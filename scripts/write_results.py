@@ -3,7 +3,10 @@
 Every figure in docs/results.md comes from a JSON a benchmark wrote; a section whose JSON is missing
 says which command writes it. So a number in the docs is always the latest run's.
 
-    python scripts/write_results.py [--runs runs] [--out docs/results.md]
+    python scripts/write_results.py [--runs runs] [--out docs/results.md] [--readme README.md]
+
+It also writes the headline rows of the latest `make demo` into the README, between its
+`<!-- results -->` and `<!-- /results -->` lines (the rest of the README is by hand).
 """
 
 from __future__ import annotations
@@ -110,6 +113,46 @@ def demo_section(runs: Path) -> list[str]:
     body = found[-1].read_text().split("\n")
     body = [ln for ln in body if not ln.startswith("# ")]  # its own title
     return [*lines, "From the latest run's `demo.md`:", *body, ""]
+
+
+# The demo's rows the README shows: (scenario, metric) as in demo.md.
+HEADLINE_ROWS = (
+    ("pitch_disturbance", "max position error [m]"),
+    ("roll_disturbance", "altitude departure [m]"),
+    ("roll_disturbance_paper", "saturated time [s]"),
+    ("real_flight", "position MSE x [m^2], 0-60 s"),
+    ("real_flight", "position MSE y [m^2], 0-60 s"),
+    ("real_flight", "position MSE z [m^2], 0-60 s"),
+    ("real_flight", "MPC solve median / p99 [ms]"),
+)
+README_BEGIN, README_END = "<!-- results -->", "<!-- /results -->"
+
+
+def readme_headline(runs: Path) -> list[str]:
+    """The HEADLINE_ROWS of the latest demo.md, as a table (a line saying how to make one without it)."""
+    found = sorted(runs.glob("demo-*/demo.md"))
+    if not found:
+        return ["No `make demo` run yet: `make results` puts its headline here."]
+    rows = {}
+    for line in found[-1].read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 5:
+            rows[(cells[0], cells[1])] = cells
+    table = ["| experiment | metric | q2p | paper |", "| --- | --- | --- | --- |"]
+    table += [f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} |" for key in HEADLINE_ROWS if (r := rows.get(key))]
+    return [f"From `{found[-1].parent.name}` (`make demo`); every figure: [docs/results.md](docs/results.md).", "",
+            *table]
+
+
+def write_readme_block(readme: Path, lines: list[str]) -> bool:
+    """Replaces the README's block between README_BEGIN and README_END; False without the markers."""
+    text = readme.read_text()
+    if README_BEGIN not in text or README_END not in text:
+        return False
+    head, rest = text.split(README_BEGIN, 1)
+    _old, tail = rest.split(README_END, 1)
+    readme.write_text(head + README_BEGIN + "\n" + "\n".join(lines) + "\n" + README_END + tail)
+    return True
 
 
 def episodes_section(bench_dir: Path) -> list[str]:
@@ -296,47 +339,61 @@ def envelope_section(runs: Path) -> list[str]:
 
 
 def training_section(train_dir: Path) -> list[str]:
-    """Each training run under runs/train/ (train.json, eval.json): its learning and its evaluation."""
+    """Each training run under runs/train/ (train.json; eval.json or eval-waypoints.json): its learning
+    and its evaluation; then each multi-seed training (seeds.json)."""
     import numpy as np
 
-    lines = ["## Training (`make train`)", ""]
-    runs = sorted(p.parent for p in train_dir.glob("*/train.json"))
+    lines = ["## Training (`make train`, `make eval`)", ""]
+    runs = sorted(p.parent for p in train_dir.glob("**/train.json"))
     if not runs:
-        return [*lines, f"No run yet: `make train` writes {train_dir}/<time>_ppo/.", ""]
+        return [*lines, f"No run yet: `make train` writes {train_dir}/<time>_<algo>_<task>/.", ""]
+    names = ("trained", "autopilot", "trim", "zero", "random")
     lines += [
-        "Each run's learning (episode returns, in fifths of its episodes) and its `eval_policy.py` "
-        "evaluation (mean +- std over its held-out seeded episodes), the baselines beside it.",
+        "Each run's learning (episode returns, in fifths of its episodes) and its `make eval` "
+        "evaluation (mean +- std over its held-out seeded episodes), the baselines beside it; "
+        "held: final heading within 10 deg and altitude within 5 m (heading task), all waypoints "
+        "reached (waypoints task).",
         "",
-        "| run | recipe | steps | wall [s] | episodes (mean length [steps]) | return by fifth of training "
-        "| trained | trim | zero | random | evaluation episodes (every policy) lost by the quad |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        "| run | task | recipe | steps | wall [s] | episodes (mean length [steps]) | return by fifth of training "
+        "| " + " | ".join(names) + " | held: trained, autopilot | evaluation episodes lost by the quad |",
+        "| " + " | ".join(["---"] * (9 + len(names))) + " |",
     ]
     for run in runs:
         t = json.loads((run / "train.json").read_text())
+        task = t.get("task", "heading_altitude")
         curve = t["curve"]
         returns = np.array(curve["returns"])
         lengths = np.diff([0, *curve["steps"]])
         fifths = ", ".join(f"{x.mean():.0f}" for x in np.array_split(returns, 5)) if len(returns) >= 5 else "-"
         recipe = (f"{t['algo']} library defaults" if t.get("library_defaults")
-                  else f"{t['algo']}, residual x{t['residual_scale']:g} on the trim")
-        cells = ["-"] * 4
-        lost = "-"
-        if (run / "eval.json").exists():
-            ev = json.loads((run / "eval.json").read_text())["policies"]
-            cells = [f"{ev[n]['mean']:.1f} +- {ev[n]['std']:.1f}" if n in ev else "-"
-                     for n in ("trained", "trim", "zero", "random")]
-            rows = [json.loads(ln) for ln in (run / "eval-episodes.jsonl").read_text().splitlines() if ln.strip()] \
-                if (run / "eval-episodes.jsonl").exists() else []
-            lost = f"{sum(r['truncated_by'] == 'mimicry_lost' for r in rows)} of {len(rows)}" if rows else "-"
-        lines.append(f"| {run.name} | {recipe} | {t['steps_done']} | {t['train_wall_s_loaded_machine']:.0f} "
-                     f"| {len(returns)} ({lengths.mean():.0f}) | {fifths} | {' | '.join(cells)} | {lost} |")
-    return [*lines, ""]
+                  else f"{t['algo']}, residual x{t['residual_scale']:g} on the trim, seed {t['seed']}")
+        cells, held, lost = ["-"] * len(names), "-", "-"
+        suffix = "" if task == "heading_altitude" else "-waypoints"
+        if (run / f"eval{suffix}.json").exists():
+            ev = json.loads((run / f"eval{suffix}.json").read_text())["policies"]
+            cells = [f"{ev[n]['mean']:.1f} +- {ev[n]['std']:.1f}" if n in ev else "-" for n in names]
+            key = "within_tolerance" if task == "heading_altitude" else "success_rate"
+            held = ", ".join(f"{ev[n][key]:.0%}" if key in ev.get(n, {}) else "-" for n in ("trained", "autopilot"))
+            if all("mimicry_lost" in ev[n] for n in ev):  # an evaluation of an older format has no count
+                lost = f"{sum(ev[n]['mimicry_lost'] for n in ev)} of {sum(len(ev[n]['returns']) for n in ev)}"
+        wall = t.get("train_wall_s", t.get("train_wall_s_loaded_machine", float("nan")))
+        lines.append(f"| {run.relative_to(train_dir)} | {task} | {recipe} | {t['steps_done']} | {wall:.0f} "
+                     f"| {len(returns)} ({lengths.mean():.0f}) | {fifths} | {' | '.join(cells)} | {held} | {lost} |")
+    lines.append("")
+    for seeds_json in sorted(train_dir.glob("*/seeds.json")):
+        sj = json.loads(seeds_json.read_text())
+        base = ", ".join(f"{n} {v:.1f}" for n, v in sj["baselines_mean_return"].items())
+        finals = ", ".join(f"seed {s}: {v:.1f}" for s, v in zip(sj["seeds"], sj["final_mean_return_of_10"], strict=True))
+        lines += [f"Seeds of {seeds_json.parent.name} (`{seeds_json.parent / 'learning_curves.png'}`): mean return of "
+                  f"the last 10 training episodes {finals}; on the same episode settings {base}.", ""]
+    return lines
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--runs", type=Path, default=Path("runs"))
     parser.add_argument("--out", type=Path, default=Path("docs/results.md"))
+    parser.add_argument("--readme", type=Path, default=Path("README.md"))
     args = parser.parse_args(argv)
     bench = args.runs / "bench"
     text = "\n".join([HEADER, *demo_section(args.runs), *mpc_section(bench / "mpc.json"),
@@ -347,6 +404,8 @@ def main(argv=None) -> int:
                       *episodes_section(bench), *training_section(args.runs / "train")])
     args.out.write_text(text)
     print(f"written {args.out}")
+    if args.readme.exists() and write_readme_block(args.readme, readme_headline(args.runs)):
+        print(f"written the headline of {args.readme}")
     return 0
 
 

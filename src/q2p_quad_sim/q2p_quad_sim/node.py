@@ -12,26 +12,25 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+from q2p_msgs_py.status import FaultCounts, PlatformStatus
 from q2p_msgs_py.validation import MessageRejected, RejectionCounter
 from q2p_runtime.node_utils import (
-    EPISODE,
+    AUTOSTART,
     Param,
     ParameterError,
-    Q2pNode,
+    Q2pLifecycleNode,
+    current_parameters,
     declare_parameters,
-    on_new_episode,
     run_node,
     steady_clock,
     watchdog_period_s,
 )
 
 from q2p_msgs_py import contract, convert, frames
-from q2p_vehicle import dynamics
 
 from . import timing
 from .config import QuadSimConfig
-from .plan import PlanFollower
-from .sim import engage_state_from_target, integrate_plan, place_ground, sim_from_config
+from .platform import Platform
 
 NODE_NAME = "quad_sim"
 EXIT_STARTUP_TIMEOUT = 3
@@ -43,15 +42,17 @@ _HELD_ODOMETRY_KEPT = 100
 
 def declared_params() -> list[Param]:
     """Every parameter this node declares (the launcher checks `--set` against them, ROS-free)."""
-    return [*QuadSimConfig.params(), EPISODE]
+    return [*QuadSimConfig.params(), AUTOSTART]
 
 
-class QuadSimNode(Q2pNode):
+class QuadSimNode(Q2pLifecycleNode):
+    """A lifecycle node (node_utils.Q2pLifecycleNode): each activation is an episode, the platform
+    engaging again and, in lock-step, the clock from 0. Its vehicle, tick and mode are start-up's."""
+
     use_events_executor = True
 
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
-        # The declared values, kept current by every parameter set; an episode builds its config from them.
         self.values = declare_parameters(self, declared_params())
         self.cfg = self._config()
         p = self.cfg
@@ -61,7 +62,7 @@ class QuadSimNode(Q2pNode):
         self.lockstep = p.lockstep
         self._steady = steady_clock()
         self._target_sub = None
-        self._new_episode_state()
+        self.platform: Platform | None = None  # the episode's: built at each activation
 
         self.odom_pub = self.create_publisher(
             contract.PLATFORM_ODOM.msg_type, contract.PLATFORM_ODOM.name, contract.PLATFORM_ODOM.qos.to_ros()
@@ -81,13 +82,12 @@ class QuadSimNode(Q2pNode):
             contract.MOTOR_COMMAND.qos.to_ros(),
             raw=True,  # read as bytes (convert.control_trajectory_from_bytes): the loop's critical path
         )
-        self._subscribe_target_until_engaged()
         # Lock-step runs on the steady clock (sim time is what this node makes); real time on the
         # node clock, so odometry stamps are the node's now.
         if self.lockstep:
             # The watchdog only notices a missed deadline or a t_0 re-send: the step itself is
             # taken in the motor command's callback, not on this timer.
-            period_s = watchdog_period_s(min(p.lockstep_timeout_s, self.loop.republish_period_s))
+            period_s = watchdog_period_s(min(p.lockstep_timeout_s, timing.REPUBLISH_PERIOD_S))
             self.create_timer(period_s, self._on_lockstep_timer, clock=self._steady)
         else:
             self.create_timer(1.0 / p.odom_rate_hz, self._on_realtime_timer)
@@ -100,11 +100,13 @@ class QuadSimNode(Q2pNode):
         self._start_subscriptions = [int(v) for v in p.lockstep_start_subscriptions]
         self._start_held = p.lockstep_start_held
         self.add_post_set_parameters_callback(self._on_parameters_set)
-        on_new_episode(self, self.values, declared_params(), self._start_episode)
-        if self._engaged and self.lockstep:
-            self._start_lockstep_when_matched()
+        self.start_up()
 
     # --- set-up -----------------------------------------------------------------------------
+    def configure(self) -> None:
+        self.values = current_parameters(self, declared_params())
+        self.cfg = self._config()
+
     def _config(self) -> QuadSimConfig:
         try:
             return QuadSimConfig.from_values(self.values)
@@ -114,9 +116,7 @@ class QuadSimNode(Q2pNode):
     def _new_episode_state(self) -> None:
         """Everything an episode changes, from the parameters' values: a fresh process's state."""
         self.cfg = p = self._config()
-        self.sim = sim_from_config(p)
-        place_ground(self.sim, p.ground_below_spawn_m)
-        self.follower = PlanFollower(dynamics.hover_command(self.params), p.command_clip_tolerance)
+        self.platform = Platform(p)
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         stop_at_s = p.lockstep_stop_at_s
         self.loop = timing.LockstepLoop(self.tick_ns, p.lockstep_timeout_s, p.startup_timeout_s,
@@ -143,26 +143,32 @@ class QuadSimNode(Q2pNode):
                 contract.TARGET_ODOM.qos.to_ros(),
             )
 
-    def _start_episode(self) -> None:
-        """A new episode (node_utils.EPISODE): the clock stops, the platform engages again (at the
-        target's new odometry when it engages from the target) and the clock restarts at 0 once
-        the subscriptions are matched (they still are)."""
-        if not self.lockstep:
-            self.get_logger().warning("episode: a new episode restarts a lock-step graph only; ignored in real time")
-            return
+    def start_episode(self) -> None:
+        """The platform engages (at the target's odometry when it engages from the target) and, in
+        lock-step, the clock starts at 0 once the subscriptions are matched."""
+        self._drop_target_subscription()
+        self._new_episode_state()
+        self._subscribe_target_until_engaged()
+        if self._engaged and self.lockstep:
+            self._start_lockstep_when_matched()
+
+    def end_episode(self) -> None:
+        self._drop_target_subscription()  # the clock stops at the episode's last tick
+
+    def episode_ends_by_transition(self) -> bool:
+        return self.lockstep
+
+    def _drop_target_subscription(self) -> None:
         if self._target_sub is not None:
             self.destroy_subscription(self._target_sub)
             self._target_sub = None
-        self._new_episode_state()
-        self.get_logger().info(f"episode {self.values[EPISODE.name]}: the platform engages again, sim time from 0")
-        self._subscribe_target_until_engaged()
-        if self._engaged:
-            self._start_lockstep_when_matched()
 
     def _wall_s(self) -> float:
         return self._steady.now().nanoseconds * 1e-9
 
     def _on_target_odom(self, msg) -> None:
+        if not self.active:
+            return
         # In real time the platform is carried with the target until the first motor command (the
         # MPC may take seconds to start): engagement happens when the controller is live, not
         # before, so the quad never flies uncontrolled (as the rehearsal vehicle is carried).
@@ -174,8 +180,7 @@ class QuadSimNode(Q2pNode):
             self.rejections.reject("target odometry", exc)
             return
         v_world_ned = frames.velocity_world_from_state_ned(x_target)
-        self.sim.reset(engage_state_from_target(x_target, self.cfg.engage_offset_ned_m))
-        place_ground(self.sim, self.cfg.ground_below_spawn_m)
+        self.platform.engage_at_target(x_target)
         self._carried_stamp_ns = stamp_ns
         first = not self._engaged
         self._engaged = True
@@ -203,6 +208,8 @@ class QuadSimNode(Q2pNode):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_motor_command(self, data: bytes) -> None:
+        if not self.active:
+            return
         if self.lockstep and self.sim_time_ns is None:
             # No tick is out, so no command answers one: one sent in the previous episode (a
             # fresh process never sees a command before its first tick).
@@ -215,7 +222,7 @@ class QuadSimNode(Q2pNode):
                 # the interval before its arrival: a platform better than a real one, and not
                 # what the MPC's disturbance estimator predicts, applied_from.)
                 self._integrate_to(self.get_clock().now().nanoseconds, whole_steps=False)
-            self.follower.accept(stamp_ns, times_s, values)
+            self.platform.follower.accept(stamp_ns, times_s, values)
         except MessageRejected as exc:
             self.rejections.reject("motor command", exc)
             self._publish_status_if_counts_changed()
@@ -239,7 +246,7 @@ class QuadSimNode(Q2pNode):
         for parameter in parameters:
             if parameter.name == "lockstep_start_held" and not parameter.value and self._start_held:
                 self._start_held = False
-                if self._engaged and self.lockstep:
+                if self.active and self._engaged and self.lockstep:
                     self._start_lockstep_when_matched()
 
     def _subscriptions_matched(self) -> bool:
@@ -268,13 +275,15 @@ class QuadSimNode(Q2pNode):
 
     def _step_tick(self) -> None:
         t_next = self.loop.t_ns + self.tick_ns
-        integrate_plan(self.sim, self.follower.command_at, self.sim_time_ns, t_next, self.dt_ns)
+        self.platform.fly(self.sim_time_ns, t_next)
         self.sim_time_ns = t_next
         self.loop.advance(self._wall_s())
         self._publish_tick()
         self._publish_status_if_counts_changed()
 
     def _on_lockstep_timer(self) -> None:
+        if not self.active:
+            return
         if not self._engaged:
             self._check_startup_timeout()
             return
@@ -309,8 +318,7 @@ class QuadSimNode(Q2pNode):
         stamp_ns = int(command_stamp_ns)
         answered = next((x for t, x in self._held_odometry if t == stamp_ns), None)
         if answered is not None:
-            self.sim.reset(answered)
-            place_ground(self.sim, self.cfg.ground_below_spawn_m)
+            self.platform.place(answered)
             start_ns = stamp_ns
         else:
             start_ns = stamp_ns if self._carried_stamp_ns is None else max(stamp_ns, self._carried_stamp_ns)
@@ -322,6 +330,8 @@ class QuadSimNode(Q2pNode):
         )
 
     def _on_realtime_timer(self) -> None:
+        if not self.active:
+            return
         if not self._engaged:
             self._check_startup_timeout()
             return
@@ -331,7 +341,7 @@ class QuadSimNode(Q2pNode):
             # the target, above) and its odometry goes out so the MPC can start.
             self.sim_time_ns = now_ns
             self._publish_odom(held=True)
-            self._held_odometry.append((now_ns, self.sim.state))
+            self._held_odometry.append((now_ns, self.platform.sim.state))
             return
         self._integrate_to(now_ns)
         self._publish_odom()
@@ -344,11 +354,11 @@ class QuadSimNode(Q2pNode):
         target_ns = self.sim_time_ns + ((now_ns - self.sim_time_ns) // self.dt_ns) * self.dt_ns
         t_ns = self.sim_time_ns
         while t_ns < target_ns:
-            self.sim.step(self.follower.command_at(t_ns), self.dt_ns * 1e-9)
+            self.platform.sim.step(self.platform.follower.command_at(t_ns), self.dt_ns * 1e-9)
             t_ns += self.dt_ns
             self.late.on_time(t_ns)
         if not whole_steps and now_ns > t_ns:
-            self.sim.step(self.follower.command_at(t_ns), (now_ns - t_ns) * 1e-9)
+            self.platform.sim.step(self.platform.follower.command_at(t_ns), (now_ns - t_ns) * 1e-9)
             t_ns = now_ns
             self.late.on_time(t_ns)
         self.sim_time_ns = t_ns
@@ -356,61 +366,69 @@ class QuadSimNode(Q2pNode):
     # --- outputs -----------------------------------------------------------------------------
     def _publish_odom(self, held: bool = False) -> None:
         frame = contract.PLATFORM_HELD_FRAME if held else contract.PLATFORM_BODY_FRAME
-        self._last_odom = convert.odometry_bytes(self.sim.measured_state(), self.sim_time_ns, frame)
+        self._last_odom = convert.odometry_bytes(self.platform.sim.measured_state(), self.sim_time_ns, frame)
         self.odom_pub.publish(self._last_odom)
 
     def status_values(self) -> dict:
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
-        values = {
+        # The typed part (q2p_msgs_py.status) is what other programs read: the crash verdict the
+        # launcher ends a run with, the counts the report sums; the rest is for people.
+        status = PlatformStatus(
+            sim_time_s=t_ns * 1e-9, crashed=self.platform.sim.crashed,
+            late_commands=self.loop.deadline_misses if self.lockstep else self.late.late_commands,
+            crash_after_s=self.platform.sim.crash_time_s,  # since engagement
+            ground_altitude_m=self.platform.sim.ground_altitude_m,
+            counts=FaultCounts(deadline_misses=self.loop.deadline_misses, rejected_total=self.rejections.total),
+        )
+        return {
             "phase": (self.loop.phase if self.lockstep else "running") if self._engaged else "engaging",
-            "sim_time_s": t_ns * 1e-9,
             "tick": self.loop.tick_index if self.lockstep else t_ns // self.tick_ns,
             "lockstep": self.lockstep,
-            "integrator": self.sim.integrator,
-            "motor_lag": self.sim.motor_lag,
-            "motor_lag_s": self.sim.motor_lag_s,
+            "integrator": self.platform.sim.integrator,
+            "motor_lag": self.platform.sim.motor_lag,
+            "motor_lag_s": self.platform.sim.motor_lag_s,
             "commands_received": self.commands_received,
-            "commands_accepted": self.follower.commands_accepted,
-            "late_commands": self.loop.deadline_misses if self.lockstep else self.late.late_commands,
-            "deadline_misses": self.loop.deadline_misses,
-            "clipped_commands": self.follower.clipped_commands,
-            "holding_last_point": self.follower.holding_last_point(t_ns),
-            "past_plan_end_steps": self.follower.past_end_steps,
-            "plan_stamp_ns": -1 if self.follower.stamp_ns is None else self.follower.stamp_ns,
-            # The crash verdict the launcher ends a run with (q2p_bringup.report).
-            "crashed": self.sim.crashed,
-            "crash_after_s": -1.0 if self.sim.crash_time_s is None else self.sim.crash_time_s,  # since engagement
-            "ground_altitude_m": float("nan") if self.sim.ground_altitude_m is None else self.sim.ground_altitude_m,
+            "commands_accepted": self.platform.follower.commands_accepted,
+            "clipped_commands": self.platform.follower.clipped_commands,
+            "holding_last_point": self.platform.follower.holding_last_point(t_ns),
+            "past_plan_end_steps": self.platform.follower.past_end_steps,
+            "plan_stamp_ns": -1 if self.platform.follower.stamp_ns is None else self.platform.follower.stamp_ns,
+            **self.rejections.as_dict(),
+            **status.values(),
         }
-        values.update(self.rejections.as_dict())
-        return values
 
     def _counts(self) -> tuple:
         return (
             self.loop.deadline_misses, self.late.late_commands, self.rejections.total,
-            self.follower.clipped_commands, self.sim.crashed,
+            self.platform.follower.clipped_commands, self.platform.sim.crashed,
         )
 
     def _publish_status_if_counts_changed(self) -> None:
+        if self.platform is None:
+            return
         # A fault counter's change goes out at once (not only on the 0.5 s timer), so the last
         # status recorded before a stop has every count.
         if self._counts() != self._last_counts:
             self._publish_status()
 
     def publish_final_status(self, reason: str) -> None:
+        if self.platform is None:
+            return  # no episode yet: nothing to report
         failed = bool(self.exit_code)
         self._publish_status(convert.LEVEL_ERROR if failed else convert.LEVEL_OK, reason if failed else f"stopped: {reason}")
 
     def _publish_status(self, level: int = convert.LEVEL_OK, message: str = "") -> None:
+        if self.platform is None:
+            return  # before the first episode
         t_ns = self.sim_time_ns if self.sim_time_ns is not None else 0
         self._last_counts = self._counts()
         values = self.status_values()
         if level == convert.LEVEL_OK and (values["late_commands"] or self.rejections.total):
             level = convert.LEVEL_WARN
-        if self.sim.crashed and level != convert.LEVEL_ERROR:
+        if self.platform.sim.crashed and level != convert.LEVEL_ERROR:
             level = convert.LEVEL_ERROR
             message = message or (
-                f"crashed: below the ground at {self.sim.ground_altitude_m:.1f} m {self.sim.crash_time_s:.2f} s after engagement"
+                f"crashed: below the ground at {self.platform.sim.ground_altitude_m:.1f} m {self.platform.sim.crash_time_s:.2f} s after engagement"
             )
         self.status_pub.publish(self.status_bytes(NODE_NAME, values, t_ns, level, message))
 
