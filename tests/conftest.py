@@ -73,6 +73,7 @@ OWN_GROUP = {
     "test_px4_like_streams",
     "test_supervisor_abort",
     "test_run_node_startup",
+    "test_node_lifecycle",  # one lifecycle node in the test's own process
     # One quad_sim that waits out its start-up timeout (8 s) for a target that never comes; the
     # module's other test starts every node at once and stays in ros_graphs.
     "test_node_signals::test_a_node_that_asks_to_exit_ends_with_its_code_and_final_status",
