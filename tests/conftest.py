@@ -79,24 +79,6 @@ OWN_GROUP = {
     "test_node_signals::test_a_node_that_asks_to_exit_ends_with_its_code_and_final_status",
 }
 
-# Unit tests that build MPC problems (tests/test_mpc_*.py): one group, one process, so a problem is
-# built once (q2p_mpc_node.solvers.shared_ocp, the modules' fixtures) instead of once per worker
-# that gets some of its tests. Other unit modules with fixtures of their own (a flown run, a
-# clone, a loop) are a group each; the rest go one test at a time, wherever a worker is free.
-MPC_PROBLEMS = "mpc_problems"
-MODULE_GROUP = {
-    "test_aircraft", "test_autopilot", "test_envelope", "test_flight_log", "test_flight_log_fit",
-    "test_gym_env", "test_gym_vector", "test_mavlink_alfa_bytes", "test_mimicry_loop", "test_policy",
-    "test_report_metrics", "test_scenarios", "test_standalone_clone", "test_x8_core", "test_x8_model",
-}
-
-
-def _unit_group(module: str) -> str | None:
-    if module.startswith("test_mpc_"):
-        return MPC_PROBLEMS
-    return module if module in MODULE_GROUP else None
-
-
 def pytest_collection_modifyitems(config, items):
     """`make test` runs two workers (pytest-xdist, --dist loadgroup): every other test that starts
     ROS processes in one group, on one worker, one graph at a time (two graphs at once on two cores
@@ -114,5 +96,3 @@ def pytest_collection_modifyitems(config, items):
             # in test_lockstep_start.py, whose point is to catch a refused start.
             if module != "test_lockstep_start":
                 item.add_marker(pytest.mark.flaky(reruns=1, only_rerun=["start refused"]))
-        elif (group := _unit_group(module)) is not None:
-            item.add_marker(pytest.mark.xdist_group(group))
