@@ -1,8 +1,8 @@
 """Lock-step runs of one short pitch disturbance through the launcher, shared by test_launch_e2e (a
-run's bag and report, two runs' determinism, the reference of the lagged run), test_lockstep_start
-(the start of each) and test_mimicry_loop (the loop is the graph, tick by tick): most of a short
-run's time is the graph's start-up, so the suite starts it three times for them instead of six
-(conftest's `short_pitch_runs`)."""
+run's bag and report, two runs' determinism, the lagged run against the lag-free one),
+test_lockstep_start (the start of each) and test_mimicry_loop (the loop is the graph, tick by
+tick): most of a short run's time is the graph's start-up, so the suite starts the graph three times
+for them instead of seven (conftest's `short_pitch_runs`)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,8 @@ from q2p_bringup import launch
 DURATION_S = 2.0
 # A short pitch disturbance: the step at 0.5 s so that 2 s of sim time hold the response.
 SHORT_PITCH = {"scenario_player": {"disturbance_time_s": 0.5}}
+# The paper's T_lag = 1/30 s in the simulator only (the MPC's model has none).
+MOTOR_LAG = {"quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30}}
 
 
 def launch_short_pitch(out_dir: Path, extra_overrides: dict | None = None, **kw) -> launch.RunResult:
@@ -26,20 +28,23 @@ def launch_short_pitch(out_dir: Path, extra_overrides: dict | None = None, **kw)
 
 
 class ShortPitchRuns:
-    """runs(i): the i-th run, launched the first time a test asks for it and kept once it exited 0.
-    A run that did not raises with its failure (as a test's own assertion on it would) and is
-    launched again when asked again, as by the rerun of a start refused (conftest): launches[i]
-    counts them, so test_lockstep_start sees a refused start that a rerun elsewhere covered."""
+    """runs(i): the i-th run (runs(i, lagged=True): with MOTOR_LAG), launched the first time a test
+    asks for it and kept once it exited 0. A run that did not raises with its failure (as a test's
+    own assertion on it would) and is launched again when asked again, as by the rerun of a start
+    refused (conftest): launches[(i, lagged)] counts them, so test_lockstep_start sees a refused
+    start that a rerun elsewhere covered."""
 
     def __init__(self, base_dir: Path):
         self.base_dir = Path(base_dir)
-        self.launches: Counter[int] = Counter()
-        self._runs: dict[int, launch.RunResult] = {}
+        self.launches: Counter[tuple[int, bool]] = Counter()
+        self._runs: dict[tuple[int, bool], launch.RunResult] = {}
 
-    def __call__(self, i: int) -> launch.RunResult:
-        if i not in self._runs:
-            self.launches[i] += 1
-            res = launch_short_pitch(self.base_dir / f"run{i:02d}_launch{self.launches[i]}")
-            assert res.exit_code == 0, (i, res.failure)
-            self._runs[i] = res
-        return self._runs[i]
+    def __call__(self, i: int, lagged: bool = False) -> launch.RunResult:
+        key = (i, lagged)
+        if key not in self._runs:
+            self.launches[key] += 1
+            name = f"run{i:02d}{'_lagged' if lagged else ''}_launch{self.launches[key]}"
+            res = launch_short_pitch(self.base_dir / name, MOTOR_LAG if lagged else None)
+            assert res.exit_code == 0, (key, res.failure)
+            self._runs[key] = res
+        return self._runs[key]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from lockstep_runs import DURATION_S, launch_short_pitch
+from lockstep_runs import DURATION_S
 from q2p_runtime.node_utils import call_service
 from ros_harness import NodeProcess, Probe
 
@@ -50,10 +50,9 @@ def test_lockstep_runs_are_deterministic(first_run, short_pitch_runs):
     assert first_run.report["unknown_parameters"] == {}
 
 
-def test_motor_lag_tracks_within_20_percent_of_the_lag_free_run(first_run, tmp_path):
+def test_motor_lag_tracks_within_20_percent_of_the_lag_free_run(first_run, short_pitch_runs):
     """The paper's T_lag = 1/30 s in the simulator only (the MPC's model has none)."""
-    lagged = launch_short_pitch(tmp_path / "run", extra_overrides={"quad_sim": {"motor_lag": True, "motor_lag_s": 1 / 30}})
-    assert lagged.exit_code == 0, lagged.failure
+    lagged = short_pitch_runs(0, lagged=True)  # exited 0 (tests/lockstep_runs.py: MOTOR_LAG)
     assert "motor lag on" in (lagged.out_dir / "logs" / "quad_sim.log").read_text()
     ratio = lagged.report["position_rmse_m"] / first_run.report["position_rmse_m"]
     print(f"motor lag: RMSE {lagged.report['position_rmse_m']:.4f} m vs {first_run.report['position_rmse_m']:.4f} m lag-free")
