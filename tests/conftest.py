@@ -43,8 +43,8 @@ def ros_env():
 
 @pytest.fixture(scope="session")
 def short_pitch_runs(tmp_path_factory):
-    """The lock-step runs test_launch_e2e, test_lockstep_start and test_mimicry_loop share
-    (tests/lockstep_runs.py): their graph tests are in ros_graphs, on one worker, one session."""
+    """The lock-step runs test_launch_e2e and test_lockstep_start share (tests/lockstep_runs.py):
+    both modules are in ros_graphs, on one worker, so they share one session's runs."""
     from lockstep_runs import ShortPitchRuns
 
     return ShortPitchRuns(tmp_path_factory.mktemp("short_pitch"))
@@ -57,7 +57,7 @@ def alfa_dir() -> Path:
     return ALFA_DIR
 
 
-# Modules (or module::test) of ROS tests that run no graph whose pace matters: one node (or a node and its scenario
+# Modules of ROS tests that run no graph whose pace matters: one node (or a node and its scenario
 # player) fed by the test or a service call, asserting what the node does whatever the machine's
 # load (its stamps, its counts, its answer), not how fast a closed loop flies. Each module is a group
 # of its own (one colcon build for test_workspace_ros2_run), on whichever worker is free, beside the
@@ -73,45 +73,21 @@ OWN_GROUP = {
     "test_px4_like_streams",
     "test_supervisor_abort",
     "test_run_node_startup",
-    # One quad_sim that waits out its start-up timeout (8 s) for a target that never comes; the
-    # module's other test starts every node at once and stays in ros_graphs.
-    "test_node_signals::test_a_node_that_asks_to_exit_ends_with_its_code_and_final_status",
 }
-
-# Unit tests that build MPC problems (tests/test_mpc_*.py): one group, one process, so a problem is
-# built once (q2p_mpc_node.solvers.shared_ocp, the modules' fixtures) instead of once per worker
-# that gets some of its tests. Other unit modules with fixtures of their own (a flown run, a
-# clone, a loop) are a group each; the rest go one test at a time, wherever a worker is free.
-MPC_PROBLEMS = "mpc_problems"
-MODULE_GROUP = {
-    "test_aircraft", "test_autopilot", "test_envelope", "test_flight_log", "test_flight_log_fit",
-    "test_gym_env", "test_gym_vector", "test_mavlink_alfa_bytes", "test_mimicry_loop", "test_policy",
-    "test_report_metrics", "test_scenarios", "test_standalone_clone", "test_x8_core", "test_x8_model",
-}
-
-
-def _unit_group(module: str) -> str | None:
-    if module.startswith("test_mpc_"):
-        return MPC_PROBLEMS
-    return module if module in MODULE_GROUP else None
 
 
 def pytest_collection_modifyitems(config, items):
-    """`make test` runs two workers (pytest-xdist, --dist loadgroup): every other test that starts
-    ROS processes in one group, on one worker, one graph at a time (two graphs at once on two cores
-    halved each other's pace); the unit tests and the OWN_GROUP modules on the other worker
-    meanwhile, and on both once the graphs are done."""
+    """`make test` runs two workers (pytest-xdist, --dist loadgroup): every test that starts ROS
+    processes in one group, on one worker, one graph at a time (two graphs at once on two cores
+    halved each other's pace); the unit tests on the other worker meanwhile."""
     for item in items:
-        module, test = item.module.__name__, f"{item.module.__name__}::{item.originalname}"
-        if module in OWN_GROUP or test in OWN_GROUP:
-            item.add_marker(pytest.mark.xdist_group(module if module in OWN_GROUP else test))
+        if item.module.__name__ in OWN_GROUP:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
         elif item.get_closest_marker("ros") is not None:
             item.add_marker(pytest.mark.xdist_group("ros_graphs"))
             # A lock-step start the launcher refuses (the bag missed the first /clock tick: the
             # matching race the held start removed, docs/lockstep.md; none in 20 starts in a row
             # nor in the suite since) is run once more, as a net; any other failure is not. Not
             # in test_lockstep_start.py, whose point is to catch a refused start.
-            if module != "test_lockstep_start":
+            if item.module.__name__ != "test_lockstep_start":
                 item.add_marker(pytest.mark.flaky(reruns=1, only_rerun=["start refused"]))
-        elif (group := _unit_group(module)) is not None:
-            item.add_marker(pytest.mark.xdist_group(group))

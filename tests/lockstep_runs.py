@@ -1,8 +1,7 @@
 """Lock-step runs of one short pitch disturbance through the launcher, shared by test_launch_e2e (a
-run's bag and report, two runs' determinism, the reference of the lagged run), test_lockstep_start
-(the start of each) and test_mimicry_loop (the loop is the graph, tick by tick): most of a short
-run's time is the graph's start-up, so the suite starts it three times for them instead of six
-(conftest's `short_pitch_runs`)."""
+run's bag and report, two runs' determinism, the reference of the lagged run) and
+test_lockstep_start (the start of each): most of a short run's time is the graph's start-up, so the
+suite starts it three times for both instead of five (conftest's `short_pitch_runs`)."""
 
 from __future__ import annotations
 

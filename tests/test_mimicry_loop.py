@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lockstep_runs import DURATION_S as GRAPH_DURATION_S
-from lockstep_runs import SHORT_PITCH
 
 from q2p_bringup import bag, launch, metrics, report
 from q2p_bringup import mimicry_loop as ml
@@ -109,6 +107,10 @@ def test_the_tick_state_of_a_feedback_policy_is_the_last_step_at_or_before_the_t
 
 
 # --- the same loop as the graph's ------------------------------------------------------------
+GRAPH_DURATION_S = 4.0
+GRAPH_OVERRIDES = {"scenario_player": {"disturbance_time_s": 1.0}}  # the pulse inside the 4 s
+
+
 def _by_stamp(stamps, values, until_ns):
     """The first message of each stamp up to until_ns (re-sent ticks are copies)."""
     t, v = metrics.unique_by_stamp(np.asarray(stamps, dtype=np.int64), np.asarray(values))
@@ -116,16 +118,14 @@ def _by_stamp(stamps, values, until_ns):
     return t[keep], v[keep]
 
 
-def _graph_and_loop(tmp_path, scenario, duration_s, overrides, res=None):
-    """The same run through the lock-step graph (its bag, as read by the report) and the loop; res:
-    the graph's run already made with those options (else it is launched here)."""
+def _graph_and_loop(tmp_path, scenario, duration_s, overrides):
+    """The same run through the lock-step graph (its bag, as read by the report) and the loop."""
     from q2p_msgs_py import contract, convert
 
-    if res is None:
-        res = launch.run(launch.RunOptions(
-            scenario=scenario, mode="lockstep", out_dir=tmp_path / "graph", duration_s=duration_s,
-            overrides=overrides, plots=False, quiet=True,
-        ))
+    res = launch.run(launch.RunOptions(
+        scenario=scenario, mode="lockstep", out_dir=tmp_path / "graph", duration_s=duration_s,
+        overrides=overrides, plots=False, quiet=True,
+    ))
     assert res.exit_code == 0, res.failure
     # A lock-step wait that timed out is another run, whatever the code: the comparison needs none.
     misses = {n: k for n, k in res.report["deadline_misses_per_node"].items() if n != "mpc"}
@@ -165,11 +165,8 @@ def _graph_and_loop(tmp_path, scenario, duration_s, overrides, res=None):
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path, short_pitch_runs):
-    """On the short pitch disturbance (2 s, the pulse at 0.5 s) test_launch_e2e judges too: its
-    first run (tests/lockstep_runs.py), the loop run here with the same options."""
-    res, run, diffs = _graph_and_loop(tmp_path, "pitch_disturbance", GRAPH_DURATION_S, SHORT_PITCH,
-                                      res=short_pitch_runs(0))
+def test_the_loop_is_the_lockstep_graph_tick_by_tick(tmp_path):
+    res, run, diffs = _graph_and_loop(tmp_path, "pitch_disturbance", GRAPH_DURATION_S, GRAPH_OVERRIDES)
     # Bit-identical: the same cores, called with the same values in the same order.
     assert all(d == 0.0 for d in diffs.values()), diffs
     # The pulse was flown (the comparison is not of two hovers).
