@@ -57,13 +57,13 @@ def alfa_dir() -> Path:
     return ALFA_DIR
 
 
-# Modules (or module::test) of ROS tests that run no graph whose pace matters: one node (or a node and its scenario
-# player) fed by the test or a service call, asserting what the node does whatever the machine's
-# load (its stamps, its counts, its answer), not how fast a closed loop flies. Each module is a group
-# of its own (one colcon build for test_workspace_ros2_run), on whichever worker is free, beside the
-# graphs as the unit tests are, so the graphs' worker is not the whole run. Lock-step and real-time
-# graphs, and tests that start every node at once (test_node_signals, test_launch_e2e's parameter
-# check: both cores busy for seconds), stay in ros_graphs, one at a time.
+# Modules (or module::test) of ROS tests that run no graph whose pace matters: one node (or a node
+# and its scenario player) fed by the test or a service call, asserting what the node does whatever
+# the machine's load (its stamps, its counts, its answer), not how fast a closed loop flies. Each is
+# a group of its own (one colcon build for test_workspace_ros2_run), on whichever worker is free,
+# beside the graphs as the unit tests are, so the graphs' worker is not the whole run. Lock-step and
+# real-time graphs, and tests that start every node at once (test_node_signals, test_launch_e2e's
+# parameter check: both cores busy for seconds), stay in ros_graphs, one at a time.
 OWN_GROUP = {
     "test_workspace_ros2_run",
     "test_target_model_node",
@@ -78,6 +78,7 @@ OWN_GROUP = {
     # module's other test starts every node at once and stays in ros_graphs.
     "test_node_signals::test_a_node_that_asks_to_exit_ends_with_its_code_and_final_status",
 }
+
 
 def pytest_collection_modifyitems(config, items):
     """`make test` runs two workers (pytest-xdist, --dist loadgroup): every other test that starts
