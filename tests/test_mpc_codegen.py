@@ -120,11 +120,16 @@ def test_ipopt_nlp_build_is_not_run_twice_at_once(background_builds, tmp_path):
     assert not solver.cold_build.library.with_suffix(".casadi").exists()
 
 
+def _compiled_files(cache) -> list:
+    """What a build left in the cache besides the built functions (compiled.built_once's files)."""
+    return [p for p in cache.iterdir() if not p.name.startswith("built_")]
+
+
 def test_ipopt_nlp_not_compiled_when_codegen_is_off(tmp_path):
     _, solver, x0, reference = _ipopt_problem(tmp_path, codegen=False)
     assert solver.solve(x0, reference).success
     assert solver.cold_build.outcome == "disabled: interpreted"
-    assert not list(tmp_path.iterdir())
+    assert _compiled_files(tmp_path) == []
 
 
 def test_ipopt_nlp_background_builds_can_be_turned_off(tmp_path, monkeypatch):
@@ -132,4 +137,4 @@ def test_ipopt_nlp_background_builds_can_be_turned_off(tmp_path, monkeypatch):
     _, solver, x0, reference = _ipopt_problem(tmp_path)
     assert solver.solve(x0, reference).success
     assert solver.cold_build.outcome.startswith("not built")
-    assert not list(tmp_path.iterdir())
+    assert _compiled_files(tmp_path) == []

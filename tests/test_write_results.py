@@ -10,9 +10,10 @@ SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "write_results.py"
 
 
 def _write_results(runs: Path, tmp_path: Path) -> str:
-    out = tmp_path / "results.md"
-    subprocess.run([sys.executable, str(SCRIPT), "--runs", str(runs), "--out", str(out)], check=True,
-                   capture_output=True, text=True, timeout=60)
+    out, readme = tmp_path / "results.md", tmp_path / "README.md"  # never the repository's own
+    readme.write_text("# q2p\n<!-- results -->\n<!-- /results -->\n")
+    subprocess.run([sys.executable, str(SCRIPT), "--runs", str(runs), "--out", str(out), "--readme", str(readme)],
+                   check=True, capture_output=True, text=True, timeout=60)
     return out.read_text()
 
 

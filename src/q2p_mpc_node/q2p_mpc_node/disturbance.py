@@ -95,7 +95,7 @@ class DisturbanceEstimator(CommandHistory):
     def from_ocp(cls, ocp) -> DisturbanceEstimator:
         """On the MPC's problem: its prediction function built once per problem (Ocp.memo)."""
         build = lambda: _prediction_function(ocp.params, ocp.motor_time_constant_s)  # noqa: E731
-        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", build))
+        return cls(ocp.params, ocp.config, ocp.memo("disturbance_predict", build, persist=True))
 
     def reset(self) -> None:
         self.estimate = np.zeros(DISTURBANCE_SIZE)

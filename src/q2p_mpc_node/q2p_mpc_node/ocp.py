@@ -24,10 +24,16 @@ command rate bound over the time to the next command).
 
 from __future__ import annotations
 
+import functools
+import json
+
 import casadi as ca
 import numpy as np
 
+import q2p_msgs_py
+import q2p_vehicle
 from q2p_msgs_py import frames
+from q2p_vehicle import compiled
 
 from .config import CONTROL_SIZE, STATE_SIZE, MpcConfig
 
@@ -67,6 +73,20 @@ def _deadzone(value, bound):
     return ca.fmax(value - bound, 0.0) + ca.fmin(value + bound, 0.0)
 
 
+@functools.cache
+def _sources_digest() -> str:
+    """The code that builds a problem: this package, the vehicle model, the frames."""
+    import q2p_mpc_node
+
+    return compiled.source_digest(q2p_mpc_node, q2p_vehicle, q2p_msgs_py)
+
+
+def problem_key(config: MpcConfig, params) -> str:
+    """What names one problem: its config, its vehicle, the casadi version and the code that builds it."""
+    return " ".join((json.dumps(config.to_dict(), sort_keys=True, default=str), repr(params), ca.__version__,
+                     _sources_digest()))
+
+
 class Ocp:
     """Symbolic pieces and index maps of one problem (one config + one vehicle)."""
 
@@ -74,6 +94,8 @@ class Ocp:
         self.config = config
         self.params = params
         self._memo: dict = {}
+        # None with an injected dynamics: nothing built on it is kept on disk (memo's persist).
+        self.problem_key = problem_key(config, params) if dynamics is None else None
         self.nu, self.N = CONTROL_SIZE, int(config.nodes)
         self.motor_time_constant_s = float(config.motor_time_constant_s)
         # The model state: the 12-state of the reference and the plan, then nm motor states.
@@ -155,12 +177,17 @@ class Ocp:
 
     # --- the cost, once ---------------------------------------------------------------------
 
-    def memo(self, key, build):
+    def memo(self, key, build, persist: bool = False):
         """What build() makes of this problem alone (a solver's CasADi functions), built once:
         solvers on one Ocp share it. Building them costs seconds (an RTI solver 4-5 s); the
-        functions are pure, so sharing them changes no number."""
+        functions are pure, so sharing them changes no number. persist: functions and
+        sparsities only, also kept on disk for the next process (compiled.built_once) when the
+        problem is the vehicle model's (an injected dynamics has no key)."""
         if key not in self._memo:
-            self._memo[key] = build()
+            if persist and self.problem_key is not None:
+                self._memo[key] = compiled.built_once(f"{self.problem_key} {key!r}", build, self.config.cache_dir)
+            else:
+                self._memo[key] = build()
         return self._memo[key]
     def _residual(self, xs, us, refs, u_now):
         return ca.vertcat(self._tracking_residual(xs, us, refs, u_now), self._own_residual(xs, us))

@@ -175,12 +175,12 @@ class HpipmBackend:
 
     def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config,
                  cold_mode: str, warm_mode: str, iter_max: int = 100):
-        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: blocks_of(prep, ocp))
+        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: blocks_of(prep, ocp), persist=True)
         if stages is None:
             raise ValueError(why)
         self.ocp = ocp
         self.stages = compiled.DirectCall(stages, config)  # the linearization's stage blocks
-        fb = ocp.memo(("hpipm_feedback", feedback.name()), lambda: _dense(feedback))
+        fb = ocp.memo(("hpipm_feedback", feedback.name()), lambda: _dense(feedback), persist=True)
         self._fb = compiled.DirectCall(fb, config)
         lin_out = dict(zip(stages.name_out(), self.stages.outputs, strict=True))
         # The feedback reads the linearization's own buffers: w, and g_own, lbx, ubx, cost_own.

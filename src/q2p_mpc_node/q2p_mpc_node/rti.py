@@ -193,7 +193,7 @@ class RtiSolver(Solver):
         """realtime: on the wall clock, a divergence restarts the iteration cold (rescue.py)."""
         super().__init__(ocp)
         cfg = ocp.config
-        prep, feedback, check, h_sp, a_sp = ocp.memo("rti_functions", lambda: _rti_functions(ocp))
+        prep, feedback, check, h_sp, a_sp = ocp.memo("rti_functions", lambda: _rti_functions(ocp), persist=True)
         self.shift = _shift_function(ocp)
         self._h_sp, self._a_sp = h_sp, a_sp
         opts = dict(_QP_OPTIONS.get(cfg.qp_solver, {}))

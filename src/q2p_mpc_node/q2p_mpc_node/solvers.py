@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import json
-
 from .config import MpcConfig
-from .ocp import Ocp
+from .ocp import Ocp, problem_key
 from .solution import Solver
 
 
@@ -31,7 +29,7 @@ _OCPS: dict[str, Ocp] = {}
 def shared_ocp(config: MpcConfig, params) -> Ocp:
     """One Ocp per problem (config and vehicle) in a process, so that solvers on equal problems
     (an envelope sweep's cells, episodes, tests) share its built functions (Ocp.memo)."""
-    key = json.dumps(config.to_dict(), sort_keys=True, default=str) + repr(params)
+    key = problem_key(config, params)
     if key not in _OCPS:
         _OCPS[key] = Ocp(config, params)
     return _OCPS[key]

@@ -14,7 +14,11 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import logging
+import os
+import pickle
 import tempfile
+import time
+import zlib
 from pathlib import Path
 
 import casadi as ca
@@ -51,6 +55,81 @@ def _function_key(fn: ca.Function) -> str:
     digest.update(ca.__version__.encode())
     digest.update(" ".join(CFLAGS).encode())
     return digest.hexdigest()[:16]
+
+
+def remember_key(fn: ca.Function, key: str) -> None:
+    """fn's cache key, known already (a built function loaded from disk with the key it had)."""
+    _KEYS[id(fn)] = (fn, key)
+
+
+def source_digest(*modules) -> str:
+    """A hash of the sources (.py, .c) of the given packages: what a built function depends on."""
+    digest = hashlib.sha256()
+    for module in modules:
+        root = Path(module.__file__).parent
+        for path in sorted(root.rglob("*")):
+            if path.suffix in (".py", ".c", ".h"):
+                digest.update(str(path.relative_to(root)).encode())
+                digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def built_once(key: str, build, configured_dir: str = ""):
+    """What build() returns (CasADi functions and sparsities, in any picklable structure), read from
+    the cache when a process built it under this key before. The key must name everything the build
+    depends on (the problem and the sources that build it, see source_digest). Building the MPC's
+    functions is seconds of symbolic work (common subexpressions over the horizon); loading them is a
+    tenth of that, so every node start, episode set-up and test after the first skips it."""
+    path = cache_dir(configured_dir) / f"built_{hashlib.sha256(key.encode()).hexdigest()[:24]}.pkl.z"
+    try:
+        value, keys = pickle.loads(zlib.decompress(path.read_bytes()))
+    except FileNotFoundError:
+        pass
+    except Exception as exc:  # a truncated or foreign file: built again and replaced
+        LOG.warning("rebuilding %s: the cached build does not load (%s)", path.name, exc)
+    else:
+        for fn, fn_key in zip(_functions_in(value), keys, strict=True):
+            remember_key(fn, fn_key)
+        os.utime(path)  # used: kept by the pruning below
+        return value
+    value = build()
+    keys = [function_key(fn) for fn in _functions_in(value)]
+    try:
+        data = zlib.compress(pickle.dumps((value, keys), protocol=pickle.HIGHEST_PROTOCOL), 1)
+    except Exception as exc:  # not picklable: used as built, not cached
+        LOG.warning("not caching %s: %s", key[:80], exc)
+        return value
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # Written beside and moved in atomically: a concurrent build of the same key writes the same bytes.
+    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name, delete=False) as tmp:
+        tmp.write(data)
+    os.replace(tmp.name, path)
+    _prune_built(path.parent)
+    return value
+
+
+BUILT_KEPT_S = 7 * 24 * 3600.0  # a build unused this long (an old version of the code) is removed
+
+
+def _prune_built(directory: Path) -> None:
+    now = time.time()
+    for old in directory.glob("built_*.pkl.z"):
+        try:
+            if now - old.stat().st_mtime > BUILT_KEPT_S:
+                old.unlink()
+        except OSError:  # removed meanwhile by another process
+            pass
+
+
+def _functions_in(value) -> list:
+    """The CasADi functions in value (nested tuples, lists, dicts), in a fixed order."""
+    if isinstance(value, ca.Function):
+        return [value]
+    if isinstance(value, dict):
+        value = list(value.values())
+    if isinstance(value, (tuple, list)):
+        return [fn for item in value for fn in _functions_in(item)]
+    return []
 
 
 def library_path(fn: ca.Function, configured_dir: str = "") -> Path:
