@@ -157,13 +157,14 @@ SEEDS = (0, 1, 2)
 
 
 def _autopilot_and_trim(env_id: str):
-    """(autopilot returns, its episodes' last infos, the trim's returns) over SEEDS."""
+    """(autopilot returns, its episodes' last infos) over SEEDS, and the trim's return on the first
+    (the comparison over many seeds is make eval's)."""
     env = gymnasium.make(env_id)
     try:
         policy = AutopilotPolicy(env)
         returns, infos = _episodes(env, SEEDS, policy)
         trim = actions.from_controls(policy.autopilot.level.controls).astype(np.float32)
-        trim_returns, _ = _episodes(env, SEEDS, lambda obs: trim)
+        trim_returns, _ = _episodes(env, SEEDS[:1], lambda obs: trim)
     finally:
         env.close()
     return returns, infos, trim_returns
@@ -175,7 +176,7 @@ def test_autopilot_holds_heading_and_altitude_better_than_the_trim():
         assert info["truncated_by"] == "time"  # not "mimicry_lost", not out of the task's box
         assert abs(np.degrees(info["heading_error_rad"])) <= 10.0
         assert abs(info["altitude_error_m"]) <= 5.0
-    assert returns.mean() > trim_returns.mean()
+    assert returns[0] > trim_returns[0]  # the same seed
 
 
 def test_autopilot_flies_the_waypoints_task():
@@ -183,7 +184,7 @@ def test_autopilot_flies_the_waypoints_task():
     assert all(info["truncated_by"] != "mimicry_lost" for info in infos)
     assert sum(info["waypoints_reached"] for info in infos) >= 6  # of the 9 of SEEDS' episodes
     assert any(info["success"] for info in infos)
-    assert returns.mean() > trim_returns.mean()
+    assert returns[0] > trim_returns[0]  # the same seed
 
 
 def test_build_policy_builds_the_autopilot_and_the_loop_turns_toward_the_target():
