@@ -104,9 +104,9 @@ def measure_mimicry(gap_m: float, recapture: bool, duration_s: float = DURATION_
         target.append(tick.reference_ned[0])  # the target's state at t_k, as the MPC was given it
         step_s.append(tick.solve_time_s)
         commands.append(tick.motor_plan[0])
-    rescues = int(getattr(loop.controller.solver, "rescues", 0))
+    rescues = int(getattr(loop.mpc.controller.solver, "rescues", 0))
     return _metrics(np.array(times), np.array(platform), np.array(target), step_s, commands,
-                    saturated_fraction(np.array(commands)), rescues, loop.controller.governor)
+                    saturated_fraction(np.array(commands)), rescues, loop.mpc.controller.governor)
 
 
 def measure(gap_m: float, start: str, recapture: bool, duration_s: float = DURATION_S) -> dict:

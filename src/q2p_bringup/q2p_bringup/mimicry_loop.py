@@ -11,8 +11,7 @@ One tick k (t_k = k * tick_ns), as the graph runs it:
 3. scenario_player (or the policy given): the X8 command for t_k (scenarios.PolicyPlayer), held by
    the target (Target.set_command); the X8 re-engaged at the platform if that is due
    (Target.reengage_if_lost); the target's predicted reference at t_k (Target.reference).
-4. mpc: reference and odometry latched (inputs.InputLatch), one solve (closed_loop.solve_at: the
-   node's SafeController).
+4. mpc: reference and odometry latched, one solve (the mpc node's core, q2p_mpc_node.core.MpcCore).
 5. quad_sim: the motor command taken as a plan (plan.PlanFollower) and the platform integrated to
    t_{k+1} (sim.integrate_plan: the zero-order hold of the plan, motor lag if configured).
 Engagement as in the graph: the target spawns from its parameters (or at the platform with
@@ -44,12 +43,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from q2p_mpc_node.closed_loop import saturated_fraction, solve_at
+from q2p_mpc_node.closed_loop import saturated_fraction
 from q2p_mpc_node.config import MpcConfig
-from q2p_mpc_node.guard import SafeController
-from q2p_mpc_node.inputs import InputLatch
-from q2p_mpc_node.margin import MarginMonitor, solve_status
-from q2p_mpc_node.solvers import make_solver
+from q2p_mpc_node.core import MpcCore
 from q2p_msgs_py.status import MpcStatus, SolveStatus
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_quad_sim.config import QuadSimConfig
@@ -270,8 +266,7 @@ class MimicryLoop:
         self.tick_ns = wire.s_to_ns(p_sim.tick_period_s)
         self.config = MpcConfig.from_node_values(p_mpc)
         mpc_vehicle = QuadParams.from_values(p_mpc)
-        self.controller = SafeController(make_solver(self.config, mpc_vehicle))  # built once: reset() keeps it
-        self.margin = MarginMonitor(mpc_vehicle, self.config)
+        self.mpc = MpcCore(self.config, mpc_vehicle)  # the mpc node's core, built once: reset() keeps it
         self.command_times_s = wire.offsets_on_wire(self.config.dt_s * np.arange(self.config.nodes))
         if p_sim.engage_from_target and self.target_config.engage_from_platform:
             raise ValueError("quad_sim.engage_from_target and target_model.engage_from_platform: each waits for the other")
@@ -297,9 +292,7 @@ class MimicryLoop:
         self.target_config = TargetConfig.from_values(self.params["target_model"])
         p_sim, p_target, p_player = self.sim_config, self.target_config, self.params["scenario_player"]
         self.platform = Platform(p_sim)  # the quad_sim node's core
-        self.controller.reset()
-        self.controller.clear_counts()  # a run's rescues and fallbacks are its own (a sweep reuses the loop)
-        self.inputs = InputLatch()
+        self.mpc.reset()  # a run's rescues and fallbacks are its own (a sweep reuses the loop)
         self.target = Target.from_config(p_target)
         self.reference_times_s = wire.offsets_on_wire(self.target.offsets_s)
         self.player = scenarios.PolicyPlayer(self._policy, p_player["horizon_s"])
@@ -342,14 +335,14 @@ class MimicryLoop:
         reference = wire.states_on_wire(self.target.reference(t_ns, x_odom))
         applied = self.target.applied_command() if self.target.shield is not None else None
         t4 = clock()
-        self.inputs.set_reference(t_ns, self.reference_times_s, reference)
-        self.inputs.set_odometry(t_ns, x_odom)
-        solution = solve_at(self.controller, self.inputs, t_ns)
+        self.mpc.inputs.set_reference(t_ns, self.reference_times_s, reference)
+        self.mpc.inputs.set_odometry(t_ns, x_odom)
+        solution = self.mpc.solve(t_ns)
         t5 = clock()
         self.platform.follower.accept(t_ns, self.command_times_s, solution.u_plan)
         self.platform.fly(t_ns, t_ns + self.tick_ns)
         t6 = clock()
-        status = solve_status(self.margin, self.controller, self.inputs, t_ns, solution)
+        status = self.mpc.status(t_ns, solution)
         for phase, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5), strict=True):
             timing[phase] += dt
         self.k += 1

@@ -39,12 +39,11 @@ from q2p_vehicle.params import QuadParams, vehicle_params
 from q2p_msgs_py import contract, convert
 from q2p_vehicle import compiled
 
-from .closed_loop import plan_times_s, saturated_fraction, solve_at
+from .closed_loop import plan_times_s, saturated_fraction
 from .config import CONTROL_RATE_HZ, MpcConfig
-from .guard import HOVER, SHIFTED_PLAN, SafeController
-from .inputs import RESEND, SOLVE, InputLatch, RealtimeSchedule
-from .margin import MarginMonitor, solve_status
-from .solvers import make_solver
+from .core import MpcCore
+from .guard import HOVER, SHIFTED_PLAN
+from .inputs import RESEND, SOLVE, RealtimeSchedule
 
 NODE_NAME = "mpc"
 _STATUS_PERIOD_S = 1.0  # steady-clock status while nothing is solved (says why)
@@ -104,7 +103,6 @@ class MpcNode(Q2pLifecycleNode):
 
         self._build()
         self.schedule = RealtimeSchedule(convert.s_to_ns(self.period_s))
-        self.inputs: InputLatch | None = None  # the episode's inputs: from each activation
         self._episode_reset = False  # a new episode began here (its first inputs are stamped 0)
 
         def pub(topic):
@@ -139,16 +137,15 @@ class MpcNode(Q2pLifecycleNode):
             f"codegen {self.codegen_outcome}, built in {self.build_s:.1f} s"
         )
         self.start_up()
-        if self.inputs is not None:
+        if self.episodes_started:
             self._publish_status(self._now_ns())
 
     # --- the lifecycle ----------------------------------------------------------------------------
     def _build(self) -> None:
         started = time.perf_counter()
-        self.controller = SafeController(make_solver(self.config, self.params, realtime=not self.lockstep))
+        self.core = MpcCore(self.config, self.params, realtime=not self.lockstep)
         self.build_s = time.perf_counter() - started
         self.codegen_outcome = compiled.last_outcome if self.config.codegen else "off"
-        self.margin = MarginMonitor(self.params, self.config)  # the mimicry margin of each solve
 
     def configure(self) -> None:
         values = current_parameters(self, declared_params())
@@ -170,9 +167,7 @@ class MpcNode(Q2pLifecycleNode):
 
     def _new_episode_state(self) -> None:
         """Everything an episode changes: a fresh process's state (the solver keeps its functions)."""
-        self.controller.reset()
-        self.controller.clear_counts()
-        self.inputs = InputLatch()
+        self.core.reset()
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         self.solves = 0
         self.resends = 0
@@ -206,7 +201,7 @@ class MpcNode(Q2pLifecycleNode):
             stamp_ns, times_s, states = convert.state_trajectory_from_bytes(data, contract.TARGET_STATE_JOINT)
             if self._of_previous_episode(stamp_ns):
                 return
-            self.inputs.set_reference(stamp_ns, times_s, states, self._now_ns())
+            self.core.inputs.set_reference(stamp_ns, times_s, states, self._now_ns())
         except MessageRejected as exc:
             self.rejections.reject("reference", exc)
             return
@@ -224,13 +219,13 @@ class MpcNode(Q2pLifecycleNode):
                 # The odometry of a new tick comes ~2 ms before its reference (which waits for
                 # the policy and the X8): the estimators' part of the step is done now, off the
                 # path from the reference to the motor command (guard.SafeController.observe).
-                self.controller.observe(self.inputs.state_ned, odometry[1] * 1e-9)
+                self.core.controller.observe(self.core.inputs.state_ned, odometry[1] * 1e-9)
             else:
                 self._lockstep_step()
 
     def _reference_pending(self, stamp_ns: int) -> bool:
         """Lock-step: the odometry of a tick not solved yet whose reference has not come."""
-        reference, last = self.inputs.reference_held, self.inputs.ticks.last_tick_ns
+        reference, last = self.core.inputs.reference_held, self.core.inputs.ticks.last_tick_ns
         return (reference is None or reference.stamp_ns < stamp_ns) and (last is None or stamp_ns > last)
 
     def _on_realtime_odometry(self, data: bytes, info) -> None:
@@ -269,7 +264,7 @@ class MpcNode(Q2pLifecycleNode):
 
     def _hold_odometry(self, state_ned, stamp_ns: int) -> bool:
         try:
-            self.inputs.set_odometry(stamp_ns, state_ned, self._now_ns())
+            self.core.inputs.set_odometry(stamp_ns, state_ned, self._now_ns())
         except MessageRejected as exc:
             self.rejections.reject("odometry", exc)
             return False
@@ -277,25 +272,25 @@ class MpcNode(Q2pLifecycleNode):
 
     # --- control --------------------------------------------------------------------------------
     def _lockstep_step(self) -> None:
-        action = self.inputs.lockstep_action()
+        action = self.core.inputs.lockstep_action()
         if action is None:
             return
         kind, t_ns = action
         if kind == RESEND:
-            sent = self.inputs.ticks.resend()
+            sent = self.core.inputs.ticks.resend()
             if sent is not None:
                 self.resends += 1
                 for publisher, message in zip((self.command_pub, self.plan_pub), sent, strict=True):
                     publisher.publish(message)
             return
         if kind == SOLVE:
-            self.inputs.solved(self._solve_and_publish(t_ns))  # kept for a repeated tick
+            self.core.inputs.solved(self._solve_and_publish(t_ns))  # kept for a repeated tick
 
     def _realtime_step(self) -> None:
         now_ns = self._now_ns()
-        if self.inputs.waiting_reason(now_ns, self.timeout_ns):
+        if self.core.inputs.waiting_reason(now_ns, self.timeout_ns):
             return  # the status timer says why
-        odom_ns = self.inputs.odometry_held.stamp_ns
+        odom_ns = self.core.inputs.odometry_held.stamp_ns
         if self._fresh_after_ns is None:
             self._cold_start(odom_ns)
             return
@@ -312,9 +307,9 @@ class MpcNode(Q2pLifecycleNode):
         between, still held, would then be false, and the next solve, from it, saturated the
         motors. The odometry queued meanwhile is passed over: the first command is ~2 ms old."""
         started = time.perf_counter()
-        solve_at(self.controller, self.inputs, odom_ns)
-        self.controller.not_sent()
-        self.controller.prepare()
+        self.core.solve(odom_ns)
+        self.core.controller.not_sent()
+        self.core.controller.prepare()
         self.cold_start_ms = 1e3 * (time.perf_counter() - started)
         self._fresh_after_ns = self._now_ns()
 
@@ -324,8 +319,8 @@ class MpcNode(Q2pLifecycleNode):
         this solution only, so lock-step stays deterministic); returns (command, plan)."""
         started = time.perf_counter()
         if self._odometry_held:
-            self.controller.not_flown()  # what it did since the last command is not the plan's
-        solution = solve_at(self.controller, self.inputs, t_ns)
+            self.core.controller.not_flown()  # what it did since the last command is not the plan's
+        solution = self.core.solve(t_ns)
         times_s = plan_times_s(self.config)
         command = convert.control_trajectory_bytes(times_s[:-1], solution.u_plan, contract.MOTOR_JOINTS, t_ns)
         self.command_pub.publish(command)
@@ -337,16 +332,16 @@ class MpcNode(Q2pLifecycleNode):
                 self._first_command_ns = t_ns
             sent_ns = self._now_ns()
             self.command_age_ms = 1e-6 * (sent_ns - t_ns)
-            self.controller.sent_at(sent_ns * 1e-9)
+            self.core.controller.sent_at(sent_ns * 1e-9)
         # The plan is built after the command is out: the platform's next step waits for the
         # command only (lock-step), not for this ~0.3 ms message build.
         plan = convert.state_trajectory_bytes(times_s, np.nan_to_num(solution.x_plan), t_ns, contract.PLATFORM_STATE_JOINT)
         self.plan_pub.publish(plan)
         # After the command is out (no latency for the platform): the margin of this solve.
-        self.last_solve_status = solve_status(self.margin, self.controller, self.inputs, t_ns, solution)
+        self.last_solve_status = self.core.status(t_ns, solution)
         self.last_solution = solution
         prepare_started = time.perf_counter()
-        self.controller.prepare()
+        self.core.prepare()
         self.prepare_ms = 1e3 * (time.perf_counter() - prepare_started)
         # The step's work is both phases (the preparation it used and its feedback).
         if solution.solve_time_s > self.period_s:
@@ -357,17 +352,17 @@ class MpcNode(Q2pLifecycleNode):
     # --- status ---------------------------------------------------------------------------------
     def _waiting(self) -> str:
         if self.lockstep:
-            return self.inputs.lockstep_wait_reason() if self.solves == 0 else ""
-        return self.inputs.waiting_reason(self._now_ns(), self.timeout_ns)
+            return self.core.inputs.lockstep_wait_reason() if self.solves == 0 else ""
+        return self.core.inputs.waiting_reason(self._now_ns(), self.timeout_ns)
 
     def _on_status_timer(self) -> None:
-        if self.inputs is None:
+        if not self.episodes_started:
             return  # no episode yet
         if self.solves == 0 or self._waiting():
             self._publish_status(self._now_ns())
 
     def publish_final_status(self, reason: str) -> None:
-        if self.inputs is None:
+        if not self.episodes_started:
             return
         self._publish_status(self._now_ns(), final=f"stopped: {reason}")
 
@@ -380,8 +375,8 @@ class MpcNode(Q2pLifecycleNode):
             "mode": "lockstep" if self.lockstep else "realtime",
             "codegen": self.codegen_outcome,
             "resends": self.resends,
-            f"fallbacks_{SHIFTED_PLAN}": self.controller.fallbacks[SHIFTED_PLAN],
-            f"fallbacks_{HOVER}": self.controller.fallbacks[HOVER],
+            f"fallbacks_{SHIFTED_PLAN}": self.core.controller.fallbacks[SHIFTED_PLAN],
+            f"fallbacks_{HOVER}": self.core.controller.fallbacks[HOVER],
             "waiting_for": waiting,
         }
         if not self.lockstep:
@@ -401,19 +396,19 @@ class MpcNode(Q2pLifecycleNode):
         # The typed part (q2p_msgs_py.status) last: what the report, the gym and the benchmarks read.
         status = MpcStatus(
             solves=self.solves, solve=solve, standing_in=per_solve.get("standing_in"),
-            rescues=per_solve.get("rescues"), failures=self.controller.failures,
+            rescues=per_solve.get("rescues"), failures=self.core.controller.failures,
             feedback_ms=self.feedback_ms if solve is not None else math.nan,
             state_age_ms=self.state_age_ms, command_age_ms=self.command_age_ms,
             odometry_skipped=None if self.lockstep else self.odometry_skipped,
             counts=FaultCounts(deadline_misses=self.deadline_misses, rejected_total=self.rejections.total),
         )
         values.update(status.values())
-        if self.controller.last_error:
-            values["last_error"] = self.controller.last_error
+        if self.core.controller.last_error:
+            values["last_error"] = self.core.controller.last_error
         if solution is None:
             level, message = convert.LEVEL_WARN, waiting or "no solve yet"
         elif solution.fallback:
-            level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.controller.last_error}"
+            level, message = convert.LEVEL_WARN, f"fallback {solution.fallback}: {self.core.controller.last_error}"
         elif status.standing_in is False:
             # standin.py: flown safely, but too far from the aircraft to stand in for it.
             level = convert.LEVEL_WARN
