@@ -208,6 +208,9 @@ def judge_log(log, params, max_tilt_rad: float, time_scale: float = 1.0, start_s
     top_climbs = np.array([top_climb_mps(params, max_tilt_rad, s) for s in speeds])
     climb_limit = np.where(speed <= top, np.interp(speed, speeds, top_climbs), np.nan)  # nan: beyond in speed
 
+    # The motion's own requirements, drag left to the speed criterion (the top level speed): with
+    # drag in the thrust term ALFA's launch reads 2.01 g against 2 g for one 0.24 s sample, within
+    # this grid's resolution, and the shield and the MPC's margin judge the flight with drag online.
     series = feasibility.requirement_series(frames.enu_to_ned_position(v), spacing, limits.mass_kg,
                                             limits.gravity_mps2, limits.window_s)
     t_accel = t_grid[0] + series.accel_time_s / scale  # back on the log's clock

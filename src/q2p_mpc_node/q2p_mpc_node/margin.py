@@ -77,16 +77,18 @@ class MarginLimits:
     body_rate_max_radps: float = BODY_RATE_MAX_RADPS
     end_error_limit_m: float = END_ERROR_LIMIT_M
     reference_window_s: float = REFERENCE_WINDOW_S
+    drag: feasibility.Drag = feasibility.NO_DRAG  # the MPC's model's drag: the thrust a speed costs
 
     @classmethod
     def from_params(cls, params, **overrides) -> MarginLimits:
         """params: QuadParams (the MPC's model of the vehicle)."""
-        vehicle = feasibility.Limits.of_vehicle(params.mass_kg, params.max_thrust_per_motor_n, params.gravity_mps2)
+        vehicle = feasibility.Limits.of_params(params)
         values = dict(
             mass_kg=vehicle.mass_kg,
             gravity_mps2=vehicle.gravity_mps2,
             max_collective_thrust_n=vehicle.max_collective_thrust_n,
             tilt_bound_rad=vehicle.tilt_bound_rad,
+            drag=vehicle.drag,
         )
         values.update(overrides)
         return cls(**values)
@@ -124,7 +126,8 @@ def reference_requirements(reference_ned, dt_s: float, limits: MarginLimits) -> 
     """(collective thrust [N], tilt [rad], body rate [rad/s]) the reference needs at most over its
     horizon: Mueller et al.'s input-feasibility quantities from its velocities (q2p_vehicle.feasibility)."""
     v_world = velocity_world_from_state_ned(np.asarray(reference_ned, dtype=float))
-    return feasibility.requirements(v_world, dt_s, limits.mass_kg, limits.gravity_mps2, limits.reference_window_s)
+    return feasibility.requirements(v_world, dt_s, limits.mass_kg, limits.gravity_mps2, limits.reference_window_s,
+                                    limits.drag)
 
 
 def evaluate(reference_ned, x_plan, u_plan, dt_s: float, limits: MarginLimits) -> MimicryMargin:

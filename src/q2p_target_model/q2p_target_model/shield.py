@@ -2,7 +2,7 @@
 
 Before the X8 flies a policy command window, the shield predicts what the X8 would do over the
 horizon under it (the reference the target publishes anyway) and judges whether the quad can fly
-that *from its own state now*: the thrust, tilt and body rates of the path that leaves the quad's
+that *from its own state now*: the thrust (against gravity and drag), tilt and body rates of the path that leaves the quad's
 position and velocity and joins the prediction within closing_time_s (q2p_vehicle.feasibility,
 the MPC's mimicry-margin terms). When the smallest of those normalised terms, the shield margin,
 is below shield_margin_min, the shield changes the command as little as it can along the line from
@@ -45,7 +45,7 @@ RECOVERY_ROLL_GAIN = 0.3  # aileron per rad of roll
 RECOVERY_ROLL_RATE_GAIN = 0.1  # aileron per rad/s of roll rate
 RECOVERY_PITCH_GAIN = 0.3  # elevator per rad of pitch above trim
 RECOVERY_PITCH_RATE_GAIN = 0.05  # elevator per rad/s of pitch rate
-VEHICLE_FIELDS = ("mass_kg", "max_thrust_per_motor_n", "gravity_mps2")
+VEHICLE_FIELDS = ("mass_kg", "max_thrust_per_motor_n", "gravity_mps2", "linear_drag_n_per_mps", "quadratic_drag_n_per_mps2")
 # A decision aims this far above the bound, so that the ticks that carry it on (checked against
 # the bound itself, from the quad's newer state) seldom have to decide again: each decision costs
 # predictions, a check costs none.
@@ -71,6 +71,8 @@ class ShieldConfig(ParamConfig):
     mass_kg: float = QuadParams().mass_kg
     max_thrust_per_motor_n: float = QuadParams().max_thrust_per_motor_n
     gravity_mps2: float = QuadParams().gravity_mps2
+    linear_drag_n_per_mps: tuple[float, float, float] = QuadParams().linear_drag_n_per_mps
+    quadratic_drag_n_per_mps2: tuple[float, float, float] = QuadParams().quadratic_drag_n_per_mps2
 
     @classmethod
     def params(cls) -> list[Param]:
@@ -85,7 +87,7 @@ class ShieldConfig(ParamConfig):
 
     @property
     def limits(self) -> feasibility.Limits:
-        return feasibility.Limits.of_vehicle(self.mass_kg, self.max_thrust_per_motor_n, self.gravity_mps2)
+        return feasibility.Limits.of_params(self)
 
 
 def _above(a: float, b: float) -> bool:
@@ -158,7 +160,7 @@ class Shield:
                 self.offsets_s, states[:, frames.POS], v_world, x_p[frames.POS],
                 frames.velocity_world_from_state_ned(x_p), self.config.shield_closing_time_s)
         lim = self.limits
-        need = feasibility.requirements(v_world, self.dt_s, lim.mass_kg, lim.gravity_mps2, lim.window_s)
+        need = feasibility.requirements(v_world, self.dt_s, lim.mass_kg, lim.gravity_mps2, lim.window_s, lim.drag)
         terms = feasibility.terms(*need, lim)
         values = np.array(list(terms.values()))
         if not np.all(np.isfinite(values)):

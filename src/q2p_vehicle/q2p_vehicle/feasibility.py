@@ -2,9 +2,10 @@
 
 After Mueller, Hehn, D'Andrea, "A computationally efficient motion primitive for quadrocopter
 trajectory generation" (IEEE T-RO 2015): over a window of s samples, the accelerations
-a_k = (v_{k+s} - v_k) / (s dt), the mass-normalised thrust they need f_k = a_k - g (g = (0, 0, g)
-NED; drag left out), and the jerk j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed:
-|omega_xy| <= |j| / |f|. One home for the arithmetic: the MPC's mimicry margin judges the reference
+a_k = (v_{k+s} - v_k) / (s dt), the mass-normalised thrust they need f_k = a_k - g + D(v_k) / m
+(g = (0, 0, g) NED, D the vehicle's drag at the window's mean velocity, `Drag`), and the jerk
+j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed: |omega_xy| <= |j| / |f|. Drag
+matters at the X8's speeds: 0.4 N/(m/s) is 9 N at 23 m/s, a quarter of a 2 kg quad's full thrust. One home for the arithmetic: the MPC's mimicry margin judges the reference
 with it (q2p_mpc_node.margin), the target model's shield judges a command before the X8 flies it
 (q2p_target_model.shield), the latter from the quad's own state (`closing_velocities`), and a
 flight log is judged sample by sample before it is replayed (`requirement_series`, with the
@@ -26,6 +27,36 @@ WINDOW_S = 0.5
 
 
 @dataclass(frozen=True)
+class Drag:
+    """The vehicle's air drag as the dynamics model it (q2p_vehicle.dynamics: body FRD, linear and
+    quadratic per axis), for the thrust a velocity needs. The body's z axis is taken along the
+    thrust (the body is where the thrust points it), x and y as one in-plane coefficient (their mean:
+    equal on a symmetric quad); no wind (the air is the ground frame)."""
+
+    linear_n_per_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    quadratic_n_per_mps2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @classmethod
+    def of_params(cls, params) -> Drag:
+        """params: a QuadParams (or anything with its two drag fields)."""
+        return cls(tuple(map(float, params.linear_drag_n_per_mps)), tuple(map(float, params.quadratic_drag_n_per_mps2)))
+
+    def force_n(self, v_world: np.ndarray, thrust_dir: np.ndarray) -> np.ndarray:
+        """The drag (n, 3) [N] at velocities (n, 3), the body's z axis along thrust_dir (n, 3, unit)."""
+        lin, quad = self.linear_n_per_mps, self.quadratic_n_per_mps2
+        along = np.sum(v_world * thrust_dir, axis=1, keepdims=True) * thrust_dir
+        across = v_world - along
+        force = 0.5 * (lin[0] + lin[1]) * across + lin[2] * along
+        if any(quad):
+            force += 0.5 * (quad[0] + quad[1]) * np.linalg.norm(across, axis=1, keepdims=True) * across
+            force += quad[2] * np.linalg.norm(along, axis=1, keepdims=True) * along
+        return force
+
+
+NO_DRAG = Drag()
+
+
+@dataclass(frozen=True)
 class Limits:
     """The platform's limits a trajectory is judged against (SI units)."""
 
@@ -35,13 +66,21 @@ class Limits:
     tilt_bound_rad: float  # acos(m g / max collective thrust): the tilt at which full thrust still holds altitude
     body_rate_max_radps: float
     window_s: float  # the acceleration window: a peak shorter than this moves the position little
+    drag: Drag = NO_DRAG
 
     @classmethod
     def of_vehicle(cls, mass_kg: float, max_thrust_per_motor_n: float, gravity_mps2: float,
-                   body_rate_max_radps: float = BODY_RATE_MAX_RADPS, window_s: float = WINDOW_S) -> Limits:
+                   body_rate_max_radps: float = BODY_RATE_MAX_RADPS, window_s: float = WINDOW_S,
+                   drag: Drag = NO_DRAG) -> Limits:
         collective = 4.0 * max_thrust_per_motor_n
         hover = mass_kg * gravity_mps2 / collective
-        return cls(mass_kg, gravity_mps2, collective, math.acos(min(hover, 1.0)), body_rate_max_radps, window_s)
+        return cls(mass_kg, gravity_mps2, collective, math.acos(min(hover, 1.0)), body_rate_max_radps, window_s, drag)
+
+    @classmethod
+    def of_params(cls, params, **overrides) -> Limits:
+        """The limits of a vehicle's QuadParams (mass, thrust, gravity, drag)."""
+        return cls.of_vehicle(params.mass_kg, params.max_thrust_per_motor_n, params.gravity_mps2,
+                              drag=Drag.of_params(params), **overrides)
 
 
 @dataclass(frozen=True)
@@ -59,13 +98,19 @@ class RequirementSeries:
     window_samples: int  # s: the accelerations' window is s dt
 
 
-def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> RequirementSeries:
+def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float,
+                       drag: Drag = NO_DRAG) -> RequirementSeries:
     """The requirements of world velocities (n, 3) sampled every dt_s, accelerations taken over
-    window_s (fewer samples: over half of them)."""
+    window_s (fewer samples: over half of them), the thrust against gravity and drag."""
     v = np.asarray(v_world, dtype=float)
     s = int(max(1, min(round(window_s / dt_s), (len(v) - 1) // 2)))
     a = (v[s:] - v[:-s]) / (s * dt_s)
     f = a - np.array([0.0, 0.0, gravity_mps2])  # thrust / m, NED: hover is (0, 0, -g)
+    if drag != NO_DRAG:
+        # m a = T + m g - D(v): the thrust also pushes the air away; D is taken with the body's z
+        # along the thrust without drag (one fixed-point step: drag turns it by a few degrees).
+        f_norm = np.maximum(np.linalg.norm(f, axis=1, keepdims=True), MIN_SPECIFIC_THRUST)
+        f = f + drag.force_n(0.5 * (v[s:] + v[:-s]), f / f_norm) / mass_kg
     f_norm = np.linalg.norm(f, axis=1)
     # Angle of the thrust from the vertical (up is -z): a thrust pointing down needs > 90 deg.
     tilt = np.arccos(np.clip(-f[:, 2] / np.maximum(f_norm, MIN_SPECIFIC_THRUST), -1.0, 1.0))
@@ -79,10 +124,11 @@ def requirement_series(v_world, dt_s: float, mass_kg: float, gravity_mps2: float
     return RequirementSeries(accel_time, a, mass_kg * f_norm, tilt, accel_time[: len(rate)] + 0.5 * s * dt_s, rate, s)
 
 
-def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float) -> tuple[float, float, float]:
+def requirements(v_world, dt_s: float, mass_kg: float, gravity_mps2: float, window_s: float,
+                 drag: Drag = NO_DRAG) -> tuple[float, float, float]:
     """(collective thrust [N], tilt [rad], body rate [rad/s]) that world velocities (n, 3) sampled
     every dt_s need at most, accelerations taken over window_s."""
-    series = requirement_series(v_world, dt_s, mass_kg, gravity_mps2, window_s)
+    series = requirement_series(v_world, dt_s, mass_kg, gravity_mps2, window_s, drag)
     rate = float(series.body_rate_radps.max()) if len(series.body_rate_radps) else 0.0
     return float(series.thrust_n.max()), float(series.tilt_rad.max()), rate
 
