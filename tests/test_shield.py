@@ -136,3 +136,36 @@ def test_the_launcher_refuses_a_bad_shield_value_and_turns_the_shield_on_for_a_p
     assert weak["target_model"]["max_thrust_per_motor_n"] == weak["mpc"]["max_thrust_per_motor_n"] == 7.0
     with pytest.raises(cfg.ConfigError, match="target_model.max_thrust_per_motor_n"):
         plan(overrides={"mpc": {"max_thrust_per_motor_n": 7.0}})
+
+
+def _zero_action_episode(seed: int) -> dict:
+    """The heading task's episode of seed with the zero action (surfaces centred, half throttle):
+    its last info and the largest tracking error."""
+    import gymnasium
+
+    import q2p_gym  # noqa: F401  (registers the ids)
+
+    env = gymnasium.make("q2p/X8HeadingAltitude-v0")
+    try:
+        env.reset(seed=seed)
+        worst_m = 0.0
+        while True:
+            _, _, term, trunc, info = env.step(np.zeros(4, dtype=np.float32))
+            worst_m = max(worst_m, info["tracking_error_m"])
+            if term or trunc:
+                return {**info, "worst_tracking_error_m": worst_m}
+    finally:
+        env.close()
+
+
+def test_the_zero_actions_loop_is_kept_by_the_quad_with_its_drag_judged(monkeypatch):
+    """Held-out seed 1001 with the zero action: the X8 loops and pulls out of the dive at 23 m/s,
+    where the quad's drag takes 9 of its 39 N. Judged without drag the shield passed the pull-out
+    and the quad fell behind until the mimicry was lost; with drag the episode ends by time."""
+    from q2p_vehicle import feasibility
+
+    kept = _zero_action_episode(1001)
+    assert kept["truncated_by"] == "time" and kept["worst_tracking_error_m"] < 1.0, kept
+    monkeypatch.setattr(feasibility.Drag, "of_params", classmethod(lambda cls, params: feasibility.NO_DRAG))
+    lost = _zero_action_episode(1001)
+    assert lost["truncated_by"] == "mimicry_lost", lost  # the test can fail: drag is what does it
