@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 import pytest
 from q2p_mpc_node.references import straight_line
+from q2p_vehicle.params import QuadParams
 from ros_harness import NodeProcess, Probe
 
 from q2p_msgs_py import contract, convert
@@ -97,8 +99,12 @@ def test_lockstep_one_command_per_tick_with_a_plan_of_n_points(ros_env):
                     "mimicry_margin", "margin_limiting", "margin_ref_thrust", "margin_plan_thrust", "rescues",
                     "last_divergence"):
             assert key in status
-        # An 18 m/s line is flyable: the margin is the thrust headroom, 1 - u_hover (q2p_mpc_node.margin).
-        assert status["mimicry_margin"] == pytest.approx(0.5, abs=1e-3) and status["rescues"] == 0
+        # An 18 m/s line is flyable: the margin is the thrust headroom it leaves, the weight and the
+        # drag held (q2p_mpc_node.margin): 1 - hypot(m g, d v) / max thrust.
+        vehicle = QuadParams()
+        need_n = math.hypot(vehicle.weight_n, vehicle.linear_drag_n_per_mps[0] * 18.0)
+        assert status["mimicry_margin"] == pytest.approx(1 - need_n / (4 * vehicle.max_thrust_per_motor_n), abs=1e-3)
+        assert status["rescues"] == 0
 
         # A repeated tick is a request to re-send: the same command comes again, no new solve.
         before = len(probe.received(contract.MOTOR_COMMAND))

@@ -74,6 +74,10 @@ class ShieldConfig(ParamConfig):
     linear_drag_n_per_mps: tuple[float, float, float] = QuadParams().linear_drag_n_per_mps
     quadratic_drag_n_per_mps2: tuple[float, float, float] = QuadParams().quadratic_drag_n_per_mps2
 
+    def __post_init__(self):
+        for name in ("linear_drag_n_per_mps", "quadratic_drag_n_per_mps2"):  # a parameter's list, as QuadParams
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+
     @classmethod
     def params(cls) -> list[Param]:
         """The parameters the target model declares for the shield: its own, then the vehicle's
