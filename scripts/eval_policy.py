@@ -42,13 +42,36 @@ POLICIES = ("trained", "autopilot", "zero", "trim", "random")
 SUFFIX = {"heading_altitude": "", "waypoints": "-waypoints"}  # the heading task keeps the training's file names
 
 
-def fingerprint(name: str, run_dir: Path, env_kwargs: dict, trim) -> str:
-    """What an episode of `name` depends on besides its seed: the env's settings, the trim, and the
-    policy itself (the trained model's bytes, the autopilot's gains), so a kept episode of another
-    policy under the same name is flown again, not reused."""
+def code_digest() -> str:
+    """The code and the profiles an episode runs on: every q2p package the core env steps and the
+    config files it reads. A kept episode flown before a change of either is flown again."""
     import hashlib
 
-    parts = [name, json.dumps(env_kwargs, sort_keys=True), json.dumps([float(v) for v in trim])]
+    from q2p_bringup.config import config_dir
+
+    import q2p_bringup
+    import q2p_gym
+    import q2p_mpc_node
+    import q2p_msgs_py
+    import q2p_quad_sim
+    import q2p_target_model
+    import q2p_vehicle
+    from q2p_vehicle import compiled
+
+    digest = hashlib.sha256(compiled.source_digest(q2p_gym, q2p_bringup, q2p_target_model, q2p_mpc_node,
+                                                   q2p_quad_sim, q2p_vehicle, q2p_msgs_py).encode())
+    for path in sorted(config_dir().rglob("*.yaml")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def fingerprint(name: str, run_dir: Path, env_kwargs: dict, trim) -> str:
+    """What an episode of `name` depends on besides its seed: the env's settings, the trim, the
+    policy itself (the trained model's bytes, the autopilot's gains) and the code (code_digest), so a
+    kept episode of another policy under the same name, or of older code, is flown again, not reused."""
+    import hashlib
+
+    parts = [name, json.dumps(env_kwargs, sort_keys=True), json.dumps([float(v) for v in trim]), code_digest()]
     if name == "trained":
         parts.append(hashlib.sha256((run_dir / "policy.onnx").read_bytes()).hexdigest())
     elif name == "autopilot":
