@@ -98,3 +98,17 @@ def test_a_build_unused_for_a_week_is_removed_when_another_is_written(tmp_path):
     os.utime(stale, (week_ago, week_ago))
     _plans(Ocp(_config(tmp_path), PARAMS))
     assert not stale.exists() and used.exists()
+
+
+def test_a_cache_that_cannot_be_written_builds_and_says_so(tmp_path, monkeypatch, caplog):
+    from q2p_vehicle import compiled
+
+    def refused(*args, **kwargs):
+        raise PermissionError("read-only file system")
+
+    monkeypatch.setattr(compiled.os, "replace", refused)
+    with caplog.at_level(logging.WARNING, logger="q2p_vehicle.compiled"):
+        plans = _plans(Ocp(_config(tmp_path), PARAMS))
+    assert "not caching" in caplog.text and "read-only" in caplog.text
+    assert _built_files(tmp_path) == []  # nor a partial file left behind
+    assert plans[0].shape == (5, 4)

@@ -90,7 +90,10 @@ def built_once(key: str, build, configured_dir: str = ""):
     else:
         for fn, fn_key in zip(_functions_in(value), keys, strict=True):
             remember_key(fn, fn_key)
-        os.utime(path)  # used: kept by the pruning below
+        try:
+            os.utime(path)  # used: kept by the pruning below
+        except OSError:  # a read-only cache: used as it is
+            pass
         return value
     value = build()
     keys = [function_key(fn) for fn in _functions_in(value)]
@@ -99,11 +102,19 @@ def built_once(key: str, build, configured_dir: str = ""):
     except Exception as exc:  # not picklable: used as built, not cached
         LOG.warning("not caching %s: %s", key[:80], exc)
         return value
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # Written beside and moved in atomically: a concurrent build of the same key writes the same bytes.
-    with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name, delete=False) as tmp:
-        tmp.write(data)
-    os.replace(tmp.name, path)
+    tmp_name = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # Written beside and moved in atomically: a concurrent build of the same key writes the same bytes.
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name, delete=False) as tmp:
+            tmp_name = tmp.name
+            tmp.write(data)
+        os.replace(tmp_name, path)
+    except OSError as exc:  # a cache that cannot be written: the next start builds again
+        LOG.warning("not caching %s: %s", path.name, exc)
+        if tmp_name is not None and os.path.exists(tmp_name):
+            os.unlink(tmp_name)
+        return value
     _prune_built(path.parent)
     return value
 
