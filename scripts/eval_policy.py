@@ -29,6 +29,7 @@ decisions: graph[-waypoints].json.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -42,9 +43,11 @@ POLICIES = ("trained", "autopilot", "zero", "trim", "random")
 SUFFIX = {"heading_altitude": "", "waypoints": "-waypoints"}  # the heading task keeps the training's file names
 
 
+@functools.cache
 def code_digest() -> str:
     """The code and the profiles an episode runs on: every q2p package the core env steps and the
-    config files it reads. A kept episode flown before a change of either is flown again."""
+    config files it reads. A kept episode flown before a change of either is flown again (read
+    once per process: every policy's fingerprint has it)."""
     import hashlib
 
     from q2p_bringup.config import config_dir

@@ -57,7 +57,8 @@ class IpoptSolver(Solver):
         ocp, cfg = self.ocp, self.ocp.config
 
         def build():
-            key_fn = ocp.memo("nlp_key_function", lambda: ca.Function("t2p_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]), persist=True)
+            key_fn = ocp.memo("nlp_key_function", lambda: ca.Function("t2p_nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]),
+                              persist=True)
             library = codegen.nlp_library_path(key_fn, name, repr(opts), cfg.cache_dir)
             return codegen.BackgroundNlpBuild(ca.nlpsol(name, "ipopt", nlp, opts), "ipopt", opts, library, cfg.codegen)
 

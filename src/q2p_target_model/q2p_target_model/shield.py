@@ -2,13 +2,13 @@
 
 Before the X8 flies a policy command window, the shield predicts what the X8 would do over the
 horizon under it (the reference the target publishes anyway) and judges whether the quad can fly
-that *from its own state now*: the thrust (against gravity and drag), tilt and body rates of the path that leaves the quad's
-position and velocity and joins the prediction within closing_time_s (q2p_vehicle.feasibility,
-the MPC's mimicry-margin terms). When the smallest of those normalised terms, the shield margin,
-is below shield_margin_min, the shield changes the command as little as it can along the line from
-the policy's command to a recovery command (wings level, pitch to trim, trim throttle, from the
-X8's state now): u(alpha) = u_policy + alpha (u_recovery - u_policy), the smallest alpha whose
-prediction meets the bound, found by secant steps on the predicted margin. The X8 then flies
+that *from its own state now*: the thrust (against gravity and drag), tilt and body rates of the
+path that leaves the quad's position and velocity and joins the prediction within closing_time_s
+(q2p_vehicle.feasibility, the MPC's mimicry-margin terms). When the smallest of those normalised
+terms, the shield margin, is below shield_margin_min, the shield changes the command as little as it
+can along the line from the policy's command to a recovery command (wings level, pitch to trim, trim
+throttle, from the X8's state now): u(alpha) = u_policy + alpha (u_recovery - u_policy), the
+smallest alpha whose prediction meets the bound, found by secant steps on the predicted margin. The X8 then flies
 u(alpha): its physics stay the aircraft's own. When not even the recovery meets the bound, the X8
 flies whichever of the two came closer, and the decision says the command was infeasible.
 
@@ -45,7 +45,8 @@ RECOVERY_ROLL_GAIN = 0.3  # aileron per rad of roll
 RECOVERY_ROLL_RATE_GAIN = 0.1  # aileron per rad/s of roll rate
 RECOVERY_PITCH_GAIN = 0.3  # elevator per rad of pitch above trim
 RECOVERY_PITCH_RATE_GAIN = 0.05  # elevator per rad/s of pitch rate
-VEHICLE_FIELDS = ("mass_kg", "max_thrust_per_motor_n", "gravity_mps2", "linear_drag_n_per_mps", "quadratic_drag_n_per_mps2")
+VEHICLE_FIELDS = ("mass_kg", "max_thrust_per_motor_n", "gravity_mps2", "linear_drag_n_per_mps",
+                  "quadratic_drag_n_per_mps2")
 # A decision aims this far above the bound, so that the ticks that carry it on (checked against
 # the bound itself, from the quad's newer state) seldom have to decide again: each decision costs
 # predictions, a check costs none.

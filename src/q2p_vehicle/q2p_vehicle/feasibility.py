@@ -5,7 +5,8 @@ trajectory generation" (IEEE T-RO 2015): over a window of s samples, the acceler
 a_k = (v_{k+s} - v_k) / (s dt), the mass-normalised thrust they need f_k = a_k - g + D(v_k) / m
 (g = (0, 0, g) NED, D the vehicle's drag at the window's mean velocity, `Drag`), and the jerk
 j_k = (a_{k+s} - a_k) / (s dt), which bounds the body rates needed: |omega_xy| <= |j| / |f|. Drag
-matters at the X8's speeds: 0.4 N/(m/s) is 9 N at 23 m/s, a quarter of a 2 kg quad's full thrust. One home for the arithmetic: the MPC's mimicry margin judges the reference
+matters at the X8's speeds: 0.4 N/(m/s) is 9 N at 23 m/s, a quarter of a 2 kg quad's full thrust.
+One home for the arithmetic: the MPC's mimicry margin judges the reference
 with it (q2p_mpc_node.margin), the target model's shield judges a command before the X8 flies it
 (q2p_target_model.shield), the latter from the quad's own state (`closing_velocities`), and a
 flight log is judged sample by sample before it is replayed (`requirement_series`, with the
