@@ -47,7 +47,7 @@ bench: setup
 # Real-time graphs on the idle machine and with one core busy (runs/bench/realtime.json); the MPC's
 # compiled problem is built first, so no run starts in the C compiler.
 bench-realtime: setup
-	$(PY) -m q2p_mpc_node.prebuild config/sim.yaml
+	$(PY) -m q2p_mpc_node.prebuild config/sim.yaml config/vehicles/quad_2kg_tw2.yaml
 	$(PY) -m q2p_bench.realtime $(ARGS)
 
 # The sim profile's MPC against plants it does not know (drag, mass, thrust, lag, wind, gusts):

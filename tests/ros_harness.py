@@ -45,7 +45,7 @@ class NodeProcess:
             # A params file keeps types exact (lists, floats that look like ints). Under `/**`,
             # after params_file: it wins over a file with no `/**` section (field.yaml,
             # rehearsal.yaml), not over node sections that follow a `/**` one (sim.yaml): rcl
-            # orders sections by first appearance (q2p_bringup.config.effective_params).
+            # orders sections by first appearance (q2p_runtime.param_files.effective_params).
             handle = tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False)
             yaml.safe_dump({"/**": {"ros__parameters": params}}, handle)
             handle.close()

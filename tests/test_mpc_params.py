@@ -70,3 +70,21 @@ def test_prebuild_reads_the_node_parameter_file(tmp_path, capsys):
     path.write_text("mpc:\n  ros__parameters:\n    nodes: 10\n    codegen: false\n    mass_kg: 2.5\n    control_rate_hz: 50.0\n")
     assert prebuild.main([str(path)]) == 0
     assert "N=10" in capsys.readouterr().out
+
+
+def test_prebuild_resolves_its_files_as_rcl_does(tmp_path, capsys):
+    """The wildcard section reaches the mpc, its own section beats it, a later file wins: the
+    problem built is the one the node builds from the same --params-file list."""
+    from q2p_mpc_node import prebuild
+
+    first = tmp_path / "sim.yaml"
+    first.write_text("/**:\n  ros__parameters:\n    nodes: 12\n    codegen: false\n"
+                     "mpc:\n  ros__parameters:\n    nodes: 10\n")
+    later = tmp_path / "vehicle.yaml"
+    later.write_text("/**:\n  ros__parameters:\n    nodes: 14\n")
+    assert prebuild.main([str(first)]) == 0
+    assert "N=10" in capsys.readouterr().out  # own section over the wildcard
+    later_own = tmp_path / "scenario.yaml"
+    later_own.write_text("mpc:\n  ros__parameters:\n    nodes: 8\n")
+    assert prebuild.main([str(first), str(later), str(later_own)]) == 0
+    assert "N=8" in capsys.readouterr().out

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from q2p_bringup import bag, metrics, report
+from q2p_bringup import config as cfg
 from q2p_msgs_py import contract, convert
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -60,9 +61,9 @@ def _target_disturbance_ns(bag_dir: Path) -> int:
 
 @pytest.fixture(scope="module")
 def prebuilt():
-    sim_yaml = REPO / "config" / "sim.yaml"
+    files = [str(f) for f in cfg.load_profile("rehearsal").params_files]  # the files the run's mpc gets
     done = subprocess.run(
-        [sys.executable, "-m", "q2p_mpc_node.prebuild", str(sim_yaml)], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "q2p_mpc_node.prebuild", *files], capture_output=True, text=True, timeout=300
     )
     assert done.returncode == 0, done.stderr[-2000:]
 

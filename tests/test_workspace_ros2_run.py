@@ -21,6 +21,7 @@ import yaml
 from q2p_runtime.node_utils import call_service
 
 from q2p_bringup import config as cfg
+from q2p_runtime import param_files
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -180,14 +181,14 @@ def _ros_args(args: list[str]) -> tuple[list[Path], list[tuple[str | None, str, 
 
 def _expected(files: list[Path], rules, node_name: str) -> tuple[dict, set[str]]:
     """What the line means the node to get: the files' values for it (its sections and `/**`, as
-    rcl orders them: q2p_bringup.config.effective_params), then the -p values. And the keys set in
+    rcl orders them: q2p_runtime.param_files.effective_params), then the -p values. And the keys set in
     the node's own sections (it must declare each; a `/**` key may be another node's)."""
     layers = [cfg.load_sections(f) for f in files]
-    values = cfg.effective_params(layers, node_name)
+    values = param_files.effective_params(layers, node_name)
     for node, name, value in rules:
         if node in (None, node_name):
             values[name] = value
-    own = set(cfg.own_keys(layers, node_name)) | {name for node, name, _ in rules if node == node_name}
+    own = set(param_files.own_keys(layers, node_name)) | {name for node, name, _ in rules if node == node_name}
     return values, own
 
 

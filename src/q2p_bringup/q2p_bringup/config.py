@@ -48,17 +48,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
+from q2p_runtime.param_files import (  # rcl's file merge lives in the runtime
+    PARAMS_KEY,
+    WILDCARD,
+    ConfigError,
+    Sections,
+    effective_params,
+    flat_params,
+    load_yaml,
+)
+
+from q2p_runtime import param_files
 
 LAUNCH_SECTION = "q2p_launch"
-PARAMS_KEY = "ros__parameters"
 MODES = ("lockstep", "realtime")
 DATA_DIR_ENV = "Q2P_DATA_DIR"
 CONFIG_DIR_ENV = "Q2P_CONFIG_DIR"
 PACKAGE = "q2p_bringup"
-
-
-class ConfigError(ValueError):
-    pass
 
 
 # --- where things are -----------------------------------------------------------------------
@@ -130,11 +136,6 @@ def list_scenarios(cfg_dir: Path | None = None) -> list[str]:
 
 
 # --- the data -------------------------------------------------------------------------------
-WILDCARD = "/**"  # a ROS 2 parameter-file section for every node that declares the name
-
-Sections = dict[str, dict]  # {node name or WILDCARD: {flat parameter name: value}}
-
-
 # How a real-time process is scheduled (config/profiles.yaml, per process; the launcher applies it
 # when it starts the process, in real-time mode only: in lock-step every node waits for its input,
 # there is no deadline to hold and pinning would only take cores from the loop).
@@ -285,89 +286,19 @@ class Scenario:
     node_params: Sections = field(default_factory=dict)  # its sections, q2p_launch left out
 
 
-def load_yaml(path: Path) -> dict:
-    """A YAML mapping, refused if it uses anchors or aliases: rcl's parser does not take them
-    ("Will not support aliasing"), and every file of config/ must work with `ros2 run` as it is."""
-    text = Path(path).read_text()
-    for event in yaml.parse(text, Loader=yaml.SafeLoader):
-        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None):
-            line = event.start_mark.line + 1
-            raise ConfigError(f"{path}:{line}: YAML anchors and aliases are not ROS 2 parameter files")
-    data = yaml.safe_load(text) or {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of node names")
-    return data
-
-
-def flat_params(params: dict, prefix: str = "") -> dict:
-    """Nested parameter dicts as ROS names: {"a": {"b": 1}} -> {"a.b": 1}."""
-    out = {}
-    for k, v in params.items():
-        if isinstance(v, dict):
-            out.update(flat_params(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def flatten_params(params: dict, prefix: str = "") -> list[str]:
     """Nested parameter dicts as ROS names: {"a": {"b": 1}} -> ["a.b"]."""
     return list(flat_params(params, prefix))
 
 
-def parse_sections(data: dict, path: Path) -> Sections:
-    out: Sections = {}
-    for name, section in data.items():
-        if name == LAUNCH_SECTION:
-            continue
-        name = str(name)
-        key = name if name == WILDCARD else name.removeprefix("/")
-        if key != WILDCARD and (not key or "/" in key or "*" in key):
-            raise ConfigError(f"{path}: section {name!r}: expected a node name (root namespace) or {WILDCARD!r}")
-        if not isinstance(section, dict) or set(section) != {PARAMS_KEY}:
-            raise ConfigError(f"{path}: section {name!r} must hold exactly {PARAMS_KEY!r}")
-        params = section[PARAMS_KEY] or {}
-        if not isinstance(params, dict):
-            raise ConfigError(f"{path}: {name}.{PARAMS_KEY} must be a mapping")
-        out[key] = flat_params(params)
-    return out
-
-
 def load_sections(path: Path) -> Sections:
     """The parameter sections of a ROS 2 parameter file (the q2p_launch section left out)."""
-    return parse_sections(load_yaml(path), path)
+    return param_files.load_sections(path, ignore=(LAUNCH_SECTION,))
 
 
-def effective_params(layers: list[Sections], node_name: str) -> dict:
-    """What a node named node_name gets from parameter files given in this order, as rcl decides:
-    rcl keeps one entry per section name, in the order it first meets the name over all files; a
-    later file updates that entry; a node applies the entries that match it (its name, `/**`) in
-    that order. So a node's own section beats the wildcard when `/**` comes first (as in sim.yaml),
-    and a later file wins within one section name."""
-    entries: Sections = {}
-    for sections in layers:
-        for name, params in sections.items():
-            entries.setdefault(name, {}).update(params)
-    out: dict = {}
-    for name, params in entries.items():
-        if name in (WILDCARD, node_name):
-            out.update(params)
-    return out
-
-
-def own_keys(layers: list[Sections], node_name: str) -> list[str]:
-    """The parameters set in sections named after the node (not the wildcard), in order."""
-    keys: dict[str, None] = {}
-    for sections in layers:
-        keys.update(dict.fromkeys(sections.get(node_name, {})))
-    return list(keys)
-
-
-def wildcard_keys(layers: list[Sections]) -> list[str]:
-    keys: dict[str, None] = {}
-    for sections in layers:
-        keys.update(dict.fromkeys(sections.get(WILDCARD, {})))
-    return list(keys)
+def parse_sections(data: dict, path: Path) -> Sections:
+    """The sections of a parsed parameter file (the q2p_launch section left out)."""
+    return param_files.parse_sections(data, path, ignore=(LAUNCH_SECTION,))
 
 
 def _launch_params(data: dict, path: Path) -> dict:

@@ -35,6 +35,8 @@ from pathlib import Path
 from q2p_msgs_py.wire import NS_PER_S
 from q2p_runtime.ros_env import DomainLease, use_q2p_fastdds_profile
 
+from q2p_runtime import param_files
+
 from . import config as cfg
 from .declared import typed_overrides
 from .report import report_from_bag  # here, not after a failure: its import is part of the 2 s to end
@@ -250,7 +252,7 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         return [cfg.parse_sections(files[f], f) for f in params_files[node]]
 
     names = [p.node_name for p in profile.processes]
-    params = {n: cfg.effective_params(layers(n), n) for n in names}
+    params = {n: param_files.effective_params(layers(n), n) for n in names}
     derived = cfg.check_rules(params, names)
     if derived:
         derived_file = add(pdir / "derived.yaml", as_file(derived), "derived")
@@ -286,8 +288,8 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         files=files,
         params=params,
         derived=derived,
-        own_keys={n: cfg.own_keys(all_layers[n], n) for n in names},
-        wildcard_keys=list(dict.fromkeys(k for n in names for k in cfg.wildcard_keys(all_layers[n]))),
+        own_keys={n: param_files.own_keys(all_layers[n], n) for n in names},
+        wildcard_keys=list(dict.fromkeys(k for n in names for k in param_files.wildcard_keys(all_layers[n]))),
         env=_mode_env(env, mode),
         events_s=_events_s(params.get("scenario_player", {})),
         target_check=check.as_dict() if check is not None else None,

@@ -15,6 +15,8 @@ from dataclasses import dataclass
 from q2p_msgs_py.frames import STATE_SIZE
 from q2p_msgs_py.params import param_field
 
+NODE_NAME = "mpc"  # the node's name: its section in a parameter file
+
 CONTROL_SIZE = 4
 # The paper's w_x: position error only.
 PAPER_STATE_WEIGHTS = (1.0, 1.0, 1.0) + (0.0,) * 9

@@ -40,12 +40,11 @@ from q2p_msgs_py import contract, convert
 from q2p_vehicle import compiled
 
 from .closed_loop import plan_times_s, saturated_fraction
-from .config import CONTROL_RATE_HZ, MpcConfig
+from .config import CONTROL_RATE_HZ, NODE_NAME, MpcConfig
 from .core import MpcCore
 from .guard import HOVER, SHIFTED_PLAN
 from .inputs import RESEND, SOLVE, RealtimeSchedule
 
-NODE_NAME = "mpc"
 _STATUS_PERIOD_S = 1.0  # steady-clock status while nothing is solved (says why)
 
 NODE_PARAMS = [
@@ -96,9 +95,8 @@ class MpcNode(Q2pLifecycleNode):
         self.period_ns = convert.s_to_ns(self.period_s)
         self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
         self.lockstep = uses_sim_time(self)
-        # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
-        # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
-        # subscription itself, which the events executor does not expect.
+        # Lock-step only (node_utils.events_executor); in real time the odometry drain also takes
+        # queued messages from the subscription itself, which the events executor does not expect.
         self.use_events_executor = self.lockstep
 
         self._build()

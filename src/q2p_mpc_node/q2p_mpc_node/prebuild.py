@@ -1,38 +1,27 @@
-"""Warm the compiled-problem cache before a run: `python -m q2p_mpc_node.prebuild [mpc.yaml]`.
+"""Warm the compiled-problem cache before a run:
+`python -m q2p_mpc_node.prebuild [params.yaml ...]`.
 
-Builds the solver of the given mpc_node parameters (a ROS parameter file with an `mpc:` or `/**:`
-block, or both, or none for the defaults) so the node's first start does not spend ~20 s in the C
-compiler.
-No ROS import."""
+Builds the solver mpc_node builds from these ROS parameter files, given in the order of the node's
+`--params-file` arguments and resolved as rcl does (the `/**` and `mpc` sections; none: the
+defaults), so the node's first start does not spend ~20 s in the C compiler. No ROS import."""
 
 from __future__ import annotations
 
 import sys
 import time
 
-import yaml
+from q2p_runtime.param_files import node_params
 from q2p_vehicle.params import QuadParams
 
 from q2p_vehicle import compiled
 
-from .config import MpcConfig
+from .config import NODE_NAME, MpcConfig
 from .solvers import make_solver
-
-
-def _ros_parameters(path: str) -> dict:
-    with open(path) as handle:
-        data = yaml.safe_load(handle) or {}
-    values: dict = {}
-    for key in ("/**", "mpc", "/mpc"):  # the node's own section beats the wildcard (config/sim.yaml)
-        block = data.get(key)
-        if isinstance(block, dict) and "ros__parameters" in block:
-            values.update(block["ros__parameters"] or {})
-    return values
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    values = _ros_parameters(argv[0]) if argv else {}
+    values = node_params(argv, NODE_NAME)
     config = MpcConfig.from_node_values(values)  # the problem mpc_node builds from these values
     params = QuadParams.from_values(values)
     started = time.perf_counter()
