@@ -174,8 +174,8 @@ def test_published_stamps_never_go_back_when_a_better_offset_turns_up():
         ap_us = k * 10_000
         delay_s = 0.030 if k <= 5 else 0.001
         receive_s = 100.0 + ap_us * 1e-6 + delay_s
-        msg = mavlink.MAVLink_odometry_message(ap_us, 1, 12, k, 0, 0, q, 0, 0, 0, 0, 0, 0, nan21, nan21)
-        msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=1)
+        sent = mavlink.MAVLink_odometry_message(ap_us, 1, 12, k, 0, 0, q, 0, 0, 0, 0, 0, 0, nan21, nan21)
+        (msg,) = FrameParser().feed(Encoder(1, 1).encode(sent))  # as received from the autopilot
         assert core.on_message(msg, receive_s, int(round(receive_s * NS))) is not None
         stamps.append(core.last_state_stamp_ns)
     assert np.all(np.diff(stamps) >= 0)

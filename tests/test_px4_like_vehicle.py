@@ -19,17 +19,19 @@ QUAD = QuadParams()
 RATES_MASK = 128
 
 
+def from_companion(msg):
+    """msg as the vehicle receives it from the companion (system 1, component 191): its bytes."""
+    (received,) = FrameParser().feed(Encoder(1, 191).encode(msg))
+    return received
+
+
 def setpoint(rates=(0.0, 0.0, 0.0), thrust=0.5, mask=RATES_MASK, q=(1.0, 0.0, 0.0, 0.0)):
-    msg = mavlink.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust)
-    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=191)
-    return msg
+    return from_companion(mavlink.MAVLink_set_attitude_target_message(0, 1, 1, mask, list(q), *rates, thrust))
 
 
 def command(cmd, *params):
     p = list(params) + [0.0] * (7 - len(params))
-    msg = mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p)
-    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=191)
-    return msg
+    return from_companion(mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p))
 
 
 def set_mode(main, sub=0):
