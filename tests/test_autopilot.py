@@ -14,10 +14,11 @@ from q2p_target_model.autopilot import (
     ELEV,
     TLA,
     AutopilotScenario,
+    KeepIn,
     WaypointGuidance,
     X8Autopilot,
+    escape_turn_clearance_m,
     heading_to_waypoint_rad,
-    keep_in_heading_rad,
 )
 from q2p_target_model.x8 import X8
 
@@ -119,14 +120,44 @@ def test_waypoint_heading_and_switching(autopilot):
     assert guidance.index == 1 and altitude == 40.0 and abs(abs(heading) - np.pi) < 1e-9
 
 
-def test_keep_in_turns_back_to_the_box_centre_only_near_its_edge(autopilot):
+def _keep_in(ap):
+    c = ap.config
+    return KeepIn(np.array([-150.0, -150.0, 20.0]), np.array([150.0, 150.0, 100.0]), c.bank_max_rad, c.bank_rate_max_radps,
+                  c.keep_in_radius_turns * ap.turn_radius_m, ap.airspeed_mps, c.keep_in_margin_m)
+
+
+def test_the_escape_turn_counts_the_roll_in_and_a_bank_the_wrong_way(autopilot):
+    ap, c = autopilot, autopilot.config
     lower, upper = (-150.0, -150.0, 20.0), (150.0, 150.0, 100.0)
-    x = _level_state(autopilot, yaw_rad=np.pi / 2)  # heading east
-    assert keep_in_heading_rad(x, lower, upper, 100.0) is None  # the edge 150 m ahead
-    x[frames.EAST] = 100.0  # 50 m from the east edge, north of the centre
-    x[frames.NORTH] = 50.0
-    heading = keep_in_heading_rad(x, lower, upper, 100.0)
-    assert heading == pytest.approx(np.arctan2(-100.0, -50.0))  # back toward the centre (compass)
+    args = (lower, upper, c.bank_max_rad, c.bank_rate_max_radps, ap.turn_radius_m, ap.airspeed_mps)
+    x = _level_state(ap, yaw_rad=np.pi / 2)  # heading east, 90 m from the east side (the nearest)
+    x[frames.EAST] = 60.0
+    # Wings level: both circles alike, the roll-in carries the circle's centre ahead (east) of abeam.
+    right, left = escape_turn_clearance_m(x, 1, *args), escape_turn_clearance_m(x, -1, *args)
+    assert right == pytest.approx(left, abs=1e-6)
+    assert right < 150.0 - 60.0 - ap.turn_radius_m - 10.0  # less room than a circle abeam leaves
+    assert escape_turn_clearance_m(x, 1, *args, roll_lag_s=0.5) < right - 5.0  # a late roll loses more
+    # Banked left already: the left turn keeps the room a right one loses rolling through.
+    x[frames.ROLL] = -c.bank_max_rad
+    assert escape_turn_clearance_m(x, -1, *args) > escape_turn_clearance_m(x, 1, *args) + 10.0
+
+
+def test_keep_in_turns_toward_the_side_with_more_room_only_near_the_side(autopilot):
+    ap = autopilot
+    keep_in = _keep_in(ap)
+    x = _level_state(ap, yaw_rad=np.pi / 2)  # at the centre, heading east: room for any turn
+    assert keep_in.heading_rad(x, 1.0) == 1.0 and keep_in.turn == 0
+    # Heading east 90 m from the east side and 60 m from the north one: the guidance wants a left
+    # turn (toward the north side) but the right one has more room: full bank right.
+    x[frames.EAST], x[frames.NORTH] = 60.0, 90.0
+    assert abs(keep_in.heading_rad(x, np.radians(60.0))) == pytest.approx(np.pi) and keep_in.turn == 1
+    # Near the south side, mirrored: left, whatever the guidance wants.
+    keep_in.reset()
+    x[frames.NORTH] = -90.0
+    assert keep_in.heading_rad(x, np.radians(120.0)) == pytest.approx(0.0) and keep_in.turn == -1
+    # Facing back into the box: the guidance again.
+    x[frames.YAW] = -np.pi / 2
+    assert keep_in.heading_rad(x, 0.3) == 0.3 and keep_in.turn == 0
 
 
 def test_the_policy_rebuilds_the_state_from_the_observation(autopilot):

@@ -12,8 +12,9 @@ task's part: heading task, target heading = heading + heading error and target a
 altitude error; waypoints task, the current waypoint = position + its relative position (the task
 itself moves on to the next one, at its reach radius). From the env it takes only its definition:
 the task (its spawn altitude, for the trims; on waypoints its reach radius and its box: the
-heading turns back to the box's centre while the box edge is within keep_in_lookahead_turns turn
-radii ahead), the action period (the integrators' step) and the action horizon (the action's
+autopilot's KeepIn flies a full turn toward the side with more room, over the waypoint's heading,
+once the better turn the X8 can still fly would come within keep_in_margin_m of the box side), the
+action period (the integrators' step) and the action horizon (the action's
 shape). The trims are the X8's at the target airspeed (default 18 m/s: the Waypoints spawn's, the
 middle of the heading task's spawn range) and the task's spawn altitude.
 """
@@ -23,9 +24,9 @@ from __future__ import annotations
 import numpy as np
 from q2p_target_model.autopilot import (
     AutopilotConfig,
+    KeepIn,
     X8Autopilot,
     heading_to_waypoint_rad,
-    keep_in_heading_rad,
 )
 from q2p_target_model.x8 import X8
 
@@ -63,11 +64,16 @@ class AutopilotPolicy:
         self.dt_s = float(base.action_period_s)
         self.action_shape = base.action_space.shape
         self.autopilot = X8Autopilot.from_x8(x8 or X8.load(), airspeed_mps, self.task.spawn_up_m, config)
+        c = self.autopilot.config
+        self.keep_in = KeepIn(self.task.box.lower_enu_m, self.task.box.upper_enu_m, c.bank_max_rad, c.bank_rate_max_radps,
+                              c.keep_in_radius_turns * self.autopilot.turn_radius_m, self.autopilot.airspeed_mps,
+                              c.keep_in_margin_m)
         self.reset()
 
     def reset(self) -> None:
         """A new episode: the integrators to zero (call after env.reset)."""
         self.autopilot.reset()
+        self.keep_in.reset()
         self._first = True
 
     def targets(self, obs) -> tuple[float, float]:
@@ -79,11 +85,8 @@ class AutopilotPolicy:
             pos_enu = np.array([o["east_m"], o["north_m"], o["up_m"]])
             waypoint_enu = pos_enu + np.array([o["waypoint_east_m"], o["waypoint_north_m"], o["waypoint_up_m"]])
             x_ned = state_ned_from_observation(obs)
-            turn_m, reach_m = self.autopilot.turn_radius_m, self.task.reach_radius_m
-            lookahead_m = self.autopilot.config.keep_in_lookahead_turns * turn_m
-            keep_in = keep_in_heading_rad(x_ned, self.task.box.lower_enu_m, self.task.box.upper_enu_m, lookahead_m)
-            heading = keep_in if keep_in is not None else heading_to_waypoint_rad(x_ned, waypoint_enu, turn_m, reach_m)
-            return heading, float(waypoint_enu[2])
+            wanted = heading_to_waypoint_rad(x_ned, waypoint_enu, self.autopilot.turn_radius_m, self.task.reach_radius_m)
+            return self.keep_in.heading_rad(x_ned, wanted), float(waypoint_enu[2])
         raise ValueError(f"task {self.task.name!r}: the autopilot knows heading_altitude and waypoints")
 
     def controls(self, obs) -> np.ndarray:

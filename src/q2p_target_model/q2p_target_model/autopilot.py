@@ -25,8 +25,11 @@ elevator = nose down, positive aileron = right wing down).
 `WaypointGuidance` turns waypoints (map ENU) into those targets: the heading toward the current
 one (`heading_to_waypoint_rad`: its bearing, straight on while it lies inside the full turn's
 circle) and its altitude, the next one once within acceptance_radius_m horizontally.
-`keep_in_heading_rad` turns back toward a box's centre when its edge is near ahead. `AutopilotScenario`
-is the autopilot as a scenario of the scenario player (scenarios.py's window interface).
+`KeepIn` keeps the X8 inside a box (the waypoint task's), over the guidance: it predicts the full
+turn each way the X8 could still fly from its state (the bank slew and the roll's lag included:
+`escape_turn_clearance_m`) and, once the better one would come within a margin of the box side,
+flies that one (the side with more room). `AutopilotScenario` is the autopilot as a scenario of the
+scenario player (scenarios.py's window interface).
 """
 
 from __future__ import annotations
@@ -72,7 +75,8 @@ class AutopilotConfig:
     throttle_integral_max: float = 0.3  # anti-windup bound of that integrator
     # Waypoints.
     acceptance_radius_m: float = WAYPOINT_REACH_RADIUS_M
-    keep_in_lookahead_turns: float = 2.0  # [turn radii] a box edge this far ahead leaves room for a half turn
+    keep_in_radius_turns: float = 1.1  # [turn radii] the escape turn's: the roll holds ~2 deg short of the command, the speed rises
+    keep_in_margin_m: float = 8.0  # the escape turn's circle stays this far inside the box: roll lag, airspeed off trim
     climb_trim_flight_path_rad: float = np.radians(5.0)  # the climbing trim the energy feed-forward is scaled from
 
 
@@ -224,18 +228,71 @@ def heading_to_waypoint_rad(x_ned, waypoint_enu_m, turn_radius_m: float = 0.0, a
     return bearing_rad
 
 
-def keep_in_heading_rad(x_ned, lower_enu_m, upper_enu_m, lookahead_m: float) -> float | None:
-    """The compass heading to the centre of a horizontal box (map ENU bounds; up ignored) when the
-    point lookahead_m ahead on the present heading is outside it, else None: a turn that starts
-    when the box edge is that far ahead stays inside (lookahead about the turn's diameter)."""
-    x = np.asarray(x_ned)
-    pos = frames.ned_to_enu_position(x[frames.POS])[:2]
-    ahead = pos + lookahead_m * np.array([np.sin(x[frames.YAW]), np.cos(x[frames.YAW])])  # east, north
+def escape_turn_clearance_m(x_ned, direction: int, lower_enu_m, upper_enu_m, bank_max_rad: float,
+                            bank_rate_radps: float, turn_radius_m: float, radius_airspeed_mps: float,
+                            roll_lag_s: float = 0.0, dt_s: float = 0.1) -> float:
+    """How far inside a horizontal box (map ENU bounds; up ignored) the full turn stays that starts now
+    (direction +1 right, -1 left): the X8 holds its roll for roll_lag_s, rolls to direction * bank_max
+    at bank_rate (flying on meanwhile, the turn rate by tan(roll) / tan(bank_max)), then circles;
+    negative: the circle leaves the box by that much. turn_radius_m: the bank_max turn's radius at
+    radius_airspeed_mps (it grows with the speed squared). The roll-in is what a late turn loses:
+    ~40 m ahead at 18 m/s."""
+    x = np.asarray(x_ned, dtype=float)
+    speed_mps = max(float(np.linalg.norm(x[frames.VEL_BODY])), 1.0)
+    radius_m = float(turn_radius_m) * (speed_mps / float(radius_airspeed_mps)) ** 2
+    pos = frames.ned_to_enu_position(x[frames.POS])[:2].copy()
+    roll_rad, yaw_rad = float(x[frames.ROLL]), float(x[frames.YAW])
+    target_rad, lag_s = direction * bank_max_rad, float(roll_lag_s)
+    while abs(target_rad - roll_rad) > 1e-9 or lag_s > 0.0:
+        if lag_s > 0.0:
+            lag_s -= dt_s
+        else:
+            roll_rad += float(np.clip(target_rad - roll_rad, -bank_rate_radps * dt_s, bank_rate_radps * dt_s))
+        yaw_rad += speed_mps / radius_m * np.tan(roll_rad) / np.tan(bank_max_rad) * dt_s
+        pos += speed_mps * dt_s * np.array([np.sin(yaw_rad), np.cos(yaw_rad)])  # east, north
+    centre = pos + direction * radius_m * np.array([np.cos(yaw_rad), -np.sin(yaw_rad)])  # abeam on the turn's side
     lower, upper = np.asarray(lower_enu_m, dtype=float)[:2], np.asarray(upper_enu_m, dtype=float)[:2]
-    if np.all(ahead >= lower) and np.all(ahead <= upper):
-        return None
-    rel = 0.5 * (lower + upper) - pos
-    return float(np.arctan2(rel[0], rel[1]))
+    return float(min(np.min(centre - lower), np.min(upper - centre)) - radius_m)
+
+
+@dataclass
+class KeepIn:
+    """Keeps the X8 inside a horizontal box (map ENU bounds; up ignored) by a full turn that takes
+    priority over the guidance: once the better of the two escape turns (escape_turn_clearance_m, the
+    roll-in included) would stay less than margin_m inside, it flies that turn (the guidance's
+    direction when that one is nearly as good; the direction held while the escape lasts), and hands
+    back to the guidance as soon as the better turn stays margin_m inside again. Checking the turn the
+    X8 can still fly, not a point ahead, starts it in time whatever the angle to the side (a turn
+    already banked the wrong way included), and picks the side with more room."""
+
+    lower_enu_m: np.ndarray
+    upper_enu_m: np.ndarray
+    bank_max_rad: float
+    bank_rate_radps: float
+    turn_radius_m: float  # the bank_max turn's at radius_airspeed_mps (escape_turn_clearance_m)
+    radius_airspeed_mps: float
+    margin_m: float = 5.0  # [m] AutopilotConfig.keep_in_margin_m
+    roll_lag_s: float = 0.5  # [s] the roll follows the slewed bank command this late
+    tie_m: float = 5.0  # [m] the guidance's turn direction wins within this of the better clearance
+    turn: int = 0  # the escape turn flown: +1 right, -1 left, 0 none
+
+    def reset(self) -> None:
+        self.turn = 0
+
+    def heading_rad(self, x_ned, wanted_heading_rad: float) -> float:
+        """wanted_heading_rad (compass), or a heading 90 deg to the escape turn's side while it flies."""
+        x = np.asarray(x_ned)
+        clear = {d: escape_turn_clearance_m(x, d, self.lower_enu_m, self.upper_enu_m, self.bank_max_rad,
+                                            self.bank_rate_radps, self.turn_radius_m, self.radius_airspeed_mps,
+                                            self.roll_lag_s) for d in (-1, 1)}
+        if max(clear.values()) >= self.margin_m:
+            self.turn = 0
+        elif self.turn == 0:
+            wanted = 1 if frames.wrap_angle_rad(wanted_heading_rad - x[frames.YAW]) >= 0.0 else -1
+            self.turn = wanted if clear[wanted] >= max(clear.values()) - self.tie_m else -wanted
+        if self.turn == 0:
+            return float(wanted_heading_rad)
+        return float(frames.wrap_angle_rad(x[frames.YAW] + self.turn * 0.5 * np.pi))
 
 
 @dataclass
