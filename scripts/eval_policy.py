@@ -200,6 +200,20 @@ def _graph_targets(task: str, targets: dict) -> dict:
     return {"waypoints_enu_m": [float(v) for v in np.asarray(targets["waypoints_enu_m"]).ravel()]}
 
 
+def _vehicle_start(spawn: dict) -> dict:
+    """The PX4-like vehicle's start parameters at the X8's spawn of an episode (its target_model
+    values): the rehearsal's X8 spawns at the vehicle's first odometry (engage_from_platform), which
+    otherwise starts where config/rehearsal.yaml puts it, not where the core env's episode does."""
+    from q2p_msgs_py import frames
+
+    heading_rad = float(np.radians(spawn["initial_heading_deg"]))
+    speed_mps = float(spawn["initial_airspeed_mps"])
+    yaw_enu_rad = float(frames.euler_ned_frd_to_enu_flu(0.0, 0.0, heading_rad)[2])
+    v_enu = frames.ned_to_enu_vector([speed_mps * np.cos(heading_rad), speed_mps * np.sin(heading_rad), 0.0])
+    return {"initial_position_enu_m": [float(c) for c in spawn["initial_position_enu_m"]],
+            "initial_yaw_enu_rad": yaw_enu_rad, "initial_velocity_enu_mps": [float(c) for c in v_enu]}
+
+
 def graph_episode(run_dir: Path, task: str, env_kwargs: dict, seed: int, profile: str, out_dir: Path) -> dict:
     """The trained policy on one seed's episode through the graph of `profile`, and the core env's
     return over the same number of decisions (a decision's reward is scored at the next one)."""
@@ -219,6 +233,8 @@ def graph_episode(run_dir: Path, task: str, env_kwargs: dict, seed: int, profile
     obs, info = env.reset(seed=seed, options=options)
     base = env.unwrapped
     episode = {node: values for node, values in info["episode"].items() if profile == "sim" or node != "quad_sim"}
+    if profile != "sim":  # the X8 engages from the vehicle's first odometry: the vehicle starts at the spawn
+        episode["px4_like_vehicle"] = _vehicle_start(info["episode"]["target_model"])
     overrides = merge(merge(env_kwargs.get("overrides", {}), episode),
                       {"scenario_player": _graph_targets(task, base.episode.targets)})
     res = launch.run(launch.RunOptions(

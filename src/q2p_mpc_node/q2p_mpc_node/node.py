@@ -95,8 +95,9 @@ class MpcNode(Q2pLifecycleNode):
         self.period_ns = convert.s_to_ns(self.period_s)
         self.timeout_ns = convert.s_to_ns(values["input_timeout_s"])
         self.lockstep = uses_sim_time(self)
-        # Lock-step only (node_utils.events_executor); in real time the odometry drain also takes
-        # queued messages from the subscription itself, which the events executor does not expect.
+        # Lock-step: rclpy's C++ events executor (less CPU per message on the loop's critical path).
+        # Real time keeps rclpy's executor: the odometry drain takes queued messages from the
+        # subscription itself, which the events executor does not expect.
         self.use_events_executor = self.lockstep
 
         self._build()

@@ -49,6 +49,8 @@ class QuadSimNode(Q2pLifecycleNode):
     """A lifecycle node (node_utils.Q2pLifecycleNode): each activation is an episode, the platform
     engaging again and, in lock-step, the clock from 0. Its vehicle, tick and mode are start-up's."""
 
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         self.values = declare_parameters(self, declared_params())
@@ -58,7 +60,6 @@ class QuadSimNode(Q2pLifecycleNode):
         self.dt_ns = convert.s_to_ns(p.sim_dt_s)
         self.tick_ns = convert.s_to_ns(p.tick_period_s)
         self.lockstep = p.lockstep
-        self.use_events_executor = self.lockstep  # node_utils.events_executor says why
         self._steady = steady_clock()
         self._target_sub = None
         self.platform: Platform | None = None  # the episode's: built at each activation

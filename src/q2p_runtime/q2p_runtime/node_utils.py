@@ -282,10 +282,7 @@ def events_executor(context):
     """rclpy's C++ events executor: dispatch without rebuilding a wait set in Python per wake-up,
     about 4x less CPU per message than the Python SingleThreadedExecutor (the lock-step chain is
     one callback per hop, and the recorder and the gym env take every stream). The Python one
-    where it is missing. Spin it with spin_once in a loop (_spin_until_stop says why).
-    The nodes ask for it in lock-step only: in real time, where their own timers drive them, a
-    quad_sim spinning it once stopped for good in about twenty suite runs (no callback, no signal
-    seen), and real-time rates do not need its savings."""
+    where it is missing. Spin it with spin_once in a loop (_spin_until_stop says why)."""
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:

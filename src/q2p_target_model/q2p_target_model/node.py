@@ -52,11 +52,12 @@ class TargetModelNode(Q2pLifecycleNode):
     """A lifecycle node (node_utils.Q2pLifecycleNode): each activation is an episode, the X8 spawned
     again from the parameters; its rates and its mode are start-up's."""
 
+    use_events_executor = True
+
     def __init__(self, node_name: str = NODE_NAME):
         super().__init__(node_name)
         self.values = declare_parameters(self, declared_params())
         self.lockstep = uses_sim_time(self)
-        self.use_events_executor = self.lockstep  # node_utils.events_executor says why
         self._steady = steady_clock()
         self.cfg = p = self._config()
         self.target = None  # the episode's aircraft: built at each activation

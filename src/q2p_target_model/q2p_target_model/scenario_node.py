@@ -93,9 +93,10 @@ class CommandSourceNode(Q2pNode):
     latch, the re-send, the status. A subclass builds `self.player` (scenarios.PolicyPlayer) and
     gives `_status_values()`."""
 
+    use_events_executor = True
+
     def _start_source(self, p: dict, held, needs_state: bool) -> None:
         self.lockstep = uses_sim_time(self)
-        self.use_events_executor = self.lockstep  # node_utils.events_executor says why
         self.rejections = RejectionCounter(log=self.get_logger().warning)
         # Lock-step: the command answers a tick at once, or once `held(t_k)` (the target's
         # odometry of the tick, for a policy that needs it: bounded wait).
