@@ -338,6 +338,27 @@ def envelope_section(runs: Path) -> list[str]:
     return lines
 
 
+def graph_lines(runs: list[Path], train_dir: Path) -> list[str]:
+    """The trained policies flown through the node graph (eval_policy.py --graph: graph[-waypoints].json):
+    per run and profile, the seeds flown and the largest difference of the task return from the core
+    env's over the same decisions."""
+    lines = []
+    for run in runs:
+        for path in sorted(run.glob("graph*.json")):
+            rows = json.loads(path.read_text())
+            parts = []
+            for profile in dict.fromkeys(r["profile"] for r in rows):
+                mine = [r for r in rows if r["profile"] == profile]
+                flown = [r for r in mine if r.get("exit_code") == 0]
+                worst = max((r["relative_difference"] for r in flown), default=float("nan"))
+                failed = len(mine) - len(flown)
+                parts.append(f"{profile}: {len(flown)} of {len(mine)} seeds flown, task return within "
+                             f"{100 * worst:.1f} % of the core env's" + (f" ({failed} failed)" if failed else ""))
+            lines.append(f"- {run.relative_to(train_dir)} through the graph (`scripts/eval_policy.py "
+                         f"{run} --graph N`, {path.name}): " + "; ".join(parts) + ".")
+    return [*lines, ""] if lines else []
+
+
 def training_section(train_dir: Path) -> list[str]:
     """Each training run under runs/train/ (train.json; eval.json or eval-waypoints.json): its learning
     and its evaluation; then each multi-seed training (seeds.json)."""
@@ -380,6 +401,7 @@ def training_section(train_dir: Path) -> list[str]:
         lines.append(f"| {run.relative_to(train_dir)} | {task} | {recipe} | {t['steps_done']} | {wall:.0f} "
                      f"| {len(returns)} ({lengths.mean():.0f}) | {fifths} | {' | '.join(cells)} | {held} | {lost} |")
     lines.append("")
+    lines += graph_lines(runs, train_dir)
     for seeds_json in sorted(train_dir.glob("*/seeds.json")):
         sj = json.loads(seeds_json.read_text())
         base = ", ".join(f"{n} {v:.1f}" for n, v in sj["baselines_mean_return"].items())

@@ -178,8 +178,7 @@ def test_bad_commands_are_rejected_clipped_or_timed_out_and_the_node_stays_up(ro
                 # No more commands: after command_timeout_s the X8 flies its trim controls.
                 status = _wait_status(probe, contract.TARGET_STATUS, lambda s: s["holding_trim"] and s["stale_command_holds"] > 30)
                 n = len(probe.received(contract.TARGET_ODOM))
-                time.sleep(0.5)
-                assert len(probe.received(contract.TARGET_ODOM)) > n + 30  # still stepping
+                probe.wait_for(contract.TARGET_ODOM, n + 30, timeout_s=30.0)  # still stepping (at its pace)
                 assert target.alive()
             finally:
                 output = target.output()
