@@ -37,7 +37,13 @@ def test_the_child_runs_on_the_cpu_the_profile_names(sup, tmp_path):
 def test_threads_started_later_inherit_the_affinity_and_niceness(sup, tmp_path):
     cpu = max(os.sched_getaffinity(0))
     proc = _start(sup, tmp_path, cfg.Scheduling(cpu_affinity=(cpu,), nice=7))  # raising niceness: allowed
-    for tid in _threads_started(proc):
+    for _ in range(100):  # until the child has started its own thread
+        if len(os.listdir(f"/proc/{proc.pid}/task")) >= 2:
+            break
+        time.sleep(0.1)
+    tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")]
+    assert len(tids) >= 2
+    for tid in tids:
         assert os.sched_getaffinity(tid) == {cpu}
         assert os.getpriority(os.PRIO_PROCESS, tid) == 7
     assert proc.scheduling.policy == "nice 7"
@@ -73,31 +79,14 @@ def test_a_default_scheduling_leaves_the_child_alone(sup, tmp_path):
     assert os.sched_getaffinity(proc.pid) == os.sched_getaffinity(0)
 
 
-def _threads_started(proc) -> list[int]:
-    for _ in range(100):  # until the child has started its own thread
-        if len(os.listdir(f"/proc/{proc.pid}/task")) >= 2:
-            break
-        time.sleep(0.1)
-    tids = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")]
-    assert len(tids) >= 2
-    return tids
-
-
-def test_a_deferred_scheduling_waits_for_raise_priority_and_pins_the_main_thread_only(sup, tmp_path):
-    """The launcher pins and raises a node once it has started (its start-up is no real-time work):
-    its class on every thread, its CPU on the main thread only (Fast DDS's threads run on any CPU)."""
-    cpus = os.sched_getaffinity(0)
-    cpu = min(cpus)
-    own = os.getpriority(os.PRIO_PROCESS, 0)
+def test_a_deferred_class_waits_for_raise_priority_the_affinity_does_not(sup, tmp_path):
+    """The launcher raises a node's class once it has started (its start-up is no real-time work)."""
+    cpu = min(os.sched_getaffinity(0))
     proc = sup.start("probe", PYTHON, SLEEPER, tmp_path / "probe.log", cfg.Scheduling(cpu_affinity=(cpu,), nice=6),
                      defer_priority=True)
-    assert os.sched_getaffinity(proc.pid) == cpus
-    assert os.getpriority(os.PRIO_PROCESS, proc.pid) == own
-    assert proc.scheduling.policy == "default" and proc.scheduling.cpu_affinity is None
-    others = [tid for tid in _threads_started(proc) if tid != proc.pid]
+    assert os.sched_getaffinity(proc.pid) == {cpu}
+    assert os.getpriority(os.PRIO_PROCESS, proc.pid) == os.getpriority(os.PRIO_PROCESS, 0)
+    assert proc.scheduling.policy == "default"
     assert proc.raise_priority() == []
     assert os.getpriority(os.PRIO_PROCESS, proc.pid) == 6 and proc.scheduling.policy == "nice 6"
-    assert os.sched_getaffinity(proc.pid) == {cpu} and proc.scheduling.cpu_affinity == [cpu]
-    assert all(os.getpriority(os.PRIO_PROCESS, tid) == 6 for tid in others)
-    assert all(os.sched_getaffinity(tid) == cpus for tid in others)
     assert proc.raise_priority() == []  # once

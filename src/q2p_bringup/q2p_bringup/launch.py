@@ -449,20 +449,6 @@ def _wait_until_recorded(recorder, supervisor, node_names, timeout_s: float, set
     return pending
 
 
-def _wait_until_discovered(node, supervisor, node_names, timeout_s: float) -> list[str]:
-    """Waits until the graph shows the named nodes (their DDS participant, and so its threads, made:
-    the class raised then reaches the main thread alone). Returns those still missing."""
-    deadline = time.monotonic() + timeout_s
-    missing = list(node_names)
-    while time.monotonic() < deadline and supervisor.first_death() is None:
-        shown = set(node.get_node_names())
-        missing = [name for name in node_names if name not in shown]
-        if not missing:
-            return []
-        time.sleep(0.05)
-    return missing
-
-
 # The streams of the lock-step loop whose first message is stamped at the first tick.
 _START_TOPICS = (
     "/clock", "/q2p/platform/odom", "/q2p/platform/motor_command", "/q2p/target/reference",
@@ -578,7 +564,6 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
     last = plan.start_last
     graph.run_info["attempts"] = 1
     graph.recorder = Recorder(BagWriter(plan.out_dir / "bag"), domain_id=plan.domain_id)
-    # Real time: every class is raised once the node is up, on its main thread only (raise_priority).
     for proc in plan.processes:
         if proc.node_name not in last:
             graph.start_process(proc, defer_priority=bool(last))
@@ -594,11 +579,7 @@ def start(plan: RunPlan, graph: Graph, opts: RunOptions, say, stopped) -> None:
         # Real time: the platform link last, so the flight starts at the MPC's answer to its first
         # odometry with every other stream already recorded.
         for name in last:
-            graph.start_process(next(p for p in plan.processes if p.node_name == name), defer_priority=True)
-        missing = _wait_until_discovered(graph.recorder.node, graph.supervisor, last, opts.startup_timeout_s)
-        if missing:
-            say(f"q2p-launch: warning: {', '.join(missing)} not discovered: its class is raised anyway")
-        graph.raise_priorities(last)
+            graph.start_process(next(p for p in plan.processes if p.node_name == name))
         return
     counts = [graph.recorder.node.count_subscribers(t) for t in _OWNER_START_TOPICS]
     proc = next(p for p in plan.processes if p.node_name == owner)

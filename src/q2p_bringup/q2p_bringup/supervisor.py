@@ -101,17 +101,16 @@ def _rlimit(name: str) -> str:
 
 
 def apply_scheduling(pid: int, sched: Scheduling, who: str = "", affinity: bool = True,
-                     priority: bool = True, pin_main_thread_only: bool = False) -> AppliedScheduling:
-    """Applies sched (its CPU affinity, its class and niceness, or both) to every thread of pid (the
-    affinity to its main thread alone with pin_main_thread_only, see raise_priority); a refused
-    request leaves a note (never raises for a permission: a computer without CAP_SYS_NICE still
-    runs, at the fallback)."""
+                     priority: bool = True) -> AppliedScheduling:
+    """Applies sched (its CPU affinity, its class and niceness, or both) to every thread of pid; a
+    refused request leaves a note (never raises for a permission: a computer without CAP_SYS_NICE
+    still runs, at the fallback)."""
     who = who or f"pid {pid}"
     out = AppliedScheduling(sched.describe())
     tids = _threads(pid)
     if affinity and sched.cpu_affinity is not None:
         try:
-            for tid in [pid] if pin_main_thread_only else tids:
+            for tid in tids:
                 os.sched_setaffinity(tid, sched.cpu_affinity)
             out.cpu_affinity = sorted(os.sched_getaffinity(pid))
         except OSError as exc:  # EINVAL: none of the CPUs is usable here
@@ -165,32 +164,22 @@ class ManagedProcess:
         )
         # Not a preexec_fn: the launcher has threads (the recorder's rclpy), and a preexec_fn
         # can deadlock a child forked from a threaded process.
-        # defer_priority: the affinity, the class and niceness at raise_priority(), once the node
-        # has started: its start-up (the MPC's CasADi build, seconds) is no real-time work, and in
-        # SCHED_FIFO it held its CPU against every other process there.
+        # defer_priority: the CPU affinity now, the class and niceness at raise_priority(), once the
+        # node has started: its start-up (the MPC's CasADi build, seconds) is no real-time work,
+        # and in SCHED_FIFO it held its CPU against every other process there.
         self.scheduling = None
         self._deferred: Scheduling | None = None
         if scheduling is not None and not scheduling.is_default():
+            self.scheduling = apply_scheduling(self.proc.pid, scheduling, node_name, priority=not defer_priority)
             if defer_priority:
-                self.scheduling = AppliedScheduling(scheduling.describe())
                 self._deferred = scheduling
-            else:
-                self.scheduling = apply_scheduling(self.proc.pid, scheduling, node_name)
 
     def raise_priority(self) -> list[str]:
-        """The deferred class and niceness, applied now to every thread, and the affinity to the
-        node's main thread alone (its executor: the callbacks are the real-time work); returns the
-        new notes. Fast DDS's threads are not pinned: on the process's one CPU at one SCHED_FIFO
-        priority, which does not share a CPU between equals, its async writer thread spun for
-        minutes against the thread it waited for, and every process that then touched /dev/shm
-        (Fast DDS's port locks) hung behind that one (a bridge, in a rehearsal). Unpinned, the
-        waited-for thread takes another CPU. Left ordinary instead, they waited behind the
-        real-time main threads (an MPC had no odometry 2.5 s into a rehearsal)."""
+        """The deferred class and niceness, applied now to every thread; returns the new notes."""
         if self._deferred is None or self.proc.poll() is not None:
             return []
-        applied = apply_scheduling(self.proc.pid, self._deferred, self.node_name, pin_main_thread_only=True)
+        applied = apply_scheduling(self.proc.pid, self._deferred, self.node_name, affinity=False)
         self._deferred = None
-        self.scheduling.cpu_affinity = applied.cpu_affinity
         self.scheduling.policy = applied.policy
         self.scheduling.notes.extend(applied.notes)
         return applied.notes
