@@ -88,17 +88,6 @@ def _plan(tmp_path, **kw) -> launch.RunPlan:
     return launch.plan_run(launch.RunOptions(out_dir=tmp_path / "run", **kw), env={"ROS_DOMAIN_ID": "7"})
 
 
-def test_real_time_nodes_talk_over_udp_lockstep_over_shared_memory(tmp_path):
-    """launch.REALTIME_DDS_TRANSPORTS: in real time no process shares a Fast DDS shared-memory lock
-    with another (a starved reader would hold up a real-time writer); a user's own choice wins."""
-    realtime = _plan(tmp_path, mode="realtime")
-    assert realtime.env[launch.DDS_TRANSPORTS_ENV] == "UDPv4"
-    assert launch.DDS_TRANSPORTS_ENV not in _plan(tmp_path, mode="lockstep").env
-    own = launch.plan_run(launch.RunOptions(out_dir=tmp_path / "own", mode="realtime"),
-                          env={"ROS_DOMAIN_ID": "7", launch.DDS_TRANSPORTS_ENV: "SHM"})
-    assert own.env[launch.DDS_TRANSPORTS_ENV] == "SHM"
-
-
 def test_the_plan_gives_every_node_one_horizon_rate_and_trim(tmp_path):
     """Values that must agree are written once (sim.yaml's wildcard section, mpc.nodes) and reach
     every node, the launcher deriving those with another name."""

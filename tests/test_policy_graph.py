@@ -5,6 +5,7 @@ give the same task return (the policy node's status, `policy_task_return` in the
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -96,12 +97,16 @@ def test_in_real_time_the_policy_starts_when_the_platform_flies(tmp_path):
     held = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.PLATFORM_ODOM.name]
             if m.msg.child_frame_id == contract.PLATFORM_HELD_FRAME]
     commands = [convert.stamp_to_ns(m.msg.header.stamp) for m in bag[contract.POLICY_COMMAND.name]]
-    # quad_sim holds its odometry until the first motor command, 0.03-0.1 s in real time: the
-    # recorder, matched with quad_sim's stream only once quad_sim is up, can miss all of it (once in
-    # CI). The policy node's log below says it waited for the flown odometry.
+    # The policy's log names the first flown odometry it saw. The recorder matches quad_sim's stream
+    # only once quad_sim is up, so under load it can miss the held odometry and the first flown
+    # messages (0.18 s of them once): the bag's stamps bound the policy's, they do not replace them.
+    log = (res.out_dir / "logs" / "scenario_player.log").read_text()
+    started = re.search(r"the policy's episode starts \(platform odometry stamp_ns=(\d+)\)", log)
+    assert started, log[-2000:]
+    first_flown_ns = int(started.group(1))
     assert flown and commands
-    assert all(t < min(flown) for t in held)  # held first, then flown
-    assert min(commands) >= min(flown)
+    assert min(commands) >= first_flown_ns  # no command while the platform was held
+    assert all(t < first_flown_ns for t in held) and min(flown) >= first_flown_ns
     assert int(res.report["policy_decisions"]) > 0
     # The quad flew it: the error from its first flown odometry on. Before it the platform is carried
     # with the X8 (held), and on a starved machine the carry lagged the X8 by 0.34 s once in CI
@@ -110,5 +115,3 @@ def test_in_real_time_the_policy_starts_when_the_platform_flies(tmp_path):
     flying = run.platform.t_ns >= min(flown)
     _t, error = metrics.tracking_error(metrics.Track(run.platform.t_ns[flying], run.platform.x_ned[flying]), run.target)
     assert len(error) and float(np.max(np.linalg.norm(error, axis=1))) < 1.0
-    log = (res.out_dir / "logs" / "scenario_player.log").read_text()
-    assert "the policy's episode starts" in log

@@ -290,27 +290,10 @@ def plan_run(opts: RunOptions, env: dict, subs: dict[str, str] | None = None) ->
         derived=derived,
         own_keys={n: param_files.own_keys(all_layers[n], n) for n in names},
         wildcard_keys=list(dict.fromkeys(k for n in names for k in param_files.wildcard_keys(all_layers[n]))),
-        env=_mode_env(env, mode),
+        env=dict(env),
         events_s=_events_s(params.get("scenario_player", {})),
         target_check=check.as_dict() if check is not None else None,
     )
-
-
-# Real time: the nodes talk over loopback UDP, not Fast DDS's shared memory. A shared-memory port is
-# a lock shared by the processes that use it, so a real-time writer (the MPC, quad_sim) can wait on
-# an ordinary, starved reader (the recorder) that holds it: measured on real_flight with one core
-# busy, 2 of 5 60-s runs missed deadlines in bursts that matched the recorder's starvation (7 and
-# 1 periods, solves up to 28 ms); over UDP 0 of 4. The kernel's socket buffers have no such lock.
-# A user's own FASTDDS_BUILTIN_TRANSPORTS wins; lock-step keeps shared memory (its hops are faster).
-DDS_TRANSPORTS_ENV = "FASTDDS_BUILTIN_TRANSPORTS"
-REALTIME_DDS_TRANSPORTS = "UDPv4"
-
-
-def _mode_env(env: dict, mode: str) -> dict:
-    out = dict(env)
-    if mode == "realtime":
-        out.setdefault(DDS_TRANSPORTS_ENV, REALTIME_DDS_TRANSPORTS)
-    return out
 
 
 POLICY_SLOT = "scenario_player"

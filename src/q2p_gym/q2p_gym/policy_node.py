@@ -88,7 +88,7 @@ class PolicyNode(CommandSourceNode):
 
     def _on_platform_odom(self, data: bytes) -> None:
         try:
-            child = convert.odometry_from_bytes(data)[2]
+            _state, stamp_ns, child = convert.odometry_from_bytes(data)
         except MessageRejected as exc:
             self.rejections.reject("platform odometry", exc)
             return
@@ -96,7 +96,10 @@ class PolicyNode(CommandSourceNode):
             self._platform_flying = True
             self.destroy_subscription(self._platform_sub)
             self._platform_sub = None
-            self.get_logger().info("the platform flies the controller's commands: the policy's episode starts")
+            self.get_logger().info(
+                f"the platform flies the controller's commands: the policy's episode starts "
+                f"(platform odometry stamp_ns={stamp_ns})"
+            )
 
     def _send(self, t_ns: int):
         # Real time before the first odometry, or while the platform is held: nothing to decide on.
