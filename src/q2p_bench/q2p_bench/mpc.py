@@ -97,6 +97,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-qp-compare", action="store_true", help="skip the QP solver comparison")
     parser.add_argument("--out", type=Path, default=OUT)
     args = parser.parse_args(argv)
+    if args.slsqp_steps < 2:
+        # Each run's first solve is the cold start, reported apart: one step leaves no timing.
+        parser.error(f"--slsqp-steps {args.slsqp_steps}: at least 2 (the first solve of a window is its cold start)")
 
     params = QuadParams()
     base = MpcConfig()
