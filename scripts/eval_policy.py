@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from q2p_gym import TASK_ENV_IDS as ENV_IDS
+from q2p_gym import tasks
 
 POLICIES = ("trained", "autopilot", "zero", "trim", "random")
 SUFFIX = {"heading_altitude": "", "waypoints": "-waypoints"}  # the heading task keeps the training's file names
@@ -301,8 +302,10 @@ def main(argv=None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--policies", default=",".join(POLICIES))
     ap.add_argument("--task", choices=sorted(ENV_IDS), default=None)
-    ap.add_argument("--heading-tol-deg", type=float, default=10.0, help="heading task: final heading error counted as held")
-    ap.add_argument("--altitude-tol-m", type=float, default=5.0, help="heading task: final altitude error counted as held")
+    ap.add_argument("--heading-tol-deg", type=float, default=tasks.HELD_HEADING_DEG,
+                    help="heading task: final heading error counted as held")
+    ap.add_argument("--altitude-tol-m", type=float, default=tasks.HELD_ALTITUDE_M,
+                    help="heading task: final altitude error counted as held")
     args = ap.parse_args(argv)
     train_path = args.run_dir / "train.json"
     train = json.loads(train_path.read_text()) if train_path.exists() else {}

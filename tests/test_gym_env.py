@@ -359,3 +359,12 @@ def test_the_target_never_reengages_in_an_env_unless_asked():
     assert make_backend("core", None, None).overrides["target_model"]["reengage_after_s"] == 0.0
     on = make_backend("core", None, {"target_model": {"reengage_after_s": 2.0}})
     assert on.overrides["target_model"]["reengage_after_s"] == 2.0
+
+
+def test_held_closeness_is_one_on_target_and_falls_past_the_held_tolerances():
+    on = tasks.held_closeness(0.0, 0.0)
+    at = tasks.held_closeness(np.radians(tasks.HELD_HEADING_DEG), -tasks.HELD_ALTITUDE_M)
+    beyond = tasks.held_closeness(np.radians(3 * tasks.HELD_HEADING_DEG), 3 * tasks.HELD_ALTITUDE_M)
+    assert on == 1.0 and at == pytest.approx(np.exp(-1.0)) and beyond < 1e-3
+    # Each error its half: the heading held and the altitude far off is half the bonus.
+    assert tasks.held_closeness(0.0, 50.0) == pytest.approx(0.5)

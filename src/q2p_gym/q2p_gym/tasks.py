@@ -108,6 +108,21 @@ def _option(options: dict, key: str, default):
     return options[key] if key in options and options[key] is not None else default
 
 
+# The heading task's "held": final errors within these count as holding the target (the evaluation's
+# criterion, scripts/eval_policy.py; a classical heading and altitude hold settles well inside them).
+HELD_HEADING_DEG = 10.0
+HELD_ALTITUDE_M = 5.0
+
+
+def held_closeness(heading_error_rad: float, altitude_error_m: float) -> float:
+    """In (0, 1]: 1 on the heading task's target, 1/e at the held tolerances, ~0 beyond twice them. A
+    training bonus (scripts/train_policy.py --held-weight): the task's reward falls linearly over 180 deg
+    and 50 m, so a 10 deg error costs 3 % of a step's reward, too little to learn to settle."""
+    e_heading = np.degrees(heading_error_rad) / HELD_HEADING_DEG
+    e_altitude = altitude_error_m / HELD_ALTITUDE_M
+    return float(0.5 * (np.exp(-e_heading**2) + np.exp(-e_altitude**2)))
+
+
 class HeadingAltitude:
     name = "heading_altitude"
     obs_names = ("heading_error_rad", "altitude_error_m", "time_left_fraction")
