@@ -1,13 +1,17 @@
 """The launcher applies a process's scheduling (config.Scheduling) when it starts it: the child's
-CPU affinity, class and niceness are read back from the kernel. Processes, no ROS."""
+CPU affinity, class and niceness are read back from the kernel. Processes; one ROS node, for the
+threads Fast DDS starts."""
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
 import sys
 import time
 
 import pytest
+from q2p_runtime.ros_env import DomainLease
 
 from q2p_bringup import config as cfg
 from q2p_bringup import supervisor
@@ -90,3 +94,42 @@ def test_a_deferred_class_waits_for_raise_priority_the_affinity_does_not(sup, tm
     assert proc.raise_priority() == []
     assert os.getpriority(os.PRIO_PROCESS, proc.pid) == 6 and proc.scheduling.policy == "nice 6"
     assert proc.raise_priority() == []  # once
+
+
+# A node's participant ("up"), then, on a line from stdin, its threads' names, classes and
+# priorities as JSON.
+_DDS_NODE = [
+    "-c",
+    "import json, os, sys, rclpy\n"
+    "rclpy.init(); node = rclpy.create_node('probe')\n"
+    "print('up', flush=True); sys.stdin.readline()\n"
+    "rows = [(open(f'/proc/self/task/{t}/comm').read().strip(), os.sched_getscheduler(int(t)),"
+    " os.sched_getparam(int(t)).sched_priority) for t in os.listdir('/proc/self/task')]\n"
+    "print(json.dumps(rows), flush=True)\n",
+]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("deferred", [False, True], ids=["at_exec", "raised_once_up"])
+def test_fast_dds_builtin_writers_thread_stays_ordinary_in_a_real_time_node(deferred):
+    """fastdds_profile.xml keeps the builtin writers' thread (dds.asyn.*) ordinary; the launcher's
+    class reaches every other thread, whether given at exec or raised once the node is up."""
+    fifo = cfg.Scheduling(sched_policy="fifo", sched_priority=10)
+    with DomainLease() as lease:
+        child = subprocess.Popen([sys.executable, *_DDS_NODE], env=lease.env(), stdin=subprocess.PIPE,
+                                 stdout=subprocess.PIPE, text=True)
+        try:
+            applied = supervisor.apply_scheduling(child.pid, fifo, "probe", priority=not deferred)
+            assert child.stdout.readline().strip() == "up"
+            if deferred:
+                applied = supervisor.apply_scheduling(child.pid, fifo, "probe", affinity=False)
+            if applied.policy != "SCHED_FIFO 10":
+                pytest.skip(f"no real-time class here: {applied.notes}")
+            out, _ = child.communicate("\n", timeout=60)
+        finally:
+            child.kill()
+    rows = [tuple(r) for r in json.loads(out.strip().splitlines()[-1])]
+    builtin = [r for r in rows if r[0].startswith("dds.asyn.")]
+    others = [r for r in rows if not r[0].startswith("dds.asyn.")]
+    assert builtin and all(policy == os.SCHED_OTHER for _name, policy, _prio in builtin), rows
+    assert len(others) >= 3 and all(policy == os.SCHED_FIFO and prio == 10 for _name, policy, prio in others), rows

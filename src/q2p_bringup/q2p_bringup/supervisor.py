@@ -7,7 +7,7 @@ A process can be started with a scheduling of its own (config.Scheduling: CPU af
 class, niceness), applied to its pid right after exec: the interpreter has not started a thread
 yet (it takes tens of milliseconds to get there), and every thread it starts later (the DDS
 threads, the bridge's reader) inherits the class, priority and affinity of the thread that starts
-it. A real-time class or a negative niceness needs CAP_SYS_NICE (or RLIMIT_RTPRIO / RLIMIT_NICE):
+it, but Fast DDS's builtin writers' thread, which q2p's DDS profile keeps ordinary (ros_env). A real-time class or a negative niceness needs CAP_SYS_NICE (or RLIMIT_RTPRIO / RLIMIT_NICE):
 where it is refused the process runs with the fallback and the launcher says so.
 """
 
@@ -21,6 +21,8 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from q2p_runtime.ros_env import DDS_ORDINARY_THREAD_PREFIXES
 
 from .config import Scheduling
 
@@ -91,6 +93,20 @@ def _threads(pid: int) -> list[int]:
         return [pid]
 
 
+def _thread_name(pid: int, tid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/task/{tid}/comm") as f:
+            return f.read().strip()
+    except OSError:  # the thread has ended
+        return ""
+
+
+def _classed_threads(pid: int) -> list[int]:
+    """The threads a class or niceness is given to: all but those Fast DDS's profile keeps ordinary
+    (ros_env.DDS_ORDINARY_THREAD_PREFIXES)."""
+    return [tid for tid in _threads(pid) if not _thread_name(pid, tid).startswith(DDS_ORDINARY_THREAD_PREFIXES)]
+
+
 def _rlimit(name: str) -> str:
     try:
         import resource
@@ -117,6 +133,7 @@ def apply_scheduling(pid: int, sched: Scheduling, who: str = "", affinity: bool 
             out.notes.append(f"{who}: CPU affinity {list(sched.cpu_affinity)} refused ({exc}): runs on any CPU")
     if not priority:
         return out
+    tids = _classed_threads(pid)
     nice = sched.nice
     if sched.realtime:
         name = _POLICIES[sched.sched_policy]

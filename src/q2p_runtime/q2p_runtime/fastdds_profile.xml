@@ -9,4 +9,18 @@
   <library_settings>
     <intraprocess_delivery>USER_DATA_ONLY</intraprocess_delivery>
   </library_settings>
+  <profiles>
+    <participant profile_name="q2p" is_default_profile="true">
+      <rtps>
+        <!-- The builtin writers' sender thread (dds.asyn.*: discovery traffic) runs as an ordinary
+             thread (SCHED_OTHER, 0) in a real-time node too (ros_env.DDS_ORDINARY_THREAD_PREFIXES):
+             at the node's SCHED_FIFO, pinned with the node's other threads, one spun at 100 % of
+             its CPU for minutes and the threads it waited on never ran again. -->
+        <builtin_controllers_sender_thread>
+          <scheduling_policy>0</scheduling_policy>
+          <priority>0</priority>
+        </builtin_controllers_sender_thread>
+      </rtps>
+    </participant>
+  </profiles>
 </dds>

@@ -18,6 +18,9 @@ LOCK_DIR = Path(tempfile.gettempdir()) / "q2p-ros-domains"
 # first participant, so it is set in the environment before that.
 FASTDDS_PROFILE_ENV = "FASTRTPS_DEFAULT_PROFILES_FILE"
 FASTDDS_PROFILE = Path(__file__).with_name("fastdds_profile.xml")
+# Threads whose class the profile sets (ordinary, whatever the node's): a launcher that raises a
+# node's class leaves them as they are. Fast DDS names its threads; these are the builtin writers'.
+DDS_ORDINARY_THREAD_PREFIXES = ("dds.asyn.",)
 
 
 def use_q2p_fastdds_profile(environ=None) -> None:
