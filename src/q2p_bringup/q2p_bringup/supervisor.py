@@ -7,8 +7,9 @@ A process can be started with a scheduling of its own (config.Scheduling: CPU af
 class, niceness), applied to its pid right after exec: the interpreter has not started a thread
 yet (it takes tens of milliseconds to get there), and every thread it starts later (the DDS
 threads, the bridge's reader) inherits the class, priority and affinity of the thread that starts
-it, but Fast DDS's builtin writers' thread, which q2p's DDS profile keeps ordinary (ros_env). A real-time class or a negative niceness needs CAP_SYS_NICE (or RLIMIT_RTPRIO / RLIMIT_NICE):
-where it is refused the process runs with the fallback and the launcher says so.
+it, but Fast DDS's builtin writers' thread, which q2p's DDS profile keeps ordinary (ros_env). A
+real-time class or a negative niceness needs CAP_SYS_NICE (or RLIMIT_RTPRIO / RLIMIT_NICE): where
+it is refused the process runs with the fallback and the launcher says so.
 """
 
 from __future__ import annotations
