@@ -28,7 +28,7 @@ import numpy as np
 
 
 def make_env(env_id: str, rank: int, seed: int, out: Path, env_kwargs: dict, offset: np.ndarray, scale: float,
-             held_weight: float = 0.0, cost_weight: float = 0.0):
+             held_weight: float = 0.0):
     def thunk():
         import gymnasium
         from stable_baselines3.common.monitor import Monitor
@@ -49,21 +49,19 @@ def make_env(env_id: str, rank: int, seed: int, out: Path, env_kwargs: dict, off
             def action(self, a):
                 return np.clip(offset + scale * np.asarray(a, dtype=float), -1.0, 1.0).astype(np.float32)
 
-        class TrainingReward(gymnasium.Wrapper):
-            """Training reward = the task's + held_weight * tasks.held_closeness - cost_weight * the
-            env's cost (outside the Monitor, which records the task's return: the curves and the
-            evaluation stay on the task's reward)."""
+        class HeldBonus(gymnasium.Wrapper):
+            """Training reward = the task's + held_weight * tasks.held_closeness (outside the Monitor,
+            which records the task's return: the curves and the evaluation stay on the task's reward)."""
 
             def step(self, action):
                 obs, reward, terminated, truncated, info = self.env.step(action)
-                if held_weight:
-                    reward += held_weight * tasks.held_closeness(info["heading_error_rad"], info["altitude_error_m"])
-                return obs, reward - cost_weight * info["cost"], terminated, truncated, info
+                bonus = tasks.held_closeness(info["heading_error_rad"], info["altitude_error_m"])
+                return obs, reward + held_weight * bonus, terminated, truncated, info
 
         env = TrimResidual(gymnasium.make(env_id, **env_kwargs))
         env = Monitor(env, str(out / f"monitor-{rank}"))
-        if held_weight or cost_weight:
-            env = TrainingReward(env)
+        if held_weight:
+            env = HeldBonus(env)
         env.reset(seed=seed + rank)
         env.action_space.seed(seed + rank)
         return env
@@ -175,8 +173,6 @@ def parse_args(argv=None):
     ap.add_argument("--residual-scale", type=float, default=0.4, help="the learner's action range around the trim")
     ap.add_argument("--held-weight", type=float, default=0.0,
                     help="heading task: add this times tasks.held_closeness to the training reward")
-    ap.add_argument("--cost-weight", type=float, default=0.0,
-                    help="subtract this times the env's cost (geofence, tracking, saturation) from the training reward")
     ap.add_argument("--library-defaults", action="store_true",
                     help="PPO('MlpPolicy', env) as stable-baselines3 makes it: its default hyperparameters, the "
                          "env's own action space (no residual on the trim); the shield keeps the quad with it")
@@ -220,7 +216,7 @@ def train_one(args, seed: int, out: Path) -> dict:
     if args.library_defaults:  # the env's action as the learner's: no residual
         offset, scale = np.zeros(4), 1.0
     t0 = time.monotonic()
-    venv = SubprocVecEnv([make_env(env_id, i, seed, out, env_kwargs, offset, scale, args.held_weight, args.cost_weight)
+    venv = SubprocVecEnv([make_env(env_id, i, seed, out, env_kwargs, offset, scale, args.held_weight)
                           for i in range(args.envs)],
                          start_method="forkserver")
     venv.seed(seed)
@@ -272,8 +268,7 @@ def train_one(args, seed: int, out: Path) -> dict:
     summary = {
         "env_id": env_id, "task": args.task, "env_kwargs": env_kwargs, "algo": args.algo.upper(),
         "trim_action": trim.tolist(), "action_offset": offset.tolist(), "residual_scale": scale,
-        "library_defaults": args.library_defaults, "held_weight": args.held_weight,
-        "cost_weight": args.cost_weight, "timesteps": args.timesteps, "envs": args.envs,
+        "library_defaults": args.library_defaults, "held_weight": args.held_weight, "timesteps": args.timesteps, "envs": args.envs,
         "steps_done": int(model.num_timesteps), "max_wall_s": args.max_wall_s, "seed": seed, "torch": torch.__version__,
         "train_wall_s": train_s, "onnx_vs_torch_max_abs": diff, "curve": curve, "env_metadata": meta,
     }

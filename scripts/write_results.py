@@ -390,8 +390,6 @@ def training_section(train_dir: Path) -> list[str]:
                   else f"{t['algo']}, residual x{t['residual_scale']:g} on the trim, seed {t['seed']}")
         if t.get("held_weight"):
             recipe += f"; training reward + {t['held_weight']:g} x held closeness"
-        if t.get("cost_weight"):
-            recipe += f"; training reward - {t['cost_weight']:g} x cost"
         cells, held, lost = ["-"] * len(names), "-", "-"
         suffix = "" if task == "heading_altitude" else "-waypoints"
         if (run / f"eval{suffix}.json").exists():
