@@ -270,6 +270,8 @@ def test_realtime_solves_the_newest_odometry_after_a_long_solve(ros_env):
         assert solved == sorted(set(solved)), solved  # each once, in order
         assert solved[-1] == stamps[-1]  # the newest is solved...
         assert len(solved) <= 3, solved  # ...without the ones queued before it
-        status = _status(probe, lambda v: v.get("solves", 0) >= 2)
+        # The status of the newest odometry's solve (an earlier one is of an earlier round's count).
+        final = probe.wait_for(contract.MPC_STATUS, 1, 20.0, lambda m: convert.stamp_to_ns(m.header.stamp) >= stamps[-1])
+        status = convert.status_values(final[-1])
         assert status["odometry_skipped"] >= burst - 3  # the replaced ones, counted
         assert node.alive()

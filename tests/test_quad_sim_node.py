@@ -119,6 +119,7 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
         print(f"lock-step: {ticks} ticks in {time.monotonic() - started:.2f} s wall (figure, not asserted)")
         status = _wait_status(probe, lambda v: v["tick"] >= ticks)
         assert node.alive(), node.output()[-2000:]
+        output = node.output()
 
     clocks = [convert.stamp_to_ns(m.clock) for m in probe.received(contract.CLOCK)]
     # t_0 repeated during start-up, then strictly one tick at a time.
@@ -132,7 +133,8 @@ def test_lockstep_hover_clock_ticks_and_odom_stamps(ros_env):
     drift_m = max(np.max(np.abs(states[k * TICK_NS][0:3] - x0[0:3])) for k in range(ticks + 1))
     print(f"hover drift over {ticks * TICK_NS * 1e-9:.0f} s: {drift_m:.3e} m")
     assert drift_m < 1e-3
-    assert status["deadline_misses"] == 0 and status["late_commands"] == 0
+    # A miss is a command 5 s late: its tick and the node's log say which side lost what.
+    assert status["deadline_misses"] == 0 and status["late_commands"] == 0, (status, output[-3000:])
     assert status["rejected_total"] == 0 and status["lockstep"] is True and status["motor_lag"] is False
 
 

@@ -302,7 +302,11 @@ class QuadSimNode(Q2pLifecycleNode):
             self.clock_pub.publish(self._last_clock)
             self.odom_pub.publish(self._last_odom)
         elif action == timing.STEP:
-            self._step_tick()  # a deadline miss: follow the plan held
+            self.get_logger().warning(
+                f"lock-step: no motor command for t = {self.loop.t_ns} ns within lockstep_timeout_s = "
+                f"{self.cfg.lockstep_timeout_s} s (deadline miss {self.loop.deadline_misses}): the plan held is flown"
+            )
+            self._step_tick()
         elif action == timing.STARTUP_TIMEOUT:
             self._fail(f"no motor command within startup_timeout_s = {self.cfg.startup_timeout_s} s")
 
