@@ -268,7 +268,8 @@ def train_one(args, seed: int, out: Path) -> dict:
     summary = {
         "env_id": env_id, "task": args.task, "env_kwargs": env_kwargs, "algo": args.algo.upper(),
         "trim_action": trim.tolist(), "action_offset": offset.tolist(), "residual_scale": scale,
-        "library_defaults": args.library_defaults, "held_weight": args.held_weight, "timesteps": args.timesteps, "envs": args.envs,
+        "library_defaults": args.library_defaults, "held_weight": args.held_weight, "timesteps": args.timesteps,
+        "envs": args.envs,
         "steps_done": int(model.num_timesteps), "max_wall_s": args.max_wall_s, "seed": seed, "torch": torch.__version__,
         "train_wall_s": train_s, "onnx_vs_torch_max_abs": diff, "curve": curve, "env_metadata": meta,
     }

@@ -123,8 +123,6 @@ def test_fast_dds_builtin_writers_thread_stays_ordinary_in_a_real_time_node(defe
             assert child.stdout.readline().strip() == "up"
             if deferred:
                 applied = supervisor.apply_scheduling(child.pid, fifo, "probe", affinity=False)
-            if applied.policy != "SCHED_FIFO 10":
-                pytest.skip(f"no real-time class here: {applied.notes}")
             out, _ = child.communicate("\n", timeout=60)
         finally:
             child.kill()
@@ -132,4 +130,8 @@ def test_fast_dds_builtin_writers_thread_stays_ordinary_in_a_real_time_node(defe
     builtin = [r for r in rows if r[0].startswith("dds.asyn.")]
     others = [r for r in rows if not r[0].startswith("dds.asyn.")]
     assert builtin and all(policy == os.SCHED_OTHER for _name, policy, _prio in builtin), rows
-    assert len(others) >= 3 and all(policy == os.SCHED_FIFO and prio == 10 for _name, policy, prio in others), rows
+    if applied.policy == "SCHED_FIFO 10":
+        assert len(others) >= 3 and all(policy == os.SCHED_FIFO and prio == 10 for _name, policy, prio in others), rows
+    else:  # no CAP_SYS_NICE here: no thread real-time, and a line that says why
+        assert "SCHED_FIFO priority 10 not permitted" in applied.notes[0], applied.notes
+        assert all(policy == os.SCHED_OTHER for _name, policy, _prio in others), rows

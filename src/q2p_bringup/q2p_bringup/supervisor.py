@@ -102,10 +102,10 @@ def _thread_name(pid: int, tid: int) -> str:
         return ""
 
 
-def _classed_threads(pid: int) -> list[int]:
-    """The threads a class or niceness is given to: all but those Fast DDS's profile keeps ordinary
-    (ros_env.DDS_ORDINARY_THREAD_PREFIXES)."""
-    return [tid for tid in _threads(pid) if not _thread_name(pid, tid).startswith(DDS_ORDINARY_THREAD_PREFIXES)]
+def _classed_threads(pid: int, tids: list[int]) -> list[int]:
+    """The threads of tids a class or niceness is given to: all but those Fast DDS's profile keeps
+    ordinary (ros_env.DDS_ORDINARY_THREAD_PREFIXES)."""
+    return [tid for tid in tids if not _thread_name(pid, tid).startswith(DDS_ORDINARY_THREAD_PREFIXES)]
 
 
 def _rlimit(name: str) -> str:
@@ -134,7 +134,7 @@ def apply_scheduling(pid: int, sched: Scheduling, who: str = "", affinity: bool 
             out.notes.append(f"{who}: CPU affinity {list(sched.cpu_affinity)} refused ({exc}): runs on any CPU")
     if not priority:
         return out
-    tids = _classed_threads(pid)
+    tids = _classed_threads(pid, tids)
     nice = sched.nice
     if sched.realtime:
         name = _POLICIES[sched.sched_policy]
