@@ -196,3 +196,38 @@ def test_the_shim_refuses_buffers_of_the_wrong_type():
         so.q2p_qp_new(2, 3, 1, 1, idx.astype(np.float64), 0, idx, 3, 3, 10, 0.5, 1)
     with pytest.raises(ctypes.ArgumentError):
         so.q2p_qp_set_iter_max(ctypes.c_void_p(1), 1, 10)
+
+
+def _built_by_the_solver():
+    raise AssertionError("the RTI solver builds its functions on its problem")
+
+
+@pytest.mark.parametrize("estimate_disturbance", [False, True])
+def test_the_stage_blocks_by_stage_are_the_whole_horizon_function_bit_for_bit(estimate_disturbance):
+    """by_stage (one function per kind of stage in a loop) computes exactly what blocks_of's
+    whole-horizon function does, at iterates far from any optimum."""
+    config = dataclasses.replace(CONFIG, estimate_disturbance=estimate_disturbance)
+    solver = make_solver(config, PARAMS)
+    ocp = solver.ocp
+    prep = solver.backend.stages.fn  # what the solver flies
+    whole, why = qp_backend.blocks_of(ocp.memo("rti_functions", _built_by_the_solver)[0], ocp)
+    assert whole is not None, why
+    assert prep.name().endswith("_by_stage")
+    rng = np.random.default_rng(3)
+    guess = ocp.cold_guess(np.r_[0.0, 0.0, -10.0, 5.0, 0.0, 0.0, 0.1, 0.05, 1.0, 0.0, 0.0, 0.0])
+    for _ in range(5):
+        w = guess + 0.3 * rng.standard_normal(ocp.nw)
+        d = 0.5 * rng.standard_normal(ocp.nd)
+        for a, b in zip(whole(w, d), prep(w, d), strict=True):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_a_stage_block_that_reads_another_stage_is_refused():
+    ocp = make_solver(CONFIG, PARAMS).ocp
+    w, d = ocp.w_sym, ocp.d_sym
+    stages, why = qp_backend.blocks_of(ocp.memo("rti_functions", _built_by_the_solver)[0], ocp)
+    outs = stages.call([w, d])
+    outs[2] = outs[2] + w[ocp.x_index[5][0]]  # stage 0's gap reads x_5
+    tampered = ca.Function("tampered", [w, d], outs, stages.name_in(), stages.name_out())
+    with pytest.raises(ValueError, match="another stage"):
+        qp_backend.by_stage(tampered, ocp)

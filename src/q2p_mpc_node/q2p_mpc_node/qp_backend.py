@@ -10,8 +10,8 @@ and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
 
 - HpipmBackend (qp_solver hpipm, qp_direct true): HPIPM through its own C API (csrc/q2p_hpipm.c,
   built at setup: q2p_native, native_helpers.HPIPM). The stage blocks
-  (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function evaluated into NumPy
-  buffers, the QP data structures and IPM workspaces are created once, no state carries a bound
+  (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function (a loop over the stages:
+  by_stage) evaluated into NumPy buffers, the QP data structures and IPM workspaces are created once, no state carries a bound
   (CasADi's interface boxes every free state at +-1e6; x_0, fixed, is eliminated: stage 0 has no
   state), and the feedback is one generated call plus one solver call on preallocated buffers (no
   NumPy <-> DM conversion).
@@ -151,6 +151,80 @@ def blocks_of(prep: ca.Function, ocp):
     return ca.Function(f"{prep.name()}_stages", ins, outputs, prep.name_in(), names, {"cse": True}), ""
 
 
+def by_stage(stages: ca.Function, ocp) -> ca.Function:
+    """blocks_of's function rebuilt from one function per kind of stage, called once per stage
+    (CasADi's map: a loop in the generated C), the same numbers bit for bit.
+
+    The whole-horizon function is straight-line code (1.7 MB compiled at N = 20): fetched cold from
+    memory at every call, it took ~0.8 ms in the env's tick against 80 us in a tight loop. A stage's
+    code (its blocks depend on x_k, u_k, x_{k+1} and d alone, checked here) is a twentieth of that
+    and stays in cache across the horizon. Stages whose functions are identical (every one but the
+    first: no state cost on the fixed x_0) share one."""
+    nx, nu, N, nw = ocp.nx, ocp.nu, ocp.N, ocp.nw
+    stride = nx + nu
+    w, d = stages.sx_in()
+    a_blocks, b_blocks, gaps, q_blocks, s_blocks, r_blocks, lbx, ubx, g_own, cost_own = stages.call([w, d])
+
+    def free(indices):
+        return ca.vertcat(*[w[j] for j in indices])
+
+    def local(name: str, outputs: list, indices: list) -> ca.Function:
+        """outputs as a function of w[indices] and d (ValueError if they depend on more of w)."""
+        others = sorted(set(range(nw)) - set(indices))
+        if others and ca.depends_on(ca.vertcat(*[ca.vec(o) for o in outputs]), free(others)):
+            raise ValueError(f"{name}: a stage block depends on another stage's variables")
+        z = ca.SX.sym("z", len(indices))
+        outputs = ca.substitute(outputs, [free(indices)], [z])
+        return ca.Function(name, [z, d], [ca.densify(o) for o in outputs], {"cse": True})
+
+    def z_index(k: int) -> list[int]:
+        return [*map(int, ocp.x_index[k]), *map(int, ocp.u_index[k]), *map(int, ocp.x_index[k + 1])]
+
+    stage_fns = []
+    for k in range(N):
+        own = list(range(k * stride, (k + 1) * stride))  # x_k, u_k: w's layout
+        columns_x, columns_u = slice(k * nx, (k + 1) * nx), slice(k * nu, (k + 1) * nu)
+        stage_fns.append(local(f"{stages.name()}_stage", [
+            a_blocks[:, columns_x], b_blocks[:, columns_u], gaps[k * nx:(k + 1) * nx], q_blocks[:, columns_x],
+            s_blocks[:, columns_x], r_blocks[:, columns_u], lbx[own], ubx[own], g_own[own]], z_index(k)))
+    last = list(map(int, ocp.x_index[N]))
+    terminal = local(f"{stages.name()}_terminal", [q_blocks[:, N * nx:], lbx[last], ubx[last], g_own[last]], last)
+    own_cost = ca.Function(f"{stages.name()}_cost_own", [w, d], [cost_own], {"cse": True})
+
+    w_mx, d_mx = ca.MX.sym("w", nw), ca.MX.sym("d", d.numel())
+    runs: dict[str, list[int]] = {}  # a kind of stage (its serialized function) -> its stages
+    for k, fn in enumerate(stage_fns):
+        runs.setdefault(fn.serialize(), []).append(k)
+    per_stage: list = [None] * N
+    for ks in runs.values():
+        fn = stage_fns[ks[0]]
+        mapped = fn.map(len(ks), "serial")
+        outs = mapped(ca.horzcat(*[w_mx[z_index(k)] for k in ks]), ca.repmat(d_mx, 1, len(ks)))
+        for j, k in enumerate(ks):
+            per_stage[k] = [o[:, j * fn.size2_out(i):(j + 1) * fn.size2_out(i)] for i, o in enumerate(outs)]
+    end = terminal(w_mx[last], d_mx)
+
+    def column(i):
+        return [stage[i] for stage in per_stage]
+
+    outputs = [ca.horzcat(*column(0)), ca.horzcat(*column(1)), ca.vertcat(*column(2)),
+               ca.horzcat(*column(3), end[0]), ca.horzcat(*column(4)), ca.horzcat(*column(5)),
+               ca.vertcat(*column(6), end[1]), ca.vertcat(*column(7), end[2]), ca.vertcat(*column(8), end[3]),
+               own_cost(w_mx, d_mx)]
+    return ca.Function(f"{stages.name()}_by_stage", [w_mx, d_mx], outputs, stages.name_in(), stages.name_out())
+
+
+def _stage_function(prep: ca.Function, ocp):
+    """(the stage blocks' function, by stage, or None, why not)."""
+    stages, why = blocks_of(prep, ocp)
+    if stages is None:
+        return None, why
+    try:
+        return by_stage(stages, ocp), ""
+    except ValueError as exc:
+        return None, str(exc)
+
+
 def _dense(fn: ca.Function) -> ca.Function:
     ins = fn.sx_in()
     return ca.Function(f"{fn.name()}_dense", ins, [ca.densify(v) for v in fn.call(ins)], fn.name_in(),
@@ -175,7 +249,7 @@ class HpipmBackend:
 
     def __init__(self, ocp, prep: ca.Function, feedback: ca.Function, config,
                  cold_mode: str, warm_mode: str, iter_max: int = 100):
-        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: blocks_of(prep, ocp), persist=True)
+        stages, why = ocp.memo(("hpipm_stages", prep.name()), lambda: _stage_function(prep, ocp), persist=True)
         if stages is None:
             raise ValueError(why)
         self.ocp = ocp

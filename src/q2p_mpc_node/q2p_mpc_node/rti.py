@@ -172,13 +172,19 @@ def _rti_functions(ocp) -> tuple:
         ["g", "lbx", "ubx", "cost"],
         {"cse": True},
     )
+    # The check's gaps by stage (one interval function in a loop, not the horizon's straight-line
+    # code: the same numbers, a twentieth of the code to fetch at each call).
+    w_mx, d_mx = ca.MX.sym("w", ocp.nw), ca.MX.sym("d", ocp.nd)
+    stage_x = ca.horzcat(*[w_mx[ocp.x_index[k].tolist()] for k in range(ocp.N + 1)])
+    stage_u = ca.horzcat(*[w_mx[ocp.u_index[k].tolist()] for k in range(ocp.N)])
+    gaps_mx = ocp.interval.map(ocp.N, "serial")(stage_x[:, :-1], stage_u, ca.repmat(d_mx, 1, ocp.N)) - stage_x[:, 1:]
     check = ca.Function(
         "t2p_rti_check",
-        [w, d],
+        [w_mx, d_mx],
         [
-            ca.mmax(ca.fabs(gaps)),
-            ca.mmax(ca.fabs(ca.vertcat(*[w[ocp.x_index[k][[ROLL, PITCH]].tolist()] for k in range(ocp.N + 1)]))),
-            ca.mmax(w[ocp.u_index[0].tolist()]),
+            ca.mmax(ca.fabs(gaps_mx)),
+            ca.mmax(ca.fabs(stage_x[[ROLL, PITCH], :])),
+            ca.mmax(w_mx[ocp.u_index[0].tolist()]),
         ],
         ["w", "d"],
         ["max_gap", "max_angle", "max_first_thrust"],
