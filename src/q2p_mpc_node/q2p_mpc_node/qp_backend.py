@@ -11,10 +11,10 @@ and solve min 0.5 dw'H dw + g'dw s.t. A dw = lba, lbx <= dw <= ubx.
 - HpipmBackend (qp_solver hpipm, qp_direct true): HPIPM through its own C API (csrc/q2p_hpipm.c,
   built at setup: q2p_native, native_helpers.HPIPM). The stage blocks
   (A_k, B_k, gaps_k, Q_k, S_k, R_k) come out of one generated function (a loop over the stages:
-  by_stage) evaluated into NumPy buffers, the QP data structures and IPM workspaces are created once, no state carries a bound
-  (CasADi's interface boxes every free state at +-1e6; x_0, fixed, is eliminated: stage 0 has no
-  state), and the feedback is one generated call plus one solver call on preallocated buffers (no
-  NumPy <-> DM conversion).
+  by_stage) evaluated into NumPy buffers, the QP data structures and IPM workspaces are created
+  once, no state carries a bound (CasADi's interface boxes every free state at +-1e6; x_0, fixed,
+  is eliminated: stage 0 has no state), and the feedback is one generated call plus one solver
+  call on preallocated buffers (no NumPy <-> DM conversion).
 - ConicBackend: CasADi's conic interface (every other qp_solver of config.QP_SOLVERS, or
   qp_direct false; its functions compiled when codegen is on and a compiler is found).
 """
@@ -165,16 +165,13 @@ def by_stage(stages: ca.Function, ocp) -> ca.Function:
     w, d = stages.sx_in()
     a_blocks, b_blocks, gaps, q_blocks, s_blocks, r_blocks, lbx, ubx, g_own, cost_own = stages.call([w, d])
 
-    def free(indices):
-        return ca.vertcat(*[w[j] for j in indices])
-
     def local(name: str, outputs: list, indices: list) -> ca.Function:
         """outputs as a function of w[indices] and d (ValueError if they depend on more of w)."""
         others = sorted(set(range(nw)) - set(indices))
-        if others and ca.depends_on(ca.vertcat(*[ca.vec(o) for o in outputs]), free(others)):
+        if others and ca.depends_on(ca.vertcat(*[ca.vec(o) for o in outputs]), w[others]):
             raise ValueError(f"{name}: a stage block depends on another stage's variables")
         z = ca.SX.sym("z", len(indices))
-        outputs = ca.substitute(outputs, [free(indices)], [z])
+        outputs = ca.substitute(outputs, [w[indices]], [z])
         return ca.Function(name, [z, d], [ca.densify(o) for o in outputs], {"cse": True})
 
     def z_index(k: int) -> list[int]:
